@@ -1,0 +1,1 @@
+"""The ``caltennis`` command line: a thin layer over the library (see :mod:`.main`)."""

@@ -1,0 +1,139 @@
+"""``caltennis``: one command group, one module per command.
+
+Every command is a thin wrapper over a library call, so everything it does is also a Python call.
+Command modules are listed in :data:`COMMANDS` and imported when the parser is built; each
+defines ``add_parser(subparsers)`` and imports heavy libraries only inside its handler.
+
+Exit codes (the same for every command):
+
+====  =====================================================================================
+ 0    success
+ 1    the data has errors or findings (invalid recording, failed calibration, a face outside
+      the masks, ...); the command ran to the end and reported them
+ 2    usage error: bad arguments, a missing input path, an invalid config file
+ 3    the command could not run to completion (an unexpected error, a missing dependency,
+      interrupted); its outputs, if any, are not to be trusted
+====  =====================================================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from typing import Any, Callable, Sequence
+
+from caltennis_data._version import __version__
+
+__all__ = ["main", "build_parser", "COMMANDS", "EXIT_OK", "EXIT_FINDINGS", "EXIT_USAGE", "EXIT_FAILED"]
+
+EXIT_OK, EXIT_FINDINGS, EXIT_USAGE, EXIT_FAILED = 0, 1, 2, 3
+
+#: command name -> module defining ``add_parser(subparsers)``. Order is the order in ``--help``.
+COMMANDS: dict[str, str] = {
+    "demo": "caltennis_data.cli.demo",
+    "probe": "caltennis_data.cli.probe",
+    "synth": "caltennis_data.cli.synth",
+    "synth-predictions": "caltennis_data.cli.synth",
+    "check": "caltennis_data.cli.check",
+    "calibrate": "caltennis_data.cli.calibrate",
+    "sync": "caltennis_data.cli.sync",
+    "deface": "caltennis_data.cli.deface",
+    "pack": "caltennis_data.cli.dataset",
+    "push": "caltennis_data.cli.dataset",
+    "evaluate": "caltennis_data.cli.evaluate",
+    "stats": "caltennis_data.cli.stats",
+    "analyze": "caltennis_data.cli.stats",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse exits 2 on usage errors already; keep it explicit
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``caltennis`` parser with every available command attached."""
+    parser = _Parser(
+        prog="caltennis",
+        description="Tools for the CalTennis multi-view tennis benchmark: synthesize, check, calibrate, "
+        "synchronize, anonymize, pack, load and score.",
+        epilog="Exit codes: 0 ok, 1 findings/errors in the data, 2 usage error, 3 could not run.",
+    )
+    parser.add_argument("--version", action="version", version=f"caltennis-data {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    seen: set[str] = set()
+    for name, module_name in COMMANDS.items():
+        if module_name in seen:
+            continue
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:  # command not built yet in this checkout
+                continue
+            raise
+        seen.add(module_name)
+        module.add_parser(sub)
+    return parser
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON document to stdout (NaN/inf become null)."""
+    print(json.dumps(_jsonable(obj), indent=2, allow_nan=False))
+
+
+def _jsonable(obj: Any) -> Any:
+    import math
+
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argparse.Namespace) -> int:
+    """Run a command handler and map exceptions to the documented exit codes."""
+    from caltennis_data.errors import CaltennisError
+
+    try:
+        code = handler(args)
+        return EXIT_OK if code is None else int(code)
+    except CaltennisError as exc:
+        kind = {EXIT_USAGE: "usage error", EXIT_FAILED: "could not run"}.get(exc.exit_code, "error")
+        print(f"caltennis {args.command}: {kind}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"caltennis {args.command}: interrupted; partial outputs were not kept", file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        logging.getLogger("caltennis_data").debug("unexpected error", exc_info=True)
+        print(f"caltennis {args.command}: could not run: {type(exc).__name__}: {exc} "
+              "(re-run with -vv for a traceback)", file=sys.stderr)
+        if args.verbose >= 2:
+            raise
+        return EXIT_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``caltennis`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return EXIT_USAGE
+    return run_handler(args.handler, args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,70 @@
+# The CalTennis capture protocol, machine-readable: the one source of truth for the camera
+# layouts and the thresholds used by `caltennis check`, the synthetic generator and the
+# contributor's guide (protocol/GUIDE.md). Coordinates are in the court frame of
+# caltennis_data.geometry.court: origin on the ground under the net at the centre line,
+# X along the net (to the right seen from the near baseline), Y towards the far baseline, Z up,
+# metres. "aim" is the ground point the phone's optical axis should pass through.
+#
+# Bump `version` whenever a layout or threshold changes; reports carry it.
+version: "1.0"
+
+recording:
+  # Files are named <camera_id>.<ext>, one per camera, beside session.json.
+  video_extensions: [".mov", ".mp4"]
+  session_notes: session.json
+
+video:
+  width: 1920
+  height: 1080
+  fps: 60.0
+  fps_tolerance: 0.5            # |average fps - 60| allowed before VIDEO_FPS_MISMATCH
+  codecs: [h264, hevc]
+  rotation_deg: 0
+  min_duration_s: 10.0
+  vfr_frame_tolerance: 0.5      # a frame interval off 1/fps by more than this fraction -> VFR
+  dropped_frame_factor: 1.5     # an interval > factor/fps counts as dropped frame(s)
+  audio_required: true
+
+camera:
+  tripod_height_m: 1.65
+  tripod_height_tolerance_m: 0.20
+  position_tolerance_m: 2.0
+  heading_tolerance_deg: 15.0
+  focal_length_35mm_mm: 24.0    # the main (1x) camera of iPhone 14 Pro and newer Pro models
+  creation_time_spread_max_s: 120.0
+
+calibration:
+  rmse_px_max: 2.0
+  rmse_px_warn: 1.5
+  min_keypoints: 6
+
+sync:
+  offset_range_s: 1.0
+  min_confidence: 0.5
+
+# The standard layouts. Every camera stands on a 1.65 m tripod and points at one half-court.
+# W_* stand on the west (left, X < 0) side of the court, E_* on the east side; N_05/S_06
+# behind the far/near baseline. The id fixes the camera's side, which is how calibration settles
+# the court's 180-degree end-for-end symmetry (see docs/calibration.md).
+layouts:
+  "2":
+    description: One half-court (the near one) seen from its left side and from behind its baseline.
+    cameras:
+      X1: {position: [-13.5, -6.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
+      X2: {position: [3.0, -19.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
+  "4":
+    description: Both half-courts, each seen from both sides; cameras on one side are 12 m apart.
+    cameras:
+      W_01: {position: [-13.5, 6.0, 1.65], aim: [0.0, 6.0, 0.0], covers: far}
+      W_02: {position: [-13.5, -6.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
+      E_03: {position: [13.5, 6.0, 1.65], aim: [0.0, 6.0, 0.0], covers: far}
+      E_04: {position: [13.5, -6.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
+  "6":
+    description: The 4-camera layout plus one camera behind each baseline.
+    cameras:
+      W_01: {position: [-13.5, 6.0, 1.65], aim: [0.0, 6.0, 0.0], covers: far}
+      W_02: {position: [-13.5, -6.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
+      E_03: {position: [13.5, 6.0, 1.65], aim: [0.0, 6.0, 0.0], covers: far}
+      E_04: {position: [13.5, -6.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
+      N_05: {position: [-3.0, 19.0, 1.65], aim: [0.0, 6.0, 0.0], covers: far}
+      S_06: {position: [3.0, -19.0, 1.65], aim: [0.0, -6.0, 0.0], covers: near}
