@@ -5,9 +5,10 @@ function-local imports are needed to dodge cycles):
 
     errors, units, _optional
       <- geometry, media              (court/camera model; probing, decoding, writing video)
-      <- protocol, synth              (capture protocol and layouts; synthetic sessions)
+      <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)
+      <- synth                        (synthetic sessions, truth, synthetic model outputs)
       <- calibration, sync, privacy   (the contributor's tools)
-      <- predictions, evaluation      (prediction format, metrics, scoring)
+      <- evaluation                   (metrics, scoring)
       <- dataset                      (layout, pack/push, load_dataset, torch loaders)
       <- stats                        (dataset statistics, failure analysis)
       <- demo, cli                    (thin layers over all of the above)
