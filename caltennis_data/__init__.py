@@ -8,8 +8,8 @@ function-local imports are needed to dodge cycles):
       <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)
       <- synth                        (synthetic sessions, truth, synthetic model outputs)
       <- calibration, sync, privacy   (the contributor's tools)
-      <- evaluation                   (metrics, scoring)
       <- dataset                      (layout, pack/push, load_dataset, torch loaders)
+      <- evaluation                   (metrics, scoring)
       <- stats                        (dataset statistics, failure analysis)
       <- demo, cli                    (thin layers over all of the above)
 
@@ -66,6 +66,7 @@ __all__ = [
 # --- calibration ---
 # --- sync ---
 # --- privacy ---
-# --- predictions/evaluation ---
+# --- predictions ---
 # --- dataset ---
+# --- evaluation ---
 # --- stats ---
