@@ -1,0 +1,18 @@
+"""Prediction files (evaluation input): the format, joint sets, folders, adapters, lifting.
+
+See ``docs/formats.md`` ("Predictions") and :mod:`caltennis_data.predictions.format`.
+"""
+
+from caltennis_data.predictions.format import (
+    FORMAT,
+    Predictions,
+    load_predictions,
+    save_predictions,
+    validate,
+)
+from caltennis_data.predictions.joints import JOINT_SETS, JointSet, com_weights, get_joint_set
+
+__all__ = [
+    "FORMAT", "Predictions", "load_predictions", "save_predictions", "validate",
+    "JOINT_SETS", "JointSet", "com_weights", "get_joint_set",
+]
