@@ -1,0 +1,110 @@
+"""Seconds, container ticks and frame rates, exactly.
+
+A container time base is a :class:`~fractions.Fraction` of a second (iPhones: 1/600). Ticks are
+integers; seconds are floats only at the edges. Frame rates are estimated from the PTS
+themselves, never from a container's "tbr" guess (an iPhone file reports ``r_frame_rate`` = 600
+because 1/600 is the time base; see ffprobe's documentation of ``r_frame_rate``).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+
+__all__ = [
+    "as_fraction",
+    "seconds_to_ticks",
+    "ticks_to_seconds",
+    "nominal_frame_rate",
+    "find_dropped_frames",
+    "is_variable_frame_rate",
+]
+
+#: Frame rates a camera is plausibly set to; a nominal rate is snapped to these when close.
+COMMON_RATES: tuple[Fraction, ...] = (
+    Fraction(24000, 1001), Fraction(24), Fraction(25), Fraction(30000, 1001), Fraction(30),
+    Fraction(48), Fraction(50), Fraction(60000, 1001), Fraction(60), Fraction(100),
+    Fraction(120000, 1001), Fraction(120), Fraction(240),
+)
+
+
+def as_fraction(x: Fraction | float | int | str) -> Fraction:
+    """A time base or rate as a Fraction (floats are limited to denominators <= 1e6)."""
+    if isinstance(x, Fraction):
+        return x
+    if isinstance(x, float):
+        return Fraction(x).limit_denominator(1_000_000)
+    return Fraction(x)
+
+
+def seconds_to_ticks(seconds: float | Fraction, time_base: Fraction) -> int:
+    """Round a time in seconds to the nearest tick of ``time_base`` (halves away from zero).
+
+    >>> seconds_to_ticks(1 / 60, Fraction(1, 600))
+    10
+    """
+    q = Fraction(seconds) / time_base if isinstance(seconds, (int, Fraction)) else Fraction(float(seconds)) / time_base
+    n = q.numerator // q.denominator
+    rem = q - n
+    if rem > Fraction(1, 2) or (rem == Fraction(1, 2) and n >= 0):
+        n += 1
+    return int(n)
+
+
+def ticks_to_seconds(ticks: np.ndarray | list[int] | int, time_base: Fraction) -> np.ndarray | float:
+    """Ticks to float64 seconds (exact up to float64 rounding of ``ticks * time_base``)."""
+    arr = np.asarray(ticks, dtype=np.int64)
+    out = arr.astype(np.float64) * time_base.numerator / time_base.denominator
+    return float(out) if out.ndim == 0 else out
+
+
+def nominal_frame_rate(pts_s: np.ndarray) -> float | None:
+    """The rate the camera was set to: 1 / the median frame interval, snapped to a common rate.
+
+    Robust to dropped frames (they are rare long intervals) and to a 1/600 time base rounding
+    each interval to whole ticks. ``None`` for fewer than two frames.
+    """
+    pts = np.asarray(pts_s, dtype=np.float64)
+    if pts.size < 2:
+        return None
+    d = np.diff(pts)
+    d = d[d > 0]
+    if d.size == 0:
+        return None
+    rate = 1.0 / float(np.median(d))
+    for r in COMMON_RATES:
+        if abs(rate - float(r)) / float(r) < 0.01:
+            return float(r)
+    return rate
+
+
+def find_dropped_frames(pts_s: np.ndarray, nominal_fps: float | None) -> list[dict]:
+    """Where the interval to the next frame is at least 1.5 nominal intervals.
+
+    Returns:
+        One record per gap: ``{"after_index": i, "gap_s": pts[i+1]-pts[i], "missing": n}`` where
+        ``n`` is the number of nominal frame slots that have no frame.
+    """
+    pts = np.asarray(pts_s, dtype=np.float64)
+    if pts.size < 2 or not nominal_fps:
+        return []
+    dt = 1.0 / nominal_fps
+    d = np.diff(pts)
+    out = []
+    for i in np.flatnonzero(d >= 1.5 * dt):
+        gap = float(d[i])
+        out.append({"after_index": int(i), "gap_s": gap, "missing": int(round(gap / dt)) - 1})
+    return out
+
+
+def is_variable_frame_rate(pts_s: np.ndarray, nominal_fps: float | None, *, tolerance: float = 0.5) -> bool:
+    """True when any frame interval differs from 1/nominal by more than ``tolerance`` intervals.
+
+    The tolerance also absorbs the whole-tick rounding of a 1/600 time base at 60000/1001 fps.
+    """
+    pts = np.asarray(pts_s, dtype=np.float64)
+    if pts.size < 3 or not nominal_fps:
+        return False
+    dt = 1.0 / nominal_fps
+    return bool(np.any(np.abs(np.diff(pts) - dt) > tolerance * dt))
