@@ -62,8 +62,12 @@ def ticks_to_seconds(ticks: np.ndarray | list[int] | int, time_base: Fraction) -
 def nominal_frame_rate(pts_s: np.ndarray) -> float | None:
     """The rate the camera was set to: 1 / the median frame interval, snapped to a common rate.
 
-    Robust to dropped frames (they are rare long intervals) and to a 1/600 time base rounding
-    each interval to whole ticks. ``None`` for fewer than two frames.
+    The mean of the intervals within 25 % of the median (so dropped-frame gaps do not count, and
+    the whole-tick rounding of a 1/600 time base at 30000/1001 fps averages out), snapped to the
+    nearest common rate within 0.2 %. ``None`` for fewer than two frames.
+
+    >>> nominal_frame_rate(np.arange(10) / 60.0)
+    60.0
     """
     pts = np.asarray(pts_s, dtype=np.float64)
     if pts.size < 2:
@@ -72,10 +76,12 @@ def nominal_frame_rate(pts_s: np.ndarray) -> float | None:
     d = d[d > 0]
     if d.size == 0:
         return None
-    rate = 1.0 / float(np.median(d))
-    for r in COMMON_RATES:
-        if abs(rate - float(r)) / float(r) < 0.01:
-            return float(r)
+    med = float(np.median(d))
+    regular = d[np.abs(d - med) <= 0.25 * med]  # leave dropped-frame gaps out
+    rate = 1.0 / float(np.mean(regular))
+    best = min(COMMON_RATES, key=lambda r: abs(rate - float(r)))
+    if abs(rate - float(best)) / float(best) < 0.002:
+        return float(best)
     return rate
 
 

@@ -1,0 +1,337 @@
+"""Probe a video: stream facts, exact per-frame PTS, frame rates, dropped frames, Apple metadata.
+
+PTS come from the container's packets (demuxed, not decoded: fast), in presentation order,
+without the packets an edit list discards. Frame rates come from those PTS, not from the
+container's ``r_frame_rate``/"tbr" guess (600 on iPhone files, because their time base is
+1/600). Metadata merges what FFmpeg exposes with what :mod:`caltennis_data.media.atoms` reads
+from ``moov/meta``, ``trak/meta`` and ``udta`` (FFmpeg does not expose track-level ``mdta`` keys).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta, timezone
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from caltennis_data.errors import ProbeError
+from caltennis_data.geometry.intrinsics import parse_focal_length_mm
+from caltennis_data.media.atoms import read_quicktime_metadata
+from caltennis_data.media.timebase import (
+    find_dropped_frames,
+    is_variable_frame_rate,
+    nominal_frame_rate,
+    ticks_to_seconds,
+)
+from caltennis_data.units import Pathlike
+
+__all__ = ["VideoProbe", "probe_video", "PacketIndex", "scan_video_packets", "open_container"]
+
+KEY_CREATIONDATE = "com.apple.quicktime.creationdate"
+KEY_MAKE = "com.apple.quicktime.make"
+KEY_MODEL = "com.apple.quicktime.model"
+KEY_SOFTWARE = "com.apple.quicktime.software"
+KEY_FOCAL_35MM = "com.apple.quicktime.camera.focal_length.35mm_equivalent"
+KEY_LENS_MODEL = "com.apple.quicktime.camera.lens_model"
+
+_EPOCH_1904 = datetime(1904, 1, 1, tzinfo=timezone.utc)
+
+
+@dataclass(frozen=True)
+class PacketIndex:
+    """The video packets of one stream in presentation order.
+
+    Attributes:
+        pts: (N,) int64 PTS in ``time_base`` ticks, sorted ascending.
+        keyframe: (N,) bool, True where the frame is a keyframe (a seek target).
+        time_base: The stream time base.
+        last_duration: Duration of the last frame in ticks (0 when unknown).
+        listed_frames: Number of frames the container's index claims (0 when unknown).
+    """
+
+    pts: np.ndarray
+    keyframe: np.ndarray
+    time_base: Fraction
+    last_duration: int
+    listed_frames: int
+
+    @property
+    def pts_s(self) -> np.ndarray:
+        return ticks_to_seconds(self.pts, self.time_base)
+
+
+def open_container(path: Pathlike):
+    """Open ``path`` with PyAV, turning every way that can fail into a :class:`ProbeError`."""
+    import av
+
+    p = Path(path)
+    if not p.exists():
+        raise ProbeError(f"{p}: no such file. Check the path (and that the recording folder is complete).")
+    if not p.is_file():
+        raise ProbeError(f"{p}: is not a regular file")
+    size = p.stat().st_size
+    if size == 0:
+        raise ProbeError(f"{p}: the file is empty (0 bytes); the copy or recording did not finish. Copy it again.")
+    try:
+        return av.open(str(p), metadata_errors="ignore")
+    except av.error.FFmpegError as exc:
+        raise ProbeError(
+            f"{p}: cannot be read as a video ({exc}). It may be truncated (copy interrupted), corrupt, "
+            "or not a video file; copy it from the camera again."
+        ) from exc
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ProbeError(f"{p}: cannot be opened ({exc})") from exc
+
+
+def scan_video_packets(container, stream, path: Pathlike) -> PacketIndex:
+    """Demux (without decoding) every packet of ``stream`` and return its presentation order.
+
+    Raises:
+        ProbeError: When no packet has a timestamp, or fewer packets are readable than the
+            container's index lists (a truncated file).
+    """
+    import av
+
+    pts: list[int] = []
+    key: list[bool] = []
+    durations: dict[int, int] = {}
+    try:
+        for pkt in container.demux(stream):
+            if pkt.pts is None or pkt.size == 0 or pkt.is_discard:
+                continue
+            pts.append(int(pkt.pts))
+            key.append(bool(pkt.is_keyframe))
+            durations[int(pkt.pts)] = int(pkt.duration or 0)
+    except av.error.FFmpegError as exc:
+        raise ProbeError(f"{path}: reading packets failed after {len(pts)} frames ({exc}); the file is corrupt or truncated.") from exc
+    if not pts:
+        raise ProbeError(f"{path}: the video stream has no frames (truncated or corrupt file).")
+    order = np.argsort(np.asarray(pts, dtype=np.int64), kind="stable")
+    pts_arr = np.asarray(pts, dtype=np.int64)[order]
+    key_arr = np.asarray(key, dtype=bool)[order]
+    if np.any(np.diff(pts_arr) <= 0):
+        dup = int(np.flatnonzero(np.diff(pts_arr) <= 0)[0])
+        raise ProbeError(f"{path}: two frames share the presentation time {pts_arr[dup]} (ticks); the file is corrupt.")
+    listed = int(stream.frames or 0)
+    if listed and len(pts_arr) < listed - 1 and listed - len(pts_arr) > 0.01 * listed:
+        raise ProbeError(
+            f"{path}: the container lists {listed} frames but only {len(pts_arr)} are readable; the file is "
+            "truncated (an interrupted copy?). Copy it again."
+        )
+    tb = Fraction(stream.time_base.numerator, stream.time_base.denominator)
+    return PacketIndex(pts_arr, key_arr, tb, durations.get(int(pts_arr[-1]), 0), listed)
+
+
+@dataclass(frozen=True)
+class VideoProbe:
+    """What a video file is, from its container (no frame is decoded).
+
+    Attributes:
+        path: The file.
+        codec: Video codec name (``"h264"``, ``"hevc"``, ...).
+        width, height: Stored frame size in pixels (before rotation).
+        rotation: Display-matrix rotation in degrees, counter-clockwise, in (-180, 180]
+            (ffprobe's convention: an iPhone portrait video is ``-90``).
+        duration_s: From the first frame's PTS to the end of the last frame, seconds.
+        frame_count: Number of presented frames.
+        fps: Average frame rate, (frame_count - 1) / (last PTS - first PTS).
+        nominal_fps: The rate the camera was set to (1 / median frame interval, snapped to a
+            common rate), never the container's "tbr".
+        vfr: True when frame intervals vary by more than half a nominal interval.
+        dropped_frames: ``[{"after_index", "gap_s", "missing"}]`` per gap of >= 1.5 intervals.
+        pts_s: (frame_count,) float64 presentation times in seconds, from the packets.
+        start_time_s: PTS of the first frame.
+        time_base: Stream time base as ``"1/600"``.
+        pix_fmt, bit_rate, container_format, size_bytes: Stream/container facts.
+        has_audio, audio_codec, audio_sample_rate, audio_channels, audio_start_s: First audio stream.
+        creation_date: ``com.apple.quicktime.creationdate`` as stored (ISO 8601 with offset).
+        creation_time_utc: ``mvhd`` creation time (UTC) as ISO 8601 ``...Z``.
+        make, model, software: ``com.apple.quicktime.*`` (or udta) values.
+        focal_length_35mm: 35 mm-equivalent focal length in mm, parsed from the tag.
+        focal_length_35mm_tag: The tag as stored (``"24.00mm"``).
+        lens_model: ``com.apple.quicktime.camera.lens_model``.
+        tags: Every metadata key found (file and video track), for anything not modelled above.
+    """
+
+    path: str
+    codec: str
+    width: int
+    height: int
+    rotation: int
+    duration_s: float
+    frame_count: int
+    fps: float | None
+    nominal_fps: float | None
+    vfr: bool
+    dropped_frames: list[dict]
+    pts_s: np.ndarray = field(repr=False)
+    start_time_s: float = 0.0
+    time_base: str = ""
+    pix_fmt: str | None = None
+    bit_rate: int | None = None
+    container_format: str | None = None
+    size_bytes: int = 0
+    has_audio: bool = False
+    audio_codec: str | None = None
+    audio_sample_rate: int | None = None
+    audio_channels: int | None = None
+    audio_start_s: float | None = None
+    creation_date: str | None = None
+    creation_time_utc: str | None = None
+    make: str | None = None
+    model: str | None = None
+    software: str | None = None
+    focal_length_35mm: float | None = None
+    focal_length_35mm_tag: str | None = None
+    lens_model: str | None = None
+    tags: dict[str, str] = field(default_factory=dict, repr=False)
+
+    def to_dict(self, *, include_pts: bool = False, include_tags: bool = False) -> dict[str, Any]:
+        """A JSON-ready dict (``"type": "caltennis.video_probe"``); PTS and tags on request."""
+        out: dict[str, Any] = {"type": "caltennis.video_probe"}
+        for name in self.__dataclass_fields__:
+            if name in ("pts_s", "tags"):
+                continue
+            value = getattr(self, name)
+            out[name] = [dict(d) for d in value] if name == "dropped_frames" else value
+        if include_pts:
+            out["pts_s"] = [float(x) for x in self.pts_s]
+        if include_tags:
+            out["tags"] = dict(self.tags)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "VideoProbe":
+        """Inverse of :meth:`to_dict` (``pts_s`` empty unless it was included)."""
+        kwargs = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        kwargs["pts_s"] = np.asarray(d.get("pts_s", []), dtype=np.float64)
+        kwargs["dropped_frames"] = [dict(x) for x in d.get("dropped_frames", [])]
+        kwargs["tags"] = dict(d.get("tags", {}))
+        return cls(**kwargs)
+
+
+def _rotation_from_matrix(m: tuple[float, ...]) -> int:
+    # FFmpeg's av_display_rotation_get on the tkhd matrix (a, b, u, c, d, v, x, y, w).
+    sa, sb = math.hypot(m[0], m[3]), math.hypot(m[1], m[4])
+    if sa == 0 or sb == 0:
+        return 0
+    deg = -math.degrees(math.atan2(m[1] / sb, m[0] / sa))
+    deg = int(round(deg)) % 360
+    return deg - 360 if deg > 180 else deg
+
+
+def _utc_from_mvhd(seconds: int | None) -> str | None:
+    if not seconds:
+        return None
+    return (_EPOCH_1904 + timedelta(seconds=int(seconds))).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _utc_from_tag(value: str | None) -> str | None:
+    if not value:
+        return None
+    try:
+        dt = datetime.fromisoformat(value.replace("Z", "+00:00"))
+    except ValueError:
+        return None
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=timezone.utc)
+    return dt.astimezone(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def probe_video(path: Pathlike) -> VideoProbe:
+    """Probe a video file (see :class:`VideoProbe`).
+
+    Args:
+        path: A video file (.mov, .mp4, or anything FFmpeg reads; Apple atoms only for QuickTime/MP4).
+
+    Returns:
+        The probe.
+
+    Raises:
+        ProbeError: Missing, empty, truncated, corrupt, non-video or audio-only file (the message
+            names the file and what to do).
+    """
+    p = Path(path)
+    container = open_container(p)
+    try:
+        if not container.streams.video:
+            kinds = sorted({s.type for s in container.streams}) or ["no"]
+            raise ProbeError(f"{p}: has no video stream (found {', '.join(kinds)} stream(s)); expected a camera video.")
+        vs = container.streams.video[0]
+        cc = vs.codec_context
+        width, height = int(cc.width or 0), int(cc.height or 0)
+        if width <= 0 or height <= 0:
+            raise ProbeError(f"{p}: the video stream has no frame size ({width}x{height}); the file is corrupt.")
+        index = scan_video_packets(container, vs, p)
+        pts_s = index.pts_s
+        n = int(pts_s.size)
+        span = float(pts_s[-1] - pts_s[0]) if n > 1 else 0.0
+        nominal = nominal_frame_rate(pts_s)
+        last = float(index.last_duration * index.time_base) if index.last_duration else (1.0 / nominal if nominal else 0.0)
+        fps = (n - 1) / span if span > 0 else None
+        tags: dict[str, str] = {str(k): str(v) for k, v in container.metadata.items()}
+        for k, v in vs.metadata.items():
+            tags.setdefault(str(k), str(v))
+        matrix = None
+        mvhd_time = None
+        fmt_name = container.format.name if container.format else None
+        if fmt_name and ("mov" in fmt_name or "mp4" in fmt_name):
+            try:
+                qt = read_quicktime_metadata(p)
+            except ProbeError:
+                qt = None
+            if qt is not None:
+                vi = qt.video_track_index()
+                if vi is not None:
+                    for k, v in qt.track_keys[vi].items():
+                        tags.setdefault(k, v)
+                    matrix = qt.track_matrices[vi]
+                for k, v in qt.file_keys.items():
+                    tags.setdefault(k, v)
+                mvhd_time = qt.mvhd_creation_time
+        audio = container.streams.audio[0] if container.streams.audio else None
+        audio_start = None
+        if audio is not None and audio.start_time is not None and audio.time_base is not None:
+            audio_start = float(audio.start_time * audio.time_base)
+        focal_tag = tags.get(KEY_FOCAL_35MM)
+        return VideoProbe(
+            path=str(p),
+            codec=str(cc.name),
+            width=width,
+            height=height,
+            rotation=_rotation_from_matrix(matrix) if matrix else 0,
+            duration_s=span + last,
+            frame_count=n,
+            fps=fps,
+            nominal_fps=nominal,
+            vfr=is_variable_frame_rate(pts_s, nominal),
+            dropped_frames=find_dropped_frames(pts_s, nominal),
+            pts_s=pts_s,
+            start_time_s=float(pts_s[0]),
+            time_base=f"{index.time_base.numerator}/{index.time_base.denominator}",
+            pix_fmt=str(cc.pix_fmt) if cc.pix_fmt else None,
+            bit_rate=int(cc.bit_rate) if cc.bit_rate else (int(container.bit_rate) if container.bit_rate else None),
+            container_format=fmt_name,
+            size_bytes=os.path.getsize(p),
+            has_audio=audio is not None,
+            audio_codec=str(audio.codec_context.name) if audio is not None else None,
+            audio_sample_rate=int(audio.codec_context.sample_rate) if audio is not None else None,
+            audio_channels=int(audio.codec_context.channels) if audio is not None else None,
+            audio_start_s=audio_start,
+            creation_date=tags.get(KEY_CREATIONDATE),
+            creation_time_utc=_utc_from_mvhd(mvhd_time) or _utc_from_tag(tags.get("creation_time")),
+            make=tags.get(KEY_MAKE),
+            model=tags.get(KEY_MODEL),
+            software=tags.get(KEY_SOFTWARE),
+            focal_length_35mm=parse_focal_length_mm(focal_tag),
+            focal_length_35mm_tag=focal_tag,
+            lens_model=tags.get(KEY_LENS_MODEL),
+            tags=tags,
+        )
+    finally:
+        container.close()

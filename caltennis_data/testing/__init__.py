@@ -1,0 +1,1 @@
+"""Test helpers shipped with the package: small generated inputs with known ground truth."""

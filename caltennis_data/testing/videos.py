@@ -1,0 +1,177 @@
+"""Tiny test videos with a frame code in every frame: CFR/VFR, dropped frames, H.264/HEVC, Apple tags.
+
+Used by the media tests and by anyone who needs a small real video with known ground truth::
+
+    tv = make_test_video(tmp_path / "cam.mov", n_frames=40, drop=[10, 11, 25], codec="hevc")
+    tv.pts_s        # (40,) the PTS written, seconds (already on the 1/600 grid)
+    # frame i carries read_frame_code(frame) == i
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.media.framecode import draw_frame_code
+from caltennis_data.media.timebase import seconds_to_ticks, ticks_to_seconds
+from caltennis_data.media.writer import write_video
+
+__all__ = ["TestVideo", "make_test_video", "coded_frames", "vfr_pts", "APPLE_FILE_METADATA", "APPLE_VIDEO_METADATA"]
+
+#: File-level keys as an iPhone writes them (moov/meta).
+APPLE_FILE_METADATA: dict[str, str] = {
+    "com.apple.quicktime.creationdate": "2026-03-14T09:44:38-0700",
+    "com.apple.quicktime.make": "Apple",
+    "com.apple.quicktime.model": "iPhone 15 Pro",
+    "com.apple.quicktime.software": "17.3.1",
+}
+#: Video-track keys as an iPhone writes them (trak/meta).
+APPLE_VIDEO_METADATA: dict[str, str] = {
+    "com.apple.quicktime.camera.focal_length.35mm_equivalent": "24.00mm",
+    "com.apple.quicktime.camera.lens_model": "iPhone 15 Pro back camera 6.765mm f/1.78",
+}
+#: mvhd creation time matching APPLE_FILE_METADATA's creationdate.
+APPLE_CREATION_TIME = datetime(2026, 3, 14, 16, 44, 38, tzinfo=timezone.utc)
+
+
+@dataclass(frozen=True)
+class TestVideo:
+    """A generated video and its ground truth.
+
+    Attributes:
+        path: The file.
+        pts_s: (N,) PTS of each frame as written (on the time base grid), seconds.
+        width, height, codec, fps: What was asked for (``fps`` = nominal rate).
+        dropped_slots: Nominal frame slots that have no frame.
+        audio: The (n, channels) samples written, or ``None``; ``audio_start_s`` their start.
+    """
+
+    __test__ = False  # not a pytest test class
+
+    path: Path
+    pts_s: np.ndarray
+    width: int
+    height: int
+    codec: str
+    fps: float
+    dropped_slots: tuple[int, ...] = ()
+    audio: np.ndarray | None = field(default=None, repr=False)
+    audio_start_s: float = 0.0
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.pts_s.size)
+
+
+def vfr_pts(n_frames: int, fps: float, *, drop: Sequence[int] = (), slow_from: int | None = None,
+            slow_fps: float | None = None, start_s: float = 0.0, time_base: Fraction = Fraction(1, 600)) -> tuple[np.ndarray, tuple[int, ...]]:
+    """PTS of ``n_frames`` frames at ``fps``, skipping the nominal slots in ``drop``.
+
+    With ``slow_from``/``slow_fps`` the rate changes from that frame on (iPhone "Auto FPS").
+    Times are rounded to ``time_base``.
+
+    Returns:
+        ``(pts_s (n_frames,), dropped_slots)``.
+    """
+    dropped = tuple(sorted(set(int(d) for d in drop)))
+    t, slot, out = float(start_s), 0, []
+    while len(out) < n_frames:
+        if slot in dropped:
+            slot += 1
+            t += 1.0 / fps
+            continue
+        out.append(t)
+        rate = slow_fps if (slow_from is not None and slow_fps and len(out) >= slow_from) else fps
+        t += 1.0 / rate
+        slot += 1
+    ticks = [seconds_to_ticks(x, time_base) for x in out]
+    return ticks_to_seconds(ticks, time_base), dropped
+
+
+def coded_frames(n_frames: int, width: int, height: int, *, seed: int = 0) -> Iterator[np.ndarray]:
+    """Frames with a moving texture (so inter-frame coding has work to do) and frame code i."""
+    rng = np.random.default_rng(seed)
+    tex = rng.integers(40, 216, size=(height, 2 * width, 3), dtype=np.uint8)
+    yy, xx = np.mgrid[0:height, 0:width]
+    for i in range(n_frames):
+        shift = (3 * i) % width
+        frame = tex[:, shift : shift + width].copy()
+        frame[..., 2] = ((xx + yy + 5 * i) % 256).astype(np.uint8)
+        yield draw_frame_code(frame, i)
+
+
+def make_test_video(
+    path: str | Path,
+    *,
+    n_frames: int = 30,
+    width: int = 128,
+    height: int = 96,
+    fps: float = 60.0,
+    codec: str = "h264",
+    drop: Sequence[int] = (),
+    slow_from: int | None = None,
+    slow_fps: float | None = None,
+    start_s: float = 0.0,
+    pts_s: Sequence[float] | None = None,
+    gop: int | None = 12,
+    audio: bool = False,
+    audio_rate: int = 48000,
+    audio_start_s: float = 0.0,
+    apple_metadata: bool = False,
+    rotation_deg: int = 0,
+    crf: int = 20,
+    seed: int = 0,
+) -> TestVideo:
+    """Write a small coded test video and return it with its ground truth.
+
+    Args:
+        path: Output .mov/.mp4.
+        n_frames: Number of frames written.
+        width, height: Frame size (even).
+        fps: Nominal frame rate.
+        codec: ``"h264"`` or ``"hevc"``.
+        drop: Nominal slots without a frame (dropped frames).
+        slow_from, slow_fps: Switch to ``slow_fps`` from frame ``slow_from`` on (VFR).
+        start_s: PTS of the first frame.
+        pts_s: Explicit PTS instead of the above.
+        gop: Keyframe interval (short, so seeks land inside the file).
+        audio: Add a mono AAC track (a chirp) starting at ``audio_start_s``.
+        apple_metadata: Inject :data:`APPLE_FILE_METADATA`/:data:`APPLE_VIDEO_METADATA` and the
+            matching ``creation_time``.
+        rotation_deg: Display-matrix rotation (counter-clockwise, FFmpeg convention).
+        crf: Quality.
+        seed: Texture seed.
+    """
+    path = Path(path)
+    if pts_s is None:
+        pts, dropped = vfr_pts(n_frames, fps, drop=drop, slow_from=slow_from, slow_fps=slow_fps, start_s=start_s)
+    else:
+        pts = ticks_to_seconds([seconds_to_ticks(float(x), Fraction(1, 600)) for x in pts_s], Fraction(1, 600))
+        dropped = ()
+        n_frames = len(pts)
+    samples = None
+    if audio:
+        dur = float(pts[-1]) + 1.0 / fps - audio_start_s
+        t = np.arange(max(int(dur * audio_rate), 1024)) / audio_rate
+        samples = (0.3 * np.sin(2 * np.pi * (300 + 900 * t) * t)).astype(np.float32)
+    write_video(
+        path,
+        coded_frames(n_frames, width, height, seed=seed),
+        pts,
+        codec=codec,
+        crf=crf,
+        gop=gop,
+        audio=samples,
+        audio_rate=audio_rate,
+        audio_start_s=audio_start_s,
+        file_metadata=APPLE_FILE_METADATA if apple_metadata else None,
+        video_metadata=APPLE_VIDEO_METADATA if apple_metadata else None,
+        creation_time=APPLE_CREATION_TIME if apple_metadata else None,
+        rotation_deg=rotation_deg,
+    )
+    return TestVideo(path, np.asarray(pts), width, height, codec, float(fps), dropped, samples, float(audio_start_s))
