@@ -1,0 +1,1 @@
+"""Temporal synchronization of the cameras (see docs/sync.md)."""

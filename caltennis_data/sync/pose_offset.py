@@ -1,0 +1,235 @@
+"""Pose-based offset of a camera pair: minimise the cross-view disagreement of lifted poses.
+
+This is the paper's method (Temporal synchronization, Sec. 4): each view's pose track is lifted to
+the court frame and linearly interpolated (:class:`~caltennis_data.predictions.interpolate.PoseTrack`),
+and the pair offset ``d = offset_b - offset_a`` is the one minimising
+
+    J(d) = median over confident frames t of camera a and stable joints j of
+           || A_j(t) - B_j(t - d) ||            (metres, court frame)
+
+searched coarse to fine: a grid at the frame step over the whole range (default [-1, 1] s), a
+1 ms grid around the coarse minimum, then the vertex of the parabola through the best 1 ms point
+and its neighbours. Stable joints (pelvis, hips, shoulders) move slowly compared with the racket
+arm and are the best-estimated joints of every model; the median ignores frames where a model fails.
+
+People: each view may hold several tracks (players, track breaks). Tracks of ``a`` and ``b`` are
+associated when their stable joints come within ``assoc_max_m`` of each other at the best coarse
+offset, and the objective pools all associated pairs.
+
+The result depends on the model whose poses are used: a model's own poses let it absorb timing
+error into a better score (see ``docs/sync.md``, "bias"); evaluation syncs with a model-independent
+source by default.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Sequence
+
+import numpy as np
+
+from caltennis_data.errors import SyncError
+from caltennis_data.predictions.interpolate import PoseTrack
+from caltennis_data.sync.estimate import PairEstimate, curve_quality, parabolic_vertex
+
+__all__ = ["STABLE_JOINTS", "pose_pair_offset", "pose_objective", "brute_force_offset"]
+
+log = logging.getLogger(__name__)
+
+#: Joint indices used by the objective: pelvis, left/right hip, left/right shoulder (the same
+#: indices in smpl24, smplx22 and smplx55, see :mod:`caltennis_data.predictions.joints`).
+STABLE_JOINTS: tuple[int, ...] = (0, 1, 2, 16, 17)
+
+
+class _Pairs:
+    """Pre-extracted query samples of camera a's tracks, paired with b's tracks."""
+
+    def __init__(self, tracks_a: Sequence[PoseTrack], tracks_b: Sequence[PoseTrack],
+                 pairs: list[tuple[int, int]], min_conf: float, max_frames: int | None,
+                 window: tuple[float, float] | None, max_gap_s: float | None, center: bool = True):
+        self.items = []
+        total = sum(len(tracks_a[i]) for i, _ in pairs)
+        stride = 1 if not max_frames or total <= max_frames else int(np.ceil(total / max_frames))
+        for i, k in pairs:
+            ta = tracks_a[i]
+            sel = np.arange(0, len(ta), stride)
+            t = ta.times_s[sel]
+            if window is not None:
+                m = (t >= window[0]) & (t < window[1])
+                sel, t = sel[m], t[m]
+            ja = ta.joints[sel]
+            if ta.conf is not None:
+                ja = np.where((ta.conf[sel] >= min_conf)[..., None], ja, np.nan)
+            keep = np.isfinite(ja).any(axis=(1, 2))
+            self.items.append((t[keep], ja[keep], tracks_b[k]))
+        self.min_conf = min_conf
+        self.max_gap_s = max_gap_s
+        self.center = center
+
+    def distances(self, d: float) -> np.ndarray:
+        """All finite per-(frame, joint) distances (m) at offset d."""
+        out = []
+        for t, ja, tb in self.items:
+            jb, ok = tb.at(t - d, self.max_gap_s, min_conf=self.min_conf)
+            if not ok.any():
+                continue
+            diff = ja[ok] - jb[ok]
+            if self.center:
+                diff = diff - np.nanmedian(diff.reshape(-1, 3), axis=0)
+            dist = np.sqrt(np.einsum("njc,njc->nj", diff, diff))
+            out.append(dist[np.isfinite(dist)])
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def objective(self, d: float, min_samples: int) -> tuple[float, int]:
+        dist = self.distances(d)
+        if dist.size < min_samples:
+            return float("nan"), int(dist.size)
+        return float(np.median(dist)), int(dist.size)
+
+
+def _associate(tracks_a, tracks_b, lags, min_conf, assoc_max_m, max_gap_s, min_samples):
+    """Track pairs (i, k) whose poses agree at some coarse lag, and the lag grid used."""
+    pairs = []
+    for i, ta in enumerate(tracks_a):
+        for k, tb in enumerate(tracks_b):
+            p = _Pairs([ta], [tb], [(0, 0)], min_conf, 600, None, max_gap_s, center=False)
+            best = np.nanmin([p.objective(d, max(10, min_samples // 10))[0] for d in lags] + [np.inf])
+            if best <= assoc_max_m:
+                pairs.append((i, k))
+    return pairs
+
+
+def pose_objective(tracks_a: Sequence[PoseTrack], tracks_b: Sequence[PoseTrack], lags_s: np.ndarray, *,
+                   pairs: list[tuple[int, int]] | None = None, min_conf: float = 0.5,
+                   max_gap_s: float | None = None, min_samples: int = 50,
+                   max_frames: int | None = None, center: bool = True) -> np.ndarray:
+    """The objective J(d) (m) at each candidate offset in ``lags_s``; NaN where too few samples.
+
+    Args:
+        tracks_a, tracks_b: court-frame tracks (stable joints only) on each camera's PTS.
+        lags_s: (L,) candidate offsets ``d = offset_b - offset_a``.
+        pairs: associated (index in a, index in b); None = every combination.
+        min_conf: joints below this confidence are ignored.
+        max_gap_s: passed to :meth:`PoseTrack.at`.
+        min_samples: fewest (frame, joint) distances for a finite value.
+        max_frames: subsample camera a's frames to at most this many (None = all).
+        center: subtract the median displacement between the views first (see pose_pair_offset).
+    """
+    if pairs is None:
+        pairs = [(i, k) for i in range(len(tracks_a)) for k in range(len(tracks_b))]
+    p = _Pairs(tracks_a, tracks_b, pairs, min_conf, max_frames, None, max_gap_s, center)
+    return np.array([p.objective(float(d), min_samples)[0] for d in np.asarray(lags_s, float)])
+
+
+def pose_pair_offset(
+    tracks_a: Sequence[PoseTrack],
+    tracks_b: Sequence[PoseTrack],
+    *,
+    a: str = "a",
+    b: str = "b",
+    search_s: tuple[float, float] = (-1.0, 1.0),
+    coarse_step_s: float | None = None,
+    fine_step_s: float = 0.001,
+    min_conf: float = 0.5,
+    max_gap_s: float | None = None,
+    min_samples: int = 50,
+    coarse_max_frames: int | None = 6000,
+    assoc_max_m: float = 1.5,
+    window: tuple[float, float] | None = None,
+    center: bool = True,
+) -> PairEstimate:
+    """Offset ``offset_b - offset_a`` of a camera pair from its lifted pose tracks.
+
+    Args:
+        tracks_a, tracks_b: per-person tracks in the **court frame** with the stable joints
+            (see :data:`STABLE_JOINTS`), times = each camera's per-frame PTS (s).
+        a, b: camera ids (for messages and the result).
+        search_s: (low, high) range of candidate offsets, seconds.
+        coarse_step_s: coarse grid step; None = the median frame interval of camera a.
+        fine_step_s: fine grid step (default 1 ms); the fine grid spans +-1.5 coarse steps.
+        min_conf: per-joint confidence threshold.
+        max_gap_s: largest sample spacing interpolated across (None = PoseTrack default).
+        min_samples: fewest (frame, joint) distances for a candidate to count.
+        coarse_max_frames: subsample camera a to this many frames on the coarse grid.
+        assoc_max_m: tracks of a and b whose objective never drops below this are different people.
+        window: only use camera a's frames with PTS in [start, end) (drift windows).
+        center: subtract, at each candidate offset, the median displacement between the two views
+            before taking distances. Monocular models misjudge depth by a roughly constant amount
+            per view; without centering that constant bias pulls the minimum by milliseconds.
+
+    Returns:
+        A :class:`PairEstimate` with method ``"poses"``; ``offset_s`` NaN and confidence 0, with
+        the reason in ``warnings``, when the views share too few confident frames.
+    """
+    lo, hi = float(search_s[0]), float(search_s[1])
+    if not hi > lo:
+        raise ValueError(f"search_s must be (low, high) with low < high, got {search_s}")
+    nonempty_a = [t for t in tracks_a if len(t) >= 2]
+    nonempty_b = [t for t in tracks_b if len(t) >= 2]
+    if not nonempty_a or not nonempty_b:
+        return PairEstimate(a, b, float("nan"), 0.0, "poses",
+                            warnings=(f"no pose track with >= 2 frames in camera {a if not nonempty_a else b}",))
+    if coarse_step_s is None:
+        coarse_step_s = float(np.nanmedian([t.median_dt_s() for t in nonempty_a]))
+    if not coarse_step_s > 0:
+        raise ValueError(f"coarse_step_s must be positive, got {coarse_step_s}")
+    lags = np.arange(lo, hi + 0.5 * coarse_step_s, coarse_step_s)
+    lags = lags[lags <= hi + 1e-12]
+
+    if len(nonempty_a) == 1 and len(nonempty_b) == 1:
+        pairs = [(0, 0)]
+    else:
+        pairs = _associate(nonempty_a, nonempty_b, lags[:: max(1, int(round(0.1 / coarse_step_s)))],
+                           min_conf, assoc_max_m, max_gap_s, min_samples)
+        if not pairs:
+            return PairEstimate(a, b, float("nan"), 0.0, "poses", warnings=(
+                f"no person in camera {a} matches one in camera {b} within {assoc_max_m} m at any "
+                f"offset in [{lo:+.2f}, {hi:+.2f}] s: the views share no time window or see different people",))
+    coarse = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, coarse_max_frames, window, max_gap_s, center)
+    c_min = max(10, min_samples * (coarse_max_frames or 1) // max(1, sum(len(nonempty_a[i]) for i, _ in pairs))) \
+        if coarse_max_frames else min_samples
+    c_min = min(c_min, min_samples)
+    curve = np.array([coarse.objective(float(d), c_min)[0] for d in lags])
+    if not np.isfinite(curve).any():
+        return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
+            f"cameras {a} and {b} share fewer than {min_samples} confident frames at every offset in "
+            f"[{lo:+.2f}, {hi:+.2f}] s (no common time window, or pose tracks with large gaps)",))
+    quality = curve_quality(lags, curve, exclude_s=max(3 * coarse_step_s, 0.05), what=f"pose {a}-{b}")
+    d0 = float(lags[int(np.nanargmin(curve))])
+
+    full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, None, window, max_gap_s, center)
+    n_fine = int(np.ceil(1.5 * coarse_step_s / fine_step_s))
+    fine_lags = d0 + fine_step_s * np.arange(-n_fine, n_fine + 1)
+    fine = np.array([full.objective(float(d), min_samples)[0] for d in fine_lags])
+    if not np.isfinite(fine).any():
+        return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
+            f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset",))
+    j = int(np.nanargmin(fine))
+    if 0 < j < len(fine) - 1 and np.isfinite(fine[j - 1 : j + 2]).all():
+        est = parabolic_vertex(fine_lags[j - 1 : j + 2], fine[j - 1 : j + 2])
+    else:
+        est = float(fine_lags[j])
+    _, n = full.objective(est, 1)
+    warnings = quality.warnings
+    for w in warnings:
+        log.warning(w)
+    ta = np.concatenate([nonempty_a[i].times_s for i, _ in pairs])
+    win = window if window is not None else (float(ta.min()), float(ta.max()))
+    return PairEstimate(a, b, float(est), quality.confidence, "poses", n_samples=n, lags_s=lags, curve=curve,
+                        fine_lags_s=fine_lags, fine_curve=fine, warnings=warnings, window_s=win)
+
+
+def brute_force_offset(tracks_a: Sequence[PoseTrack], tracks_b: Sequence[PoseTrack], *,
+                       search_s: tuple[float, float] = (-1.0, 1.0), step_s: float = 0.001,
+                       min_conf: float = 0.5, max_gap_s: float | None = None,
+                       min_samples: int = 50, center: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
+    """Reference implementation: the objective on a full 1 ms grid, every frame; (best, lags, curve).
+
+    Used by tests and ``benchmarks/bench_sync.py`` as the baseline of :func:`pose_pair_offset`.
+    """
+    lags = np.arange(search_s[0], search_s[1] + 0.5 * step_s, step_s)
+    curve = pose_objective(tracks_a, tracks_b, lags, min_conf=min_conf, max_gap_s=max_gap_s,
+                           min_samples=min_samples, center=center)
+    if not np.isfinite(curve).any():
+        raise SyncError("brute force: no candidate offset has enough shared samples")
+    return float(lags[int(np.nanargmin(curve))]), lags, curve
