@@ -1,0 +1,58 @@
+"""``caltennis stats`` and ``caltennis analyze``: dataset statistics and model-failure analysis."""
+
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("stats", help="dataset statistics (frames, hours, depth range, pose coverage, articulation)",
+                       description="The paper's dataset statistics for a dataset root, side by side with the "
+                       "paper's figures for other datasets. Pose statistics need a prediction folder.")
+    p.add_argument("dataset_root")
+    p.add_argument("--poses", metavar="PREDICTIONS", help="prediction folder whose lifted poses are measured")
+    p.add_argument("--k", type=int, default=500, help="pose-space clusters (default 500, as in the paper)")
+    p.add_argument("--out", help="folder for stats.json, stats.md and the plots (default DATASET_ROOT/../stats)")
+    p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+    p.set_defaults(handler=_run_stats)
+
+    a = sub.add_parser("analyze", help="where models fail: scene features vs per-model failures",
+                       description="Failure labels (top 30%% of each model's error), Spearman correlations with "
+                       "ten scene features, cross-validated L1-logistic AUC, Jaccard, k_f and error correlations, "
+                       "over the frames every model scored.")
+    a.add_argument("eval_dirs", nargs="+", metavar="EVAL_DIR", help="outputs of `caltennis evaluate --out`")
+    a.add_argument("--dataset", help="dataset root for the video features (default: the one the evaluation used)")
+    a.add_argument("--out", help="output folder (default: EVAL_DIR/analysis)")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(handler=_run_analyze)
+
+
+def _run_stats(args) -> int:
+    from pathlib import Path
+
+    from caltennis_data.cli.main import print_json
+    from caltennis_data.stats import dataset_stats, save_dataset_stats
+
+    stats = dataset_stats(args.dataset_root, predictions=args.poses, k=args.k)
+    out = Path(args.out) if args.out else Path(args.dataset_root).resolve().parent / "stats"
+    paths = save_dataset_stats(stats, out)
+    if args.json:
+        print_json(stats.to_dict())
+    else:
+        print(stats.markdown())
+        print(f"wrote {len(paths)} files to {out}")
+    return 0
+
+
+def _run_analyze(args) -> int:
+    from pathlib import Path
+
+    from caltennis_data.cli.main import print_json
+    from caltennis_data.stats import analyze_evaluations
+
+    out = Path(args.out) if args.out else Path(args.eval_dirs[0]) / "analysis"
+    res = analyze_evaluations([Path(d) for d in args.eval_dirs], out_dir=out, dataset=args.dataset)
+    if args.json:
+        print_json(res.to_dict())
+    else:
+        print(res.markdown())
+        print(f"wrote the analysis to {out}")
+    return 0
