@@ -1,0 +1,86 @@
+"""``caltennis_data.load_dataset``: the one-line entry point over Hugging Face ``datasets``.
+
+Which entry point to use:
+
+* ``caltennis_data.load_dataset(root_or_repo, "clips")`` (this function): the metadata tables
+  (``sessions``, ``videos``, ``clips``) as ``datasets.Dataset`` objects, typed with
+  :func:`caltennis_data.dataset.features.hf_features`. Same as plain
+  ``datasets.load_dataset(root, "clips")`` (which works too: the card's YAML configs need no
+  script), plus a check that the root is a CalTennis root of a readable format version.
+* :class:`caltennis_data.MultiViewClipDataset`: decoded, synchronized multi-view frames as torch
+  tensors for training (a map-style ``torch.utils.data.Dataset``).
+* :class:`caltennis_data.dataset.iterable.IterableClipDataset`: the same clips as a stream over
+  shards, for ``streaming=True`` / multi-node training (``split_dataset_by_node``).
+* :class:`caltennis_data.dataset.loading_script.CalTennisBuilder`: the same configs through a
+  ``datasets.GeneratorBasedBuilder`` (``download_and_prepare()``, ``as_dataset()``), for
+  ``datasets`` versions or tools that want a builder object.
+* :class:`caltennis_data.DatasetRoot`: plain Python access to a local root (PTS arrays, cameras,
+  offsets, video paths), no ``datasets`` involved; what the evaluation uses.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from caltennis_data.dataset import layout
+from caltennis_data.dataset.features import hf_features
+from caltennis_data.errors import DatasetError
+from caltennis_data.units import Pathlike
+
+__all__ = ["load_dataset", "resolve_root"]
+
+
+def resolve_root(path_or_repo_id: Pathlike, *, revision: str | None = None) -> Path:
+    """A local folder for a dataset root or a Hub repo id (downloaded with ``snapshot_download``).
+
+    Raises:
+        DatasetError: The folder is not a CalTennis dataset root (or of another format version).
+    """
+    p = Path(path_or_repo_id)
+    if not p.exists() and "/" in str(path_or_repo_id) and not str(path_or_repo_id).startswith((".", "/")):
+        from huggingface_hub import snapshot_download
+
+        p = Path(snapshot_download(repo_id=str(path_or_repo_id), repo_type="dataset", revision=revision))
+    layout.read_info(p)
+    return p
+
+
+def load_dataset(path_or_repo_id: Pathlike, name: str = "clips", split: str | None = None,
+                 streaming: bool = False, **kwargs: Any):
+    """Load a metadata config of a CalTennis dataset root or Hub repo.
+
+    Args:
+        path_or_repo_id: A local dataset root, or a Hub dataset repo id (``"user/caltennis"``).
+        name: ``"clips"`` (default), ``"videos"``, ``"sessions"`` or ``"default"`` (= clips).
+        split: ``"train"``, ``"validation"``, ``"test"``, or ``None`` for a ``DatasetDict``.
+        streaming: Return ``datasets.IterableDataset`` objects (no Arrow cache is written).
+        **kwargs: Passed to ``datasets.load_dataset`` (``cache_dir``, ``revision``, ...).
+
+    Returns:
+        ``datasets.Dataset`` / ``DatasetDict`` (or their iterable variants when streaming).
+
+    Raises:
+        UsageError-like ``DatasetError``: Unknown config or split, or not a CalTennis root.
+
+    Example (local root)::
+
+        clips = caltennis_data.load_dataset("data/caltennis", "clips", split="train")
+        clips[0]["camera_ids"], clips[0]["start_time_s"]
+    """
+    import datasets
+
+    if name not in ("default",) + layout.CONFIGS:
+        raise DatasetError(f"config {name!r} unknown; choose one of {('default',) + layout.CONFIGS}")
+    p = Path(path_or_repo_id)
+    target: str = str(path_or_repo_id)
+    if p.exists():
+        info = layout.read_info(p)
+        config = "clips" if name == "default" else name
+        have = info.get("splits", {}).get(config, [])
+        if split is not None and split.split("[")[0] not in have:
+            raise DatasetError(f"{p}: config {name!r} has no split {split!r} (has {have})")
+        target = str(p.resolve())
+    source = "clips" if name == "default" else name
+    return datasets.load_dataset(target, name, split=split, streaming=streaming, features=hf_features(source),
+                                 **kwargs)

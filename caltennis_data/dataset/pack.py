@@ -1,0 +1,538 @@
+"""``caltennis pack``: add one recording to a dataset root, atomically and idempotently.
+
+What a pack does, for a recording folder (``docs/formats.md``):
+
+1. Gates: the protocol checker's errors (:func:`caltennis_data.protocol.check_recording`, quick
+   mode) and the privacy gate (every packed video needs a passing face-anonymization
+   verification). Each can be overridden explicitly (``allow_protocol_errors``,
+   ``allow_unverified_faces``); an override warns loudly and is recorded in ``pack.json`` and in
+   the ``sessions`` table (``protocol_override``, ``unverified_faces``).
+2. Builds the whole session folder under ``ROOT/.staging/``: copies (never moves or modifies)
+   one video per camera (the anonymized one when present), writes its per-frame PTS as
+   Parquet, the calibration JSON per camera, ``sync.json``, ``session.json``, the precomputed
+   clips and the three metadata tables.
+3. Swaps it in with renames (an existing session of the same id is replaced, never duplicated),
+   then regenerates ``meta/info.json`` and the card. An interrupted pack leaves the root valid:
+   either the old session or the new one is in ``sessions/`` (during the sub-millisecond swap,
+   neither), and stale ``.staging`` folders are ignored by every reader and removed next time.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import logging
+import os
+import shutil
+import uuid
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from caltennis_data import _version
+from caltennis_data.dataset import layout
+from caltennis_data.dataset.card import render_card, write_card
+from caltennis_data.dataset.features import rows_to_table
+from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError
+from caltennis_data.geometry import Camera, load_camera
+from caltennis_data.units import Pathlike
+
+__all__ = ["PackResult", "pack_recording", "compute_clips", "rebuild_card", "VIDEO_SUFFIXES"]
+
+log = logging.getLogger(__name__)
+
+VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".mkv")
+SESSION_NOTES_TYPE = "caltennis.session_notes"
+SYNC_TYPE = "caltennis.sync"
+PACK_RECORD_TYPE = "caltennis.pack_record"
+
+
+@dataclass(frozen=True)
+class PackResult:
+    """What :func:`pack_recording` did.
+
+    Attributes:
+        session_id: The packed session.
+        session_dir: Its folder in the root.
+        cameras: Camera ids packed.
+        num_clips: Precomputed clips written.
+        replaced: Whether an earlier pack of the same session was replaced.
+        overrides: Overrides used (``"unverified_faces"``, ``"protocol_errors"``).
+        warnings: Human-readable warnings raised while packing.
+    """
+
+    session_id: str
+    session_dir: Path
+    cameras: tuple[str, ...]
+    num_clips: int
+    replaced: bool
+    overrides: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "caltennis.pack_result", "session_id": self.session_id, "session_dir": str(self.session_dir),
+                "cameras": list(self.cameras), "num_clips": self.num_clips, "replaced": self.replaced,
+                "overrides": list(self.overrides), "warnings": list(self.warnings)}
+
+
+# -- inputs ------------------------------------------------------------------------------------
+def _read_json(path: Path, what: str) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{what}: {path} not found") from None
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{what}: {path} is not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise DatasetError(f"{what}: {path} must hold a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _read_session_notes(recording: Path) -> dict[str, Any]:
+    notes = _read_json(recording / "session.json", f"recording {recording}")
+    if notes.get("type", SESSION_NOTES_TYPE) != SESSION_NOTES_TYPE:
+        raise DatasetError(f"{recording / 'session.json'}: 'type' is {notes.get('type')!r}, expected {SESSION_NOTES_TYPE!r}")
+    sid = notes.get("session_id") or recording.name
+    layout.check_id(sid, f"{recording / 'session.json'} session_id")
+    cams = notes.get("cameras")
+    if not cams:
+        cams = sorted(p.stem for p in recording.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES)
+    if not cams:
+        raise DatasetError(f"recording {recording}: session.json lists no cameras and no <camera>.mov is present")
+    for c in cams:
+        layout.check_id(c, f"{recording / 'session.json'} camera")
+    if len(set(cams)) != len(cams):
+        raise DatasetError(f"{recording / 'session.json'}: duplicate camera ids in {cams}")
+    split = notes.get("split", "train")
+    if split not in layout.SPLITS:
+        raise DatasetError(f"{recording / 'session.json'}: split {split!r} must be one of {layout.SPLITS}")
+    return {**notes, "session_id": sid, "cameras": list(cams), "split": split}
+
+
+def _find_video(folder: Path, camera: str) -> Path | None:
+    for suffix in VIDEO_SUFFIXES:
+        for cand in (folder / f"{camera}{suffix}", folder / f"{camera}{suffix.upper()}"):
+            if cand.is_file():
+                return cand
+    return None
+
+
+def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> dict[str, dict[str, Any]]:
+    """Per-camera sync entries; a single-camera session needs no sync file."""
+    if path is None or not path.is_file():
+        if len(cameras) == 1:
+            return {cameras[0]: {"offset_s": 0.0, "drift_ppm": 0.0, "confidence": float("nan"), "method": "",
+                                 "synchronized": False}}
+        raise DatasetError(f"session {session_id}: sync file {path} not found; run `caltennis sync RECORDING` "
+                           "or pass --sync FILE (docs/formats.md, sync.json)")
+    data = _read_json(path, f"session {session_id} sync")
+    if data.get("type", SYNC_TYPE) != SYNC_TYPE:
+        raise DatasetError(f"{path}: 'type' is {data.get('type')!r}, expected {SYNC_TYPE!r}")
+    entries = data.get("cameras")
+    if not isinstance(entries, dict):
+        raise DatasetError(f"{path}: 'cameras' must map camera id -> offset entry")
+    out = {}
+    for cam in cameras:
+        e = entries.get(cam)
+        if not isinstance(e, dict) or "offset_s" not in e:
+            raise DatasetError(f"{path}: camera {cam} of session {session_id} has no offset_s; "
+                               f"re-run `caltennis sync` (file has {sorted(entries)})")
+        try:
+            off = float(e["offset_s"])
+            drift = float(e.get("drift_ppm") or 0.0)
+        except (TypeError, ValueError) as exc:
+            raise DatasetError(f"{path}: camera {cam} offset_s/drift_ppm not numbers ({exc})") from exc
+        if not np.isfinite(off) or not np.isfinite(drift):
+            raise DatasetError(f"{path}: camera {cam} offset_s={off} drift_ppm={drift} must be finite")
+        conf = e.get("confidence")
+        out[cam] = {"offset_s": off, "drift_ppm": drift,
+                    "confidence": float(conf) if conf is not None else float("nan"),
+                    "method": str(e.get("method") or ""), "synchronized": bool(e.get("synchronized", True))}
+    return out
+
+
+# -- gates -------------------------------------------------------------------------------------
+def _protocol_gate(recording: Path) -> tuple[str, list[str]]:
+    """Run the protocol checker (quick) if available: (status, error messages)."""
+    try:
+        from caltennis_data.protocol import check_recording  # type: ignore[attr-defined]
+    except ImportError:
+        return "unavailable", []
+    report = check_recording(recording, quick=True)
+    errors = [f for f in getattr(report, "findings", ()) if str(getattr(f, "severity", "")).lower().endswith("error")]
+    if getattr(report, "valid", not errors):
+        return "passed", []
+    return "failed", [getattr(f, "message", str(f)) for f in errors] or ["the protocol checker reported the recording invalid"]
+
+
+def _privacy_gate(video: Path, verify: Path | None) -> tuple[bool, str]:
+    """Whether ``video`` has a passing face-anonymization verification, and why not."""
+    try:
+        from caltennis_data.privacy import require_verified  # type: ignore[attr-defined]
+    except ImportError:
+        require_verified = None
+    if require_verified is not None:
+        try:
+            require_verified(video)
+            return True, "verified"
+        except PrivacyError as exc:
+            return False, str(exc)
+    # Until caltennis_data.privacy provides require_verified: a verification record must exist and pass.
+    if verify is None or not verify.is_file():
+        return False, f"{video}: no face-anonymization verification record ({verify}); run `caltennis deface`"
+    try:
+        rec = json.loads(verify.read_text())
+    except json.JSONDecodeError as exc:
+        return False, f"{verify}: invalid JSON ({exc})"
+    ok = rec.get("passed") is True or str(rec.get("status", "")).lower() in {"pass", "passed", "verified"}
+    return ok, "verified" if ok else f"{verify}: verification did not pass"
+
+
+# -- media -------------------------------------------------------------------------------------
+def _probe(path: Path, what: str) -> dict[str, Any]:
+    """PTS and stream facts of a video through :mod:`caltennis_data.media`."""
+    from caltennis_data.media.probe import probe_video
+
+    info = probe_video(path)
+    pts = np.asarray(info.pts_s, dtype=np.float64)
+    if pts.ndim != 1 or len(pts) == 0:
+        raise DatasetError(f"{what}: {path} has no decodable video frames")
+    if not np.all(np.isfinite(pts)):
+        raise DatasetError(f"{what}: {path} has frames without a timestamp (PTS); re-export the video")
+    bad = np.flatnonzero(np.diff(pts) <= 0)
+    if len(bad):
+        i = int(bad[0])
+        raise DatasetError(f"{what}: {path} timestamps not increasing at frame {i + 1} ({pts[i]:.6f} s then "
+                           f"{pts[i + 1]:.6f} s); re-mux the video so PTS are strictly increasing")
+    fps = float((len(pts) - 1) / (pts[-1] - pts[0])) if len(pts) > 1 else float(getattr(info, "fps", 0.0) or 0.0)
+    return {"pts": pts, "codec": str(getattr(info, "codec", "") or ""), "width": int(info.width),
+            "height": int(info.height), "fps": fps}
+
+
+# -- clips -------------------------------------------------------------------------------------
+def compute_clips(session_id: str, split: str, times: Mapping[str, np.ndarray], video_paths: Mapping[str, str], *,
+                  clip_seconds: float, stride_seconds: float | None = None, min_cameras: int = 1) -> list[dict[str, Any]]:
+    """Synchronized windows on the session clock and the cameras covering each completely.
+
+    Windows ``[t0 + k * stride, t0 + k * stride + clip_seconds)`` start at the earliest frame
+    of any camera. A camera covers a window when its first frame is at most half a frame after
+    the start and its last frame's display interval reaches the end.
+
+    Args:
+        times: camera id -> (N,) session-clock time of each frame.
+        video_paths: camera id -> relative video path.
+        clip_seconds: Window length, s (> 0).
+        stride_seconds: Step between window starts, s (default ``clip_seconds``).
+        min_cameras: Keep windows covered by at least this many cameras.
+    """
+    if not clip_seconds > 0:
+        raise ValueError(f"clip_seconds must be positive, got {clip_seconds}")
+    stride = clip_seconds if stride_seconds is None else stride_seconds
+    if not stride > 0:
+        raise ValueError(f"stride_seconds must be positive, got {stride}")
+    spans = {}
+    for cam, t in times.items():
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        spans[cam] = (float(t[0]), float(t[-1]) + dt, dt)
+    t0 = min(s[0] for s in spans.values())
+    t1 = max(s[1] for s in spans.values())
+    clips = []
+    k = 0
+    while True:
+        start = t0 + k * stride
+        end = start + clip_seconds
+        if end > t1 + 1e-9:
+            break
+        cams = [c for c, (a, b, dt) in spans.items() if a <= start + 0.5 * dt + 1e-9 and b >= end - 1e-9]
+        if len(cams) >= min_cameras:
+            starts, counts = [], []
+            for c in cams:
+                t = times[c]
+                i0, i1 = np.searchsorted(t, [start, end], side="left")
+                starts.append(int(i0))
+                counts.append(int(i1 - i0))
+            clips.append({"clip_id": f"{session_id}/{len(clips):05d}", "session_id": session_id, "split": split,
+                          "start_time_s": float(start), "end_time_s": float(end), "camera_ids": cams,
+                          "num_cameras": len(cams), "video_paths": [video_paths[c] for c in cams],
+                          "start_frames": starts, "num_frames": counts})
+        k += 1
+    return clips
+
+
+# -- the pack ----------------------------------------------------------------------------------
+def _write_parquet(table: str, rows: list[dict[str, Any]], path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(rows_to_table(table, rows), path)
+
+
+def pack_recording(
+    recording: Pathlike,
+    root: Pathlike,
+    *,
+    calib_dir: Pathlike | None = None,
+    sync_file: Pathlike | None = None,
+    anonymized_dir: Pathlike | None = None,
+    allow_unverified_faces: bool = False,
+    allow_protocol_errors: bool = False,
+    clip_seconds: float = 2.0,
+    clip_stride_s: float | None = None,
+    min_cameras: int = 1,
+    split: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> PackResult:
+    """Add (or replace) one recording in a dataset root.
+
+    Args:
+        recording: The recording folder (``session.json``, ``<camera>.mov``, ...).
+        root: The dataset root (created if missing).
+        calib_dir: Folder of ``<camera>.json`` calibrations (default ``RECORDING/calib``).
+        sync_file: The ``sync.json`` to use (default ``RECORDING/sync.json``).
+        anonymized_dir: Folder of anonymized videos and ``<camera>.verify.json`` (default
+            ``RECORDING/anonymized``). When a camera has an anonymized video, that is what is packed.
+        allow_unverified_faces: Pack videos without a passing verification (warns; recorded as
+            ``unverified_faces`` in the metadata, and :func:`push_dataset` still refuses them).
+        allow_protocol_errors: Pack a recording the protocol checker rejects (warns; recorded).
+        clip_seconds: Length of the precomputed ``clips`` windows, s.
+        clip_stride_s: Step between clip starts, s (default ``clip_seconds``).
+        min_cameras: Precompute only windows covered by at least this many cameras.
+        split: Override the split of ``session.json`` (``train`` by default).
+        progress: Called with a short message at each step (the CLI prints it).
+
+    Returns:
+        A :class:`PackResult`.
+
+    Raises:
+        DatasetError: Missing video/calibration/sync for a camera, bad timestamps, bad ids.
+        ProtocolError: The checker reports errors and ``allow_protocol_errors`` is False.
+        PrivacyError: A video lacks a passing verification and ``allow_unverified_faces`` is False.
+    """
+    recording = Path(recording)
+    root = Path(root)
+    say = progress or (lambda msg: log.info(msg))
+    if not recording.is_dir():
+        raise DatasetError(f"recording {recording} is not a folder")
+    notes = _read_session_notes(recording)
+    sid, cameras = notes["session_id"], notes["cameras"]
+    split = split or notes["split"]
+    if split not in layout.SPLITS:
+        raise DatasetError(f"split {split!r} must be one of {layout.SPLITS}")
+    warn_msgs: list[str] = []
+    overrides: list[str] = []
+
+    def loud(msg: str) -> None:
+        warn_msgs.append(msg)
+        warnings.warn(msg, stacklevel=3)
+        log.warning(msg)
+
+    status, errors = _protocol_gate(recording)
+    if status == "failed":
+        if not allow_protocol_errors:
+            raise ProtocolError(f"recording {recording} fails the protocol checks: " + "; ".join(errors[:5])
+                                + " (fix them, see `caltennis check`, or pass --allow-protocol-errors)")
+        overrides.append("protocol_errors")
+        loud(f"PACKING {sid} DESPITE PROTOCOL ERRORS (--allow-protocol-errors): " + "; ".join(errors[:5]))
+
+    calib_dir = Path(calib_dir) if calib_dir is not None else recording / "calib"
+    sync_path = Path(sync_file) if sync_file is not None else recording / "sync.json"
+    anon_dir = Path(anonymized_dir) if anonymized_dir is not None else recording / "anonymized"
+    sync = _read_sync(sync_path, cameras, sid)
+
+    sources: dict[str, dict[str, Any]] = {}
+    for cam in cameras:
+        what = f"session {sid} camera {cam}"
+        original = _find_video(recording, cam)
+        anon = _find_video(anon_dir, cam) if anon_dir.is_dir() else None
+        video = anon or original
+        if video is None:
+            raise DatasetError(f"{what}: no video {recording / (cam + '.mov')} (or {anon_dir / (cam + '.mov')}); "
+                               "every camera listed in session.json needs its file (moved or renamed?)")
+        verify = (anon_dir / f"{cam}.verify.json") if anon is not None else None
+        ok, why = _privacy_gate(video, verify)
+        if not ok:
+            if not allow_unverified_faces:
+                raise PrivacyError(f"{what}: {why}. Anonymize and verify with `caltennis deface`, or pass "
+                                   "--allow-unverified-faces (the dataset then may not be published)")
+            overrides.append("unverified_faces")
+            loud(f"PACKING {what} WITHOUT A PASSING FACE VERIFICATION (--allow-unverified-faces): {why}. "
+                 "Faces may be visible; `caltennis push` will refuse this video.")
+        calib_file = calib_dir / f"{cam}.json"
+        if not calib_file.is_file():
+            raise DatasetError(f"{what}: calibration {calib_file} not found; run `caltennis calibrate` "
+                               "or pass --calib DIR")
+        try:
+            camera = load_camera(calib_file)
+        except FormatError as exc:
+            raise DatasetError(f"{what}: {exc}") from exc
+        sources[cam] = {"video": video, "verify": verify if ok and verify is not None and verify.is_file() else None,
+                        "camera": camera, "calib_file": calib_file, "verified": ok, "why": why}
+    overrides = sorted(set(overrides))
+
+    root.mkdir(parents=True, exist_ok=True)
+    staging_root = root / layout.STAGING_DIR
+    staging_root.mkdir(exist_ok=True)
+    stage = staging_root / f"{sid}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
+    sdir_rel = layout.session_dir(sid)
+    try:
+        stage.mkdir()
+        video_rows, times, vpaths = [], {}, {}
+        for cam in cameras:
+            src = sources[cam]
+            what = f"session {sid} camera {cam}"
+            say(f"{what}: probing {src['video']}")
+            probe = _probe(src["video"], what)
+            camera: Camera = src["camera"]
+            if (camera.width, camera.height) != (probe["width"], probe["height"]):
+                raise DatasetError(f"{what}: calibration {src['calib_file']} is for {camera.width}x{camera.height} "
+                                   f"but the video is {probe['width']}x{probe['height']}; re-calibrate")
+            rel_video = layout.video_path(sid, cam, src["video"].suffix)
+            say(f"{what}: copying {src['video'].name}")
+            dst = stage / Path(rel_video).relative_to(sdir_rel)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src["video"], dst)
+            pts = probe["pts"]
+            _write_parquet("pts", [{"frame_index": i, "pts_s": float(p)} for i, p in enumerate(pts)],
+                           stage / Path(layout.pts_path(sid, cam)).relative_to(sdir_rel))
+            rel_calib = layout.calib_path(sid, cam)
+            calib_out = stage / Path(rel_calib).relative_to(sdir_rel)
+            calib_out.parent.mkdir(parents=True, exist_ok=True)
+            calib_out.write_text(json.dumps(camera.to_dict(), indent=2) + "\n")
+            rel_verify = ""
+            if src["verify"] is not None:
+                rel_verify = layout.verify_path(sid, cam)
+                vdst = stage / Path(rel_verify).relative_to(sdir_rel)
+                vdst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src["verify"], vdst)
+            s = sync[cam]
+            times[cam] = pts + s["offset_s"] + s["drift_ppm"] * 1e-6 * pts
+            vpaths[cam] = rel_video
+            rmse = camera.extra.get("rmse_px")
+            video_rows.append({
+                "session_id": sid, "camera_id": cam, "split": split, "video_path": rel_video,
+                "pts_path": layout.pts_path(sid, cam), "calib_path": rel_calib, "verify_path": rel_verify,
+                "codec": probe["codec"], "width": probe["width"], "height": probe["height"], "fps": probe["fps"],
+                "num_frames": len(pts), "start_pts_s": float(pts[0]), "end_pts_s": float(pts[-1]),
+                "offset_s": s["offset_s"], "drift_ppm": s["drift_ppm"], "sync_confidence": s["confidence"],
+                "sync_method": s["method"], "synchronized": s["synchronized"], "calibrated": True,
+                "K": camera.K.tolist(), "dist": list(camera.dist), "R_w2c": camera.R_w2c.tolist(),
+                "t_w2c": camera.t_w2c.tolist(), "reprojection_rmse_px": float(rmse) if rmse is not None else float("nan"),
+                "deface_status": "verified" if src["verified"] else "unverified_override",
+            })
+        clips = compute_clips(sid, split, times, vpaths, clip_seconds=clip_seconds, stride_seconds=clip_stride_s,
+                              min_cameras=min_cameras)
+        start = min(float(t[0]) for t in times.values())
+        end = max(float(t[-1]) for t in times.values())
+        session_row = {
+            "session_id": sid, "split": split, "date": str(notes.get("date", "")),
+            "location": str(notes.get("location", "")), "surface": str(notes.get("surface", "")),
+            "layout": str(notes.get("layout", "")), "camera_ids": list(cameras), "num_cameras": len(cameras),
+            "player_ids": [str(p.get("id", "")) if isinstance(p, dict) else str(p) for p in notes.get("players", [])],
+            "activity": str(notes.get("activity", "")), "start_time_s": start, "end_time_s": end,
+            "duration_s": end - start, "num_clips": len(clips), "clip_seconds": float(clip_seconds),
+            "unverified_faces": "unverified_faces" in overrides, "protocol_override": "protocol_errors" in overrides,
+            "format_version": layout.FORMAT_VERSION,
+        }
+        for table, rows in (("sessions", [session_row]), ("videos", video_rows), ("clips", clips)):
+            if not rows:
+                continue  # no empty Parquet files: `datasets` cannot read them (num_clips says 0)
+            _write_parquet(table, rows, stage / Path(layout.meta_path(sid, table, split)).relative_to(sdir_rel))
+        shutil.copyfile(recording / "session.json", stage / "session.json")
+        if sync_path.is_file():
+            shutil.copyfile(sync_path, stage / "sync.json")
+        layout.write_json_atomic(stage / "pack.json", {
+            "type": PACK_RECORD_TYPE, "session_id": sid, "caltennis_data_version": _version.__version__,
+            "format_version": layout.FORMAT_VERSION,
+            "packed_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "recording": recording.name, "overrides": overrides, "protocol_check": status,
+            "protocol_errors": errors, "clip_seconds": clip_seconds, "clip_stride_s": clip_stride_s,
+            "cameras": {c: {"source_video": str(sources[c]["video"].relative_to(recording))
+                            if sources[c]["video"].is_relative_to(recording) else sources[c]["video"].name,
+                            "privacy": "verified" if sources[c]["verified"] else "unverified_override",
+                            "privacy_detail": sources[c]["why"]} for c in cameras},
+            "warnings": warn_msgs,
+        })
+        final = root / sdir_rel
+        final.parent.mkdir(parents=True, exist_ok=True)
+        replaced = final.exists()
+        old = staging_root / f"{sid}.old.{uuid.uuid4().hex[:8]}"
+        if replaced:
+            os.replace(final, old)
+        os.replace(stage, final)
+        if replaced:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+    rebuild_card(root)
+    say(f"session {sid}: packed {len(cameras)} cameras, {len(clips)} clips into {final}")
+    return PackResult(sid, final, tuple(cameras), len(clips), replaced, tuple(overrides), tuple(warn_msgs))
+
+
+def rebuild_card(root: Pathlike) -> Path:
+    """Regenerate ``meta/info.json`` and ``README.md`` from the sessions in the root.
+
+    Also removes ``.staging`` leftovers of interrupted packs of other processes that are gone.
+    """
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    splits: dict[str, set[str]] = {c: set() for c in layout.CONFIGS}
+    counts: dict[str, dict[str, float]] = {}
+    overrides: set[str] = set()
+    n_sessions = 0
+    for meta in sorted((root / layout.SESSIONS_DIR).glob("*/meta/*-*.parquet")):
+        split, _, config = meta.stem.partition("-")
+        if config not in splits or split not in layout.SPLITS:
+            continue
+        splits[config].add(split)
+        c = counts.setdefault(split, {"sessions": 0, "videos": 0, "clips": 0, "hours": 0.0})
+        try:
+            t = pq.read_table(meta)
+        except Exception as exc:  # noqa: BLE001 - name the file whatever pyarrow raised
+            raise DatasetError(f"{meta}: unreadable Parquet ({exc}); re-pack that session") from exc
+        c[config] += t.num_rows
+        if config == "sessions":
+            n_sessions += t.num_rows
+            for row in t.to_pylist():
+                if row.get("unverified_faces"):
+                    overrides.add(f"{row['session_id']}: unverified faces")
+                if row.get("protocol_override"):
+                    overrides.add(f"{row['session_id']}: protocol errors")
+        if config == "videos":
+            for row in t.to_pylist():
+                c["hours"] += (row["end_pts_s"] - row["start_pts_s"]) / 3600.0
+    layout.write_info(root, sessions=n_sessions, splits={k: sorted(v) for k, v in splits.items()},
+                      caltennis_data_version=_version.__version__)
+    text = render_card(root, {k: sorted(v) for k, v in splits.items()}, counts=counts, overrides=sorted(overrides),
+                       info={"sessions": n_sessions})
+    _cleanup_staging(root)
+    return write_card(root, text)
+
+
+def _cleanup_staging(root: Path) -> None:
+    staging = root / layout.STAGING_DIR
+    if not staging.is_dir():
+        return
+    for p in staging.iterdir():
+        parts = p.name.split(".")
+        pid = int(parts[-2]) if len(parts) >= 3 and parts[-2].isdigit() else None
+        if ".old." in p.name or (pid is not None and pid != os.getpid() and not _alive(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+    try:
+        staging.rmdir()  # only when empty
+    except OSError:
+        pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

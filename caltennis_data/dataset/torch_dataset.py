@@ -1,0 +1,401 @@
+"""``MultiViewClipDataset``: synchronized multi-view clips on the session clock, as torch tensors.
+
+Each item is one clip: ``T`` query times ``start + j / target_fps`` on the session clock, and
+for each of ``V`` views the frame that shows each time (rule: :mod:`caltennis_data.dataset.sampling`).
+
+Item (a dict; shapes for ``V`` views and ``T`` frames, ``H x W`` the decode size):
+
+=================  ==========================  ==============================================
+key                shape / dtype               meaning
+=================  ==========================  ==============================================
+``frames``         uint8 [V, T, H, W, 3]       RGB; [V, T, 3, H, W] with ``channels_first``;
+                                               zeros where not ``valid``
+``valid``          bool [V, T]                 False = padding (view doesn't cover that time)
+``timestamps``     float64 [V, T]              session time of the frame shown (NaN if padded)
+``query_times``    float64 [T]                 the clip's session times
+``frame_indices``  int64 [V, T]                index of the frame in its video (-1 if padded)
+``K``              float64 [V, 3, 3]           intrinsics **of the delivered frames** (scaled
+                                               when ``size`` resizes)
+``dist``           float64 [V, 5]              OpenCV k1, k2, p1, p2, k3 (zero-padded)
+``R_w2c``          float64 [V, 3, 3]           court -> camera rotation
+``t_w2c``          float64 [V, 3]              court -> camera translation, m
+``image_size``     int64 [V, 2]                (width, height) of the delivered frames
+``view_present``   bool [V]                    False for a requested camera the session lacks
+``camera_ids``     list[str] (V)
+``session_id``     str
+``clip_index``     int                         flat index of the clip in this dataset
+=================  ==========================  ==============================================
+
+Workers: decoders are opened lazily in the process that uses them (keyed by ``os.getpid()``),
+kept in a bounded LRU cache (``max_open_videos``), and views are decoded in parallel threads.
+Nothing decoder-related is created in ``__init__``, so the dataset pickles and forks cleanly.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from caltennis_data.dataset.reader import DatasetRoot, SessionView
+from caltennis_data.dataset.sampling import ClipIndex, clip_starts, default_tolerance, nearest_frames, query_times
+from caltennis_data.errors import DatasetError, MissingDependencyError
+from caltennis_data.geometry.camera import stack_cameras
+from caltennis_data.units import Pathlike
+
+__all__ = ["MultiViewClipDataset", "collate_clips", "DecoderPool"]
+
+
+class DecoderPool:
+    """Per-process LRU cache of open video readers (never shared across fork).
+
+    Args:
+        backend: Decoder backend name passed to :class:`caltennis_data.media.VideoReader`.
+        size: ``(width, height)`` to resize to at decode, or ``None`` for native size.
+        max_open: Most readers kept open per process; the least recently used is closed.
+    """
+
+    def __init__(self, backend: str | None = None, size: tuple[int, int] | None = None, max_open: int = 16):
+        if max_open < 1:
+            raise ValueError(f"max_open must be >= 1, got {max_open}")
+        self.backend, self.size, self.max_open = backend, size, max_open
+        self._pid: int | None = None
+        self._cache: OrderedDict[str, Any] = OrderedDict()
+        self._lock = threading.Lock()
+        self._path_locks: dict[str, threading.Lock] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"backend": self.backend, "size": self.size, "max_open": self.max_open}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)
+
+    def _reset_if_forked(self) -> None:
+        if self._pid != os.getpid():
+            # Readers inherited through fork belong to the parent: drop (never use, never close) them.
+            self._pid = os.getpid()
+            self._cache = OrderedDict()
+            self._lock = threading.Lock()
+            self._path_locks = {}
+
+    def __len__(self) -> int:
+        return len(self._cache) if self._pid == os.getpid() else 0
+
+    def get_frames(self, path: Path, indices: np.ndarray) -> np.ndarray:
+        """Frames ``indices`` (sorted, unique) of ``path`` as uint8 [N, H, W, 3]."""
+        self._reset_if_forked()
+        key = str(path)
+        with self._lock:
+            reader = self._cache.pop(key, None)
+            if reader is None:
+                reader = _open_reader(path, self.backend, self.size)
+                while len(self._cache) >= self.max_open:
+                    _, old = self._cache.popitem(last=False)
+                    _close(old)
+            self._cache[key] = reader
+            plock = self._path_locks.setdefault(key, threading.Lock())
+        with plock:  # one reader is not thread-safe; different videos decode in parallel
+            return np.asarray(reader.get_frames(np.asarray(indices, dtype=np.int64)))
+
+    def close(self) -> None:
+        """Close every reader of this process."""
+        if self._pid == os.getpid():
+            for r in self._cache.values():
+                _close(r)
+        self._cache = OrderedDict()
+
+
+def _open_reader(path: Path, backend: str | None, size: tuple[int, int] | None):
+    try:
+        from caltennis_data.media import VideoReader  # type: ignore[attr-defined]
+    except ImportError as exc:  # pragma: no cover - media is part of the package
+        raise MissingDependencyError(f"caltennis_data.media.VideoReader is unavailable ({exc})") from exc
+    kwargs: dict[str, Any] = {}
+    if backend is not None:
+        kwargs["backend"] = backend
+    if size is not None:
+        kwargs["size"] = tuple(size)
+    return VideoReader(path, **kwargs)
+
+
+def _close(reader: Any) -> None:
+    close = getattr(reader, "close", None)
+    if close is not None:
+        try:
+            close()
+        except Exception:  # noqa: BLE001 - closing a reader must never fail a training step
+            pass
+
+
+class MultiViewClipDataset(Dataset):
+    """Synchronized multi-view clips of a dataset root, a map-style ``torch.utils.data.Dataset``.
+
+    Args:
+        source: A dataset root folder, a Hub repo id, or a :class:`DatasetRoot`.
+        num_frames: Frames per clip ``T`` (at ``target_fps``). Give this or ``clip_seconds``.
+        clip_seconds: Clip length in seconds (``T = round(clip_seconds * target_fps)``).
+        target_fps: Rate of the query times, Hz. Default: the median frame rate of all videos.
+        stride_s: Step between clip starts, s (default: the clip length, i.e. non-overlapping).
+        cameras: Cameras to return, in this order (default: each session's own cameras). A
+            requested camera a session lacks is padded (``view_present = False``, all invalid).
+        min_views: Keep clips whose window is fully covered by at least this many of the views.
+        split: ``"train"``, ``"validation"``, ``"test"`` or ``None`` (all).
+        sessions: Restrict to these session ids.
+        clips: Use these precomputed clip rows instead of a grid (e.g. the ``clips`` config
+            loaded with ``datasets``, filtered); each needs ``session_id`` and ``start_time_s``.
+        size: ``(width, height)`` to resize every view to at decode (needed when views differ).
+        channels_first: Return frames as [V, T, 3, H, W].
+        backend: Decoder backend of :class:`caltennis_data.media.VideoReader` (default: its default).
+        tolerance_s: Largest accepted gap between a query time and the frame shown, s.
+            Default: half of each view's median frame interval.
+        max_open_videos: Readers kept open per worker process (LRU).
+        decode_threads: Threads decoding views in parallel (default: number of views, at most 8).
+
+    Raises:
+        DatasetError: Bad root or metadata (names session/camera/file), no clip at all.
+    """
+
+    def __init__(
+        self,
+        source: Pathlike | DatasetRoot,
+        *,
+        num_frames: int | None = None,
+        clip_seconds: float | None = None,
+        target_fps: float | None = None,
+        stride_s: float | None = None,
+        cameras: Sequence[str] | None = None,
+        min_views: int = 1,
+        split: str | None = None,
+        sessions: Sequence[str] | None = None,
+        clips: Iterable[Mapping[str, Any]] | None = None,
+        size: tuple[int, int] | None = None,
+        channels_first: bool = False,
+        backend: str | None = None,
+        tolerance_s: float | None = None,
+        max_open_videos: int = 16,
+        decode_threads: int | None = None,
+    ):
+        if isinstance(source, DatasetRoot):
+            self.root = source
+        else:
+            from caltennis_data.dataset.hf import resolve_root
+
+            self.root = DatasetRoot(resolve_root(source))
+        if (num_frames is None) == (clip_seconds is None):
+            raise ValueError(f"give exactly one of num_frames or clip_seconds, got {num_frames=} {clip_seconds=}")
+        if min_views < 1:
+            raise ValueError(f"min_views must be >= 1, got {min_views}")
+        if size is not None and (len(size) != 2 or min(size) <= 0):
+            raise ValueError(f"size must be (width, height) > 0, got {size}")
+        self.split, self.cameras = split, tuple(cameras) if cameras is not None else None
+        self.min_views, self.size, self.channels_first = min_views, tuple(size) if size else None, channels_first
+        self.backend, self.tolerance_s = backend, tolerance_s
+        wanted = set(sessions) if sessions is not None else None
+        views = [s for s in self.root.sessions(split) if wanted is None or s.session_id in wanted]
+        if wanted is not None and wanted - {s.session_id for s in views}:
+            raise DatasetError(f"{self.root.root}: sessions {sorted(wanted - {s.session_id for s in views})} "
+                               f"not found (split={split!r})")
+        if not views:
+            raise DatasetError(f"{self.root.root}: no sessions (split={split!r})")
+        self._sessions: dict[str, SessionView] = {s.session_id: s for s in views}
+        if target_fps is None:
+            target_fps = float(np.median([v["fps"] for s in views for v in s.videos.values()]))
+        if not target_fps > 0:
+            raise ValueError(f"target_fps must be positive, got {target_fps}")
+        self.target_fps = float(target_fps)
+        self.num_frames = int(num_frames) if num_frames is not None else int(round(clip_seconds * self.target_fps))
+        if self.num_frames < 1:
+            raise ValueError(f"a clip needs at least one frame, got {self.num_frames}")
+        self.duration_s = (self.num_frames - 1) / self.target_fps  # first to last query time
+        self.stride_s = float(stride_s) if stride_s is not None else self.num_frames / self.target_fps
+        if not self.stride_s > 0:
+            raise ValueError(f"stride_s must be positive, got {stride_s}")
+        self._times: dict[tuple[str, str], np.ndarray] = {}
+        self._tol: dict[tuple[str, str], float] = {}
+        self._starts: dict[str, np.ndarray] = {}
+        if clips is not None:
+            by_session: dict[str, list[float]] = {}
+            for row in clips:
+                sid = row["session_id"]
+                if sid not in self._sessions:
+                    raise DatasetError(f"clip row names session {sid!r}, not in {self.root.root} (split={split!r})")
+                by_session.setdefault(sid, []).append(float(row["start_time_s"]))
+            self._starts = {sid: np.asarray(v) for sid, v in by_session.items()}
+        else:
+            for sid, s in self._sessions.items():
+                spans = []
+                for cam in self._views_of(s):
+                    if cam in s.videos:
+                        t, tol = self._view_times(s, cam)
+                        spans.append((t[0] - tol, t[-1] + tol))
+                self._starts[sid] = clip_starts(spans, self.duration_s, self.stride_s, min_views)
+        keys = tuple(k for k in self._sessions if len(self._starts.get(k, ())) > 0)
+        self.index = ClipIndex(keys, tuple(len(self._starts[k]) for k in keys))
+        if len(self.index) == 0:
+            raise DatasetError(f"{self.root.root}: no clip of {self.num_frames} frames at {self.target_fps} Hz is "
+                               f"covered by >= {min_views} views (split={split!r}); use shorter clips or fewer views")
+        self.pool = DecoderPool(backend, self.size, max_open_videos)
+        self.decode_threads = decode_threads
+        self._executor: ThreadPoolExecutor | None = None
+        self._executor_pid: int | None = None
+
+    # -- metadata ----------------------------------------------------------------------------
+    def _views_of(self, s: SessionView) -> tuple[str, ...]:
+        return self.cameras if self.cameras is not None else s.camera_ids
+
+    def _view_times(self, s: SessionView, cam: str) -> tuple[np.ndarray, float]:
+        key = (s.session_id, cam)
+        if key not in self._times:
+            t = s.session_times(cam)
+            self._times[key] = t
+            self._tol[key] = self.tolerance_s if self.tolerance_s is not None else default_tolerance(t)
+        return self._times[key], self._tol[key]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def clip_info(self, index: int) -> dict[str, Any]:
+        """Metadata of clip ``index`` without decoding: session, query times, frame selection."""
+        sid, k = self.index.locate(index)
+        s = self._sessions[sid]
+        q = query_times(self._starts[sid][k], self.num_frames, self.target_fps)
+        cams = self._views_of(s)
+        V, T = len(cams), self.num_frames
+        fi = np.full((V, T), -1, np.int64)
+        valid = np.zeros((V, T), bool)
+        ts = np.full((V, T), np.nan)
+        present = np.zeros(V, bool)
+        for v, cam in enumerate(cams):
+            if cam not in s.videos:
+                continue
+            present[v] = True
+            t, tol = self._view_times(s, cam)
+            fi[v], valid[v] = nearest_frames(t, q, tol)
+            ts[v, valid[v]] = t[fi[v, valid[v]]]
+        return {"session_id": sid, "clip_index": int(index if index >= 0 else index + len(self)), "camera_ids": list(cams),
+                "query_times": q, "frame_indices": fi, "valid": valid, "timestamps": ts, "view_present": present}
+
+    def _calibration(self, s: SessionView, cams: Sequence[str], present: np.ndarray) -> dict[str, np.ndarray]:
+        got = [s.cameras[c] for c, p in zip(cams, present) if p]
+        st = stack_cameras(got)
+        V = len(cams)
+        out = {"K": np.zeros((V, 3, 3)), "dist": np.zeros((V, 5)), "R_w2c": np.zeros((V, 3, 3)),
+               "t_w2c": np.zeros((V, 3)), "image_size": np.zeros((V, 2), np.int64)}
+        for k in out:
+            out[k][present] = st[k]
+        if self.size is not None:
+            w, h = self.size
+            for v in np.flatnonzero(present):
+                sx, sy = w / out["image_size"][v, 0], h / out["image_size"][v, 1]
+                K = out["K"][v].copy()
+                # pixel centres at integer coordinates: u' + 0.5 = sx * (u + 0.5)
+                K[0, 0], K[0, 1], K[0, 2] = K[0, 0] * sx, K[0, 1] * sx, (K[0, 2] + 0.5) * sx - 0.5
+                K[1, 1], K[1, 2] = K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5
+                out["K"][v] = K
+                out["image_size"][v] = (w, h)
+        return out
+
+    # -- decoding ----------------------------------------------------------------------------
+    def _pool_executor(self, n: int) -> ThreadPoolExecutor | None:
+        if n <= 1:
+            return None
+        if self._executor is None or self._executor_pid != os.getpid():
+            # A pool inherited through fork has no threads in the child: make a new one.
+            self._executor = ThreadPoolExecutor(max_workers=self.decode_threads or min(n, 8))
+            self._executor_pid = os.getpid()
+        return self._executor
+
+    def __getstate__(self) -> dict[str, Any]:
+        d = dict(self.__dict__)
+        d["_executor"], d["_executor_pid"] = None, None
+        return d
+
+    def _decode_view(self, s: SessionView, cam: str, fi: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        uniq = np.unique(fi[valid])
+        w, h = self.size if self.size is not None else (s.videos[cam]["width"], s.videos[cam]["height"])
+        out = np.zeros((len(fi), h, w, 3), np.uint8)
+        if len(uniq) == 0:
+            return out
+        path = s.video_path(cam)
+        frames = self.pool.get_frames(path, uniq)
+        if frames.shape != (len(uniq), h, w, 3):
+            raise DatasetError(f"session {s.session_id} camera {cam}: decoder returned {frames.shape} for "
+                               f"{len(uniq)} frames of {w}x{h} from {path}")
+        out[valid] = frames[np.searchsorted(uniq, fi[valid])]
+        return out
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        info = self.clip_info(index)
+        s = self._sessions[info["session_id"]]
+        cams, present = info["camera_ids"], info["view_present"]
+        sizes = {(s.videos[c]["width"], s.videos[c]["height"]) for c, p in zip(cams, present) if p}
+        if self.size is None and len(sizes) > 1:
+            raise DatasetError(f"session {s.session_id}: views have different sizes {sorted(sizes)}; "
+                               "pass size=(width, height) to resize at decode")
+        w, h = self.size if self.size is not None else (next(iter(sizes)) if sizes else (1, 1))
+        jobs = [(v, c) for v, c in enumerate(cams) if present[v]]
+        ex = self._pool_executor(len(jobs))
+        frames = np.zeros((len(cams), self.num_frames, h, w, 3), np.uint8)
+        args = [(s, c, info["frame_indices"][v], info["valid"][v]) for v, c in jobs]
+        results = ex.map(lambda a: self._decode_view(*a), args) if ex is not None else map(
+            lambda a: self._decode_view(*a), args)
+        for (v, _), arr in zip(jobs, results):
+            frames[v] = arr
+        t = torch.from_numpy(frames)
+        if self.channels_first:
+            t = t.permute(0, 1, 4, 2, 3).contiguous()
+        calib = self._calibration(s, cams, present)
+        item: dict[str, Any] = {"frames": t}
+        for k in ("valid", "timestamps", "query_times", "frame_indices", "view_present"):
+            item[k] = torch.from_numpy(np.ascontiguousarray(info[k]))
+        for k, a in calib.items():
+            item[k] = torch.from_numpy(a)
+        item.update(camera_ids=list(cams), session_id=s.session_id, clip_index=info["clip_index"])
+        return item
+
+    def __repr__(self) -> str:
+        return (f"MultiViewClipDataset({str(self.root.root)!r}, clips={len(self)}, T={self.num_frames} "
+                f"@ {self.target_fps:g} Hz, split={self.split!r}, cameras={self.cameras})")
+
+
+def collate_clips(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Batch clip items, padding a different number of views with invalid views.
+
+    Tensors get a leading batch dimension ``B``; when items have different ``V`` (sessions
+    with different cameras and ``cameras=None``), every per-view tensor is padded to the
+    largest ``V`` with zeros, ``valid = False``, ``view_present = False`` and NaN timestamps.
+    ``camera_ids`` becomes a list of lists (padded with ``""``), ``session_id`` and
+    ``clip_index`` lists. Use as ``DataLoader(ds, batch_size=B, collate_fn=collate_clips)``.
+    """
+    if not batch:
+        raise ValueError("cannot collate an empty batch")
+    V = max(len(b["camera_ids"]) for b in batch)
+    out: dict[str, Any] = {}
+    per_view = ("frames", "valid", "timestamps", "frame_indices", "view_present", "K", "dist", "R_w2c", "t_w2c",
+                "image_size")
+    for key in per_view:
+        parts = []
+        for b in batch:
+            x = b[key]
+            if x.shape[0] < V:
+                pad = torch.zeros((V - x.shape[0],) + tuple(x.shape[1:]), dtype=x.dtype)
+                if key == "timestamps":
+                    pad.fill_(float("nan"))
+                if key == "frame_indices":
+                    pad.fill_(-1)
+                x = torch.cat([x, pad])
+            parts.append(x)
+        out[key] = torch.stack(parts)
+    out["query_times"] = torch.stack([b["query_times"] for b in batch])
+    out["camera_ids"] = [list(b["camera_ids"]) + [""] * (V - len(b["camera_ids"])) for b in batch]
+    out["session_id"] = [b["session_id"] for b in batch]
+    out["clip_index"] = torch.tensor([b["clip_index"] for b in batch])
+    return out
+

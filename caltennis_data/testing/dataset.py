@@ -1,0 +1,115 @@
+"""Small recordings with known truth for the dataset tests (frame-coded videos, known offsets).
+
+:func:`make_recording` writes a complete recording folder (``docs/formats.md``): one frame-coded
+video per camera (each frame carries its index, see :mod:`caltennis_data.media.framecode`),
+``session.json``, ``calib/<camera>.json``, ``sync.json`` with the given offsets, and optionally
+an ``anonymized/`` copy with a passing verification record. The returned :class:`RecordingTruth`
+holds the PTS written and the true cameras and offsets, so tests can check the dataset against
+values that did not go through the code under test.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from caltennis_data.geometry import Camera, save_camera
+from caltennis_data.testing.calibration import camera_for
+from caltennis_data.testing.videos import make_test_video, vfr_pts
+
+__all__ = ["RecordingTruth", "make_recording", "write_verify_record"]
+
+
+@dataclass(frozen=True)
+class RecordingTruth:
+    """What :func:`make_recording` wrote: per camera PTS (camera clock), offsets and cameras."""
+
+    recording: Path
+    session_id: str
+    pts_s: Mapping[str, np.ndarray]
+    offsets_s: Mapping[str, float]
+    cameras: Mapping[str, Camera]
+
+    def session_times(self, camera_id: str) -> np.ndarray:
+        return np.asarray(self.pts_s[camera_id]) + self.offsets_s[camera_id]
+
+
+def write_verify_record(path: Path, video: Path, passed: bool = True) -> Path:
+    """A face-anonymization verification record (the fields the pack fallback reads)."""
+    path.write_text(json.dumps({"type": "caltennis.deface_verification", "video": video.name,
+                                "passed": bool(passed), "status": "passed" if passed else "failed"}))
+    return path
+
+
+def make_recording(
+    out_dir: Path | str,
+    *,
+    session_id: str = "2026-03-14_test-court_A",
+    cameras: Sequence[str] = ("W_01", "W_02", "E_03"),
+    n_frames: int | Sequence[int] = 40,
+    fps: float = 30.0,
+    size: tuple[int, int] = (128, 96),
+    offsets_s: Mapping[str, float] | None = None,
+    vfr: Mapping[str, dict] | None = None,
+    anonymized: bool = True,
+    split: str = "train",
+    gop: int = 8,
+    seed: int = 0,
+) -> RecordingTruth:
+    """Write a recording folder with frame-coded videos and known truth.
+
+    Args:
+        out_dir: The recording folder to create.
+        session_id: Its session id.
+        cameras: Camera ids (protocol ids, so :func:`camera_for` can place them).
+        n_frames: Frames per camera (one value or one per camera).
+        fps: Nominal frame rate.
+        size: (width, height).
+        offsets_s: Per camera clock offset (``session_time = pts + offset``); default 0 and
+            staggered values ``0.0, +0.1, -0.05, ...``.
+        vfr: Per camera keyword arguments of :func:`caltennis_data.testing.videos.vfr_pts`
+            (``drop=[...]``, ``slow_from``, ``slow_fps``, ``start_s``).
+        anonymized: Also write ``anonymized/<camera>.mov`` (a copy) and a passing
+            ``<camera>.verify.json``.
+        split: The split written to ``session.json``.
+        gop: Keyframe interval of the videos.
+        seed: Texture seed.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    w, h = size
+    counts = [n_frames] * len(cameras) if isinstance(n_frames, int) else list(n_frames)
+    default_offsets = [0.0, 0.1, -0.05, 0.23, -0.17, 0.31]
+    offs = {c: float(offsets_s[c]) if offsets_s else default_offsets[i % 6] for i, c in enumerate(cameras)}
+    pts_all, cams = {}, {}
+    (out / "calib").mkdir(exist_ok=True)
+    for i, cam_id in enumerate(cameras):
+        kw = dict((vfr or {}).get(cam_id, {}))
+        pts, _ = vfr_pts(counts[i], fps, **kw)
+        video = make_test_video(out / f"{cam_id}.mov", pts_s=pts, width=w, height=h, fps=fps, gop=gop, seed=seed + i)
+        pts_all[cam_id] = np.asarray(video.pts_s)
+        cam = camera_for(cam_id, w, h, seed=seed + i)
+        cam = cam.with_intrinsics(cam.K, (0.01 * (i + 1), -0.002, 0.0, 0.0, 0.0))
+        cams[cam_id] = cam
+        save_camera(cam, out / "calib" / f"{cam_id}.json", rmse_px=0.5 + 0.1 * i)
+        if anonymized:
+            (out / "anonymized").mkdir(exist_ok=True)
+            shutil.copyfile(out / f"{cam_id}.mov", out / "anonymized" / f"{cam_id}.mov")
+            write_verify_record(out / "anonymized" / f"{cam_id}.verify.json", out / "anonymized" / f"{cam_id}.mov")
+    ref = cameras[0]
+    (out / "sync.json").write_text(json.dumps({
+        "type": "caltennis.sync", "schema_version": 1, "reference": ref,
+        "cameras": {c: {"offset_s": offs[c] - offs[ref], "drift_ppm": 0.0, "confidence": 0.9, "method": "synthetic",
+                        "synchronized": True} for c in cameras}, "pairs": []}))
+    offs = {c: offs[c] - offs[ref] for c in cameras}
+    (out / "session.json").write_text(json.dumps({
+        "type": "caltennis.session_notes", "schema_version": 1, "session_id": session_id, "date": "2026-03-14",
+        "location": "Test court", "surface": "hard", "layout": str(len(cameras)), "cameras": list(cameras),
+        "players": [{"id": "P01", "handedness": "right", "level": "club"}], "activity": "practice",
+        "consent": True, "notes": "", "split": split}))
+    return RecordingTruth(out, session_id, pts_all, offs, cams)
