@@ -23,7 +23,11 @@ video:
   min_duration_s: 10.0
   vfr_frame_tolerance: 0.5      # a frame interval off 1/fps by more than this fraction -> VFR
   dropped_frame_factor: 1.5     # an interval > factor/fps counts as dropped frame(s)
+  vfr_min_run: 5                # this many dropped-frame gaps in a row = the rate itself changed (Auto FPS) -> VIDEO_VFR
   audio_required: true
+
+audio:
+  min_sample_rate_hz: 16000     # below -> AUDIO_SAMPLE_RATE_LOW (iPhones record 44.1/48 kHz)
 
 camera:
   tripod_height_m: 1.65
@@ -31,6 +35,11 @@ camera:
   position_tolerance_m: 2.0
   heading_tolerance_deg: 15.0
   focal_length_35mm_mm: 24.0    # the main (1x) camera of iPhone 14 Pro and newer Pro models
+  # 35 mm-equivalent focal lengths accepted as "the main 1x camera": 24 mm (14 Pro and later Pro),
+  # 26 mm (marketed, older/non-Pro models) and 27-28 mm as some of them tag it (see
+  # ../shared/reference/calibration_and_sync.md 3.1). Outside -> METADATA_FOCAL_LENGTH_UNEXPECTED
+  # (0.5x ultra-wide ~13-14 mm, 2x/3x/5x telephoto >= 48 mm).
+  focal_length_35mm_range_mm: [22.0, 30.0]
   creation_time_spread_max_s: 120.0
 
 calibration:
@@ -40,7 +49,20 @@ calibration:
 
 sync:
   offset_range_s: 1.0
-  min_confidence: 0.5
+  min_confidence: 0.5           # a camera's sync confidence below -> SYNC_CONFIDENCE_LOW
+  max_drift_ppm: 200.0          # |drift| above -> SYNC_DRIFT_HIGH (phone clocks drift ~10-50 ppm)
+
+# Each half-court a layout films must be in view of >= min_cameras calibrated cameras, each
+# seeing >= min_fraction of its ground area (sampled on a 0.5 m grid) -> else COVERAGE_INSUFFICIENT.
+coverage:
+  min_cameras: 2
+  min_fraction: 0.8
+
+# Exposure, from frames sampled during the full decode pass (not under --quick).
+exposure:
+  dark_mean_luma: 40.0          # median of the sampled frames' mean luma (0-255) below -> EXPOSURE_DARK
+  clip_level: 250               # luma at or above counts as clipped
+  clipped_fraction_max: 0.15    # median clipped fraction above -> EXPOSURE_CLIPPED
 
 # The standard layouts. Every camera stands on a 1.65 m tripod and points at one half-court.
 # W_* stand on the west (left, X < 0) side of the court, E_* on the east side; N_05/S_06

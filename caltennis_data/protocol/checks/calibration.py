@@ -1,0 +1,215 @@
+"""Calibration: each camera calibrates with an acceptable reprojection error, stands where the
+layout puts it (position, 1.65 m height, heading), and each half-court the layout films is in
+view of at least two cameras.
+
+Calibrations come from ``RECORDING/calib/<camera>.json`` (written by ``caltennis calibrate``);
+without one, and unless ``--quick``, the checker calibrates the camera itself when the calibration
+capability is installed (:func:`caltennis_data.calibration.calibrate_recording`), writing nothing
+into the recording. A camera with neither gets ``CALIB_MISSING`` and its placement is not checked.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from caltennis_data.errors import CaltennisError, FormatError
+from caltennis_data.geometry import COURT, load_camera
+from caltennis_data.protocol.checks import register
+from caltennis_data.protocol.checks.video import probe_field
+from caltennis_data.protocol.context import CheckContext, optional_module
+from caltennis_data.protocol.findings import Finding, make_finding
+
+__all__ = ["half_court_visibility", "heading_of"]
+
+
+def heading_of(camera) -> float:
+    """Horizontal viewing direction of a camera, radians from +X towards +Y (court frame)."""
+    axis = camera.optical_axis
+    return float(math.atan2(axis[1], axis[0]))
+
+
+def half_court_visibility(camera, half: str, spacing_m: float = 0.5) -> float:
+    """Fraction of the ``half`` ("near"/"far") doubles half-court's ground area inside the image.
+
+    The half-court is sampled on a ``spacing_m`` grid (cell centres).
+    """
+    poly = COURT.half_court_polygon(half)
+    x0, x1 = poly[:, 0].min(), poly[:, 0].max()
+    y0, y1 = poly[:, 1].min(), poly[:, 1].max()
+    xs = np.arange(x0 + spacing_m / 2, x1, spacing_m)
+    ys = np.arange(y0 + spacing_m / 2, y1, spacing_m)
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
+    return float(np.mean(camera.sees(pts)))
+
+
+def _load_calibrations(ctx: CheckContext, cams: list[str]) -> Iterator[Finding]:
+    calib_dir = ctx.recording / "calib"
+    for cam in cams:
+        path = calib_dir / f"{cam}.json"
+        if not path.exists():
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # unknown quality keys are fine here
+                ctx.cameras[cam] = load_camera(path)
+            ctx.calib_sources[cam] = f"calib/{cam}.json"
+        except FormatError as exc:
+            yield make_finding("CALIB_INVALID", str(exc), camera=cam, file=f"calib/{cam}.json")
+
+
+def _compute_calibrations(ctx: CheckContext, cams: list[str]) -> Iterator[Finding]:
+    """Run the calibration capability for ``cams`` into a temporary folder (never into the recording)."""
+    calibrate, why = optional_module("caltennis_data.calibration", "calibrate_recording")
+    if calibrate is None:
+        yield make_finding("CHECK_UNAVAILABLE", f"cannot calibrate here: {why}")
+        return
+    params = inspect.signature(calibrate).parameters
+    with tempfile.TemporaryDirectory(prefix="caltennis-check-calib-") as tmp:
+        kwargs: dict[str, Any] = {}
+        for name in ("out_dir", "output_dir", "out"):
+            if name in params:
+                kwargs[name] = Path(tmp)
+                break
+        if "cameras" in params:
+            kwargs["cameras"] = cams
+        try:
+            result = calibrate(ctx.recording, **kwargs)
+        except CaltennisError as exc:
+            for cam in cams:
+                yield make_finding("CALIB_FAILED", f"calibration failed: {exc}", camera=cam)
+            return
+        found = _cameras_from_result(result, Path(tmp))
+    for cam in cams:
+        value = found.get(cam)
+        if isinstance(value, BaseException):
+            yield make_finding("CALIB_FAILED", f"calibration failed: {value}", camera=cam,
+                               file=ctx.videos[cam].rel if cam in ctx.videos else None)
+        elif value is not None:
+            ctx.cameras[cam] = value
+            ctx.calib_sources[cam] = "computed by the checker"
+
+
+def _cameras_from_result(result: Any, out_dir: Path) -> dict[str, Any]:
+    """camera id -> Camera (or the exception) from whatever calibrate_recording returned / wrote."""
+    found: dict[str, Any] = {}
+    if isinstance(result, dict):
+        for cam, value in result.items():
+            value = getattr(value, "camera", value)
+            if hasattr(value, "K") or isinstance(value, BaseException):
+                found[str(cam)] = value
+    for path in sorted(out_dir.rglob("*.json")):
+        if path.stem not in found:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    found[path.stem] = load_camera(path)
+            except FormatError:
+                continue
+    return found
+
+
+@register("calibration")
+def check_calibration(ctx: CheckContext) -> Iterator[Finding]:
+    """Calibration per camera: present (or computed), image size, reprojection error."""
+    cams = [e.camera for e in ctx.ok_videos()]
+    yield from _load_calibrations(ctx, cams)
+    todo = [c for c in cams if c not in ctx.cameras and not (ctx.recording / "calib" / f"{c}.json").exists()]
+    if todo and not ctx.quick:
+        yield from _compute_calibrations(ctx, todo)
+    c = ctx.section("calibration")
+    rmse_max, rmse_warn = float(c.get("rmse_px_max", 2.0)), float(c.get("rmse_px_warn", 1.5))
+    for cam in cams:
+        e = ctx.videos[cam]
+        if cam not in ctx.cameras:
+            if cam in todo:
+                how = "--quick does not calibrate" if ctx.quick else "and it could not be calibrated here"
+                yield make_finding("CALIB_MISSING", f"no calib/{cam}.json ({how}); placement not checked",
+                                   camera=cam, file=f"calib/{cam}.json")
+            continue
+        camera = ctx.cameras[cam]
+        src = ctx.calib_sources[cam]
+        rmse = camera.extra.get("rmse_px")
+        ctx.note(cam, calibrated=True, calibration=src, rmse_px=rmse)
+        size = (probe_field(e.probe, "width"), probe_field(e.probe, "height"))
+        if None not in size and tuple(size) != camera.image_size:
+            yield make_finding("CALIB_SIZE_MISMATCH", f"calibration is for {camera.width}x{camera.height}, the video "
+                               f"is {size[0]}x{size[1]}", camera=cam, file=src, measured=list(camera.image_size),
+                               expected=list(size))
+        if rmse is None:
+            continue
+        rmse = float(rmse)
+        if rmse > rmse_max:
+            yield make_finding("CALIB_REPROJ_ERROR_HIGH", f"reprojection RMS {rmse:.2f} px, expected <= {rmse_max:g} px",
+                               camera=cam, file=src, measured=rmse, expected=rmse_max)
+        elif rmse > rmse_warn:
+            yield make_finding("CALIB_REPROJ_ERROR_ELEVATED", f"reprojection RMS {rmse:.2f} px (warning above "
+                               f"{rmse_warn:g} px)", camera=cam, file=src, measured=rmse, expected=rmse_warn)
+
+
+@register("calibration")
+def check_placement(ctx: CheckContext) -> Iterator[Finding]:
+    """Calibrated position, height and heading against the layout's placement of each camera."""
+    spec = ctx.section("camera")
+    h0, h_tol = float(spec.get("tripod_height_m", 1.65)), float(spec.get("tripod_height_tolerance_m", 0.2))
+    pos_tol = float(spec.get("position_tolerance_m", 2.0))
+    head_tol = float(spec.get("heading_tolerance_deg", 15.0))
+    for cam, camera in sorted(ctx.cameras.items()):
+        placement = ctx.layout.cameras.get(cam) if ctx.layout is not None else ctx.protocol.placement(cam)
+        src = ctx.calib_sources.get(cam)
+        c = camera.centre
+        heading = math.degrees(heading_of(camera))
+        ctx.note(cam, position=[round(float(v), 3) for v in c], height_m=round(float(c[2]), 3),
+                 heading_deg=round(heading, 2))
+        if abs(c[2] - h0) > h_tol:
+            yield make_finding("CAMERA_HEIGHT_OUT_OF_SPEC", f"camera height {c[2]:.2f} m, expected {h0:g} +- {h_tol:g} m",
+                               camera=cam, file=src, measured=round(float(c[2]), 3), expected=h0)
+        if placement is None:
+            continue
+        want = np.asarray(placement.position)
+        off = float(np.hypot(*(c[:2] - want[:2])))
+        ctx.note(cam, position_error_m=round(off, 3))
+        if off > pos_tol:
+            yield make_finding("CAMERA_POSITION_OUT_OF_SPEC", f"camera stands {off:.2f} m from the layout position "
+                               f"({want[0]:g}, {want[1]:g}), expected <= {pos_tol:g} m; found ({c[0]:.2f}, {c[1]:.2f})",
+                               camera=cam, file=src, measured=[round(float(v), 3) for v in c[:2]],
+                               expected=[float(want[0]), float(want[1])])
+        dh = (heading - math.degrees(placement.heading) + 180.0) % 360.0 - 180.0
+        ctx.note(cam, heading_error_deg=round(dh, 2))
+        if abs(dh) > head_tol:
+            yield make_finding("CAMERA_HEADING_OUT_OF_SPEC", f"camera heading {heading:.1f} deg is {dh:+.1f} deg off "
+                               f"the layout's {math.degrees(placement.heading):.1f} deg, expected within "
+                               f"+-{head_tol:g} deg", camera=cam, file=src, measured=round(heading, 2),
+                               expected=round(math.degrees(placement.heading), 2))
+
+
+@register("calibration")
+def check_coverage(ctx: CheckContext) -> Iterator[Finding]:
+    """Each half-court the layout covers is seen (>= min_fraction of its area) by >= min_cameras cameras."""
+    if ctx.layout is None:
+        return
+    cov = ctx.section("coverage")
+    min_frac, min_cams = float(cov.get("min_fraction", 0.8)), int(cov.get("min_cameras", 2))
+    halves = sorted({p.covers for p in ctx.layout.cameras.values()})
+    for cam, camera in sorted(ctx.cameras.items()):
+        ctx.note(cam, half_court_visible={h: round(half_court_visibility(camera, h), 3) for h in ("near", "far")})
+    for half in halves:
+        seen = [cam for cam, camera in sorted(ctx.cameras.items())
+                if ctx.summary[cam]["half_court_visible"][half] >= min_frac]
+        if len(seen) >= min_cams:
+            continue
+        uncalibrated = [c for c in ctx.layout.cameras if c not in ctx.cameras]
+        if uncalibrated and len(seen) + len(uncalibrated) >= min_cams:
+            yield ctx.skipped(f"coverage of the {half} half-court", f"cameras {uncalibrated} are not calibrated",
+                              suggestion="Run `caltennis calibrate RECORDING`, then check again.")
+            continue
+        yield make_finding("COVERAGE_INSUFFICIENT", f"the {half} half-court is in view (>= {min_frac:.0%} of its area) "
+                           f"of {len(seen)} camera(s) {seen}, expected >= {min_cams}", measured=len(seen),
+                           expected=min_cams)

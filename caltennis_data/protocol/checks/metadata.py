@@ -1,0 +1,83 @@
+"""Apple metadata: creation date, make/model, 35 mm focal length (the 1x lens), and creation times
+of all cameras within a plausible spread."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Iterator
+
+from caltennis_data.geometry.intrinsics import parse_focal_length_mm
+from caltennis_data.protocol.checks import register
+from caltennis_data.protocol.checks.video import probe_field
+from caltennis_data.protocol.context import CheckContext
+from caltennis_data.protocol.findings import Finding, make_finding
+
+__all__ = ["creation_timestamp"]
+
+
+def creation_timestamp(probe: Any) -> float | None:
+    """The recording's creation time as POSIX seconds (UTC), from the probe, or None.
+
+    ``creation_time_utc`` (container, UTC) is preferred; ``creation_date`` (Apple, ISO 8601 with
+    offset) is the fallback. Strings and datetimes are both accepted.
+    """
+    for name in ("creation_time_utc", "creation_date"):
+        value = probe_field(probe, name)
+        if value in (None, ""):
+            continue
+        if isinstance(value, datetime):
+            dt = value
+        else:
+            text = str(value).strip().replace("Z", "+00:00")
+            if len(text) >= 5 and text[-5] in "+-" and text[-3] != ":":  # -0600 -> -06:00
+                text = text[:-2] + ":" + text[-2:]
+            try:
+                dt = datetime.fromisoformat(text)
+            except ValueError:
+                continue
+        if dt.tzinfo is None:
+            continue  # no offset: not comparable across cameras
+        return dt.timestamp()
+    return None
+
+
+@register("metadata")
+def check_apple_metadata(ctx: CheckContext) -> Iterator[Finding]:
+    """Creation date, make/model and the 35 mm focal length are present; the focal length is the 1x lens's."""
+    cam_spec = ctx.section("camera")
+    lo, hi = cam_spec.get("focal_length_35mm_range_mm", [22.0, 30.0])
+    for e in ctx.ok_videos():
+        p = e.probe
+        created = creation_timestamp(p)
+        make, model = probe_field(p, "make"), probe_field(p, "model")
+        focal = parse_focal_length_mm(probe_field(p, "focal_length_35mm"))
+        ctx.note(e.camera, creation_time_utc=probe_field(p, "creation_time_utc"),
+                 creation_date=probe_field(p, "creation_date"), make=make, model=model, focal_length_35mm=focal)
+        if created is None:
+            yield make_finding("METADATA_CREATION_DATE_MISSING", "no creation date/time with a time zone in the file",
+                               camera=e.camera, file=e.rel, expected="com.apple.quicktime.creationdate")
+        if not model:
+            yield make_finding("METADATA_MODEL_MISSING", "no make/model tag", camera=e.camera, file=e.rel,
+                               expected="com.apple.quicktime.model")
+        if focal is None:
+            yield make_finding("METADATA_FOCAL_LENGTH_MISSING", "no 35 mm equivalent focal length tag",
+                               camera=e.camera, file=e.rel,
+                               expected="com.apple.quicktime.camera.focal_length.35mm_equivalent")
+        elif not float(lo) <= focal <= float(hi):
+            yield make_finding("METADATA_FOCAL_LENGTH_UNEXPECTED", f"35 mm equivalent focal length {focal:g} mm, "
+                               f"expected {float(lo):g}-{float(hi):g} mm (main 1x camera)", camera=e.camera,
+                               file=e.rel, measured=focal, expected=[float(lo), float(hi)])
+
+
+@register("metadata")
+def check_creation_spread(ctx: CheckContext) -> Iterator[Finding]:
+    """All cameras' creation times lie within the protocol's spread (one take, clocks set)."""
+    max_spread = float(ctx.section("camera").get("creation_time_spread_max_s", 120.0))
+    times = {e.camera: t for e in ctx.ok_videos() if (t := creation_timestamp(e.probe)) is not None}
+    if len(times) < 2:
+        return
+    first, last = min(times, key=times.get), max(times, key=times.get)
+    spread = times[last] - times[first]
+    if spread > max_spread:
+        yield make_finding("CREATION_TIME_SPREAD", f"creation times span {spread:.0f} s ({first} first, {last} "
+                           f"last), expected <= {max_spread:g} s", measured=spread, expected=max_spread)
