@@ -29,26 +29,31 @@ import numpy as np
 __all__ = ["canonical_poses", "PoseSpace", "fit_pose_space", "pose_space_metrics", "PoseSpaceMetrics"]
 
 
-def canonical_poses(joints: np.ndarray, pelvis: int = 0, left_hip: int = 1, right_hip: int = 2) -> np.ndarray:
+def canonical_poses(joints: np.ndarray, pelvis: int = 0, left_hip: int = 1, right_hip: int = 2,
+                    chunk: int = 200_000) -> np.ndarray:
     """Pelvis-relative joints turned so the hip axis points along +X about the court's Z axis.
 
     Args:
         joints: (N, J, 3) court-frame joints, metres (Z up).
+        chunk: Frames converted at a time (bounds the float64 working memory).
 
     Returns:
         (N, J*3) float32 pose vectors.
     """
-    j = np.asarray(joints, dtype=np.float64)
-    if j.ndim != 3 or j.shape[-1] != 3:
-        raise ValueError(f"joints must have shape (N, J, 3), got {j.shape}")
-    rel = j - j[:, pelvis : pelvis + 1]
-    hip = rel[:, right_hip] - rel[:, left_hip]
-    yaw = np.arctan2(hip[:, 1], hip[:, 0])
-    c, s = np.cos(-yaw), np.sin(-yaw)
-    x = c[:, None] * rel[..., 0] - s[:, None] * rel[..., 1]
-    y = s[:, None] * rel[..., 0] + c[:, None] * rel[..., 1]
-    out = np.stack([x, y, rel[..., 2]], axis=-1)
-    return out.reshape(len(out), -1).astype(np.float32)
+    joints = np.asarray(joints)
+    if joints.ndim != 3 or joints.shape[-1] != 3:
+        raise ValueError(f"joints must have shape (N, J, 3), got {joints.shape}")
+    out = np.empty((len(joints), joints.shape[1] * 3), dtype=np.float32)
+    for i in range(0, len(joints), chunk):
+        j = joints[i : i + chunk].astype(np.float64)
+        rel = j - j[:, pelvis : pelvis + 1]
+        hip = rel[:, right_hip] - rel[:, left_hip]
+        yaw = np.arctan2(hip[:, 1], hip[:, 0])
+        c, s = np.cos(-yaw)[:, None], np.sin(-yaw)[:, None]
+        x = c * rel[..., 0] - s * rel[..., 1]
+        y = s * rel[..., 0] + c * rel[..., 1]
+        out[i : i + chunk] = np.stack([x, y, rel[..., 2]], axis=-1).reshape(len(j), -1)
+    return out
 
 
 @dataclass(frozen=True)
