@@ -1,0 +1,259 @@
+"""White court-line pixels and straight image lines.
+
+Line pixels: court lines are *thin bright ridges* of a *neutral* colour. Whatever the surface
+(blue/green hard court, red clay, green grass), its darkest colour channel is low, while white
+paint is high in every channel; so the detector works on the per-pixel minimum over R, G, B
+("whiteness"). A white top-hat (whiteness minus its morphological opening with a square a few
+line-widths wide) keeps structures thinner than the square and drops broad ones: shading,
+shadows (steps, not ridges), mowing stripes. The threshold adapts to the image's own top-hat
+noise, so worn, low-contrast lines still come out. This follows the idea of Farin et al.,
+"Robust camera calibration for sport videos using court models" (SPIE 2004): a line pixel is
+brighter than its neighbours at a distance tau on both sides.
+
+Lines: probabilistic Hough segments on the cleaned mask are grouped into lines (same direction,
+collinear within a few pixels) and each line is refitted by weighted total least squares to the
+line pixels in a band around it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["LineEvidence", "ImageLine", "whiteness", "line_response", "detect_lines"]
+
+
+@dataclass(frozen=True)
+class ImageLine:
+    """A straight line in the image, with the extent and amount of its support.
+
+    Attributes:
+        coeffs: (3,) ``(a, b, c)`` with ``a*x + b*y + c = 0`` and ``a^2 + b^2 = 1`` (pixels).
+        p0, p1: (2,) ends of the supporting pixels along the line.
+        support: Number of line pixels within the band.
+    """
+
+    coeffs: np.ndarray
+    p0: np.ndarray
+    p1: np.ndarray
+    support: int
+
+    @property
+    def length(self) -> float:
+        """Length of the supported part in pixels."""
+        return float(np.linalg.norm(self.p1 - self.p0))
+
+    @property
+    def direction(self) -> np.ndarray:
+        """(2,) unit direction."""
+        return np.array([-self.coeffs[1], self.coeffs[0]])
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (N,) of points (N, 2) to the line."""
+        return points @ self.coeffs[:2] + self.coeffs[2]
+
+    def to_dict(self) -> dict:
+        return {"type": "caltennis.image_line", "coeffs": self.coeffs.tolist(), "p0": self.p0.tolist(),
+                "p1": self.p1.tolist(), "support": self.support}
+
+
+@dataclass(frozen=True)
+class LineEvidence:
+    """Everything the matcher and solver need from one (background) image.
+
+    Attributes:
+        mask: (H, W) bool, line pixels.
+        points: (N, 2) float, (x, y) of the line pixels.
+        weights: (N,) float in (0, 1], top-hat strength of each pixel relative to the threshold.
+        lines: Detected straight lines, strongest first.
+        threshold: The top-hat threshold used (grey levels).
+        width, height: Image size.
+    """
+
+    mask: np.ndarray
+    points: np.ndarray
+    weights: np.ndarray
+    lines: tuple[ImageLine, ...]
+    threshold: float
+    width: int
+    height: int
+
+    def support_map(self, radius_px: float) -> np.ndarray:
+        """(H, W) float32: +1 within ``radius_px`` of a line pixel, -0.5 elsewhere (hypothesis score)."""
+        import cv2
+
+        dt = cv2.distanceTransform((~self.mask).astype(np.uint8), cv2.DIST_L2, 3)
+        return np.where(dt <= radius_px, 1.0, -0.5).astype(np.float32)
+
+
+def whiteness(image: np.ndarray) -> np.ndarray:
+    """Per-pixel minimum over the colour channels, float32 (H, W). Greyscale input is returned as is."""
+    img = np.asarray(image)
+    if img.ndim == 2:
+        return img.astype(np.float32)
+    if img.ndim != 3 or img.shape[2] not in (3, 4):
+        raise ValueError(f"image must be (H, W), (H, W, 3) or (H, W, 4), got {img.shape}")
+    return img[..., :3].min(axis=2).astype(np.float32)
+
+
+def _odd(x: float) -> int:
+    k = max(3, int(round(x)))
+    return k if k % 2 else k + 1
+
+
+def line_response(image: np.ndarray, kernel_px: int | None = None) -> np.ndarray:
+    """White top-hat of the whiteness image (H, W) float32: bright structures thinner than ``kernel_px``."""
+    import cv2
+
+    w = whiteness(image)
+    w = cv2.GaussianBlur(w, (3, 3), 0.7)
+    k = _odd(kernel_px if kernel_px is not None else w.shape[1] / 80)
+    opened = cv2.morphologyEx(w, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
+    return w - opened
+
+
+def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
+    """Threshold above the top-hat's own noise: median + 8 robust standard deviations."""
+    sub = resp[::4, ::4].ravel()
+    med = float(np.median(sub))
+    mad = float(np.median(np.abs(sub - med))) * 1.4826
+    return max(min_level, med + 8.0 * mad)
+
+
+def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None,
+                 max_lines: int = 24) -> LineEvidence:
+    """Line pixels and straight lines of an RGB image (H, W, 3) uint8 (the median background).
+
+    Args:
+        image: The image.
+        min_level: Lowest top-hat threshold (grey levels), whatever the noise.
+        kernel_px: Top-hat square side (default: width / 80, about 2.5x the widest line).
+        max_lines: Keep at most this many lines (strongest first).
+    """
+    import cv2
+
+    H, W = image.shape[:2]
+    resp = line_response(image, kernel_px)
+    thr = _adaptive_threshold(resp, min_level)
+    mask = resp > thr
+    # Drop specks: components too small to be a piece of line.
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    min_extent = max(8, W // 120)
+    big = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_extent
+    big[0] = False
+    mask = big[lab]
+    ys, xs = np.nonzero(mask)
+    points = np.stack([xs, ys], axis=1).astype(np.float64)
+    weights = np.clip(resp[ys, xs] / (2 * thr), 0.1, 1.0).astype(np.float64)
+    lines = _fit_lines(mask, points, weights, W, H, max_lines)
+    return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
+                        width=W, height=H)
+
+
+def _tls_fit(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted total-least-squares line (a, b, c), a^2 + b^2 = 1, through points (N, 2)."""
+    m = (pts * w[:, None]).sum(0) / w.sum()
+    d = pts - m
+    cov = (d * w[:, None]).T @ d
+    evals, evecs = np.linalg.eigh(cov)
+    n = evecs[:, 0]
+    return np.array([n[0], n[1], -n @ m])
+
+
+def _ridge_extent(sd: np.ndarray, band: float) -> tuple[float, float]:
+    """The across-line extent of a painted line: the run of occupied 1-px bins around 0.
+
+    Thick (near) lines are wider than the fitting band; taking all of their pixels keeps the fit
+    centred and stops a second, parallel copy from being fitted to the leftovers.
+    """
+    lim = int(np.ceil(3 * band))
+    if len(sd) == 0:
+        return -band, band
+    hist = np.bincount(np.clip(np.round(sd).astype(int) + lim, 0, 2 * lim), minlength=2 * lim + 1)
+    floor = max(2, 0.05 * hist[lim - 1:lim + 2].max())
+    lo = hi = lim
+    while lo > 0 and hist[lo - 1] >= floor:
+        lo -= 1
+    while hi < 2 * lim and hist[hi + 1] >= floor:
+        hi += 1
+    return max(-3 * band, min(-band, lo - lim - 0.5)), min(3 * band, max(band, hi - lim + 0.5))
+
+
+def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int, H: int,
+               max_lines: int) -> list[ImageLine]:
+    import cv2
+
+    if len(points) < 10:
+        return []
+    diag = float(np.hypot(W, H))
+    segs = cv2.HoughLinesP(mask.astype(np.uint8) * 255, 1, np.pi / 720, threshold=max(15, W // 60),
+                           minLineLength=max(12, W // 50), maxLineGap=max(3, W // 200))
+    if segs is None:
+        return []
+    segs = segs.reshape(-1, 4).astype(np.float64)
+    lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    order = np.argsort(-lengths)
+    tol = max(2.0, W / 500)
+    clusters: list[list[int]] = []
+    reps: list[np.ndarray] = []
+    for i in order:
+        x0, y0, x1, y1 = segs[i]
+        d = np.array([x1 - x0, y1 - y0]) / max(lengths[i], 1e-9)
+        placed = False
+        for ci, rep in enumerate(reps):
+            dev = abs(rep[0] * d[0] + rep[1] * d[1])  # sin of the angle between the directions
+            if dev > 0.035:
+                continue
+            if abs(rep[0] * x0 + rep[1] * y0 + rep[2]) < tol and abs(rep[0] * x1 + rep[1] * y1 + rep[2]) < tol:
+                clusters[ci].append(i)
+                placed = True
+                break
+        if not placed:
+            n = np.array([-d[1], d[0]])
+            reps.append(np.array([n[0], n[1], -(n[0] * x0 + n[1] * y0)]))
+            clusters.append([i])
+    # Sequential fitting: the strongest candidate claims its pixels, the next ones are refitted
+    # on what is left, so one painted line gives one image line (not several drifting copies).
+    band = max(2.0, W / 480)
+    min_len = max(12, W / 50)
+    claimed = np.zeros(len(points), bool)
+    cand = []
+    for rep in reps:
+        dist = np.abs(points @ rep[:2] + rep[2])
+        cand.append((int((dist < band).sum()), rep))
+    cand.sort(key=lambda c: -c[0])
+    lines: list[ImageLine] = []
+    for _, rep in cand:
+        coeffs = rep
+        sel = None
+        for _ in range(3):
+            sd = points @ coeffs[:2] + coeffs[2]
+            near = (np.abs(sd) < 3 * band) & ~claimed
+            lo_w, hi_w = _ridge_extent(sd[near], band)
+            sel = near & (sd >= lo_w) & (sd <= hi_w)
+            if sel.sum() < 10:
+                break
+            coeffs = _tls_fit(points[sel], weights[sel])
+        if sel is None or sel.sum() < 10:
+            continue
+        dirn = np.array([-coeffs[1], coeffs[0]])
+        s = points[sel] @ dirn
+        # The longest run of support without gaps larger than 5 % of the image diagonal.
+        order_s = np.argsort(s)
+        ss = s[order_s]
+        gaps = np.nonzero(np.diff(ss) > 0.05 * diag)[0]
+        bounds = np.concatenate([[0], gaps + 1, [len(ss)]])
+        runs = [(bounds[k + 1] - bounds[k], k) for k in range(len(bounds) - 1)]
+        count, k = max(runs)
+        lo, hi = ss[bounds[k]], ss[bounds[k + 1] - 1]
+        if hi - lo < min_len or count < max(10, 0.4 * (hi - lo)):
+            continue
+        run_idx = np.nonzero(sel)[0][order_s[bounds[k]:bounds[k + 1]]]
+        coeffs = _tls_fit(points[run_idx], weights[run_idx])
+        claimed[run_idx] = True
+        foot = -coeffs[2] * coeffs[:2]
+        lines.append(ImageLine(coeffs=coeffs, p0=foot + lo * dirn, p1=foot + hi * dirn, support=int(count)))
+        if len(lines) >= max_lines:
+            break
+    return sorted(lines, key=lambda ln: -ln.support)

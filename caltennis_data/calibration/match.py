@@ -1,0 +1,381 @@
+"""Which image line is which court line: a combinatorial hypothesis search.
+
+1. **Two families.** Court lines run in two ground directions: along X (baselines, service
+   lines) and along Y (sidelines, centre service line). The image lines of each family meet in
+   one vanishing point; with the focal-length prior ``K0`` every line becomes the normal of its
+   plane through the camera centre (``n = K0^T l``), and a family is a set of normals orthogonal
+   to one direction. Found by trying the vanishing direction of every pair of lines.
+2. **Hypotheses.** Every pair of lines of one family is assigned to every ordered pair of model
+   lines of one direction, and likewise for the other family (both ways round): four line
+   correspondences fix the ground-plane homography (line DLT, batched).
+3. **Geometry filter.** Each homography is decomposed with the prior intrinsics, the focal length
+   re-estimated in closed form from the orthonormality of the rotation's first two columns; kept
+   only when the camera stands *above* the ground (mirror-image labelings put it below, so the
+   left/right and near/far mirror cases drop out here), its height and distance are plausible,
+   the focal length is within the prior's bounds, and the supporting segments back-project onto
+   the model lines' actual extents.
+4. **Score against all line evidence.** Every model line is sampled on the ground, projected,
+   and scored +1 on line pixels, -0.5 off them (Farin et al. 2004); the best hypotheses go to the
+   solver, which refines and re-scores them.
+
+The court is symmetric under a 180-degree turn about Z, so every labeling has an equally good
+twin with the camera on the opposite side; :func:`resolve_end_for_end` picks the one on the side
+where the protocol puts the camera (see docs/calibration.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations, permutations
+
+import numpy as np
+
+from caltennis_data.calibration.lines import ImageLine, LineEvidence
+from caltennis_data.errors import CalibrationError
+from caltennis_data.geometry.camera import Camera
+from caltennis_data.geometry.court import COURT, CourtModel
+
+__all__ = ["Hypothesis", "line_families", "search_hypotheses", "model_line_samples", "score_cameras",
+           "resolve_end_for_end", "ROT_Z_180"]
+
+#: The court's symmetry: a half turn about the Z axis.
+ROT_Z_180 = np.diag([-1.0, -1.0, 1.0])
+
+_SCALE = 10.0  # metres per unit in the DLT (conditioning)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A camera explaining the image lines, before refinement.
+
+    Attributes:
+        camera: The camera (prior principal point, re-estimated focal length, no distortion).
+        score: Sum of +1 / -0.5 over the projected model-line samples inside the image.
+        lines: Indices of the four image lines used.
+        model_lines: Names of the four model lines they were assigned to.
+    """
+
+    camera: Camera
+    score: float
+    lines: tuple[int, ...]
+    model_lines: tuple[str, ...]
+
+
+def _normals(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray) -> np.ndarray:
+    n = np.stack([K0.T @ ln.coeffs for ln in lines]) if lines else np.zeros((0, 3))
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray, tol: float = 0.02,
+                  max_size: int = 6, max_cos: float = 0.35) -> tuple[list[int], list[int]]:
+    """Split image lines into the two families of parallel ground lines.
+
+    Every pair of lines proposes a vanishing direction ``v`` (its members: lines with
+    ``|n . v| < tol``); the two families are the pair of proposals, nearly orthogonal
+    (``|v1 . v2| < max_cos``, loose because the prior focal length may be off), whose disjoint
+    members carry the most line support.
+
+    Args:
+        lines: Image lines, strongest first.
+        K0: (3, 3) prior intrinsics.
+        tol: Largest |n . v| (sine of the angle from the vanishing direction) for a member.
+        max_size: Keep at most this many (strongest) lines per family.
+        max_cos: Largest |cos| between the two vanishing directions.
+
+    Returns:
+        Two lists of indices into ``lines``, the better supported family first.
+    """
+    n = _normals(lines, K0)
+    sup = np.array([ln.support for ln in lines], float)
+    props: dict[tuple[int, ...], np.ndarray] = {}
+    for i, j in combinations(range(len(lines)), 2):
+        v = np.cross(n[i], n[j])
+        nv = np.linalg.norm(v)
+        if nv < 0.02:  # (nearly) the same line
+            continue
+        v /= nv
+        members = tuple(k for k in range(len(lines)) if abs(n[k] @ v) < tol)
+        if len(members) >= 2 and members not in props:
+            props[members] = v
+    keys = list(props)
+    if not keys:
+        return [], []
+    best, best_s = (list(keys[0]), []), -1.0
+    vs = np.stack([props[k] for k in keys])
+    cosm = np.abs(vs @ vs.T)
+    msup = np.array([sup[list(k)].sum() for k in keys])
+    order = np.argsort(-msup)
+    for ai in order:
+        if msup[ai] + msup[order[0]] <= best_s:
+            break
+        for bi in order:
+            if bi == ai or cosm[ai, bi] > max_cos:
+                continue
+            b_members = [k for k in keys[bi] if k not in keys[ai]]
+            total = msup[ai] + sup[b_members].sum()
+            if len(b_members) >= 2 and total > best_s:
+                best, best_s = (list(keys[ai]), b_members), total
+                break  # order is by support: the first compatible one is the best for this ai
+    fa, fb = best
+    if sup[fb].sum() > sup[fa].sum():
+        fa, fb = fb, fa
+    return fa[:max_size], fb[:max_size]
+
+
+def _model_line_sets(court: CourtModel) -> tuple[list[tuple[str, np.ndarray]], list[tuple[str, np.ndarray]]]:
+    """Model lines as homogeneous 2D lines in DLT units: along X (Y = const), along Y (X = const)."""
+    yb, ys, xd, xs = court.y_baseline, court.y_service, court.x_doubles, court.x_singles
+    along_x = [("far_baseline", yb), ("far_service_line", ys), ("near_service_line", -ys), ("near_baseline", -yb)]
+    along_y = [("left_doubles_sideline", -xd), ("left_singles_sideline", -xs), ("centre_service_line", 0.0),
+               ("right_singles_sideline", xs), ("right_doubles_sideline", xd)]
+    ax = [(name, np.array([0.0, 1.0, -y / _SCALE])) for name, y in along_x]
+    ay = [(name, np.array([1.0, 0.0, -x / _SCALE])) for name, x in along_y]
+    return ax, ay
+
+
+def model_line_samples(court: CourtModel = COURT, spacing: float = 0.15) -> np.ndarray:
+    """Points (M, 3) along every painted line's centreline, every ``spacing`` metres."""
+    return np.concatenate([ln.sample(spacing) for ln in court.lines])
+
+
+def score_cameras(Hs: np.ndarray, support: np.ndarray, samples: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Score ground homographies (N, 3, 3) (court X, Y, 1 -> pixels) against a support map (H, W).
+
+    Samples (M, 3) behind the camera or outside the image count 0.
+    """
+    H, W = support.shape
+    P = np.concatenate([samples[:, :2], np.ones((len(samples), 1))], axis=1)
+    out = np.empty(len(Hs))
+    for s in range(0, len(Hs), chunk):
+        proj = np.einsum("nij,mj->nmi", Hs[s:s + chunk], P)
+        w = proj[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.round(proj[..., 0] / w)
+            v = np.round(proj[..., 1] / w)
+        ok = (w > 1e-9) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        ui = np.where(ok, u, 0).astype(np.intp)
+        vi = np.where(ok, v, 0).astype(np.intp)
+        out[s:s + chunk] = np.where(ok, support[vi, ui], 0.0).sum(axis=1)
+    return out
+
+
+def _line_dlt(n_img: np.ndarray, m_model: np.ndarray) -> np.ndarray:
+    """Batched line DLT. n_img, m_model: (N, 4, 3). Returns G (N, 3, 3) with m ~ G n."""
+    N = len(n_img)
+    A = np.zeros((N, 4, 3, 9))
+    m1, m2, m3 = m_model[..., 0], m_model[..., 1], m_model[..., 2]
+    nn = n_img
+    # cross(m, G n) = 0; row r of G occupies columns 3r..3r+2.
+    A[:, :, 0, 6:9] = m2[..., None] * nn
+    A[:, :, 0, 3:6] = -m3[..., None] * nn
+    A[:, :, 1, 0:3] = m3[..., None] * nn
+    A[:, :, 1, 6:9] = -m1[..., None] * nn
+    A[:, :, 2, 3:6] = m1[..., None] * nn
+    A[:, :, 2, 0:3] = -m2[..., None] * nn
+    A = A.reshape(N, 12, 9)
+    AtA = np.einsum("nki,nkj->nij", A, A)
+    _, vecs = np.linalg.eigh(AtA)
+    return vecs[:, :, 0].reshape(N, 3, 3)
+
+
+def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, float]):
+    """Cameras from ground homographies in prior-normalized coordinates.
+
+    Args:
+        Hn: (N, 3, 3) mapping (X, Y, 1) metres to K0^-1-normalized image points.
+        mids: (N, k, 3) normalized image points on the observed segments (for the in-front sign).
+        focal_bounds: Allowed range of f / f0.
+
+    Returns:
+        (ok (N,), ratio (N,) f / f0, R (N, 3, 3), t (N, 3)).
+    """
+    h1, h2, h3 = Hn[:, :, 0], Hn[:, :, 1], Hn[:, :, 2]
+    A1 = h1[:, 0] * h2[:, 0] + h1[:, 1] * h2[:, 1]
+    B1 = h1[:, 2] * h2[:, 2]
+    A2 = (h1[:, 0] ** 2 + h1[:, 1] ** 2) - (h2[:, 0] ** 2 + h2[:, 1] ** 2)
+    B2 = h1[:, 2] ** 2 - h2[:, 2] ** 2
+    nrm = np.linalg.norm(Hn[:, :, :2], axis=(1, 2)) ** 2 + 1e-300
+    A1, B1, A2, B2 = A1 / nrm, B1 / nrm, A2 / nrm, B2 / nrm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a2 = -(A1 * B1 + A2 * B2) / (A1 ** 2 + A2 ** 2)  # a = f0 / f
+    lo, hi = focal_bounds
+    a2_ok = np.isfinite(a2) & (a2 > 0)
+    a = np.sqrt(np.where(a2_ok, a2, 1.0))
+    ratio = 1.0 / a
+    ratio_ok = a2_ok & (ratio >= lo * 0.9) & (ratio <= hi * 1.1)
+    ratio = np.clip(ratio, lo, hi)
+    D = np.stack([1.0 / ratio, 1.0 / ratio, np.ones_like(ratio)], axis=1)  # K_f^-1 K0 = diag(a, a, 1)
+    g1, g2, g3 = h1 * D, h2 * D, h3 * D
+    lam = 2.0 / (np.linalg.norm(g1, axis=1) + np.linalg.norm(g2, axis=1))
+    # In front: back-project the observed segment points; depth has the sign of lam / w_z.
+    with np.errstate(all="ignore"):
+        Hinv = np.linalg.inv(Hn)
+    w = np.einsum("nij,nkj->nki", Hinv, mids)
+    wz = w[..., 2]
+    sgn = np.sign(wz[:, 0])
+    front_ok = np.all(np.sign(wz) == sgn[:, None], axis=1) & (sgn != 0)
+    lam = lam * sgn
+    r1, r2 = g1 * lam[:, None], g2 * lam[:, None]
+    r3 = np.cross(r1, r2)
+    M = np.stack([r1, r2, r3], axis=2)
+    U, _, Vt = np.linalg.svd(M)
+    R = U @ Vt
+    det = np.linalg.det(R)
+    t = g3 * lam[:, None]
+    C = -np.einsum("nji,nj->ni", R, t)
+    ok = ratio_ok & front_ok & (det > 0) & (C[:, 2] > 0.3) & (C[:, 2] < 15.0) & (np.hypot(C[:, 0], C[:, 1]) < 80)
+    # Orthonormality of the scaled columns: wrong labelings rarely give a near-rotation.
+    c1, c2 = r1 / np.linalg.norm(r1, axis=1, keepdims=True), r2 / np.linalg.norm(r2, axis=1, keepdims=True)
+    ortho = np.abs(np.einsum("ni,ni->n", c1, c2))
+    ok &= ortho < 0.2
+    return ok, ratio, R, t, C
+
+
+def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtModel = COURT,
+                      focal_bounds: tuple[float, float] = (0.8, 1.2), top_k: int = 8,
+                      support_radius_px: float | None = None, camera_id: str = "") -> list[Hypothesis]:
+    """The best-scoring distinct camera hypotheses for the evidence, best first.
+
+    Raises:
+        CalibrationError: When the lines cannot support a calibration (says which are missing).
+    """
+    lines = evidence.lines
+    W, H = evidence.width, evidence.height
+    who = f"camera {camera_id}: " if camera_id else ""
+    if len(lines) < 4:
+        raise CalibrationError(
+            f"{who}only {len(lines)} court line(s) found in the image; need at least 4 (e.g. the baseline, the "
+            "service line and two sidelines). Is the court in view, in focus and lit?")
+    fam_a, fam_b = line_families(lines, K0)
+    if len(fam_a) < 2 or len(fam_b) < 2:
+        raise CalibrationError(
+            f"{who}the court lines run in only one direction ({len(fam_a)} and {len(fam_b)} lines in the two "
+            "directions); need two lines each way, e.g. the baseline and service line plus two sidelines")
+    n_int = _count_intersections(lines, fam_a, fam_b, W, H)
+    if n_int < 4:
+        raise CalibrationError(
+            f"{who}only {n_int} line intersections visible; need the baseline and a sideline, and at least 4 "
+            "intersections in all (aim the camera at the half-court)")
+    nrm = _normals(lines, K0)
+    K0inv = np.linalg.inv(K0)
+    ax, ay = _model_line_sets(court)
+    pairs_a = list(combinations(fam_a, 2))
+    pairs_b = list(combinations(fam_b, 2))
+    img_sets, mod_sets, idx_sets, names = [], [], [], []
+    for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a)):
+        for (i, j) in fam_x_pairs:
+            for (k, l) in fam_y_pairs:
+                quad = (i, j, k, l)
+                for (a, b) in permutations(range(len(ax)), 2):
+                    for (c, d) in permutations(range(len(ay)), 2):
+                        img_sets.append(quad)
+                        mod_sets.append((ax[a][1], ax[b][1], ay[c][1], ay[d][1]))
+                        names.append((ax[a][0], ax[b][0], ay[c][0], ay[d][0]))
+    idx = np.asarray(img_sets)
+    n_img = nrm[idx]
+    m_mod = np.asarray(mod_sets)
+    G = _line_dlt(n_img, m_mod)
+    Hn = np.transpose(G, (0, 2, 1)) @ np.diag([1 / _SCALE, 1 / _SCALE, 1.0])
+    mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
+    mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
+    ok, ratio, R, t, C = _decompose(Hn, mids[idx], focal_bounds)
+    ok &= _extent_ok(Hn, idx, names, lines, K0inv, court)
+    if not ok.any():
+        raise CalibrationError(
+            f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
+            f"focal-length bounds {focal_bounds} of the prior; the lines found may not be court lines")
+    sel = np.nonzero(ok)[0]
+    Kf = np.repeat(K0[None], len(sel), axis=0)
+    Kf[:, 0, 0] *= ratio[sel]
+    Kf[:, 1, 1] *= ratio[sel]
+    Hs = Kf @ np.concatenate([R[sel][:, :, :2], t[sel][:, :, None]], axis=2)
+    radius = support_radius_px if support_radius_px is not None else max(2.0, W / 480)
+    support = evidence.support_map(radius)
+    scores = score_cameras(Hs, support, model_line_samples(court))
+    order = np.argsort(-scores)
+    out: list[Hypothesis] = []
+    seen: list[np.ndarray] = []
+    probe = court.keypoints(["far_t", "near_t", "far_baseline_x_left_doubles", "near_baseline_x_right_doubles",
+                             "near_baseline_x_left_doubles", "far_baseline_x_right_doubles"])
+    for o in order:
+        s = sel[o]
+        cam = Camera(K=Kf[o], R_w2c=R[s], t_w2c=t[s], width=W, height=H, camera_id=camera_id)
+        # Distinct up to the 180-degree twin (identical projections).
+        sig = cam.project(probe)
+        sig_twin = cam.project(probe @ ROT_Z_180.T)
+        if any(np.nanmax(np.abs(sig - q)) < 3 * radius or np.nanmax(np.abs(sig_twin - q)) < 3 * radius
+               for q in seen):
+            continue
+        seen.append(sig)
+        out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]), names[s]))
+        if len(out) >= top_k:
+            break
+    return out
+
+
+def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0inv: np.ndarray,
+               court: CourtModel, margin: float = 1.5) -> np.ndarray:
+    """The observed segment ends of each used line back-project within its model line's extent."""
+    ends = np.stack([np.stack([ln.p0, ln.p1]) for ln in lines])  # (L, 2, 2)
+    ends_h = np.concatenate([ends, np.ones(ends.shape[:2] + (1,))], axis=2) @ K0inv.T  # (L, 2, 3)
+    with np.errstate(all="ignore"):
+        Hinv = np.linalg.inv(Hn)
+        pts = np.einsum("nij,nlkj->nlki", Hinv, ends_h[idx])  # (N, 4, 2, 3)
+        XY = pts[..., :2] / pts[..., 2:3]
+    ext = {ln.name: (min(ln.start[0], ln.end[0]), max(ln.start[0], ln.end[0]),
+                     min(ln.start[1], ln.end[1]), max(ln.start[1], ln.end[1])) for ln in court.lines}
+    lim = np.array([[ext[n][0], ext[n][1], ext[n][2], ext[n][3]] for n in
+                    ["far_baseline", "far_service_line", "near_service_line", "near_baseline",
+                     "left_doubles_sideline", "left_singles_sideline", "centre_service_line",
+                     "right_singles_sideline", "right_doubles_sideline"]])
+    lim[6, 2:4] = [-court.y_baseline, court.y_baseline]  # the centre marks continue the centre line
+    name_idx = {n: i for i, n in enumerate(["far_baseline", "far_service_line", "near_service_line", "near_baseline",
+                                            "left_doubles_sideline", "left_singles_sideline", "centre_service_line",
+                                            "right_singles_sideline", "right_doubles_sideline"])}
+    nid = np.array([[name_idx[n] for n in quad] for quad in names])  # (N, 4)
+    L = lim[nid]  # (N, 4, 4)
+    X, Y = XY[..., 0], XY[..., 1]
+    okx = (X >= L[..., 0:1] - margin) & (X <= L[..., 1:2] + margin)
+    oky = (Y >= L[..., 2:3] - margin) & (Y <= L[..., 3:4] + margin)
+    good = np.isfinite(X) & np.isfinite(Y) & okx & oky
+    return good.all(axis=(1, 2))
+
+
+def _count_intersections(lines, fam_a, fam_b, W: int, H: int, margin: float = 0.1) -> int:
+    n = 0
+    for i in fam_a:
+        for j in fam_b:
+            p = np.cross(lines[i].coeffs, lines[j].coeffs)
+            if abs(p[2]) < 1e-12:
+                continue
+            x, y = p[0] / p[2], p[1] / p[2]
+            if -margin * W <= x <= (1 + margin) * W and -margin * H <= y <= (1 + margin) * H:
+                n += 1
+    return n
+
+
+def resolve_end_for_end(camera: Camera, expected_position: np.ndarray | None) -> tuple[Camera, bool]:
+    """Choose between a camera and its 180-degree twin (the same image of the symmetric court).
+
+    Args:
+        camera: A calibrated camera.
+        expected_position: (3,) where the protocol places this camera, or None. Without one, the
+            convention is: the camera stands on the near side (Y < 0); on the net line (|Y| < 1 m),
+            on the west side (X < 0).
+
+    Returns:
+        The chosen camera and whether it is the twin.
+    """
+    c = camera.centre
+    twin_c = ROT_Z_180 @ c
+    if expected_position is not None:
+        e = np.asarray(expected_position, float)
+        flip = np.hypot(*(twin_c[:2] - e[:2])) < np.hypot(*(c[:2] - e[:2]))
+    elif abs(c[1]) >= 1.0:
+        flip = c[1] > 0
+    else:
+        flip = c[0] > 0
+    if not flip:
+        return camera, False
+    R = camera.R_w2c @ ROT_Z_180
+    return camera.with_pose(R, camera.t_w2c), True
