@@ -1,0 +1,409 @@
+"""``sync_recording``: from a recording folder to its ``sync.json``.
+
+Sources:
+
+* ``audio`` (default; independent of any pose model): ball-hit sounds, travel-time corrected with
+  the calibrated camera positions (:mod:`caltennis_data.sync.audio_offset`).
+* ``poses``: cross-view agreement of one model's lifted poses (the paper's method,
+  :mod:`caltennis_data.sync.pose_offset`). Syncing on the model being evaluated biases its score.
+* ``consensus``: the same with the tracks of several models pooled (pairs across models count), so
+  that no single model's timing errors decide the offsets.
+
+A camera that cannot be synchronized (no audio track, silent audio, no calibration for the pose
+source, no shared time window, predictions with large gaps) is written with
+``synchronized: false`` and a ``reason``; nothing is guessed.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from caltennis_data.errors import CaltennisError, MediaError, SyncError, UsageError
+from caltennis_data.geometry import Camera, load_camera
+from caltennis_data.predictions.interpolate import PoseTrack
+from caltennis_data.sync.audio_offset import coarse_audio_offset, hit_arrivals, solve_hits
+from caltennis_data.sync.estimate import PairEstimate
+from caltennis_data.sync.pose_offset import STABLE_JOINTS, pose_pair_offset
+from caltennis_data.sync.result import CameraSync, SyncResult, save_sync
+from caltennis_data.sync.solve import fit_drift, solve_offsets, windowed_pose_offsets
+from caltennis_data.units import Pathlike
+
+__all__ = ["SOURCES", "VIDEO_SUFFIXES", "sync_recording", "find_videos", "pose_tracks_from_predictions",
+           "sync_from_audio", "sync_from_tracks"]
+
+log = logging.getLogger(__name__)
+
+SOURCES = ("audio", "poses", "consensus")
+VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".MOV", ".MP4")
+#: Drift is fitted when the recording is at least this long (s); shorter ones cannot show 50 ppm.
+DRIFT_MIN_DURATION_S = 240.0
+#: Audio: fewest hits a camera must share with the reference.
+MIN_HITS = 4
+#: Audio: per-hit residual RMS above which a camera is not trusted (s), with estimated hit
+#: positions (TDOA) and with assumed ones / no correction (their residuals include the unknown
+#: travel-time differences, up to ~70 ms across a court).
+MAX_HIT_RMS_S = 0.015
+MAX_HIT_RMS_APPROX_S = 0.060
+
+
+def find_videos(recording_dir: Pathlike) -> dict[str, Path]:
+    """Camera id -> video path: ``session.json`` cameras if present, else every video in the folder."""
+    root = Path(recording_dir)
+    if not root.is_dir():
+        raise UsageError(f"{root}: not a recording folder (no such directory)")
+    vids = {p.stem: p for p in sorted(root.iterdir()) if p.suffix in VIDEO_SUFFIXES and p.is_file()}
+    notes = root / "session.json"
+    if notes.is_file():
+        try:
+            cams = json.loads(notes.read_text()).get("cameras") or []
+        except json.JSONDecodeError:
+            cams = []
+        if cams:
+            missing = [c for c in cams if c not in vids]
+            if missing:
+                log.warning("%s: session.json lists cameras without a video: %s", root, missing)
+            return {c: vids[c] for c in cams if c in vids}
+    if not vids:
+        raise UsageError(f"{root}: no video files ({', '.join(VIDEO_SUFFIXES)}) in the recording folder")
+    return vids
+
+
+def _load_calibration(root: Path, cams: Sequence[str]) -> dict[str, Camera]:
+    out = {}
+    for c in cams:
+        p = root / "calib" / f"{c}.json"
+        if p.is_file():
+            try:
+                out[c] = load_camera(p)
+            except CaltennisError as exc:
+                log.warning("%s: calibration not usable (%s)", p, exc)
+    return out
+
+
+def _read_audio(path: Path):
+    from caltennis_data.media import read_audio
+
+    return read_audio(path)
+
+
+def _video_pts(path: Path) -> np.ndarray:
+    from caltennis_data.media.probe import probe_video
+
+    return np.asarray(probe_video(path).pts_s, float)
+
+
+# ---------------------------------------------------------------------------------------- audio
+def sync_from_audio(audios: dict[str, tuple | None], *, cameras: Sequence[str],
+                    mic_positions: dict[str, np.ndarray] | None = None, reference: str | None = None,
+                    search_s: tuple[float, float] = (-1.0, 1.0), reasons: dict[str, str] | None = None,
+                    fit_drift_min_s: float = DRIFT_MIN_DURATION_S) -> tuple[SyncResult, list[PairEstimate]]:
+    """Audio sync of decoded tracks (the core of ``source="audio"``; no files needed).
+
+    Args:
+        audios: camera -> ``(samples, rate, start_s)`` or None (no audio).
+        cameras: all cameras, in order (the first usable one is the default reference).
+        mic_positions: camera -> court-frame position (calibrated camera centres) for the
+            travel-time correction; cameras missing here make the whole solve uncorrected.
+        reference: the reference camera (default: first camera with usable audio).
+        reasons: camera -> why its audio is missing (for the unsynchronized entries).
+    """
+    reasons = dict(reasons or {})
+    usable = [c for c in cameras if audios.get(c) is not None]
+    pairs: list[PairEstimate] = []
+    for i, a in enumerate(usable):
+        for b in usable[i + 1:]:
+            pairs.append(coarse_audio_offset(audios[a], audios[b], a=a, b=b, search_s=search_s))
+    for p in pairs:
+        for w in p.warnings:
+            if "silent" in w:
+                cam = w.split(":")[0].replace("camera ", "")
+                reasons.setdefault(cam, "the audio track is silent")
+    usable = [c for c in usable if c not in reasons]
+    good_pairs = [p for p in pairs if p.a in usable and p.b in usable]
+    if reference is None or reference not in usable:
+        reference = usable[0] if usable else (cameras[0] if cameras else "")
+    cams_out: dict[str, CameraSync] = {}
+    pair_dicts: list[dict[str, Any]] = []
+    if len(usable) < 2:
+        for c in cameras:
+            cams_out[c] = CameraSync(0.0 if c == reference else float("nan"), confidence=0.0 if c != reference else 1.0,
+                                     method="audio", synchronized=c == reference,
+                                     reason=reasons.get(c, "no other camera with usable audio"))
+        return SyncResult(reference, cams_out, (), "audio"), pairs
+    graph = solve_offsets(usable, good_pairs, reference, huber_s=0.03, flag_s=0.2)
+    coarse = {c: graph.offsets_s.get(c, float("nan")) for c in usable if c != reference}
+    for c in graph.unconnected:
+        reasons.setdefault(c, "no audio correlation peak with any other camera (no common ball hits, or "
+                              "the camera shares no time window with the others)")
+    cand = [reference] + [c for c in usable if c != reference and np.isfinite(coarse.get(c, np.nan))]
+    hits_ref, arrivals = hit_arrivals({c: audios[c] for c in cand}, {c: coarse[c] for c in cand[1:]}, reference)
+    positions = None
+    if mic_positions is not None and all(c in mic_positions for c in cand):
+        positions = {c: mic_positions[c] for c in cand}
+    duration = max(len(audios[c][0]) / audios[c][1] for c in cand)
+    sol = solve_hits(arrivals, reference, mic_positions=positions, min_hits=MIN_HITS)
+    drift_fit = {}
+    if duration >= fit_drift_min_s:
+        for c in cand[1:]:
+            r = sol.residuals_s[c]
+            if np.isfinite(sol.offsets_s[c]):
+                drift_fit[c] = fit_drift(arrivals[c], sol.offsets_s[c] - r)
+        if any(f.significant for f in drift_fit.values()):
+            sol = solve_hits(arrivals, reference, mic_positions=positions, min_hits=MIN_HITS, fit_drift=True)
+    coarse_conf = {}
+    for p in good_pairs:
+        if reference in (p.a, p.b):
+            coarse_conf[p.b if p.a == reference else p.a] = p.confidence
+    max_rms = MAX_HIT_RMS_S if sol.method == "audio-tdoa" else MAX_HIT_RMS_APPROX_S
+    for c in cameras:
+        if c == reference:
+            cams_out[c] = CameraSync(0.0, 0.0, 1.0, sol.method if len(cand) > 1 else "audio", True,
+                                     n_samples=int(hits_ref.size))
+            continue
+        if c in reasons or c not in cand:
+            cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, "audio", False,
+                                     reason=reasons.get(c, "no usable audio offset"))
+            continue
+        res = sol.residuals_s[c]
+        n = int(np.isfinite(res).sum())
+        rms = float(np.sqrt(np.nanmean(res ** 2))) if n else float("nan")
+        off = sol.offsets_s[c]
+        drift = sol.drift_ppm.get(c, 0.0)
+        if c in drift_fit and not drift_fit[c].significant:
+            drift = 0.0
+        pair_dicts.append({"a": reference, "b": c, "offset_s": off, "residual_s": rms, "method": sol.method,
+                           "n_hits": n, "coarse_offset_s": coarse[c],
+                           "drift_ppm": drift, "drift_stderr_ppm": drift_fit[c].stderr_ppm if c in drift_fit else None,
+                           "hit_residuals_ms": [None if not np.isfinite(x) else round(1000 * float(x), 3) for x in res],
+                           "flagged": bool(not np.isfinite(rms) or rms > max_rms)})
+        if n < MIN_HITS or not np.isfinite(off):
+            cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, sol.method, False, n_samples=n,
+                                     reason=f"only {n} ball hits heard in common with {reference} (need {MIN_HITS})")
+        elif rms > max_rms:
+            cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, sol.method, False, n_samples=n,
+                                     reason=f"per-hit residuals too large (RMS {1000 * rms:.1f} ms > "
+                                            f"{1000 * max_rms:.0f} ms): the hits do not agree")
+        else:
+            conf = float(np.clip(coarse_conf.get(c, 0.5), 0.3, 1.0) * np.clip(1 - rms / max_rms, 0.05, 1)
+                         * min(1.0, n / 10))
+            w = {"audio-uncorrected": ("no calibration for every camera: no sound travel-time correction "
+                                       "(error up to the difference of hit-to-camera distances / 343 m/s)",),
+                 "audio-approx": ("fewer than 4 calibrated cameras: hit positions assumed at the court centre "
+                                  "(travel-time correction approximate, error of a few ms)",)}.get(sol.method, ())
+            cams_out[c] = CameraSync(off, drift, conf, sol.method, True, n_samples=n, warnings=w)
+    notes = {"hits": int(hits_ref.size), "hit_positions": sol.positions.round(3).tolist(),
+             "speed_of_sound_m_s": 343.0}
+    return SyncResult(reference, cams_out, tuple(pair_dicts), "audio", notes), pairs
+
+
+# ---------------------------------------------------------------------------------------- poses
+def _find_prediction_file(pred_dir: Path, session_id: str, camera: str) -> Path | None:
+    for base in (pred_dir / session_id, pred_dir):
+        for suf in (".npz", ".parquet"):
+            p = base / f"{camera}{suf}"
+            if p.is_file():
+                return p
+    return None
+
+
+def pose_tracks_from_predictions(path: Pathlike, camera: Camera, *, video: Path | None = None,
+                                 joints: Sequence[int] = STABLE_JOINTS) -> list[PoseTrack]:
+    """Court-frame PoseTracks (one per ``track_id``, stable joints) from one prediction file.
+
+    Times are the ``pts_s`` column, or the video's per-frame PTS looked up by ``frame_index``.
+    """
+    from caltennis_data.predictions import load_predictions
+
+    pred = load_predictions(path)
+    if pred.pts_s is not None:
+        pts = np.asarray(pred.pts_s, float)
+    else:
+        if video is None:
+            raise SyncError(f"{path}: no pts_s column and no video to read the frame PTS from")
+        vpts = _video_pts(video)
+        fi = np.asarray(pred.frame_index)
+        if fi.size and fi.max() >= vpts.size:
+            raise SyncError(f"{path}: frame_index {int(fi.max())} beyond the video's {vpts.size} frames ({video})")
+        pts = vpts[fi]
+    j = np.asarray(pred.joints_cam, float)[:, list(joints)]
+    world = camera.camera_to_world(j.reshape(-1, 3)).reshape(j.shape)
+    conf = None if pred.joint_conf is None else np.asarray(pred.joint_conf, float)[:, list(joints)]
+    tracks = []
+    tid = np.asarray(pred.track_id)
+    for t in np.unique(tid):
+        m = tid == t
+        tracks.append(PoseTrack(pts[m], world[m], None if conf is None else conf[m]))
+    return tracks
+
+
+def sync_from_tracks(tracks: dict[str, list[PoseTrack]], *, cameras: Sequence[str], reference: str | None = None,
+                     search_s: tuple[float, float] = (-1.0, 1.0), method: str = "poses",
+                     reasons: dict[str, str] | None = None, fit_drift_min_s: float = DRIFT_MIN_DURATION_S,
+                     drift_window_s: float = 60.0, **kwargs) -> tuple[SyncResult, list[PairEstimate]]:
+    """Pose sync of court-frame tracks (the core of ``source="poses"/"consensus"``; no files needed).
+
+    Args:
+        tracks: camera -> list of court-frame PoseTracks (stable joints) on that camera's PTS.
+        cameras: all cameras in order.
+        reference: reference camera (default: the best-connected one).
+        method: recorded in sync.json (``poses`` or ``consensus``).
+        reasons: camera -> why it has no tracks.
+        kwargs: passed to :func:`pose_pair_offset`.
+    """
+    reasons = dict(reasons or {})
+    usable = [c for c in cameras if tracks.get(c) and c not in reasons]
+    pairs: list[PairEstimate] = []
+    for i, a in enumerate(usable):
+        for b in usable[i + 1:]:
+            pairs.append(pose_pair_offset(tracks[a], tracks[b], a=a, b=b, search_s=search_s, **kwargs))
+    if reference is not None and reference not in usable:
+        reference = None
+    if not usable:
+        raise SyncError("no camera has usable pose tracks: " + "; ".join(f"{c}: {r}" for c, r in reasons.items()))
+    graph = solve_offsets(usable, pairs, reference)
+    reference = graph.reference
+    offsets = dict(graph.offsets_s)
+    drifts = {c: 0.0 for c in offsets}
+    spans = [t.span_s for c in usable for t in tracks[c] if len(t)]
+    duration = max(s[1] for s in spans) - min(s[0] for s in spans) if spans else 0.0
+    drift_notes = {}
+    if duration >= fit_drift_min_s:
+        for c in offsets:
+            if c == reference:
+                continue
+            tb, ds, cs = windowed_pose_offsets(tracks[reference], tracks[c], offsets[c], window_s=drift_window_s,
+                                               a=reference, b=c, **kwargs)
+            f = fit_drift(tb, ds, cs)
+            drift_notes[c] = {"windows": int(f.n), "drift_ppm": f.drift_ppm, "stderr_ppm": f.stderr_ppm,
+                              "significant": f.significant}
+            if f.significant:
+                offsets[c], drifts[c] = f.offset_s, f.drift_ppm
+    conf = {c: 0.0 for c in usable}
+    nsamp = {c: 0 for c in usable}
+    for p in pairs:
+        if p.ok and reference in (p.a, p.b):
+            o = p.b if p.a == reference else p.a
+            conf[o], nsamp[o] = p.confidence, p.n_samples
+    for p in pairs:  # cameras only reachable through others: best pair confidence
+        if p.ok:
+            for o in (p.a, p.b):
+                if conf.get(o, 0.0) == 0.0:
+                    conf[o], nsamp[o] = p.confidence, p.n_samples
+    flagged = {c for r in graph.pairs if r.flagged for c in (r.a, r.b)}
+    cams_out: dict[str, CameraSync] = {}
+    for c in cameras:
+        if c == reference:
+            cams_out[c] = CameraSync(0.0, 0.0, 1.0, method, True, n_samples=sum(len(t) for t in tracks[c]))
+        elif c in offsets:
+            warns = tuple(w for p in pairs if c in (p.a, p.b) for w in p.warnings)
+            if c in flagged:
+                warns += (f"a pair involving {c} disagrees with the solved offsets by > 10 ms",)
+            cams_out[c] = CameraSync(offsets[c], drifts[c], float(np.clip(conf.get(c, 0.0), 0, 1)), method, True,
+                                     n_samples=nsamp.get(c, 0), warnings=warns)
+        else:
+            why = reasons.get(c)
+            if why is None:
+                ws = [w for p in pairs if c in (p.a, p.b) for w in p.warnings]
+                why = ("no pose-based offset to any synchronized camera"
+                       + (": " + ws[0] if ws else ": no shared confident frames"))
+            cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, method, False, reason=why)
+    pair_dicts = [{"a": r.a, "b": r.b, "offset_s": r.offset_s, "residual_s": r.residual_s,
+                   "confidence": r.weight, "method": method, "flagged": r.flagged} for r in graph.pairs]
+    return SyncResult(reference, cams_out, tuple(pair_dicts), method, {"drift": drift_notes}), pairs
+
+
+# ---------------------------------------------------------------------------------------- entry
+def sync_recording(recording_dir: Pathlike, source: str = "audio", predictions: Sequence[Pathlike] = (),
+                   out: Pathlike | None = None, *, reference: str | None = None,
+                   search_s: tuple[float, float] = (-1.0, 1.0), plot: bool = True) -> SyncResult:
+    """Synchronize the cameras of one recording and write ``sync.json``.
+
+    Args:
+        recording_dir: the recording folder (videos, ``calib/``, ``session.json``).
+        source: ``"audio"`` (model independent, default), ``"poses"`` (one prediction folder) or
+            ``"consensus"`` (several prediction folders pooled).
+        predictions: prediction folders (``PRED_DIR/<session_id>/<camera>.npz`` or
+            ``PRED_DIR/<camera>.npz``) for the pose sources.
+        out: where to write; default ``RECORDING/sync.json``; a plot of the objective curves goes
+            next to it (``<stem>_curves.png``).
+        reference: the reference camera (offset 0); default first usable camera (audio) or the
+            best-connected one (poses).
+        search_s: candidate offset range (s).
+        plot: write the curve plot.
+
+    Returns:
+        The :class:`SyncResult` (also written to ``out``).
+
+    Raises:
+        UsageError: unknown source, missing predictions for a pose source, no videos.
+        SyncError: when no camera at all can be used.
+    """
+    if source not in SOURCES:
+        raise UsageError(f"source must be one of {SOURCES}, got {source!r}")
+    root = Path(recording_dir)
+    videos = find_videos(root)
+    cams = list(videos)
+    calib = _load_calibration(root, cams)
+    session_id = root.name
+    notes_path = root / "session.json"
+    if notes_path.is_file():
+        try:
+            session_id = json.loads(notes_path.read_text()).get("session_id", session_id)
+        except json.JSONDecodeError:
+            pass
+    reasons: dict[str, str] = {}
+    if source == "audio":
+        audios: dict[str, tuple | None] = {}
+        for c in cams:
+            try:
+                audios[c] = _read_audio(videos[c])
+            except MediaError as exc:
+                audios[c] = None
+                reasons[c] = f"no usable audio track ({exc})"
+                log.warning("camera %s: %s", c, reasons[c])
+        mics = {c: calib[c].centre for c in calib} if calib else None
+        result, pairs = sync_from_audio(audios, cameras=cams, mic_positions=mics, reference=reference,
+                                        search_s=search_s, reasons=reasons)
+        result = SyncResult(result.reference, result.cameras, result.pairs, "audio",
+                            {**result.notes, "calibrated": sorted(calib)})
+    else:
+        pred_dirs = [Path(p) for p in predictions]
+        if not pred_dirs:
+            raise UsageError(f"source={source!r} needs --predictions DIR (a prediction folder per model)")
+        if source == "poses" and len(pred_dirs) != 1:
+            raise UsageError(f"source='poses' takes one prediction folder, got {len(pred_dirs)}; "
+                             "use source='consensus' to pool several models")
+        tracks: dict[str, list[PoseTrack]] = {c: [] for c in cams}
+        for c in cams:
+            if c not in calib:
+                reasons[c] = f"no calibration {root / 'calib' / (c + '.json')}: poses cannot be lifted to the court"
+                continue
+            for d in pred_dirs:
+                f = _find_prediction_file(d, session_id, c)
+                if f is None:
+                    log.warning("camera %s: no prediction file in %s", c, d)
+                    continue
+                tracks[c].extend(pose_tracks_from_predictions(f, calib[c], video=videos[c]))
+            if not tracks[c] and c not in reasons:
+                reasons[c] = f"no predictions for this camera in {', '.join(map(str, pred_dirs))}"
+        result, pairs = sync_from_tracks(tracks, cameras=cams, reference=reference, search_s=search_s,
+                                         method=source, reasons=reasons)
+        result = SyncResult(result.reference, result.cameras, result.pairs, source,
+                            {**result.notes, "predictions": [str(p) for p in pred_dirs]})
+    for c in result.unsynchronized:
+        log.warning("camera %s is not synchronized: %s", c, result.cameras[c].reason)
+    out_path = Path(out) if out is not None else root / "sync.json"
+    save_sync(result, out_path)
+    if plot:
+        from caltennis_data.sync.plot import plot_curves
+
+        try:
+            plot_curves(pairs, out_path.with_name(out_path.stem + "_curves.png"), result=result)
+        except Exception as exc:  # noqa: BLE001 - a picture must not lose the sync result
+            log.warning("could not draw the sync curves: %s", exc)
+    return result
