@@ -156,16 +156,21 @@ def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> di
 
 # -- gates -------------------------------------------------------------------------------------
 def _protocol_gate(recording: Path) -> tuple[str, list[str]]:
-    """Run the protocol checker (quick) if available: (status, error messages)."""
+    """Run the protocol checker (quick mode): (``passed``/``failed``/``unavailable``, error messages).
+
+    Adapter over :func:`caltennis_data.protocol.checker.check_recording`; the privacy part of the
+    gate is :func:`_privacy_gate` (so ``--allow-unverified-faces`` alone overrides it).
+    """
     try:
-        from caltennis_data.protocol import check_recording  # type: ignore[attr-defined]
-    except ImportError:
+        from caltennis_data.protocol.checker import check_recording
+    except ImportError:  # pragma: no cover - the checker ships with the package
         return "unavailable", []
     report = check_recording(recording, quick=True)
-    errors = [f for f in getattr(report, "findings", ()) if str(getattr(f, "severity", "")).lower().endswith("error")]
-    if getattr(report, "valid", not errors):
+    if report.valid:
         return "passed", []
-    return "failed", [getattr(f, "message", str(f)) for f in errors] or ["the protocol checker reported the recording invalid"]
+    errors = [f for f in report.findings if getattr(f, "is_error", False)]
+    return "failed", [f"{f.code}{' ' + f.camera if f.camera else ''}: {f.message}" for f in errors] or [
+        "the protocol checker reported the recording invalid"]
 
 
 def _privacy_gate(video: Path, verify: Path | None) -> tuple[bool, str]:

@@ -264,8 +264,15 @@ class MultiViewClipDataset(Dataset):
     def clip_info(self, index: int) -> dict[str, Any]:
         """Metadata of clip ``index`` without decoding: session, query times, frame selection."""
         sid, k = self.index.locate(index)
+        return self.clip_info_at(sid, float(self._starts[sid][k]), index if index >= 0 else index + len(self))
+
+    def clip_info_at(self, session_id: str, start_time_s: float, clip_index: int = -1) -> dict[str, Any]:
+        """Like :meth:`clip_info` for any session and start time (``clip_index`` is just carried)."""
+        sid = session_id
+        if sid not in self._sessions:
+            raise DatasetError(f"session {sid!r} is not in this dataset (split={self.split!r})")
         s = self._sessions[sid]
-        q = query_times(self._starts[sid][k], self.num_frames, self.target_fps)
+        q = query_times(start_time_s, self.num_frames, self.target_fps)
         cams = self._views_of(s)
         V, T = len(cams), self.num_frames
         fi = np.full((V, T), -1, np.int64)
@@ -279,7 +286,7 @@ class MultiViewClipDataset(Dataset):
             t, tol = self._view_times(s, cam)
             fi[v], valid[v] = nearest_frames(t, q, tol)
             ts[v, valid[v]] = t[fi[v, valid[v]]]
-        return {"session_id": sid, "clip_index": int(index if index >= 0 else index + len(self)), "camera_ids": list(cams),
+        return {"session_id": sid, "clip_index": int(clip_index), "camera_ids": list(cams),
                 "query_times": q, "frame_indices": fi, "valid": valid, "timestamps": ts, "view_present": present}
 
     def _calibration(self, s: SessionView, cams: Sequence[str], present: np.ndarray) -> dict[str, np.ndarray]:
@@ -332,7 +339,13 @@ class MultiViewClipDataset(Dataset):
         return out
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        info = self.clip_info(index)
+        return self._decode(self.clip_info(index))
+
+    def item_at(self, session_id: str, start_time_s: float, clip_index: int = -1) -> dict[str, Any]:
+        """The decoded item of the clip of ``session_id`` starting at ``start_time_s`` (session clock)."""
+        return self._decode(self.clip_info_at(session_id, start_time_s, clip_index))
+
+    def _decode(self, info: dict[str, Any]) -> dict[str, Any]:
         s = self._sessions[info["session_id"]]
         cams, present = info["camera_ids"], info["view_present"]
         sizes = {(s.videos[c]["width"], s.videos[c]["height"]) for c, p in zip(cams, present) if p}
