@@ -1,0 +1,256 @@
+"""Small-face detection schedule: upscaled crops where people are, plus periodic full passes.
+
+CenterFace at native resolution misses most faces under ~20 px (measured on pasted faces:
+recall 0-0.5 at 10-16 px, 1.0 from 24 px; at 2x upsampling 1.0 from 12-14 px; at 3x 1.0
+from 10 px). Upsampling every 1080p frame 2-3x costs 4-9x a native pass, too slow for 51 h
+of video. On a fixed tripod, faces are where people are, so per frame we run:
+
+* **full** -- the whole frame upsampled by ``full_scale`` (default 2x) on frame 0 and every
+  ``full_every`` frames (default 15, i.e. 4 per second at 60 fps), and whenever the crops
+  below would cost more than a full pass (first frames, camera shake, lighting jumps). This is
+  what finds people who stand still (background subtraction absorbs them).
+* **motion** -- crops around moving regions (OpenCV MOG2 background subtraction on a 1/4-size
+  grey frame, dilated, connected components). Each crop is upsampled by a factor chosen from
+  the blob's height: a person ``h`` px tall has a face of about ``h / 7.5`` px (adult head
+  proportions), so the scale is ``clip(target_face_px / (h / 7.5), 1, roi_scale)`` with
+  ``target_face_px`` 36 and ``roi_scale`` 3: far players get 3x, near players 1x.
+* **track** -- crops around every face seen in the last ``track_ttl`` frames (default 30),
+  padded by one face size per side, upsampled so the face is ~40 px. This keeps static people
+  found by a full pass covered on every frame in between.
+
+Detections of all passes are merged with NMS (IoU 0.3); each keeps the name of the pass that
+gave its highest score. Everything here runs on the RGB frame only (no truth, no labels).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from caltennis_data.privacy.centerface import CenterFace, FaceDetections, nms
+
+__all__ = ["DetectorSettings", "FrameDetections", "SmallFaceDetector", "PASS_NAMES"]
+
+PASS_NAMES = ("full", "motion", "track")
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """Settings of :class:`SmallFaceDetector` (all recorded in the mask log header).
+
+    Attributes:
+        threshold: CenterFace heatmap threshold (deface's CLI default is 0.2; lower = safer).
+        full_scale: Upsampling of the periodic full-frame pass.
+        full_every: Run the full pass every this many frames (1 = every frame).
+        roi_scale: Maximum upsampling of motion/track crops.
+        target_face_px: Face height the crops are upsampled to reach.
+        motion_downscale: Background subtraction runs on frames shrunk by this factor.
+        motion_min_area: Ignore moving blobs smaller than this (pixels at full resolution).
+        roi_pad: Padding of a motion crop, as a fraction of its size (each side), plus 8 px.
+        track_ttl: Frames a face keeps its track crop after it was last seen.
+        max_roi_cost: When the crops' upsampled pixels exceed this fraction of a full pass,
+            run the full pass instead.
+    """
+
+    threshold: float = 0.2
+    full_scale: float = 2.0
+    full_every: int = 15
+    roi_scale: float = 3.0
+    target_face_px: float = 36.0
+    motion_downscale: int = 4
+    motion_min_area: int = 64
+    roi_pad: float = 0.2
+    track_ttl: int = 30
+    max_roi_cost: float = 0.8
+
+    def __post_init__(self) -> None:
+        if not 0 < self.threshold < 1:
+            raise ValueError(f"threshold must be in (0, 1), got {self.threshold}")
+        if self.full_every < 1:
+            raise ValueError(f"full_every must be >= 1, got {self.full_every}")
+        if self.full_scale <= 0 or self.roi_scale <= 0:
+            raise ValueError(f"scales must be positive, got full_scale={self.full_scale}, roi_scale={self.roi_scale}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DetectorSettings":
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class FrameDetections:
+    """Faces found in one frame: boxes ``(N, 4)``, scores ``(N,)``, pass name per face."""
+
+    boxes: np.ndarray
+    scores: np.ndarray
+    passes: tuple[str, ...]
+    #: Upsampled pixels processed for this frame (a cost measure), per pass.
+    cost_px: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.passes)
+
+
+def _merge_boxes(boxes: list[list[float]]) -> list[list[float]]:
+    """Merge overlapping boxes (x1, y1, x2, y2) until none overlap."""
+    boxes = [list(b) for b in boxes]
+    changed = True
+    while changed and len(boxes) > 1:
+        changed = False
+        out: list[list[float]] = []
+        for b in boxes:
+            for o in out:
+                if b[0] < o[2] and o[0] < b[2] and b[1] < o[3] and o[1] < b[3]:
+                    o[0], o[1], o[2], o[3] = min(o[0], b[0]), min(o[1], b[1]), max(o[2], b[2]), max(o[3], b[3])
+                    changed = True
+                    break
+            else:
+                out.append(b)
+        boxes = out
+    return boxes
+
+
+class SmallFaceDetector:
+    """Stateful per-video face detector following the schedule in the module docstring.
+
+    Args:
+        settings: Schedule and threshold.
+        model: A :class:`CenterFace` (created with defaults when ``None``).
+
+    Call :meth:`__call__` on consecutive frames of one video, in order.
+    """
+
+    def __init__(self, settings: DetectorSettings | None = None, model: CenterFace | None = None):
+        import cv2
+
+        self.settings = settings or DetectorSettings()
+        self.model = model or CenterFace()
+        self._bg = cv2.createBackgroundSubtractorMOG2(history=300, varThreshold=16, detectShadows=False)
+        self._tracks: list[tuple[int, np.ndarray]] = []  # (last frame seen, box)
+        self._index = 0
+
+    # -- regions ----------------------------------------------------------------------------
+    def _motion_regions(self, frame: np.ndarray) -> tuple[list[list[float]], float]:
+        """Moving blobs as boxes in full-resolution pixels, and the moving fraction of the frame."""
+        import cv2
+
+        s = self.settings
+        h, w = frame.shape[:2]
+        small = cv2.resize(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY), (max(1, w // s.motion_downscale),
+                                                                      max(1, h // s.motion_downscale)),
+                           interpolation=cv2.INTER_AREA)
+        fg = self._bg.apply(small)
+        fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+        fg = cv2.dilate(fg, np.ones((5, 5), np.uint8))
+        frac = float(np.count_nonzero(fg)) / fg.size
+        n, _, stats, _ = cv2.connectedComponentsWithStats((fg > 0).astype(np.uint8), connectivity=8)
+        f = s.motion_downscale
+        boxes = []
+        for i in range(1, n):
+            x, y, bw, bh, area = stats[i]
+            if area * f * f < s.motion_min_area:
+                continue
+            boxes.append([x * f, y * f, (x + bw) * f, (y + bh) * f])
+        return boxes, frac
+
+    def _crop_plan(self, frame: np.ndarray) -> tuple[list[tuple[str, list[float], float]], float]:
+        """Crops ``(pass, box, scale)`` for this frame, and the fraction of the frame moving."""
+        s = self.settings
+        h, w = frame.shape[:2]
+        motion, frac = self._motion_regions(frame)
+        plan = []
+        for b in _merge_boxes(motion):
+            bh = b[3] - b[1]
+            face = max(bh / 7.5, 1.0)
+            scale = float(np.clip(s.target_face_px / face, 1.0, s.roi_scale))
+            px, py = s.roi_pad * (b[2] - b[0]) + 8, s.roi_pad * bh + 8
+            plan.append(("motion", [b[0] - px, b[1] - py, b[2] + px, b[3] + py], scale))
+        for _, tb in self._tracks:
+            fw, fh = tb[2] - tb[0], tb[3] - tb[1]
+            size = max(fw, fh, 4.0)
+            scale = float(np.clip(40.0 / size, 1.0, s.roi_scale))
+            plan.append(("track", [tb[0] - size, tb[1] - size, tb[2] + size, tb[3] + size], scale))
+        out = []
+        for name, b, scale in plan:
+            x1, y1 = max(0.0, b[0]), max(0.0, b[1])
+            x2, y2 = min(float(w), b[2]), min(float(h), b[3])
+            if x2 - x1 >= 4 and y2 - y1 >= 4:
+                out.append((name, [x1, y1, x2, y2], scale))
+        return out, frac
+
+    # -- detection --------------------------------------------------------------------------
+    def _run_crop(self, frame: np.ndarray, box: list[float], scale: float) -> FaceDetections:
+        import cv2
+
+        x1, y1, x2, y2 = (int(np.floor(box[0])), int(np.floor(box[1])), int(np.ceil(box[2])), int(np.ceil(box[3])))
+        crop = frame[y1:y2, x1:x2]
+        if scale != 1.0:
+            crop = cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale))),
+                              interpolation=cv2.INTER_LINEAR)
+        d = self.model.detect_batch(crop[None], self.settings.threshold)[0]
+        sx = (x2 - x1) / crop.shape[1]
+        sy = (y2 - y1) / crop.shape[0]
+        if not len(d):
+            return d
+        boxes = d.boxes * np.array([sx, sy, sx, sy], np.float32) + np.array([x1, y1, x1, y1], np.float32)
+        lms = d.landmarks * np.array([sx, sy], np.float32) + np.array([x1, y1], np.float32)
+        return FaceDetections(boxes, d.scores, lms)
+
+    def __call__(self, frame: np.ndarray) -> FrameDetections:
+        """Detect faces in the next frame of the video.
+
+        Args:
+            frame: ``(H, W, 3)`` uint8 RGB.
+
+        Returns:
+            The merged detections of this frame, in frame pixels.
+        """
+        if frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(f"frame must be (H, W, 3) RGB, got shape {frame.shape}")
+        s = self.settings
+        h, w = frame.shape[:2]
+        t = self._index
+        self._index += 1
+        self._tracks = [(seen, b) for seen, b in self._tracks if t - seen <= s.track_ttl]
+        plan, _ = self._crop_plan(frame)  # always feed the background model
+        full_cost = int(h * w * s.full_scale ** 2)
+        roi_cost = int(sum((b[2] - b[0]) * (b[3] - b[1]) * sc * sc for _, b, sc in plan))
+        run_full = t % s.full_every == 0 or roi_cost > s.max_roi_cost * full_cost
+        results: list[tuple[str, FaceDetections]] = []
+        cost: dict[str, int] = {}
+        if run_full:
+            results.append(("full", self._run_crop(frame, [0, 0, w, h], s.full_scale)))
+            cost["full"] = full_cost
+            plan = [p for p in plan if p[0] == "track" and p[2] > s.full_scale]  # smaller faces than full sees
+        for name, box, scale in plan:
+            results.append((name, self._run_crop(frame, box, scale)))
+            cost[name] = cost.get(name, 0) + int((box[2] - box[0]) * (box[3] - box[1]) * scale * scale)
+        allb = [d.boxes for _, d in results if len(d)]
+        if not allb:
+            return FrameDetections(np.zeros((0, 4), np.float32), np.zeros((0,), np.float32), (), cost)
+        boxes = np.concatenate(allb)
+        scores = np.concatenate([d.scores for _, d in results if len(d)])
+        names = [n for n, d in results for _ in range(len(d))]
+        keep = nms(boxes, scores, 0.3)
+        boxes, scores = boxes[keep], scores[keep]
+        passes = tuple(names[i] for i in keep)
+        for b in boxes:
+            self._tracks.append((t, b.copy()))
+        # one track per face: drop older tracks overlapping a fresh detection
+        self._tracks = self._dedupe_tracks(t)
+        return FrameDetections(boxes, scores, passes, cost)
+
+    def _dedupe_tracks(self, t: int) -> list[tuple[int, np.ndarray]]:
+        fresh = [b for seen, b in self._tracks if seen == t]
+        out = [(t, b) for b in fresh]
+        for seen, b in self._tracks:
+            if seen == t:
+                continue
+            cx, cy = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+            if not any(f[0] - (f[2] - f[0]) <= cx <= f[2] + (f[2] - f[0]) and
+                       f[1] - (f[3] - f[1]) <= cy <= f[3] + (f[3] - f[1]) for f in fresh):
+                out.append((seen, b))
+        return out

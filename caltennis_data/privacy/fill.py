@@ -1,0 +1,177 @@
+"""Fill modes that remove identity inside the mask ellipses, and the sharpness check of each.
+
+Modes (``size`` = the larger side of the mask's bounding box, in the plane's pixels):
+
+* ``blur`` (default): average down to blocks of ``max(2, size/6)`` px, smooth back up
+  (bilinear), then a Gaussian with sigma = one block. What is left is a smooth blob of about
+  6 x 6 colour samples: no edges, no features. (A light box blur, deface's default, leaves
+  enough for CenterFace to fire again at 0.26-0.46.)
+* ``pixelate``: blocks of ``max(3, size/5)`` px, each the mean of its pixels, on a grid
+  anchored at the mask box's integer top-left corner (so the verifier knows the grid).
+* ``solid``: the mean colour of the ellipse.
+
+Pixels outside the ellipses are never touched. Each function works on one image plane
+(``(H, W)`` uint8), so the same code fills RGB images channel by channel and the Y, U and V
+planes of a 4:2:0 frame (chroma at half resolution: boxes scaled by 0.5), which keeps every
+pixel outside the masks bit-exact before encoding.
+
+**Sharpness-drop factor** (:data:`SHARPNESS_FACTOR`): inside the mask (ellipse eroded by
+1 px; for ``pixelate``, block interiors only), the variance of the Laplacian after filling
+divided by the same measure on the original must be at most this factor. Measured on pasted
+faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.02,
+pixelate and solid <= 0.03; the documented limit is 0.1 for every mode, so encoding noise does
+not trip it, while a light blur (box 3x3: ~0.3) does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["FILL_MODES", "SHARPNESS_FACTOR", "fill_plane", "fill_rgb", "fill_yuv420",
+           "mask_sharpness", "block_size"]
+
+FILL_MODES = ("blur", "pixelate", "solid")
+#: Maximum (sharpness inside the mask after) / (before) per mode; see the module docstring.
+SHARPNESS_FACTOR: dict[str, float] = {"blur": 0.1, "pixelate": 0.1, "solid": 0.1}
+#: Below this Laplacian variance the original has nothing to obscure (flat area): not checked.
+MIN_ORIGINAL_SHARPNESS = 4.0
+
+
+def block_size(mode: str, size: float) -> int:
+    """Block size in pixels of ``blur``/``pixelate`` for a mask of ``size`` px.
+
+    >>> block_size("blur", 60), block_size("pixelate", 10)
+    (10, 3)
+    """
+    if mode == "blur":
+        return max(2, int(round(size / 6)))
+    return max(3, int(round(size / 5)))
+
+
+def _ellipse(box, shape, scale: float = 1.0):
+    """(slices, bool mask within the slices) of the ellipse in ``box`` (scaled)."""
+    x1, y1, x2, y2 = (float(v) * scale for v in box)
+    h, w = shape
+    xa, ya = max(0, int(np.floor(x1))), max(0, int(np.floor(y1)))
+    xb, yb = min(w, int(np.ceil(x2))), min(h, int(np.ceil(y2)))
+    if xb <= xa or yb <= ya or x2 <= x1 or y2 <= y1:
+        return None
+    yy, xx = np.mgrid[ya:yb, xa:xb]
+    cx, cy, rx, ry = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2, (y2 - y1) / 2
+    inside = ((xx + 0.5 - cx) / rx) ** 2 + ((yy + 0.5 - cy) / ry) ** 2 <= 1.0
+    return (slice(ya, yb), slice(xa, xb)), inside
+
+
+def fill_plane(plane: np.ndarray, boxes, mode: str = "blur", *, scale: float = 1.0) -> np.ndarray:
+    """Fill the ellipses inscribed in ``boxes`` of one ``(H, W)`` uint8 plane, in place.
+
+    Args:
+        plane: The image plane (modified in place and returned).
+        boxes: Mask boxes ``(x1, y1, x2, y2)`` in full-frame pixels.
+        mode: One of :data:`FILL_MODES`.
+        scale: Box scale for this plane (0.5 for 4:2:0 chroma).
+    """
+    import cv2
+
+    if mode not in FILL_MODES:
+        raise ValueError(f"mode must be one of {FILL_MODES}, got {mode!r}")
+    h, w = plane.shape
+    for box in boxes:
+        e = _ellipse(box, (h, w), scale)
+        if e is None:
+            continue
+        (sy, sx), inside = e
+        region = plane[sy, sx]
+        rh, rw = region.shape
+        size = max(rh, rw)
+        if mode == "solid":
+            plane[sy, sx][inside] = int(round(float(region[inside].mean())))
+            continue
+        b = block_size(mode, size)
+        if mode == "pixelate":
+            out = region.astype(np.float32)
+            for by in range(0, rh, b):
+                for bx in range(0, rw, b):
+                    blk = out[by:by + b, bx:bx + b]
+                    blk[...] = blk.mean()
+            filled = np.clip(np.round(out), 0, 255).astype(np.uint8)
+        else:  # blur: coarse average, smooth upsampling, Gaussian of one block
+            m = 2 * b  # margin so the Gaussian sees real surroundings, not a border
+            ya, yb = max(0, sy.start - m), min(h, sy.stop + m)
+            xa, xb = max(0, sx.start - m), min(w, sx.stop + m)
+            big = plane[ya:yb, xa:xb]
+            small = cv2.resize(big, (max(1, round(big.shape[1] / b)), max(1, round(big.shape[0] / b))),
+                               interpolation=cv2.INTER_AREA)
+            up = cv2.resize(small, (big.shape[1], big.shape[0]), interpolation=cv2.INTER_LINEAR)
+            up = cv2.GaussianBlur(up, (0, 0), float(b))
+            filled = up[sy.start - ya:sy.stop - ya, sx.start - xa:sx.stop - xa]
+        region[inside] = filled[inside]
+    return plane
+
+
+def fill_rgb(image: np.ndarray, boxes, mode: str = "blur") -> np.ndarray:
+    """Fill masks of an ``(H, W, C)`` uint8 image channel by channel; returns a new array."""
+    out = np.ascontiguousarray(image).copy()
+    for c in range(out.shape[2]):
+        ch = np.ascontiguousarray(out[:, :, c])
+        fill_plane(ch, boxes, mode)
+        out[:, :, c] = ch
+    return out
+
+
+def fill_yuv420(yuv: np.ndarray, width: int, height: int, boxes, mode: str = "blur") -> np.ndarray:
+    """Fill masks of a planar 4:2:0 frame as PyAV's ``to_ndarray()`` gives it, in place.
+
+    Args:
+        yuv: ``(height * 3 // 2, width)`` uint8: Y rows, then U and V (each ``height/2`` rows of
+            ``width/2``, packed two rows per row of ``width``).
+        width, height: Frame size (even).
+        boxes: Mask boxes in full-frame pixels.
+        mode: One of :data:`FILL_MODES`.
+    """
+    if yuv.shape != (height * 3 // 2, width):
+        raise ValueError(f"expected a ({height * 3 // 2}, {width}) yuv420p array, got {yuv.shape}")
+    y = yuv[:height]
+    fill_plane(y, boxes, mode)
+    cw, ch = width // 2, height // 2
+    flat = yuv[height:].reshape(-1)
+    for k in range(2):
+        plane = flat[k * cw * ch:(k + 1) * cw * ch].reshape(ch, cw)
+        fill_plane(plane, boxes, mode, scale=0.5)
+    return yuv
+
+
+def _laplacian(gray: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.Laplacian(gray.astype(np.float32), cv2.CV_32F, ksize=1)
+
+
+def mask_sharpness(gray: np.ndarray, box, mode: str) -> float | None:
+    """Variance of the Laplacian inside a mask ellipse (eroded 1 px; block interiors for pixelate).
+
+    Args:
+        gray: ``(H, W)`` luma (uint8 or float).
+        box: The mask box in full-frame pixels.
+        mode: The fill mode (selects which pixels count).
+
+    Returns:
+        The variance, or ``None`` when the mask has too few pixels to measure.
+    """
+    import cv2
+
+    e = _ellipse(box, gray.shape)
+    if e is None:
+        return None
+    (sy, sx), inside = e
+    inside = cv2.erode(inside.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    if mode == "pixelate":
+        rh, rw = inside.shape
+        b = block_size(mode, max(rh, rw))
+        yy, xx = np.mgrid[0:rh, 0:rw]
+        inside &= (yy % b != 0) & (yy % b != b - 1) & (xx % b != 0) & (xx % b != b - 1)
+    lap = _laplacian(gray[sy, sx])
+    vals = lap[inside]
+    if vals.size < 4:
+        return None
+    return float(vals.var())

@@ -1,0 +1,217 @@
+"""Masks: head-shaped padding, temporal dilation, rasterizing, and the mask log (JSONL).
+
+A face box from the detector covers forehead to chin. The mask is an **ellipse** inscribed in
+the box widened to ``pad_w`` (1.6x) and heightened to ``pad_h`` (1.8x) around a centre moved up
+by 0.1 face heights (hair, ears, forehead), and at least ``min_pad_px`` larger on each side
+(sub-pixel and motion slack for 10 px faces). The ellipse contains the whole face box (corner
+check: ``(0.5/0.8)^2 + (0.6/0.9)^2 < 1``).
+
+**Temporal dilation**: a face detected at frame ``t`` is also masked on frames ``t-k .. t+k``
+(``k`` default 3), its ellipse grown by ``grow_per_frame`` face sizes per side per frame of
+distance (a player running 5 m/s at 20 m moves ~6 px/frame at 1080p / 60 fps). Frames masked
+only through dilation are logged with ``dilated_from`` = the frame of the detection.
+
+Mask log ``<output stem>.masks.jsonl``: line 1 is a header
+``{"type": "caltennis.deface_masks", "schema_version": 1, "video": ..., "width", "height",
+"n_frames", "mode", "settings": {...}, "model_sha256"}``; then one line per mask
+``{"frame": int, "pts": float seconds, "box": [x1, y1, x2, y2] (the ellipse's bounding box,
+frame pixels), "face_box": [...] (the detection), "score": float, "pass": "full"|"motion"|
+"track", "dilated_from": int | null}``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.errors import FormatError
+
+__all__ = ["MaskEntry", "MaskSettings", "head_mask_box", "dilate_detections", "rasterize_masks",
+           "write_mask_log", "read_mask_log", "MASK_LOG_TYPE", "mask_log_path"]
+
+MASK_LOG_TYPE = "caltennis.deface_masks"
+
+
+@dataclass(frozen=True)
+class MaskSettings:
+    """Mask shape and temporal dilation (see module docstring)."""
+
+    pad_w: float = 1.6
+    pad_h: float = 1.8
+    shift_up: float = 0.1
+    min_pad_px: float = 3.0
+    dilate_frames: int = 3
+    grow_per_frame: float = 0.1
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MaskSettings":
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class MaskEntry:
+    """One logged mask (one line of the mask log)."""
+
+    frame: int
+    pts: float
+    box: tuple[float, float, float, float]
+    face_box: tuple[float, float, float, float]
+    score: float
+    pass_name: str
+    dilated_from: int | None = None
+
+    def to_dict(self) -> dict:
+        return {"frame": self.frame, "pts": round(self.pts, 6), "box": [round(v, 2) for v in self.box],
+                "face_box": [round(v, 2) for v in self.face_box], "score": round(self.score, 4),
+                "pass": self.pass_name, "dilated_from": self.dilated_from}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MaskEntry":
+        try:
+            return cls(int(d["frame"]), float(d["pts"]), tuple(float(v) for v in d["box"]),
+                       tuple(float(v) for v in d.get("face_box", d["box"])), float(d.get("score", 1.0)),
+                       str(d.get("pass", "?")), None if d.get("dilated_from") is None else int(d["dilated_from"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FormatError(f"mask log line is missing or has a bad field ({exc}): {d}") from exc
+
+
+def head_mask_box(face_box, width: int, height: int, settings: MaskSettings = MaskSettings(),
+                  grow: float = 0.0) -> tuple[float, float, float, float]:
+    """The bounding box of the head ellipse for a face box, clipped to the frame.
+
+    Args:
+        face_box: ``(x1, y1, x2, y2)`` of the detected face.
+        width, height: Frame size.
+        settings: Padding factors.
+        grow: Extra growth in face sizes per side (temporal dilation).
+
+    >>> head_mask_box((100, 100, 110, 112), 1920, 1080)
+    (97.0, 94.0, 113.0, 115.6)
+    """
+    x1, y1, x2, y2 = (float(v) for v in face_box)
+    fw, fh = x2 - x1, y2 - y1
+    size = max(fw, fh)
+    cx, cy = (x1 + x2) / 2, (y1 + y2) / 2 - settings.shift_up * fh
+    hw = max(settings.pad_w * fw / 2, fw / 2 + settings.min_pad_px) + grow * size
+    hh = max(settings.pad_h * fh / 2, fh / 2 + settings.min_pad_px) + grow * size
+    return (round(max(0.0, cx - hw), 2), round(max(0.0, cy - hh), 2),
+            round(min(float(width), cx + hw), 2), round(min(float(height), cy + hh), 2))
+
+
+def dilate_detections(dets: dict[int, list[tuple[tuple, float, str]]], frame: int, pts: float,
+                      width: int, height: int, n_frames: int | None,
+                      settings: MaskSettings = MaskSettings()) -> list[MaskEntry]:
+    """All masks of ``frame``: its own detections plus those within ``±dilate_frames``.
+
+    Args:
+        dets: frame index -> list of ``(face_box, score, pass)`` (frames ``frame ± k`` needed).
+        frame: The frame to build masks for.
+        pts: Its presentation time (seconds), logged.
+        width, height: Frame size.
+        n_frames: Number of frames when known (limits nothing; informational).
+        settings: Mask shape and dilation.
+    """
+    out = [MaskEntry(frame, pts, head_mask_box(b, width, height, settings), tuple(float(v) for v in b),
+                     float(s), p, None) for b, s, p in dets.get(frame, [])]
+    faces = [m.face_box for m in out]
+    for dt in range(1, settings.dilate_frames + 1):
+        for src in (frame - dt, frame + dt):
+            for b, s, p in dets.get(src, []):
+                if any(_iou(f, b) > 0.2 for f in faces):
+                    continue  # the same face is already detected (or dilated) on this frame
+                box = head_mask_box(b, width, height, settings, grow=settings.grow_per_frame * dt)
+                faces.append(tuple(float(v) for v in b))
+                out.append(MaskEntry(frame, pts, box, tuple(float(v) for v in b), float(s), p, src))
+    return out
+
+
+def _iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def rasterize_masks(boxes: Iterable, height: int, width: int, *, scale: float = 1.0) -> np.ndarray:
+    """Union of the mask ellipses inscribed in ``boxes`` as a ``(height, width)`` bool array.
+
+    Args:
+        boxes: Ellipse bounding boxes ``(x1, y1, x2, y2)`` in full-frame pixels.
+        height, width: Raster size.
+        scale: Multiply box coordinates by this first (0.5 for a 4:2:0 chroma plane).
+    """
+    mask = np.zeros((height, width), bool)
+    for b in boxes:
+        x1, y1, x2, y2 = (float(v) * scale for v in b)
+        if x2 <= x1 or y2 <= y1:
+            continue
+        xa, ya = max(0, int(np.floor(x1))), max(0, int(np.floor(y1)))
+        xb, yb = min(width, int(np.ceil(x2))), min(height, int(np.ceil(y2)))
+        if xb <= xa or yb <= ya:
+            continue
+        yy, xx = np.mgrid[ya:yb, xa:xb]
+        cx, cy, rx, ry = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2, (y2 - y1) / 2
+        inside = ((xx + 0.5 - cx) / rx) ** 2 + ((yy + 0.5 - cy) / ry) ** 2 <= 1.0
+        mask[ya:yb, xa:xb] |= inside
+    return mask
+
+
+def mask_log_path(video_output) -> Path:
+    """``<output stem>.masks.jsonl`` next to the output video."""
+    p = Path(video_output)
+    return p.with_name(p.stem + ".masks.jsonl")
+
+
+def write_mask_log(path, header: dict, entries: Iterable[MaskEntry]) -> Path:
+    """Write the mask log atomically (temporary name, then ``os.replace``)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps({"type": MASK_LOG_TYPE, "schema_version": 1, **header}) + "\n")
+            for e in entries:
+                fh.write(json.dumps(e.to_dict()) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_mask_log(path) -> tuple[dict, dict[int, list[MaskEntry]]]:
+    """Read a mask log: its header and the masks per frame.
+
+    Raises:
+        FormatError: When the file is not a caltennis mask log.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FormatError(f"mask log {path} does not exist; run `caltennis deface` first (it writes "
+                          "<output stem>.masks.jsonl next to the output)")
+    with open(path, encoding="utf-8") as fh:
+        lines: Iterator[str] = iter(fh.read().splitlines())
+    try:
+        header = json.loads(next(lines))
+    except (StopIteration, json.JSONDecodeError) as exc:
+        raise FormatError(f"{path}: empty or not JSON lines ({exc})") from exc
+    if header.get("type") != MASK_LOG_TYPE:
+        raise FormatError(f"{path}: first line must have type {MASK_LOG_TYPE!r}, got {header.get('type')!r}")
+    per: dict[int, list[MaskEntry]] = {}
+    for n, line in enumerate(lines, start=2):
+        if not line.strip():
+            continue
+        try:
+            e = MaskEntry.from_dict(json.loads(line))
+        except json.JSONDecodeError as exc:
+            raise FormatError(f"{path}:{n}: not JSON ({exc})") from exc
+        per.setdefault(e.frame, []).append(e)
+    return header, per
