@@ -1,0 +1,129 @@
+"""Put every view of a session on one clock and one frame: court-frame pose tracks in session time.
+
+For camera ``c`` with clock offset ``offset_s`` (and drift), a prediction row of video frame ``k``
+happened at ``session_time = pts_c[k] + offset_s (+ drift_ppm 1e-6 pts_c[k])``, where ``pts_c`` is
+the video's per-frame PTS (from the prediction's ``pts_s`` when present, else from the dataset's
+frame table). Each track becomes a :class:`~caltennis_data.predictions.interpolate.PoseTrack`
+(court frame, session time) that the pipeline queries on a uniform session grid at the true
+frame rate (linear interpolation between the two nearest frames, never across gaps or track
+breaks; paper Section "Temporal calibration").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from caltennis_data.errors import PredictionError
+from caltennis_data.geometry import Camera
+from caltennis_data.predictions.format import Predictions
+from caltennis_data.predictions.interpolate import PoseTrack
+from caltennis_data.predictions.lift import lift_points
+
+__all__ = ["ViewTracks", "prepare_view", "frame_rate_from_pts", "session_grid"]
+
+
+@dataclass(frozen=True, eq=False)
+class ViewTracks:
+    """One camera's predictions, lifted and on session time.
+
+    Attributes:
+        camera_id: The camera.
+        camera: Its calibration.
+        tracks: track id -> PoseTrack of court-frame joints (session time).
+        vertex_tracks: track id -> PoseTrack of court-frame vertices, when the model gave them.
+        betas: track id -> (times (T,), betas (T, B)), when given.
+        span_s: (first, last) session time the *video* covers (its frames, with or without people).
+        fps: The video's true frame rate (1 / median PTS spacing).
+        max_gap_s: Largest sample spacing interpolated across.
+        n_rows: Prediction rows used; n_masked_nonfinite: rows dropped by validation.
+    """
+
+    camera_id: str
+    camera: Camera
+    tracks: dict[int, PoseTrack]
+    vertex_tracks: dict[int, PoseTrack] | None
+    betas: dict[int, tuple[np.ndarray, np.ndarray]] | None
+    span_s: tuple[float, float]
+    fps: float
+    max_gap_s: float
+    n_rows: int = 0
+    n_masked_nonfinite: int = 0
+    info: dict = field(default_factory=dict)
+
+    def betas_at(self, track_id: int, times: np.ndarray) -> np.ndarray | None:
+        """(N, B) betas of a track at ``times`` (linear interpolation, held at the ends)."""
+        if self.betas is None or track_id not in self.betas:
+            return None
+        t, b = self.betas[track_id]
+        return np.stack([np.interp(times, t, b[:, k]) for k in range(b.shape[1])], axis=1)
+
+
+def frame_rate_from_pts(pts_s: np.ndarray) -> float:
+    """True frame rate (Hz) from per-frame PTS: 1 / median spacing of distinct frames."""
+    t = np.unique(np.asarray(pts_s, float))
+    if t.size < 2:
+        raise ValueError(f"need at least 2 distinct frame times to measure a frame rate, got {t.size}")
+    return float(1.0 / np.median(np.diff(t)))
+
+
+def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_ppm: float = 0.0,
+                 video_pts_s: np.ndarray | None = None, gap_frames: float = 2.5) -> ViewTracks:
+    """Lift one camera's predictions to the court frame and session time.
+
+    Args:
+        pred: Validated predictions of this camera video.
+        camera: Its calibration.
+        offset_s: ``session_time = pts + offset_s`` (from sync.json or the synthetic truth).
+        drift_ppm: Clock drift (sync.json), usually 0.
+        video_pts_s: (F,) the video's per-frame PTS; required when ``pred.pts_s`` is None, and
+            used for the video's time span (else the span of the predicted frames).
+        gap_frames: Interpolate across at most this many frame intervals (2.5 bridges one
+            dropped frame; longer gaps stay missing).
+
+    Raises:
+        PredictionError: frame indices beyond the video, or no PTS available.
+    """
+    src = pred.source
+    if pred.pts_s is not None:
+        pts = np.asarray(pred.pts_s, float)
+    elif video_pts_s is not None:
+        vp = np.asarray(video_pts_s, float)
+        if pred.frame_index.size and pred.frame_index.max() >= vp.size:
+            raise PredictionError(f"{src}: frame_index up to {pred.frame_index.max()} but video {pred.camera_id} "
+                                  f"has {vp.size} frames; are these predictions for another video?")
+        pts = vp[pred.frame_index]
+    else:
+        raise PredictionError(f"{src}: no 'pts_s' in the predictions and no frame table for camera "
+                              f"{pred.camera_id}; add pts_s or evaluate against the dataset")
+    to_session = lambda t: t + offset_s + drift_ppm * 1e-6 * t  # noqa: E731
+    times = to_session(pts)
+    ref = np.asarray(video_pts_s, float) if video_pts_s is not None else pts
+    fps = frame_rate_from_pts(ref) if np.unique(ref).size >= 2 else float("nan")
+    span = (float(to_session(ref.min())), float(to_session(ref.max())))
+    max_gap = gap_frames / fps if np.isfinite(fps) else 1.0
+    joints = lift_points(pred.joints_cam, camera)
+    verts = None if pred.vertices is None else lift_points(pred.vertices, camera)
+    tracks, vtracks, betas = {}, ({} if verts is not None else None), ({} if pred.betas is not None else None)
+    for tid in pred.track_ids:
+        rows = np.flatnonzero(pred.track_id == tid)
+        conf = None if pred.joint_conf is None else pred.joint_conf[rows]
+        tracks[int(tid)] = PoseTrack(times[rows], joints[rows], conf)
+        if vtracks is not None:
+            vtracks[int(tid)] = PoseTrack(times[rows], verts[rows])
+        if betas is not None:
+            o = np.argsort(times[rows])
+            betas[int(tid)] = (times[rows][o], np.asarray(pred.betas[rows][o], float))
+    return ViewTracks(pred.camera_id, camera, tracks, vtracks, betas, span, fps, max_gap,
+                      n_rows=len(pred), n_masked_nonfinite=int(pred.info.get("n_masked_nonfinite", 0)))
+
+
+def session_grid(views: list[ViewTracks], fps: float) -> np.ndarray:
+    """Uniform session times at ``fps`` covering every view's span: (T,) seconds."""
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    t0 = min(v.span_s[0] for v in views)
+    t1 = max(v.span_s[1] for v in views)
+    n = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
+    return t0 + np.arange(n) / fps

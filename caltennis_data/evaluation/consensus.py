@@ -1,0 +1,134 @@
+"""Maximum-likelihood consensus pose across views (paper appendix "Maximum-likelihood consensus pose").
+
+Each camera ``c`` measures a joint with Gaussian noise whose covariance is elongated along that
+camera's depth axis ``d_c`` (court frame): ``Sigma_c = s_perp^2 I + (s_par^2 - s_perp^2) d d^T``
+(in the camera frame this is ``diag(s_perp^2, s_perp^2, s_par^2)``; rotated to the world with
+``R_c2w Sigma R_c2w^T``). The MLE of the true position is the precision-weighted mean
+
+    P = (sum_c Sigma_c^-1)^-1 sum_c Sigma_c^-1 J_c,
+
+with ``Sigma^-1 = (I - d d^T) / s_perp^2 + d d^T / s_par^2``. Only the ratio ``s_par / s_perp``
+changes P. With ``axis="optical"`` (the paper's choice) ``d_c`` is the optical axis, so for a
+fixed set of valid views P is a fixed linear map of the inputs: one 3x3 matrix per view and per
+valid-view subset, precomputed, which makes the consensus as cheap as a weighted mean. With
+``axis="ray"`` ``d_c`` is the direction from the camera centre to each measured joint (exact for
+off-axis players; one 3x3 solve per joint).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+from typing import Sequence
+
+import numpy as np
+
+from caltennis_data.geometry import Camera
+
+__all__ = ["ConsensusParams", "depth_precision", "consensus_pose", "view_deviation"]
+
+
+@dataclass(frozen=True)
+class ConsensusParams:
+    """Noise model of the consensus.
+
+    Attributes:
+        sigma_perp_m: Std of the error across the depth axis (only the ratio matters for P).
+        sigma_par_m: Std along the depth axis. Default 5x ``sigma_perp_m`` (depth is the dominant
+            monocular error, paper Section 5; our choice of ratio).
+        axis: ``"optical"`` (camera z axis, the paper) or ``"ray"`` (camera-to-joint direction).
+    """
+
+    sigma_perp_m: float = 0.05
+    sigma_par_m: float = 0.25
+    axis: str = "optical"
+
+    def __post_init__(self) -> None:
+        if not (self.sigma_perp_m > 0 and self.sigma_par_m > 0):
+            raise ValueError(f"sigmas must be positive, got perp={self.sigma_perp_m}, par={self.sigma_par_m}")
+        if self.axis not in ("optical", "ray"):
+            raise ValueError(f"axis must be 'optical' or 'ray', got {self.axis!r}")
+
+
+def depth_precision(d: np.ndarray, params: ConsensusParams) -> np.ndarray:
+    """Precision matrices ``Sigma^-1`` for unit depth directions ``d`` (..., 3): returns (..., 3, 3)."""
+    d = np.asarray(d, float)
+    ddt = d[..., :, None] * d[..., None, :]
+    eye = np.eye(3)
+    return (eye - ddt) / params.sigma_perp_m**2 + ddt / params.sigma_par_m**2
+
+
+def consensus_pose(joints: Sequence[np.ndarray], cameras: Sequence[Camera],
+                   params: ConsensusParams = ConsensusParams()) -> np.ndarray:
+    """MLE consensus of V views' court-frame joints.
+
+    Args:
+        joints: V arrays (N, J, 3) in the court frame, NaN where a view has no estimate (a frame
+            or joint missing in one view is fused from the others).
+        cameras: The V cameras (for their depth axes and centres).
+        params: Noise model.
+
+    Returns:
+        (N, J, 3) consensus; NaN where no view has the joint.
+    """
+    if len(joints) != len(cameras) or not joints:
+        raise ValueError(f"need one camera per view, got {len(joints)} views and {len(cameras)} cameras")
+    X = np.stack([np.asarray(j, float) for j in joints])  # (V, N, J, 3)
+    V = X.shape[0]
+    ok = np.isfinite(X).all(axis=-1)  # (V, N, J)
+    Xz = np.where(ok[..., None], X, 0.0)
+    if params.axis == "optical":
+        A = np.stack([depth_precision(c.optical_axis, params) for c in cameras])  # (V, 3, 3)
+        out = np.full(X.shape[1:], np.nan)
+        code = np.zeros(ok.shape[1:], dtype=np.int64)
+        for v in range(V):
+            code |= ok[v].astype(np.int64) << v
+        for subset in product((0, 1), repeat=V):
+            bits = sum(b << v for v, b in enumerate(subset))
+            if bits == 0:
+                continue
+            sel = code == bits
+            if not sel.any():
+                continue
+            members = [v for v in range(V) if subset[v]]
+            P_inv = np.linalg.inv(sum(A[v] for v in members))
+            acc = np.zeros((int(sel.sum()), 3))
+            for v in members:
+                acc += Xz[v][sel] @ (P_inv @ A[v]).T
+            out[sel] = acc
+        return out
+    # ray axis: per-point precision
+    centres = np.stack([c.centre for c in cameras])  # (V, 3)
+    d = Xz - centres[:, None, None, :]
+    d /= np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    A = depth_precision(d, params) * ok[..., None, None]  # (V, N, J, 3, 3)
+    P = A.sum(axis=0)
+    b = np.einsum("vnjab,vnjb->nja", A, Xz)
+    any_ok = ok.any(axis=0)
+    out = np.full(X.shape[1:], np.nan)
+    out[any_ok] = np.linalg.solve(P[any_ok], b[any_ok][..., None])[..., 0]
+    return out
+
+
+def view_deviation(view_joints: np.ndarray, consensus: np.ndarray, camera: Camera | None = None,
+                   params: ConsensusParams = ConsensusParams()) -> dict[str, np.ndarray]:
+    """How far one view is from the consensus, per frame.
+
+    Args:
+        view_joints: (N, J, 3) court-frame joints of the view.
+        consensus: (N, J, 3) from :func:`consensus_pose`.
+        camera: When given, also the mean Mahalanobis distance under this view's noise model
+            (flags a bad view: large values mean the deviation is not along the depth axis).
+
+    Returns:
+        ``{"mean_m": (N,) mean joint distance, "depth_m": (N,) mean |deviation . optical axis|,
+        "mahalanobis": (N,) (only with camera)}``.
+    """
+    dev = np.asarray(view_joints, float) - np.asarray(consensus, float)
+    out = {"mean_m": np.sqrt(np.einsum("nji,nji->nj", dev, dev)).mean(axis=1)}
+    if camera is not None:
+        axis = camera.optical_axis
+        out["depth_m"] = np.abs(dev @ axis).mean(axis=1)
+        A = depth_precision(axis, params)
+        out["mahalanobis"] = np.sqrt(np.einsum("nji,ik,njk->nj", dev, A, dev)).mean(axis=1)
+    return out

@@ -1,0 +1,458 @@
+"""The multi-view consistency metrics: pure, vectorized functions of two views' joints.
+
+Every function takes the joints of one person seen by two cameras ``a`` and ``b``, lifted to the
+court frame (metres, Z up, ground at Z = 0) and aligned onto the same session times, as arrays of
+shape (N, J, 3) (N frames on a uniform grid at ``fps``), and returns one value per frame (N,),
+in SI units (metres, m/s). NaN inputs give NaN outputs for the affected frames (the pipeline
+counts them); nothing is silently dropped here. Definitions follow the paper's Section
+"Evaluation Metrics" (``../shared/paper/caltennis.tex``) and ``../shared/reference/pose_metrics.md``:
+
+* :func:`translation_error` ``||p_a - p_b||`` of the pelvis (joint 0 by default);
+* :func:`pose_error` mean over joints of ``||(J_a - p_a) - (J_b - p_b)||`` (pelvis-relative);
+* :func:`mpjpe` mean over joints of ``||J_a - J_b||`` in the court frame (no alignment);
+* :func:`pa_mpjpe` MPJPE after the similarity Procrustes (Umeyama, with scale, reflection-safe)
+  that best maps ``a`` onto ``b``;
+* :func:`pve` like :func:`pose_error` over mesh vertices, offset by the *joint* pelvis;
+* :func:`foot_velocity_disagreement` mean over foot joints of ``||v_a - v_b||`` (m/s), with
+  central-difference velocities at the true frame rate;
+* :func:`foot_height_disagreement` mean over foot joints of ``|z_a - z_b|``;
+* :func:`stability_distance` per view, the distance of the CoM ground projection (or of the
+  extrapolated CoM, Hof et al. 2005) to the convex hull of the grounded foot joints, 0 inside;
+  :func:`stability_disagreement` the cross-view absolute difference;
+* :func:`shape_consistency` betas distance (within one model), limb-length and joint-height
+  differences.
+
+Thresholds and joint choices are the fields of :class:`MetricParams` (defaults documented there
+and in ``docs/evaluation.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from itertools import combinations
+from typing import Any, Sequence
+
+import numpy as np
+
+from caltennis_data.predictions.joints import JointSet, com_weights, get_joint_set
+
+__all__ = [
+    "MetricParams",
+    "GRAVITY_MPS2",
+    "pelvis_position",
+    "translation_error",
+    "pose_error",
+    "mpjpe",
+    "similarity_procrustes",
+    "pa_mpjpe",
+    "pve",
+    "central_velocity",
+    "foot_velocity_disagreement",
+    "foot_height_disagreement",
+    "grounded_mask",
+    "hull_distance",
+    "centre_of_mass",
+    "stability_distance",
+    "stability_disagreement",
+    "contact_disagreement",
+    "limb_lengths",
+    "joint_height",
+    "shape_consistency",
+]
+
+#: Standard gravity (m/s^2), for the extrapolated centre of mass.
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class MetricParams:
+    """Documented parameters of the metric suite (all SI).
+
+    Attributes:
+        pelvis: Joints whose mean is the pelvis for translation/pose error. Default ``(0,)``
+            (the pelvis joint, as the paper's translation ``tau``; WHAM-style ``(1, 2)`` hip mean
+            is the alternative).
+        toe_height_m: A toe joint (10/11) is grounded when at most this high (HuMoR uses 0.04,
+            EDGE-derived skating 0.05). Default 0.05.
+        ankle_height_m: An ankle joint (7/8) is grounded when at most this high (HuMoR/EDGE 0.08;
+            we allow 0.10 because the SMPL ankle joint of a flat foot sits ~0.08 m up). Default 0.10.
+        contact_speed_mps: ...and its speed is below this (HuMoR 0.005 m/frame at 30 fps = 0.15
+            m/s; WHAM/EDGE 0.01 m/frame = 0.3 m/s). Default 0.3 m/s.
+        xcom_leg_length_m: Pendulum length ``l`` of the extrapolated CoM (Hof et al. 2005,
+            J. Biomech. 38:1-8: XcoM = CoM + v sqrt(l/g)); None = per frame, mean over sides of
+            thigh + shank + ankle height from the joints.
+        com_sex: de Leva column used for the CoM weights (``"neutral"`` = mean of male/female).
+    """
+
+    pelvis: tuple[int, ...] = (0,)
+    toe_height_m: float = 0.05
+    ankle_height_m: float = 0.10
+    contact_speed_mps: float = 0.3
+    xcom_leg_length_m: float | None = None
+    com_sex: str = "neutral"
+
+    def __post_init__(self) -> None:
+        for name in ("toe_height_m", "ankle_height_m", "contact_speed_mps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.xcom_leg_length_m is not None and not self.xcom_leg_length_m > 0:
+            raise ValueError(f"xcom_leg_length_m must be positive or None, got {self.xcom_leg_length_m}")
+        object.__setattr__(self, "pelvis", tuple(int(i) for i in self.pelvis))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly form with ``"type"``."""
+        return {"type": "caltennis.metric_params", **asdict(self), "pelvis": list(self.pelvis)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "MetricParams":
+        """Inverse of :meth:`to_dict`."""
+        kw = {k: v for k, v in d.items() if k != "type"}
+        if "pelvis" in kw:
+            kw["pelvis"] = tuple(kw["pelvis"])
+        return cls(**kw)
+
+
+def _f64(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)
+
+
+def _check_pair(ja: np.ndarray, jb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ja, jb = _f64(ja), _f64(jb)
+    if ja.shape != jb.shape or ja.ndim != 3 or ja.shape[-1] != 3:
+        raise ValueError(f"joints of both views must have the same shape (N, J, 3), got {ja.shape} and {jb.shape}")
+    return ja, jb
+
+
+def _norm(x: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis (explicit sum of squares: fastest for 2 or 3 components)."""
+    if x.shape[-1] == 3:
+        return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
+    if x.shape[-1] == 2:
+        return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1])
+    return np.sqrt(np.einsum("...i,...i->...", x, x))
+
+
+# -- position metrics -------------------------------------------------------------------------------
+def pelvis_position(joints: np.ndarray, pelvis: Sequence[int] = (0,)) -> np.ndarray:
+    """Mean of the ``pelvis`` joints: (N, J, 3) -> (N, 3)."""
+    j = _f64(joints)
+    idx = list(pelvis)
+    return j[:, idx[0]] if len(idx) == 1 else j[:, idx].mean(axis=1)
+
+
+def translation_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = (0,)) -> np.ndarray:
+    """Per-frame pelvis distance ``||p_a - p_b||`` (m), symmetric in a and b.
+
+    Args:
+        ja, jb: (N, J, 3) court-frame joints of views a and b.
+        pelvis: Joints averaged into the pelvis.
+
+    Returns:
+        (N,) metres.
+    """
+    ja, jb = _check_pair(ja, jb)
+    return _norm(pelvis_position(ja, pelvis) - pelvis_position(jb, pelvis))
+
+
+def pose_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = (0,)) -> np.ndarray:
+    """Per-frame mean joint distance after removing each view's pelvis (m): (N,)."""
+    ja, jb = _check_pair(ja, jb)
+    d = ja - jb
+    d -= pelvis_position(d, pelvis).copy()[:, None, :]  # p_a - p_b is the pelvis of the difference
+    return _norm(d).mean(axis=1)
+
+
+def mpjpe(ja: np.ndarray, jb: np.ndarray) -> np.ndarray:
+    """Per-frame mean joint distance in the court frame, no alignment (m): (N,)."""
+    ja, jb = _check_pair(ja, jb)
+    return _norm(ja - jb).mean(axis=1)
+
+
+def _procrustes_centered(src: np.ndarray, dst: np.ndarray):
+    mu_s, mu_d = src.mean(axis=1), dst.mean(axis=1)
+    xs, xd = src - mu_s[:, None], dst - mu_d[:, None]
+    var_s = np.sum(xs * xs, axis=(1, 2))
+    cov = xs.transpose(0, 2, 1) @ xd  # K = X_s^T X_d = sum_k x_k y_k^T, (N, 3, 3)
+    u, sv, vt = np.linalg.svd(cov)
+    d = np.where(np.linalg.det(u) * np.linalg.det(vt) < 0, -1.0, 1.0)
+    vt[:, 2, :] *= d[:, None]  # Z V^T
+    R = vt.transpose(0, 2, 1) @ u.transpose(0, 2, 1)  # R = V Z U^T
+    sv[:, 2] *= d
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = sv.sum(axis=1) / var_s  # tr(R K) = sum of singular values after the sign fix
+    return scale, R, mu_s, mu_d, xs, xd
+
+
+def similarity_procrustes(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Best similarity transform per frame mapping ``src`` onto ``dst`` (Umeyama 1991).
+
+    Minimizes ``sum_k ||s R x_k + t - y_k||^2`` over scale ``s > 0``, proper rotation ``R`` (the
+    reflection case is excluded with ``Z = diag(1, 1, sign det(U V^T))``) and ``t``, with
+    ``K = sum_k (x_k - mu_x)(y_k - mu_y)^T = U S V^T``, ``R = V Z U^T``,
+    ``s = tr(R K) / sum_k ||x_k - mu_x||^2``, ``t = mu_y - s R mu_x``.
+
+    Args:
+        src, dst: (N, J, 3).
+
+    Returns:
+        scale (N,), R (N, 3, 3), t (N, 3), such that ``aligned = s * src @ R^T + t``.
+    """
+    src, dst = _f64(src), _f64(dst)
+    scale, R, mu_s, mu_d, _, _ = _procrustes_centered(src, dst)
+    t = mu_d - scale[:, None] * (R @ mu_s[:, :, None])[:, :, 0]
+    return scale, R, t
+
+
+def pa_mpjpe(ja: np.ndarray, jb: np.ndarray) -> np.ndarray:
+    """Per-frame MPJPE after aligning view a onto view b with :func:`similarity_procrustes` (m).
+
+    Invariant to any similarity transform (rotation, translation, positive scale) of view a.
+    """
+    ja, jb = _check_pair(ja, jb)
+    scale, R, _, _, xs, xd = _procrustes_centered(ja, jb)
+    # aligned - dst = s R (x - mu_x) + mu_y - y = s R x_c - y_c (centred coordinates)
+    resid = xs @ (R.transpose(0, 2, 1) * scale[:, None, None])
+    resid -= xd
+    return _norm(resid).mean(axis=1)
+
+
+def pve(va: np.ndarray, vb: np.ndarray, pelvis_a: np.ndarray, pelvis_b: np.ndarray) -> np.ndarray:
+    """Per-frame mean vertex distance after removing each view's *joint* pelvis (m).
+
+    Args:
+        va, vb: (N, V, 3) court-frame vertices.
+        pelvis_a, pelvis_b: (N, 3) the pelvis joints of the same frames (not a vertex mean).
+    """
+    va, vb = _check_pair(va, vb)
+    d = (va - vb) - (_f64(pelvis_a) - _f64(pelvis_b))[:, None, :]
+    return _norm(d).mean(axis=1)
+
+
+# -- footwork ---------------------------------------------------------------------------------------
+def central_velocity(x: np.ndarray, fps: float) -> np.ndarray:
+    """Central-difference velocity on a uniform grid: ``v[t] = (x[t+1] - x[t-1]) * fps / 2``.
+
+    Args:
+        x: (N, ...) positions (m) sampled at ``fps`` (the true frame rate, Hz).
+        fps: Sampling rate of the grid.
+
+    Returns:
+        (N, ...) m/s; NaN at the first and last frame and next to NaN samples.
+    """
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    x = _f64(x)
+    v = np.full_like(x, np.nan)
+    if len(x) >= 3:
+        v[1:-1] = (x[2:] - x[:-2]) * (0.5 * fps)
+    return v
+
+
+def foot_velocity_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float,
+                               feet: Sequence[int] = (7, 8, 10, 11)) -> np.ndarray:
+    """Per-frame mean over foot joints of ``||v_a - v_b||`` (m/s), the paper's E_skate term."""
+    ja, jb = _check_pair(ja, jb)
+    f = list(feet)
+    return _norm(central_velocity(ja[:, f] - jb[:, f], fps)).mean(axis=1)
+
+
+def foot_height_disagreement(ja: np.ndarray, jb: np.ndarray, feet: Sequence[int] = (7, 8, 10, 11)) -> np.ndarray:
+    """Per-frame mean over foot joints of ``|h_a - h_b|``, h = court Z (m), the paper's E_height."""
+    ja, jb = _check_pair(ja, jb)
+    f = list(feet)
+    return np.abs(ja[:, f, 2] - jb[:, f, 2]).mean(axis=1)
+
+
+# -- stability --------------------------------------------------------------------------------------
+def centre_of_mass(joints: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Whole-body CoM ``sum_j w_j J_j``: (N, J, 3), (J,) -> (N, 3) (weights from :func:`com_weights`)."""
+    return np.einsum("nji,j->ni", _f64(joints), _f64(weights))
+
+
+def grounded_mask(foot_joints: np.ndarray, fps: float, height_thr_m: np.ndarray, speed_thr_mps: float) -> np.ndarray:
+    """Which foot joints touch the ground: height <= threshold **and** speed < threshold.
+
+    Args:
+        foot_joints: (N, K, 3) court-frame foot joints.
+        fps: Frame rate of the grid (for the speed).
+        height_thr_m: (K,) height threshold per foot joint.
+        speed_thr_mps: Speed threshold.
+
+    Returns:
+        (N, K) bool; False where the speed is undefined (first/last frame, NaN neighbours).
+    """
+    fj = _f64(foot_joints)
+    speed = _norm(central_velocity(fj, fps))
+    with np.errstate(invalid="ignore"):
+        return (fj[..., 2] <= np.asarray(height_thr_m, float)) & (speed < speed_thr_mps)
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    denom = np.einsum("...i,...i->...", ab, ab)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(denom > 0, np.einsum("...i,...i->...", p - a, ab) / np.where(denom > 0, denom, 1.0), 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    return _norm(p - (a + s[..., None] * ab))
+
+
+def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def hull_distance(point: np.ndarray, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Distance from ``point`` to the convex hull of the masked ``pts`` in the plane, 0 inside.
+
+    Exact and vectorized for small K: the hull's boundary is a union of segments between pairs
+    of the points, so the distance from outside is the minimum over all pair segments (a single
+    point is a degenerate segment); a point is inside iff it lies in a triangle of three of the
+    points (Caratheodory's theorem in 2D).
+
+    Args:
+        point: (N, 2).
+        pts: (N, K, 2).
+        mask: (N, K) which points belong to the set.
+
+    Returns:
+        (N,) distance; NaN where the set is empty.
+    """
+    p, q, m = _f64(point), _f64(pts), np.asarray(mask, bool)
+    n, k = m.shape
+    best = np.full(n, np.inf)
+    for i in range(k):
+        d = _norm(p - q[:, i])
+        best = np.where(m[:, i], np.minimum(best, d), best)
+    for i, j in combinations(range(k), 2):
+        d = _point_segment_distance(p, q[:, i], q[:, j])
+        best = np.where(m[:, i] & m[:, j], np.minimum(best, d), best)
+    for i, j, l in combinations(range(k), 3):
+        a, b, c = q[:, i], q[:, j], q[:, l]
+        d1, d2, d3 = _cross2(b - a, p - a), _cross2(c - b, p - b), _cross2(a - c, p - c)
+        inside = ((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))
+        best = np.where(m[:, i] & m[:, j] & m[:, l] & inside, 0.0, best)
+    return np.where(m.any(axis=1), best, np.nan)
+
+
+def _foot_setup(js: JointSet, params: MetricParams) -> tuple[list[int], np.ndarray]:
+    feet = list(js.feet)  # L ankle, R ankle, L toe, R toe
+    thr = np.array([params.ankle_height_m, params.ankle_height_m, params.toe_height_m, params.toe_height_m])
+    return feet, thr
+
+
+def _leg_length(j: np.ndarray, js: JointSet) -> np.ndarray:
+    sides = []
+    for s in (0, 1):
+        thigh = _norm(j[:, js.hips[s]] - j[:, js.knees[s]])
+        shank = _norm(j[:, js.knees[s]] - j[:, js.ankles[s]])
+        sides.append(thigh + shank + np.clip(j[:, js.ankles[s], 2], 0.0, None))
+    return 0.5 * (sides[0] + sides[1])
+
+
+def stability_distance(joints: np.ndarray, fps: float, joint_set: str | JointSet = "smpl24",
+                       params: MetricParams = MetricParams(), *, xcom: bool = False,
+                       grounded: np.ndarray | None = None) -> np.ndarray:
+    """Per-view stability: distance of the CoM (or XcoM) ground projection to the support hull.
+
+    The support polygon is the convex hull of the foot joints (ankles, toes) that are grounded
+    by :func:`grounded_mask` with ``params``' thresholds; the CoM uses de Leva segment weights
+    (:func:`~caltennis_data.predictions.joints.com_weights`). With ``xcom=True`` the point is the
+    extrapolated CoM of Hof et al. (2005): ``XcoM = CoM + v_CoM * sqrt(l / g)``, with horizontal
+    CoM velocity by central differences and ``l`` from ``params.xcom_leg_length_m``.
+
+    Args:
+        joints: (N, J, 3) court-frame joints of one view.
+        fps: Grid frame rate (Hz).
+        joint_set: Joint-set name of ``joints``.
+        params: Thresholds.
+        xcom: Use the extrapolated CoM.
+        grounded: Optional precomputed (N, 4) grounded mask for (L/R ankle, L/R toe).
+
+    Returns:
+        (N,) metres, 0 inside the hull, NaN where no foot joint is grounded (flight phase) or the
+        CoM velocity is undefined (XcoM at the ends).
+    """
+    js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
+    j = _f64(joints)
+    feet, thr = _foot_setup(js, params)
+    if grounded is None:
+        grounded = grounded_mask(j[:, feet], fps, thr, params.contact_speed_mps)
+    com = centre_of_mass(j, com_weights(js, params.com_sex))
+    point = com[:, :2]
+    if xcom:
+        leg = _leg_length(j, js) if params.xcom_leg_length_m is None else params.xcom_leg_length_m
+        point = point + central_velocity(com[:, :2], fps) * np.sqrt(np.asarray(leg) / GRAVITY_MPS2)[..., None]
+    return hull_distance(point, j[:, feet, :2], grounded)
+
+
+def stability_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | JointSet = "smpl24",
+                           params: MetricParams = MetricParams(), *, xcom: bool = False) -> np.ndarray:
+    """Cross-view ``|E_stab^a - E_stab^b|`` per frame (m); NaN where either view has no support."""
+    ja, jb = _check_pair(ja, jb)
+    return np.abs(stability_distance(ja, fps, joint_set, params, xcom=xcom)
+                  - stability_distance(jb, fps, joint_set, params, xcom=xcom))
+
+
+def contact_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | JointSet = "smpl24",
+                         params: MetricParams = MetricParams()) -> np.ndarray:
+    """Fraction of the 4 foot joints whose grounded state differs between the views, per frame."""
+    js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
+    ja, jb = _check_pair(ja, jb)
+    feet, thr = _foot_setup(js, params)
+    ga = grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps)
+    gb = grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps)
+    out = (ga != gb).mean(axis=1)
+    undefined = np.isnan(central_velocity(ja[:, feet[0]] + jb[:, feet[0]], fps)[:, 0])
+    return np.where(undefined, np.nan, out)
+
+
+# -- shape ------------------------------------------------------------------------------------------
+def limb_lengths(joints: np.ndarray, joint_set: str | JointSet = "smpl24") -> tuple[list[str], np.ndarray]:
+    """Bone lengths of :meth:`JointSet.limb_pairs`: returns (names, (N, B) metres)."""
+    js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
+    j = _f64(joints)
+    pairs = js.limb_pairs()
+    a = [p for p, _ in pairs.values()]
+    b = [q for _, q in pairs.values()]
+    return list(pairs), _norm(j[:, a] - j[:, b])
+
+
+def joint_height(joints: np.ndarray, joint_set: str | JointSet = "smpl24") -> np.ndarray:
+    """A stature proxy from joints only (m): leg (shank + thigh, mean of sides) plus the spine chain.
+
+    ``height = mean_side(|ankle-knee| + |knee-hip|) + |pelvis-spine1| + |spine1-spine2| +
+    |spine2-spine3| + |spine3-neck| + |neck-head|``; pose-invariant (a sum of bone lengths), it
+    misses the ankle height and the top of the head, so compare it across views, not to a tape.
+    """
+    js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
+    j = _f64(joints)
+    leg = 0.0
+    for s in (0, 1):
+        leg = leg + _norm(j[:, js.ankles[s]] - j[:, js.knees[s]]) + _norm(j[:, js.knees[s]] - j[:, js.hips[s]])
+    chain = (0, 3, 6, 9, js.neck, js.head)
+    spine = sum(_norm(j[:, chain[i]] - j[:, chain[i + 1]]) for i in range(len(chain) - 1))
+    return 0.5 * leg + spine
+
+
+def shape_consistency(ja: np.ndarray, jb: np.ndarray, joint_set: str | JointSet = "smpl24",
+                      betas_a: np.ndarray | None = None, betas_b: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per-frame shape disagreement between two views of one model.
+
+    Returns:
+        ``{"limb_length_m": (N,) mean |len_a - len_b| over bones, "height_m": (N,) |h_a - h_b|,
+        "betas_l2": (N,) ||beta_a - beta_b|| or NaN without betas}``. Betas are only comparable
+        within one model (both views come from the same model here).
+    """
+    ja, jb = _check_pair(ja, jb)
+    _, la = limb_lengths(ja, joint_set)
+    _, lb = limb_lengths(jb, joint_set)
+    out = {
+        "limb_length_m": np.abs(la - lb).mean(axis=1),
+        "height_m": np.abs(joint_height(ja, joint_set) - joint_height(jb, joint_set)),
+    }
+    if betas_a is not None and betas_b is not None:
+        ba, bb = _f64(betas_a), _f64(betas_b)
+        k = min(ba.shape[1], bb.shape[1])
+        out["betas_l2"] = _norm(ba[:, :k] - bb[:, :k])
+    else:
+        out["betas_l2"] = np.full(len(ja), np.nan)
+    return out

@@ -1,0 +1,380 @@
+"""Score a model's per-view predictions with the multi-view consistency metrics.
+
+:func:`evaluate_session` does the work from explicit inputs (predictions per camera, calibration,
+clock offsets, per-frame PTS): lift each view to the court frame, put it on session time,
+associate persons across views per camera pair, then compute every metric of
+:mod:`caltennis_data.evaluation.suite` frame by frame, streamed in chunks. :func:`evaluate` reads
+those inputs from a packed dataset root (:class:`caltennis_data.dataset.DatasetRoot`) for one or
+several models. Frames that cannot be scored are counted by reason, never silently dropped
+(:attr:`EvaluationResult.exclusions`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from itertools import combinations
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from caltennis_data.errors import PredictionError, UsageError
+from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
+from caltennis_data.evaluation.association import AssociationParams, associate
+from caltennis_data.evaluation.consensus import ConsensusParams
+from caltennis_data.evaluation.metrics import MetricParams
+from caltennis_data.evaluation.suite import METRIC_COLUMNS, SCENE_COLUMNS, stream_pair_metrics
+from caltennis_data.geometry import Camera
+from caltennis_data.predictions.directory import load_prediction_dir
+from caltennis_data.predictions.format import Predictions, validate
+from caltennis_data.predictions.joints import get_joint_set
+from caltennis_data.units import Pathlike
+
+__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "SUMMARY_METRICS"]
+
+#: summary key -> (per-frame column, factor to the summary unit)
+SUMMARY_METRICS: dict[str, tuple[str, float]] = {
+    "translation_mm": ("translation_m", 1000.0),
+    "pose_mm": ("pose_m", 1000.0),
+    "mpjpe_mm": ("mpjpe_m", 1000.0),
+    "pa_mpjpe_mm": ("pa_mpjpe_m", 1000.0),
+    "pve_mm": ("pve_m", 1000.0),
+    "foot_vel_mps": ("foot_vel_mps", 1.0),
+    "foot_height_mm": ("foot_height_m", 1000.0),
+    "stability_mm": ("stability_m", 1000.0),
+    "stability_xcom_mm": ("stability_xcom_m", 1000.0),
+    "contact_disagreement": ("contact_disagreement", 1.0),
+    "consensus_dev_mm": ("consensus_dev_a_m", 1000.0),  # pooled with _b below
+}
+SHAPE_METRICS: dict[str, tuple[str, float]] = {
+    "limb_length_mm": ("limb_length_m", 1000.0),
+    "height_mm": ("height_m", 1000.0),
+    "betas_l2": ("betas_l2", 1.0),
+}
+STRING_COLUMNS = ("model", "session_id", "camera_a", "camera_b", "pair", "person")
+INT_COLUMNS = ("frame", "track_a", "track_b")
+
+
+def _stats(values: np.ndarray) -> dict[str, float | int | None]:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"mean": None, "median": None, "p25": None, "p75": None, "n_frames": 0}
+    p25, med, p75 = np.percentile(v, [25, 50, 75])
+    return {"mean": float(v.mean()), "median": float(med), "p25": float(p25), "p75": float(p75),
+            "n_frames": int(v.size)}
+
+
+@dataclass
+class EvaluationResult:
+    """Per-frame scores of one or more models, with what was excluded and why.
+
+    Attributes:
+        chunks: Per-frame column chunks (each a dict of equal-length arrays); see :meth:`column`.
+        exclusions: One row per (model, session, camera pair) with frame counts by reason.
+        matches: One row per matched (model, session, pair, track_a, track_b).
+        notes: Per (model, session): masked non-finite rows, cameras without partner views, fps.
+        params: The parameters used (metrics, consensus, association).
+    """
+
+    chunks: list[dict[str, np.ndarray]] = field(default_factory=list)
+    exclusions: list[dict[str, Any]] = field(default_factory=list)
+    matches: list[dict[str, Any]] = field(default_factory=list)
+    notes: list[dict[str, Any]] = field(default_factory=list)
+    params: dict[str, Any] = field(default_factory=dict)
+
+    # -- access ---------------------------------------------------------------------------------
+    @property
+    def n_rows(self) -> int:
+        """Scored (frame, pair, person) rows."""
+        return sum(len(c["frame"]) for c in self.chunks)
+
+    def column(self, name: str) -> np.ndarray:
+        """One per-frame column over all chunks."""
+        if not self.chunks:
+            return np.zeros(0)
+        return np.concatenate([c[name] for c in self.chunks])
+
+    @property
+    def models(self) -> list[str]:
+        """Models in order of appearance."""
+        seen: list[str] = []
+        for c in self.chunks:
+            m = str(c["model"][0]) if len(c["model"]) else None
+            if m is not None and m not in seen:
+                seen.append(m)
+        for e in self.exclusions:
+            if e["model"] not in seen:
+                seen.append(e["model"])
+        return seen
+
+    def merged(self, other: "EvaluationResult") -> "EvaluationResult":
+        """Both results together (e.g. several models or sessions)."""
+        return EvaluationResult(self.chunks + other.chunks, self.exclusions + other.exclusions,
+                                self.matches + other.matches, self.notes + other.notes,
+                                {**self.params, **other.params})
+
+    # -- summaries ------------------------------------------------------------------------------
+    def summary(self) -> dict[str, Any]:
+        """The ``summary.json`` object: per model, each metric's mean/median/p25/p75/n_frames.
+
+        Distances are in mm, velocities in m/s; ``pve_mm`` is null when no view had vertices;
+        ``shape`` holds ``limb_length_mm``, ``height_mm``, ``betas_l2``; ``excluded`` the frame
+        counts by reason.
+        """
+        models: dict[str, Any] = {}
+        model_col = self.column("model").astype(str) if self.chunks else np.zeros(0, str)
+        for m in self.models:
+            sel = model_col == m
+            entry: dict[str, Any] = {}
+            for key, (col, f) in SUMMARY_METRICS.items():
+                if key == "consensus_dev_mm":
+                    vals = np.concatenate([self.column("consensus_dev_a_m")[sel], self.column("consensus_dev_b_m")[sel]])
+                else:
+                    vals = self.column(col)[sel] if self.chunks else np.zeros(0)
+                s = _stats(vals * f)
+                entry[key] = None if (key == "pve_mm" and s["n_frames"] == 0) else s
+            entry["shape"] = {k: _stats((self.column(c)[sel] if self.chunks else np.zeros(0)) * f)
+                              for k, (c, f) in SHAPE_METRICS.items()}
+            ex = [e for e in self.exclusions if e["model"] == m]
+            keys = ("grid_frames", "no_overlap", "missing_predictions", "unmatched_person", "matched")
+            entry["excluded"] = {k: int(sum(e.get(k, 0) for e in ex)) for k in keys}
+            entry["excluded"]["nonfinite_rows_masked"] = int(sum(n.get("n_masked_nonfinite", 0) for n in self.notes
+                                                                 if n["model"] == m))
+            entry["excluded"]["single_view_cameras"] = sorted({f"{n['session_id']}/{c}" for n in self.notes
+                                                               if n["model"] == m for c in n.get("single_view", [])})
+            entry["n_rows"] = int(sel.sum())
+            entry["sessions"] = sorted({e["session_id"] for e in ex})
+            models[m] = entry
+        return {"type": "caltennis.evaluation_summary", "schema_version": 1, "models": models,
+                "params": self.params}
+
+    def table(self) -> str:
+        """The paper's table as text: per model, mean (median) of each metric."""
+        s = self.summary()["models"]
+        cols = [("Translation", "translation_mm"), ("Pose", "pose_mm"), ("MPJPE", "mpjpe_mm"),
+                ("PA-MPJPE", "pa_mpjpe_mm"), ("PVE", "pve_mm"), ("Foot-Vel", "foot_vel_mps"),
+                ("Foot-Height", "foot_height_mm"), ("Stability", "stability_mm")]
+        head = f"{'model':<16}" + "".join(f"{c:>16}" for c, _ in cols)
+        lines = [head, f"{'':<16}" + "".join(f"{'(m/s)' if k.endswith('mps') else '(mm)':>16}" for _, k in cols)]
+        for m, e in s.items():
+            row = f"{m:<16}"
+            for _, k in cols:
+                st = e.get(k)
+                if not st or st["n_frames"] == 0:
+                    row += f"{'-':>16}"
+                else:
+                    fmt = "{:.2f} ({:.2f})" if k.endswith("mps") else "{:.0f} ({:.0f})"
+                    row += f"{fmt.format(st['mean'], st['median']):>16}"
+            lines.append(row)
+        lines.append("mean (median) over scored frames, camera pairs and persons")
+        return "\n".join(lines)
+
+    def to_arrow(self):
+        """All per-frame rows as a ``pyarrow.Table`` (the ``per_frame.parquet`` schema)."""
+        import pyarrow as pa
+
+        names = list(STRING_COLUMNS) + ["time_s"] + list(INT_COLUMNS) + list(METRIC_COLUMNS) + list(SCENE_COLUMNS)
+        if not self.chunks:
+            return pa.table({n: pa.array([], type=pa.string() if n in STRING_COLUMNS else
+                                          (pa.int64() if n in INT_COLUMNS else pa.float64())) for n in names})
+        tables = []
+        for c in self.chunks:
+            cols = {}
+            for n in names:
+                v = c[n]
+                cols[n] = pa.array(v.astype(str)) if n in STRING_COLUMNS else pa.array(v)
+            tables.append(pa.table(cols))
+        return pa.concat_tables(tables)
+
+
+def _check_inputs(predictions_by_camera: Mapping[str, Predictions], cameras: Mapping[str, Camera],
+                  offsets_s: Mapping[str, Any], session_id: str | None) -> tuple[str, str, str]:
+    if not predictions_by_camera:
+        raise UsageError("no predictions given for this session")
+    models = {(p.model, p.model_version) for p in predictions_by_camera.values()}
+    if len(models) > 1:
+        raise PredictionError(f"one model per evaluation call; got {sorted(models)} (files: "
+                              f"{[p.source for p in predictions_by_camera.values()]})")
+    sessions = {p.session_id for p in predictions_by_camera.values()}
+    sid = session_id or next(iter(sessions))
+    for cam, p in predictions_by_camera.items():
+        if p.session_id != sid:
+            raise PredictionError(f"{p.source}: session_id {p.session_id!r} but evaluating session {sid!r}")
+        if p.camera_id != cam:
+            raise PredictionError(f"{p.source}: camera_id {p.camera_id!r} filed under camera {cam!r}")
+        if cam not in cameras:
+            raise PredictionError(f"{p.source}: camera {cam!r} does not exist in session {sid!r} "
+                                  f"(cameras: {sorted(cameras)}); check the file name / camera_id")
+        if cam not in offsets_s:
+            raise PredictionError(f"{p.source}: no clock offset for camera {cam!r} in session {sid!r}; "
+                                  "run `caltennis sync` or give its offset")
+    model, version = next(iter(models))
+    return sid, model, version
+
+
+def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: Mapping[str, Camera],
+                     offsets_s: Mapping[str, float], pts_by_camera: Mapping[str, np.ndarray] | None = None, *,
+                     fps: float | None = None, session_id: str | None = None,
+                     drift_ppm: Mapping[str, float] | None = None,
+                     params: MetricParams = MetricParams(), consensus: ConsensusParams = ConsensusParams(),
+                     association: AssociationParams = AssociationParams(),
+                     pairs: Sequence[tuple[str, str]] | None = None,
+                     chunk_frames: int = 20000, workers: int = 2) -> EvaluationResult:
+    """Score one model on one session from explicit inputs.
+
+    Args:
+        predictions_by_camera: camera id -> :class:`Predictions` (one model, one session).
+        cameras: camera id -> calibration (court frame).
+        offsets_s: camera id -> clock offset (``session_time = pts + offset_s``).
+        pts_by_camera: camera id -> (F,) per-frame PTS of the video (fills missing ``pts_s`` and
+            gives the video's time span); optional when every prediction has ``pts_s``.
+        fps: Grid rate (Hz); default the median true frame rate of the videos (from PTS).
+        session_id: Defaults to the predictions' session id.
+        drift_ppm: Optional clock drift per camera.
+        params, consensus, association: Documented parameters (defaults in each class).
+        pairs: Camera pairs to score; default every pair of cameras with predictions.
+        chunk_frames, workers: Streaming chunk size and threads.
+
+    Returns:
+        An :class:`EvaluationResult` for this model and session.
+
+    Raises:
+        PredictionError: Predictions for a camera the session does not have, mixed models, etc.
+    """
+    sid, model, version = _check_inputs(predictions_by_camera, cameras, offsets_s, session_id)
+    preds = {c: (p if p.info.get("validated") else validate(p)) for c, p in predictions_by_camera.items()}
+    joint_sets = {p.joint_set for p in preds.values()}
+    if len(joint_sets) > 1:  # compare on the 22 body joints every set shares
+        preds = {c: replace(p, joint_set="smplx22", joints_cam=p.joints_cam[:, :22],
+                            joint_conf=None if p.joint_conf is None else p.joint_conf[:, :22], vertices=None)
+                 for c, p in preds.items()}
+    js = get_joint_set(next(iter(preds.values())).joint_set)
+    pts_by_camera = pts_by_camera or {}
+    drift_ppm = drift_ppm or {}
+    views: dict[str, ViewTracks] = {
+        c: prepare_view(p, cameras[c], float(offsets_s[c]), drift_ppm=float(drift_ppm.get(c, 0.0)),
+                        video_pts_s=pts_by_camera.get(c))
+        for c, p in sorted(preds.items())
+    }
+    rates = [v.fps for v in views.values() if np.isfinite(v.fps)]
+    grid_fps = float(fps) if fps is not None else (float(np.median(rates)) if rates else float("nan"))
+    if not grid_fps > 0:
+        raise PredictionError(f"session {sid}: cannot determine the frame rate (too few frames); pass fps=")
+    times = session_grid(list(views.values()), grid_fps)
+    result = EvaluationResult(params={"metrics": params.to_dict(), "consensus": vars(consensus),
+                                      "association": vars(association)})
+    cams = sorted(views)
+    todo = list(pairs) if pairs is not None else list(combinations(cams, 2))
+    partnered = {c for p in todo for c in p}
+    result.notes.append({"model": model, "model_version": version, "session_id": sid, "fps": grid_fps,
+                         "n_masked_nonfinite": int(sum(v.n_masked_nonfinite for v in views.values())),
+                         "single_view": [c for c in cams if c not in partnered],
+                         "cameras": cams, "joint_set": js.name})
+    for ca, cb in todo:
+        if ca not in views or cb not in views:
+            raise UsageError(f"pair ({ca}, {cb}) asked for, but predictions exist only for {cams}")
+        va, vb = views[ca], views[cb]
+        assoc = associate(va, vb, times, association)
+        result.exclusions.append({"model": model, "session_id": sid, "camera_a": ca, "camera_b": cb,
+                                  **assoc.counts})
+        for m in assoc.matched_tracks:
+            result.matches.append({"model": model, "session_id": sid, "camera_a": ca, "camera_b": cb, **m})
+        for ta, tb, idx in assoc.runs:
+            # split the matched frames into contiguous grid segments (velocities need neighbours)
+            breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+            for seg in np.split(idx, breaks):
+                _score_segment(result, seg, times, va, vb, ta, tb, model, sid, js, grid_fps,
+                               params, consensus, chunk_frames, workers)
+    return result
+
+
+def _score_segment(result: EvaluationResult, seg: np.ndarray, times: np.ndarray, va: ViewTracks,
+                   vb: ViewTracks, ta: int, tb: int, model: str, sid: str, js, fps: float,
+                   params: MetricParams, consensus: ConsensusParams, chunk_frames: int, workers: int) -> None:
+    t_seg = times[seg]
+    tra, trb = va.tracks[ta], vb.tracks[tb]
+    vta = va.vertex_tracks.get(ta) if va.vertex_tracks else None
+    vtb = vb.vertex_tracks.get(tb) if vb.vertex_tracks else None
+
+    def get_chunk(lo: int, hi: int) -> dict[str, Any]:
+        t = t_seg[lo:hi]
+        ja, _ = tra.at(t, max_gap_s=va.max_gap_s)
+        jb, _ = trb.at(t, max_gap_s=vb.max_gap_s)
+        kw: dict[str, Any] = {"ja": ja, "jb": jb, "betas_a": va.betas_at(ta, t), "betas_b": vb.betas_at(tb, t)}
+        if vta is not None and vtb is not None:
+            kw["verts_a"] = vta.at(t, max_gap_s=va.max_gap_s)[0]
+            kw["verts_b"] = vtb.at(t, max_gap_s=vb.max_gap_s)[0]
+        return kw
+
+    pair = f"{va.camera_id}-{vb.camera_id}"
+    person = f"{va.camera_id}:{ta}|{vb.camera_id}:{tb}"
+    for start, stop, cols in stream_pair_metrics(get_chunk, len(seg), chunk_frames=chunk_frames, workers=workers,
+                                                 fps=fps, joint_set=js, cam_a=va.camera, cam_b=vb.camera,
+                                                 params=params, consensus=consensus):
+        n = stop - start
+        chunk = {"model": np.repeat(np.array([model]), n), "session_id": np.repeat(np.array([sid]), n),
+                 "camera_a": np.repeat(np.array([va.camera_id]), n), "camera_b": np.repeat(np.array([vb.camera_id]), n),
+                 "pair": np.repeat(np.array([pair]), n), "person": np.repeat(np.array([person]), n),
+                 "time_s": t_seg[start:stop], "frame": seg[start:stop].astype(np.int64),
+                 "track_a": np.full(n, ta, np.int64), "track_b": np.full(n, tb, np.int64)}
+        chunk.update(cols)
+        result.chunks.append(chunk)
+
+
+# -- dataset-level ----------------------------------------------------------------------------------
+PredictionInput = "Pathlike | Mapping[tuple[str, str], Predictions]"
+
+
+def _as_prediction_sets(predictions: Any) -> list[dict[tuple[str, str], Predictions]]:
+    if isinstance(predictions, Mapping):
+        return [dict(predictions)]
+    if isinstance(predictions, (str, Path)):
+        return [load_prediction_dir(predictions)]
+    if isinstance(predictions, Iterable):
+        out = []
+        for p in predictions:
+            out.extend(_as_prediction_sets(p))
+        return out
+    raise UsageError(f"predictions must be a folder, a {{(session, camera): Predictions}} mapping, or a list of "
+                     f"those; got {type(predictions).__name__}")
+
+
+def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] | None = None,
+             **kw: Any) -> EvaluationResult:
+    """Score one or more models on a packed dataset root.
+
+    Args:
+        dataset_or_root: A :class:`caltennis_data.dataset.DatasetRoot` or its path.
+        predictions: A prediction folder (``docs/evaluation.md``), a mapping
+            ``{(session_id, camera_id): Predictions}``, or a list of those (several models).
+        sessions: Only these sessions (default: every session that has predictions).
+        **kw: Passed to :func:`evaluate_session` (``params``, ``consensus``, ``association``,
+            ``fps``, ``chunk_frames``, ``workers``).
+
+    Raises:
+        PredictionError: Predictions for sessions or cameras the dataset does not have.
+    """
+    from caltennis_data.dataset.reader import DatasetRoot  # imports the dataset package (heavy: datasets)
+
+    root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
+    result = EvaluationResult()
+    for pset in _as_prediction_sets(predictions):
+        by_session: dict[str, dict[str, Predictions]] = {}
+        for (sid, cam), p in pset.items():
+            by_session.setdefault(sid, {})[cam] = p
+        unknown = sorted(set(by_session) - set(root.session_ids))
+        if unknown:
+            files = [p.source for s in unknown for p in by_session[s].values()]
+            raise PredictionError(f"predictions for session(s) {unknown} that {root.root} does not have "
+                                  f"(has {list(root.session_ids)}); files: {files[:3]}")
+        for sid in sorted(by_session):
+            if sessions is not None and sid not in sessions:
+                continue
+            s = root.session(sid)
+            cams = s.cameras
+            preds = by_session[sid]
+            result = result.merged(evaluate_session(
+                preds, cams, {c: s.offset_s(c) for c in cams}, {c: s.pts_s(c) for c in preds if c in cams},
+                drift_ppm={c: s.drift_ppm(c) for c in cams}, session_id=sid, **kw))
+    return result

@@ -1,0 +1,111 @@
+"""Synthetic multi-view predictions with known truth, for evaluation tests, benchmarks and examples.
+
+:func:`make_eval_session` simulates tennis motion (:func:`caltennis_data.synth.motion.simulate_motion`),
+places the protocol's cameras (:func:`caltennis_data.synth.scene.layout_cameras`), gives each
+camera its own clock (offset, PTS) and turns the truth into per-camera :class:`Predictions` in the
+camera frame with a chosen error profile:
+
+* ``"perfect"``: the truth itself;
+* ``"depth"``: a smooth random error along each camera's viewing ray (std ``depth_sigma_m``)
+  plus small isotropic joint noise (``joint_sigma_m``), the dominant monocular failure;
+* ``"iid"``: independent isotropic noise per joint and frame.
+
+Nothing here is read by library code paths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from caltennis_data.geometry import Camera
+from caltennis_data.predictions.format import Predictions
+from caltennis_data.synth.motion import interpolate, simulate_motion
+from caltennis_data.synth.scene import layout_cameras
+from caltennis_data.synth.skeleton import random_body_shape
+
+__all__ = ["EvalSession", "make_eval_session", "noisy_predictions"]
+
+
+@dataclass
+class EvalSession:
+    """A synthetic session for evaluation tests.
+
+    Attributes:
+        session_id: Its id.
+        cameras: camera id -> Camera.
+        offsets_s: camera id -> clock offset (session = pts + offset).
+        pts: camera id -> (F,) per-frame PTS.
+        truth_time_s, truth_joints: the motion grid and (P, T, 24, 3) court-frame truth.
+    """
+
+    session_id: str
+    cameras: dict[str, Camera]
+    offsets_s: dict[str, float]
+    pts: dict[str, np.ndarray]
+    truth_time_s: np.ndarray
+    truth_joints: np.ndarray
+
+    def truth_at(self, times: np.ndarray, player: int = 0) -> np.ndarray:
+        """(N, 24, 3) court-frame truth of ``player`` at session ``times``."""
+        return interpolate(self.truth_time_s, self.truth_joints[player], np.asarray(times, float), axis=0)
+
+
+def make_eval_session(duration_s: float = 4.0, n_players: int = 1, n_cameras: int = 2, fps: float = 60.0,
+                      seed: int = 0, session_id: str = "synth_eval") -> EvalSession:
+    """A simulated session with ``n_cameras`` of the protocol layout and independent clocks."""
+    rng = np.random.default_rng(seed)
+    shapes = [random_body_shape(rng) for _ in range(n_players)]
+    motion = simulate_motion(shapes, -1.0, duration_s + 1.0, seed=seed)
+    cams = layout_cameras(n_cameras, (640, 360), rng)
+    cameras, offsets, pts = {}, {}, {}
+    for cam in cams:
+        cameras[cam.camera_id] = cam
+        offsets[cam.camera_id] = float(rng.uniform(-0.5, 0.5))
+        start = float(rng.uniform(0.0, 0.2))
+        n = int(duration_s * fps)
+        pts[cam.camera_id] = start + np.arange(n) / fps - offsets[cam.camera_id] + 0.0
+    return EvalSession(session_id, cameras, offsets, pts, motion.time_s, motion.joints)
+
+
+def noisy_predictions(sess: EvalSession, profile: str = "depth", *, model: str = "synthetic",
+                      depth_sigma_m: float = 0.3, joint_sigma_m: float = 0.02, seed: int = 0,
+                      joint_set: str = "smpl24") -> dict[str, Predictions]:
+    """Per-camera predictions of every player (track id = player index) with an error profile."""
+    if profile not in ("perfect", "depth", "iid"):
+        raise ValueError(f"profile must be 'perfect', 'depth' or 'iid', got {profile!r}")
+    rng = np.random.default_rng(seed)
+    out = {}
+    P = sess.truth_joints.shape[0]
+    for cid, cam in sess.cameras.items():
+        pts = sess.pts[cid]
+        t = pts + sess.offsets_s[cid]
+        rows_j, rows_f, rows_t, rows_p = [], [], [], []
+        for p in range(P):
+            truth = sess.truth_at(t, p)
+            jc = cam.world_to_camera(truth)
+            if profile == "depth":
+                # smooth depth error: random walk low-passed over ~0.5 s, scaled to depth_sigma_m
+                n = len(t)
+                k = max(1, int(0.5 / np.median(np.diff(t))))
+                raw = rng.normal(size=n + k)
+                smooth = np.convolve(raw, np.ones(k) / k, mode="valid")[:n]
+                smooth = smooth / (smooth.std() + 1e-12) * depth_sigma_m
+                ray = jc[:, :1] / np.linalg.norm(jc[:, :1], axis=-1, keepdims=True)  # pelvis ray
+                # joint noise low-passed over ~0.1 s (models are temporally smooth), std joint_sigma_m
+                kj = max(1, int(0.1 / np.median(np.diff(t))))
+                jn = rng.normal(size=(n + kj - 1,) + jc.shape[1:])
+                jn = np.apply_along_axis(lambda x: np.convolve(x, np.ones(kj) / np.sqrt(kj), mode="valid"), 0, jn)
+                jc = jc + smooth[:, None, None] * ray + joint_sigma_m * jn[:n]
+            elif profile == "iid":
+                jc = jc + rng.normal(scale=joint_sigma_m, size=jc.shape)
+            rows_j.append(jc)
+            rows_f.append(np.arange(len(t)))
+            rows_t.append(pts)
+            rows_p.append(np.full(len(t), p))
+        order = np.lexsort((np.concatenate(rows_p), np.concatenate(rows_f)))
+        out[cid] = Predictions(model, "test", sess.session_id, cid, joint_set,
+                               frame_index=np.concatenate(rows_f)[order], track_id=np.concatenate(rows_p)[order],
+                               joints_cam=np.concatenate(rows_j)[order], pts_s=np.concatenate(rows_t)[order])
+    return out
