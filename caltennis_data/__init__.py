@@ -68,5 +68,25 @@ __all__ = [
 # --- privacy ---
 # --- predictions ---
 # --- dataset ---
+from caltennis_data.dataset import DatasetRoot, load_dataset, pack_recording, push_dataset
+
+# The torch loaders import torch (~2 s), so they load on first attribute access. Other blocks may
+# add names to _LAZY (name -> module) rather than define a second __getattr__.
+_LAZY: dict[str, str] = globals().get("_LAZY", {})
+_LAZY.update({"MultiViewClipDataset": "caltennis_data.dataset.torch_dataset",
+              "collate_clips": "caltennis_data.dataset.torch_dataset",
+              "IterableClipDataset": "caltennis_data.dataset.iterable"})
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'caltennis_data' has no attribute {name!r}")
+
+
+__all__ += ["load_dataset", "pack_recording", "push_dataset", "DatasetRoot", "MultiViewClipDataset",
+            "collate_clips", "IterableClipDataset"]
 # --- evaluation ---
 # --- stats ---
