@@ -1,0 +1,127 @@
+"""PyAV decode backend: seek to a keyframe, decode forward, pick frames by PTS.
+
+RGB conversion uses a :class:`av.video.reformatter.VideoReformatter` owned by this backend, i.e.
+by this process (swscale ``threads=1`` by default). PyAV's implicit ``frame.to_ndarray(
+format="rgb24")`` shares a reformatter whose threaded swscale context a forked DataLoader worker
+inherits with dead threads: the worker then hangs on its first conversion [measured, PyAV
+18.1.1]. A reformatter created in the worker itself does not (tests/test_media_fork.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.errors import DecodeError
+from caltennis_data.media.decode.base import FrameBackend
+from caltennis_data.media.probe import PacketIndex
+
+__all__ = ["PyAVBackend"]
+
+#: Decode forward instead of seeking when the target is at most this many frames ahead.
+_FORWARD_LIMIT = 24
+
+
+class PyAVBackend(FrameBackend):
+    """Frame-exact decoding with PyAV (see the module docstring)."""
+
+    name = "pyav"
+
+    def __init__(self, path: Path, index: PacketIndex, threads: int, *, sws_threads: int = 1) -> None:
+        import av
+        from av.video.reformatter import VideoReformatter
+
+        super().__init__(path, index, threads)
+        try:
+            self._container = av.open(str(path))
+        except av.error.FFmpegError as exc:
+            raise DecodeError(f"{path}: cannot be opened for decoding ({exc})") from exc
+        self._stream = self._container.streams.video[0]
+        cc = self._stream.codec_context
+        if threads != 1:
+            cc.thread_type = "AUTO"
+            cc.thread_count = int(threads)
+        self._reformatter = VideoReformatter()
+        self._sws_threads = int(sws_threads)
+        self._pts_to_index = {int(p): i for i, p in enumerate(index.pts.tolist())}
+        self._keyframes = np.flatnonzero(index.keyframe)
+        if self._keyframes.size == 0 or self._keyframes[0] != 0:
+            self._keyframes = np.concatenate([[0], self._keyframes]).astype(np.int64)
+        self._frames = None  # iterator of decoded frames
+        self._pos = -1  # index of the last frame taken from the iterator
+
+    def _keyframe_at_or_before(self, i: int) -> int:
+        k = int(np.searchsorted(self._keyframes, i, side="right")) - 1
+        return int(self._keyframes[max(k, 0)])
+
+    def _seek(self, key_index: int) -> None:
+        import av
+
+        target = int(self.index.pts[key_index])
+        try:
+            if key_index == 0:
+                self._container.seek(0, stream=self._stream, backward=True, any_frame=False)
+            else:
+                self._container.seek(target, stream=self._stream, backward=True, any_frame=False)
+        except av.error.FFmpegError as exc:
+            raise DecodeError(f"{self.path}: seeking to frame {key_index} failed ({exc})") from exc
+        self._frames = self._container.decode(self._stream)
+        self._pos = -1
+
+    def _to_rgb(self, frame) -> np.ndarray:
+        return self._reformatter.reformat(frame, format="rgb24", threads=self._sws_threads).to_ndarray()
+
+    def _next_frame(self, want: int):
+        import av
+
+        try:
+            return next(self._frames)
+        except StopIteration:
+            return None
+        except av.error.FFmpegError as exc:
+            raise DecodeError(
+                f"{self.path}: decoding failed while looking for frame {want} ({exc}); the file is corrupt."
+            ) from exc
+
+    def decode(self, indices: np.ndarray) -> list[np.ndarray]:
+        out: list[np.ndarray] = []
+        for t in (int(x) for x in indices):
+            out.append(self._decode_one(t))
+        return out
+
+    def _decode_one(self, t: int) -> np.ndarray:
+        key = self._keyframe_at_or_before(t)
+        forward_ok = self._frames is not None and self._pos < t and (key <= self._pos or t - self._pos <= _FORWARD_LIMIT)
+        attempts = [key] if not forward_ok else [None, key]
+        # If a seek lands after the target (a seek index coarser than the packets), fall back to
+        # an earlier keyframe, and finally to decoding from the start.
+        earlier = self._keyframes[self._keyframes < key]
+        if earlier.size:
+            attempts.append(int(earlier[-1]))
+        attempts.append(0)
+        for start in attempts:
+            if start is not None:
+                self._seek(start)
+            while True:
+                frame = self._next_frame(t)
+                if frame is None:
+                    break
+                idx = self._pts_to_index.get(frame.pts) if frame.pts is not None else None
+                if idx is None:
+                    continue  # e.g. a frame an edit list hides
+                self._pos = idx
+                if idx == t:
+                    return self._to_rgb(frame)
+                if idx > t:
+                    break
+        raise DecodeError(
+            f"{self.path}: frame {t} (pts {self.index.pts_s[t]:.6f} s) was not produced by the decoder; "
+            "the file is corrupt or its index disagrees with its data."
+        )
+
+    def close(self) -> None:
+        if self._container is not None:
+            self._container.close()
+            self._container = None
+            self._frames = None
