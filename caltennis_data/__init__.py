@@ -61,6 +61,12 @@ __all__ = [
 
 # Each capability adds its public names below, in its own block (imports + __all__ += [...]).
 # --- media ---
+from caltennis_data.media import (  # noqa: E402
+    DecoderBackend, ReaderCache, VideoProbe, VideoReader, get_reader, probe_video, read_audio, write_video,
+)
+
+__all__ += ["probe_video", "VideoProbe", "VideoReader", "DecoderBackend", "ReaderCache", "get_reader",
+            "write_video", "read_audio"]
 # --- synth ---
 # --- protocol ---
 # --- calibration ---
