@@ -32,13 +32,16 @@ from caltennis_data.errors import SyncError
 from caltennis_data.predictions.interpolate import PoseTrack
 from caltennis_data.sync.estimate import PairEstimate, curve_quality, parabolic_vertex
 
-__all__ = ["STABLE_JOINTS", "pose_pair_offset", "pose_objective", "brute_force_offset"]
+__all__ = ["STABLE_JOINTS", "SYNC_MAX_GAP_S", "pose_pair_offset", "pose_objective", "brute_force_offset"]
 
 log = logging.getLogger(__name__)
 
 #: Joint indices used by the objective: pelvis, left/right hip, left/right shoulder (the same
 #: indices in smpl24, smplx22 and smplx55, see :mod:`caltennis_data.predictions.joints`).
 STABLE_JOINTS: tuple[int, ...] = (0, 1, 2, 16, 17)
+#: Largest spacing between two pose samples that sync interpolates across (s): bridges a few
+#: dropped frames at 60 or 30 fps, never a stretch where the model lost the person.
+SYNC_MAX_GAP_S = 0.1
 
 
 class _Pairs:
@@ -101,7 +104,7 @@ def _associate(tracks_a, tracks_b, lags, min_conf, assoc_max_m, max_gap_s, min_s
 
 def pose_objective(tracks_a: Sequence[PoseTrack], tracks_b: Sequence[PoseTrack], lags_s: np.ndarray, *,
                    pairs: list[tuple[int, int]] | None = None, min_conf: float = 0.5,
-                   max_gap_s: float | None = None, min_samples: int = 50,
+                   max_gap_s: float | None = SYNC_MAX_GAP_S, min_samples: int = 50,
                    max_frames: int | None = None, center: bool = True) -> np.ndarray:
     """The objective J(d) (m) at each candidate offset in ``lags_s``; NaN where too few samples.
 
@@ -131,7 +134,7 @@ def pose_pair_offset(
     coarse_step_s: float | None = None,
     fine_step_s: float = 0.001,
     min_conf: float = 0.5,
-    max_gap_s: float | None = None,
+    max_gap_s: float | None = SYNC_MAX_GAP_S,
     min_samples: int = 50,
     coarse_max_frames: int | None = 6000,
     assoc_max_m: float = 1.5,
@@ -148,7 +151,8 @@ def pose_pair_offset(
         coarse_step_s: coarse grid step; None = the median frame interval of camera a.
         fine_step_s: fine grid step (default 1 ms); the fine grid spans +-1.5 coarse steps.
         min_conf: per-joint confidence threshold.
-        max_gap_s: largest sample spacing interpolated across (None = PoseTrack default).
+        max_gap_s: largest sample spacing interpolated across (None = PoseTrack default of
+            2.5 median frame intervals).
         min_samples: fewest (frame, joint) distances for a candidate to count.
         coarse_max_frames: subsample camera a to this many frames on the coarse grid.
         assoc_max_m: tracks of a and b whose objective never drops below this are different people.
@@ -221,7 +225,7 @@ def pose_pair_offset(
 
 def brute_force_offset(tracks_a: Sequence[PoseTrack], tracks_b: Sequence[PoseTrack], *,
                        search_s: tuple[float, float] = (-1.0, 1.0), step_s: float = 0.001,
-                       min_conf: float = 0.5, max_gap_s: float | None = None,
+                       min_conf: float = 0.5, max_gap_s: float | None = SYNC_MAX_GAP_S,
                        min_samples: int = 50, center: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
     """Reference implementation: the objective on a full 1 ms grid, every frame; (best, lags, curve).
 

@@ -64,7 +64,8 @@ def _components(cams: Sequence[str], edges: list[tuple[str, str]]) -> dict[str, 
 
 
 def solve_offsets(cameras: Sequence[str], pairs: Sequence[PairEstimate], reference: str | None = None, *,
-                  huber_s: float = 0.003, flag_s: float = 0.010, iters: int = 30) -> GraphSolution:
+                  huber_s: float = 0.003, flag_s: float = 0.010, iters: int = 30,
+                  min_confidence: float = 0.1) -> GraphSolution:
     """Consistent offsets from pair estimates.
 
     Args:
@@ -74,12 +75,13 @@ def solve_offsets(cameras: Sequence[str], pairs: Sequence[PairEstimate], referen
         reference: camera with offset 0; None = the camera with the largest total confidence.
         huber_s: Huber threshold of the robust fit (s).
         flag_s: pairs with a residual above this (s) are flagged.
+        min_confidence: pairs less confident than this are not used (flat or ambiguous curves).
 
     Returns:
         A :class:`GraphSolution`; offsets only for cameras connected to the reference.
     """
     cams = list(cameras)
-    good = [p for p in pairs if p.ok and p.a in cams and p.b in cams and p.a != p.b]
+    good = [p for p in pairs if p.ok and p.confidence >= min_confidence and p.a in cams and p.b in cams and p.a != p.b]
     if reference is None:
         score = {c: 0.0 for c in cams}
         for p in good:
@@ -108,6 +110,17 @@ def solve_offsets(cameras: Sequence[str], pairs: Sequence[PairEstimate], referen
         x = np.zeros(len(unknown))
         for _ in range(iters):
             sw = np.sqrt(w)
+            x = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
+            res = np.abs(y - A @ x)
+            w = w0 * np.where(res <= huber_s, 1.0, huber_s / np.maximum(res, 1e-15))
+        # gross outliers (residual > flag_s) get no weight at all, as long as the rest still
+        # determines every offset (Huber alone still leaks a threshold's worth of their error)
+        for _ in range(3):
+            keep = res <= flag_s
+            if keep.all() or np.linalg.matrix_rank(A[keep]) < len(unknown):
+                break
+            wk = w * keep
+            sw = np.sqrt(wk)
             x = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
             res = np.abs(y - A @ x)
             w = w0 * np.where(res <= huber_s, 1.0, huber_s / np.maximum(res, 1e-15))
