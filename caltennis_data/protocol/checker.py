@@ -86,4 +86,8 @@ def check_recording(
         protocol_version=proto.version, tool_version=__version__,
         layout=ctx.layout.name if ctx.layout is not None else None, quick=quick, strict=strict,
         complete=complete, checks=tuple(ran),
+        artifacts={"layout": ctx.layout, "calibrations": dict(ctx.cameras),
+                   "thumbnails": {e.camera: e.decode.thumbnail for e in ctx.ok_videos()
+                                  if e.decode is not None and e.decode.thumbnail is not None},
+                   "videos": {e.camera: e.path for e in ctx.ok_videos()}},
     )

@@ -60,6 +60,9 @@ class CheckReport:
         strict: Whether warnings count as failures.
         complete: False when a check crashed: the report then proves nothing either way.
         checks: Names of the checks that ran.
+        artifacts: In-memory extras for the HTML report, never serialized: ``layout`` (the
+            :class:`~caltennis_data.protocol.spec.Layout`), ``calibrations`` (camera id ->
+            Camera), ``thumbnails`` (camera id -> RGB array), ``videos`` (camera id -> path).
     """
 
     recording: str
@@ -72,6 +75,7 @@ class CheckReport:
     strict: bool = False
     complete: bool = True
     checks: tuple[str, ...] = ()
+    artifacts: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     # -- verdict ------------------------------------------------------------------------------------
     @property

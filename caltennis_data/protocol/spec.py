@@ -75,6 +75,20 @@ class Protocol:
         except KeyError:
             raise KeyError(f"{self.source}: no protocol section {section!r}; have {sorted(self.sections)}") from None
 
+    def with_overrides(self, overrides: Mapping[str, Mapping[str, Any]], *, version: str | None = None) -> "Protocol":
+        """A copy whose threshold sections are updated key by key (layouts unchanged).
+
+        For tests and experiments, e.g. small test videos::
+
+            >>> p = load_protocol().with_overrides({"video": {"width": 128, "height": 72}})
+            >>> p["video"]["width"], p["video"]["fps"], load_protocol()["video"]["width"]
+            (128, 60.0, 1920)
+        """
+        sections = {k: dict(v) for k, v in self.sections.items()}
+        for name, values in overrides.items():
+            sections.setdefault(name, {}).update(values)
+        return Protocol(version or f"{self.version}+overrides", sections, self.layouts, f"{self.source} (overridden)")
+
     def layout(self, name: "str | int") -> Layout:
         """The layout called ``name`` (``"2"``, ``"4"``, ``"6"``)."""
         try:
