@@ -69,12 +69,25 @@ __all__ += ["probe_video", "VideoProbe", "VideoReader", "DecoderBackend", "Reade
             "write_video", "read_audio"]
 # --- synth ---
 # --- protocol ---
+from caltennis_data.protocol import (  # noqa: E402
+    FINDING_CODES, CameraPlacement, CheckConfig, CheckReport, Finding, Layout, Protocol, check_recording,
+    load_check_config, load_protocol,
+)
+
+__all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording", "CheckReport",
+            "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"]
 # --- calibration ---
 # --- sync ---
 # --- privacy ---
 # --- predictions ---
+from caltennis_data.predictions import Predictions, load_predictions, save_predictions  # noqa: E402
+from caltennis_data.predictions.adapters import from_genmo, from_gvhmr, from_prompthmr, from_tram, from_wham  # noqa: E402
+from caltennis_data.predictions.directory import load_prediction_dir  # noqa: E402
+
+__all__ += ["Predictions", "save_predictions", "load_predictions", "load_prediction_dir",
+            "from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo"]
 # --- dataset ---
-from caltennis_data.dataset import DatasetRoot, load_dataset, pack_recording, push_dataset
+from caltennis_data.dataset import DatasetRoot, load_dataset, pack_recording, push_dataset  # noqa: E402
 
 # The torch loaders import torch (~2 s), so they load on first attribute access. Other blocks may
 # add names to _LAZY (name -> module) rather than define a second __getattr__.
@@ -95,4 +108,8 @@ def __getattr__(name: str):
 __all__ += ["load_dataset", "pack_recording", "push_dataset", "DatasetRoot", "MultiViewClipDataset",
             "collate_clips", "IterableClipDataset"]
 # --- evaluation ---
+from caltennis_data.evaluation import EvaluationResult, evaluate, evaluate_session  # noqa: E402
+from caltennis_data.evaluation.runner import run_model  # noqa: E402
+
+__all__ += ["evaluate", "evaluate_session", "run_model", "EvaluationResult"]
 # --- stats ---

@@ -30,7 +30,7 @@ from caltennis_data.predictions.format import Predictions, validate
 from caltennis_data.predictions.joints import get_joint_set
 from caltennis_data.units import Pathlike
 
-__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "SUMMARY_METRICS"]
+__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "SUMMARY_METRICS", "offsets_override_from_sync"]
 
 #: summary key -> (per-frame column, factor to the summary unit)
 SUMMARY_METRICS: dict[str, tuple[str, float]] = {
@@ -243,6 +243,11 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         PredictionError: Predictions for a camera the session does not have, mixed models, etc.
     """
     sid, model, version = _check_inputs(predictions_by_camera, cameras, offsets_s, session_id)
+    unsynced = sorted(c for c in predictions_by_camera if not np.isfinite(float(offsets_s[c])))
+    predictions_by_camera = {c: p for c, p in predictions_by_camera.items() if c not in unsynced}
+    if not predictions_by_camera:
+        raise PredictionError(f"session {sid}: no camera with predictions is synchronized ({unsynced}); "
+                              "run `caltennis sync` first")
     preds = {c: (p if p.info.get("validated") else validate(p)) for c, p in predictions_by_camera.items()}
     joint_sets = {p.joint_set for p in preds.values()}
     if len(joint_sets) > 1:  # compare on the 22 body joints every set shares
@@ -270,6 +275,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
     result.notes.append({"model": model, "model_version": version, "session_id": sid, "fps": grid_fps,
                          "n_masked_nonfinite": int(sum(v.n_masked_nonfinite for v in views.values())),
                          "single_view": [c for c in cams if c not in partnered],
+                         "unsynchronized": unsynced,
                          "cameras": cams, "joint_set": js.name})
     for ca, cb in todo:
         if ca not in views or cb not in views:
@@ -340,8 +346,16 @@ def _as_prediction_sets(predictions: Any) -> list[dict[tuple[str, str], Predicti
                      f"those; got {type(predictions).__name__}")
 
 
+def offsets_override_from_sync(path: Pathlike) -> dict[str, tuple[float, float]]:
+    """camera id -> (offset_s, drift_ppm) from a ``sync.json`` (unsynchronized cameras get NaN)."""
+    from caltennis_data.sync.result import load_sync
+
+    res = load_sync(path)
+    return {c: ((cs.offset_s if cs.synchronized else float("nan")), cs.drift_ppm) for c, cs in res.cameras.items()}
+
+
 def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] | None = None,
-             **kw: Any) -> EvaluationResult:
+             offsets_override: Mapping[str, tuple[float, float]] | None = None, **kw: Any) -> EvaluationResult:
     """Score one or more models on a packed dataset root.
 
     Args:
@@ -349,6 +363,8 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
         predictions: A prediction folder (``docs/evaluation.md``), a mapping
             ``{(session_id, camera_id): Predictions}``, or a list of those (several models).
         sessions: Only these sessions (default: every session that has predictions).
+        offsets_override: camera id -> (offset_s, drift_ppm) replacing the dataset's offsets
+            (e.g. from a sync.json of :func:`offsets_override_from_sync`).
         **kw: Passed to :func:`evaluate_session` (``params``, ``consensus``, ``association``,
             ``fps``, ``chunk_frames``, ``workers``).
 
@@ -358,7 +374,7 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
     from caltennis_data.dataset.reader import DatasetRoot  # imports the dataset package (heavy: datasets)
 
     root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
-    result = EvaluationResult()
+    result = EvaluationResult(params={"dataset_root": str(root.root)})
     for pset in _as_prediction_sets(predictions):
         by_session: dict[str, dict[str, Predictions]] = {}
         for (sid, cam), p in pset.items():
@@ -374,7 +390,13 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
             s = root.session(sid)
             cams = s.cameras
             preds = by_session[sid]
+            offsets = {c: s.offset_s(c) for c in cams}
+            drift = {c: s.drift_ppm(c) for c in cams}
+            if offsets_override is not None:
+                for c in cams:
+                    off, dr = offsets_override.get(c, (float("nan"), 0.0))
+                    offsets[c], drift[c] = float(off), float(dr)
             result = result.merged(evaluate_session(
-                preds, cams, {c: s.offset_s(c) for c in cams}, {c: s.pts_s(c) for c in preds if c in cams},
-                drift_ppm={c: s.drift_ppm(c) for c in cams}, session_id=sid, **kw))
+                preds, cams, offsets, {c: s.pts_s(c) for c in preds if c in cams},
+                drift_ppm=drift, session_id=sid, **kw))
     return result

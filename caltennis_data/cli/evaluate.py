@@ -1,0 +1,63 @@
+"""``caltennis evaluate``: score prediction folders with the multi-view consistency metrics."""
+
+from __future__ import annotations
+
+ADAPTER_FORMATS = ("caltennis", "wham", "gvhmr", "tram", "prompthmr", "genmo")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "evaluate", help="score models' per-view predictions by cross-view consistency (the benchmark table)",
+        description="Lift every view's predictions to the court frame with the dataset's calibration, align "
+        "them in time with the sync offsets, match persons across views, and compute translation, pose, MPJPE, "
+        "PA-MPJPE, PVE, foot velocity/height, stability and shape disagreement for every overlapping camera "
+        "pair. Writes OUT/summary.json, OUT/per_frame.parquet, OUT/table.txt, OUT/matches.json and OUT/plots/.")
+    p.add_argument("dataset_root", metavar="DATASET_ROOT", help="a packed dataset root (caltennis pack)")
+    p.add_argument("--predictions", action="append", required=True, metavar="DIR",
+                   help="prediction folder (docs/evaluation.md); repeat for several models side by side")
+    p.add_argument("--model-format", default="caltennis", choices=ADAPTER_FORMATS,
+                   help="native output format of the folders (converted with the adapters; default: ours)")
+    p.add_argument("--body-model", metavar="PATH", help="SMPL/SMPL-X model folder for adapters of parameter-only "
+                   "outputs (needs the 'smpl' extra); never shipped")
+    p.add_argument("--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--sync-source", default="dataset", metavar="dataset|SYNC_JSON",
+                   help="clock offsets: 'dataset' (packed with the sessions, default) or a sync.json file "
+                   "(one-session datasets)")
+    p.add_argument("--sessions", nargs="*", metavar="SESSION_ID", help="only these sessions")
+    p.add_argument("--fps", type=float, help="evaluation grid rate in Hz (default: the videos' true rate)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+    p.set_defaults(handler=_run)
+
+
+def _run(args) -> int:
+    from pathlib import Path
+
+    from caltennis_data.cli.main import print_json
+    from caltennis_data.errors import UsageError
+    from caltennis_data.evaluation import evaluate, write_report
+    from caltennis_data.evaluation.pipeline import offsets_override_from_sync
+    from caltennis_data.predictions.adapters import convert_folder
+
+    for d in args.predictions:
+        if not Path(d).is_dir():
+            raise UsageError(f"--predictions {d}: folder not found")
+    if not Path(args.dataset_root).is_dir():
+        raise UsageError(f"DATASET_ROOT {args.dataset_root}: folder not found")
+    pred_sets = [convert_folder(d, args.model_format, body_model=args.body_model) for d in args.predictions]
+    override = None
+    if args.sync_source != "dataset":
+        override = offsets_override_from_sync(args.sync_source)
+    result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override)
+    paths = write_report(result, args.out, plots=not args.no_plots)
+    if args.json:
+        print_json(result.summary())
+    else:
+        print(result.table())
+        for m, e in result.summary()["models"].items():
+            ex = e["excluded"]
+            print(f"{m}: {e['n_rows']} scored person-frames; excluded frames: no overlap {ex['no_overlap']}, "
+                  f"missing predictions {ex['missing_predictions']}, unmatched person-frames "
+                  f"{ex['unmatched_person']}, non-finite rows masked {ex['nonfinite_rows_masked']}")
+        print(f"wrote {len(paths)} outputs to {args.out}")
+    return 0

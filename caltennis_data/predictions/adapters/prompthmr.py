@@ -1,0 +1,68 @@
+"""PromptHMR (``pipeline/pipeline.py`` -> ``results.pkl``) to our format.
+
+``results["people"][track_id]["smplx_cam"]`` holds SMPL-X in the **camera** frame: ``rotmat``
+(T, 55, 3, 3), ``shape`` (T, B), ``trans`` (T, 3); the person's video frames are in ``frames``
+(or ``frame_ids``). ``smplx_world`` / ``camera_world`` (gravity-aligned, floor y = 0, arbitrary
+heading) are not used. Joints: SMPL-X 22 body joints from the user's SMPL-X model
+(``body_model``), or a ``joints_cam`` / ``joints`` (T, 22|55, 3) entry in ``smplx_cam``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.errors import PredictionError
+from caltennis_data.predictions.adapters._common import (
+    build_predictions,
+    load_pickle,
+    need_joints_message,
+    params_to_joints,
+    rotmats_to_axis_angle,
+)
+from caltennis_data.predictions.format import Predictions
+from caltennis_data.units import Pathlike
+
+__all__ = ["from_prompthmr", "NATIVE_FILE"]
+
+NATIVE_FILE = "results.pkl"
+
+
+def from_prompthmr(path: Pathlike, session_id: str, camera_id: str, *, body_model: Pathlike | None = None,
+                   model_version: str = "", data: dict | None = None) -> Predictions:
+    """Convert one video's ``results.pkl`` (or its loaded ``data``) to :class:`Predictions`."""
+    src = str(path)
+    d = load_pickle(Path(path)) if data is None else data
+    people = d.get("people") if isinstance(d, dict) else None
+    if not people:
+        raise PredictionError(f"{src}: no 'people' in PromptHMR results")
+    tracks, joint_set = [], None
+    for tid, person in sorted(people.items(), key=lambda kv: str(kv[0])):
+        cam = person.get("smplx_cam")
+        if cam is None:
+            raise PredictionError(f"{src}: person {tid} has no 'smplx_cam' (the camera-frame output)")
+        frames = person.get("frames", person.get("frame_ids"))
+        if frames is None:
+            raise PredictionError(f"{src}: person {tid} has no 'frames' / 'frame_ids'")
+        rot = np.asarray(cam["rotmat"], float)
+        n = rot.shape[0]
+        aa = rotmats_to_axis_angle(rot)
+        betas = np.asarray(cam["shape"], float).reshape(n, -1)
+        tr = np.asarray(cam["trans"], float).reshape(n, 3)
+        joints = cam.get("joints_cam", cam.get("joints"))
+        if joints is None:
+            if body_model is None:
+                raise PredictionError(need_joints_message(src, "PromptHMR"))
+            joints = params_to_joints(body_model, "smplx", global_orient=aa[:, :3], body_pose=aa[:, 3:66],
+                                      betas=betas, transl=tr, n_joints=22)
+        joints = np.asarray(joints, float)
+        js = "smplx55" if joints.shape[1] == 55 else "smplx22"
+        if joint_set not in (None, js):
+            raise PredictionError(f"{src}: persons with different joint counts")
+        joint_set = js
+        tracks.append({"track_id": int(tid) if str(tid).lstrip("-").isdigit() else len(tracks),
+                       "frame_index": np.asarray(frames).reshape(-1), "joints_cam": joints,
+                       "global_orient": aa[:, :3], "body_pose": aa[:, 3:66], "betas": betas, "transl": tr})
+    return build_predictions(model="PromptHMR", model_version=model_version, session_id=session_id,
+                             camera_id=camera_id, joint_set=joint_set or "smplx22", tracks=tracks, source=src)

@@ -1,0 +1,62 @@
+"""WHAM (``demo.py --save_pkl`` -> ``wham_output.pkl``) to our format.
+
+The file is a joblib pickle ``{track_id: {...}}`` with, per track (``../shared/reference/pose_metrics.md``
+§5): ``pose`` (T, 72) SMPL axis-angle in the **camera** frame (global orient + 23 body joints),
+``trans`` (T, 3) camera-frame translation, ``betas`` (T, 10) or (10,), ``verts`` (T, 6890, 3),
+``frame_ids`` (T,), and world-frame ``pose_world`` / ``trans_world`` (gravity-aligned, arbitrary
+heading: not used; we lift camera-frame outputs with the court calibration). SMPL 24 joints come
+from the parameters with the user's SMPL model (``body_model``), or from a ``joints`` /
+``joints_cam`` (T, 24, 3) key when the export added one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.errors import PredictionError
+from caltennis_data.predictions.adapters._common import (
+    build_predictions,
+    load_pickle,
+    need_joints_message,
+    params_to_joints,
+)
+from caltennis_data.predictions.format import Predictions
+from caltennis_data.units import Pathlike
+
+__all__ = ["from_wham", "NATIVE_FILE"]
+
+NATIVE_FILE = "wham_output.pkl"
+
+
+def from_wham(path: Pathlike, session_id: str, camera_id: str, *, body_model: Pathlike | None = None,
+              model_version: str = "", data: dict | None = None) -> Predictions:
+    """Convert one video's ``wham_output.pkl`` (or its loaded ``data``) to :class:`Predictions`."""
+    src = str(path)
+    d = load_pickle(Path(path)) if data is None else data
+    if not isinstance(d, dict) or not d:
+        raise PredictionError(f"{src}: expected a dict {{track_id: results}} as WHAM's demo writes, got {type(d).__name__}")
+    tracks = []
+    for tid, r in sorted(d.items(), key=lambda kv: str(kv[0])):
+        missing = [k for k in ("pose", "trans", "frame_ids") if k not in r]
+        if missing:
+            raise PredictionError(f"{src}: track {tid} lacks {missing} (WHAM keys: pose, trans, betas, verts, frame_ids)")
+        pose = np.asarray(r["pose"], float).reshape(len(r["frame_ids"]), -1)
+        n = pose.shape[0]
+        betas = np.asarray(r.get("betas", np.zeros(10)), float)
+        betas = np.broadcast_to(betas, (n, betas.shape[-1])).copy()
+        trans = np.asarray(r["trans"], float).reshape(n, 3)
+        joints = r.get("joints_cam", r.get("joints"))
+        if joints is None:
+            if body_model is None:
+                raise PredictionError(need_joints_message(src, "WHAM"))
+            joints = params_to_joints(body_model, "smpl", global_orient=pose[:, :3], body_pose=pose[:, 3:72],
+                                      betas=betas, transl=trans, n_joints=24)
+        verts = r.get("verts")
+        tracks.append({"track_id": int(tid) if str(tid).lstrip("-").isdigit() else len(tracks),
+                       "frame_index": np.asarray(r["frame_ids"]), "joints_cam": np.asarray(joints, float)[:, :24],
+                       "global_orient": pose[:, :3], "body_pose": pose[:, 3:72], "betas": betas, "transl": trans,
+                       "vertices": None if verts is None else np.asarray(verts, float)})
+    return build_predictions(model="WHAM", model_version=model_version, session_id=session_id, camera_id=camera_id,
+                             joint_set="smpl24", tracks=tracks, source=src)
