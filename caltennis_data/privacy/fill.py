@@ -6,8 +6,10 @@ Modes (``size`` = the larger side of the mask's bounding box, in the plane's pix
   (bilinear), then a Gaussian with sigma = one block. What is left is a smooth blob of about
   6 x 6 colour samples: no edges, no features. (A light box blur, deface's default, leaves
   enough for CenterFace to fire again at 0.26-0.46.)
-* ``pixelate``: blocks of ``max(3, size/5)`` px, each the mean of its pixels, on a grid
-  anchored at the mask box's integer top-left corner (so the verifier knows the grid).
+* ``pixelate``: blocks of ``max(3, size/5)`` px, each the mean of its pixels (a mosaic of
+  about 5 x 5 blocks), then softened by a Gaussian of half a block so that block edges do not
+  carry detail (a hard-edged mosaic keeps a high Laplacian and CenterFace fires on it; and
+  overlapping masks with different grids would re-sharpen each other).
 * ``solid``: the mean colour of the ellipse.
 
 Pixels outside the ellipses are never touched. Each function works on one image plane
@@ -16,10 +18,10 @@ planes of a 4:2:0 frame (chroma at half resolution: boxes scaled by 0.5), which 
 pixel outside the masks bit-exact before encoding.
 
 **Sharpness-drop factor** (:data:`SHARPNESS_FACTOR`): inside the mask (ellipse eroded by
-1 px; for ``pixelate``, block interiors only), the variance of the Laplacian after filling
+1 px), the variance of the Laplacian after filling
 divided by the same measure on the original must be at most this factor. Measured on pasted
-faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.02,
-pixelate and solid <= 0.03; the documented limit is 0.1 for every mode, so encoding noise does
+faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.025,
+pixelate <= 0.035, solid <= 0.02 (maxima; medians ~0.01); the documented limit is 0.1 for every mode, so encoding noise does
 not trip it, while a light blur (box 3x3: ~0.3) does.
 """
 
@@ -94,6 +96,7 @@ def fill_plane(plane: np.ndarray, boxes, mode: str = "blur", *, scale: float = 1
                 for bx in range(0, rw, b):
                     blk = out[by:by + b, bx:bx + b]
                     blk[...] = blk.mean()
+            out = cv2.GaussianBlur(out, (0, 0), b / 2.0)
             filled = np.clip(np.round(out), 0, 255).astype(np.uint8)
         else:  # blur: coarse average, smooth upsampling, Gaussian of one block
             m = 2 * b  # margin so the Gaussian sees real surroundings, not a border
@@ -148,12 +151,12 @@ def _laplacian(gray: np.ndarray) -> np.ndarray:
 
 
 def mask_sharpness(gray: np.ndarray, box, mode: str) -> float | None:
-    """Variance of the Laplacian inside a mask ellipse (eroded 1 px; block interiors for pixelate).
+    """Variance of the Laplacian inside a mask ellipse (eroded by 1 px).
 
     Args:
         gray: ``(H, W)`` luma (uint8 or float).
         box: The mask box in full-frame pixels.
-        mode: The fill mode (selects which pixels count).
+        mode: The fill mode (the same measure for every mode; kept for future modes).
 
     Returns:
         The variance, or ``None`` when the mask has too few pixels to measure.
@@ -165,11 +168,6 @@ def mask_sharpness(gray: np.ndarray, box, mode: str) -> float | None:
         return None
     (sy, sx), inside = e
     inside = cv2.erode(inside.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    if mode == "pixelate":
-        rh, rw = inside.shape
-        b = block_size(mode, max(rh, rw))
-        yy, xx = np.mgrid[0:rh, 0:rw]
-        inside &= (yy % b != 0) & (yy % b != b - 1) & (xx % b != 0) & (xx % b != b - 1)
     lap = _laplacian(gray[sy, sx])
     vals = lap[inside]
     if vals.size < 4:

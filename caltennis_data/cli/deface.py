@@ -1,0 +1,76 @@
+"""``caltennis deface``: anonymize faces (file or folder), or ``--verify`` an anonymized video."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from caltennis_data.cli.main import EXIT_FINDINGS, EXIT_OK, print_json
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "deface", help="blur faces in videos (small-face safe) or verify an anonymized video",
+        description="caltennis deface INPUT OUTPUT: anonymize a video file (to a file) or every video of a "
+        "folder (to a folder, same names); writes <output stem>.masks.jsonl beside each output. "
+        "caltennis deface --verify ORIGINAL ANONYMIZED: exit 0 when every face of the original is inside "
+        "a logged mask and every mask is obscured, 1 otherwise (printing what and where); writes "
+        "<anonymized stem>.verify.json.")
+    p.add_argument("input", metavar="INPUT", help="video file or recording folder (ORIGINAL with --verify)")
+    p.add_argument("output", metavar="OUTPUT", help="output video or folder (ANONYMIZED with --verify)")
+    p.add_argument("--verify", action="store_true", help="verify OUTPUT against the original INPUT instead")
+    p.add_argument("--threshold", type=float, default=0.2, help="CenterFace threshold (default 0.2)")
+    p.add_argument("--mode", choices=("blur", "solid", "pixelate"), default="blur", help="fill mode (default blur)")
+    p.add_argument("--workers", type=int, default=2, help="videos processed in parallel for a folder (default 2)")
+    p.add_argument("--crf", type=int, default=None, help="x264 CRF of the output (default 16)")
+    p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 15)")
+    p.add_argument("--step", type=int, default=1, help="--verify: detect faces on every N-th frame (default 1)")
+    p.add_argument("--scale", type=float, default=3.0, help="--verify: upsampling of the sensitive pass (default 3)")
+    p.add_argument("--mask-log", default=None, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from caltennis_data.errors import UsageError
+
+    if args.verify:
+        from caltennis_data.privacy.verify import verify_anonymization
+
+        r = verify_anonymization(args.input, args.output, args.mask_log, threshold=args.threshold,
+                                 scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
+        if args.json:
+            print_json(r.to_dict())
+        else:
+            for f in r.findings:
+                print(str(f))
+            c = r.counts
+            print(f"{'PASS' if r.passed else 'FAIL'}: {c['faces_in_original']} faces in the original on "
+                  f"{c['frames_checked_for_faces']} frames, {c['faces_unmasked']} outside the masks; "
+                  f"{c['masks_not_obscured']}/{c['masks_checked']} masks not obscured; PSNR outside masks "
+                  f"min {c['psnr_outside_masks_min_db']} dB; record {r.record_path}")
+        return EXIT_OK if r.passed else EXIT_FINDINGS
+
+    from caltennis_data.privacy.detect import DetectorSettings
+    from caltennis_data.privacy.video import ENCODE_CRF, deface_recording, deface_video
+
+    src, dst = Path(args.input), Path(args.output)
+    det = DetectorSettings(threshold=args.threshold, **({"full_every": args.full_every} if args.full_every else {}))
+    kw = dict(threshold=args.threshold, mode=args.mode, detector=det, crf=args.crf or ENCODE_CRF)
+    if src.is_dir():
+        results = deface_recording(src, dst, workers=args.workers, **kw)
+    elif src.is_file():
+        if dst.is_dir():
+            dst = dst / src.name
+        results = [deface_video(src, dst, progress=sys.stderr.isatty(), **kw)]
+    else:
+        raise UsageError(f"INPUT {src} does not exist")
+    if args.json:
+        print_json([r.to_dict() for r in results])
+    else:
+        for r in results:
+            print(f"{r.input} -> {r.output}: {r.n_frames} frames, {r.n_detections} detections, "
+                  f"{r.n_frames_masked} frames masked, {r.fps:.1f} frames/s; masks {r.mask_log}")
+    return EXIT_OK

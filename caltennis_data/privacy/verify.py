@@ -1,0 +1,361 @@
+"""Verify an anonymized video against its original and its mask log; record the verdict.
+
+Checks (codes as in ``caltennis check``; errors fail the verification, warnings need a look):
+
+==========================  ========  ==========================================================
+``FACES_UNMASKED``          error     a face CenterFace finds in the *original* at the most
+                                      sensitive setting (whole frame upsampled ``scale`` = 3x,
+                                      threshold 0.2) that is not covered (>= 80 % of its box)
+                                      by the logged masks of that frame
+``MASK_NOT_OBSCURED``       error     a logged mask whose sharpness (Laplacian variance, see
+                                      :mod:`caltennis_data.privacy.fill`) dropped by less than
+                                      the documented factor of its fill mode
+``FRAMES_MISMATCH``         error     frame count, resolution or any PTS differs from the original
+``AUDIO_MISMATCH``          error     audio present in one file only, or durations differ
+``OUTPUT_FACE_OUTSIDE_MASK`` warning  a detection on the *output* outside the masks (thumbnail
+                                      of the output written for human review)
+``PSNR_LOW``                warning   PSNR outside the masks below 40 dB on some frame
+==========================  ========  ==========================================================
+
+"Zero detections on the output" cannot be the test: CenterFace fires on its own blurred
+blobs, so detections *inside* masks are counted, not flagged.
+
+The record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``) holds
+``passed``, the sha256 of both videos and of the mask log, the settings, counts and findings;
+:func:`caltennis_data.privacy.gate.require_verified` reads it. Thumbnails (crops of the
+*anonymized* output, never of the original) go to ``<anonymized stem>.verify/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data._version import __version__
+from caltennis_data.errors import UsageError
+from caltennis_data.privacy.fill import MIN_ORIGINAL_SHARPNESS, SHARPNESS_FACTOR, mask_sharpness
+from caltennis_data.privacy.masks import mask_log_path, rasterize_masks, read_mask_log
+
+__all__ = ["Finding", "VerifyResult", "verify_anonymization", "verify_record_path", "sha256_file",
+           "VERIFY_RECORD_TYPE", "COVER_FRACTION", "PSNR_MIN_DB"]
+
+VERIFY_RECORD_TYPE = "caltennis.deface_verification"
+#: A detection counts as masked when at least this fraction of its box lies inside masks.
+COVER_FRACTION = 0.8
+#: Fidelity target outside the masks.
+PSNR_MIN_DB = 40.0
+
+
+def sha256_file(path, chunk: int = 1 << 22) -> str:
+    """sha256 of a file's bytes (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            b = fh.read(chunk)
+            if not b:
+                break
+            h.update(b)
+    return h.hexdigest()
+
+
+def verify_record_path(anonymized) -> Path:
+    """``<anonymized stem>.verify.json`` next to the video."""
+    p = Path(anonymized)
+    return p.with_name(p.stem + ".verify.json")
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One problem found: ``code``, ``severity`` (error/warning), where, and a message."""
+
+    code: str
+    severity: str
+    message: str
+    frame: int | None = None
+    pts: float | None = None
+    box: tuple[float, ...] | None = None
+    value: float | None = None
+    thumbnail: str | None = None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        if d["box"] is not None:
+            d["box"] = [round(float(v), 2) for v in d["box"]]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Finding":
+        kw = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        if kw.get("box") is not None:
+            kw["box"] = tuple(kw["box"])
+        return cls(**kw)
+
+    def __str__(self) -> str:
+        where = f" frame {self.frame} (pts {self.pts:.3f} s)" if self.frame is not None and self.pts is not None else ""
+        box = f" box {[round(float(v)) for v in self.box]}" if self.box is not None else ""
+        thumb = f" [thumbnail {self.thumbnail}]" if self.thumbnail else ""
+        return f"{self.severity.upper()} {self.code}{where}{box}: {self.message}{thumb}"
+
+
+@dataclass(frozen=True)
+class VerifyResult:
+    """The verdict of :func:`verify_anonymization` (also written as the JSON record)."""
+
+    passed: bool
+    original: str
+    anonymized: str
+    mask_log: str
+    original_sha256: str
+    anonymized_sha256: str
+    mask_log_sha256: str
+    settings: dict
+    counts: dict
+    findings: list[Finding] = field(default_factory=list)
+    record_path: str | None = None
+    created_utc: str = ""
+    tool_version: str = __version__
+
+    @property
+    def errors(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity == "error"]
+
+    @property
+    def warnings(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity == "warning"]
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["findings"] = [f.to_dict() for f in self.findings]
+        return {"type": VERIFY_RECORD_TYPE, "schema_version": 1, **d}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "VerifyResult":
+        kw = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        kw["findings"] = [Finding.from_dict(f) for f in d.get("findings", [])]
+        return cls(**kw)
+
+
+def _coverage(box, mask: np.ndarray) -> float:
+    h, w = mask.shape
+    x1, y1 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
+    x2, y2 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
+    if x2 <= x1 or y2 <= y1:
+        return 1.0
+    return float(mask[y1:y2, x1:x2].mean())
+
+
+def _psnr(a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> float:
+    if not keep.any():
+        return float("inf")
+    d = a.astype(np.float32)[keep] - b.astype(np.float32)[keep]
+    mse = float(np.mean(d * d))
+    return float("inf") if mse == 0 else 10.0 * np.log10(255.0 ** 2 / mse)
+
+
+def _frames(path: Path):
+    """Yield (pts seconds, rgb (H, W, 3), luma (H, W)) in presentation order."""
+    import av
+
+    with av.open(str(path)) as c:
+        s = c.streams.video[0]
+        s.thread_type = "AUTO"
+        for f in c.decode(s):
+            rgb = f.to_ndarray(format="rgb24")
+            y = f.reformat(format="gray").to_ndarray() if f.format.name not in ("yuv420p", "yuvj420p") else \
+                f.to_ndarray()[: f.height]
+            yield float(f.pts * s.time_base) if f.pts is not None else None, rgb, y
+
+
+def _audio_duration(path: Path) -> float | None:
+    import av
+
+    with av.open(str(path)) as c:
+        if not c.streams.audio:
+            return None
+        a = c.streams.audio[0]
+        end = 0.0
+        start = None
+        for p in c.demux(a):
+            if p.pts is None:
+                continue
+            t0 = float(p.pts * a.time_base)
+            start = t0 if start is None else min(start, t0)
+            end = max(end, t0 + float((p.duration or 0) * a.time_base))
+        return None if start is None else end - start
+
+
+def _thumbnail(rgb: np.ndarray, box, folder: Path, name: str) -> str:
+    import cv2
+
+    folder.mkdir(parents=True, exist_ok=True)
+    h, w = rgb.shape[:2]
+    x1, y1, x2, y2 = box
+    s = max(x2 - x1, y2 - y1)
+    xa, ya = max(0, int(x1 - s)), max(0, int(y1 - s))
+    xb, yb = min(w, int(x2 + s)), min(h, int(y2 + s))
+    crop = np.ascontiguousarray(rgb[ya:yb, xa:xb, ::-1])
+    crop = cv2.resize(crop, None, fx=max(1.0, 128 / max(1, crop.shape[0])), fy=max(1.0, 128 / max(1, crop.shape[0])),
+                      interpolation=cv2.INTER_NEAREST)
+    cv2.rectangle(crop, (0, 0), (crop.shape[1] - 1, crop.shape[0] - 1), (0, 0, 255), 1)
+    p = folder / name
+    cv2.imwrite(str(p), crop)
+    return str(p)
+
+
+def verify_anonymization(original, anonymized, mask_log=None, *, threshold: float = 0.2, scale: float = 3.0,
+                         frame_step: int = 1, max_thumbnails: int = 50, write_record: bool = True,
+                         model_path=None, backend: str = "auto", num_threads: int | None = None,
+                         progress: bool = False) -> VerifyResult:
+    """Check that an anonymized video hides every face of its original (see module docstring).
+
+    Args:
+        original: The original video.
+        anonymized: The output of :func:`caltennis_data.privacy.video.deface_video`.
+        mask_log: Its mask log (default ``<anonymized stem>.masks.jsonl``).
+        threshold: CenterFace threshold of the sensitive detection pass.
+        scale: Upsampling of the whole frame for the sensitive pass (3x finds 10 px faces).
+        frame_step: Run the face detection on every ``frame_step``-th frame (PTS, masks'
+            sharpness and PSNR are checked on every frame).
+        max_thumbnails: Stop writing thumbnails after this many.
+        write_record: Write ``<anonymized stem>.verify.json``.
+        model_path, backend, num_threads: CenterFace options.
+        progress: tqdm bar on stderr.
+
+    Returns:
+        A :class:`VerifyResult`; ``passed`` is False when any error was found.
+    """
+    from caltennis_data.media.probe import probe_video
+    from caltennis_data.privacy.centerface import CenterFace
+
+    orig, anon = Path(original), Path(anonymized)
+    for p, what in ((orig, "original"), (anon, "anonymized")):
+        if not p.is_file():
+            raise UsageError(f"{what} video {p} does not exist")
+    if frame_step < 1:
+        raise UsageError(f"frame_step must be >= 1, got {frame_step}")
+    log_path = Path(mask_log) if mask_log else mask_log_path(anon)
+    header, masks = read_mask_log(log_path)
+    mode = header.get("mode", "blur")
+    factor = SHARPNESS_FACTOR.get(mode, 0.1)
+    thumbs = anon.with_name(anon.stem + ".verify")
+    findings: list[Finding] = []
+    counts = {"frames": 0, "frames_checked_for_faces": 0, "faces_in_original": 0, "faces_unmasked": 0,
+              "masks": sum(len(v) for v in masks.values()), "masks_checked": 0, "masks_not_obscured": 0,
+              "output_detections_inside_masks": 0, "output_detections_outside_masks": 0, "thumbnails": 0}
+    pa, pb = probe_video(orig), probe_video(anon)
+    if (pa.width, pa.height) != (pb.width, pb.height):
+        findings.append(Finding("FRAMES_MISMATCH", "error", f"resolution {pb.width}x{pb.height} differs from the "
+                                f"original {pa.width}x{pa.height}"))
+    if pa.frame_count != pb.frame_count:
+        findings.append(Finding("FRAMES_MISMATCH", "error", f"{pb.frame_count} frames, original has {pa.frame_count}"))
+    elif not np.array_equal(pa.pts_s, pb.pts_s):
+        i = int(np.argmax(pa.pts_s != pb.pts_s))
+        findings.append(Finding("FRAMES_MISMATCH", "error", f"PTS differ from frame {i}: {pb.pts_s[i]!r} s vs "
+                                f"original {pa.pts_s[i]!r} s", frame=i, pts=float(pa.pts_s[i])))
+    if pa.rotation != pb.rotation:
+        findings.append(Finding("FRAMES_MISMATCH", "error", f"rotation {pb.rotation} differs from the original {pa.rotation}"))
+    da, db = _audio_duration(orig), _audio_duration(anon)
+    if (da is None) != (db is None) or (da is not None and abs(da - db) > 1e-3):
+        findings.append(Finding("AUDIO_MISMATCH", "error", f"audio duration {db} s vs original {da} s "
+                                "(None = no audio stream)"))
+    model = CenterFace(model_path, backend=backend, num_threads=num_threads)
+    psnrs: list[float] = []
+    ratios: list[float] = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=pa.frame_count or None, unit="frame", desc=f"verify {anon.name}", leave=False)
+
+    def thumb(rgb, box, name):
+        if counts["thumbnails"] >= max_thumbnails:
+            return None
+        counts["thumbnails"] += 1
+        return _thumbnail(rgb, box, thumbs, name)
+
+    for i, ((ta, rgb_a, ya), (tb, rgb_b, yb)) in enumerate(zip(_frames(orig), _frames(anon))):
+        counts["frames"] += 1
+        ms = masks.get(i, [])
+        boxes = [m.box for m in ms]
+        raster = rasterize_masks(boxes, ya.shape[0], ya.shape[1]) if boxes else np.zeros(ya.shape, bool)
+        if ya.shape == yb.shape:
+            psnrs.append(_psnr(rgb_a, rgb_b, ~raster))
+        for m in ms:
+            sa = mask_sharpness(ya, m.box, mode)
+            if sa is None or sa < MIN_ORIGINAL_SHARPNESS or ya.shape != yb.shape:
+                continue
+            sb = mask_sharpness(yb, m.box, mode)
+            counts["masks_checked"] += 1
+            ratio = (sb or 0.0) / sa
+            ratios.append(ratio)
+            if ratio > factor:
+                counts["masks_not_obscured"] += 1
+                findings.append(Finding("MASK_NOT_OBSCURED", "error",
+                                        f"sharpness inside the mask dropped only to {ratio:.3f} of the original "
+                                        f"(mode {mode!r} must reach <= {factor})", i, ta, m.box, ratio,
+                                        thumb(rgb_b, m.box, f"mask_f{i:06d}_{counts['masks_not_obscured']}.png")))
+        if i % frame_step == 0:
+            counts["frames_checked_for_faces"] += 1
+            for b, s in zip(*_sensitive(model, rgb_a, threshold, scale)):
+                counts["faces_in_original"] += 1
+                cov = _coverage(b, raster)
+                if cov < COVER_FRACTION:
+                    counts["faces_unmasked"] += 1
+                    findings.append(Finding("FACES_UNMASKED", "error",
+                                            f"face (score {s:.2f}) in the original is only {cov:.0%} inside the "
+                                            "logged masks", i, ta, tuple(b), float(s),
+                                            thumb(rgb_b, b, f"unmasked_f{i:06d}_{counts['faces_unmasked']}.png")))
+            for b, s in zip(*_sensitive(model, rgb_b, threshold, scale)):
+                if _coverage(b, raster) >= COVER_FRACTION:
+                    counts["output_detections_inside_masks"] += 1
+                else:
+                    counts["output_detections_outside_masks"] += 1
+                    findings.append(Finding("OUTPUT_FACE_OUTSIDE_MASK", "warning",
+                                            f"detection (score {s:.2f}) on the output outside the masks: review "
+                                            "the thumbnail", i, tb, tuple(b), float(s),
+                                            thumb(rgb_b, b, f"output_f{i:06d}_{counts['output_detections_outside_masks']}.png")))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    finite = [p for p in psnrs if np.isfinite(p)]
+    counts["psnr_outside_masks_min_db"] = round(float(min(finite)), 3) if finite else None
+    counts["psnr_outside_masks_mean_db"] = round(float(np.mean(finite)), 3) if finite else None
+    counts["sharpness_ratio_max"] = round(float(max(ratios)), 5) if ratios else None
+    counts["sharpness_ratio_median"] = round(float(np.median(ratios)), 5) if ratios else None
+    if finite and min(finite) < PSNR_MIN_DB:
+        i = int(np.argmin([p if np.isfinite(p) else 1e9 for p in psnrs]))
+        findings.append(Finding("PSNR_LOW", "warning", f"PSNR outside the masks {min(finite):.1f} dB < "
+                                f"{PSNR_MIN_DB} dB", frame=i, value=min(finite)))
+    settings = {"threshold": threshold, "scale": scale, "frame_step": frame_step, "cover_fraction": COVER_FRACTION,
+                "mode": mode, "sharpness_factor": factor, "model_sha256": model.model_sha256,
+                "deface_settings": header.get("settings", {})}
+    result = VerifyResult(
+        passed=not any(f.severity == "error" for f in findings), original=str(orig), anonymized=str(anon),
+        mask_log=str(log_path), original_sha256=sha256_file(orig), anonymized_sha256=sha256_file(anon),
+        mask_log_sha256=sha256_file(log_path), settings=settings, counts=counts, findings=findings,
+        record_path=str(verify_record_path(anon)) if write_record else None,
+        created_utc=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    if write_record:
+        rec = verify_record_path(anon)
+        tmp = rec.with_name(f".{rec.name}.tmp-{os.getpid()}")
+        tmp.write_text(json.dumps(result.to_dict(), indent=1, allow_nan=False, default=_json_default) + "\n")
+        os.replace(tmp, rec)
+    return result
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def _sensitive(model, rgb: np.ndarray, threshold: float, scale: float):
+    d = model.detect(rgb, threshold, scale=scale)
+    return d.boxes, d.scores
