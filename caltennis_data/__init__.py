@@ -79,6 +79,13 @@ __all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_rec
 # --- calibration ---
 # --- sync ---
 # --- privacy ---
+from caltennis_data.privacy import (  # noqa: E402
+    DefaceResult, VerificationRecord, VerifyResult, deface_recording, deface_video, require_verified,
+    verify_anonymization,
+)
+
+__all__ += ["deface_video", "deface_recording", "verify_anonymization", "require_verified", "DefaceResult",
+            "VerifyResult", "VerificationRecord"]
 # --- predictions ---
 from caltennis_data.predictions import Predictions, load_predictions, save_predictions  # noqa: E402
 from caltennis_data.predictions.adapters import from_genmo, from_gvhmr, from_prompthmr, from_tram, from_wham  # noqa: E402
