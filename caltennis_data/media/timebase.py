@@ -85,22 +85,35 @@ def nominal_frame_rate(pts_s: np.ndarray) -> float | None:
     return rate
 
 
+def _local_interval(d: np.ndarray, half_window: int = 15) -> np.ndarray:
+    """Median of the frame intervals within +-half_window of each interval."""
+    if d.size <= 2 * half_window + 1:
+        return np.full(d.shape, float(np.median(d)))
+    pad = np.pad(d, half_window, mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half_window + 1)
+    return np.median(win, axis=1)
+
+
 def find_dropped_frames(pts_s: np.ndarray, nominal_fps: float | None) -> list[dict]:
-    """Where the interval to the next frame is at least 1.5 nominal intervals.
+    """Where the interval to the next frame is at least 1.5 times the local frame interval.
+
+    The local interval is the median of the surrounding 31 intervals, so a frame-rate change
+    (an iPhone's "Auto FPS" going from 60 to 30 fps) is not reported as a run of drops, while an
+    isolated long interval is.
 
     Returns:
         One record per gap: ``{"after_index": i, "gap_s": pts[i+1]-pts[i], "missing": n}`` where
-        ``n`` is the number of nominal frame slots that have no frame.
+        ``n`` is the number of local frame slots that have no frame.
     """
     pts = np.asarray(pts_s, dtype=np.float64)
     if pts.size < 2 or not nominal_fps:
         return []
-    dt = 1.0 / nominal_fps
     d = np.diff(pts)
+    local = _local_interval(d)
     out = []
-    for i in np.flatnonzero(d >= 1.5 * dt):
+    for i in np.flatnonzero(d >= 1.5 * local):
         gap = float(d[i])
-        out.append({"after_index": int(i), "gap_s": gap, "missing": int(round(gap / dt)) - 1})
+        out.append({"after_index": int(i), "gap_s": gap, "missing": int(round(gap / float(local[i]))) - 1})
     return out
 
 

@@ -15,6 +15,7 @@ from datetime import datetime, timezone
 from fractions import Fraction
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from caltennis_data.media.framecode import draw_frame_code
@@ -81,12 +82,9 @@ def vfr_pts(n_frames: int, fps: float, *, drop: Sequence[int] = (), slow_from: i
     dropped = tuple(sorted(set(int(d) for d in drop)))
     t, slot, out = float(start_s), 0, []
     while len(out) < n_frames:
-        if slot in dropped:
-            slot += 1
-            t += 1.0 / fps
-            continue
-        out.append(t)
         rate = slow_fps if (slow_from is not None and slow_fps and len(out) >= slow_from) else fps
+        if slot not in dropped:
+            out.append(t)
         t += 1.0 / rate
         slot += 1
     ticks = [seconds_to_ticks(x, time_base) for x in out]
@@ -96,12 +94,13 @@ def vfr_pts(n_frames: int, fps: float, *, drop: Sequence[int] = (), slow_from: i
 def coded_frames(n_frames: int, width: int, height: int, *, seed: int = 0) -> Iterator[np.ndarray]:
     """Frames with a moving texture (so inter-frame coding has work to do) and frame code i."""
     rng = np.random.default_rng(seed)
-    tex = rng.integers(40, 216, size=(height, 2 * width, 3), dtype=np.uint8)
+    coarse = rng.integers(40, 216, size=(max(height // 8, 2), max(width // 4, 2), 3), dtype=np.uint8)
+    tex = cv2.resize(coarse, (2 * width, height), interpolation=cv2.INTER_CUBIC)  # smooth, compressible
     yy, xx = np.mgrid[0:height, 0:width]
     for i in range(n_frames):
         shift = (3 * i) % width
         frame = tex[:, shift : shift + width].copy()
-        frame[..., 2] = ((xx + yy + 5 * i) % 256).astype(np.uint8)
+        frame[..., 2] = (128 + 60 * np.sin((xx + yy + 5 * i) / 9.0)).astype(np.uint8)
         yield draw_frame_code(frame, i)
 
 

@@ -43,7 +43,9 @@ def decord_refusal(path: Path, index: PacketIndex, codec: str) -> str | None:
     if n != index.pts.size:
         return f"decord sees {n} frames, the container {index.pts.size}"
     ts = np.asarray(vr.get_frame_timestamp(np.arange(n)))[:, 0]
-    err = float(np.max(np.abs(ts - index.pts_s))) if n else 0.0
+    # decord ignores the stream's start offset (edit list), so compare up to a constant shift.
+    shift = float(np.median(ts - index.pts_s)) if n else 0.0
+    err = float(np.max(np.abs(ts - shift - index.pts_s))) if n else 0.0
     half_tick = 0.5 * float(index.time_base)
     if err > max(half_tick, 1e-6):
         return f"decord's frame times differ from the container's PTS by up to {err * 1e3:.3f} ms"
