@@ -25,7 +25,7 @@ from caltennis_data.synth.motion import interpolate, simulate_motion
 from caltennis_data.synth.scene import layout_cameras
 from caltennis_data.synth.skeleton import random_body_shape
 
-__all__ = ["EvalSession", "make_eval_session", "noisy_predictions"]
+__all__ = ["EvalSession", "make_eval_session", "eval_session_for", "noisy_predictions"]
 
 
 @dataclass
@@ -67,6 +67,17 @@ def make_eval_session(duration_s: float = 4.0, n_players: int = 1, n_cameras: in
         n = int(duration_s * fps)
         pts[cam.camera_id] = start + np.arange(n) / fps - offsets[cam.camera_id] + 0.0
     return EvalSession(session_id, cameras, offsets, pts, motion.time_s, motion.joints)
+
+
+def eval_session_for(cameras: dict[str, Camera], offsets_s: dict[str, float], pts: dict[str, np.ndarray], *,
+                     n_players: int = 1, seed: int = 0, session_id: str = "synth_eval") -> EvalSession:
+    """Simulated motion for given cameras and clocks (e.g. those of a packed test recording)."""
+    rng = np.random.default_rng(seed)
+    shapes = [random_body_shape(rng) for _ in range(n_players)]
+    times = np.concatenate([np.asarray(pts[c], float) + offsets_s[c] for c in cameras])
+    motion = simulate_motion(shapes, float(times.min()) - 1.0, float(times.max()) + 1.0, seed=seed)
+    return EvalSession(session_id, dict(cameras), dict(offsets_s), {c: np.asarray(pts[c], float) for c in cameras},
+                       motion.time_s, motion.joints)
 
 
 def noisy_predictions(sess: EvalSession, profile: str = "depth", *, model: str = "synthetic",
