@@ -76,13 +76,6 @@ from caltennis_data.protocol import (  # noqa: E402
 
 __all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording", "CheckReport",
             "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"]
-from caltennis_data.protocol import (  # noqa: E402
-    FINDING_CODES, CameraPlacement, CheckConfig, CheckReport, Finding, Layout, Protocol, check_recording,
-    load_check_config, load_protocol,
-)
-
-__all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording", "CheckReport",
-            "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"]
 # --- calibration ---
 # --- sync ---
 # --- privacy ---
