@@ -105,6 +105,19 @@ def gcc_phat(x: np.ndarray, y: np.ndarray, lag_range: tuple[int, int], *, eps: f
     return lags, cc[lags % nfft]
 
 
+def _broad_correlation(x: np.ndarray, y: np.ndarray, lags: np.ndarray, sigma: float) -> np.ndarray:
+    """Normalized correlation of Gaussian-smoothed (``sigma`` samples) signals at integer ``lags``."""
+    from scipy.ndimage import gaussian_filter1d
+
+    xs = gaussian_filter1d(np.asarray(x, float), sigma)
+    ys = gaussian_filter1d(np.asarray(y, float), sigma)
+    xs -= xs.mean()
+    ys -= ys.mean()
+    nfft = 1 << int(np.ceil(np.log2(max(len(xs) + len(ys), 2))))
+    cc = np.fft.irfft(np.fft.rfft(xs, nfft) * np.conj(np.fft.rfft(ys, nfft)), nfft)
+    return cc[np.asarray(lags) % nfft] / (np.linalg.norm(xs) * np.linalg.norm(ys) + 1e-30)
+
+
 def _ncc(long: np.ndarray, short: np.ndarray) -> np.ndarray:
     """Normalized cross-correlation coefficient of ``short`` at every full-overlap position of ``long``."""
     from scipy.signal import fftconvolve
@@ -140,7 +153,8 @@ def coarse_audio_offset(audio_a: tuple[np.ndarray, int, float], audio_b: tuple[n
 
     Returns:
         A :class:`PairEstimate` (method ``"audio-coarse"``); its curve is ``1 - cc / max(cc)``
-        (lower = better). Confidence from the peak-to-sidelobe ratio; 0 with a warning for silence.
+        (lower = better). Confidence from the peak-to-noise ratio of the broad score; 0 with a
+        warning for silence or no clear peak.
     """
     (xa, ra, sa), (xb, rb, sb) = audio_a, audio_b
     for cam, x in ((a, xa), (b, xb)):
@@ -153,24 +167,34 @@ def coarse_audio_offset(audio_a: tuple[np.ndarray, int, float], audio_b: tuple[n
     lo = int(np.floor((search_s[0] - margin_s - sa + sb) * er))
     hi = int(np.ceil((search_s[1] + margin_s - sa + sb) * er))
     lags, cc = gcc_phat(ea, eb, (lo, hi))
-    i = int(np.argmax(cc))
+    # Two scales. Rallies are nearly periodic and sound travel splits the true peak into one
+    # sub-peak per hit position (tens of ms apart), so the sharp GCC-PHAT peak alone can pick a
+    # lag one stroke off. The broad score (plain correlation of envelopes smoothed over the
+    # travel-time spread) pools every hit of the true alignment; GCC-PHAT then picks the sharp
+    # peak within +-margin of it.
+    broad = _broad_correlation(ea, eb, lags, sigma=max(1.0, margin_s * er / 3.0))
+    ib = int(np.argmax(broad))
+    near = np.abs(lags - lags[ib]) <= margin_s * er
+    i = int(np.flatnonzero(near)[np.argmax(cc[near])])
     peak = float(cc[i])
     Lf = lags[0] + _parabolic_peak(cc, i)
     d = Lf / er + sa - sb
     d_lags = lags / er + sa - sb
-    side = np.abs(d_lags - d) > margin_s  # travel-time spread makes the main peak up to this wide
-    sidelobe = float(np.max(cc[side])) if side.any() else 0.0
-    noise = float(np.std(cc[side])) if side.sum() > 2 else 1.0
-    psr = (peak - float(np.mean(cc[side]))) / (noise + 1e-12) if side.any() else 0.0
+    side = np.abs(lags - lags[ib]) > 2 * margin_s * er
+    bpeak = float(broad[ib])
+    sidelobe = float(np.max(broad[side])) if side.any() else 0.0
+    noise = float(np.std(broad[side])) if side.sum() > 2 else 1.0
+    psr = (bpeak - float(np.mean(broad[side]))) / (noise + 1e-12) if side.any() else 0.0
     warnings: list[str] = []
-    conf = float(np.clip((psr - 6.0) / 10.0, 0.0, 1.0))
-    if peak <= 0 or psr < 6.0:
-        warnings.append(f"audio {a}-{b}: no clear correlation peak (peak-to-noise {psr:.1f} < 6): "
+    # Lenient on purpose: the per-hit matching (hit_arrivals) is the real check of an alignment.
+    conf = float(np.clip((psr - 2.0) / 6.0, 0.05, 1.0))
+    if bpeak <= 0 or psr < 2.5:
+        warnings.append(f"audio {a}-{b}: no clear correlation peak (peak-to-noise {psr:.1f} < 2.5): "
                         "too few ball hits in common, or the cameras share no time window")
         conf = 0.0
-    elif sidelobe > 0.8 * peak:
-        warnings.append(f"audio {a}-{b}: a second correlation peak is {100 * sidelobe / peak:.0f}% of the "
-                        "best (periodic sounds?)")
+    elif sidelobe > 0.7 * bpeak:
+        warnings.append(f"audio {a}-{b}: a second alignment {1000 * (d_lags[side][np.argmax(broad[side])] - d):+.0f} ms "
+                        f"away scores {100 * sidelobe / bpeak:.0f}% of the best (regular rally rhythm?)")
         conf *= 0.5
     for w in warnings:
         log.warning(w)

@@ -26,7 +26,7 @@ import numpy as np
 from caltennis_data.errors import CaltennisError, MediaError, SyncError, UsageError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.predictions.interpolate import PoseTrack
-from caltennis_data.sync.audio_offset import coarse_audio_offset, hit_arrivals, solve_hits
+from caltennis_data.sync.audio_offset import coarse_audio_offset, detect_hits, hit_arrivals, solve_hits
 from caltennis_data.sync.estimate import PairEstimate
 from caltennis_data.sync.pose_offset import STABLE_JOINTS, pose_pair_offset
 from caltennis_data.sync.result import CameraSync, SyncResult, save_sync
@@ -44,6 +44,8 @@ VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".MOV", ".MP4")
 DRIFT_MIN_DURATION_S = 240.0
 #: Audio: fewest hits a camera must share with the reference.
 MIN_HITS = 4
+#: Audio: at least this fraction of the hits detected in both cameras must match.
+MIN_HIT_FRACTION = 0.4
 #: Audio: per-hit residual RMS above which a camera is not trusted (s), with estimated hit
 #: positions (TDOA) and with assumed ones / no correction (their residuals include the unknown
 #: travel-time differences, up to ~70 ms across a court).
@@ -135,7 +137,7 @@ def sync_from_audio(audios: dict[str, tuple | None], *, cameras: Sequence[str],
                                      method="audio", synchronized=c == reference,
                                      reason=reasons.get(c, "no other camera with usable audio"))
         return SyncResult(reference, cams_out, (), "audio"), pairs
-    graph = solve_offsets(usable, good_pairs, reference, huber_s=0.03, flag_s=0.2)
+    graph = solve_offsets(usable, good_pairs, reference, huber_s=0.03, flag_s=0.2, min_confidence=0.01)
     coarse = {c: graph.offsets_s.get(c, float("nan")) for c in usable if c != reference}
     for c in graph.unconnected:
         reasons.setdefault(c, "no audio correlation peak with any other camera (no common ball hits, or "
@@ -181,9 +183,13 @@ def sync_from_audio(audios: dict[str, tuple | None], *, cameras: Sequence[str],
                            "drift_ppm": drift, "drift_stderr_ppm": drift_fit[c].stderr_ppm if c in drift_fit else None,
                            "hit_residuals_ms": [None if not np.isfinite(x) else round(1000 * float(x), 3) for x in res],
                            "flagged": bool(not np.isfinite(rms) or rms > max_rms)})
-        if n < MIN_HITS or not np.isfinite(off):
+        n_own = int(detect_hits(*audios[c]).size)
+        need = max(MIN_HITS, int(np.ceil(MIN_HIT_FRACTION * min(hits_ref.size, n_own))))
+        if n < need or not np.isfinite(off):
             cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, sol.method, False, n_samples=n,
-                                     reason=f"only {n} ball hits heard in common with {reference} (need {MIN_HITS})")
+                                     reason=f"only {n} of {min(hits_ref.size, n_own)} ball hits matched with "
+                                            f"{reference} (need {need}): no common time window, or a wrong "
+                                            "coarse alignment")
         elif rms > max_rms:
             cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, sol.method, False, n_samples=n,
                                      reason=f"per-hit residuals too large (RMS {1000 * rms:.1f} ms > "
