@@ -78,6 +78,13 @@ __all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_rec
             "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"]
 # --- calibration ---
 # --- sync ---
+from caltennis_data.sync import (  # noqa: E402
+    CameraSync, PairEstimate, PoseTrack, SyncResult, load_sync, pose_pair_offset, save_sync, solve_offsets,
+    sync_recording, validate_sync,
+)
+
+__all__ += ["CameraSync", "PairEstimate", "PoseTrack", "SyncResult", "load_sync", "pose_pair_offset", "save_sync",
+            "solve_offsets", "sync_recording", "validate_sync"]
 # --- privacy ---
 from caltennis_data.privacy import (  # noqa: E402
     DefaceResult, VerificationRecord, VerifyResult, deface_recording, deface_video, require_verified,
