@@ -120,3 +120,57 @@ def noisy_predictions(sess: EvalSession, profile: str = "depth", *, model: str =
                                frame_index=np.concatenate(rows_f)[order], track_id=np.concatenate(rows_p)[order],
                                joints_cam=np.concatenate(rows_j)[order], pts_s=np.concatenate(rows_t)[order])
     return out
+
+
+def view_joints_on_grid(pred: Predictions, sess: EvalSession, times: np.ndarray, track_id: int) -> np.ndarray:
+    """Court-frame joints of one track of ``pred`` at session ``times`` (the pipeline's alignment)."""
+    from caltennis_data.evaluation.align import prepare_view
+
+    view = prepare_view(pred, sess.cameras[pred.camera_id], sess.offsets_s[pred.camera_id],
+                        video_pts_s=sess.pts[pred.camera_id])
+    return view.tracks[track_id].at(times, max_gap_s=view.max_gap_s)[0]
+
+
+def truth_comparison(result, sess: EvalSession, preds: dict[str, Predictions], fps: float) -> dict[str, dict]:
+    """Each distance metric's cross-view value next to the true error of the same predictions.
+
+    Rows of ``result`` are matched to truth by track id = player index (as in
+    :func:`noisy_predictions`). For each metric: ``consistency`` (mean cross-view value),
+    ``true_a`` / ``true_b`` (mean error of each view against the truth, same frames and
+    definition), ``half_consistency`` and ``bound_holds`` (half the disagreement <= mean true error).
+    """
+    from caltennis_data.evaluation import metrics as M
+
+    fns = {
+        "translation_m": lambda x, y: M.translation_error(x, y),
+        "pose_m": lambda x, y: M.pose_error(x, y),
+        "mpjpe_m": lambda x, y: M.mpjpe(x, y),
+        "pa_mpjpe_m": lambda x, y: M.pa_mpjpe(x, y),
+        "foot_vel_mps": lambda x, y: M.foot_velocity_disagreement(x, y, fps),
+        "foot_height_m": lambda x, y: M.foot_height_disagreement(x, y),
+    }
+    cons = {k: [] for k in fns}
+    ta = {k: [] for k in fns}
+    tb = {k: [] for k in fns}
+    for chunk in result.chunks:
+        ca, cb = str(chunk["camera_a"][0]), str(chunk["camera_b"][0])
+        trk_a, trk_b = int(chunk["track_a"][0]), int(chunk["track_b"][0])
+        t = chunk["time_s"]
+        ja = view_joints_on_grid(preds[ca], sess, t, trk_a)
+        jb = view_joints_on_grid(preds[cb], sess, t, trk_b)
+        truth = sess.truth_at(t, trk_a)
+        for k, f in fns.items():
+            c = chunk[k]
+            ea, eb = f(ja, truth), f(jb, truth)
+            ok = np.isfinite(c) & np.isfinite(ea) & np.isfinite(eb)
+            cons[k].append(c[ok])
+            ta[k].append(ea[ok])
+            tb[k].append(eb[ok])
+    out = {}
+    for k in fns:
+        c, a, b = (np.concatenate(v[k]) if v[k] else np.zeros(0) for v in (cons, ta, tb))
+        true_mean = 0.5 * (a.mean() + b.mean()) if a.size else float("nan")
+        out[k] = {"consistency": float(c.mean()) if c.size else float("nan"), "true_a": float(a.mean()) if a.size else float("nan"),
+                  "true_b": float(b.mean()) if b.size else float("nan"), "half_consistency": float(c.mean() / 2) if c.size else float("nan"),
+                  "bound_holds": bool(c.size and c.mean() / 2 <= true_mean + 1e-12), "n_frames": int(c.size)}
+    return out
