@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from caltennis_data.protocol.checker import check_recording
+from caltennis_data.testing.dataset import write_verify_record
 from caltennis_data.protocol.checks.video import analyze_pts
 from caltennis_data.testing.protocol import (
     _T0,
@@ -39,8 +40,9 @@ def _finish(root, cams=("X1", "X2")):
                             "synchronized": True} for i, c in enumerate(cams)}, "pairs": []}
     (root / "sync.json").write_text(json.dumps(sync))
     (root / "anonymized").mkdir(exist_ok=True)
-    for c in cams:
-        (root / "anonymized" / f"{c}.verify.json").write_text(json.dumps({"passed": True, "frames_checked": 10}))
+    for c in cams:  # our test videos have no faces: the "anonymized" copy is the original
+        shutil.copy(root / f"{c}.mov", root / "anonymized" / f"{c}.mov")
+        write_verify_record(root / "anonymized" / f"{c}.verify.json", root / "anonymized" / f"{c}.mov")
 
 
 @pytest.fixture(scope="session")
@@ -273,7 +275,7 @@ def test_creation_times_too_far_apart(rec):
 # -- layout ---------------------------------------------------------------------------------------
 def test_file_not_named_by_camera_id(rec):
     (rec / "X2.mov").rename(rec / "IMG_0042.mov")
-    got = problems(check(rec))
+    got = problems(check(rec, quick=True))  # quick: the checker does not try to calibrate IMG_0042 itself
     assert got == {"CAMERA_ID_UNKNOWN": ["IMG_0042"], "LAYOUT_CAMERA_MISSING": ["X2"], "LAYOUT_MISMATCH": ["session.json"],
                    # the renamed video is still checked as a camera of its own, which has nothing yet:
                    "CALIB_MISSING": ["IMG_0042"], "SYNC_OFFSET_UNRESOLVED": ["IMG_0042"],
@@ -396,8 +398,17 @@ def test_exposure(rec, luma, code):
 
 # -- privacy --------------------------------------------------------------------------------------
 def test_privacy(rec):
-    (rec / "anonymized" / "X2.verify.json").write_text(json.dumps({"passed": False, "message": "3 faces"}))
-    assert problems(check(rec, quick=True)) == {"PRIVACY_VERIFY_FAILED": ["X2"]}
+    anon = rec / "anonymized"
+    write_verify_record(anon / "X2.verify.json", anon / "X2.mov", passed=False)
+    r = check(rec, quick=True)
+    assert problems(r) == {"PRIVACY_VERIFY_FAILED": ["X2"]}
+    assert next(f for f in r.findings if f.code == "PRIVACY_VERIFY_FAILED").measured == ["FACE_OUTSIDE_MASK"]
+    write_verify_record(anon / "X2.verify.json", anon / "X2.mov")
+    with open(anon / "X2.mov", "ab") as fh:  # edited after verification
+        fh.write(b"\0")
+    assert problems(check(rec, quick=True)) == {"PRIVACY_VERIFY_STALE": ["X2"]}
+    (anon / "X2.verify.json").write_text(json.dumps({"type": "caltennis.camera", "passed": True}))
+    assert problems(check(rec, quick=True)) == {"PRIVACY_VERIFY_INVALID": ["X2"]}
     (rec / "anonymized" / "X2.verify.json").unlink()
     r = check(rec, quick=True)
     assert problems(r) == {"PRIVACY_NOT_VERIFIED": ["X2"]} and r.valid  # a warning for a new recording

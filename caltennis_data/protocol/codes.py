@@ -3,7 +3,8 @@
 Every :class:`~caltennis_data.protocol.findings.Finding` carries one of these stable UPPER_SNAKE
 codes. A row gives the check group that emits it, the default severity, why it matters (the
 reason) and the default suggestion. Thresholds live in ``protocol/protocol.yaml``; the code table
-lives here, and ``docs/checker.md`` is rendered from it (``python -m caltennis_data.protocol.codes``)
+lives here, and ``docs/checker.md`` is rendered from it
+(``python -m caltennis_data.protocol.codes docs/checker.md``)
 and a test keeps the two in step.
 
 Severities (after the BIDS validator's convention): ``error`` breaks the protocol and blocks
@@ -231,10 +232,14 @@ _ROWS: tuple[CodeInfo, ...] = (
     CodeInfo("PRIVACY_NOT_VERIFIED", "privacy", "warning",
              "No passing face-anonymization verification (anonymized/<camera>.verify.json) yet; "
              "an error when checking for packing.",
-             "Run `caltennis deface RECORDING RECORDING/anonymized` before packing."),
+             "Run `caltennis deface RECORDING RECORDING/anonymized`, then `caltennis deface --verify "
+             "RECORDING/<camera>.mov RECORDING/anonymized/<camera>.mov` for each camera, before packing."),
     CodeInfo("PRIVACY_VERIFY_FAILED", "privacy", "error",
              "The face-anonymization verification reports faces left unmasked.",
              "Re-run `caltennis deface` with a lower threshold or larger masks and review the flagged frames."),
+    CodeInfo("PRIVACY_VERIFY_STALE", "privacy", "error",
+             "The anonymized video changed after its verification (sha256 differs): the verdict no longer applies.",
+             "Verify it again: `caltennis deface --verify ORIGINAL RECORDING/anonymized/<camera>.mov`."),
     CodeInfo("PRIVACY_VERIFY_INVALID", "privacy", "error",
              "An anonymization verification file exists but cannot be read.",
              "Re-run `caltennis deface RECORDING RECORDING/anonymized`."),
@@ -277,5 +282,25 @@ def codes_markdown() -> str:
     return "\n".join(lines) + "\n"
 
 
+CODES_BEGIN = "<!-- codes:begin (generated from caltennis_data/protocol/codes.py; do not edit) -->"
+CODES_END = "<!-- codes:end -->"
+
+
+def update_codes_doc(path) -> None:
+    """Rewrite the code table between the markers of a Markdown file (docs/checker.md)."""
+    from pathlib import Path
+
+    path = Path(path)
+    text = path.read_text()
+    head, rest = text.split(CODES_BEGIN, 1)
+    _, tail = rest.split(CODES_END, 1)
+    path.write_text(f"{head}{CODES_BEGIN}\n{codes_markdown()}{CODES_END}{tail}")
+
+
 if __name__ == "__main__":  # pragma: no cover
-    print(codes_markdown(), end="")
+    import sys
+
+    if len(sys.argv) > 1:  # python -m caltennis_data.protocol.codes docs/checker.md
+        update_codes_doc(sys.argv[1])
+    else:
+        print(codes_markdown(), end="")

@@ -69,6 +69,8 @@ def _compute_calibrations(ctx: CheckContext, cams: list[str]) -> Iterator[Findin
     """Run the calibration capability for ``cams`` into a temporary folder (never into the recording)."""
     calibrate, why = optional_module("caltennis_data.calibration", "calibrate_recording")
     if calibrate is None:
+        calibrate, _ = optional_module("caltennis_data.calibration.pipeline", "calibrate_recording")
+    if calibrate is None:
         yield make_finding("CHECK_UNAVAILABLE", f"cannot calibrate here: {why}")
         return
     params = inspect.signature(calibrate).parameters
@@ -80,8 +82,13 @@ def _compute_calibrations(ctx: CheckContext, cams: list[str]) -> Iterator[Findin
                 break
         if "cameras" in params:
             kwargs["cameras"] = cams
+        if "pictures" in params:
+            kwargs["pictures"] = False
         try:
             result = calibrate(ctx.recording, **kwargs)
+        except ImportError as exc:  # the capability is there but a piece it needs is not
+            yield make_finding("CHECK_UNAVAILABLE", f"cannot calibrate here: {type(exc).__name__}: {exc}")
+            return
         except CaltennisError as exc:
             for cam in cams:
                 yield make_finding("CALIB_FAILED", f"calibration failed: {exc}", camera=cam)
@@ -100,19 +107,18 @@ def _compute_calibrations(ctx: CheckContext, cams: list[str]) -> Iterator[Findin
 def _cameras_from_result(result: Any, out_dir: Path) -> dict[str, Any]:
     """camera id -> Camera (or the exception) from whatever calibrate_recording returned / wrote."""
     found: dict[str, Any] = {}
+    for path in sorted(out_dir.rglob("*.json")):  # the written files carry the quality fields (rmse_px)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                found[path.stem] = load_camera(path)
+        except FormatError:
+            continue
     if isinstance(result, dict):
         for cam, value in result.items():
             value = getattr(value, "camera", value)
-            if hasattr(value, "K") or isinstance(value, BaseException):
+            if str(cam) not in found and (hasattr(value, "K") or isinstance(value, BaseException)):
                 found[str(cam)] = value
-    for path in sorted(out_dir.rglob("*.json")):
-        if path.stem not in found:
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    found[path.stem] = load_camera(path)
-            except FormatError:
-                continue
     return found
 
 

@@ -5,10 +5,11 @@ face-anonymization verification (``RECORDING/anonymized/<camera>.verify.json``, 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any, Iterator
 
 from caltennis_data.protocol.checks import register
-from caltennis_data.protocol.context import CheckContext
+from caltennis_data.protocol.context import CheckContext, optional_module
 from caltennis_data.protocol.findings import Finding, make_finding
 
 __all__ = ["verification_passed"]
@@ -44,15 +45,32 @@ def check_consent(ctx: CheckContext) -> Iterator[Finding]:
                            file="session.json", measured=notes.get("consent"), expected=True)
 
 
+def _anonymized_video(ctx: CheckContext, camera: str, original_suffix: str) -> Path | None:
+    for suffix in dict.fromkeys([original_suffix, ".mov", ".mp4"]):
+        p = ctx.recording / "anonymized" / f"{camera}{suffix}"
+        if p.is_file():
+            return p
+    return None
+
+
 @register("privacy")
 def check_anonymized(ctx: CheckContext) -> Iterator[Finding]:
-    """Each camera has a passing anonymization verification (an error only when checking for packing)."""
+    """Each camera has an anonymized video with a passing verification record that matches its bytes.
+
+    The record is the privacy tool's ``anonymized/<camera>.verify.json`` (type
+    ``caltennis.deface_verification``: ``passed`` and the ``anonymized_sha256`` of the video it
+    verified, as :func:`caltennis_data.privacy.gate.require_verified` reads it). A missing one is
+    a warning for a fresh recording and an error when checking for packing.
+    """
+    verify_mod, _ = optional_module("caltennis_data.privacy.verify")
     for e in sorted(ctx.videos.values(), key=lambda v: v.camera):
         rel = f"anonymized/{e.camera}.verify.json"
         path = ctx.recording / rel
+        video = _anonymized_video(ctx, e.camera, e.path.suffix)
         if not path.exists():
-            f = make_finding("PRIVACY_NOT_VERIFIED", f"no {rel}; faces are not yet anonymized and verified",
-                             camera=e.camera, file=rel)
+            what = "no anonymized video" if video is None else f"anonymized/{video.name} is not verified"
+            f = make_finding("PRIVACY_NOT_VERIFIED", f"{what} ({rel} missing); faces are not yet anonymized "
+                             "and verified", camera=e.camera, file=rel)
             yield f.with_severity("error") if ctx.for_packing else f
             ctx.note(e.camera, anonymized=False)
             continue
@@ -62,11 +80,24 @@ def check_anonymized(ctx: CheckContext) -> Iterator[Finding]:
             yield make_finding("PRIVACY_VERIFY_INVALID", f"{rel} cannot be read as JSON: {exc}", camera=e.camera, file=rel)
             continue
         verdict = verification_passed(record)
+        kind = record.get("type") if isinstance(record, dict) else None
+        want_type = getattr(verify_mod, "VERIFY_RECORD_TYPE", None)
+        if verdict is None or (want_type and kind not in (None, want_type)):
+            yield make_finding("PRIVACY_VERIFY_INVALID", f"{rel} is not a verification record (type {kind!r}, "
+                               f"verdict {verdict!r})", camera=e.camera, file=rel, expected=want_type)
+            continue
         ctx.note(e.camera, anonymized=verdict)
-        if verdict is None:
-            yield make_finding("PRIVACY_VERIFY_INVALID", f"{rel} has no verdict (one of {list(_VERDICT_KEYS)})",
-                               camera=e.camera, file=rel)
-        elif not verdict:
-            detail = record.get("message") or record.get("summary") or ""
-            yield make_finding("PRIVACY_VERIFY_FAILED", f"{rel}: verification failed {detail}".rstrip(),
-                               camera=e.camera, file=rel, measured=False, expected=True)
+        if not verdict:
+            errors = [f for f in record.get("findings", []) if isinstance(f, dict) and f.get("severity") == "error"]
+            codes = sorted({str(f.get("code")) for f in errors})
+            yield make_finding("PRIVACY_VERIFY_FAILED", f"{rel}: verification failed with {len(errors)} error(s) "
+                               f"{codes}", camera=e.camera, file=rel, measured=codes, expected=[])
+            continue
+        digest = record.get("anonymized_sha256")
+        if video is None:
+            yield make_finding("PRIVACY_VERIFY_INVALID", f"{rel} passed but there is no anonymized/{e.camera}.mov "
+                               "it could belong to", camera=e.camera, file=rel)
+        elif digest and verify_mod is not None and verify_mod.sha256_file(video) != digest:
+            yield make_finding("PRIVACY_VERIFY_STALE", f"anonymized/{video.name} changed after it was verified "
+                               f"(sha256 differs from the record's {str(digest)[:12]}...)", camera=e.camera,
+                               file=f"anonymized/{video.name}")
