@@ -365,6 +365,12 @@ def solve_hits(arrivals: Mapping[str, np.ndarray], ref: str, *,
     else:
         method, pos = "audio-approx", np.tile(APPROX_HIT_POSITION, (H, 1))
 
+    # With true/estimated positions the per-hit offsets agree to a fraction of a ms: a tight Huber
+    # threshold rejects bad hits. Without them each hit carries its own unknown travel-time
+    # difference, bimodal between the two ends of the court; rallies alternate ends, so the
+    # (outlier-trimmed) mean cancels most of it where the median would follow one end.
+    robust_scale = 0.002 if method == "audio-tdoa" or hit_positions is not None else 0.1
+
     def travel(c, p):
         return np.zeros(H) if C is None or p is None else np.linalg.norm(p - C[c], axis=1) / SPEED_OF_SOUND
 
@@ -377,7 +383,7 @@ def solve_hits(arrivals: Mapping[str, np.ndarray], ref: str, *,
             y = (tau[ref] - tau[c]) + (travel(c, p) - travel(ref, p))
             ok = np.isfinite(y)
             X = np.ones((ok.sum(), 1)) if not fit_drift else np.stack([np.ones(ok.sum()), tau[c][ok] * 1e-6], 1)
-            beta, _ = _huber_fit(X, y[ok], 0.002)
+            beta, _ = _huber_fit(X, y[ok], robust_scale)
             offs[c] = float(beta[0])
             drifts[c] = float(beta[1]) if fit_drift else 0.0
         return offs, drifts
