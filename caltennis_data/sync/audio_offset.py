@@ -105,6 +105,41 @@ def gcc_phat(x: np.ndarray, y: np.ndarray, lag_range: tuple[int, int], *, eps: f
     return lags, cc[lags % nfft]
 
 
+def _disambiguate(broad, lags, ib, audio_a, audio_b, margin_s, er, *, max_candidates: int = 4,
+                  rel: float = 0.6, max_hits: int = 40):
+    """Among broad-score maxima within ``rel`` of the best, the lag whose hits match best.
+
+    Regular rally rhythm makes alignments one stroke apart score almost alike on onset timing;
+    the waveforms of the same hit heard by two microphones match, those of different hits do not.
+    Returns (index into lags, number of candidates compared).
+    """
+    sep = int(2 * margin_s * er)
+    order = np.argsort(-broad)
+    cands: list[int] = []
+    for i in order:
+        if broad[i] < rel * broad[ib] or len(cands) >= max_candidates:
+            break
+        if 0 < i < len(broad) - 1 and not (broad[i] >= broad[i - 1] and broad[i] >= broad[i + 1]):
+            continue
+        if all(abs(int(i) - c) > sep for c in cands):
+            cands.append(int(i))
+    if len(cands) <= 1:
+        return ib, len(cands)
+    (xa, ra, sa), (xb, rb, sb) = audio_a, audio_b
+    hits = detect_hits(xa, ra, sa)
+    if hits.size == 0:
+        return ib, len(cands)
+    if hits.size > max_hits:
+        hits = hits[np.linspace(0, hits.size - 1, max_hits).round().astype(int)]
+    ya, yb = _mono_highpass(xa, ra), _mono_highpass(xb, rb)
+    scores = []
+    for i in cands:
+        d = lags[i] / er + sa - sb
+        _, peaks = _match_hits(ya, ra, sa, hits, yb, rb, sb, d, search_halfwidth_s=margin_s)
+        scores.append(float(np.sum(np.where(peaks >= 0.5, peaks, 0.0))))
+    return cands[int(np.argmax(scores))], len(cands)
+
+
 def _broad_correlation(x: np.ndarray, y: np.ndarray, lags: np.ndarray, sigma: float) -> np.ndarray:
     """Normalized correlation of Gaussian-smoothed (``sigma`` samples) signals at integer ``lags``."""
     from scipy.ndimage import gaussian_filter1d
@@ -174,6 +209,7 @@ def coarse_audio_offset(audio_a: tuple[np.ndarray, int, float], audio_b: tuple[n
     # peak within +-margin of it.
     broad = _broad_correlation(ea, eb, lags, sigma=max(1.0, margin_s * er / 3.0))
     ib = int(np.argmax(broad))
+    ib, n_cand = _disambiguate(broad, lags, ib, (xa, ra, sa), (xb, rb, sb), margin_s, er)
     near = np.abs(lags - lags[ib]) <= margin_s * er
     i = int(np.flatnonzero(near)[np.argmax(cc[near])])
     peak = float(cc[i])
@@ -194,7 +230,8 @@ def coarse_audio_offset(audio_a: tuple[np.ndarray, int, float], audio_b: tuple[n
         conf = 0.0
     elif sidelobe > 0.7 * bpeak:
         warnings.append(f"audio {a}-{b}: a second alignment {1000 * (d_lags[side][np.argmax(broad[side])] - d):+.0f} ms "
-                        f"away scores {100 * sidelobe / bpeak:.0f}% of the best (regular rally rhythm?)")
+                        f"away scores {100 * sidelobe / bpeak:.0f}% of the chosen one (regular rally rhythm?)"
+                        + ("; chosen by matching the hits' waveforms" if n_cand > 1 else ""))
         conf *= 0.5
     for w in warnings:
         log.warning(w)
@@ -260,35 +297,42 @@ def hit_arrivals(audios: Mapping[str, tuple[np.ndarray, int, float]], coarse: Ma
         if not np.isfinite(d):
             out[cam] = arr
             continue
-        for h, t in enumerate(hits):
-            i0 = int(round((t + window_s[0] - sr) * rr))
-            i1 = int(round((t + window_s[1] - sr) * rr))
-            if i0 < 0 or i1 > len(yr):
-                continue
-            seg_r = yr[i0:i1]
-            # predicted start of the same window in cam's clock: t_cam = t_ref - d
-            c0 = t + window_s[0] - d - search_halfwidth_s
-            j0 = int(round((c0 - start) * rate))
-            j1 = j0 + int(round((window_s[1] - window_s[0] + 2 * search_halfwidth_s) * rate))
-            if j0 < 0 or j1 > len(y):
-                continue
-            seg_c = y[j0:j1]
-            if rate != rr:  # resample the reference window to cam's rate
-                from scipy.signal import resample
-
-                seg_r = resample(seg_r, int(round(len(seg_r) * rate / rr)))
-            # seg_c[k] ~ seg_r[k - L] -> the hit is L samples into seg_c
-            cc = _ncc(seg_c, seg_r)
-            lags = np.arange(cc.size)
-            k = int(np.argmax(cc))
-            log.debug("hit %d cam %s: gcc peak %.3f", h, cam, cc[k])
-            if cc[k] < min_corr:
-                continue
-            L = lags[0] + _parabolic_peak(cc, k)
-            # window start in cam's clock + (onset - window start)
-            arr[h] = start + (j0 + L) / rate - window_s[0]
+        arr, _ = _match_hits(yr, rr, sr, hits, y, rate, start, d, window_s, search_halfwidth_s, min_corr)
         out[cam] = arr
     return hits, out
+
+
+def _match_hits(yr, rr, sr, hits, y, rate, start, d, window_s=(-0.01, 0.05), search_halfwidth_s=0.12,
+                min_corr=0.5):
+    """Arrival PTS in camera y of each ref hit (NaN if not matched) and the NCC peak of each."""
+    arr = np.full(hits.size, np.nan)
+    peaks = np.zeros(hits.size)
+    for h, t in enumerate(hits):
+        i0 = int(round((t + window_s[0] - sr) * rr))
+        i1 = int(round((t + window_s[1] - sr) * rr))
+        if i0 < 0 or i1 > len(yr):
+            continue
+        seg_r = yr[i0:i1]
+        # predicted start of the same window in this camera's clock: t_cam = t_ref - d
+        c0 = t + window_s[0] - d - search_halfwidth_s
+        j0 = int(round((c0 - start) * rate))
+        j1 = j0 + int(round((window_s[1] - window_s[0] + 2 * search_halfwidth_s) * rate))
+        if j0 < 0 or j1 > len(y):
+            continue
+        seg_c = y[j0:j1]
+        if rate != rr:  # resample the reference window to this camera's rate
+            from scipy.signal import resample
+
+            seg_r = resample(seg_r, int(round(len(seg_r) * rate / rr)))
+        # seg_c[k] ~ seg_r[k - L]: the hit window starts L samples into seg_c
+        cc = _ncc(seg_c, seg_r)
+        k = int(np.argmax(cc))
+        peaks[h] = cc[k]
+        if cc[k] < min_corr:
+            continue
+        L = _parabolic_peak(cc, k)
+        arr[h] = start + (j0 + L) / rate - window_s[0]
+    return arr, peaks
 
 
 @dataclass(frozen=True)
