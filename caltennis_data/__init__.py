@@ -68,6 +68,13 @@ from caltennis_data.media import (  # noqa: E402
 __all__ += ["probe_video", "VideoProbe", "VideoReader", "DecoderBackend", "ReaderCache", "get_reader",
             "write_video", "read_audio"]
 # --- synth ---
+from caltennis_data.synth import (  # noqa: E402
+    PREDICTION_PROFILES, PredictionProfile, SynthResult, Truth, contact_sheet, load_truth, synthesize_predictions,
+    synthesize_session,
+)
+
+__all__ += ["synthesize_session", "synthesize_predictions", "SynthResult", "PREDICTION_PROFILES", "PredictionProfile",
+            "contact_sheet", "load_truth", "Truth"]
 # --- protocol ---
 from caltennis_data.protocol import (  # noqa: E402
     FINDING_CODES, CameraPlacement, CheckConfig, CheckReport, Finding, Layout, Protocol, check_recording,

@@ -1,0 +1,284 @@
+"""``synthesize_session``: a synthetic multi-view recording plus its ground-truth sidecar.
+
+What is made (see ``docs/formats.md``):
+
+* ``OUT_DIR/`` -- exactly what a contributor delivers: ``<camera_id>.mov`` per camera of the
+  protocol layout (H.264 or HEVC, AAC audio, Apple metadata: make, model, software,
+  ``com.apple.quicktime.creationdate`` and ``creation_time`` = true start floored to the second,
+  the 35 mm-equivalent focal length tag and the lens model on the video track) and
+  ``session.json``. Nothing in it holds truth.
+* ``TRUTH_DIR/`` (default ``<OUT_DIR>-truth``) -- :mod:`caltennis_data.synth.truth`.
+
+Steps: players' bodies and outfits; cameras (:mod:`.scene`); clocks (:mod:`.timing`); the rally
+(:mod:`.motion`) over the union of every camera's recording span; then per camera the static
+background (:mod:`.background`), every frame drawn at its own session time (:mod:`.render`),
+the audio track (:mod:`.audio`), and the file written by
+:func:`caltennis_data.media.writer.write_video`. Everything is a function of ``seed``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from caltennis_data.errors import UsageError
+from caltennis_data.media.framecode import draw_frame_code
+from caltennis_data.media.writer import write_video
+from caltennis_data.synth.audio import AUDIO_RATE, hit_arrival_pts, synthesize_audio
+from caltennis_data.synth.background import SURFACES, render_background
+from caltennis_data.synth.faces import face_textures
+from caltennis_data.synth.motion import MOTION_RATE_HZ, interpolate, simulate_motion
+from caltennis_data.synth.render import FrameRenderer, random_style
+from caltennis_data.synth.scene import layout_cameras
+from caltennis_data.synth.skeleton import CONTACT_JOINTS, JOINT_NAMES, random_body_shape
+from caltennis_data.synth.timing import camera_timing, session_clock
+from caltennis_data.synth.truth import TRUTH_TYPE, default_truth_dir, write_camera, write_json, write_jsonl, write_npz
+from caltennis_data.units import Pathlike
+
+__all__ = ["SynthResult", "synthesize_session", "IPHONE_MODELS", "GENERATOR_VERSION"]
+
+GENERATOR_VERSION = "1"
+#: (model, lens model, software) of the simulated phones (main 1x camera, 24 mm equivalent)
+IPHONE_MODELS = (
+    ("iPhone 14 Pro", "iPhone 14 Pro back triple camera 6.86mm f/1.78", "17.5.1"),
+    ("iPhone 15 Pro", "iPhone 15 Pro back triple camera 6.765mm f/1.78", "17.6.1"),
+    ("iPhone 15 Pro Max", "iPhone 15 Pro Max back triple camera 6.765mm f/1.78", "18.1"),
+    ("iPhone 16 Pro", "iPhone 16 Pro back triple camera 6.765mm f/1.78", "18.3.2"),
+)
+
+
+@dataclass(frozen=True)
+class SynthResult:
+    """What :func:`synthesize_session` made.
+
+    Attributes:
+        recording_dir: The recording folder (videos + session.json).
+        truth_dir: The truth sidecar folder.
+        session_id: The session id written in session.json.
+        camera_ids: Cameras in layout order.
+        videos: Path of each camera's video.
+        seconds, fps, size, players, surface: The settings used.
+        timings_s: Wall-clock seconds per stage (``motion``, ``render_encode:<camera>``, ``total``).
+    """
+
+    recording_dir: Path
+    truth_dir: Path
+    session_id: str
+    camera_ids: tuple[str, ...]
+    videos: dict[str, Path]
+    seconds: float
+    fps: float
+    size: tuple[int, int]
+    players: int
+    surface: str
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "caltennis.synth_result", "recording_dir": str(self.recording_dir),
+                "truth_dir": str(self.truth_dir), "session_id": self.session_id, "camera_ids": list(self.camera_ids),
+                "videos": {k: str(v) for k, v in self.videos.items()}, "seconds": self.seconds, "fps": self.fps,
+                "size": list(self.size), "players": self.players, "surface": self.surface,
+                "timings_s": dict(self.timings_s)}
+
+
+def _check_args(cameras, seconds, players, surface, size, fps, codec, drift_ppm):
+    if int(cameras) not in (2, 4, 6):
+        raise UsageError(f"cameras must be 2, 4 or 6 (the protocol layouts), got {cameras}")
+    if not 0 < float(seconds) <= 600:
+        raise UsageError(f"seconds must be in (0, 600], got {seconds}")
+    if int(players) not in (1, 2, 3, 4):
+        raise UsageError(f"players must be 1..4, got {players}")
+    if surface not in SURFACES:
+        raise UsageError(f"surface must be one of {SURFACES}, got {surface!r}")
+    w, h = int(size[0]), int(size[1])
+    if w < 64 or h < 64 or w % 2 or h % 2:
+        raise UsageError(f"size must be even and at least 64x64, got {w}x{h}")
+    if not 1 <= float(fps) <= 240:
+        raise UsageError(f"fps must be in [1, 240], got {fps}")
+    if codec not in ("h264", "hevc"):
+        raise UsageError(f"codec must be 'h264' or 'hevc', got {codec!r}")
+    if abs(float(drift_ppm)) > 1000:
+        raise UsageError(f"drift_ppm must be within +-1000 ppm, got {drift_ppm}")
+
+
+def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 10, players: int = 2,
+                       surface: str = "hard", size: tuple[int, int] = (1920, 1080), fps: float = 60,
+                       codec: str = "h264", vfr: bool = False, drift_ppm: float = 0.0, frame_code: bool = False,
+                       seed: int = 0, truth_dir: Pathlike | None = None, progress: bool = True,
+                       noise: bool = True, crf: int = 20) -> SynthResult:
+    """Generate a synthetic recording folder and its truth sidecar.
+
+    Args:
+        out_dir: Recording folder to write (created; files of the same names are replaced).
+        cameras: 2, 4 or 6 (protocol layouts: X1,X2 / W_01,W_02,E_03,E_04 / + N_05,S_06).
+        seconds: Length of each camera's video, seconds.
+        players: 1-4 (1: a ball machine feeds; 3-4: doubles).
+        surface: ``"hard"``, ``"clay"`` or ``"grass"``.
+        size: (width, height) of the videos, pixels.
+        fps: Nominal frame rate.
+        codec: ``"h264"`` or ``"hevc"``.
+        vfr: Drop ~1.5 % of frames and jitter a few timestamps (variable frame rate).
+        drift_ppm: Clock drift scale: each camera but the first gets a drift drawn uniformly in
+            [-drift_ppm, drift_ppm] ppm (the first camera keeps 0).
+        frame_code: Draw each frame's index in its top-left corner (for exactness tests).
+        seed: Random seed: the same seed and settings give identical truth and frames.
+        truth_dir: Where to write the truth (default ``<out_dir>-truth``); must be outside ``out_dir``.
+        progress: Show a progress bar on stderr.
+        noise: Add sensor noise (False for geometry tests).
+        crf: Encoder quality (x264/x265 constant rate factor).
+
+    Returns:
+        A :class:`SynthResult`.
+    """
+    _check_args(cameras, seconds, players, surface, size, fps, codec, drift_ppm)
+    t_start = time.perf_counter()
+    out = Path(out_dir).resolve()
+    truth = Path(truth_dir).resolve() if truth_dir is not None else default_truth_dir(out)
+    if truth == out or out in truth.parents:
+        raise UsageError(f"the truth folder {truth} must not be inside the recording {out}: tools would read it")
+    if truth in out.parents:
+        raise UsageError(f"the recording {out} must not be inside the truth folder {truth}")
+    size = (int(size[0]), int(size[1]))
+    fps = float(fps)
+    rng = np.random.default_rng([int(seed), 0x5E55])
+    timings: dict[str, float] = {}
+
+    faces = face_textures()
+    shapes = [random_body_shape(rng) for _ in range(players)]
+    used: set[int] = set()
+    styles = [random_style(rng, faces, used) for _ in range(players)]
+    cams = layout_cameras(cameras, size, rng)
+    clock = session_clock(rng)
+    timing = []
+    for k, cam in enumerate(cams):
+        d = 0.0 if k == 0 or not drift_ppm else float(rng.uniform(-abs(drift_ppm), abs(drift_ppm)))
+        timing.append(camera_timing(cam.camera_id, clock, seconds, fps, rng, vfr=vfr, drift_ppm=d))
+    phones = [IPHONE_MODELS[int(rng.integers(len(IPHONE_MODELS)))] for _ in cams]
+    t0 = min(float(tm.session_time_s[0]) for tm in timing) - 0.5
+    t1 = max(float(tm.session_time_s[-1]) for tm in timing) + 0.5
+    tm0 = time.perf_counter()
+    motion = simulate_motion(shapes, t0, t1, seed=int(seed))
+    timings["motion"] = time.perf_counter() - tm0
+    digest = hashlib.sha1(f"{seed}|{cameras}|{seconds}|{players}|{surface}|{size}|{fps}".encode()).hexdigest()[:6]
+    session_id = f"{clock.date}_synthetic-court_{digest}"
+
+    out.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(len(tm.pts_s) for tm in timing), unit="frame", desc="caltennis synth", leave=False)
+    videos: dict[str, Path] = {}
+    face_rows: dict[str, list[dict]] = {}
+    hit_cams: list[dict] = [{} for _ in motion.hits]
+    try:
+        for k, (cam, tm, phone) in enumerate(zip(cams, timing, phones)):
+            tc = time.perf_counter()
+            bg = render_background(cam, surface, seed=int(seed))
+            renderer = FrameRenderer(cam, bg, shapes, styles, faces, noise_sigma=2.0 if noise else 0.0,
+                                     seed=int(seed) * 31 + k)
+            rows: list[dict] = []
+            st = tm.session_time_s
+
+            def frames(cam=cam, tm=tm, renderer=renderer, rows=rows, st=st, k=k):
+                for i, (pts, s) in enumerate(zip(tm.pts_s, st)):
+                    j = interpolate(motion.time_s, motion.joints, s, axis=1)
+                    fd = interpolate(motion.time_s, motion.face_dir, s, axis=1)
+                    rk = interpolate(motion.time_s, motion.racket, s, axis=1)
+                    ball = interpolate(motion.time_s, motion.ball, s)
+                    img, fboxes = renderer.render(j, fd, rk, ball, np.random.default_rng([int(seed), k, i]), noise=noise)
+                    if frame_code:
+                        draw_frame_code(img, i)
+                    rows.append({"frame_index": i, "pts_s": float(pts), "session_time_s": float(s),
+                                 "faces": [fb.to_dict() for fb in fboxes]})
+                    if bar is not None:
+                        bar.update(1)
+                    yield img
+
+            # audio: every hit, delayed by its distance to this camera
+            onsets, dists = [], []
+            for h, hit in enumerate(motion.hits):
+                arr_pts, delay = hit_arrival_pts(hit.time_s, np.array(hit.position), cam.centre, tm.offset_s, tm.drift_ppm)
+                onsets.append(arr_pts)
+                dists.append(delay * 343.0)
+                hit_cams[h][cam.camera_id] = {"delay_s": delay, "arrival_session_s": hit.time_s + delay,
+                                              "arrival_pts_s": arr_pts}
+            duration = float(tm.pts_s[-1]) + 1.0 / fps
+            audio = synthesize_audio(duration, onsets, dists, np.random.default_rng([int(seed), k, 0xA0D]))
+            created = datetime.fromtimestamp(tm.creation_s, timezone.utc)
+            path = out / f"{cam.camera_id}.mov"
+            write_video(
+                path, frames(), tm.pts_s, codec=codec, crf=crf, audio=audio, audio_rate=AUDIO_RATE,
+                file_metadata={"com.apple.quicktime.creationdate": tm.creationdate, "com.apple.quicktime.make": "Apple",
+                               "com.apple.quicktime.model": phone[0], "com.apple.quicktime.software": phone[2]},
+                video_metadata={"com.apple.quicktime.camera.focal_length.35mm_equivalent": "24.00mm",
+                                "com.apple.quicktime.camera.lens_model": phone[1]},
+                creation_time=created, threads=2,
+            )
+            videos[cam.camera_id] = path
+            face_rows[cam.camera_id] = rows
+            timings[f"render_encode:{cam.camera_id}"] = time.perf_counter() - tc
+    finally:
+        if bar is not None:
+            bar.close()
+
+    notes = {
+        "type": "caltennis.session_notes", "schema_version": 1, "session_id": session_id, "date": clock.date,
+        "location": "Synthetic court (caltennis synth)", "surface": surface, "layout": str(int(cameras)),
+        "cameras": [c.camera_id for c in cams],
+        "players": [{"id": f"P{i + 1:02d}", "handedness": s.handedness, "level": "synthetic"} for i, s in enumerate(shapes)],
+        "activity": "practice" if players == 1 else ("doubles" if players > 2 else "match"),
+        "consent": True, "notes": "synthetic session generated by caltennis-data",
+    }
+    write_json(out / "session.json", notes)
+
+    # -- truth ----------------------------------------------------------------------------------
+    tt = time.perf_counter()
+    for cam, tm in zip(cams, timing):
+        write_camera(truth / "cameras" / f"{cam.camera_id}.json", cam, tm.offset_s, tm.drift_ppm)
+        write_npz(truth / "frames" / f"{cam.camera_id}.npz", frame_index=np.arange(len(tm.pts_s), dtype=np.int64),
+                  pts_s=tm.pts_s, session_time_s=tm.session_time_s, dropped_nominal_index=tm.dropped.astype(np.int64))
+        write_jsonl(truth / "faces" / f"{cam.camera_id}.jsonl", face_rows[cam.camera_id])
+    write_npz(truth / "joints.npz", session_time_s=motion.time_s, joints=motion.joints, contacts=motion.contacts,
+              face_dir=motion.face_dir, racket=motion.racket, ball=motion.ball,
+              joint_names=np.array(JOINT_NAMES), contact_joints=np.array(CONTACT_JOINTS))
+    write_json(truth / "shapes.json", {"type": "caltennis.synth_shapes", "players": [
+        {"player": i, **s.to_dict()} for i, s in enumerate(shapes)]})
+    write_json(truth / "hits.json", {"type": "caltennis.synth_hits", "speed_of_sound_m_s": 343.0, "hits": [
+        {**h.to_dict(), "cameras": hit_cams[n]} for n, h in enumerate(motion.hits)]})
+    meta = {
+        "type": TRUTH_TYPE, "schema_version": 1, "generator_version": GENERATOR_VERSION, "seed": int(seed),
+        "session_id": session_id, "recording_dir": str(out), "cameras_layout": str(int(cameras)),
+        "seconds": float(seconds), "fps": fps, "size": list(size), "surface": surface, "codec": codec, "vfr": bool(vfr),
+        "drift_ppm_scale": float(drift_ppm), "frame_code": bool(frame_code), "noise": bool(noise),
+        "epoch_utc": clock.epoch_utc, "utc_offset_min": clock.utc_offset_min, "motion_rate_hz": MOTION_RATE_HZ,
+        "session_time_convention": "session_time = pts * (1 + drift_ppm * 1e-6) + offset_s",
+        "creation_time_convention": "floor(epoch_utc + offset_s) to whole seconds",
+        "cameras": {tm.camera_id: {"offset_s": tm.offset_s, "drift_ppm": tm.drift_ppm, "n_frames": int(len(tm.pts_s)),
+                                   "n_dropped": int(len(tm.dropped)), "start_wall_utc": tm.start_wall_utc,
+                                   "creation_s": tm.creation_s, "creationdate": tm.creationdate,
+                                   "creation_time": tm.creation_time, "model": ph[0], "video": f"{tm.camera_id}.mov",
+                                   "f35_mm_true": float(cam.extra.get("f35_mm_true", 0.0)),
+                                   "dropped_nominal_index": tm.dropped.tolist()}
+                    for tm, ph, cam in zip(timing, phones, cams)},
+        "players": [{"player": i, "side": motion.sides[i], "handedness": s.handedness, "height_m": s.height,
+                     "style": st.to_dict(), "face_source": faces[st.face_index].source}
+                    for i, (s, st) in enumerate(zip(shapes, styles))],
+        "files": {"cameras": "cameras/<camera>.json", "frames": "frames/<camera>.npz", "joints": "joints.npz",
+                  "shapes": "shapes.json", "faces": "faces/<camera>.jsonl", "hits": "hits.json"},
+    }
+    write_json(truth / "truth.json", meta)
+    timings["truth"] = time.perf_counter() - tt
+    timings["total"] = time.perf_counter() - t_start
+    return SynthResult(recording_dir=out, truth_dir=truth, session_id=session_id,
+                       camera_ids=tuple(c.camera_id for c in cams), videos=videos, seconds=float(seconds), fps=fps,
+                       size=size, players=int(players), surface=surface, timings_s=timings)
