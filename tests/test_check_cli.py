@@ -151,6 +151,9 @@ def test_html_report(rec, capsys, tmp_path):
     assert code == 0 and "PASS" in page
     assert page.count("<img src='data:image/png;base64,") == 3  # 2 thumbnails + the placement diagram
     assert "CALIB_MISSING" in page and "X2" in page
+    code, _, _ = run(capsys, root, "--protocol", proto, "--quick", "--html", tmp_path / "q.html")
+    quick = (tmp_path / "q.html").read_text()  # thumbnails decoded from the first frames instead
+    assert code == 0 and quick.count("<img src='data:image/png;base64,") == 3
 
 
 def test_code_table_is_documented_and_well_formed():

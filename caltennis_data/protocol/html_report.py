@@ -44,19 +44,19 @@ def court_overlay(thumbnail: np.ndarray, camera) -> np.ndarray:
 
 
 def first_frame_thumbnail(path: Pathlike, width: int = 320) -> np.ndarray | None:
-    """An RGB thumbnail of a video's first frame, or None when it cannot be decoded."""
-    import av
+    """An RGB thumbnail of a video's first frame (:class:`caltennis_data.media.VideoReader`), or None."""
     import cv2
 
+    from caltennis_data.errors import CaltennisError
+    from caltennis_data.media import VideoReader
+
     try:
-        with av.open(str(path)) as container:
-            for frame in container.decode(video=0):
-                rgb = frame.to_ndarray(format="rgb24")
-                h = max(2, int(round(rgb.shape[0] * width / rgb.shape[1])))
-                return cv2.resize(rgb, (width, h), interpolation=cv2.INTER_AREA)
-    except (av.error.FFmpegError, OSError):
+        with VideoReader(path) as reader:
+            rgb = reader.get_frame(0)
+    except CaltennisError:
         return None
-    return None
+    h = max(2, int(round(rgb.shape[0] * width / rgb.shape[1])))
+    return cv2.resize(rgb, (width, h), interpolation=cv2.INTER_AREA)
 
 
 def _png_data_uri(rgb: np.ndarray) -> str:

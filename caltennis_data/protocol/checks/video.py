@@ -214,6 +214,10 @@ def _timing_findings(ctx: CheckContext, e: VideoEntry, a: PtsAnalysis, want_fps:
 def decode_pass(path, *, samples: int = 8, clip_level: int = 250, thumb_width: int = 320) -> DecodeStats:
     """Decode a video to its end, sampling luma statistics and one thumbnail on the way.
 
+    One sequential PyAV pass over every packet (what "decodable to the end" means; the
+    random-access :class:`caltennis_data.media.VideoReader` would seek per request), holding one
+    frame at a time.
+
     Returns:
         :class:`DecodeStats`; ``error`` holds the decoder's message when decoding stopped early.
     """
