@@ -65,7 +65,7 @@ class LineEvidence:
     Attributes:
         mask: (H, W) bool, line pixels.
         points: (N, 2) float, (x, y) of the line pixels.
-        weights: (N,) float in (0, 1], top-hat strength of each pixel relative to the threshold.
+        weights: (N,) float, top-hat strength of each pixel relative to the median line pixel's.
         lines: Detected straight lines, strongest first.
         threshold: The top-hat threshold used (grey levels).
         width, height: Image size.
@@ -145,7 +145,10 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
     mask = big[lab]
     ys, xs = np.nonzero(mask)
     points = np.stack([xs, ys], axis=1).astype(np.float64)
-    weights = np.clip(resp[ys, xs] / (2 * thr), 0.1, 1.0).astype(np.float64)
+    # Weights proportional to the top-hat response: weighted fits then centre on the ridge with
+    # sub-pixel precision even where a thin far line lights a single pixel row.
+    r = resp[ys, xs].astype(np.float64)
+    weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
     lines = _fit_lines(mask, points, weights, W, H, max_lines)
     return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
                         width=W, height=H)
@@ -159,6 +162,12 @@ def _tls_fit(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
     evals, evecs = np.linalg.eigh(cov)
     n = evecs[:, 0]
     return np.array([n[0], n[1], -n @ m])
+
+
+def _runs(occ: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open index ranges [a, e) of the True runs of a 1D boolean array."""
+    d = np.diff(np.concatenate([[0], occ.astype(np.int8), [0]]))
+    return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist()))
 
 
 def _ridge_extent(sd: np.ndarray, band: float) -> tuple[float, float]:
@@ -239,17 +248,34 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
             continue
         dirn = np.array([-coeffs[1], coeffs[0]])
         s = points[sel] @ dirn
-        # The longest run of support without gaps larger than 5 % of the image diagonal.
+        # The longest run of support: 1D occupancy in small bins, islands shorter than 4 bins
+        # (where another line crosses the extension of this one) dropped, gaps of up to 5 % of
+        # the image diagonal bridged.
         order_s = np.argsort(s)
         ss = s[order_s]
-        gaps = np.nonzero(np.diff(ss) > 0.05 * diag)[0]
-        bounds = np.concatenate([[0], gaps + 1, [len(ss)]])
-        runs = [(bounds[k + 1] - bounds[k], k) for k in range(len(bounds) - 1)]
-        count, k = max(runs)
-        lo, hi = ss[bounds[k]], ss[bounds[k + 1] - 1]
+        binw = max(3.0, W / 320)
+        b = np.floor((ss - ss[0]) / binw).astype(int)
+        occ = np.zeros(b[-1] + 1, bool)
+        occ[b] = True
+        runs = _runs(occ)
+        islands = [(a, e) for a, e in runs if e - a >= 4]
+        if not islands:
+            continue
+        merged = [list(islands[0])]
+        for a, e in islands[1:]:
+            if (a - merged[-1][1]) * binw <= 0.05 * diag:
+                merged[-1][1] = e
+            else:
+                merged.append([a, e])
+        counts = [int(((b >= a) & (b < e)).sum()) for a, e in merged]
+        k = int(np.argmax(counts))
+        a, e = merged[k]
+        keep = (b >= a) & (b < e)
+        count = int(keep.sum())
+        lo, hi = ss[keep][0], ss[keep][-1]
         if hi - lo < min_len or count < max(10, 0.4 * (hi - lo)):
             continue
-        run_idx = np.nonzero(sel)[0][order_s[bounds[k]:bounds[k + 1]]]
+        run_idx = np.nonzero(sel)[0][order_s[keep]]
         coeffs = _tls_fit(points[run_idx], weights[run_idx])
         claimed[run_idx] = True
         foot = -coeffs[2] * coeffs[:2]

@@ -66,37 +66,59 @@ def _normals(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray) -> 
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray, tol: float = 0.02,
+def _vp_misfit(lines, v: np.ndarray) -> np.ndarray:
+    """Pixel misfit (L,) of each segment to a vanishing point ``v`` (homogeneous pixels).
+
+    The distance of the segment's ends from the line joining its midpoint to ``v``: about half
+    the length times the angle error, so short segments get the angular slack they need.
+    """
+    out = np.empty(len(lines))
+    for k, ln in enumerate(lines):
+        m = np.array([(ln.p0[0] + ln.p1[0]) / 2, (ln.p0[1] + ln.p1[1]) / 2, 1.0])
+        l2 = np.cross(m, v)
+        nrm = np.hypot(l2[0], l2[1])
+        if nrm < 1e-12:
+            out[k] = 0.0
+            continue
+        l2 /= nrm
+        out[k] = max(abs(l2 @ [ln.p0[0], ln.p0[1], 1.0]), abs(l2 @ [ln.p1[0], ln.p1[1], 1.0]))
+    return out
+
+
+def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray, tol_px: float | None = None,
                   max_size: int = 6, max_cos: float = 0.35) -> tuple[list[int], list[int]]:
     """Split image lines into the two families of parallel ground lines.
 
-    Every pair of lines proposes a vanishing direction ``v`` (its members: lines with
-    ``|n . v| < tol``); the two families are the pair of proposals, nearly orthogonal
-    (``|v1 . v2| < max_cos``, loose because the prior focal length may be off), whose disjoint
-    members carry the most line support.
+    Every pair of lines proposes a vanishing point (its members: segments that point at it within
+    ``tol_px``); the two families are the pair of proposals, nearly orthogonal as directions
+    through ``K0`` (``|d1 . d2| < max_cos``, loose because the prior focal length may be off),
+    whose disjoint members carry the most line support.
 
     Args:
         lines: Image lines, strongest first.
         K0: (3, 3) prior intrinsics.
-        tol: Largest |n . v| (sine of the angle from the vanishing direction) for a member.
+        tol_px: Largest misfit of a member segment (default: width / 640, at least 1.5 px).
         max_size: Keep at most this many (strongest) lines per family.
         max_cos: Largest |cos| between the two vanishing directions.
 
     Returns:
         Two lists of indices into ``lines``, the better supported family first.
     """
-    n = _normals(lines, K0)
+    if tol_px is None:
+        tol_px = max(1.5, 2.0 * K0[0, 2] / 640)
     sup = np.array([ln.support for ln in lines], float)
+    K0inv = np.linalg.inv(K0)
     props: dict[tuple[int, ...], np.ndarray] = {}
     for i, j in combinations(range(len(lines)), 2):
-        v = np.cross(n[i], n[j])
-        nv = np.linalg.norm(v)
-        if nv < 0.02:  # (nearly) the same line
+        if abs(lines[i].direction @ lines[j].coeffs[:2]) < 1e-4 and abs(lines[i].distance(lines[j].p0[None])[0]) < 2:
+            continue  # the same line twice
+        v = np.cross(lines[i].coeffs, lines[j].coeffs)
+        if not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-15:
             continue
-        v /= nv
-        members = tuple(k for k in range(len(lines)) if abs(n[k] @ v) < tol)
+        members = tuple(int(k) for k in np.nonzero(_vp_misfit(lines, v) < tol_px)[0])
         if len(members) >= 2 and members not in props:
-            props[members] = v
+            d = K0inv @ v
+            props[members] = d / np.linalg.norm(d)
     keys = list(props)
     if not keys:
         return [], []
@@ -115,7 +137,6 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
             total = msup[ai] + sup[b_members].sum()
             if len(b_members) >= 2 and total > best_s:
                 best, best_s = (list(keys[ai]), b_members), total
-                break  # order is by support: the first compatible one is the best for this ai
     fa, fb = best
     if sup[fb].sum() > sup[fa].sum():
         fa, fb = fb, fa
@@ -159,23 +180,24 @@ def score_cameras(Hs: np.ndarray, support: np.ndarray, samples: np.ndarray, chun
     return out
 
 
-def _line_dlt(n_img: np.ndarray, m_model: np.ndarray) -> np.ndarray:
-    """Batched line DLT. n_img, m_model: (N, 4, 3). Returns G (N, 3, 3) with m ~ G n."""
-    N = len(n_img)
-    A = np.zeros((N, 4, 3, 9))
-    m1, m2, m3 = m_model[..., 0], m_model[..., 1], m_model[..., 2]
-    nn = n_img
-    # cross(m, G n) = 0; row r of G occupies columns 3r..3r+2.
-    A[:, :, 0, 6:9] = m2[..., None] * nn
-    A[:, :, 0, 3:6] = -m3[..., None] * nn
-    A[:, :, 1, 0:3] = m3[..., None] * nn
-    A[:, :, 1, 6:9] = -m1[..., None] * nn
-    A[:, :, 2, 3:6] = m1[..., None] * nn
-    A[:, :, 2, 0:3] = -m2[..., None] * nn
-    A = A.reshape(N, 12, 9)
-    AtA = np.einsum("nki,nkj->nij", A, A)
-    _, vecs = np.linalg.eigh(AtA)
-    return vecs[:, :, 0].reshape(N, 3, 3)
+def _basis(P: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) matrices taking the projective basis e1, e2, e3, (1, 1, 1) to the points P (N, 4, 3)."""
+    M = np.transpose(P[:, :3], (0, 2, 1))  # columns p1, p2, p3
+    with np.errstate(all="ignore"):
+        lam = np.linalg.solve(M, P[:, 3][..., None])[..., 0]
+    return M * lam[:, None, :]
+
+
+def _homographies(img_corners: np.ndarray, model_corners: np.ndarray) -> np.ndarray:
+    """Homographies (N, 3, 3) taking 4 model corners (N, 4, 3) to 4 image corners (N, 4, 3).
+
+    Projective-basis construction (Hartley & Zisserman, sec. 2.3): independent of the scale of each
+    homogeneous point, so image corners at infinity (parallel image lines) are fine.
+    """
+    A = _basis(model_corners)
+    B = _basis(img_corners)
+    with np.errstate(all="ignore"):
+        return B @ np.linalg.inv(A)
 
 
 def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, float]):
@@ -261,7 +283,8 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     ax, ay = _model_line_sets(court)
     pairs_a = list(combinations(fam_a, 2))
     pairs_b = list(combinations(fam_b, 2))
-    img_sets, mod_sets, idx_sets, names = [], [], [], []
+    # Corners: intersections of the X-direction lines (i, j) with the Y-direction lines (k, l).
+    img_sets, mod_sets, names = [], [], []
     for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a)):
         for (i, j) in fam_x_pairs:
             for (k, l) in fam_y_pairs:
@@ -269,17 +292,25 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
                 for (a, b) in permutations(range(len(ax)), 2):
                     for (c, d) in permutations(range(len(ay)), 2):
                         img_sets.append(quad)
-                        mod_sets.append((ax[a][1], ax[b][1], ay[c][1], ay[d][1]))
+                        mod_sets.append((a, b, c, d))
                         names.append((ax[a][0], ax[b][0], ay[c][0], ay[d][0]))
     idx = np.asarray(img_sets)
-    n_img = nrm[idx]
-    m_mod = np.asarray(mod_sets)
-    G = _line_dlt(n_img, m_mod)
-    Hn = np.transpose(G, (0, 2, 1)) @ np.diag([1 / _SCALE, 1 / _SCALE, 1.0])
+    mod = np.asarray(mod_sets)
+    yv = np.array([-m[2] for _, m in ax])  # model line Y / _SCALE
+    xv = np.array([-m[2] for _, m in ay])
+    ya, yb_, xc, xd_ = yv[mod[:, 0]], yv[mod[:, 1]], xv[mod[:, 2]], xv[mod[:, 3]]
+    one = np.ones(len(mod))
+    model_corners = np.stack([np.stack([xc, ya, one], 1), np.stack([xd_, ya, one], 1),
+                              np.stack([xc, yb_, one], 1), np.stack([xd_, yb_, one], 1)], axis=1)
+    ni, nj, nk, nl = nrm[idx[:, 0]], nrm[idx[:, 1]], nrm[idx[:, 2]], nrm[idx[:, 3]]
+    img_corners = np.stack([np.cross(ni, nk), np.cross(ni, nl), np.cross(nj, nk), np.cross(nj, nl)], axis=1)
+    Hn = _homographies(img_corners, model_corners) @ np.diag([1 / _SCALE, 1 / _SCALE, 1.0])
+    fin = np.all(np.isfinite(Hn), axis=(1, 2))
+    Hn[~fin] = np.eye(3)
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
     ok, ratio, R, t, C = _decompose(Hn, mids[idx], focal_bounds)
-    ok &= _extent_ok(Hn, idx, names, lines, K0inv, court)
+    ok &= fin & _extent_ok(Hn, idx, names, lines, K0, court, margin_px=0.03 * W)
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
@@ -313,31 +344,46 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     return out
 
 
-def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0inv: np.ndarray,
-               court: CourtModel, margin: float = 1.5) -> np.ndarray:
-    """The observed segment ends of each used line back-project within its model line's extent."""
+_HYP_LINES = ("far_baseline", "far_service_line", "near_service_line", "near_baseline", "left_doubles_sideline",
+              "left_singles_sideline", "centre_service_line", "right_singles_sideline", "right_doubles_sideline")
+
+
+def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0: np.ndarray, court: CourtModel,
+               margin_px: float) -> np.ndarray:
+    """The observed segment of each used line lies within its model segment's projection.
+
+    Checked in the image (normalized by the prior), where far-away errors stay small.
+    """
+    K0inv = np.linalg.inv(K0)
+    f0 = K0[0, 0]
     ends = np.stack([np.stack([ln.p0, ln.p1]) for ln in lines])  # (L, 2, 2)
-    ends_h = np.concatenate([ends, np.ones(ends.shape[:2] + (1,))], axis=2) @ K0inv.T  # (L, 2, 3)
-    with np.errstate(all="ignore"):
-        Hinv = np.linalg.inv(Hn)
-        pts = np.einsum("nij,nlkj->nlki", Hinv, ends_h[idx])  # (N, 4, 2, 3)
-        XY = pts[..., :2] / pts[..., 2:3]
-    ext = {ln.name: (min(ln.start[0], ln.end[0]), max(ln.start[0], ln.end[0]),
-                     min(ln.start[1], ln.end[1]), max(ln.start[1], ln.end[1])) for ln in court.lines}
-    lim = np.array([[ext[n][0], ext[n][1], ext[n][2], ext[n][3]] for n in
-                    ["far_baseline", "far_service_line", "near_service_line", "near_baseline",
-                     "left_doubles_sideline", "left_singles_sideline", "centre_service_line",
-                     "right_singles_sideline", "right_doubles_sideline"]])
-    lim[6, 2:4] = [-court.y_baseline, court.y_baseline]  # the centre marks continue the centre line
-    name_idx = {n: i for i, n in enumerate(["far_baseline", "far_service_line", "near_service_line", "near_baseline",
-                                            "left_doubles_sideline", "left_singles_sideline", "centre_service_line",
-                                            "right_singles_sideline", "right_doubles_sideline"])}
+    ends_n = (np.concatenate([ends, np.ones(ends.shape[:2] + (1,))], axis=2) @ K0inv.T)[..., :2]
+    seg = {}
+    for ln in court.lines:
+        seg[ln.name] = (ln.start[:2], ln.end[:2])
+    seg["centre_service_line"] = ((0.0, -court.y_baseline), (0.0, court.y_baseline))  # + centre marks
+    model_ends = np.array([[seg[n][0], seg[n][1]] for n in _HYP_LINES])  # (9, 2, 2)
+    name_idx = {n: i for i, n in enumerate(_HYP_LINES)}
     nid = np.array([[name_idx[n] for n in quad] for quad in names])  # (N, 4)
-    L = lim[nid]  # (N, 4, 4)
-    X, Y = XY[..., 0], XY[..., 1]
-    okx = (X >= L[..., 0:1] - margin) & (X <= L[..., 1:2] + margin)
-    oky = (Y >= L[..., 2:3] - margin) & (Y <= L[..., 3:4] + margin)
-    good = np.isfinite(X) & np.isfinite(Y) & okx & oky
+    me = model_ends[nid]  # (N, 4, 2, 2)
+    me_h = np.concatenate([me, np.ones(me.shape[:3] + (1,))], axis=3)
+    proj = np.einsum("nij,nlkj->nlki", Hn, me_h)  # (N, 4, 2, 3)
+    w = proj[..., 2]
+    with np.errstate(all="ignore"):
+        ab = proj[..., :2] / w[..., None]
+    a, b = ab[:, :, 0], ab[:, :, 1]
+    d = b - a
+    L2 = (d ** 2).sum(-1)
+    e = ends_n[idx]  # (N, 4, 2, 2)
+    with np.errstate(all="ignore"):
+        sp = np.einsum("nlkc,nlc->nlk", e - a[:, :, None], d) / L2[..., None]
+        length = np.sqrt(L2)[..., None]
+        over = np.maximum(0, np.maximum(-sp, sp - 1)) * length * f0
+    # An end behind the camera means the model line runs on to the horizon: no limit that way.
+    behind_a, behind_b = w[:, :, 0] <= 0, w[:, :, 1] <= 0
+    over = np.where((sp < 0) & behind_a[..., None], 0.0, over)
+    over = np.where((sp > 1) & behind_b[..., None], 0.0, over)
+    good = np.isfinite(over) & (over <= margin_px)
     return good.all(axis=(1, 2))
 
 

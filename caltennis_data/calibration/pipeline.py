@@ -1,0 +1,369 @@
+"""Automatic court calibration of one camera or a whole recording.
+
+Per camera: frames spread over the video -> median background (players vanish) -> line pixels and
+lines -> hypothesis search -> refinement of the best hypotheses -> the 180-degree convention ->
+quality gates. Failure is loud: :class:`~caltennis_data.errors.CalibrationError` says why, and no
+file is written for that camera.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from caltennis_data.calibration.background import median_background, read_spread_frames
+from caltennis_data.calibration.lines import LineEvidence, detect_lines
+from caltennis_data.calibration.match import ROT_Z_180, resolve_end_for_end, search_hypotheses
+from caltennis_data.calibration.solve import SolveResult, refine_camera
+from caltennis_data.errors import CalibrationError, UsageError
+from caltennis_data.geometry.camera import Camera, save_camera
+from caltennis_data.geometry.court import COURT, CourtModel
+from caltennis_data.geometry.intrinsics import IntrinsicsPrior, intrinsics_prior
+from caltennis_data.protocol import load_protocol
+from caltennis_data.units import Pathlike
+
+__all__ = ["CalibrationResult", "calibrate_image", "calibrate_camera", "calibrate_recording", "confidence_score",
+           "CALIBRATION_RESULT_TYPE"]
+
+log = logging.getLogger(__name__)
+
+CALIBRATION_RESULT_TYPE = "caltennis.calibration_result"
+_VIDEO_EXTS = (".mov", ".mp4", ".MOV", ".MP4")
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """One calibrated camera and how good the calibration is.
+
+    Attributes:
+        camera_id: The camera's id.
+        camera: The calibrated camera; its ``extra`` holds the quality fields written to JSON.
+        rmse_px: Keypoint reprojection RMSE, pixels of this video.
+        line_rmse_px: RMS distance of the line pixels to the projected court lines, pixels.
+        n_points: Keypoints used.
+        n_lines: Court lines with evidence.
+        focal_prior_ratio: Refined focal length / prior.
+        confidence: In [0, 1] (see :func:`confidence_score`).
+        method: ``"court_lines"`` or ``"manual"``.
+        intrinsics: The intrinsics prior used (and its source).
+        frames_used: PTS (seconds) of the frames the background was made from.
+        end_for_end_flipped: The 180-degree twin was chosen (see docs/calibration.md).
+        placement_distance_m: Horizontal distance from the protocol's placement (None if unknown).
+        keypoints: Observed keypoints, name -> (x, y) pixel.
+        runtime_s: Wall time of the calibration.
+    """
+
+    camera_id: str
+    camera: Camera
+    rmse_px: float
+    line_rmse_px: float
+    n_points: int
+    n_lines: int
+    focal_prior_ratio: float
+    confidence: float
+    method: str
+    intrinsics: IntrinsicsPrior
+    frames_used: tuple[float, ...] = ()
+    end_for_end_flipped: bool = False
+    placement_distance_m: float | None = None
+    keypoints: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    runtime_s: float = 0.0
+
+    @property
+    def position(self) -> np.ndarray:
+        """(3,) camera centre in the court frame, metres."""
+        return self.camera.centre
+
+    @property
+    def height_m(self) -> float:
+        """Camera height above the court, metres."""
+        return float(self.camera.centre[2])
+
+    @property
+    def heading_deg(self) -> float:
+        """Horizontal viewing direction, degrees from +X towards +Y."""
+        a = self.camera.optical_axis
+        return float(np.degrees(np.arctan2(a[1], a[0])))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": CALIBRATION_RESULT_TYPE, "camera_id": self.camera_id, "ok": True,
+            "rmse_px": self.rmse_px, "line_rmse_px": self.line_rmse_px, "n_points": self.n_points,
+            "n_lines": self.n_lines, "focal_prior_ratio": self.focal_prior_ratio, "confidence": self.confidence,
+            "method": self.method, "intrinsics": self.intrinsics.to_dict(), "frames_used": list(self.frames_used),
+            "position_m": self.position.tolist(), "height_m": self.height_m, "heading_deg": self.heading_deg,
+            "focal_px": self.camera.focal_px, "dist": list(self.camera.dist),
+            "end_for_end_flipped": self.end_for_end_flipped, "placement_distance_m": self.placement_distance_m,
+            "keypoints": {k: list(v) for k, v in self.keypoints.items()}, "runtime_s": self.runtime_s,
+        }
+
+    def save(self, path: Pathlike) -> Path:
+        """Write the calibration JSON (``caltennis_data.geometry.camera`` schema) atomically."""
+        return save_camera(self.camera, path)
+
+
+def confidence_score(coverage: float, rmse_px: float, height: int, margin: float, n_points: int,
+                     min_points: int = 6) -> float:
+    """Confidence in [0, 1] of an automatic calibration.
+
+    ``coverage * exp(-0.5 (rmse_1080 / 1.5)^2) * (1 - exp(-margin / 0.05)) * min(1, n_points / min_points)``,
+    where ``rmse_1080`` is the RMSE scaled to a 1080-line image and ``margin`` the relative score gap
+    to the best *different* solution (1 when there is none).
+    """
+    r = rmse_px * 1080.0 / height if np.isfinite(rmse_px) else 10.0
+    c = coverage * np.exp(-0.5 * (r / 1.5) ** 2) * (1 - np.exp(-max(margin, 0.0) / 0.05))
+    return float(np.clip(c * min(1.0, n_points / max(1, min_points)), 0.0, 1.0))
+
+
+def _same_solution(a: Camera, b: Camera, tol_m: float = 0.5, tol_deg: float = 2.0) -> bool:
+    """Two cameras are the same solution (up to the court's 180-degree twin)."""
+    from caltennis_data.geometry.rotations import rotation_angle_between
+
+    for R, c in ((b.R_w2c, b.centre), (b.R_w2c @ ROT_Z_180, ROT_Z_180 @ b.centre)):
+        if np.linalg.norm(a.centre - c) < tol_m and np.degrees(rotation_angle_between(a.R_w2c, R)) < tol_deg:
+            return True
+    return False
+
+
+def _placement(camera_id: str):
+    try:
+        return load_protocol().placement(camera_id)
+    except Exception:  # noqa: BLE001 - an unreadable protocol must not stop calibration
+        return None
+
+
+def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
+                    fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 10,
+                    frames_used: Iterable[float] = (), evidence: LineEvidence | None = None) -> CalibrationResult:
+    """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
+
+    Args:
+        image: The image, ideally the median background of the recording.
+        camera_id: The camera's id; its protocol placement settles the 180-degree symmetry.
+        prior: Intrinsics prior (focal length, principal point, source).
+        court: Court model (line widths).
+        fit_k1: Refine one radial distortion term.
+        focal_bounds: Allowed refined focal / prior focal.
+        n_candidates: Hypotheses refined before choosing.
+        frames_used: PTS of the frames behind ``image`` (recorded in the result).
+        evidence: Pre-computed line evidence of ``image`` (else detected here).
+
+    Raises:
+        CalibrationError: When the court is not visible enough, or no hypothesis is good.
+    """
+    t0 = time.perf_counter()
+    H, W = image.shape[:2]
+    if (prior.width, prior.height) != (W, H):
+        raise UsageError(f"camera {camera_id}: the intrinsics prior is for {prior.width}x{prior.height}, "
+                         f"the image is {W}x{H}")
+    K0 = prior.K
+    ev = evidence if evidence is not None else detect_lines(image)
+    hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
+                             camera_id=camera_id)
+    scale = W / 1920.0
+    quick: list[SolveResult] = []
+    for h in hyps:
+        try:
+            quick.append(refine_camera(ev, h.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
+                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (16, 8, 4))))
+        except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate start: skip it
+            log.debug("hypothesis refinement failed: %s", exc)
+    if not quick:
+        raise CalibrationError(f"camera {camera_id}: none of the {len(hyps)} court hypotheses could be refined")
+    quick.sort(key=lambda r: -(r.score - (1e9 if r.at_focal_bound else 0)))
+    best = quick[0]
+    final = refine_camera(ev, best.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1)
+    # Margin to the best *different* solution.
+    others = [r.score for r in quick[1:] if not _same_solution(r.camera, best.camera)]
+    margin = 1.0 if not others or best.score <= 0 else (best.score - max(others)) / abs(best.score)
+    for r in quick:
+        log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
+                  r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
+    placement = _placement(camera_id)
+    cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
+    who = f"camera {camera_id}"
+    rmse_1080 = final.rmse_px * 1080.0 / H
+    max_rmse = float(load_protocol()["calibration"].get("rmse_px_max", 2.0))
+    min_kp = int(load_protocol()["calibration"].get("min_keypoints", 6))
+    if final.at_focal_bound:
+        raise CalibrationError(
+            f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
+            f"{prior.source}) hit its bound {focal_bounds}; the metadata focal length or zoom is wrong, or the lines "
+            "were mismatched. Pass the right focal length, or calibrate manually with --manual")
+    if final.n_points < 4 or final.n_lines < 4:
+        raise CalibrationError(
+            f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
+            "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)")
+    if not np.isfinite(rmse_1080) or rmse_1080 > max_rmse:
+        raise CalibrationError(
+            f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px ({rmse_1080:.2f} px at "
+            f"1080p) > {max_rmse} px allowed by the protocol; the court lines may be hidden or the lens distorted")
+    if final.coverage < 0.5:
+        raise CalibrationError(
+            f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
+            "in view (need 50%); the lines may be mismatched")
+    if margin < 0.02:
+        raise CalibrationError(
+            f"{who}: two different court labelings explain the lines equally well (score margin "
+            f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
+    conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
+    dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
+    frames = tuple(float(t) for t in frames_used)
+    cam = cam.with_extra(
+        rmse_px=round(final.rmse_px, 4), method="court_lines", intrinsics_source=prior.source,
+        frames_used=len(frames), n_points=final.n_points, n_lines=final.n_lines,
+        focal_prior_ratio=round(final.focal_prior_ratio, 5), confidence=round(conf, 4))
+    return CalibrationResult(
+        camera_id=camera_id, camera=cam, rmse_px=final.rmse_px, line_rmse_px=final.line_rmse_px,
+        n_points=final.n_points, n_lines=final.n_lines, focal_prior_ratio=final.focal_prior_ratio, confidence=conf,
+        method="court_lines", intrinsics=prior, frames_used=frames, end_for_end_flipped=flipped,
+        placement_distance_m=dist_m, keypoints=final.keypoints, runtime_s=time.perf_counter() - t0)
+
+
+def _video_prior(video_path: Path, width: int, height: int, focal_length_35mm: float | str | None,
+                 model: str | None) -> IntrinsicsPrior:
+    """The intrinsics prior of a video: explicit arguments, else its metadata tags, else the default."""
+    if focal_length_35mm is None and model is None:
+        try:
+            from caltennis_data.media import probe_video
+
+            info = probe_video(video_path)
+            focal_length_35mm = getattr(info, "focal_length_35mm", None)
+            model = getattr(info, "model", None)
+        except ImportError:
+            focal_length_35mm = _pyav_tag(video_path, "com.apple.quicktime.camera.focal_length.35mm_equivalent")
+            model = _pyav_tag(video_path, "com.apple.quicktime.model")
+        except Exception as exc:  # noqa: BLE001 - a probe failure only loses the tag
+            log.warning("%s: could not read metadata tags (%s); using the default focal length", video_path, exc)
+    return intrinsics_prior(width, height, focal_length_35mm, model)
+
+
+def _pyav_tag(path: Path, key: str) -> str | None:
+    import av
+
+    try:
+        with av.open(str(path)) as c:
+            for md in [c.metadata] + [s.metadata for s in c.streams]:
+                if key in md:
+                    return md[key]
+    except Exception:  # noqa: BLE001
+        return None
+    return None
+
+
+def calibrate_camera(video_path: Pathlike, camera_id: str | None = None, *, frames: int = 9,
+                     focal_length_35mm: float | str | None = None, model: str | None = None,
+                     fit_k1: bool = False, court: CourtModel = COURT) -> CalibrationResult:
+    """Calibrate the camera that recorded ``video_path`` from the court lines.
+
+    Args:
+        video_path: The camera's video (never modified).
+        camera_id: Its id (default: the file stem, as in a recording folder).
+        frames: Number of frames spread over the video for the median background.
+        focal_length_35mm: Override the metadata's 35 mm-equivalent focal length.
+        model: Override the metadata's phone model.
+        fit_k1: Refine one radial distortion term.
+        court: Court model.
+
+    Raises:
+        CalibrationError: When the camera cannot be calibrated (the message says why).
+    """
+    t0 = time.perf_counter()
+    path = Path(video_path)
+    cid = camera_id or path.stem
+    imgs, pts = read_spread_frames(path, frames)
+    bg = median_background(imgs)
+    H, W = bg.shape[:2]
+    prior = _video_prior(path, W, H, focal_length_35mm, model)
+    res = calibrate_image(bg, camera_id=cid, prior=prior, court=court, fit_k1=fit_k1, frames_used=pts)
+    return _with_runtime(res, time.perf_counter() - t0)
+
+
+def _with_runtime(res: CalibrationResult, runtime: float) -> CalibrationResult:
+    from dataclasses import replace
+
+    return replace(res, runtime_s=runtime)
+
+
+def find_videos(recording_dir: Path) -> dict[str, Path]:
+    """Camera id -> video of a recording folder (files named ``<camera_id>.<ext>``)."""
+    out = {}
+    for p in sorted(recording_dir.iterdir()):
+        if p.is_file() and p.suffix in _VIDEO_EXTS and not p.name.startswith("."):
+            out.setdefault(p.stem, p)
+    return out
+
+
+def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None = None, frames: int = 9,
+                        out_dir: Pathlike | None = None, manual: Pathlike | Mapping | None = None, *,
+                        pictures: bool = True, progress: bool = False) -> dict[str, CalibrationResult | CalibrationError]:
+    """Calibrate every camera of a recording; write ``calib/<camera>.json`` and pictures.
+
+    Args:
+        recording_dir: The recording folder (``<camera_id>.mov`` files).
+        cameras: Camera ids to calibrate (default: every video).
+        frames: Frames per camera for the median background.
+        out_dir: Where to write (default ``RECORDING/calib``).
+        manual: A manual-points JSON file (or its parsed content, see
+            :mod:`caltennis_data.calibration.manual`); cameras it lists are calibrated from it.
+        pictures: Also write ``overlay_<camera>.png`` and ``court_diagram.png``.
+        progress: Show a progress bar on stderr.
+
+    Returns:
+        camera id -> result, or the :class:`CalibrationError` that camera failed with (nothing is
+        written for a failed camera; a stale file from an earlier run is removed).
+    """
+    from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
+
+    rec = Path(recording_dir)
+    if not rec.is_dir():
+        raise UsageError(f"{rec}: recording folder not found")
+    videos = find_videos(rec)
+    if not videos:
+        raise UsageError(f"{rec}: no videos (*.mov, *.mp4) in the recording folder")
+    wanted = list(cameras) if cameras is not None else list(videos)
+    missing = [c for c in wanted if c not in videos]
+    if missing:
+        raise UsageError(f"{rec}: no video for camera(s) {missing}; have {sorted(videos)}")
+    manual_points = load_manual_points(manual) if manual is not None else {}
+    out = Path(out_dir) if out_dir is not None else rec / "calib"
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, CalibrationResult | CalibrationError] = {}
+    backgrounds: dict[str, np.ndarray] = {}
+    it = wanted
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(wanted, desc="calibrate", unit="camera")
+    for cid in it:
+        video = videos[cid]
+        try:
+            t0 = time.perf_counter()
+            imgs, pts = read_spread_frames(video, frames)
+            bg = median_background(imgs)
+            backgrounds[cid] = bg
+            H, W = bg.shape[:2]
+            prior = _video_prior(video, W, H, None, None)
+            if cid in manual_points:
+                res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
+            else:
+                res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts)
+            res = _with_runtime(res, time.perf_counter() - t0)
+            res.save(out / f"{cid}.json")
+            results[cid] = res
+        except CalibrationError as exc:
+            results[cid] = exc
+            stale = out / f"{cid}.json"
+            if stale.exists():
+                stale.unlink()
+            log.warning("%s", exc)
+    if pictures:
+        from caltennis_data.calibration.report import write_pictures
+
+        write_pictures(results, backgrounds, out)
+    return results

@@ -1,0 +1,374 @@
+"""Solve and refine one camera from court-line evidence.
+
+Unknowns: the pose (rotation vector, translation), the focal length (square pixels, principal
+point fixed at the prior's, bounded to ``focal_bounds`` times the prior) and optionally one
+radial distortion term ``k1``. Residuals, minimised jointly with a robust (soft-L1) loss:
+
+* **line evidence**: every detected line pixel associated with a model line contributes its
+  distance (pixels) to that line's projection. Pixels are undistorted with the current ``k1``
+  so projected court lines stay straight. Associations are re-made a few times with a shrinking
+  band (coarse-to-fine), so a hypothesis a few pixels off still locks on;
+* **keypoints**: where two matched lines meet at a court keypoint (line-centre intersections),
+  the intersection of their fitted image lines versus the keypoint's reprojection;
+* **off-plane points** (optional, e.g. net-post tops from manual clicks): reprojection error.
+
+The reported ``rmse_px`` is the keypoint reprojection RMSE; ``line_rmse_px`` the RMS distance of
+the inlier line pixels (it includes the painted width). ``coverage`` is the fraction of the
+model's line samples that project into the image *and* land on line pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from caltennis_data.calibration.lines import LineEvidence
+from caltennis_data.geometry.camera import Camera
+from caltennis_data.geometry.court import COURT, CourtModel
+from caltennis_data.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+
+__all__ = ["SolveResult", "refine_camera", "keypoint_lines", "coverage", "refine_from_points"]
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """A refined camera and its quality figures.
+
+    Attributes:
+        camera: The camera (K with the refined focal length, dist ``(k1, 0, 0, 0, 0)`` or ``()``).
+        rmse_px: Keypoint reprojection RMSE (pixels) against the fitted line intersections.
+        line_rmse_px: RMS distance (pixels) of inlier line pixels to their projected model lines.
+        n_points: Number of keypoints used.
+        n_lines: Number of model lines with evidence.
+        focal_prior_ratio: Refined focal length / prior focal length.
+        at_focal_bound: The focal length ended on its bound (the prior or the match is wrong).
+        coverage: Fraction of visible model-line samples supported by line pixels.
+        explained: Weighted fraction of the line pixels explained by the projected court.
+        score: ``coverage * explained``.
+        keypoints: Observed keypoints: name -> (x, y) pixel.
+        lines_used: Names of the model lines with evidence.
+    """
+
+    camera: Camera
+    rmse_px: float
+    line_rmse_px: float
+    n_points: int
+    n_lines: int
+    focal_prior_ratio: float
+    at_focal_bound: bool
+    coverage: float
+    explained: float
+    score: float
+    keypoints: dict = field(default_factory=dict)
+    lines_used: tuple[str, ...] = ()
+
+
+def keypoint_lines(court: CourtModel = COURT) -> dict[str, tuple[str, str]]:
+    """Court keypoints that are intersections of two painted lines: name -> (line along X, line along Y)."""
+    out: dict[str, tuple[str, str]] = {}
+    for end in ("far", "near"):
+        base, serv = f"{end}_baseline", f"{end}_service_line"
+        for side in ("left", "right"):
+            for kind in ("doubles", "singles"):
+                out[f"{end}_baseline_x_{side}_{kind}"] = (base, f"{side}_{kind}_sideline")
+            out[f"{end}_service_x_{side}_singles"] = (serv, f"{side}_singles_sideline")
+        out[f"{end}_t"] = (serv, "centre_service_line")
+        out[f"{end}_baseline_x_centre_mark"] = (base, f"{end}_centre_mark")
+    return {k: v for k, v in out.items() if k in court.keypoint_names}
+
+
+def _camera(params: np.ndarray, K0: np.ndarray, width: int, height: int, fit_k1: bool, camera_id: str) -> Camera:
+    R = axis_angle_to_matrix(params[:3])
+    f = K0[0, 0] * params[6]
+    K = np.array([[f, 0, K0[0, 2]], [0, f, K0[1, 2]], [0, 0, 1.0]])
+    dist = (float(params[7]), 0.0, 0.0, 0.0, 0.0) if fit_k1 else ()
+    return Camera(K=K, R_w2c=R, t_w2c=params[3:6], width=width, height=height, dist=dist, camera_id=camera_id)
+
+
+def _undistort_norm(pix: np.ndarray, f: float, cx: float, cy: float, k1: float) -> np.ndarray:
+    """Pixels (N, 2) to ideal normalized coordinates, inverting x_d = x (1 + k1 r^2)."""
+    xd = (pix[:, 0] - cx) / f
+    yd = (pix[:, 1] - cy) / f
+    if k1 == 0.0:
+        return np.stack([xd, yd], 1)
+    x, y = xd.copy(), yd.copy()
+    for _ in range(6):
+        r = 1 + k1 * (x * x + y * y)
+        x, y = xd / r, yd / r
+    return np.stack([x, y], 1)
+
+
+def _model_segments_norm(params: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Model segments (S, 2, 3) to normalized image lines (S, 3) (unit normal), ends (S, 2, 2), valid (S,)."""
+    R = axis_angle_to_matrix(params[:3])
+    pc = ends @ R.T + params[3:6]  # (S, 2, 3)
+    za, zb = pc[:, 0, 2], pc[:, 1, 2]
+    zmin = 0.05
+    valid = (za > zmin) | (zb > zmin)
+    # Clip a segment end behind the camera to just in front of it.
+    a, b = pc[:, 0].copy(), pc[:, 1].copy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for src, dst, z_src, z_dst in ((a, b, za, zb), (b, a, zb, za)):
+            bad = (z_src <= zmin) & (z_dst > zmin)
+            s = (zmin - z_dst[bad]) / (z_src[bad] - z_dst[bad])
+            src[bad] = dst[bad] + (src[bad] - dst[bad]) * s[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        na, nb = a[:, :2] / a[:, 2:3], b[:, :2] / b[:, 2:3]
+    ha = np.concatenate([na, np.ones((len(na), 1))], 1)
+    hb = np.concatenate([nb, np.ones((len(nb), 1))], 1)
+    ln = np.cross(ha, hb)
+    nrm = np.linalg.norm(ln[:, :2], axis=1)
+    valid &= nrm > 1e-12
+    ln = ln / np.where(nrm > 1e-12, nrm, 1.0)[:, None]
+    return ln, np.stack([na, nb], 1), valid
+
+
+def _associate(q: np.ndarray, lines_n: np.ndarray, seg_ends: np.ndarray, valid: np.ndarray, f: float,
+               band_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest model line (within its extent and ``band_px``) of each point; -1 if none."""
+    qh = np.concatenate([q, np.ones((len(q), 1))], 1)
+    d = np.abs(qh @ lines_n.T) * f  # (N, S)
+    a, b = seg_ends[:, 0], seg_ends[:, 1]
+    ab = b - a
+    L2 = (ab ** 2).sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = ((q[:, None, :] - a[None]) * ab[None]).sum(-1) / L2[None]
+        over = np.maximum(0, np.maximum(-s, s - 1)) * np.sqrt(L2)[None] * f
+    d = np.where(valid[None] & (over < band_px) & np.isfinite(d), d, np.inf)
+    j = np.argmin(d, axis=1)
+    dm = d[np.arange(len(q)), j]
+    j = np.where(dm < band_px, j, -1)
+    return j, dm
+
+
+def _fit_line_norm(q: np.ndarray) -> np.ndarray:
+    m = q.mean(0)
+    _, vecs = np.linalg.eigh((q - m).T @ (q - m))
+    n = vecs[:, 0]
+    return np.array([n[0], n[1], -n @ m])
+
+
+def coverage(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT, radius_px: float | None = None,
+             spacing: float = 0.1) -> tuple[float, float, float]:
+    """How well a camera explains the line evidence, both ways round.
+
+    Returns:
+        (coverage: fraction of the model-line samples in view that land on line pixels,
+        explained: weighted fraction of the line pixels within ``radius_px`` of a projected model line,
+        score: ``explained * coverage``, what hypotheses are ranked by).
+    """
+    import cv2
+
+    radius = radius_px if radius_px is not None else max(2.0, evidence.width / 480)
+    pts_list = [ln.sample(spacing) for ln in court.lines]
+    pts = np.concatenate(pts_list)
+    uv = camera.project(pts)
+    ok = camera.sees(pts)
+    if not ok.any():
+        return 0.0, 0.0, 0.0
+    dt = cv2.distanceTransform((~evidence.mask).astype(np.uint8), cv2.DIST_L2, 3)
+    ui = np.clip(np.round(uv[ok, 0]).astype(int), 0, evidence.width - 1)
+    vi = np.clip(np.round(uv[ok, 1]).astype(int), 0, evidence.height - 1)
+    cov = float((dt[vi, ui] <= radius).mean())
+    canvas = np.zeros((evidence.height, evidence.width), np.uint8)
+    thick = max(1, int(round(2 * radius + 1)))
+    for p in pts_list:
+        q = camera.project(p)
+        good = np.all(np.isfinite(q), axis=1) & (np.abs(q) < 1e5).all(axis=1)
+        q = q[good]
+        if len(q) >= 2:
+            cv2.polylines(canvas, [np.round(q * 4).astype(np.int32)], False, 1, thick, lineType=cv2.LINE_8, shift=2)
+    ex_u = evidence.points[:, 0].astype(int)
+    ex_v = evidence.points[:, 1].astype(int)
+    w = evidence.weights
+    explained = float((w * canvas[ex_v, ex_u]).sum() / max(w.sum(), 1e-9))
+    return cov, explained, cov * explained
+
+
+def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court: CourtModel = COURT,
+                  focal_bounds: tuple[float, float] = (0.8, 1.2), fit_k1: bool = False,
+                  bands_px: tuple[float, ...] | None = None, max_pixels: int = 6000,
+                  extra_points: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0) -> SolveResult:
+    """Refine ``init`` against all line evidence (see the module docstring).
+
+    Args:
+        evidence: Line pixels of the image.
+        init: Starting camera (e.g. a hypothesis).
+        K0: (3, 3) prior intrinsics (focal length and principal point).
+        court: Court model.
+        focal_bounds: Allowed focal / prior focal range.
+        fit_k1: Estimate one radial distortion term.
+        bands_px: Association bands, coarse to fine (default scaled to the image width).
+        max_pixels: Use at most this many line pixels (random subset).
+        extra_points: Optional (world (M, 3), pixels (M, 2)) correspondences, e.g. net-post tops.
+        seed: Seed of the pixel subset.
+    """
+    W, H = evidence.width, evidence.height
+    scale = W / 1920.0
+    bands = bands_px if bands_px is not None else tuple(max(1.5, b * scale) for b in (16.0, 8.0, 4.0, 3.0))
+    rng = np.random.default_rng(seed)
+    pts, wts = evidence.points, evidence.weights
+    if len(pts) > max_pixels:
+        sel = rng.choice(len(pts), max_pixels, replace=False)
+        pts, wts = pts[sel], wts[sel]
+    names = [ln.name for ln in court.lines]
+    ends = np.stack([np.stack([np.asarray(ln.start), np.asarray(ln.end)]) for ln in court.lines])
+    kp_lines = keypoint_lines(court)
+    kp_names = list(kp_lines)
+    kp_world = court.keypoints(kp_names)
+    f0 = K0[0, 0]
+    cx, cy = K0[0, 2], K0[1, 2]
+    r0 = matrix_to_axis_angle(init.R_w2c)
+    k1_0 = float(init.dist[0]) if (fit_k1 and init.dist) else 0.0
+    ratio0 = float(np.clip(init.focal_px / f0, focal_bounds[0] + 1e-6, focal_bounds[1] - 1e-6))
+    x = np.concatenate([r0, init.t_w2c, [ratio0], [k1_0] if fit_k1 else []])
+    lo = np.full(len(x), -np.inf)
+    hi = np.full(len(x), np.inf)
+    lo[6], hi[6] = focal_bounds
+    if fit_k1:
+        lo[7], hi[7] = -0.5, 0.5
+    f_scale = max(0.75, 1.0 * scale)
+    obs_kp: dict[str, np.ndarray] = {}
+    assign = np.full(len(pts), -1)
+    for it, band in enumerate(bands):
+        f = f0 * x[6]
+        k1 = x[7] if fit_k1 else 0.0
+        q = _undistort_norm(pts, f, cx, cy, k1)
+        lines_n, seg_ends, valid = _model_segments_norm(x, ends)
+        assign, _ = _associate(q, lines_n, seg_ends, valid, f, band)
+        obs_kp = _observed_keypoints(q, assign, names, kp_lines, f, cx, cy, k1, W, H)
+        use = assign >= 0
+        if use.sum() < 20:
+            break
+        p_use, w_use, a_use = pts[use], wts[use], assign[use]
+        kp_idx = [kp_names.index(k) for k in obs_kp]
+        kp_obs = np.array([obs_kp[k] for k in obs_kp]).reshape(-1, 2)
+
+        def residuals(p: np.ndarray) -> np.ndarray:
+            fp = f0 * p[6]
+            k1p = p[7] if fit_k1 else 0.0
+            qq = _undistort_norm(p_use, fp, cx, cy, k1p)
+            ln, _, _ = _model_segments_norm(p, ends)
+            lsel = ln[a_use]
+            r_line = (qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)
+            parts = [r_line]
+            cam = None
+            if len(kp_idx):
+                cam = _camera(p, K0, W, H, fit_k1, init.camera_id)
+                r_kp = (cam.project(kp_world[kp_idx]) - kp_obs).ravel()
+                parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
+            if extra_points is not None:
+                cam = cam or _camera(p, K0, W, H, fit_k1, init.camera_id)
+                r_ex = (cam.project(extra_points[0]) - extra_points[1]).ravel()
+                parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
+            if fit_k1:
+                parts.append(np.array([p[7] * 2.0]))  # weak pull of k1 towards 0
+            return np.concatenate(parts)
+
+        x0 = np.clip(x, lo + 1e-9, hi - 1e-9)
+        sol = least_squares(residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=f_scale, method="trf",
+                            x_scale="jac", max_nfev=60 if it < len(bands) - 1 else 150)
+        x = sol.x
+    cam = _camera(x, K0, W, H, fit_k1, init.camera_id)
+    f = f0 * x[6]
+    k1 = x[7] if fit_k1 else 0.0
+    q = _undistort_norm(pts, f, cx, cy, k1)
+    lines_n, seg_ends, valid = _model_segments_norm(x, ends)
+    assign, dist = _associate(q, lines_n, seg_ends, valid, f, bands[-1])
+    obs_kp = _observed_keypoints(q, assign, names, kp_lines, f, cx, cy, k1, W, H)
+    if obs_kp:
+        proj = cam.project(court.keypoints(list(obs_kp)))
+        err = np.linalg.norm(proj - np.array(list(obs_kp.values())), axis=1)
+        rmse = float(np.sqrt(np.mean(err ** 2)))
+    else:
+        rmse = float("nan")
+    use = assign >= 0
+    line_rmse = float(np.sqrt(np.mean(dist[use] ** 2))) if use.any() else float("nan")
+    counts = np.bincount(assign[use], minlength=len(names))
+    used = tuple(n for n, c in zip(names, counts) if c >= 15)
+    cov, explained, score = coverage(cam, evidence, court)
+    ratio = float(x[6])
+    at_bound = ratio <= focal_bounds[0] + 1e-3 or ratio >= focal_bounds[1] - 1e-3
+    return SolveResult(camera=cam, rmse_px=rmse, line_rmse_px=line_rmse, n_points=len(obs_kp), n_lines=len(used),
+                       focal_prior_ratio=ratio, at_focal_bound=at_bound, coverage=cov, explained=explained, score=score,
+                       keypoints={k: tuple(map(float, v)) for k, v in obs_kp.items()}, lines_used=used)
+
+
+def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_lines: dict, f: float, cx: float,
+                        cy: float, k1: float, W: int, H: int, min_pixels: int = 15) -> dict[str, np.ndarray]:
+    """Intersections of fitted image lines at court keypoints (pixels, distorted), inside the image."""
+    fitted: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for j, name in enumerate(names):
+        sel = assign == j
+        if sel.sum() >= min_pixels:
+            qq = q[sel]
+            ln = _fit_line_norm(qq)
+            d = np.array([-ln[1], ln[0]])
+            s = qq @ d
+            fitted[name] = (ln, np.array([s.min(), s.max()]))
+    out: dict[str, np.ndarray] = {}
+    for kp, (la, lb) in kp_lines.items():
+        if la not in fitted or lb not in fitted:
+            continue
+        p = np.cross(fitted[la][0], fitted[lb][0])
+        if abs(p[2]) < 1e-12:
+            continue
+        xy = p[:2] / p[2]
+        # Only where both lines are actually seen near the intersection (not far extrapolations).
+        near = True
+        for name in (la, lb):
+            ln, (smin, smax) = fitted[name]
+            s = xy @ np.array([-ln[1], ln[0]])
+            reach = 0.15 * (smax - smin) + 20.0 / f
+            near &= (smin - reach) <= s <= (smax + reach)
+        if not near:
+            continue
+        r2 = xy @ xy
+        xd = xy * (1 + k1 * r2)
+        pix = np.array([xd[0] * f + cx, xd[1] * f + cy])
+        if -0.5 <= pix[0] <= W - 0.5 and -0.5 <= pix[1] <= H - 0.5:
+            out[kp] = pix
+    return out
+
+
+def refine_from_points(world: np.ndarray, pixels: np.ndarray, K0: np.ndarray, width: int, height: int, *,
+                       init: Camera | None = None, focal_bounds: tuple[float, float] = (0.8, 1.2),
+                       fit_focal: bool = True, camera_id: str = "") -> tuple[Camera, float, float]:
+    """PnP from point correspondences (world (N, 3), pixels (N, 2)), then focal + pose refinement.
+
+    Returns:
+        (camera, rmse_px, focal / prior ratio).
+    """
+    import cv2
+
+    world = np.asarray(world, float)
+    pixels = np.asarray(pixels, float)
+    if init is None:
+        ok, rvec, tvec = cv2.solvePnP(world, pixels, K0, None, flags=cv2.SOLVEPNP_SQPNP)
+        if not ok:
+            raise ValueError("solvePnP failed")
+        R0, t0 = axis_angle_to_matrix(rvec.ravel()), tvec.ravel()
+        ratio0 = 1.0
+    else:
+        R0, t0, ratio0 = init.R_w2c, init.t_w2c, init.focal_px / K0[0, 0]
+    x0 = np.concatenate([matrix_to_axis_angle(R0), t0, [ratio0]])
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        return (_camera(np.concatenate([p, [0.0]]) if len(p) == 7 else p, K0, width, height, False, camera_id)
+                .project(world) - pixels).ravel()
+
+    if fit_focal and len(world) >= 5:
+        lo = np.array([-np.inf] * 6 + [focal_bounds[0]])
+        hi = np.array([np.inf] * 6 + [focal_bounds[1]])
+        sol = least_squares(lambda p: np.nan_to_num(residuals(p), nan=1e4), np.clip(x0, lo + 1e-9, hi - 1e-9),
+                            bounds=(lo, hi), method="trf", x_scale="jac")
+        x = sol.x
+    else:
+        sol = least_squares(lambda p: np.nan_to_num(residuals(np.concatenate([p, [ratio0]])), nan=1e4), x0[:6],
+                            method="lm")
+        x = np.concatenate([sol.x, [ratio0]])
+    cam = _camera(np.concatenate([x, [0.0]]), K0, width, height, False, camera_id)
+    err = np.linalg.norm(cam.project(world) - pixels, axis=1)
+    return cam, float(np.sqrt(np.mean(err ** 2))), float(x[6])
