@@ -80,6 +80,10 @@ def open_container(path: Pathlike):
     try:
         return av.open(str(p), metadata_errors="ignore")
     except av.error.FFmpegError as exc:
+        with open(p, "rb") as f:
+            head = f.read(512)
+        if head and all(32 <= c < 127 or c in (9, 10, 13) for c in head):
+            raise ProbeError(f"{p}: is a text file, not a video ({exc}); check which file was given.") from exc
         raise ProbeError(
             f"{p}: cannot be read as a video ({exc}). It may be truncated (copy interrupted), corrupt, "
             "or not a video file; copy it from the camera again."

@@ -4,7 +4,7 @@ Opening a decoder costs a file open, a packet scan and codec setup, so loaders k
 open; but an unbounded cache of open decoders grows without limit (LeRobot's reached 34.9 GB
 RSS in one worker, see docs/media.md). :class:`ReaderCache` keeps at most ``max_open`` readers
 and closes the least recently used. After a fork the cache notices the new process id and
-forgets (without closing) what the parent had open.
+sets aside (without closing or freeing) what the parent had open.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 
 from caltennis_data.errors import UsageError
 from caltennis_data.media.decode.base import DecoderBackend
-from caltennis_data.media.decode.reader import VideoReader
+from caltennis_data.media.decode.reader import VideoReader, keep_inherited
 from caltennis_data.units import Pathlike
 
 __all__ = ["ReaderCache", "get_reader", "DEFAULT_MAX_OPEN"]
@@ -42,7 +42,8 @@ class ReaderCache:
 
     def _check_pid(self) -> None:
         if self._pid != os.getpid():
-            self._readers = OrderedDict()  # the parent's readers: drop, never close
+            keep_inherited(self._readers)  # the parent's readers: never close or free them here
+            self._readers = OrderedDict()
             self._lock = threading.Lock()
             self._pid = os.getpid()
 

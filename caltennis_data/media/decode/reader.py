@@ -6,7 +6,8 @@ must return exactly the frames whose PTS are ``pts[i]``. Nothing assumes a const
 
 Decoders open lazily and per process: the reader remembers the process id it opened its decoder
 in, and a forked DataLoader worker that inherits the reader opens its own (the inherited one is
-dropped, not closed, as it belongs to the parent). Readers pickle without their decoder.
+kept alive but never used, as closing or freeing it would join threads that do not exist in the
+child). Readers pickle without their decoder.
 """
 
 from __future__ import annotations
@@ -24,7 +25,19 @@ from caltennis_data.media.decode.pyav_backend import PyAVBackend
 from caltennis_data.media.probe import PacketIndex, open_container, scan_video_packets
 from caltennis_data.units import Pathlike
 
-__all__ = ["VideoReader"]
+__all__ = ["VideoReader", "keep_inherited"]
+
+#: Decoders inherited from a parent process, kept alive on purpose in the child. Freeing an
+#: inherited decord reader runs its destructor, which hangs the forked child forever (measured,
+#: decord 0.6.0: it waits on decoder threads that do not exist after ``fork``). PyAV readers did
+#: not hang (measured, also with decoder threads); they are set aside too, as a precaution.
+_INHERITED: list = []
+
+
+def keep_inherited(obj) -> None:
+    """Keep an object opened by the parent process alive (never destroyed) in this child."""
+    if obj is not None:
+        _INHERITED.append(obj)
 
 
 def _make_backend(kind: DecoderBackend, path: Path, index: PacketIndex, codec: str, threads: int) -> FrameBackend:
@@ -131,7 +144,8 @@ class VideoReader:
     def _decoder_for_this_process(self) -> FrameBackend:
         pid = os.getpid()
         if self._decoder is None or self._pid != pid:
-            # An inherited decoder belongs to the parent: drop it without closing it.
+            if self._decoder is not None:
+                keep_inherited(self._decoder)  # the parent's: neither close nor free it here
             self._decoder = None
             index = self._ensure_index()
             self._decoder = _make_backend(self.resolved_backend, self.path, index, self._codec, self.threads)
@@ -140,8 +154,11 @@ class VideoReader:
 
     def close(self) -> None:
         """Close this process's decoder (the index is kept; the reader can be used again)."""
-        if self._decoder is not None and self._pid == os.getpid():
-            self._decoder.close()
+        if self._decoder is not None:
+            if self._pid == os.getpid():
+                self._decoder.close()
+            else:
+                keep_inherited(self._decoder)
         self._decoder = None
         self._pid = None
 
