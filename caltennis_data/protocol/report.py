@@ -145,6 +145,10 @@ class CheckReport:
                    strict=d.get("strict", False), complete=d.get("complete", True), checks=tuple(d.get("checks", ())))
 
     # -- text -------------------------------------------------------------------------------------------
+    def summary(self) -> str:
+        """The text summary without colour (:meth:`to_text`)."""
+        return self.to_text()
+
     def to_text(self, *, color: bool = False, show_ignored: bool = False) -> str:
         """The human summary: findings grouped by check group and code, then PASS/FAIL with counts."""
         def paint(text: str, key: str) -> str:
