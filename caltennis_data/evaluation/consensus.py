@@ -18,7 +18,6 @@ off-axis players; one 3x3 solve per joint).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
 from typing import Sequence
 
 import numpy as np
@@ -79,24 +78,30 @@ def consensus_pose(joints: Sequence[np.ndarray], cameras: Sequence[Camera],
     Xz = np.where(ok[..., None], X, 0.0)
     if params.axis == "optical":
         A = np.stack([depth_precision(c.optical_axis, params) for c in cameras])  # (V, 3, 3)
-        out = np.full(X.shape[1:], np.nan)
+        shape = X.shape[1:]
+        flat = Xz.reshape(V, -1, 3)  # (V, N*J, 3): one GEMM per view and subset
+        if ok.all():  # the common case: every view has every joint
+            P_inv = np.linalg.inv(A.sum(axis=0))
+            out = np.zeros_like(flat[0])
+            for v in range(V):
+                out += flat[v] @ (P_inv @ A[v]).T
+            return out.reshape(shape)
         code = np.zeros(ok.shape[1:], dtype=np.int64)
         for v in range(V):
             code |= ok[v].astype(np.int64) << v
-        for subset in product((0, 1), repeat=V):
-            bits = sum(b << v for v, b in enumerate(subset))
+        code = code.reshape(-1)
+        out = np.full(flat.shape[1:], np.nan)
+        for bits in np.unique(code):
             if bits == 0:
                 continue
-            sel = code == bits
-            if not sel.any():
-                continue
-            members = [v for v in range(V) if subset[v]]
+            members = [v for v in range(V) if (bits >> v) & 1]
             P_inv = np.linalg.inv(sum(A[v] for v in members))
+            sel = code == bits
             acc = np.zeros((int(sel.sum()), 3))
             for v in members:
-                acc += Xz[v][sel] @ (P_inv @ A[v]).T
+                acc += flat[v][sel] @ (P_inv @ A[v]).T
             out[sel] = acc
-        return out
+        return out.reshape(shape)
     # ray axis: per-point precision
     centres = np.stack([c.centre for c in cameras])  # (V, 3)
     d = Xz - centres[:, None, None, :]
@@ -125,7 +130,7 @@ def view_deviation(view_joints: np.ndarray, consensus: np.ndarray, camera: Camer
         "mahalanobis": (N,) (only with camera)}``.
     """
     dev = np.asarray(view_joints, float) - np.asarray(consensus, float)
-    out = {"mean_m": np.sqrt(np.einsum("nji,nji->nj", dev, dev)).mean(axis=1)}
+    out = {"mean_m": np.sqrt(dev[..., 0] ** 2 + dev[..., 1] ** 2 + dev[..., 2] ** 2).mean(axis=1)}
     if camera is not None:
         axis = camera.optical_axis
         out["depth_m"] = np.abs(dev @ axis).mean(axis=1)

@@ -77,7 +77,9 @@ class MetricParams:
         ankle_height_m: An ankle joint (7/8) is grounded when at most this high (HuMoR/EDGE 0.08;
             we allow 0.10 because the SMPL ankle joint of a flat foot sits ~0.08 m up). Default 0.10.
         contact_speed_mps: ...and its speed is below this (HuMoR 0.005 m/frame at 30 fps = 0.15
-            m/s; WHAM/EDGE 0.01 m/frame = 0.3 m/s). Default 0.3 m/s.
+            m/s; WHAM/EDGE 0.01 m/frame = 0.3 m/s). Default 0.3 m/s. ``None`` = height only:
+            predictions whose whole body jitters in depth (several m/s) have no grounded foot
+            under the speed test, so stability is undefined on those frames (counted, not scored).
         xcom_leg_length_m: Pendulum length ``l`` of the extrapolated CoM (Hof et al. 2005,
             J. Biomech. 38:1-8: XcoM = CoM + v sqrt(l/g)); None = per frame, mean over sides of
             thigh + shank + ankle height from the joints.
@@ -87,12 +89,14 @@ class MetricParams:
     pelvis: tuple[int, ...] = (0,)
     toe_height_m: float = 0.05
     ankle_height_m: float = 0.10
-    contact_speed_mps: float = 0.3
+    contact_speed_mps: float | None = 0.3
     xcom_leg_length_m: float | None = None
     com_sex: str = "neutral"
 
     def __post_init__(self) -> None:
         for name in ("toe_height_m", "ankle_height_m", "contact_speed_mps"):
+            if name == "contact_speed_mps" and self.contact_speed_mps is None:
+                continue
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.xcom_leg_length_m is not None and not self.xcom_leg_length_m > 0:
@@ -266,32 +270,39 @@ def foot_height_disagreement(ja: np.ndarray, jb: np.ndarray, feet: Sequence[int]
 # -- stability --------------------------------------------------------------------------------------
 def centre_of_mass(joints: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Whole-body CoM ``sum_j w_j J_j``: (N, J, 3), (J,) -> (N, 3) (weights from :func:`com_weights`)."""
-    return np.einsum("nji,j->ni", _f64(joints), _f64(weights))
+    return np.matmul(_f64(weights), _f64(joints))
 
 
-def grounded_mask(foot_joints: np.ndarray, fps: float, height_thr_m: np.ndarray, speed_thr_mps: float) -> np.ndarray:
+def grounded_mask(foot_joints: np.ndarray, fps: float, height_thr_m: np.ndarray,
+                  speed_thr_mps: float | None) -> np.ndarray:
     """Which foot joints touch the ground: height <= threshold **and** speed < threshold.
 
     Args:
         foot_joints: (N, K, 3) court-frame foot joints.
         fps: Frame rate of the grid (for the speed).
         height_thr_m: (K,) height threshold per foot joint.
-        speed_thr_mps: Speed threshold.
+        speed_thr_mps: Speed threshold, or None for a height-only test.
 
     Returns:
-        (N, K) bool; False where the speed is undefined (first/last frame, NaN neighbours).
+        (N, K) bool; with a speed test, False where the speed is undefined (first/last frame,
+        NaN neighbours).
     """
     fj = _f64(foot_joints)
-    speed = _norm(central_velocity(fj, fps))
     with np.errstate(invalid="ignore"):
-        return (fj[..., 2] <= np.asarray(height_thr_m, float)) & (speed < speed_thr_mps)
+        low = fj[..., 2] <= np.asarray(height_thr_m, float)
+        if speed_thr_mps is None:
+            return low
+        speed = _norm(central_velocity(fj, fps))
+        return low & (speed < speed_thr_mps)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ab = b - a
-    denom = np.einsum("...i,...i->...", ab, ab)
+    ap = p - a
+    denom = ab[..., 0] * ab[..., 0] + ab[..., 1] * ab[..., 1]
+    num = ap[..., 0] * ab[..., 0] + ap[..., 1] * ab[..., 1]
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(denom > 0, np.einsum("...i,...i->...", p - a, ab) / np.where(denom > 0, denom, 1.0), 0.0)
+        s = np.where(denom > 0, num / np.where(denom > 0, denom, 1.0), 0.0)
     s = np.clip(s, 0.0, 1.0)
     return _norm(p - (a + s[..., None] * ab))
 
@@ -350,7 +361,7 @@ def _leg_length(j: np.ndarray, js: JointSet) -> np.ndarray:
 
 def stability_distance(joints: np.ndarray, fps: float, joint_set: str | JointSet = "smpl24",
                        params: MetricParams = MetricParams(), *, xcom: bool = False,
-                       grounded: np.ndarray | None = None) -> np.ndarray:
+                       grounded: np.ndarray | None = None, com: np.ndarray | None = None) -> np.ndarray:
     """Per-view stability: distance of the CoM (or XcoM) ground projection to the support hull.
 
     The support polygon is the convex hull of the foot joints (ankles, toes) that are grounded
@@ -366,6 +377,7 @@ def stability_distance(joints: np.ndarray, fps: float, joint_set: str | JointSet
         params: Thresholds.
         xcom: Use the extrapolated CoM.
         grounded: Optional precomputed (N, 4) grounded mask for (L/R ankle, L/R toe).
+        com: Optional precomputed (N, 3) CoM (:func:`centre_of_mass` with ``params.com_sex``).
 
     Returns:
         (N,) metres, 0 inside the hull, NaN where no foot joint is grounded (flight phase) or the
@@ -376,7 +388,8 @@ def stability_distance(joints: np.ndarray, fps: float, joint_set: str | JointSet
     feet, thr = _foot_setup(js, params)
     if grounded is None:
         grounded = grounded_mask(j[:, feet], fps, thr, params.contact_speed_mps)
-    com = centre_of_mass(j, com_weights(js, params.com_sex))
+    if com is None:
+        com = centre_of_mass(j, com_weights(js, params.com_sex))
     point = com[:, :2]
     if xcom:
         leg = _leg_length(j, js) if params.xcom_leg_length_m is None else params.xcom_leg_length_m

@@ -9,6 +9,7 @@ releases the GIL inside its kernels).
 
 from __future__ import annotations
 
+import contextlib
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterator
 
@@ -17,7 +18,7 @@ import numpy as np
 from caltennis_data.evaluation import metrics as M
 from caltennis_data.evaluation.consensus import ConsensusParams, consensus_pose, view_deviation
 from caltennis_data.geometry import Camera
-from caltennis_data.predictions.joints import JointSet, get_joint_set
+from caltennis_data.predictions.joints import JointSet, com_weights, get_joint_set
 
 __all__ = ["METRIC_COLUMNS", "SCENE_COLUMNS", "pair_metrics", "stream_pair_metrics"]
 
@@ -81,12 +82,14 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
     thr = np.array([params.ankle_height_m] * 2 + [params.toe_height_m] * 2)
     ga = M.grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps)
     gb = M.grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps)
-    sa = M.stability_distance(ja, fps, js, params, grounded=ga)
-    sb = M.stability_distance(jb, fps, js, params, grounded=gb)
+    w = com_weights(js, params.com_sex)
+    com_a, com_b = M.centre_of_mass(ja, w), M.centre_of_mass(jb, w)
+    sa = M.stability_distance(ja, fps, js, params, grounded=ga, com=com_a)
+    sb = M.stability_distance(jb, fps, js, params, grounded=gb, com=com_b)
     out["stability_m"] = np.abs(sa - sb)
     out["stability_a_m"], out["stability_b_m"] = sa, sb
-    out["stability_xcom_m"] = np.abs(M.stability_distance(ja, fps, js, params, xcom=True, grounded=ga)
-                                     - M.stability_distance(jb, fps, js, params, xcom=True, grounded=gb))
+    out["stability_xcom_m"] = np.abs(M.stability_distance(ja, fps, js, params, xcom=True, grounded=ga, com=com_a)
+                                     - M.stability_distance(jb, fps, js, params, xcom=True, grounded=gb, com=com_b))
     edge = np.zeros(n, bool)
     edge[[0, -1] if n else []] = True
     out["contact_disagreement"] = np.where(edge, np.nan, (ga != gb).mean(axis=1))
@@ -107,6 +110,14 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
         for c in ("consensus_dev_a_m", "consensus_dev_b_m") + SCENE_COLUMNS:
             out[c] = nan
     return out
+
+
+def _single_threaded_blas():
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional: without it BLAS keeps its default thread count
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def stream_pair_metrics(get_chunk: Callable[[int, int], dict], n_frames: int, *, chunk_frames: int = 20000,
@@ -130,7 +141,11 @@ def stream_pair_metrics(get_chunk: Callable[[int, int], dict], n_frames: int, *,
     def job(start: int) -> tuple[int, int, dict[str, np.ndarray]]:
         stop = min(n_frames, start + chunk_frames)
         lo, hi = max(0, start - 1), min(n_frames, stop + 1)
-        cols = pair_metrics(**get_chunk(lo, hi), **kw)
+        arrays = get_chunk(lo, hi)
+        if len(arrays["ja"]) != hi - lo or len(arrays["jb"]) != hi - lo:
+            raise ValueError(f"get_chunk({lo}, {hi}) returned {len(arrays['ja'])}/{len(arrays['jb'])} frames, "
+                             f"expected {hi - lo}")
+        cols = pair_metrics(**arrays, **kw)
         a, b = start - lo, start - lo + (stop - start)
         trimmed = {k: v[a:b] for k, v in cols.items()}
         return start, stop, trimmed
@@ -140,7 +155,9 @@ def stream_pair_metrics(get_chunk: Callable[[int, int], dict], n_frames: int, *,
         for s in starts:
             yield job(s)
         return
-    with ThreadPoolExecutor(max_workers=workers) as pool:
+    # Our threads already use the cores; OpenBLAS threads on top of them spin and slow every
+    # small matrix product down (measured 1.6x). Limit BLAS to one thread while streaming.
+    with _single_threaded_blas(), ThreadPoolExecutor(max_workers=workers) as pool:
         pending = []
         for s in starts:
             pending.append(pool.submit(job, s))
