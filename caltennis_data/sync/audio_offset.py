@@ -233,6 +233,11 @@ def coarse_audio_offset(audio_a: tuple[np.ndarray, int, float], audio_b: tuple[n
                         f"away scores {100 * sidelobe / bpeak:.0f}% of the chosen one (regular rally rhythm?)"
                         + ("; chosen by matching the hits' waveforms" if n_cand > 1 else ""))
         conf *= 0.5
+    if ib in (0, len(lags) - 1):
+        warnings.append(f"audio {a}-{b}: the best alignment is at the edge of the search range "
+                        f"[{1000 * search_s[0]:+.0f}, {1000 * search_s[1]:+.0f}] ms (+-{1000 * margin_s:.0f} ms "
+                        "for sound travel): the true offset is probably outside it")
+        conf = 0.0
     for w in warnings:
         log.warning(w)
     curve = 1.0 - cc / peak if peak > 0 else np.ones_like(cc)

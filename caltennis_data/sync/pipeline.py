@@ -99,11 +99,48 @@ def _video_pts(path: Path) -> np.ndarray:
     return np.asarray(probe_video(path).pts_s, float)
 
 
+def creation_priors(videos: dict[str, Path]) -> dict[str, float]:
+    """Camera -> prior offset (s) from the videos' creation dates, relative to the first camera.
+
+    iPhones stamp the creation date to the second (``com.apple.quicktime.creationdate``, else the
+    ``mvhd`` creation time), so the true pair offset lies within +-1 s of the difference of these
+    priors (``../shared/reference/calibration_and_sync.md`` 4.3). Cameras without a date get none;
+    when fewer than two have one, the result is empty (search around 0).
+    """
+    from datetime import datetime
+
+    from caltennis_data.media.probe import probe_video
+
+    stamps = {}
+    for c, v in videos.items():
+        try:
+            pr = probe_video(v)
+        except CaltennisError:
+            continue
+        for value in (pr.creation_date, pr.creation_time_utc):
+            if value:
+                try:
+                    stamps[c] = datetime.fromisoformat(value).timestamp()
+                    break
+                except ValueError:
+                    continue
+    if len(stamps) < 2 or len(stamps) < len(videos):
+        return {}
+    first = next(iter(stamps.values()))
+    return {c: float(t - first) for c, t in stamps.items()}
+
+
+def _pair_range(search_s: tuple[float, float], priors: dict[str, float] | None, a: str, b: str) -> tuple[float, float]:
+    shift = (priors or {}).get(b, 0.0) - (priors or {}).get(a, 0.0)
+    return (search_s[0] + shift, search_s[1] + shift)
+
+
 # ---------------------------------------------------------------------------------------- audio
 def sync_from_audio(audios: dict[str, tuple | None], *, cameras: Sequence[str],
                     mic_positions: dict[str, np.ndarray] | None = None, reference: str | None = None,
                     search_s: tuple[float, float] = (-1.0, 1.0), reasons: dict[str, str] | None = None,
-                    fit_drift_min_s: float = DRIFT_MIN_DURATION_S) -> tuple[SyncResult, list[PairEstimate]]:
+                    fit_drift_min_s: float = DRIFT_MIN_DURATION_S,
+                    priors_s: dict[str, float] | None = None) -> tuple[SyncResult, list[PairEstimate]]:
     """Audio sync of decoded tracks (the core of ``source="audio"``; no files needed).
 
     Args:
@@ -113,13 +150,16 @@ def sync_from_audio(audios: dict[str, tuple | None], *, cameras: Sequence[str],
             travel-time correction; cameras missing here make the whole solve uncorrected.
         reference: the reference camera (default: first camera with usable audio).
         reasons: camera -> why its audio is missing (for the unsynchronized entries).
+        priors_s: camera -> prior offset (e.g. :func:`creation_priors`); pair searches are centred
+            on the prior difference.
     """
     reasons = dict(reasons or {})
     usable = [c for c in cameras if audios.get(c) is not None]
     pairs: list[PairEstimate] = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:
-            pairs.append(coarse_audio_offset(audios[a], audios[b], a=a, b=b, search_s=search_s))
+            pairs.append(coarse_audio_offset(audios[a], audios[b], a=a, b=b,
+                                             search_s=_pair_range(search_s, priors_s, a, b)))
     for p in pairs:
         for w in p.warnings:
             if "silent" in w:
@@ -250,7 +290,8 @@ def pose_tracks_from_predictions(path: Pathlike, camera: Camera, *, video: Path 
 def sync_from_tracks(tracks: dict[str, list[PoseTrack]], *, cameras: Sequence[str], reference: str | None = None,
                      search_s: tuple[float, float] = (-1.0, 1.0), method: str = "poses",
                      reasons: dict[str, str] | None = None, fit_drift_min_s: float = DRIFT_MIN_DURATION_S,
-                     drift_window_s: float = 60.0, **kwargs) -> tuple[SyncResult, list[PairEstimate]]:
+                     drift_window_s: float = 60.0, priors_s: dict[str, float] | None = None,
+                     **kwargs) -> tuple[SyncResult, list[PairEstimate]]:
     """Pose sync of court-frame tracks (the core of ``source="poses"/"consensus"``; no files needed).
 
     Args:
@@ -259,6 +300,7 @@ def sync_from_tracks(tracks: dict[str, list[PoseTrack]], *, cameras: Sequence[st
         reference: reference camera (default: the best-connected one).
         method: recorded in sync.json (``poses`` or ``consensus``).
         reasons: camera -> why it has no tracks.
+        priors_s: camera -> prior offset; pair searches are centred on the prior difference.
         kwargs: passed to :func:`pose_pair_offset`.
     """
     reasons = dict(reasons or {})
@@ -266,7 +308,8 @@ def sync_from_tracks(tracks: dict[str, list[PoseTrack]], *, cameras: Sequence[st
     pairs: list[PairEstimate] = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:
-            pairs.append(pose_pair_offset(tracks[a], tracks[b], a=a, b=b, search_s=search_s, **kwargs))
+            pairs.append(pose_pair_offset(tracks[a], tracks[b], a=a, b=b,
+                                          search_s=_pair_range(search_s, priors_s, a, b), **kwargs))
     if reference is not None and reference not in usable:
         reference = None
     if not usable:
@@ -313,6 +356,11 @@ def sync_from_tracks(tracks: dict[str, list[PoseTrack]], *, cameras: Sequence[st
                                      n_samples=nsamp.get(c, 0), warnings=warns)
         else:
             why = reasons.get(c)
+            linked = sorted({o for p in pairs if p.ok and p.confidence >= 0.1 and c in (p.a, p.b)
+                             for o in (p.a, p.b) if o != c})
+            if why is None and linked:
+                why = (f"offsets found only to {', '.join(linked)}, a group with no shared person or time window "
+                       f"with the reference {reference}; its offsets relative to the reference are unknown")
             if why is None:
                 ws = [w for p in pairs if c in (p.a, p.b) for w in p.warnings]
                 why = ("no pose-based offset to any synchronized camera"
@@ -326,7 +374,8 @@ def sync_from_tracks(tracks: dict[str, list[PoseTrack]], *, cameras: Sequence[st
 # ---------------------------------------------------------------------------------------- entry
 def sync_recording(recording_dir: Pathlike, source: str = "audio", predictions: Sequence[Pathlike] = (),
                    out: Pathlike | None = None, *, reference: str | None = None,
-                   search_s: tuple[float, float] = (-1.0, 1.0), plot: bool = True) -> SyncResult:
+                   search_s: tuple[float, float] = (-1.0, 1.0), plot: bool = True,
+                   use_creation_dates: bool = True) -> SyncResult:
     """Synchronize the cameras of one recording and write ``sync.json``.
 
     Args:
@@ -339,8 +388,10 @@ def sync_recording(recording_dir: Pathlike, source: str = "audio", predictions: 
             next to it (``<stem>_curves.png``).
         reference: the reference camera (offset 0); default first usable camera (audio) or the
             best-connected one (poses).
-        search_s: candidate offset range (s).
+        search_s: candidate offset range (s), around the creation-date prior of each pair.
         plot: write the curve plot.
+        use_creation_dates: centre each pair's search on the difference of the videos' creation
+            dates (whole seconds on iPhones); False = centre on 0.
 
     Returns:
         The :class:`SyncResult` (also written to ``out``).
@@ -363,6 +414,7 @@ def sync_recording(recording_dir: Pathlike, source: str = "audio", predictions: 
         except json.JSONDecodeError:
             pass
     reasons: dict[str, str] = {}
+    priors = creation_priors(videos) if use_creation_dates else {}
     if source == "audio":
         audios: dict[str, tuple | None] = {}
         for c in cams:
@@ -374,9 +426,9 @@ def sync_recording(recording_dir: Pathlike, source: str = "audio", predictions: 
                 log.warning("camera %s: %s", c, reasons[c])
         mics = {c: calib[c].centre for c in calib} if calib else None
         result, pairs = sync_from_audio(audios, cameras=cams, mic_positions=mics, reference=reference,
-                                        search_s=search_s, reasons=reasons)
+                                        search_s=search_s, reasons=reasons, priors_s=priors)
         result = SyncResult(result.reference, result.cameras, result.pairs, "audio",
-                            {**result.notes, "calibrated": sorted(calib)})
+                            {**result.notes, "calibrated": sorted(calib), "creation_priors_s": priors})
     else:
         pred_dirs = [Path(p) for p in predictions]
         if not pred_dirs:
@@ -398,9 +450,10 @@ def sync_recording(recording_dir: Pathlike, source: str = "audio", predictions: 
             if not tracks[c] and c not in reasons:
                 reasons[c] = f"no predictions for this camera in {', '.join(map(str, pred_dirs))}"
         result, pairs = sync_from_tracks(tracks, cameras=cams, reference=reference, search_s=search_s,
-                                         method=source, reasons=reasons)
+                                         method=source, reasons=reasons, priors_s=priors)
         result = SyncResult(result.reference, result.cameras, result.pairs, source,
-                            {**result.notes, "predictions": [str(p) for p in pred_dirs]})
+                            {**result.notes, "predictions": [str(p) for p in pred_dirs],
+                             "creation_priors_s": priors})
     for c in result.unsynchronized:
         log.warning("camera %s is not synchronized: %s", c, result.cameras[c].reason)
     out_path = Path(out) if out is not None else root / "sync.json"

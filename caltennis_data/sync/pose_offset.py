@@ -91,13 +91,26 @@ class _Pairs:
 
 
 def _associate(tracks_a, tracks_b, lags, min_conf, assoc_max_m, max_gap_s, min_samples):
-    """Track pairs (i, k) whose poses agree at some coarse lag, and the lag grid used."""
-    pairs = []
+    """Track pairs (i, k) that show the same person.
+
+    ``D[i, k]`` is the smallest (over the coarse lags) median distance between track i of a and
+    track k of b. A pair is kept when ``D[i, k] <= assoc_max_m`` and it is within 1.5x of the best
+    partner of both tracks (monocular depth errors put the same person metres apart in two views,
+    but still closer than the other player).
+    """
+    D = np.full((len(tracks_a), len(tracks_b)), np.inf)
     for i, ta in enumerate(tracks_a):
         for k, tb in enumerate(tracks_b):
             p = _Pairs([ta], [tb], [(0, 0)], min_conf, 600, None, max_gap_s, center=False)
-            best = np.nanmin([p.objective(d, max(10, min_samples // 10))[0] for d in lags] + [np.inf])
-            if best <= assoc_max_m:
+            vals = [p.objective(d, max(10, min_samples // 10))[0] for d in lags]
+            vals = [v for v in vals if np.isfinite(v)]
+            if vals:
+                D[i, k] = min(vals)
+    pairs = []
+    for i in range(D.shape[0]):
+        for k in range(D.shape[1]):
+            d = D[i, k]
+            if d <= assoc_max_m and d <= 1.5 * D[i].min() + 0.1 and d <= 1.5 * D[:, k].min() + 0.1:
                 pairs.append((i, k))
     return pairs
 
@@ -137,7 +150,7 @@ def pose_pair_offset(
     max_gap_s: float | None = SYNC_MAX_GAP_S,
     min_samples: int = 50,
     coarse_max_frames: int | None = 6000,
-    assoc_max_m: float = 1.5,
+    assoc_max_m: float = 4.0,
     window: tuple[float, float] | None = None,
     center: bool = True,
 ) -> PairEstimate:
@@ -180,26 +193,29 @@ def pose_pair_offset(
     lags = np.arange(lo, hi + 0.5 * coarse_step_s, coarse_step_s)
     lags = lags[lags <= hi + 1e-12]
 
-    if len(nonempty_a) == 1 and len(nonempty_b) == 1:
-        pairs = [(0, 0)]
-    else:
-        pairs = _associate(nonempty_a, nonempty_b, lags[:: max(1, int(round(0.1 / coarse_step_s)))],
-                           min_conf, assoc_max_m, max_gap_s, min_samples)
-        if not pairs:
-            return PairEstimate(a, b, float("nan"), 0.0, "poses", warnings=(
-                f"no person in camera {a} matches one in camera {b} within {assoc_max_m} m at any "
-                f"offset in [{lo:+.2f}, {hi:+.2f}] s: the views share no time window or see different people",))
+    # always associate: two views may show different people (each camera covers one half)
+    pairs = _associate(nonempty_a, nonempty_b, lags[:: max(1, int(round(0.1 / coarse_step_s)))],
+                       min_conf, assoc_max_m, max_gap_s, min_samples)
+    if not pairs:
+        return PairEstimate(a, b, float("nan"), 0.0, "poses", warnings=(
+            f"no person in camera {a} matches one in camera {b} within {assoc_max_m} m at any "
+            f"offset in [{lo:+.2f}, {hi:+.2f}] s: the views share no time window or see different people",))
     coarse = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, coarse_max_frames, window, max_gap_s, center)
-    c_min = max(10, min_samples * (coarse_max_frames or 1) // max(1, sum(len(nonempty_a[i]) for i, _ in pairs))) \
-        if coarse_max_frames else min_samples
-    c_min = min(c_min, min_samples)
+    # the coarse grid subsamples camera a; scale the sample threshold accordingly
+    n_full = max(1, sum(len(nonempty_a[i]) for i, _ in pairs))
+    c_min = min(min_samples, max(10, min_samples * coarse_max_frames // n_full)) if coarse_max_frames else min_samples
     curve = np.array([coarse.objective(float(d), c_min)[0] for d in lags])
     if not np.isfinite(curve).any():
         return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
             f"cameras {a} and {b} share fewer than {min_samples} confident frames at every offset in "
             f"[{lo:+.2f}, {hi:+.2f}] s (no common time window, or pose tracks with large gaps)",))
     quality = curve_quality(lags, curve, exclude_s=max(3 * coarse_step_s, 0.05), what=f"pose {a}-{b}")
-    d0 = float(lags[int(np.nanargmin(curve))])
+    i0 = int(np.nanargmin(curve))
+    d0 = float(lags[i0])
+    if i0 == 0 or i0 == len(lags) - 1:
+        return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
+            f"pose {a}-{b}: the best offset {1000 * d0:+.0f} ms is at the edge of the search range "
+            f"[{1000 * lo:+.0f}, {1000 * hi:+.0f}] ms: the true offset is probably outside it (widen the range)",))
 
     full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, None, window, max_gap_s, center)
     n_fine = int(np.ceil(1.5 * coarse_step_s / fine_step_s))
