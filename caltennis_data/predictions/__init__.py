@@ -10,9 +10,10 @@ from caltennis_data.predictions.format import (
     save_predictions,
     validate,
 )
+from caltennis_data.predictions.directory import load_prediction_dir
 from caltennis_data.predictions.joints import JOINT_SETS, JointSet, com_weights, get_joint_set
 
 __all__ = [
-    "FORMAT", "Predictions", "load_predictions", "save_predictions", "validate",
+    "FORMAT", "Predictions", "load_predictions", "save_predictions", "validate", "load_prediction_dir",
     "JOINT_SETS", "JointSet", "com_weights", "get_joint_set",
 ]
