@@ -17,7 +17,9 @@ from caltennis_data.protocol.checker import check_recording
 from caltennis_data.protocol.codes import FINDING_CODES, codes_markdown
 from caltennis_data.protocol.config import CheckConfig, load_check_config
 from caltennis_data.protocol.report import CheckReport
-from caltennis_data.testing.protocol import _T0, small_protocol, write_recording, write_small_protocol, write_test_video
+from caltennis_data.testing.protocol import (
+    _T0, small_protocol, write_recording, write_small_protocol, write_test_video, write_tool_outputs,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="session")
 def base(tmp_path_factory):
     d = tmp_path_factory.mktemp("cli")
-    rec = write_recording(d / "rec", layout="2")
+    rec = write_tool_outputs(write_recording(d / "rec", layout="2"))
     proto = write_small_protocol(d / "small.yaml")
     return rec, proto
 
@@ -43,18 +45,21 @@ def run(capsys, *argv):
 
 def test_exit_0_text_summary_ends_with_pass(rec, capsys):
     root, proto = rec
-    code, out, _ = run(capsys, root, "--protocol", proto, "--quick")
-    assert code == 0
-    last = out.strip().splitlines()[-1]
-    assert re.fullmatch(r"PASS: 0 error\(s\), \d+ warning\(s\), \d+ info, 0 ignored", last), last
-    assert "\033[" not in out  # not a TTY: no colour
-    assert "[WARNING] CALIB_MISSING (2)" in out and "calibration:" in out
+    for mode in (["--quick"], []):
+        code, out, _ = run(capsys, root, "--protocol", proto, *mode)
+        assert code == 0
+        last = out.strip().splitlines()[-1]
+        assert re.fullmatch(r"PASS: 0 error\(s\), 0 warning\(s\), \d+ info, 0 ignored", last), last
+        assert "\033[" not in out  # not a TTY: no colour
 
 
 def test_strict_makes_warnings_fail(rec, capsys):
     root, proto = rec
+    shutil.rmtree(root / "calib")
+    code, out, _ = run(capsys, root, "--protocol", proto, "--quick")
+    assert code == 0 and "[WARNING] CALIB_MISSING (2)" in out and "calibration:" in out
     code, out, _ = run(capsys, root, "--protocol", proto, "--quick", "--strict")
-    assert code == 1 and out.strip().splitlines()[-1].startswith("FAIL: 0 error(s)")
+    assert code == 1 and out.strip().splitlines()[-1].startswith("FAIL: 0 error(s), 2 warning(s)")
 
 
 def test_exit_1_json_report_schema(rec, capsys, tmp_path):
@@ -96,6 +101,7 @@ def test_usage_errors_exit_2(rec, capsys, tmp_path):
 
 def test_overrides_ignore_and_reclassify(rec, tmp_path):
     root, _ = rec
+    shutil.rmtree(root / "calib")  # CALIB_MISSING warnings to reclassify
     write_test_video(root / "X2.mov", audio=False, start=_T0 + timedelta(seconds=1))
     cfg_path = tmp_path / "overrides.yaml"
     cfg_path.write_text("ignore:\n  - {code: AUDIO_MISSING, location: 'X2.*'}\n"
@@ -143,17 +149,17 @@ def test_a_crashing_check_exits_3_and_is_not_valid(rec, capsys, monkeypatch):
 
 def test_html_report(rec, capsys, tmp_path):
     root, proto = rec
-    from caltennis_data.testing.protocol import write_layout_calibration
-
-    write_layout_calibration(root, "X1")
-    code, _, _ = run(capsys, root, "--protocol", proto, "--html", tmp_path / "r.html")
+    (root / "sync.json").unlink()
+    code, _, _ = run(capsys, root, "--protocol", proto, "--quick", "--html", tmp_path / "r.html")
     page = (tmp_path / "r.html").read_text()
     assert code == 0 and "PASS" in page
     assert page.count("<img src='data:image/png;base64,") == 3  # 2 thumbnails + the placement diagram
-    assert "CALIB_MISSING" in page and "X2" in page
-    code, _, _ = run(capsys, root, "--protocol", proto, "--quick", "--html", tmp_path / "q.html")
-    quick = (tmp_path / "q.html").read_text()  # thumbnails decoded from the first frames instead
-    assert code == 0 and quick.count("<img src='data:image/png;base64,") == 3
+    assert "SYNC_MISSING" in page and "X2" in page
+    shutil.copy(ROOT / "docs" / "formats.md", root / "sync.json")  # not JSON: an error
+    code, _, _ = run(capsys, root, "--protocol", proto, "--html", tmp_path / "f.html")
+    full = (tmp_path / "f.html").read_text()  # thumbnails sampled by the decode pass instead
+    assert code == 1 and "FAIL" in full and "SYNC_INVALID" in full
+    assert full.count("<img src='data:image/png;base64,") == 3
 
 
 def test_code_table_is_documented_and_well_formed():

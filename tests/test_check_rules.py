@@ -24,6 +24,7 @@ from caltennis_data.testing.protocol import (
     write_recording,
     write_session_notes,
     write_test_video,
+    write_tool_outputs,
 )
 
 SMALL = small_protocol()
@@ -31,24 +32,10 @@ SMALL = small_protocol()
 BENIGN = {"CHECK_SKIPPED", "CHECK_UNAVAILABLE", "VIDEO_NOMINAL_FPS"}
 
 
-def _finish(root, cams=("X1", "X2")):
-    """Add what the other tools would write: calibrations, sync.json, passing verifications."""
-    for cid in cams:
-        write_layout_calibration(root, cid)
-    sync = {"type": "caltennis.sync", "schema_version": 1, "reference": cams[0],
-            "cameras": {c: {"offset_s": 0.01 * i, "drift_ppm": 3.0, "confidence": 0.95, "method": "audio",
-                            "synchronized": True} for i, c in enumerate(cams)}, "pairs": []}
-    (root / "sync.json").write_text(json.dumps(sync))
-    (root / "anonymized").mkdir(exist_ok=True)
-    for c in cams:  # our test videos have no faces: the "anonymized" copy is the original
-        shutil.copy(root / f"{c}.mov", root / "anonymized" / f"{c}.mov")
-        write_verify_record(root / "anonymized" / f"{c}.verify.json", root / "anonymized" / f"{c}.mov")
-
-
 @pytest.fixture(scope="session")
 def clean(tmp_path_factory):
     root = write_recording(tmp_path_factory.mktemp("check") / "clean", layout="2")
-    _finish(root)
+    write_tool_outputs(root)
     return root
 
 
@@ -380,12 +367,23 @@ def test_sync_findings(rec):
     assert problems(check(rec, quick=True)) == {"SYNC_CONFIDENCE_LOW": ["X2"]}
     _sync(rec, confidence=0.9, drift_ppm=900.0)
     assert problems(check(rec, quick=True)) == {"SYNC_DRIFT_HIGH": ["X2"]}
-    _sync(rec, synchronized=False)
-    assert problems(check(rec, quick=True)) == {"SYNC_OFFSET_UNRESOLVED": ["X2"]}
+    _sync(rec, synchronized=False, offset_s=None, confidence=0.0, reason="no common ball hits")
+    r = check(rec, quick=True)
+    assert problems(r) == {"SYNC_OFFSET_UNRESOLVED": ["X2"]}
+    assert "no common ball hits" in next(f.message for f in r.findings if f.code == "SYNC_OFFSET_UNRESOLVED")
+    data = json.loads((rec / "sync.json").read_text())
     (rec / "sync.json").write_text(json.dumps({"type": "something.else"}))
+    assert problems(check(rec, quick=True)) == {"SYNC_INVALID": ["sync.json"]}
+    data["cameras"]["X2"].update(synchronized=True, offset_s=0.01, confidence=0.9, drift_ppm=3.0)
+    data["cameras"]["X1"]["drift_ppm"] = 5.0  # the reference's drift is 0 by definition (sync's own reader)
+    (rec / "sync.json").write_text(json.dumps(data))
     assert problems(check(rec, quick=True)) == {"SYNC_INVALID": ["sync.json"]}
     (rec / "sync.json").unlink()
     assert problems(check(rec, quick=True)) == {"SYNC_MISSING": ["sync.json"]}
+    # without --quick the checker synchronizes the recording itself (nothing is written into it)
+    full = check(rec)
+    assert "SYNC_MISSING" not in problems(full) and not (rec / "sync.json").exists()
+    assert full.cameras["X1"]["sync_source"] == "computed by the checker"
 
 
 # -- exposure -------------------------------------------------------------------------------------

@@ -36,6 +36,17 @@ def _calib_from_truth(result, root):
         save_camera(cam, root / "calib" / f"{cid}.json", rmse_px=0.8, method="truth")
 
 
+def _sync_from_truth(result, root):
+    """Write root/sync.json from the truth clock offsets (relative to the first camera), as `caltennis sync` would."""
+    truth = {c: json.loads((result.truth_dir / "cameras" / f"{c}.json").read_text()) for c in result.camera_ids}
+    ref = result.camera_ids[0]
+    cams = {c: {"offset_s": t["offset_s"] - truth[ref]["offset_s"], "drift_ppm": t.get("drift_ppm", 0.0),
+                "confidence": 1.0 if c == ref else 0.9, "method": "reference" if c == ref else "truth",
+                "synchronized": True} for c, t in truth.items()}
+    (root / "sync.json").write_text(json.dumps({"type": "caltennis.sync", "schema_version": 1, "reference": ref,
+                                                "cameras": cams, "pairs": []}))
+
+
 @pytest.fixture(scope="session")
 def session(tmp_path_factory):
     base = tmp_path_factory.mktemp("synth")
@@ -50,6 +61,7 @@ def test_clean_synthetic_recording_has_no_errors(session, tmp_path):
     assert set(r.cameras) == set(session.camera_ids)
     # with calibrations at the truth poses: placement, height and coverage all within the protocol
     _calib_from_truth(session, root)
+    _sync_from_truth(session, root)
     full = check_recording(root, protocol=PROTO)
     assert full.errors == [], full.to_text()
     codes = set(full.codes())

@@ -19,7 +19,7 @@ from caltennis_data.geometry import Camera, focal_px_from_35mm, save_camera
 from caltennis_data.protocol.spec import Protocol, load_protocol
 from caltennis_data.units import Pathlike
 
-__all__ = ["small_protocol", "write_small_protocol", "write_test_video", "write_recording", "write_session_notes",
+__all__ = ["write_tool_outputs", "small_protocol", "write_small_protocol", "write_test_video", "write_recording", "write_session_notes",
            "write_layout_calibration", "APPLE_FILE_METADATA", "APPLE_VIDEO_METADATA"]
 
 APPLE_FILE_METADATA = {
@@ -154,3 +154,30 @@ def write_layout_calibration(recording: Pathlike, camera_id: str, *, size: tuple
                               focal_px=focal_px_from_35mm(24.0, w, h), width=w, height=h, camera_id=camera_id)
     save_camera(cam, Path(recording) / "calib" / f"{camera_id}.json", rmse_px=rmse_px, method="test")
     return cam
+
+
+def write_tool_outputs(recording: Pathlike, cameras: Sequence[str] = ("X1", "X2"), *,
+                       size: tuple[int, int] = (128, 72)) -> Path:
+    """Add what the other tools would have written for a test recording made by :func:`write_recording`.
+
+    ``calib/<camera>.json`` at the layout poses (:func:`write_layout_calibration`), a ``sync.json``
+    resolving every camera, and for each camera an "anonymized" copy (test videos have no faces)
+    with a passing verification record in the privacy gate's format.
+    """
+    import shutil
+
+    from caltennis_data.testing.dataset import write_verify_record
+
+    root = Path(recording)
+    for cid in cameras:
+        write_layout_calibration(root, cid, size=size)
+    sync = {"type": "caltennis.sync", "schema_version": 1, "reference": cameras[0],
+            "cameras": {c: {"offset_s": 0.01 * i, "drift_ppm": 3.0 * i, "confidence": 0.95 if i else 1.0,
+                            "method": "audio" if i else "reference", "synchronized": True}
+                        for i, c in enumerate(cameras)}, "pairs": []}
+    (root / "sync.json").write_text(json.dumps(sync))
+    (root / "anonymized").mkdir(exist_ok=True)
+    for c in cameras:
+        shutil.copy(root / f"{c}.mov", root / "anonymized" / f"{c}.mov")
+        write_verify_record(root / "anonymized" / f"{c}.verify.json", root / "anonymized" / f"{c}.mov")
+    return root
