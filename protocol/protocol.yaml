@@ -43,6 +43,8 @@ camera:
   creation_time_spread_max_s: 120.0
 
 calibration:
+  # Court keypoint reprojection RMS, in pixels of a video.height-line frame (1080): videos of
+  # another size are scaled to it (as caltennis calibrate does).
   rmse_px_max: 2.0
   rmse_px_warn: 1.5
   min_keypoints: 6

@@ -434,3 +434,10 @@ def test_analyze_pts_closed_form():
     bad = pts.copy()
     bad[10] = bad[9]
     assert analyze_pts(bad).non_increasing == 1
+
+
+def test_reprojection_error_is_scaled_to_the_protocol_frame_height(rec):
+    write_layout_calibration(rec, "X2", rmse_px=1.1)  # 1.1 px at 72 lines = 2.2 px at 144 lines
+    r = check(rec, quick=True, protocol=small_protocol(256, 144))
+    (f,) = [f for f in r.findings if f.code.startswith("CALIB_REPROJ")]
+    assert (f.code, f.camera, f.measured) == ("CALIB_REPROJ_ERROR_HIGH", "X2", pytest.approx(2.2))

@@ -132,6 +132,7 @@ def check_calibration(ctx: CheckContext) -> Iterator[Finding]:
         yield from _compute_calibrations(ctx, todo)
     c = ctx.section("calibration")
     rmse_max, rmse_warn = float(c.get("rmse_px_max", 2.0)), float(c.get("rmse_px_warn", 1.5))
+    ref_h = int(ctx.section("video").get("height", 1080))
     for cam in cams:
         e = ctx.videos[cam]
         if cam not in ctx.cameras:
@@ -151,13 +152,15 @@ def check_calibration(ctx: CheckContext) -> Iterator[Finding]:
                                expected=list(size))
         if rmse is None:
             continue
-        rmse = float(rmse)
+        # thresholds are in pixels of the protocol's frame height: scale other sizes to it
+        rmse = float(rmse) * ref_h / camera.height
+        scaled = "" if camera.height == ref_h else f" (scaled to {ref_h} lines)"
         if rmse > rmse_max:
-            yield make_finding("CALIB_REPROJ_ERROR_HIGH", f"reprojection RMS {rmse:.2f} px, expected <= {rmse_max:g} px",
-                               camera=cam, file=src, measured=rmse, expected=rmse_max)
+            yield make_finding("CALIB_REPROJ_ERROR_HIGH", f"reprojection RMS {rmse:.2f} px{scaled}, expected <= "
+                               f"{rmse_max:g} px", camera=cam, file=src, measured=round(rmse, 3), expected=rmse_max)
         elif rmse > rmse_warn:
-            yield make_finding("CALIB_REPROJ_ERROR_ELEVATED", f"reprojection RMS {rmse:.2f} px (warning above "
-                               f"{rmse_warn:g} px)", camera=cam, file=src, measured=rmse, expected=rmse_warn)
+            yield make_finding("CALIB_REPROJ_ERROR_ELEVATED", f"reprojection RMS {rmse:.2f} px{scaled} (warning above "
+                               f"{rmse_warn:g} px)", camera=cam, file=src, measured=round(rmse, 3), expected=rmse_warn)
 
 
 @register("calibration")
