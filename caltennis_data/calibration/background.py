@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from caltennis_data.errors import CalibrationError, DecodeError, ProbeError
+from caltennis_data.errors import CalibrationError, MediaError
 from caltennis_data.units import Pathlike
 
 __all__ = ["median_background", "read_spread_frames", "sample_times"]
@@ -56,78 +56,26 @@ def sample_times(duration_s: float, n: int, margin: float = 0.05) -> np.ndarray:
 def read_spread_frames(video_path: Pathlike, n: int = 9) -> tuple[list[np.ndarray], list[float]]:
     """Decode ``n`` RGB frames (H, W, 3) uint8 spread over the video, and their PTS (seconds).
 
-    Uses :mod:`caltennis_data.media` when it is available, else PyAV directly.
+    Frames are chosen by their presentation timestamps (evenly spaced times, nearest frame), read
+    with :class:`caltennis_data.media.VideoReader`.
 
     Raises:
-        CalibrationError: When the video cannot be read.
+        CalibrationError: When the video cannot be read (the message names the file).
     """
+    from caltennis_data.media import VideoReader
+
     path = Path(video_path)
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
     try:
-        from caltennis_data.media import VideoReader, probe_video  # noqa: F401
-    except ImportError:
-        return _read_spread_frames_pyav(path, n)
-    try:
-        info = probe_video(path)
-        pts = np.asarray(info.pts_s if hasattr(info, "pts_s") else info.pts, float)
-        times = sample_times(float(pts[-1] - pts[0]) or 1e-3, min(n, len(pts))) + pts[0]
-        idx = sorted({int(np.argmin(np.abs(pts - t))) for t in times})
-        with VideoReader(path) as reader:
+        with VideoReader(path, threads=0) as reader:
+            pts = np.asarray(reader.pts_s, float)
+            if len(pts) == 0:
+                raise CalibrationError(f"{path}: the video has no frames")
+            span = float(pts[-1] - pts[0])
+            times = sample_times(span, min(n, len(pts))) + pts[0] if span > 0 else pts[:1]
+            idx = sorted({int(np.argmin(np.abs(pts - t))) for t in times})
             frames = [np.asarray(f) for f in reader.get_frames(idx)]
-        return frames, [float(pts[i]) for i in idx]
-    except (ProbeError, DecodeError) as exc:
+    except MediaError as exc:
         raise CalibrationError(f"{path}: cannot read frames for calibration: {exc}") from exc
-    except (AttributeError, TypeError):
-        # The media API differs from what this module expects: fall back to PyAV.
-        return _read_spread_frames_pyav(path, n)
-
-
-def _read_spread_frames_pyav(path: Path, n: int) -> tuple[list[np.ndarray], list[float]]:
-    """Seek-and-decode with PyAV: the first frame at or after each sample time."""
-    import av
-
-    if not path.is_file():
-        raise CalibrationError(f"{path}: video not found")
-    try:
-        container = av.open(str(path))
-    except (av.error.FFmpegError, OSError) as exc:
-        raise CalibrationError(f"{path}: cannot open video ({exc})") from exc
-    frames: list[np.ndarray] = []
-    pts_out: list[float] = []
-    try:
-        if not container.streams.video:
-            raise CalibrationError(f"{path}: no video stream")
-        stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        tb = float(stream.time_base)
-        start = float(stream.start_time * tb) if stream.start_time is not None else 0.0
-        if stream.duration is not None:
-            duration = float(stream.duration * tb)
-        elif container.duration is not None:
-            duration = container.duration / 1e6
-        else:
-            duration = 0.0
-        if duration <= 0:
-            raise CalibrationError(f"{path}: video has no duration; is it empty or truncated?")
-        for t in sample_times(duration, n) + start:
-            container.seek(int(t / tb), stream=stream, backward=True, any_frame=False)
-            got = None
-            for frame in container.decode(stream):
-                if frame.pts is None:
-                    continue
-                got = frame
-                if frame.pts * tb >= t - 1e-6:
-                    break
-            if got is None:
-                continue
-            ft = float(got.pts * tb)
-            if pts_out and abs(ft - pts_out[-1]) < 1e-6:
-                continue
-            frames.append(got.to_ndarray(format="rgb24"))
-            pts_out.append(ft)
-    except av.error.FFmpegError as exc:
-        raise CalibrationError(f"{path}: decoding failed while reading calibration frames ({exc})") from exc
-    finally:
-        container.close()
-    if not frames:
-        raise CalibrationError(f"{path}: no frame could be decoded")
-    return frames, pts_out
+    return frames, [float(pts[i]) for i in idx]

@@ -127,6 +127,7 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
     cosm = np.abs(vs @ vs.T)
     msup = np.array([sup[list(k)].sum() for k in keys])
     order = np.argsort(-msup)
+    best_ab = (int(order[0]), -1)
     for ai in order:
         if msup[ai] + msup[order[0]] <= best_s:
             break
@@ -136,11 +137,18 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
             b_members = [k for k in keys[bi] if k not in keys[ai]]
             total = msup[ai] + sup[b_members].sum()
             if len(b_members) >= 2 and total > best_s:
-                best, best_s = (list(keys[ai]), b_members), total
+                best, best_s, best_ab = (list(keys[ai]), b_members), total, (int(ai), int(bi))
     fa, fb = best
+    if best_ab[1] >= 0:
+        # Short or sagging lines (a service line stub, the net tape) can pull a vanishing point
+        # away from their neighbours': take the union of the best few compatible proposals.
+        ai = best_ab[0]
+        extra_b = [bi for bi in order if bi != ai and cosm[ai, bi] <= max_cos
+                   and len(set(keys[bi]) - set(keys[ai])) >= 2][:3]
+        fb = sorted({k for bi in extra_b for k in keys[bi] if k not in keys[ai]} | set(fb), key=lambda k: -sup[k])
     if sup[fb].sum() > sup[fa].sum():
         fa, fb = fb, fa
-    return fa[:max_size], fb[:max_size]
+    return fa[:max_size], fb[:max_size + 1]
 
 
 def _model_line_sets(court: CourtModel) -> tuple[list[tuple[str, np.ndarray]], list[tuple[str, np.ndarray]]]:

@@ -138,7 +138,7 @@ def _placement(camera_id: str):
 
 
 def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
-                    fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 10,
+                    fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 5,
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
@@ -149,7 +149,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         court: Court model (line widths).
         fit_k1: Refine one radial distortion term.
         focal_bounds: Allowed refined focal / prior focal.
-        n_candidates: Hypotheses refined before choosing.
+        n_candidates: Best hypotheses considered.
+        n_distinct: Distinct ones among them refined before choosing.
         frames_used: PTS of the frames behind ``image`` (recorded in the result).
         evidence: Pre-computed line evidence of ``image`` (else detected here).
 
@@ -167,7 +168,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                              camera_id=camera_id)
     scale = W / 1920.0
     quick: list[SolveResult] = []
-    for h in hyps:
+    distinct = []
+    for h in hyps:  # near-identical starting cameras refine to the same solution: refine one of them
+        if not any(_same_solution(h.camera, d.camera, tol_m=1.0, tol_deg=3.0) for d in distinct):
+            distinct.append(h)
+    for h in distinct[:n_distinct]:
         try:
             quick.append(refine_camera(ev, h.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
                                        max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (16, 8, 4))))
@@ -228,32 +233,16 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
 def _video_prior(video_path: Path, width: int, height: int, focal_length_35mm: float | str | None,
                  model: str | None) -> IntrinsicsPrior:
     """The intrinsics prior of a video: explicit arguments, else its metadata tags, else the default."""
+    from caltennis_data.errors import MediaError
+    from caltennis_data.media import probe_video
+
     if focal_length_35mm is None and model is None:
         try:
-            from caltennis_data.media import probe_video
-
             info = probe_video(video_path)
-            focal_length_35mm = getattr(info, "focal_length_35mm", None)
-            model = getattr(info, "model", None)
-        except ImportError:
-            focal_length_35mm = _pyav_tag(video_path, "com.apple.quicktime.camera.focal_length.35mm_equivalent")
-            model = _pyav_tag(video_path, "com.apple.quicktime.model")
-        except Exception as exc:  # noqa: BLE001 - a probe failure only loses the tag
+            focal_length_35mm, model = info.focal_length_35mm, info.model
+        except MediaError as exc:
             log.warning("%s: could not read metadata tags (%s); using the default focal length", video_path, exc)
     return intrinsics_prior(width, height, focal_length_35mm, model)
-
-
-def _pyav_tag(path: Path, key: str) -> str | None:
-    import av
-
-    try:
-        with av.open(str(path)) as c:
-            for md in [c.metadata] + [s.metadata for s in c.streams]:
-                if key in md:
-                    return md[key]
-    except Exception:  # noqa: BLE001
-        return None
-    return None
 
 
 def calibrate_camera(video_path: Pathlike, camera_id: str | None = None, *, frames: int = 9,

@@ -87,6 +87,20 @@ def _camera(params: np.ndarray, K0: np.ndarray, width: int, height: int, fit_k1:
     return Camera(K=K, R_w2c=R, t_w2c=params[3:6], width=width, height=height, dist=dist, camera_id=camera_id)
 
 
+def _project(params: np.ndarray, K0: np.ndarray, X: np.ndarray, fit_k1: bool) -> np.ndarray:
+    """Light projection for the residuals (no Camera validation): world (M, 3) -> pixels (M, 2)."""
+    R = axis_angle_to_matrix(params[:3])
+    pc = X @ R.T + params[3:6]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = pc[:, :2] / pc[:, 2:3]
+    if fit_k1:
+        xy = xy * (1 + params[7] * (xy ** 2).sum(1))[:, None]
+    f = K0[0, 0] * params[6]
+    uv = xy * f + K0[:2, 2]
+    uv[pc[:, 2] <= 0] = np.nan
+    return uv
+
+
 def _undistort_norm(pix: np.ndarray, f: float, cx: float, cy: float, k1: float) -> np.ndarray:
     """Pixels (N, 2) to ideal normalized coordinates, inverting x_d = x (1 + k1 r^2)."""
     xd = (pix[:, 0] - cx) / f
@@ -254,14 +268,11 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             lsel = ln[a_use]
             r_line = (qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)
             parts = [r_line]
-            cam = None
             if len(kp_idx):
-                cam = _camera(p, K0, W, H, fit_k1, init.camera_id)
-                r_kp = (cam.project(kp_world[kp_idx]) - kp_obs).ravel()
+                r_kp = (_project(p, K0, kp_world[kp_idx], fit_k1) - kp_obs).ravel()
                 parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
             if extra_points is not None:
-                cam = cam or _camera(p, K0, W, H, fit_k1, init.camera_id)
-                r_ex = (cam.project(extra_points[0]) - extra_points[1]).ravel()
+                r_ex = (_project(p, K0, extra_points[0], fit_k1) - extra_points[1]).ravel()
                 parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
             if fit_k1:
                 parts.append(np.array([p[7] * 2.0]))  # weak pull of k1 towards 0
@@ -269,7 +280,8 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
 
         x0 = np.clip(x, lo + 1e-9, hi - 1e-9)
         sol = least_squares(residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=f_scale, method="trf",
-                            x_scale="jac", max_nfev=60 if it < len(bands) - 1 else 150)
+                            x_scale="jac", tr_solver="lsmr",
+                            max_nfev=40 if it < len(bands) - 1 else 100)
         x = sol.x
     cam = _camera(x, K0, W, H, fit_k1, init.camera_id)
     f = f0 * x[6]
