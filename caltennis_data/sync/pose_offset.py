@@ -7,6 +7,9 @@ and the pair offset ``d = offset_b - offset_a`` is the one minimising
     J(d) = median over confident frames t of camera a and stable joints j of
            || A_j(t) - B_j(t - d) ||            (metres, court frame)
 
+(by default on the joints relative to each view's centroid plus the centred centroid motion, see
+``mode`` of :func:`pose_pair_offset`: monocular depth errors move a whole body along the camera
+ray, which the configuration term does not see)
 searched coarse to fine: a grid at the frame step over the whole range (default [-1, 1] s), a
 1 ms grid around the coarse minimum, then the vertex of the parabola through the best 1 ms point
 and its neighbours. Stable joints (pelvis, hips, shoulders) move slowly compared with the racket
@@ -49,7 +52,8 @@ class _Pairs:
 
     def __init__(self, tracks_a: Sequence[PoseTrack], tracks_b: Sequence[PoseTrack],
                  pairs: list[tuple[int, int]], min_conf: float, max_frames: int | None,
-                 window: tuple[float, float] | None, max_gap_s: float | None, center: bool = True):
+                 window: tuple[float, float] | None, max_gap_s: float | None, center: bool = True,
+                 mode: str = "combined"):
         self.items = []
         total = sum(len(tracks_a[i]) for i, _ in pairs)
         stride = 1 if not max_frames or total <= max_frames else int(np.ceil(total / max_frames))
@@ -68,6 +72,7 @@ class _Pairs:
         self.min_conf = min_conf
         self.max_gap_s = max_gap_s
         self.center = center
+        self.mode = mode
 
     def distances(self, d: float) -> np.ndarray:
         """All finite per-(frame, joint) distances (m) at offset d."""
@@ -77,9 +82,23 @@ class _Pairs:
             if not ok.any():
                 continue
             diff = ja[ok] - jb[ok]
-            if self.center:
-                diff = diff - np.nanmedian(diff.reshape(-1, 3), axis=0)
-            dist = np.sqrt(np.einsum("njc,njc->nj", diff, diff))
+            if self.mode == "absolute":
+                if self.center:
+                    diff = diff - np.nanmedian(diff.reshape(-1, 3), axis=0)
+                dist = np.sqrt(np.einsum("njc,njc->nj", diff, diff))
+            else:
+                # body configuration: each view's joints relative to their own centroid, which no
+                # translation (depth) error touches; plus the centroid's motion (centred) as one
+                # extra term per frame
+                with np.errstate(invalid="ignore"):
+                    cen = np.nanmean(diff, axis=1)  # (n, 3) centroid displacement
+                rel = diff - cen[:, None, :]
+                dist_rel = np.sqrt(np.einsum("njc,njc->nj", rel, rel))
+                if self.mode == "relative":
+                    dist = dist_rel
+                else:
+                    ct = cen - np.nanmedian(cen, axis=0) if self.center else cen
+                    dist = np.concatenate([dist_rel, np.sqrt(np.sum(ct * ct, axis=1))[:, None]], axis=1)
             out.append(dist[np.isfinite(dist)])
         return np.concatenate(out) if out else np.zeros(0)
 
@@ -88,6 +107,25 @@ class _Pairs:
         if dist.size < min_samples:
             return float("nan"), int(dist.size)
         return float(np.median(dist)), int(dist.size)
+
+
+def _refine(lags: np.ndarray, values: np.ndarray, j: int, halfwidth: int) -> float:
+    """Sub-step minimum near index ``j``: the parabola through the 3 points around it
+    (``halfwidth = 1``), or a least-squares parabola through ``2 * halfwidth + 1`` points, which
+    averages the noise of a median objective on a 1 ms grid. Falls back to ``lags[j]``."""
+    lo, hi = max(0, j - halfwidth), min(len(values), j + halfwidth + 1)
+    x, y = lags[lo:hi], values[lo:hi]
+    ok = np.isfinite(y)
+    if halfwidth <= 1 or ok.sum() < 5:
+        if 0 < j < len(values) - 1 and np.isfinite(values[j - 1 : j + 2]).all():
+            return parabolic_vertex(lags[j - 1 : j + 2], values[j - 1 : j + 2])
+        return float(lags[j])
+    xc = x[ok] - lags[j]
+    c2, c1, _ = np.polyfit(xc, y[ok], 2)
+    if c2 <= 0:
+        return float(lags[j])
+    v = -c1 / (2 * c2)
+    return float(lags[j] + np.clip(v, xc.min(), xc.max()))
 
 
 def _associate(tracks_a, tracks_b, lags, min_conf, assoc_max_m, max_gap_s, min_samples):
@@ -153,6 +191,8 @@ def pose_pair_offset(
     assoc_max_m: float = 4.0,
     window: tuple[float, float] | None = None,
     center: bool = True,
+    mode: str = "combined",
+    refine_halfwidth: int = 3,
 ) -> PairEstimate:
     """Offset ``offset_b - offset_a`` of a camera pair from its lifted pose tracks.
 
@@ -173,6 +213,13 @@ def pose_pair_offset(
         center: subtract, at each candidate offset, the median displacement between the two views
             before taking distances. Monocular models misjudge depth by a roughly constant amount
             per view; without centering that constant bias pulls the minimum by milliseconds.
+        mode: ``"combined"`` (default): per frame, the distances of the joints relative to each
+            view's own centroid (body configuration: immune to depth/translation errors, sharp
+            during strokes) plus the centred centroid displacement as one more term;
+            ``"relative"``: configuration only; ``"absolute"``: joint positions (the paper's
+            objective; slowly varying depth errors bias it by tens of ms on short clips).
+        refine_halfwidth: the sub-millisecond step fits a parabola through the 1 ms points within
+            this many steps of the best (1 = the classic 3-point vertex).
 
     Returns:
         A :class:`PairEstimate` with method ``"poses"``; ``offset_s`` NaN and confidence 0, with
@@ -200,7 +247,7 @@ def pose_pair_offset(
         return PairEstimate(a, b, float("nan"), 0.0, "poses", warnings=(
             f"no person in camera {a} matches one in camera {b} within {assoc_max_m} m at any "
             f"offset in [{lo:+.2f}, {hi:+.2f}] s: the views share no time window or see different people",))
-    coarse = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, coarse_max_frames, window, max_gap_s, center)
+    coarse = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, coarse_max_frames, window, max_gap_s, center, mode)
     # the coarse grid subsamples camera a; scale the sample threshold accordingly
     n_full = max(1, sum(len(nonempty_a[i]) for i, _ in pairs))
     c_min = min(min_samples, max(10, min_samples * coarse_max_frames // n_full)) if coarse_max_frames else min_samples
@@ -217,7 +264,7 @@ def pose_pair_offset(
             f"pose {a}-{b}: the best offset {1000 * d0:+.0f} ms is at the edge of the search range "
             f"[{1000 * lo:+.0f}, {1000 * hi:+.0f}] ms: the true offset is probably outside it (widen the range)",))
 
-    full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, None, window, max_gap_s, center)
+    full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, None, window, max_gap_s, center, mode)
     n_fine = int(np.ceil(1.5 * coarse_step_s / fine_step_s))
     fine_lags = d0 + fine_step_s * np.arange(-n_fine, n_fine + 1)
     fine = np.array([full.objective(float(d), min_samples)[0] for d in fine_lags])
@@ -225,10 +272,7 @@ def pose_pair_offset(
         return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
             f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset",))
     j = int(np.nanargmin(fine))
-    if 0 < j < len(fine) - 1 and np.isfinite(fine[j - 1 : j + 2]).all():
-        est = parabolic_vertex(fine_lags[j - 1 : j + 2], fine[j - 1 : j + 2])
-    else:
-        est = float(fine_lags[j])
+    est = _refine(fine_lags, fine, j, refine_halfwidth)
     _, n = full.objective(est, 1)
     warnings = quality.warnings
     for w in warnings:
