@@ -90,8 +90,10 @@ class _Pairs:
                 # body configuration: each view's joints relative to their own centroid, which no
                 # translation (depth) error touches; plus the centroid's motion (centred) as one
                 # extra term per frame
-                with np.errstate(invalid="ignore"):
-                    cen = np.nanmean(diff, axis=1)  # (n, 3) centroid displacement
+                fin = np.isfinite(diff[..., 0])
+                cnt = fin.sum(axis=1)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    cen = np.where(fin[..., None], diff, 0.0).sum(axis=1) / cnt[:, None]  # (n, 3) centroid
                 rel = diff - cen[:, None, :]
                 dist_rel = np.sqrt(np.einsum("njc,njc->nj", rel, rel))
                 if self.mode == "relative":
