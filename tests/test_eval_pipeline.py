@@ -117,8 +117,10 @@ def test_bad_inputs_at_evaluate_time(sess2):
         evaluate_session(preds, {c: v for c, v in sess2.cameras.items() if c != ca}, sess2.offsets_s)
     other = dict(preds)
     other[ca] = replace(preds[ca], session_id="another", info={})
-    with pytest.raises(PredictionError, match="session_id 'another'"):
+    with pytest.raises(PredictionError, match="one session expected.*'another'"):
         evaluate_session(other, sess2.cameras, sess2.offsets_s)
+    with pytest.raises(PredictionError, match="session_id 'another' but evaluating session 'synth_eval'"):
+        evaluate_session(other, sess2.cameras, sess2.offsets_s, session_id="synth_eval")
     mixed = dict(preds)
     mixed[ca] = replace(preds[ca], model="other", info={})
     with pytest.raises(PredictionError, match="one model per evaluation"):

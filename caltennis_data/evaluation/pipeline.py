@@ -196,8 +196,11 @@ def _check_inputs(predictions_by_camera: Mapping[str, Predictions], cameras: Map
     if len(models) > 1:
         raise PredictionError(f"one model per evaluation call; got {sorted(models)} (files: "
                               f"{[p.source for p in predictions_by_camera.values()]})")
-    sessions = {p.session_id for p in predictions_by_camera.values()}
-    sid = session_id or next(iter(sessions))
+    sessions = sorted({p.session_id for p in predictions_by_camera.values()})
+    if session_id is None and len(sessions) > 1:
+        raise PredictionError("predictions of one session expected, got session_ids " + ", ".join(
+            f"{p.session_id!r} ({p.source})" for p in predictions_by_camera.values()))
+    sid = session_id or sessions[0]
     for cam, p in predictions_by_camera.items():
         if p.session_id != sid:
             raise PredictionError(f"{p.source}: session_id {p.session_id!r} but evaluating session {sid!r}")

@@ -25,7 +25,8 @@ from caltennis_data.synth.motion import interpolate, simulate_motion
 from caltennis_data.synth.scene import layout_cameras
 from caltennis_data.synth.skeleton import random_body_shape
 
-__all__ = ["EvalSession", "make_eval_session", "eval_session_for", "noisy_predictions"]
+__all__ = ["EvalSession", "make_eval_session", "eval_session_for", "noisy_predictions", "consistency_vs_truth",
+           "truth_comparison"]
 
 
 @dataclass
@@ -122,55 +123,64 @@ def noisy_predictions(sess: EvalSession, profile: str = "depth", *, model: str =
     return out
 
 
-def view_joints_on_grid(pred: Predictions, sess: EvalSession, times: np.ndarray, track_id: int) -> np.ndarray:
-    """Court-frame joints of one track of ``pred`` at session ``times`` (the pipeline's alignment)."""
-    from caltennis_data.evaluation.align import prepare_view
+def consistency_vs_truth(result, views: dict, truth_at, fps: float) -> dict[str, dict]:
+    """Each metric's cross-view value next to the true error of the same predictions.
 
-    view = prepare_view(pred, sess.cameras[pred.camera_id], sess.offsets_s[pred.camera_id],
-                        video_pts_s=sess.pts[pred.camera_id])
-    return view.tracks[track_id].at(times, max_gap_s=view.max_gap_s)[0]
+    Args:
+        result: An :class:`~caltennis_data.evaluation.EvaluationResult` of one model.
+        views: camera id -> :class:`~caltennis_data.evaluation.align.ViewTracks` (the same inputs).
+        truth_at: ``truth_at(times) -> (P, N, 24, 3)`` court-frame truth of every player.
+        fps: Grid rate (for velocities).
 
-
-def truth_comparison(result, sess: EvalSession, preds: dict[str, Predictions], fps: float) -> dict[str, dict]:
-    """Each distance metric's cross-view value next to the true error of the same predictions.
-
-    Rows of ``result`` are matched to truth by track id = player index (as in
-    :func:`noisy_predictions`). For each metric: ``consistency`` (mean cross-view value),
-    ``true_a`` / ``true_b`` (mean error of each view against the truth, same frames and
-    definition), ``half_consistency`` and ``bound_holds`` (half the disagreement <= mean true error).
+    The true person of a row is the player nearest to view a's pelvis (ids may switch). For each
+    metric: ``consistency`` (mean cross-view value), ``true_a`` / ``true_b`` (mean error of each
+    view against the truth on the same frames, same definition), ``half_consistency``,
+    ``bound_holds`` (half the mean disagreement <= mean true error), ``frames_bound_holds``
+    (fraction of frames where it holds frame by frame) and ``n_frames``.
     """
     from caltennis_data.evaluation import metrics as M
 
     fns = {
-        "translation_m": lambda x, y: M.translation_error(x, y),
-        "pose_m": lambda x, y: M.pose_error(x, y),
-        "mpjpe_m": lambda x, y: M.mpjpe(x, y),
-        "pa_mpjpe_m": lambda x, y: M.pa_mpjpe(x, y),
+        "translation_m": M.translation_error,
+        "pose_m": M.pose_error,
+        "mpjpe_m": M.mpjpe,
+        "pa_mpjpe_m": M.pa_mpjpe,
         "foot_vel_mps": lambda x, y: M.foot_velocity_disagreement(x, y, fps),
-        "foot_height_m": lambda x, y: M.foot_height_disagreement(x, y),
+        "foot_height_m": M.foot_height_disagreement,
     }
-    cons = {k: [] for k in fns}
-    ta = {k: [] for k in fns}
-    tb = {k: [] for k in fns}
+    acc = {k: ([], [], []) for k in fns}
     for chunk in result.chunks:
         ca, cb = str(chunk["camera_a"][0]), str(chunk["camera_b"][0])
-        trk_a, trk_b = int(chunk["track_a"][0]), int(chunk["track_b"][0])
         t = chunk["time_s"]
-        ja = view_joints_on_grid(preds[ca], sess, t, trk_a)
-        jb = view_joints_on_grid(preds[cb], sess, t, trk_b)
-        truth = sess.truth_at(t, trk_a)
+        va, vb = views[ca], views[cb]
+        ja = va.tracks[int(chunk["track_a"][0])].at(t, max_gap_s=va.max_gap_s)[0]
+        jb = vb.tracks[int(chunk["track_b"][0])].at(t, max_gap_s=vb.max_gap_s)[0]
+        tj = truth_at(t)
+        d = np.linalg.norm(tj[:, :, 0, :2] - ja[None, :, 0, :2], axis=-1)
+        who = np.argmin(np.where(np.isfinite(d), d, np.inf), axis=0)
+        truth = tj[who, np.arange(len(t))]
         for k, f in fns.items():
-            c = chunk[k]
-            ea, eb = f(ja, truth), f(jb, truth)
+            c, ea, eb = chunk[k], f(ja, truth), f(jb, truth)
             ok = np.isfinite(c) & np.isfinite(ea) & np.isfinite(eb)
-            cons[k].append(c[ok])
-            ta[k].append(ea[ok])
-            tb[k].append(eb[ok])
+            for lst, v in zip(acc[k], (c, ea, eb)):
+                lst.append(v[ok])
     out = {}
     for k in fns:
-        c, a, b = (np.concatenate(v[k]) if v[k] else np.zeros(0) for v in (cons, ta, tb))
-        true_mean = 0.5 * (a.mean() + b.mean()) if a.size else float("nan")
-        out[k] = {"consistency": float(c.mean()) if c.size else float("nan"), "true_a": float(a.mean()) if a.size else float("nan"),
-                  "true_b": float(b.mean()) if b.size else float("nan"), "half_consistency": float(c.mean() / 2) if c.size else float("nan"),
-                  "bound_holds": bool(c.size and c.mean() / 2 <= true_mean + 1e-12), "n_frames": int(c.size)}
+        c, a, b = (np.concatenate(v) if v else np.zeros(0) for v in acc[k])
+        if not c.size:
+            out[k] = {"n_frames": 0}
+            continue
+        out[k] = {"consistency": float(c.mean()), "true_a": float(a.mean()), "true_b": float(b.mean()),
+                  "half_consistency": float(c.mean() / 2),
+                  "bound_holds": bool(c.mean() / 2 <= 0.5 * (a.mean() + b.mean()) + 1e-12),
+                  "frames_bound_holds": float(np.mean(c / 2 <= 0.5 * (a + b) + 1e-9)), "n_frames": int(c.size)}
     return out
+
+
+def truth_comparison(result, sess: EvalSession, preds: dict[str, Predictions], fps: float) -> dict[str, dict]:
+    """:func:`consistency_vs_truth` for an :class:`EvalSession` and its :func:`noisy_predictions`."""
+    from caltennis_data.evaluation.align import prepare_view
+
+    views = {c: prepare_view(p, sess.cameras[c], sess.offsets_s[c], video_pts_s=sess.pts[c]) for c, p in preds.items()}
+    truth_at = lambda t: np.stack([sess.truth_at(t, p) for p in range(sess.truth_joints.shape[0])])  # noqa: E731
+    return consistency_vs_truth(result, views, truth_at, fps)
