@@ -1,0 +1,193 @@
+"""Decode throughput of a 1080p60 H.264 clip: our VideoReader backends vs PyAV's own limit.
+
+Usage::
+
+    python benchmarks/bench_decode.py [--seconds 10] [--bitrate 25e6] [--out benchmarks/results/decode.md]
+
+The clip is synthetic but realistic for the decoder: a textured, moving 1920x1080 picture with a
+frame code in the corner, 60 fps, GOP 60, B-frames, encoded at the requested bit rate
+(default 25 Mbit/s, within the 15-50 Mbit/s of iPhone 1080p60 footage); it is generated once
+and cached. Measured, in one run on this machine:
+
+- limit: PyAV threaded sequential decode + RGB conversion, the plain loop
+  ``for f in container.decode(stream): f.to_ndarray(format="rgb24")`` with
+  ``thread_type="AUTO"``; everything is compared to it;
+- for each backend (pyav, decord) and thread setting: sequential full decode to RGB,
+  contiguous 2-s clips at random starts, sparse random frames (one sorted request, and one
+  frame per request in random order);
+- exactness: the frame code of every frame returned in the sparse test.
+
+Figures are frames per second (higher is better) and the ratio to the limit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.media import VideoReader, probe_video, read_frame_code, write_video
+from caltennis_data.media.framecode import draw_frame_code
+
+
+def make_clip(path: Path, seconds: float, bitrate: float) -> Path:
+    if path.exists():
+        return path
+    import cv2
+
+    w, h, fps = 1920, 1080, 60
+    n = int(round(seconds * fps))
+    rng = np.random.default_rng(0)
+    coarse = rng.integers(0, 256, size=(h // 16, (w + 800) // 16, 3), dtype=np.uint8)
+    base = cv2.resize(coarse, (w + 800, h), interpolation=cv2.INTER_CUBIC)
+    fine = rng.integers(-28, 29, size=(h, w + 800, 3), dtype=np.int16)
+    tex = np.clip(base.astype(np.int16) + fine, 0, 255).astype(np.uint8)  # detail costs bits
+
+    def frames():
+        for i in range(n):
+            s = (7 * i) % 800
+            f = tex[:, s : s + w].copy()
+            cv2.circle(f, (200 + (13 * i) % 1500, 540 + int(300 * np.sin(i / 20))), 60, (255, 255, 255), -1)
+            yield draw_frame_code(f, i)
+
+    print(f"encoding {n} frames 1920x1080 at {bitrate / 1e6:.0f} Mbit/s (once) ...", file=sys.stderr)
+    write_video(path, frames(), np.arange(n) / fps, codec="h264", preset="veryfast", gop=60, bitrate=int(bitrate))
+    return path
+
+
+def limit_fps(path: Path) -> float:
+    import av
+
+    with av.open(str(path)) as c:
+        s = c.streams.video[0]
+        s.thread_type = "AUTO"
+        t = time.perf_counter()
+        n = 0
+        for f in c.decode(s):
+            f.to_ndarray(format="rgb24")
+            n += 1
+        return n / (time.perf_counter() - t)
+
+
+def timed(fn) -> tuple[float, int]:
+    t = time.perf_counter()
+    n = fn()
+    return time.perf_counter() - t, n
+
+
+def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np.random.Generator) -> dict:
+    out: dict = {"backend": backend, "threads": threads}
+
+    def sequential():
+        r = VideoReader(path, backend, threads=threads)
+        for s in range(0, n_frames, 30):
+            r.get_range(s, min(s + 30, n_frames))
+        return n_frames
+
+    def clips():
+        r = VideoReader(path, backend, threads=threads)
+        starts = rng.integers(0, n_frames - 120, size=4)
+        for s in starts:
+            for c in range(s, s + 120, 30):
+                r.get_range(int(c), int(c) + 30)
+        return 4 * 120
+
+    sparse_idx = rng.choice(n_frames, size=30, replace=False)
+
+    def sparse_batch():
+        r = VideoReader(path, backend, threads=threads)
+        frames = r.get_frames(sparse_idx)
+        out["sparse_exact"] = [read_frame_code(f) for f in frames] == sparse_idx.tolist()
+        return len(sparse_idx)
+
+    def sparse_single():
+        r = VideoReader(path, backend, threads=threads)
+        ok = True
+        for i in sparse_idx[:15]:
+            ok &= read_frame_code(r.get_frames([int(i)])[0]) == int(i)
+        out["single_exact"] = bool(ok)
+        return 15
+
+    VideoReader(path, backend).frame_count  # index scan and file cache warm-up, not timed
+    for name, fn in [("sequential", sequential), ("clips_2s", clips), ("sparse_batch", sparse_batch),
+                     ("sparse_single", sparse_single)]:
+        dt, n = timed(fn)
+        out[name] = n / dt
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--bitrate", type=float, default=25e6)
+    ap.add_argument("--clip", default=None, help="use this clip instead of generating one")
+    ap.add_argument("--cache", default=os.environ.get("CALTENNIS_BENCH_CACHE", "/tmp/caltennis_bench"))
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "decode.md"))
+    args = ap.parse_args(argv)
+
+    clip = Path(args.clip) if args.clip else make_clip(
+        Path(args.cache) / f"bench_1080p60_{int(args.seconds)}s_{int(args.bitrate / 1e6)}M.mp4", args.seconds, args.bitrate)
+    p = probe_video(clip)
+    t = time.perf_counter()
+    probe_video(clip)
+    probe_ms = (time.perf_counter() - t) * 1e3
+    mbit = p.size_bytes * 8 / p.duration_s / 1e6
+    machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}, Python {platform.python_version()}"
+    import av
+    import decord
+
+    print(f"clip: {clip.name} {p.width}x{p.height} {p.codec} {p.frame_count} frames, {mbit:.1f} Mbit/s; "
+          f"probe (all PTS, no decoding) {probe_ms:.0f} ms", file=sys.stderr)
+    limit = limit_fps(clip)
+    print(f"limit (PyAV threaded decode + rgb24): {limit:.1f} frames/s", file=sys.stderr)
+    rng = np.random.default_rng(1)
+    rows = []
+    for backend, threads in [("pyav", 0), ("pyav", 1), ("decord", 0), ("decord", 1)]:
+        r = bench_backend(clip, backend, threads, p.frame_count, rng)
+        rows.append(r)
+        print(r, file=sys.stderr)
+
+    lines = [
+        "# Decode throughput (benchmarks/bench_decode.py)",
+        "",
+        f"Machine: {machine}. PyAV {av.__version__}, decord {decord.__version__}.",
+        f"Clip: synthetic textured moving 1920x1080 H.264, 60 fps, {p.frame_count} frames, GOP 60, "
+        f"{mbit:.1f} Mbit/s. Probe with all {p.frame_count} PTS (packets demuxed, not decoded): {probe_ms:.0f} ms.",
+        "",
+        f"**Limit** (same run): PyAV threaded sequential decode to RGB = **{limit:.1f} frames/s**.",
+        "",
+        "frames/s (ratio to the limit); threads 0 = automatic (2 cores here), 1 = one decoder thread "
+        "(the DataLoader-worker setting). Exact = frame codes of the sparse requests all match.",
+        "",
+        "| backend | threads | sequential | 2-s clips, random starts | sparse (one sorted request of 30) | sparse (1 frame/request, random order) | exact |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = [f"{r[k]:.1f} ({r[k] / limit:.2f}x)" for k in ("sequential", "clips_2s", "sparse_batch", "sparse_single")]
+        exact = "yes" if r.get("sparse_exact") and r.get("single_exact") else "NO"
+        lines.append(f"| {r['backend']} | {r['threads']} | " + " | ".join(cells) + f" | {exact} |")
+    best = {}
+    for r in rows:
+        if r.get("sparse_exact") and r.get("single_exact"):
+            best.setdefault(r["threads"], []).append(r)
+    lines += ["", "Faster exact backend per setting (mean of the four access patterns, as ratios to the limit):"]
+    for th, rs in sorted(best.items()):
+        score = {r["backend"]: np.mean([r[k] / limit for k in ("sequential", "clips_2s", "sparse_batch", "sparse_single")]) for r in rs}
+        lines.append(f"- threads {th}: " + ", ".join(f"{b} {s:.2f}" for b, s in score.items())
+                     + f" -> **{max(score, key=score.get)}**")
+    text = "\n".join(lines) + "\n"
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(args.out).with_suffix(".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, args.out)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
