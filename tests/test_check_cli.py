@@ -82,6 +82,18 @@ def test_exit_1_json_report_schema(rec, capsys, tmp_path):
     assert again.exit_code == 1 and again.codes("error") == ["AUDIO_MISSING"]
 
 
+def test_for_packing_and_colour(rec, capsys):
+    root, proto = rec
+    shutil.rmtree(root / "anonymized")
+    code, out, _ = run(capsys, root, "--protocol", proto, "--quick")
+    assert code == 0 and "[WARNING] PRIVACY_NOT_VERIFIED (2)" in out
+    code, out, _ = run(capsys, root, "--protocol", proto, "--quick", "--for-packing")
+    assert code == 1 and "[ERROR] PRIVACY_NOT_VERIFIED (2)" in out
+    r = check_recording(root, protocol=small_protocol(), quick=True, for_packing=True)
+    coloured = r.to_text(color=True)
+    assert "\033[31m[ERROR]\033[0m" in coloured and "\033[1;31mFAIL\033[0m" in coloured
+
+
 def test_usage_errors_exit_2(rec, capsys, tmp_path):
     root, proto = rec
     assert run(capsys, tmp_path / "nope")[0] == 2

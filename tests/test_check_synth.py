@@ -100,3 +100,20 @@ def test_synthetic_30fps_and_missing_camera(tmp_path):
     got = {(f.code, f.camera) for f in r.errors}
     assert got == {("VIDEO_FPS_MISMATCH", "X1"), ("LAYOUT_CAMERA_MISSING", "X2"), ("LAYOUT_MISMATCH", None)}
     assert r.exit_code == 1
+
+
+def test_full_check_calibrates_and_syncs_itself_without_writing(session, tmp_path):
+    root = shutil.copytree(session.recording_dir, tmp_path / "rec")
+    before = sorted(p.name for p in root.rglob("*"))
+    r = check_recording(root, protocol=PROTO)
+    assert sorted(p.name for p in root.rglob("*")) == before  # the recording is only read
+    assert r.complete
+    codes = {f.code for f in r.findings}
+    assert "CALIB_MISSING" not in codes and "SYNC_MISSING" not in codes
+    for cid in session.camera_ids:
+        failed = any(f.code == "CALIB_FAILED" and f.camera == cid for f in r.findings)
+        computed = r.cameras[cid].get("calibration") == "computed by the checker"
+        assert failed != computed  # either calibrated here or a stated failure, never silence
+        synced = r.cameras[cid].get("sync_source") == "computed by the checker"
+        unresolved = any(f.code == "SYNC_OFFSET_UNRESOLVED" and f.camera == cid for f in r.findings)
+        assert synced != unresolved

@@ -64,11 +64,6 @@ class Finding:
     def is_error(self) -> bool:
         return self.severity == "error"
 
-    @property
-    def location(self) -> str:
-        """``file`` or ``camera`` or ``""``: what overrides' location globs match against."""
-        return self.file or self.camera or ""
-
     def with_severity(self, severity: str) -> "Finding":
         """A copy with another severity (``default_severity`` is kept)."""
         return replace(self, severity=severity)

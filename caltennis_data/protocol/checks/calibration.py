@@ -128,15 +128,19 @@ def check_calibration(ctx: CheckContext) -> Iterator[Finding]:
     cams = [e.camera for e in ctx.ok_videos()]
     yield from _load_calibrations(ctx, cams)
     todo = [c for c in cams if c not in ctx.cameras and not (ctx.recording / "calib" / f"{c}.json").exists()]
+    failed: set[str] = set()
     if todo and not ctx.quick:
-        yield from _compute_calibrations(ctx, todo)
+        for f in _compute_calibrations(ctx, todo):
+            if f.code == "CALIB_FAILED" and f.camera:
+                failed.add(f.camera)
+            yield f
     c = ctx.section("calibration")
     rmse_max, rmse_warn = float(c.get("rmse_px_max", 2.0)), float(c.get("rmse_px_warn", 1.5))
     ref_h = int(ctx.section("video").get("height", 1080))
     for cam in cams:
         e = ctx.videos[cam]
         if cam not in ctx.cameras:
-            if cam in todo:
+            if cam in todo and cam not in failed:
                 how = "--quick does not calibrate" if ctx.quick else "and it could not be calibrated here"
                 yield make_finding("CALIB_MISSING", f"no calib/{cam}.json ({how}); placement not checked",
                                    camera=cam, file=f"calib/{cam}.json")
