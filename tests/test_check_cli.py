@@ -77,6 +77,8 @@ def test_exit_1_json_report_schema(rec, capsys, tmp_path):
     assert f["severity"] == "error" and f["camera"] == "X2" and f["file"] == "X2.mov"
     assert f["message"] and f["suggestion"] == FINDING_CODES["AUDIO_MISSING"].suggestion
     assert doc["counts"]["error"] == sum(x["severity"] == "error" for x in doc["findings"]) == 1
+    code2, out2, _ = run(capsys, root, "--protocol", proto, "--json")
+    assert code2 == 1 and json.loads(out2)["counts"] == doc["counts"]
     # round trip
     again = CheckReport.from_dict(doc)
     assert again.exit_code == 1 and again.codes("error") == ["AUDIO_MISSING"]

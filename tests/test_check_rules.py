@@ -441,3 +441,16 @@ def test_reprojection_error_is_scaled_to_the_protocol_frame_height(rec):
     r = check(rec, quick=True, protocol=small_protocol(256, 144))
     (f,) = [f for f in r.findings if f.code.startswith("CALIB_REPROJ")]
     assert (f.code, f.camera, f.measured) == ("CALIB_REPROJ_ERROR_HIGH", "X2", pytest.approx(2.2))
+
+
+def test_container_nominal_rate_600_tbr_is_info_only(rec, monkeypatch):
+    # iPhone files with a 1/600 s time base often declare r_frame_rate = 600 ("600 tbr"); the
+    # checker measures the rate from the PTS and only records the declared one
+    from caltennis_data.protocol.checks import video
+
+    monkeypatch.setattr(video, "declared_rate", lambda path: 600.0)
+    r = check(rec)
+    fs = [f for f in r.findings if f.code == "VIDEO_NOMINAL_FPS"]
+    assert [(f.camera, f.severity, f.measured, f.expected) for f in fs] == [("X1", "info", 600.0, 60.0),
+                                                                            ("X2", "info", 600.0, 60.0)]
+    assert problems(r) == {} and r.valid and r.cameras["X1"]["nominal_fps"] == 60.0

@@ -22,6 +22,7 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("recording", metavar="RECORDING", help="the recording folder")
     p.add_argument("--format", choices=("text", "json"), default="text", help="stdout format (default: text)")
+    p.add_argument("--json", dest="format", action="store_const", const="json", help="same as --format json")
     p.add_argument("-o", "--output", metavar="REPORT", help="also write the JSON report to this file")
     p.add_argument("--config", metavar="OVERRIDES", help="YAML/JSON file reclassifying or ignoring codes by code "
                    "and location glob (docs/checker.md)")
