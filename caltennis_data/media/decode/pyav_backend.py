@@ -9,6 +9,7 @@ inherits with dead threads: the worker then hangs on its first conversion [measu
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,11 @@ __all__ = ["PyAVBackend"]
 
 #: Decode forward instead of seeking when the target is at most this many frames ahead.
 _FORWARD_LIMIT = 24
+#: While more than this many frames (plus the decoder's thread lag) before a target, skip
+#: decoding non-reference frames (nobody needs them). Packets reach the decoder a few frames
+#: ahead of its output (B-frame reordering, frame threads); the margin covers that lead, and a
+#: target that was skipped anyway is caught by the PTS check and decoded again without skipping.
+_SKIP_MARGIN = 12
 
 
 class PyAVBackend(FrameBackend):
@@ -50,6 +56,9 @@ class PyAVBackend(FrameBackend):
             self._keyframes = np.concatenate([[0], self._keyframes]).astype(np.int64)
         self._frames = None  # iterator of decoded frames
         self._pos = -1  # index of the last frame taken from the iterator
+        self._skipping = False
+        lag = int(threads) if threads > 1 else (os.cpu_count() or 2) if threads == 0 else 1
+        self._skip_margin = _SKIP_MARGIN + 2 * lag
 
     def _keyframe_at_or_before(self, i: int) -> int:
         k = int(np.searchsorted(self._keyframes, i, side="right")) - 1
@@ -67,7 +76,12 @@ class PyAVBackend(FrameBackend):
         except av.error.FFmpegError as exc:
             raise DecodeError(f"{self.path}: seeking to frame {key_index} failed ({exc})") from exc
         self._frames = self._container.decode(self._stream)
-        self._pos = -1
+        self._pos = key_index - 1  # (a seek may land earlier; that only delays frame skipping)
+
+    def _set_skipping(self, on: bool) -> None:
+        if on != self._skipping:
+            self._stream.codec_context.skip_frame = "NONREF" if on else "DEFAULT"
+            self._skipping = on
 
     def _to_rgb(self, frame) -> np.ndarray:
         return self._reformatter.reformat(frame, format="rgb24", threads=self._sws_threads).to_ndarray()
@@ -100,10 +114,12 @@ class PyAVBackend(FrameBackend):
         if earlier.size:
             attempts.append(int(earlier[-1]))
         attempts.append(0)
-        for start in attempts:
+        for n_try, start in enumerate(attempts):
             if start is not None:
                 self._seek(start)
+            allow_skip = n_try == 0 or (n_try == 1 and attempts[0] is None)
             while True:
+                self._set_skipping(allow_skip and t - self._pos > self._skip_margin)
                 frame = self._next_frame(t)
                 if frame is None:
                     break
