@@ -102,15 +102,19 @@ def _odd(x: float) -> int:
     return k if k % 2 else k + 1
 
 
-def line_response(image: np.ndarray, kernel_px: int | None = None) -> np.ndarray:
-    """White top-hat of the whiteness image (H, W) float32: bright structures thinner than ``kernel_px``."""
+def _response_and_background(image: np.ndarray, kernel_px: int | None) -> tuple[np.ndarray, np.ndarray]:
     import cv2
 
     w = whiteness(image)
     w = cv2.GaussianBlur(w, (3, 3), 0.7)
     k = _odd(kernel_px if kernel_px is not None else w.shape[1] / 80)
     opened = cv2.morphologyEx(w, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
-    return w - opened
+    return w - opened, opened
+
+
+def line_response(image: np.ndarray, kernel_px: int | None = None) -> np.ndarray:
+    """White top-hat of the whiteness image (H, W) float32: bright structures thinner than ``kernel_px``."""
+    return _response_and_background(image, kernel_px)[0]
 
 
 def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
@@ -122,7 +126,7 @@ def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
 
 
 def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None,
-                 max_lines: int = 24) -> LineEvidence:
+                 max_lines: int = 40, max_texture: float | None = None) -> LineEvidence:
     """Line pixels and straight lines of an RGB image (H, W, 3) uint8 (the median background).
 
     Args:
@@ -130,13 +134,23 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
         min_level: Lowest top-hat threshold (grey levels), whatever the noise.
         kernel_px: Top-hat square side (default: width / 80, about 2.5x the widest line).
         max_lines: Keep at most this many lines (strongest first).
+        max_texture: If given, drop line pixels where the line-free background's local standard
+            deviation (grey levels, window width / 40) exceeds it (trees, fences). Off by default:
+            it also removes lines on the court's own edge against the surround.
     """
     import cv2
 
     H, W = image.shape[:2]
-    resp = line_response(image, kernel_px)
+    resp, opened = _response_and_background(image, kernel_px)
     thr = _adaptive_threshold(resp, min_level)
     mask = resp > thr
+    # Court lines are painted on a flat surface: where the line-free background is textured
+    # (trees, fences, hills, the net mesh, spectators), bright thin bits are not court lines.
+    if max_texture is not None:
+        k = _odd(W / 40)
+        m1 = cv2.blur(opened, (k, k))
+        m2 = cv2.blur(opened * opened, (k, k))
+        mask &= np.sqrt(np.maximum(m2 - m1 * m1, 0.0)) < max_texture
     # Drop specks: components too small to be a piece of line.
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     min_extent = max(8, W // 120)
@@ -149,7 +163,7 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
     # sub-pixel precision even where a thin far line lights a single pixel row.
     r = resp[ys, xs].astype(np.float64)
     weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
-    lines = _fit_lines(mask, points, weights, W, H, max_lines)
+    lines = _fit_lines(mask, points, weights, W, H, 3 * max_lines)[:max_lines]
     return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
                         width=W, height=H)
 
@@ -234,52 +248,55 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
     cand.sort(key=lambda c: -c[0])
     lines: list[ImageLine] = []
     for _, rep in cand:
-        coeffs = rep
-        sel = None
-        for _ in range(3):
-            sd = points @ coeffs[:2] + coeffs[2]
-            near = (np.abs(sd) < 3 * band) & ~claimed
-            lo_w, hi_w = _ridge_extent(sd[near], band)
-            sel = near & (sd >= lo_w) & (sd <= hi_w)
-            if sel.sum() < 10:
+        for _attempt in range(3):  # a candidate may hold several collinear pieces (a line and a post)
+            coeffs = rep
+            sel = None
+            for _ in range(3):
+                sd = points @ coeffs[:2] + coeffs[2]
+                near = (np.abs(sd) < 3 * band) & ~claimed
+                lo_w, hi_w = _ridge_extent(sd[near], band)
+                sel = near & (sd >= lo_w) & (sd <= hi_w)
+                if sel.sum() < 10:
+                    break
+                coeffs = _tls_fit(points[sel], weights[sel])
+            if sel is None or sel.sum() < 10:
                 break
-            coeffs = _tls_fit(points[sel], weights[sel])
-        if sel is None or sel.sum() < 10:
-            continue
-        dirn = np.array([-coeffs[1], coeffs[0]])
-        s = points[sel] @ dirn
-        # The longest run of support: 1D occupancy in small bins, islands shorter than 4 bins
-        # (where another line crosses the extension of this one) dropped, gaps of up to 5 % of
-        # the image diagonal bridged.
-        order_s = np.argsort(s)
-        ss = s[order_s]
-        binw = max(3.0, W / 320)
-        b = np.floor((ss - ss[0]) / binw).astype(int)
-        occ = np.zeros(b[-1] + 1, bool)
-        occ[b] = True
-        runs = _runs(occ)
-        islands = [(a, e) for a, e in runs if e - a >= 4]
-        if not islands:
-            continue
-        merged = [list(islands[0])]
-        for a, e in islands[1:]:
-            if (a - merged[-1][1]) * binw <= 0.05 * diag:
-                merged[-1][1] = e
-            else:
-                merged.append([a, e])
-        counts = [int(((b >= a) & (b < e)).sum()) for a, e in merged]
-        k = int(np.argmax(counts))
-        a, e = merged[k]
-        keep = (b >= a) & (b < e)
-        count = int(keep.sum())
-        lo, hi = ss[keep][0], ss[keep][-1]
-        if hi - lo < min_len or count < max(10, 0.4 * (hi - lo)):
-            continue
-        run_idx = np.nonzero(sel)[0][order_s[keep]]
-        coeffs = _tls_fit(points[run_idx], weights[run_idx])
-        claimed[run_idx] = True
-        foot = -coeffs[2] * coeffs[:2]
-        lines.append(ImageLine(coeffs=coeffs, p0=foot + lo * dirn, p1=foot + hi * dirn, support=int(count)))
+            dirn = np.array([-coeffs[1], coeffs[0]])
+            s = points[sel] @ dirn
+            # The longest run of support: 1D occupancy in small bins, islands shorter than 4 bins
+            # (where another line crosses the extension of this one) dropped, gaps of up to 5 % of
+            # the image diagonal bridged.
+            order_s = np.argsort(s)
+            ss = s[order_s]
+            binw = max(3.0, W / 320)
+            b = np.floor((ss - ss[0]) / binw).astype(int)
+            occ = np.zeros(b[-1] + 1, bool)
+            occ[b] = True
+            runs = _runs(occ)
+            islands = [(a, e) for a, e in runs if e - a >= 4]
+            if not islands:
+                break
+            merged = [list(islands[0])]
+            for a, e in islands[1:]:
+                if (a - merged[-1][1]) * binw <= 0.05 * diag:
+                    merged[-1][1] = e
+                else:
+                    merged.append([a, e])
+            counts = [int(((b >= a) & (b < e)).sum()) for a, e in merged]
+            k = int(np.argmax(counts))
+            a, e = merged[k]
+            keep = (b >= a) & (b < e)
+            count = int(keep.sum())
+            lo, hi = ss[keep][0], ss[keep][-1]
+            if hi - lo < min_len or count < max(10, 0.4 * (hi - lo)):
+                break
+            run_idx = np.nonzero(sel)[0][order_s[keep]]
+            coeffs = _tls_fit(points[run_idx], weights[run_idx])
+            claimed[run_idx] = True
+            foot = -coeffs[2] * coeffs[:2]
+            lines.append(ImageLine(coeffs=coeffs, p0=foot + lo * dirn, p1=foot + hi * dirn, support=int(count)))
+            if len(lines) >= max_lines:
+                break
         if len(lines) >= max_lines:
             break
     return sorted(lines, key=lambda ln: -ln.support)

@@ -72,21 +72,22 @@ def _vp_misfit(lines, v: np.ndarray) -> np.ndarray:
     The distance of the segment's ends from the line joining its midpoint to ``v``: about half
     the length times the angle error, so short segments get the angular slack they need.
     """
-    out = np.empty(len(lines))
-    for k, ln in enumerate(lines):
-        m = np.array([(ln.p0[0] + ln.p1[0]) / 2, (ln.p0[1] + ln.p1[1]) / 2, 1.0])
-        l2 = np.cross(m, v)
-        nrm = np.hypot(l2[0], l2[1])
-        if nrm < 1e-12:
-            out[k] = 0.0
-            continue
-        l2 /= nrm
-        out[k] = max(abs(l2 @ [ln.p0[0], ln.p0[1], 1.0]), abs(l2 @ [ln.p1[0], ln.p1[1], 1.0]))
-    return out
+    p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
+    p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
+    return _vp_misfit_arrays(p0, p1, v)
+
+
+def _vp_misfit_arrays(p0: np.ndarray, p1: np.ndarray, v: np.ndarray) -> np.ndarray:
+    m = (p0 + p1) / 2
+    l2 = np.cross(m, v[None, :])
+    nrm = np.hypot(l2[:, 0], l2[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.maximum(np.abs((l2 * p0).sum(1)), np.abs((l2 * p1).sum(1))) / nrm
+    return np.where(nrm > 1e-12, d, 0.0)
 
 
 def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray, tol_px: float | None = None,
-                  max_size: int = 6, max_cos: float = 0.35) -> tuple[list[int], list[int]]:
+                  max_size: int = 6, max_cos: float = 0.35, up_cos: float = 0.75) -> tuple[list[int], list[int]]:
     """Split image lines into the two families of parallel ground lines.
 
     Every pair of lines proposes a vanishing point (its members: segments that point at it within
@@ -100,6 +101,8 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
         tol_px: Largest misfit of a member segment (default: width / 640, at least 1.5 px).
         max_size: Keep at most this many (strongest) lines per family.
         max_cos: Largest |cos| between the two vanishing directions.
+        up_cos: Smallest |cos| between the plane normal of the two directions and the camera's
+            vertical (y) axis (0.75: the camera may be tilted up to ~40 degrees).
 
     Returns:
         Two lists of indices into ``lines``, the better supported family first.
@@ -109,13 +112,17 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
     sup = np.array([ln.support for ln in lines], float)
     K0inv = np.linalg.inv(K0)
     props: dict[tuple[int, ...], np.ndarray] = {}
+    if not lines:
+        return [], []
+    p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
+    p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
     for i, j in combinations(range(len(lines)), 2):
         if abs(lines[i].direction @ lines[j].coeffs[:2]) < 1e-4 and abs(lines[i].distance(lines[j].p0[None])[0]) < 2:
             continue  # the same line twice
         v = np.cross(lines[i].coeffs, lines[j].coeffs)
         if not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-15:
             continue
-        members = tuple(int(k) for k in np.nonzero(_vp_misfit(lines, v) < tol_px)[0])
+        members = tuple(int(k) for k in np.nonzero(_vp_misfit_arrays(p0, p1, v) < tol_px)[0])
         if len(members) >= 2 and members not in props:
             d = K0inv @ v
             props[members] = d / np.linalg.norm(d)
@@ -125,6 +132,11 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
     best, best_s = (list(keys[0]), []), -1.0
     vs = np.stack([props[k] for k in keys])
     cosm = np.abs(vs @ vs.T)
+    # The phone stands on a tripod, roughly level: the plane of the two directions (the ground)
+    # has its normal near the camera's vertical axis. Fences, posts and trees fail this.
+    normals = np.cross(vs[:, None, :], vs[None, :, :])
+    nn = np.linalg.norm(normals, axis=2)
+    upright = np.abs(normals[..., 1]) > up_cos * np.maximum(nn, 1e-12)
     msup = np.array([sup[list(k)].sum() for k in keys])
     order = np.argsort(-msup)
     best_ab = (int(order[0]), -1)
@@ -136,19 +148,46 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
                 continue
             b_members = [k for k in keys[bi] if k not in keys[ai]]
             total = msup[ai] + sup[b_members].sum()
-            if len(b_members) >= 2 and total > best_s:
+            if len(b_members) >= 2 and total > best_s and upright[ai, bi]:
                 best, best_s, best_ab = (list(keys[ai]), b_members), total, (int(ai), int(bi))
     fa, fb = best
     if best_ab[1] >= 0:
         # Short or sagging lines (a service line stub, the net tape) can pull a vanishing point
         # away from their neighbours': take the union of the best few compatible proposals.
         ai = best_ab[0]
-        extra_b = [bi for bi in order if bi != ai and cosm[ai, bi] <= max_cos
+        extra_b = [bi for bi in order if bi != ai and cosm[ai, bi] <= max_cos and upright[ai, bi]
                    and len(set(keys[bi]) - set(keys[ai])) >= 2][:3]
         fb = sorted({k for bi in extra_b for k in keys[bi] if k not in keys[ai]} | set(fb), key=lambda k: -sup[k])
     if sup[fb].sum() > sup[fa].sum():
         fa, fb = fb, fa
     return fa[:max_size], fb[:max_size + 1]
+
+
+def ground_up(lines, fam_a: list[int], fam_b: list[int], K0: np.ndarray) -> np.ndarray | None:
+    """The ground plane's upward normal (3,) in camera coordinates, from the two strongest lines of each family."""
+    if len(fam_a) < 2 or len(fam_b) < 2:
+        return None
+    K0inv = np.linalg.inv(K0)
+    da = K0inv @ np.cross(lines[fam_a[0]].coeffs, lines[fam_a[1]].coeffs)
+    db = K0inv @ np.cross(lines[fam_b[0]].coeffs, lines[fam_b[1]].coeffs)
+    n = np.cross(da, db)
+    if np.linalg.norm(n) < 1e-12:
+        return None
+    n /= np.linalg.norm(n)
+    return n if n[1] < 0 else -n  # camera y points down: "up" has negative y
+
+
+def below_horizon(lines, up: np.ndarray, K0: np.ndarray, margin: float = 0.01) -> np.ndarray:
+    """(L,) bool: both ends of each segment see the ground (their rays point below the horizon)."""
+    K0inv = np.linalg.inv(K0)
+    out = np.zeros(len(lines), bool)
+    for k, ln in enumerate(lines):
+        ok = True
+        for p in (ln.p0, ln.p1):
+            r = K0inv @ np.array([p[0], p[1], 1.0])
+            ok &= (r @ up) / np.linalg.norm(r) < -margin
+        out[k] = ok
+    return out
 
 
 def _model_line_sets(court: CourtModel) -> tuple[list[tuple[str, np.ndarray]], list[tuple[str, np.ndarray]]]:
@@ -277,6 +316,16 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
             f"{who}only {len(lines)} court line(s) found in the image; need at least 4 (e.g. the baseline, the "
             "service line and two sidelines). Is the court in view, in focus and lit?")
     fam_a, fam_b = line_families(lines, K0)
+    for _ in range(2):  # court lines lie on the ground: drop what is above the horizon, re-split
+        up = ground_up(lines, fam_a, fam_b, K0)
+        if up is None:
+            break
+        ground = np.nonzero(below_horizon(lines, up, K0, margin=-0.03))[0]  # keep unless clearly above
+        sub = [lines[k] for k in ground]
+        fa, fb = line_families(sub, K0)
+        if len(fa) < 2 or len(fb) < 2:
+            break
+        fam_a, fam_b = [int(ground[k]) for k in fa], [int(ground[k]) for k in fb]
     if len(fam_a) < 2 or len(fam_b) < 2:
         raise CalibrationError(
             f"{who}the court lines run in only one direction ({len(fam_a)} and {len(fam_b)} lines in the two "
