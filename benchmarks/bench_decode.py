@@ -60,7 +60,11 @@ def make_clip(path: Path, seconds: float, bitrate: float) -> Path:
     return path
 
 
-def limit_fps(path: Path) -> float:
+def limit_fps(path: Path, repeats: int) -> float:
+    return max(_limit_once(path) for _ in range(repeats))
+
+
+def _limit_once(path: Path) -> float:
     import av
 
     with av.open(str(path)) as c:
@@ -80,7 +84,8 @@ def timed(fn) -> tuple[float, int]:
     return time.perf_counter() - t, n
 
 
-def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np.random.Generator) -> dict:
+def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np.random.Generator,
+                  repeats: int) -> dict:
     out: dict = {"backend": backend, "threads": threads}
 
     def sequential():
@@ -116,8 +121,8 @@ def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np
     VideoReader(path, backend).frame_count  # index scan and file cache warm-up, not timed
     for name, fn in [("sequential", sequential), ("clips_2s", clips), ("sparse_batch", sparse_batch),
                      ("sparse_single", sparse_single)]:
-        dt, n = timed(fn)
-        out[name] = n / dt
+        # Best of `repeats`: the machine is shared, and interference only ever slows a run down.
+        out[name] = max(n / dt for dt, n in (timed(fn) for _ in range(repeats)))
     return out
 
 
@@ -127,6 +132,7 @@ def main(argv=None) -> int:
     ap.add_argument("--bitrate", type=float, default=25e6)
     ap.add_argument("--clip", default=None, help="use this clip instead of generating one")
     ap.add_argument("--cache", default=os.environ.get("CALTENNIS_BENCH_CACHE", "/tmp/caltennis_bench"))
+    ap.add_argument("--repeats", type=int, default=2, help="best of N runs per figure (shared machine)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "decode.md"))
     args = ap.parse_args(argv)
 
@@ -143,14 +149,18 @@ def main(argv=None) -> int:
 
     print(f"clip: {clip.name} {p.width}x{p.height} {p.codec} {p.frame_count} frames, {mbit:.1f} Mbit/s; "
           f"probe (all PTS, no decoding) {probe_ms:.0f} ms", file=sys.stderr)
-    limit = limit_fps(clip)
-    print(f"limit (PyAV threaded decode + rgb24): {limit:.1f} frames/s", file=sys.stderr)
+    load0 = os.getloadavg()[0]
+    limits = [limit_fps(clip, args.repeats)]
+    print(f"limit (PyAV threaded decode + rgb24): {limits[0]:.1f} frames/s", file=sys.stderr)
     rng = np.random.default_rng(1)
     rows = []
     for backend, threads in [("pyav", 0), ("pyav", 1), ("decord", 0), ("decord", 1)]:
-        r = bench_backend(clip, backend, threads, p.frame_count, rng)
+        r = bench_backend(clip, backend, threads, p.frame_count, rng, args.repeats)
         rows.append(r)
         print(r, file=sys.stderr)
+        limits.append(limit_fps(clip, args.repeats))  # re-measured between backends
+    limit = max(limits)
+    load1 = os.getloadavg()[0]
 
     lines = [
         "# Decode throughput (benchmarks/bench_decode.py)",
@@ -159,7 +169,10 @@ def main(argv=None) -> int:
         f"Clip: synthetic textured moving 1920x1080 H.264, 60 fps, {p.frame_count} frames, GOP 60, "
         f"{mbit:.1f} Mbit/s. Probe with all {p.frame_count} PTS (packets demuxed, not decoded): {probe_ms:.0f} ms.",
         "",
-        f"**Limit** (same run): PyAV threaded sequential decode to RGB = **{limit:.1f} frames/s**.",
+        f"**Limit** (same run): PyAV threaded sequential decode to RGB = **{limit:.1f} frames/s** (best of "
+        f"{len(limits)} measurements between the backends: {', '.join(f'{x:.1f}' for x in limits)}).",
+        f"Every figure is the best of {args.repeats} runs; 1-min load average {load0:.1f} at the start, "
+        f"{load1:.1f} at the end (a shared machine: absolute figures are noisy, compare within the table).",
         "",
         "frames/s (ratio to the limit); threads 0 = automatic (2 cores here), 1 = one decoder thread "
         "(the DataLoader-worker setting). Exact = frame codes of the sparse requests all match.",

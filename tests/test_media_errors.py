@@ -12,7 +12,7 @@ import pytest
 
 from caltennis_data.errors import DecodeError, FrameTimestampError, MediaError, ProbeError
 from caltennis_data.media import VideoReader, probe_video, read_audio
-from caltennis_data.testing.videos import coded_frames, make_test_video
+from caltennis_data.testing.videos import make_test_video, write_faststart_mp4
 
 
 @pytest.fixture(scope="module")
@@ -59,17 +59,7 @@ def test_truncated_moov_at_end(good, tmp_path):
 
 
 def test_truncated_faststart(tmp_path):
-    src = tmp_path / "fast.mp4"
-    with av.open(str(src), "w", format="mp4", options={"movflags": "faststart"}) as c:
-        s = c.add_stream("libx264", rate=60)
-        s.width, s.height, s.pix_fmt = 128, 96, "yuv420p"
-        for i, f in enumerate(coded_frames(60, 128, 96)):
-            vf = av.VideoFrame.from_ndarray(f, format="rgb24")
-            vf.pts = i
-            for pk in s.encode(vf):
-                c.mux(pk)
-        for pk in s.encode():
-            c.mux(pk)
+    src = write_faststart_mp4(tmp_path / "fast.mp4", n_frames=60, width=128, height=96)
     p = tmp_path / "fast_cut.mp4"
     data = src.read_bytes()
     p.write_bytes(data[: len(data) * 6 // 10])  # index intact, sample data cut

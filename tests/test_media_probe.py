@@ -20,6 +20,7 @@ from caltennis_data.testing.videos import (
     coded_frames,
     make_test_video,
     vfr_pts,
+    write_faststart_mp4,
 )
 
 
@@ -167,17 +168,7 @@ def test_interrupted_write_leaves_no_partial_file(tmp_path):
 
 def test_inject_metadata_when_moov_precedes_mdat(tmp_path):
     # A faststart file (moov first): injection must shift every chunk offset.
-    path = tmp_path / "fast.mp4"
-    with av.open(str(path), "w", format="mp4", options={"movflags": "faststart"}) as c:
-        s = c.add_stream("libx264", rate=60)
-        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
-        for i, f in enumerate(coded_frames(20, 64, 48)):
-            vf = av.VideoFrame.from_ndarray(f, format="rgb24")
-            vf.pts = i
-            for pk in s.encode(vf):
-                c.mux(pk)
-        for pk in s.encode():
-            c.mux(pk)
+    path = write_faststart_mp4(tmp_path / "fast.mp4", n_frames=20)
     data = path.read_bytes()
     order = [a.type for a in parse_atoms(data)]
     assert order.index(b"moov") < order.index(b"mdat")

@@ -22,7 +22,10 @@ from caltennis_data.media.framecode import draw_frame_code
 from caltennis_data.media.timebase import seconds_to_ticks, ticks_to_seconds
 from caltennis_data.media.writer import write_video
 
-__all__ = ["TestVideo", "make_test_video", "coded_frames", "vfr_pts", "APPLE_FILE_METADATA", "APPLE_VIDEO_METADATA"]
+__all__ = [
+    "TestVideo", "make_test_video", "coded_frames", "vfr_pts", "write_faststart_mp4",
+    "APPLE_FILE_METADATA", "APPLE_VIDEO_METADATA",
+]
 
 #: File-level keys as an iPhone writes them (moov/meta).
 APPLE_FILE_METADATA: dict[str, str] = {
@@ -174,3 +177,25 @@ def make_test_video(
         rotation_deg=rotation_deg,
     )
     return TestVideo(path, np.asarray(pts), width, height, codec, float(fps), dropped, samples, float(audio_start_s))
+
+
+def write_faststart_mp4(path: str | Path, n_frames: int = 20, width: int = 64, height: int = 48) -> Path:
+    """A coded H.264 .mp4 whose ``moov`` precedes ``mdat`` (FFmpeg ``movflags=faststart``).
+
+    Frame ``i`` has PTS ``i/60`` s and frame code ``i``. :func:`write_video` never writes this
+    layout (its ``moov`` comes last); tests use it for metadata injection and truncation.
+    """
+    import av
+
+    path = Path(path)
+    with av.open(str(path), "w", format="mp4", options={"movflags": "faststart"}) as c:
+        s = c.add_stream("libx264", rate=60)
+        s.width, s.height, s.pix_fmt = width, height, "yuv420p"
+        for i, f in enumerate(coded_frames(n_frames, width, height)):
+            vf = av.VideoFrame.from_ndarray(f, format="rgb24")
+            vf.pts = i
+            for pk in s.encode(vf):
+                c.mux(pk)
+        for pk in s.encode():
+            c.mux(pk)
+    return path
