@@ -46,10 +46,9 @@ def synthesize_audio(duration_s: float, onsets_pts: list[float], distances_m: li
     n = int(np.ceil(duration_s * rate))
     white = rng.normal(0, 1, n).astype(np.float32)
     # low-passed ambient (one-pole, ~150 Hz) plus hiss
-    a = np.exp(-2 * np.pi * 150 / rate)
-    from scipy.signal import lfilter
-
-    rumble = lfilter([1 - a], [1, -a], rng.normal(0, 1, n)).astype(np.float32)
+    spec = np.fft.rfft(rng.normal(0, 1, n))
+    freq = np.fft.rfftfreq(n, 1.0 / rate)
+    rumble = np.fft.irfft(spec / (1 + 1j * freq / 150.0), n).astype(np.float32)  # first-order low-pass
     rumble *= 0.01 / max(float(np.std(rumble)), 1e-9)
     out = rumble + 0.0018 * white
     m = int(_LENGTH * rate)

@@ -7,14 +7,15 @@ the ground plane, the net plane and posts, and the fence box around the court:
   orange with grain and brushed streaks; grass: green with mowing stripes) with multi-scale
   value-noise texture and wear behind the baselines. Court lines come from
   :data:`caltennis_data.geometry.court.COURT` (centrelines and widths, ITF geometry) and are
-  anti-aliased by 4x12 supersampling of every pixel whose footprint is near a line.
+  anti-aliased with 6x20 tent-weighted samples over +-1 px of every pixel whose footprint is near a line.
 * **Net**: vertical plane ``Y = 0`` between the posts, top following
   :meth:`~caltennis_data.geometry.court.CourtModel.net_polyline`; 4.5 cm mesh of 3 mm cords,
   6 cm white tape, white centre strap, dark posts. Kept as its own layer (colour, coverage,
   camera depth) so players behind it are drawn *under* it.
 * **Surroundings**: a 3.6 m fence around the court (dark windscreen to 2.4 m, chain-link above),
   then a tree line and a sky gradient with clouds, all continuous in azimuth.
-* **Lighting**: a slow brightness gradient across the court and lens vignetting.
+* **Lighting and optics**: a slow brightness gradient across the court, lens vignetting and a
+  Gaussian point-spread function (sigma :data:`PSF_SIGMA_PX`).
 
 Everything is float32 RGB in 0-255.
 """
@@ -37,7 +38,22 @@ _MESH_PITCH, _MESH_CORD = 0.045, 0.003
 _TAPE = 0.06
 _POST_RADIUS = 0.045
 _SS = 4  # supersampling factor per axis (net)
-_SSX, _SSY = 4, 12  # supersampling of court lines: lines far away are thin *vertically*
+PSF_SIGMA_PX = 0.5  # Gaussian lens blur of the static layers, pixels
+_SSX, _SSY = 6, 20  # samples per pixel of court lines (far lines are thin *vertically*) ...
+
+
+def _tent_samples(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """... spread over [-1, 1] px with tent weights: the pixel aperture convolved with a 1-px
+    optical blur. Unlike a box filter, a tent filter keeps the intensity centroid of a line
+    thinner than a pixel at its true sub-pixel position (no "pixel locking")."""
+    ox = -1 + (2 * np.arange(nx) + 1) / nx
+    oy = -1 + (2 * np.arange(ny) + 1) / ny
+    su, sv = np.tile(ox, ny), np.repeat(oy, nx)
+    w = (1 - np.abs(su)) * (1 - np.abs(sv))
+    return su, sv, w / w.sum()
+
+
+_TENT = _tent_samples(_SSX, _SSY)
 
 _PALETTE = {
     "hard": {"court": (38, 92, 152), "runoff": (52, 108, 78), "line": (236, 238, 236)},
@@ -97,8 +113,11 @@ def _rays(camera: Camera, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     Kinv = np.linalg.inv(camera.K)
     x = Kinv[0, 0] * u + Kinv[0, 1] * v + Kinv[0, 2]
     y = Kinv[1, 1] * v + Kinv[1, 2]
-    dc = np.stack([x, y, np.ones_like(x)], axis=-1)
-    return dc @ camera.R_w2c  # rows: R_c2w @ d
+    R = camera.R_w2c  # world direction = R_c2w @ (x, y, 1) = x * R[0] + y * R[1] + R[2]
+    out = np.empty(np.shape(u) + (3,))
+    for k in range(3):
+        out[..., k] = x * R[0, k] + y * R[1, k] + R[2, k]
+    return out
 
 
 def _line_rects(court: CourtModel) -> np.ndarray:
@@ -236,19 +255,29 @@ def render_background(camera: Camera, surface: str = "hard", seed: int = 0, cour
             # ground footprint of a pixel: range / f across, stretched by 1 / sin(grazing angle)
             dn = np.linalg.norm(d[gi], axis=1)
             foot = tg[gi] * dn / f
-            margin = foot / np.maximum(np.abs(d[gi, 2]) / dn, 0.02) * 1.5
-            near = _in_lines(X, Y, rects, margin)
+            margin = foot / np.maximum(np.abs(d[gi, 2]) / dn, 0.02) * 3.0
+            near_each = np.stack([(X >= x0 - margin) & (X <= x1 + margin) & (Y >= y0 - margin) & (Y <= y1 + margin)
+                                  for x0, x1, y0, y1 in rects])  # (L, n) which lines each pixel is near
+            near = near_each.any(0)
             ni = gi[near]
             if len(ni):
                 rows, cols = np.divmod(ni, W)
-                su = np.tile((np.arange(_SSX) + 0.5) / _SSX - 0.5, _SSY)
-                sv = np.repeat((np.arange(_SSY) + 0.5) / _SSY - 0.5, _SSX)
+                su, sv, wt = _TENT
                 ds = _rays(camera, (cols[:, None] + su).reshape(-1), (rows[:, None] + r0 + sv).reshape(-1))
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ts = np.where(ds[:, 2] < 0, -c[2] / ds[:, 2], np.inf)
-                Ps = c + ts[:, None] * ds
-                inl = _in_lines(Ps[:, 0], Ps[:, 1], rects) & np.isfinite(ts)
-                cov = inl.reshape(len(ni), -1).mean(1).astype(np.float32)
+                ns = len(su)
+                Xs = (c[0] + ts * ds[:, 0]).reshape(len(ni), ns)
+                Ys = (c[1] + ts * ds[:, 1]).reshape(len(ni), ns)
+                inl = np.zeros((len(ni), ns), bool)
+                sub_near = near_each[:, near]
+                for li, (x0, x1, y0, y1) in enumerate(rects):
+                    rows_l = np.flatnonzero(sub_near[li])
+                    if len(rows_l):
+                        xs_, ys_ = Xs[rows_l], Ys[rows_l]
+                        inl[rows_l] |= (xs_ >= x0) & (xs_ <= x1) & (ys_ >= y0) & (ys_ <= y1)
+                inl &= np.isfinite(ts).reshape(len(ni), ns)
+                cov = (inl @ wt).astype(np.float32)
                 lc = line_col * (1 + 0.02 * noises[3](X[near], Y[near]))[:, None]
                 if surface == "clay":
                     lc = lc * 0.85 + np.asarray(pal["court"], np.float32) * 0.15
@@ -309,6 +338,15 @@ def render_background(camera: Camera, surface: str = "hard", seed: int = 0, cour
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
     r2 = ((xx - camera.K[0, 2]) ** 2 + (yy - camera.K[1, 2]) ** 2) / (W * W / 4 + H * H / 4)
     vig = (1 - 0.18 * r2)[..., None]
+    # lens point-spread function: lines thinner than a pixel spread over neighbours, as in a
+    # real camera (and sub-pixel line positions stay measurable instead of locking to pixels)
+    import cv2
+
+    blur = lambda a: cv2.GaussianBlur(a, (0, 0), PSF_SIGMA_PX, borderType=cv2.BORDER_REPLICATE)  # noqa: E731
+    ground = blur(ground)
+    pre = blur(net_rgb * net_a[..., None])
+    net_a = blur(net_a)
+    net_rgb = pre / np.maximum(net_a, 1e-6)[..., None]
     return Background(ground=ground * vig, net_rgb=net_rgb * vig, net_alpha=net_a, net_depth=net_z, ground_mask=gmask)
 
 

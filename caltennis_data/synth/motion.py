@@ -201,6 +201,7 @@ class _PlayerPlan:
     waypoints: list = field(default_factory=list)  # (t, xy)
     strokes: list = field(default_factory=list)  # (t_hit, kind)
     jumps: list = field(default_factory=list)  # (t_start, t_end, height, half_width)
+    walks: list = field(default_factory=list)  # (t_start, t_end): between points, facing where walking
 
     @property
     def facing(self) -> float:
@@ -226,10 +227,11 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
         plans.append(_PlayerPlan(side=side, home=home))
 
     hits_meta = []  # (t, player, kind)
-    t = t0 + 0.9
+    breaks = [(t0 - 1.0, t0 + 2.2)]  # players walk in from the back fence before the first serve
+    t = t0 + 2.6
     k = 0
     server = 0
-    point_shots = int(rng.integers(5, 10))
+    point_shots = int(rng.integers(3, 8))
     while t < t1 - 0.3:
         shot_side = sides[server] if k % 2 == 0 else ("far" if sides[server] == "near" else "near")
         cand = [i for i, s in enumerate(sides) if s == shot_side]
@@ -244,17 +246,27 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
         if n_players == 1:
             gap = float(rng.uniform(0.95, 1.25))
         t += gap
-        if k >= point_shots and t < t1 - 4.0:  # point over: walk back, next serve by the other side
-            t += float(rng.uniform(2.0, 2.8))
+        if k >= point_shots and t < t1 - 5.0:  # point over: walk to the back fence and back
+            b0 = t - gap + 0.6
+            t += float(rng.uniform(3.2, 4.2))
+            breaks.append((b0, t - 1.8))
             k = 0
             server = (server + 1) % max(1, len(sides)) if n_players > 1 else 0
-            point_shots = int(rng.integers(5, 10))
+            point_shots = int(rng.integers(3, 8))
 
     # Waypoints per player: ready/split-step around others' shots, planted at own hits.
     for i, plan in enumerate(plans):
         fs = plan.fsign
         ready = plan.home.copy()
-        plan.waypoints.append((t0 - 1.0, ready.copy()))
+        for b0, b1 in breaks:  # between points: walk towards the back fence, turn, walk back
+            back = np.array([np.clip(plan.home[0] + rng.normal(0, 2.0), -6, 6), -fs * (yb + rng.uniform(2.5, 4.0))])
+            if b0 < t0:
+                plan.waypoints.append((b0, back))
+                plan.waypoints.append((b0 + 0.3, back))
+            else:
+                plan.waypoints.append((b0 + 0.2 + 0.45 * (b1 - b0), back))
+                plan.waypoints.append((b0 + 0.2 + 0.55 * (b1 - b0), back))
+            plan.walks.append((b0, b1))
         for j, (th, who, kind) in enumerate(hits_meta):
             mine = who == i
             if mine:
@@ -404,7 +416,10 @@ def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, bal
         # heading: face the net; when running fast, turn partly into the running direction
         base = plan.facing
         target_yaw = base
-        if sp > 2.2:
+        walking = any(w0 <= t <= w1 for w0, w1 in plan.walks)
+        if walking:
+            target_yaw = np.arctan2(v[1], v[0]) if sp > 0.35 else yaw
+        elif sp > 2.2:
             dyaw = _wrap(np.arctan2(v[1], v[0]) - base)
             if abs(dyaw) > np.pi / 2:  # moving backwards: turn sideways, not around
                 dyaw = np.sign(dyaw) * (np.pi - abs(dyaw))
@@ -542,6 +557,8 @@ def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, bal
         gyaw = np.arctan2(gaze[1], gaze[0])
         dy = np.clip(_wrap(gyaw - tor_yaw), -1.35, 1.35)
         gpitch = np.clip(np.arctan2(gaze[2], np.hypot(gaze[0], gaze[1])), -0.6, 0.7)
+        if walking:  # look where you walk, a little down
+            dy, gpitch = 0.0, -0.12
         fy = tor_yaw + dy
         fdir = np.array([np.cos(fy) * np.cos(gpitch), np.sin(fy) * np.cos(gpitch), np.sin(gpitch)])
 

@@ -194,7 +194,7 @@ class FrameRenderer:
         return u, v, z
 
     def render(self, joints: np.ndarray, face_dirs: np.ndarray, rackets: np.ndarray, ball: np.ndarray | None,
-               rng: np.random.Generator, noise: bool = True) -> tuple[np.ndarray, list[FaceBox]]:
+               rng: np.random.Generator, noise: bool = True, shadows: bool = True) -> tuple[np.ndarray, list[FaceBox]]:
         """One frame.
 
         Args:
@@ -204,6 +204,7 @@ class FrameRenderer:
             ball: (3,) ball centre or None / NaN.
             rng: Per-frame random generator (noise offsets).
             noise: Add sensor noise.
+            shadows: Cast the players' shadows on the ground.
 
         Returns:
             (H, W, 3) uint8 RGB frame, and the faces seen in it.
@@ -258,7 +259,8 @@ class FrameRenderer:
                 b[0], b[1] = min(b[0], uu - rr - 2), min(b[1], vv - rr - 2)
                 b[2], b[3] = max(b[2], uu + rr + 2), max(b[3], vv + rr + 2)
         frame = self.base.copy()
-        self._shadows(frame, joints, rackets)
+        if shadows:
+            self._shadows(frame, joints, rackets)
         face_boxes = []
         for win, members in _merge_boxes(boxes, self.W, self.H):
             x0, y0, x1, y1 = win
