@@ -179,3 +179,18 @@ def test_inject_metadata_when_moov_precedes_mdat(tmp_path):
     with av.open(str(path)) as c:
         codes = [read_frame_code(f.to_ndarray(format="rgb24")) for f in c.decode(video=0)]
     assert codes == list(range(20))
+
+
+def test_read_audio_scales_pcm(tmp_path):
+    path = tmp_path / "pcm.mov"
+    x = (0.5 * 32767 * np.sin(np.arange(8000) / 10)).astype(np.int16)
+    with av.open(str(path), "w", format="mov") as c:
+        a = c.add_stream("pcm_s16le", rate=16000, layout="stereo")
+        fr = av.AudioFrame.from_ndarray(np.stack([x, -x], 1).reshape(1, -1), format="s16", layout="stereo")
+        fr.sample_rate, fr.pts = 16000, 0
+        for pk in list(a.encode(fr)) + list(a.encode()):
+            c.mux(pk)
+    samples, rate, start = read_audio(path)
+    assert rate == 16000 and start == 0.0 and samples.shape == (8000, 2)
+    np.testing.assert_allclose(samples[:, 0], x / 32768.0, atol=1e-6)
+    np.testing.assert_allclose(samples[:, 1], -x / 32768.0, atol=1e-6)

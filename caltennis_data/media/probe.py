@@ -104,8 +104,11 @@ def scan_video_packets(container, stream, path: Pathlike) -> PacketIndex:
     pts: list[int] = []
     key: list[bool] = []
     durations: dict[int, int] = {}
+    n_packets = 0  # every packet with data, also those an edit list hides (for the truncation check)
     try:
         for pkt in container.demux(stream):
+            if pkt.size:
+                n_packets += 1
             if pkt.pts is None or pkt.size == 0 or pkt.is_discard:
                 continue
             pts.append(int(pkt.pts))
@@ -122,9 +125,9 @@ def scan_video_packets(container, stream, path: Pathlike) -> PacketIndex:
         dup = int(np.flatnonzero(np.diff(pts_arr) <= 0)[0])
         raise ProbeError(f"{path}: two frames share the presentation time {pts_arr[dup]} (ticks); the file is corrupt.")
     listed = int(stream.frames or 0)
-    if listed and len(pts_arr) < listed - 1 and listed - len(pts_arr) > 0.01 * listed:
+    if listed and n_packets < listed - 1 and listed - n_packets > 0.01 * listed:
         raise ProbeError(
-            f"{path}: the container lists {listed} frames but only {len(pts_arr)} are readable; the file is "
+            f"{path}: the container lists {listed} frames but only {n_packets} are readable; the file is "
             "truncated (an interrupted copy?). Copy it again."
         )
     tb = Fraction(stream.time_base.numerator, stream.time_base.denominator)

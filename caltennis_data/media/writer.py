@@ -310,6 +310,8 @@ def read_audio(path: Pathlike, *, stream_index: int = 0) -> tuple[np.ndarray, in
                 if start_s is None:
                     start_s = float(frame.pts * frame.time_base) if frame.pts is not None else 0.0
                     rate = int(frame.sample_rate)
+                if np.issubdtype(arr.dtype, np.integer):  # PCM: scale to [-1, 1]
+                    arr = arr.astype(np.float32) / float(2 ** (8 * arr.dtype.itemsize - 1))
                 chunks.append(arr.astype(np.float32, copy=False))
         except av.error.FFmpegError as exc:
             raise DecodeError(f"{p}: audio decoding failed ({exc})") from exc
