@@ -88,3 +88,17 @@ def test_analyze_bad_inputs(tmp_path, analysed):
     (tmp_path / "per_frame.parquet").write_bytes(b"not parquet")
     with pytest.raises(UsageError, match="cannot be read as Parquet"):
         analyze_evaluations([tmp_path])
+
+
+def test_stats_and_analyze_commands(analysed, tmp_path, capsys):
+    from caltennis_data.cli.main import main
+
+    base, root, planted, _ = analysed
+    assert main(["stats", str(root), "--poses", str(planted), "--k", "50", "--out", str(tmp_path / "s"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["type"] == "caltennis.dataset_stats" and out["counts"]["videos"] == 2
+    assert main(["analyze", str(base / "eval"), "--out", str(tmp_path / "a")]) == 0
+    assert "planted" in capsys.readouterr().out and (tmp_path / "a" / "analysis.json").is_file()
+    # A folder that is not an evaluation output: a usage error (exit 2) naming it.
+    assert main(["analyze", str(tmp_path)]) == 2
+    assert "no per_frame.parquet" in capsys.readouterr().err
