@@ -80,6 +80,8 @@ def test_matches_and_id_switches(sess2):
     player_b = np.where(frame_t < t_switch, tb, np.where(tb == 7, 1, 1 - tb))
     wrong = np.mean(player_b != ta)
     assert wrong == 0, wrong
+    # the swap inside tracks 0/1 of view b is detected as a jump across the ray and split there
+    assert r.notes[0]["identity_jumps_split"][cb] == 2 and r.notes[0]["identity_jumps_split"][sorted(preds)[0]] == 0
     assert {(m["track_a"], m["track_b"]) for m in r.matches} >= {(0, 0), (1, 1), (0, 1), (1, 0), (1, 7)}
     # an id switch costs at most the window it falls in
     ex = r.exclusions[0]

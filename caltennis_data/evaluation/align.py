@@ -68,8 +68,30 @@ def frame_rate_from_pts(pts_s: np.ndarray) -> float:
     return float(1.0 / np.median(np.diff(t)))
 
 
+#: pelvis speed across the viewing ray (m/s) above which two consecutive samples of one track are
+#: taken to be two different people (an id switch inside the track): the track is split there so
+#: nothing is interpolated between them. Sprinting players stay below ~9 m/s; depth jitter moves
+#: the pelvis along the ray and is not counted.
+MAX_LATERAL_SPEED_MPS = 12.0
+
+
+def _identity_jumps(times: np.ndarray, pelvis_cam: np.ndarray, max_speed: float) -> np.ndarray:
+    """Segment labels (T,) for one track's samples (time-sorted), split at lateral jumps."""
+    if len(times) < 2:
+        return np.zeros(len(times), np.int64)
+    ray = pelvis_cam / np.linalg.norm(pelvis_cam, axis=1, keepdims=True)
+    step = np.diff(pelvis_cam, axis=0)
+    mid = ray[1:] + ray[:-1]
+    mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+    lateral = step - np.sum(step * mid, axis=1, keepdims=True) * mid
+    dt = np.maximum(np.diff(times), 1e-9)
+    jump = np.linalg.norm(lateral, axis=1) / dt > max_speed
+    return np.concatenate([[0], np.cumsum(jump)]).astype(np.int64)
+
+
 def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_ppm: float = 0.0,
-                 video_pts_s: np.ndarray | None = None, gap_frames: float = 2.5) -> ViewTracks:
+                 video_pts_s: np.ndarray | None = None, gap_frames: float = 2.5,
+                 max_lateral_speed_mps: float = MAX_LATERAL_SPEED_MPS) -> ViewTracks:
     """Lift one camera's predictions to the court frame and session time.
 
     Args:
@@ -81,6 +103,8 @@ def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_pp
             used for the video's time span (else the span of the predicted frames).
         gap_frames: Interpolate across at most this many frame intervals (2.5 bridges one
             dropped frame; longer gaps stay missing).
+        max_lateral_speed_mps: Split a track where its pelvis jumps across the viewing ray
+            faster than this (an id switch inside the track; :data:`MAX_LATERAL_SPEED_MPS`).
 
     Raises:
         PredictionError: frame indices beyond the video, or no PTS available.
@@ -106,17 +130,22 @@ def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_pp
     joints = lift_points(pred.joints_cam, camera)
     verts = None if pred.vertices is None else lift_points(pred.vertices, camera)
     tracks, vtracks, betas = {}, ({} if verts is not None else None), ({} if pred.betas is not None else None)
+    n_jumps = 0
     for tid in pred.track_ids:
         rows = np.flatnonzero(pred.track_id == tid)
+        rows = rows[np.argsort(times[rows], kind="stable")]
+        seg = _identity_jumps(times[rows], np.asarray(pred.joints_cam[rows, 0], float), max_lateral_speed_mps)
+        n_jumps += int(seg[-1]) if len(seg) else 0
         conf = None if pred.joint_conf is None else pred.joint_conf[rows]
-        tracks[int(tid)] = PoseTrack(times[rows], joints[rows], conf)
+        tracks[int(tid)] = PoseTrack(times[rows], joints[rows], conf, segments=seg)
         if vtracks is not None:
-            vtracks[int(tid)] = PoseTrack(times[rows], verts[rows])
+            vtracks[int(tid)] = PoseTrack(times[rows], verts[rows], segments=seg)
         if betas is not None:
             o = np.argsort(times[rows])
             betas[int(tid)] = (times[rows][o], np.asarray(pred.betas[rows][o], float))
     return ViewTracks(pred.camera_id, camera, tracks, vtracks, betas, span, fps, max_gap,
-                      n_rows=len(pred), n_masked_nonfinite=int(pred.info.get("n_masked_nonfinite", 0)))
+                      n_rows=len(pred), n_masked_nonfinite=int(pred.info.get("n_masked_nonfinite", 0)),
+                      info={"identity_jumps_split": n_jumps})
 
 
 def session_grid(views: list[ViewTracks], fps: float) -> np.ndarray:

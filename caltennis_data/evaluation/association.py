@@ -1,16 +1,19 @@
 """Which track in view a is which track in view b: robust assignment on court-plane trajectories.
 
 Each model numbers people per video on its own, switches ids, and breaks tracks. We therefore
-match per **time window** (default 1 s) rather than per track: in each window, the cost of a
-(track_a, track_b) pair is the median court-plane (X, Y) pelvis distance over the window's frames
-where both are present; the Hungarian algorithm (``scipy.optimize.linear_sum_assignment``) picks
-the cheapest one-to-one matching, and pairs above ``max_dist_m`` stay unmatched. Then, frame by
-frame, a matched pair farther apart than ``max_dist_m`` is dropped (an id switch inside a window).
-An id switch or a new track id costs at most the window it happens in.
-
-The gate is generous on purpose (3 m): monocular models disagree by 1-3 m in depth (paper,
-Section 5), while two tennis players are rarely closer than that. Everything matched and
-everything left over is reported (:class:`Association`).
+match per **time window** (default 1 s) rather than per track. Monocular models disagree by 1-3 m
+in depth (paper, Section 5), far more than two players are apart in doubles, so the cost must not
+punish depth error: a model's depth error moves its pelvis *along the camera's viewing ray*, while
+the ray itself (the 2D position) is accurate. The cost of a (track_a, track_b) pair in a frame is
+therefore the closest-approach distance of the two viewing rays through the two pelvis estimates
+(a 2-view triangulation residual), plus ``plane_weight`` times their court-plane (X, Y) distance
+to break ties between near-parallel rays. Per window, the median cost over the frames where both
+are present enters the Hungarian algorithm (``scipy.optimize.linear_sum_assignment``); pairs whose
+median ray distance exceeds ``max_ray_dist_m`` or whose plane distance exceeds ``max_dist_m`` stay
+unmatched. Then, frame by frame, a matched pair outside those gates, or not each other's cheapest
+candidate, is dropped (an id switch inside
+a window). An id switch or a new track id costs at most the window it happens in. Everything
+matched and everything left over is reported (:class:`Association`).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 
 from caltennis_data.evaluation.align import ViewTracks
 
-__all__ = ["AssociationParams", "Association", "associate"]
+__all__ = ["AssociationParams", "Association", "associate", "ray_distance"]
 
 
 @dataclass(frozen=True)
@@ -31,16 +34,22 @@ class AssociationParams:
 
     Attributes:
         window_s: Length of a matching window (s).
-        max_dist_m: Gate on the court-plane pelvis distance (m).
+        max_ray_dist_m: Gate on the closest-approach distance of the two pelvis viewing rays (m).
+        max_dist_m: Gate on the court-plane pelvis distance (m): generous, it only stops rays
+            that cross far from both estimates.
+        plane_weight: Weight of the plane distance in the cost.
         min_overlap: Fraction of a window two tracks must share to be compared.
     """
 
     window_s: float = 1.0
-    max_dist_m: float = 3.0
+    max_ray_dist_m: float = 1.0
+    max_dist_m: float = 10.0
+    plane_weight: float = 0.05
     min_overlap: float = 0.25
 
     def __post_init__(self) -> None:
-        if not (self.window_s > 0 and self.max_dist_m > 0 and 0 < self.min_overlap <= 1):
+        if not (self.window_s > 0 and self.max_dist_m > 0 and self.max_ray_dist_m > 0 and self.plane_weight >= 0
+                and 0 < self.min_overlap <= 1):
             raise ValueError(f"invalid association parameters {self}")
 
 
@@ -64,14 +73,36 @@ class Association:
     matched_tracks: list[dict] = field(default_factory=list)
 
 
-def _pelvis_xy(view: ViewTracks, times: np.ndarray) -> dict[int, np.ndarray]:
+def _pelvis(view: ViewTracks, times: np.ndarray) -> dict[int, np.ndarray]:
     out = {}
     for tid, tr in view.tracks.items():
         j, ok = tr.select_joints([0]).at(times, max_gap_s=view.max_gap_s)
-        xy = j[:, 0, :2]
-        xy[~ok] = np.nan
-        out[tid] = xy
+        p = j[:, 0, :]
+        p[~ok] = np.nan
+        out[tid] = p
     return out
+
+
+def ray_distance(ca: np.ndarray, pa: np.ndarray, cb: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Closest-approach distance of the rays from centres ``ca``/``cb`` (3,) through points (N, 3).
+
+    Where the closest point would lie behind a camera, the distance from the other ray to that
+    camera's point is used instead (a ray, not a line). Parallel rays: their separation.
+    """
+    ua = pa - ca
+    ub = pb - cb
+    ua = ua / np.linalg.norm(ua, axis=-1, keepdims=True)
+    ub = ub / np.linalg.norm(ub, axis=-1, keepdims=True)
+    w0 = ca - cb
+    b = np.sum(ua * ub, axis=-1)
+    d = ua @ w0
+    e = ub @ w0
+    denom = 1.0 - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(denom > 1e-9, (b * e - d) / denom, 0.0)
+        t = np.where(denom > 1e-9, (e - b * d) / denom, e)
+    s, t = np.maximum(s, 0.0), np.maximum(t, 0.0)
+    return np.linalg.norm(w0 + s[:, None] * ua - t[:, None] * ub, axis=-1)
 
 
 def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
@@ -86,7 +117,7 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
 
     times = np.asarray(times, float)
     T = times.size
-    pa, pb = _pelvis_xy(view_a, times), _pelvis_xy(view_b, times)
+    pa, pb = _pelvis(view_a, times), _pelvis(view_b, times)
     ids_a, ids_b = sorted(pa), sorted(pb)
     cover = ((times >= view_a.span_s[0] - 1e-9) & (times <= view_a.span_s[1] + 1e-9)
              & (times >= view_b.span_s[0] - 1e-9) & (times <= view_b.span_s[1] + 1e-9))
@@ -98,10 +129,22 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
     if ids_a and ids_b and T:
         dt = np.median(np.diff(times)) if T > 1 else 1.0
         w = max(1, int(round(params.window_s / dt)))
-        dist = np.full((len(ids_a), len(ids_b), T), np.nan)
+        plane = np.full((len(ids_a), len(ids_b), T), np.nan)
+        ray = np.full((len(ids_a), len(ids_b), T), np.nan)
+        ca, cb = view_a.camera.centre, view_b.camera.centre
         for i, ta in enumerate(ids_a):
             for k, tb in enumerate(ids_b):
-                dist[i, k] = np.linalg.norm(pa[ta] - pb[tb], axis=1)
+                plane[i, k] = np.linalg.norm(pa[ta][:, :2] - pb[tb][:, :2], axis=1)
+                ray[i, k] = ray_distance(ca, pa[ta], cb, pb[tb])
+        gate = (ray <= params.max_ray_dist_m) & (plane <= params.max_dist_m)  # False where NaN
+        dist = ray + params.plane_weight * plane
+        # per frame, keep a window's match only where the two are each other's best candidate
+        # (an id switch inside the window would otherwise pair the wrong persons until it ends)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            inf = np.where(np.isfinite(dist), dist, np.inf)
+            mutual = (inf <= inf.min(axis=1, keepdims=True)) & (inf <= inf.min(axis=0, keepdims=True))
+        gate &= mutual
         for s in range(0, T, w):
             e = min(T, s + w)
             if not cover[s:e].any():
@@ -112,7 +155,9 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
             with warnings.catch_warnings():  # all-NaN slices (pairs never together) are expected
                 warnings.simplefilter("ignore", RuntimeWarning)
                 cost = np.nanmedian(block, axis=2)
-            ok = enough & (cost <= params.max_dist_m)
+                med_ray = np.nanmedian(ray[:, :, s:e], axis=2)
+                med_plane = np.nanmedian(plane[:, :, s:e], axis=2)
+            ok = enough & (med_ray <= params.max_ray_dist_m) & (med_plane <= params.max_dist_m)
             if not ok.any():
                 continue
             big = 1e6
@@ -120,7 +165,7 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
             for i, k in zip(rows, cols):
                 if not ok[i, k]:
                     continue
-                frame_ok = np.isfinite(block[i, k]) & (block[i, k] <= params.max_dist_m) & cover[s:e]
+                frame_ok = gate[i, k, s:e] & cover[s:e]
                 matched[i, s:e] |= frame_ok
                 partner[i, s:e] = np.where(frame_ok, k, partner[i, s:e])
     assoc = Association(pair=(view_a.camera_id, view_b.camera_id))
@@ -128,10 +173,11 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
         for k, tb in enumerate(ids_b):
             idx = np.flatnonzero(partner[i] == k)
             if idx.size:
-                d = np.linalg.norm(pa[ta][idx] - pb[tb][idx], axis=1)
+                d = np.linalg.norm(pa[ta][idx, :2] - pb[tb][idx, :2], axis=1)
                 assoc.runs.append((ta, tb, idx))
                 assoc.matched_tracks.append({"track_a": ta, "track_b": tb, "n_frames": int(idx.size),
-                                             "median_dist_m": float(np.median(d))})
+                                             "median_dist_m": float(np.median(d)),
+                                             "median_ray_dist_m": float(np.median(ray[i, k, idx]))})
     m = matched.sum(axis=0)
     both_have = cover & (n_a > 0) & (n_b > 0)
     assoc.counts = {

@@ -279,6 +279,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                          "n_masked_nonfinite": int(sum(v.n_masked_nonfinite for v in views.values())),
                          "single_view": [c for c in cams if c not in partnered],
                          "unsynchronized": unsynced,
+                         "identity_jumps_split": {c: v.info.get("identity_jumps_split", 0) for c, v in views.items()},
                          "cameras": cams, "joint_set": js.name})
     for ca, cb in todo:
         if ca not in views or cb not in views:
