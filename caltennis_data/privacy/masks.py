@@ -1,10 +1,10 @@
 """Masks: head-shaped padding, temporal dilation, rasterizing, and the mask log (JSONL).
 
 A face box from the detector covers forehead to chin. The mask is an **ellipse** inscribed in
-the box widened to ``pad_w`` (1.6x) and heightened to ``pad_h`` (1.8x) around a centre moved up
+the box widened to ``pad_w`` (1.8x) and heightened to ``pad_h`` (2.0x) around a centre moved up
 by 0.1 face heights (hair, ears, forehead), and at least ``min_pad_px`` larger on each side
 (sub-pixel and motion slack for 10 px faces). The ellipse contains the whole face box (corner
-check: ``(0.5/0.8)^2 + (0.6/0.9)^2 < 1``).
+check: ``(0.5/0.9)^2 + (0.6/1.0)^2 < 1``; deface uses 1.6x).
 
 **Temporal dilation**: a face detected at frame ``t`` is also masked on frames ``t-k .. t+k``
 (``k`` default 3), its ellipse grown by ``grow_per_frame`` face sizes per side per frame of
@@ -41,8 +41,8 @@ MASK_LOG_TYPE = "caltennis.deface_masks"
 class MaskSettings:
     """Mask shape and temporal dilation (see module docstring)."""
 
-    pad_w: float = 1.6
-    pad_h: float = 1.8
+    pad_w: float = 1.8
+    pad_h: float = 2.0
     shift_up: float = 0.1
     min_pad_px: float = 3.0
     dilate_frames: int = 3
@@ -94,7 +94,7 @@ def head_mask_box(face_box, width: int, height: int, settings: MaskSettings = Ma
         grow: Extra growth in face sizes per side (temporal dilation).
 
     >>> head_mask_box((100, 100, 110, 112), 1920, 1080)
-    (97.0, 94.0, 113.0, 115.6)
+    (96.0, 92.8, 114.0, 116.8)
     """
     x1, y1, x2, y2 = (float(v) for v in face_box)
     fw, fh = x2 - x1, y2 - y1

@@ -349,7 +349,12 @@ def deface_recording(recording_dir, out_dir=None, *, workers: int = 2, progress:
             from tqdm import tqdm
 
             bar = tqdm(total=len(jobs), unit="video", desc=f"deface {rec.name}")
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        import multiprocessing
+
+        # spawn, not fork: a forked child inherits onnxruntime/OpenCV thread pools mid-state and
+        # can deadlock (seen under pytest)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
             futs = {pool.submit(_deface_one, j): j[0] for j in jobs}
             for f in as_completed(futs):
                 results[futs[f]] = DefaceResult.from_dict(f.result())

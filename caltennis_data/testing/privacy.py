@@ -3,7 +3,9 @@
 Faces come from scikit-image's bundled images (public domain / permissive, no download):
 ``skimage.data.astronaut()`` (one colour face; its box ``(181, 58, 270, 178)`` is CenterFace's
 0.93-score detection on the native 512 px image, checked by eye) and the 100 face crops of
-``skimage.data.lfw_subset()`` (25 x 25 grey, tight around the face; tinted to skin tone here).
+``skimage.data.lfw_subset()`` (25 x 25 grey, tight around the face; tinted to skin tone here;
+the face box is the crop minus its margins, ``(0.12, 0.08, 0.88, 0.96)`` of the crop, where
+the cheeks, brows and chin are).
 Each face is pasted as the head of a simple "player" (body and legs drawn below it, about 7.5
 face heights tall, like a person) on a court-coloured background with lines and texture, moving
 a few pixels per frame so that background subtraction sees it like a player on a tripod video.
@@ -19,7 +21,8 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["FaceSpec", "FaceScene", "face_sources", "render_face_scene", "SIZE_BINS", "size_bin"]
+__all__ = ["FaceSpec", "FaceScene", "face_sources", "render_face_scene", "write_face_video", "SIZE_BINS", "size_bin", "box_coverage",
+           "APPLE_FILE_KEYS", "APPLE_VIDEO_KEYS"]
 
 #: Face-height bins (pixels) the recall is reported in: [lo, hi).
 SIZE_BINS: tuple[tuple[float, float], ...] = ((10, 16), (16, 24), (24, 40), (40, 1e9))
@@ -55,7 +58,8 @@ def face_sources() -> tuple[tuple[np.ndarray, tuple[float, float, float, float]]
     tint = np.array([1.0, 0.86, 0.74])
     for g in lfw:
         rgb = np.clip(g[:, :, None] * 255.0 * tint, 0, 255).astype(np.uint8)
-        out.append((rgb, (0.0, 0.0, float(g.shape[1]), float(g.shape[0]))))
+        gh, gw = g.shape
+        out.append((rgb, (0.12 * gw, 0.08 * gh, 0.88 * gw, 0.96 * gh)))
     return tuple(out)
 
 
@@ -95,7 +99,7 @@ def _background(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def render_face_scene(width: int, height: int, n_frames: int, faces: list[FaceSpec], *,
-                      seed: int = 0, noise: float = 1.5) -> FaceScene:
+                      seed: int = 0, noise: float = 1.5, optics_sigma: float = 0.8) -> FaceScene:
     """Render ``n_frames`` frames with the given faces (on player bodies) moving across a court.
 
     Args:
@@ -104,6 +108,8 @@ def render_face_scene(width: int, height: int, n_frames: int, faces: list[FaceSp
         faces: The faces; ``height_px`` is the height of the face box.
         seed: Random seed (texture, body colours, sensor noise).
         noise: Per-frame Gaussian sensor noise (grey levels).
+        optics_sigma: Gaussian blur (pixels) of the whole frame, as lens, demosaicing and
+            distance soften real faces (a pasted face has unrealistically crisp edges).
 
     Returns:
         A :class:`FaceScene`; truth boxes are clipped to the frame and omitted when off-frame.
@@ -149,8 +155,61 @@ def render_face_scene(width: int, height: int, n_frames: int, faces: list[FaceSp
             box = (max(0.0, x0 + bx1), max(0.0, y0 + by1), min(float(width), x0 + bx2), min(float(height), y0 + by2))
             if box[2] - box[0] >= 2 and box[3] - box[1] >= 2:
                 boxes.append(box + (float(fh),))
+        if optics_sigma:
+            img = cv2.GaussianBlur(img, (0, 0), optics_sigma)
         if noise:
             img += rng.normal(0, noise, img.shape).astype(np.float32)
         frames[t] = np.clip(img, 0, 255).astype(np.uint8)
         truth.append(boxes)
     return FaceScene(frames, truth)
+
+
+#: Apple tags written by :func:`write_face_video` (checked to survive anonymization).
+APPLE_FILE_KEYS = {"com.apple.quicktime.make": "Apple", "com.apple.quicktime.model": "iPhone 15",
+                   "com.apple.quicktime.creationdate": "2026-03-14T09:44:38-0700"}
+APPLE_VIDEO_KEYS = {"com.apple.quicktime.camera.lens_model": "iPhone 15 back camera 6.86mm f/1.78"}
+
+
+def write_face_video(path, width: int, height: int, n_frames: int, faces: list[FaceSpec], *, seed: int = 0,
+                     fps: float = 60.0, drop_after: int | None = None, audio: bool = True,
+                     rotation_deg: int = -90) -> FaceScene:
+    """Write a face scene as an iPhone-like .mov (VFR gap, AAC audio, Apple tags, rotation).
+
+    Args:
+        path: Output ``.mov``.
+        width, height, n_frames, faces, seed: As :func:`render_face_scene`.
+        fps: Nominal frame rate; PTS are multiples of 1/600 s.
+        drop_after: Leave one frame interval out after this index (variable frame rate).
+        audio: Add a 440 Hz AAC tone covering the video.
+        rotation_deg: Display-matrix rotation.
+
+    Returns:
+        The rendered scene (truth boxes per frame).
+    """
+    from datetime import datetime, timezone
+
+    from caltennis_data.media.writer import write_video
+
+    scene = render_face_scene(width, height, n_frames, faces, seed=seed)
+    pts = np.arange(n_frames) / fps
+    if drop_after is not None:
+        pts[drop_after + 1:] += 1 / fps
+    pts = np.round(pts * 600) / 600
+    tone = None
+    if audio:
+        n = int(48000 * (pts[-1] + 2 / fps))
+        tone = (0.1 * np.sin(np.arange(n) * 2 * np.pi * 440 / 48000)).astype(np.float32)
+    write_video(path, scene.frames, pts, audio=tone, rotation_deg=rotation_deg, file_metadata=APPLE_FILE_KEYS,
+                video_metadata=APPLE_VIDEO_KEYS, creation_time=datetime(2026, 3, 14, 16, 44, 38, tzinfo=timezone.utc))
+    return scene
+
+
+def box_coverage(box, raster: np.ndarray) -> float:
+    """Fraction of the pixels whose centres lie in ``box`` (x1, y1, x2, y2) that ``raster`` covers."""
+    h, w = raster.shape
+    x1, y1, x2, y2 = box[:4]
+    xa, xb = max(0, int(np.ceil(x1 - 0.5))), min(w, int(np.floor(x2 - 0.5)) + 1)
+    ya, yb = max(0, int(np.ceil(y1 - 0.5))), min(h, int(np.floor(y2 - 0.5)) + 1)
+    if xb <= xa or yb <= ya:
+        return 1.0
+    return float(raster[ya:yb, xa:xb].mean())
