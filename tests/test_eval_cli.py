@@ -117,3 +117,29 @@ def test_run_model_callable(packed, tmp_path):
     # evaluate() on the cached folder directly gives the same rows
     res3 = evaluate(root, tmp_path / "cache" / "oracle")
     assert res3.n_rows == res.n_rows
+
+
+def test_cli_sync_source_file(packed, tmp_path):
+    tmp, root, sess, dirs = packed
+    sync = tmp / "rec" / "sync.json"
+    out_a, out_b = tmp_path / "a", tmp_path / "b"
+    assert main(["evaluate", str(root.root), "--predictions", str(dirs["ModelB"]), "--out", str(out_a),
+                 "--no-plots", "--json"]) == 0
+    assert main(["evaluate", str(root.root), "--predictions", str(dirs["ModelB"]), "--out", str(out_b),
+                 "--no-plots", "--sync-source", str(sync)]) == 0
+    a = json.loads((out_a / "summary.json").read_text())["models"]["ModelB"]
+    b = json.loads((out_b / "summary.json").read_text())["models"]["ModelB"]
+    # the recording's sync.json holds the offsets that were packed: identical scores
+    assert a["translation_mm"] == b["translation_mm"]
+    # a sync.json with a wrong offset for one camera is used instead of the dataset's: worse scores
+    d = json.loads(sync.read_text())
+    d["cameras"]["W_02"]["offset_s"] += 0.25
+    wrong = tmp_path / "sync_wrong.json"
+    wrong.write_text(json.dumps(d))
+    out_c = tmp_path / "c"
+    assert main(["evaluate", str(root.root), "--predictions", str(dirs["ModelA"]), "--out", str(out_c),
+                 "--no-plots", "--sync-source", str(wrong)]) == 0
+    c = json.loads((out_c / "summary.json").read_text())["models"]["ModelA"]
+    # ModelA is the truth: with the right offsets its MPJPE median is < 5 mm (test_cli_two_models);
+    # 0.25 s of clock error on one camera compares different instants of the motion
+    assert c["mpjpe_mm"]["median"] > 20
