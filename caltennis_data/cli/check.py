@@ -27,7 +27,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--config", metavar="OVERRIDES", help="YAML/JSON file reclassifying or ignoring codes by code "
                    "and location glob (docs/checker.md)")
     p.add_argument("--strict", action="store_true", help="warnings fail the check too (exit 1)")
-    p.add_argument("--quick", action="store_true", help="skip checks that decode whole videos or calibrate")
+    p.add_argument("--quick", action="store_true", help="skip checks that decode whole videos, calibrate or synchronize")
     p.add_argument("--for-packing", action="store_true", help="missing anonymization verification is an error")
     p.add_argument("--html", metavar="FILE", help="also write an HTML report (overlays, placement, thumbnails)")
     p.add_argument("--protocol", metavar="PROTOCOL_YAML", help="check against another protocol file "

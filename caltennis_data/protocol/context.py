@@ -71,9 +71,8 @@ class CheckContext:
     layout: Layout | None = None
     cameras: dict[str, Any] = field(default_factory=dict)  # camera id -> geometry.Camera (calibrated)
     calib_sources: dict[str, str] = field(default_factory=dict)  # camera id -> "file" | "computed"
-    sync: dict | None = None
+    sync: dict[str, dict] | None = None  # camera id -> sync record (offset_s, confidence, ...)
     summary: dict[str, dict[str, Any]] = field(default_factory=dict)
-    extra_findings: list[Finding] = field(default_factory=list)
 
     def ok_videos(self) -> list[VideoEntry]:
         """Videos that opened and probed, in camera id order."""
