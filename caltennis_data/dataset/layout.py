@@ -16,7 +16,8 @@ A dataset root is a plain folder (or a Hugging Face dataset repo with the same f
         videos/<camera>.<ext>                     one video file per camera per session (never concatenated)
         pts/<camera>.parquet                      per-frame PTS of that video: frame_index, pts_s
         calib/<camera>.json                       calibration JSON (K, dist, R_w2c, t_w2c, width, height)
-        privacy/<camera>.verify.json              the face-anonymization verification record, if any
+        videos/<camera>.verify.json               its face-anonymization verification record (beside the
+                                                  video, where caltennis_data.privacy.require_verified looks)
 
 Everything a session needs lives in its own folder, so packing a session is one directory rename
 (atomic) and the Parquet globs of the card never list a half-written session. Temporary work
@@ -125,8 +126,8 @@ def calib_path(session_id: str, camera_id: str) -> str:
 
 
 def verify_path(session_id: str, camera_id: str) -> str:
-    """``sessions/<id>/privacy/<camera>.verify.json``."""
-    return f"{session_dir(session_id)}/privacy/{check_id(camera_id, 'camera id')}.verify.json"
+    """``sessions/<id>/videos/<camera>.verify.json`` (beside the video, as the privacy gate expects)."""
+    return f"{session_dir(session_id)}/videos/{check_id(camera_id, 'camera id')}.verify.json"
 
 
 def relpath(path: Pathlike, root: Pathlike) -> str:

@@ -173,27 +173,16 @@ def _protocol_gate(recording: Path) -> tuple[str, list[str]]:
         "the protocol checker reported the recording invalid"]
 
 
-def _privacy_gate(video: Path, verify: Path | None) -> tuple[bool, str]:
-    """Whether ``video`` has a passing face-anonymization verification, and why not."""
-    try:
-        from caltennis_data.privacy import require_verified  # type: ignore[attr-defined]
-    except ImportError:
-        require_verified = None
-    if require_verified is not None:
-        try:
-            require_verified(video)
-            return True, "verified"
-        except PrivacyError as exc:
-            return False, str(exc)
-    # Until caltennis_data.privacy provides require_verified: a verification record must exist and pass.
-    if verify is None or not verify.is_file():
-        return False, f"{video}: no face-anonymization verification record ({verify}); run `caltennis deface`"
-    try:
-        rec = json.loads(verify.read_text())
-    except json.JSONDecodeError as exc:
-        return False, f"{verify}: invalid JSON ({exc})"
-    ok = rec.get("passed") is True or str(rec.get("status", "")).lower() in {"pass", "passed", "verified"}
-    return ok, "verified" if ok else f"{verify}: verification did not pass"
+def _privacy_gate(video: Path, allow: bool) -> tuple[bool, dict[str, Any], str]:
+    """The privacy gate of :mod:`caltennis_data.privacy` for one video: (passed, record, reason).
+
+    With ``allow`` the gate lets the video through (it warns loudly itself) and the returned
+    record says ``override: true``; without it a failing video raises :class:`PrivacyError`.
+    """
+    from caltennis_data.privacy.gate import require_verified
+
+    record = require_verified(video, allow_unverified=allow)
+    return bool(record.passed), record.to_dict(), record.reason or "verified"
 
 
 # -- media -------------------------------------------------------------------------------------
@@ -356,15 +345,16 @@ def pack_recording(
         if video is None:
             raise DatasetError(f"{what}: no video {recording / (cam + '.mov')} (or {anon_dir / (cam + '.mov')}); "
                                "every camera listed in session.json needs its file (moved or renamed?)")
-        verify = (anon_dir / f"{cam}.verify.json") if anon is not None else None
-        ok, why = _privacy_gate(video, verify)
+        try:
+            ok, privacy_record, why = _privacy_gate(video, allow_unverified_faces)
+        except PrivacyError as exc:
+            raise PrivacyError(f"{what}: {exc} Anonymize and verify with `caltennis deface`, or pass "
+                               "--allow-unverified-faces (the dataset then may not be published)") from None
         if not ok:
-            if not allow_unverified_faces:
-                raise PrivacyError(f"{what}: {why}. Anonymize and verify with `caltennis deface`, or pass "
-                                   "--allow-unverified-faces (the dataset then may not be published)")
             overrides.append("unverified_faces")
             loud(f"PACKING {what} WITHOUT A PASSING FACE VERIFICATION (--allow-unverified-faces): {why}. "
                  "Faces may be visible; `caltennis push` will refuse this video.")
+        verify = video.with_name(video.stem + ".verify.json")
         calib_file = calib_dir / f"{cam}.json"
         if not calib_file.is_file():
             raise DatasetError(f"{what}: calibration {calib_file} not found; run `caltennis calibrate` "
@@ -373,8 +363,9 @@ def pack_recording(
             camera = load_camera(calib_file)
         except FormatError as exc:
             raise DatasetError(f"{what}: {exc}") from exc
-        sources[cam] = {"video": video, "verify": verify if ok and verify is not None and verify.is_file() else None,
-                        "camera": camera, "calib_file": calib_file, "verified": ok, "why": why}
+        sources[cam] = {"video": video, "verify": verify if ok and verify.is_file() else None,
+                        "camera": camera, "calib_file": calib_file, "verified": ok, "why": why,
+                        "privacy": privacy_record}
     overrides = sorted(set(overrides))
 
     root.mkdir(parents=True, exist_ok=True)
@@ -457,7 +448,8 @@ def pack_recording(
             "cameras": {c: {"source_video": str(sources[c]["video"].relative_to(recording))
                             if sources[c]["video"].is_relative_to(recording) else sources[c]["video"].name,
                             "privacy": "verified" if sources[c]["verified"] else "unverified_override",
-                            "privacy_detail": sources[c]["why"]} for c in cameras},
+                            "privacy_gate": {k: v for k, v in sources[c]["privacy"].items()
+                                             if k not in ("video", "record_path")}} for c in cameras},
             "warnings": warn_msgs,
         })
         final = root / sdir_rel

@@ -2,9 +2,9 @@
 
 Before anything is uploaded: the card is validated (:func:`caltennis_data.dataset.card.validate_card`),
 every session is read back (:class:`caltennis_data.DatasetRoot`: metadata, PTS, paths inside the
-root), and every video must have a passing face-anonymization verification (``deface_status ==
-"verified"`` and the packed verification record; with :mod:`caltennis_data.privacy`'s
-``require_verified`` when it is available). Nothing is uploaded when any check fails.
+root), and every video must pass the privacy gate: ``deface_status == "verified"`` and
+:func:`caltennis_data.privacy.require_verified` on the packed file (its verification record,
+beside it, must match its sha256). Nothing is uploaded when any check fails.
 
 The upload is ``huggingface_hub.HfApi().upload_large_folder`` where it exists (huggingface_hub
 < 2), else ``upload_folder``, which in huggingface_hub 2.x is itself resumable and batched;
@@ -73,10 +73,7 @@ def plan_push(root: Pathlike, repo_id: str) -> PushPlan:
     ds = DatasetRoot(root)
     if not ds.session_ids:
         raise DatasetError(f"{root}: no sessions to publish; pack a recording first")
-    try:
-        from caltennis_data.privacy import require_verified  # type: ignore[attr-defined]
-    except ImportError:
-        require_verified = None
+    from caltennis_data.privacy.gate import require_verified
     refused = []
     for s in ds.sessions():
         for cam in s.camera_ids:
@@ -87,11 +84,10 @@ def plan_push(root: Pathlike, repo_id: str) -> PushPlan:
                 refused.append(f"session {s.session_id} camera {cam} ({row['video_path']}): {row['deface_status']}")
                 continue
             layout.resolve_inside(root, row["verify_path"], what=f"session {s.session_id} camera {cam} verify_path")
-            if require_verified is not None:
-                try:
-                    require_verified(video)
-                except PrivacyError as exc:
-                    refused.append(f"session {s.session_id} camera {cam}: {exc}")
+            try:
+                require_verified(video)  # the record beside the packed video must match its sha256
+            except PrivacyError as exc:
+                refused.append(f"session {s.session_id} camera {cam}: {exc}")
     if refused:
         raise PrivacyError("refusing to publish videos without a passing face-anonymization verification: "
                            + "; ".join(refused) + ". Run `caltennis deface` and re-pack these sessions.")

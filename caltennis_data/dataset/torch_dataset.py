@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import os
 import threading
-from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -46,20 +45,28 @@ from torch.utils.data import Dataset
 
 from caltennis_data.dataset.reader import DatasetRoot, SessionView
 from caltennis_data.dataset.sampling import ClipIndex, clip_starts, default_tolerance, nearest_frames, query_times
-from caltennis_data.errors import DatasetError, MissingDependencyError
+from caltennis_data.errors import DatasetError
 from caltennis_data.geometry.camera import stack_cameras
 from caltennis_data.units import Pathlike
 
 __all__ = ["MultiViewClipDataset", "collate_clips", "DecoderPool"]
 
 
+#: Reader caches inherited through fork, kept alive on purpose (see DecoderPool._this_process).
+_INHERITED_FROM_PARENT: list[Any] = []
+
+
 class DecoderPool:
-    """Per-process LRU cache of open video readers (never shared across fork).
+    """Per-process bounded cache of readers (:class:`caltennis_data.media.ReaderCache`) for the loaders.
+
+    Adds to the media cache what parallel view decoding needs: one lock per video (a reader is
+    not thread-safe; different videos decode in parallel) and pickling without open decoders.
 
     Args:
-        backend: Decoder backend name passed to :class:`caltennis_data.media.VideoReader`.
+        backend: Decoder backend of :class:`caltennis_data.media.VideoReader` (``None`` = its default).
         size: ``(width, height)`` to resize to at decode, or ``None`` for native size.
-        max_open: Most readers kept open per process; the least recently used is closed.
+        max_open: Most readers kept open per process; the least recently used is closed. Must be
+            at least the number of views of a clip (they are open at the same time).
     """
 
     def __init__(self, backend: str | None = None, size: tuple[int, int] | None = None, max_open: int = 16):
@@ -67,9 +74,9 @@ class DecoderPool:
             raise ValueError(f"max_open must be >= 1, got {max_open}")
         self.backend, self.size, self.max_open = backend, size, max_open
         self._pid: int | None = None
-        self._cache: OrderedDict[str, Any] = OrderedDict()
+        self._cache: Any = None
+        self._locks: dict[str, threading.Lock] = {}
         self._lock = threading.Lock()
-        self._path_locks: dict[str, threading.Lock] = {}
 
     def __getstate__(self) -> dict[str, Any]:
         return {"backend": self.backend, "size": self.size, "max_open": self.max_open}
@@ -77,61 +84,37 @@ class DecoderPool:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state)
 
-    def _reset_if_forked(self) -> None:
-        if self._pid != os.getpid():
-            # Readers inherited through fork belong to the parent: drop (never use, never close) them.
-            self._pid = os.getpid()
-            self._cache = OrderedDict()
-            self._lock = threading.Lock()
-            self._path_locks = {}
+    def _this_process(self):
+        if self._pid != os.getpid() or self._cache is None:
+            from caltennis_data.media import ReaderCache
+
+            if self._cache is not None:
+                # Readers inherited through fork belong to the parent. Not even their deallocation
+                # is safe here: freeing a PyAV codec context waits for the parent's slice threads,
+                # which do not exist in the child, and the worker hangs at exit [measured, PyAV
+                # 18.1.1]. Keep them referenced for the life of this process instead.
+                _INHERITED_FROM_PARENT.append(self._cache)
+            self._pid, self._cache = os.getpid(), ReaderCache(self.max_open)
+            self._locks, self._lock = {}, threading.Lock()
+        return self._cache
 
     def __len__(self) -> int:
-        return len(self._cache) if self._pid == os.getpid() else 0
+        return len(self._cache) if self._cache is not None and self._pid == os.getpid() else 0
 
     def get_frames(self, path: Path, indices: np.ndarray) -> np.ndarray:
-        """Frames ``indices`` (sorted, unique) of ``path`` as uint8 [N, H, W, 3]."""
-        self._reset_if_forked()
+        """Frames ``indices`` of ``path`` as uint8 [N, H, W, 3] (any order, duplicates allowed)."""
+        cache = self._this_process()
         key = str(path)
         with self._lock:
-            reader = self._cache.pop(key, None)
-            if reader is None:
-                reader = _open_reader(path, self.backend, self.size)
-                while len(self._cache) >= self.max_open:
-                    _, old = self._cache.popitem(last=False)
-                    _close(old)
-            self._cache[key] = reader
-            plock = self._path_locks.setdefault(key, threading.Lock())
-        with plock:  # one reader is not thread-safe; different videos decode in parallel
-            return np.asarray(reader.get_frames(np.asarray(indices, dtype=np.int64)))
+            plock = self._locks.setdefault(key, threading.Lock())
+        with plock:
+            reader = cache.get(path, self.backend or "auto", size=self.size, threads=1)
+            return reader.get_frames(np.asarray(indices, dtype=np.int64))
 
     def close(self) -> None:
-        """Close every reader of this process."""
-        if self._pid == os.getpid():
-            for r in self._cache.values():
-                _close(r)
-        self._cache = OrderedDict()
-
-
-def _open_reader(path: Path, backend: str | None, size: tuple[int, int] | None):
-    try:
-        from caltennis_data.media import VideoReader  # type: ignore[attr-defined]
-    except ImportError as exc:  # pragma: no cover - media is part of the package
-        raise MissingDependencyError(f"caltennis_data.media.VideoReader is unavailable ({exc})") from exc
-    kwargs: dict[str, Any] = {}
-    if backend is not None:
-        kwargs["backend"] = backend
-    if size is not None:
-        kwargs["size"] = tuple(size)
-    return VideoReader(path, **kwargs)
-
-
-def _close(reader: Any) -> None:
-    close = getattr(reader, "close", None)
-    if close is not None:
-        try:
-            close()
-        except Exception:  # noqa: BLE001 - closing a reader must never fail a training step
-            pass
+        """Close every reader this process opened."""
+        if self._cache is not None and self._pid == os.getpid():
+            self._cache.clear()
 
 
 class MultiViewClipDataset(Dataset):
@@ -328,9 +311,9 @@ class MultiViewClipDataset(Dataset):
         uniq = np.unique(fi[valid])
         w, h = self.size if self.size is not None else (s.videos[cam]["width"], s.videos[cam]["height"])
         out = np.zeros((len(fi), h, w, 3), np.uint8)
+        path = s.video_path(cam)  # checked even when no frame is needed: a missing file is an error
         if len(uniq) == 0:
             return out
-        path = s.video_path(cam)
         frames = self.pool.get_frames(path, uniq)
         if frames.shape != (len(uniq), h, w, 3):
             raise DatasetError(f"session {s.session_id} camera {cam}: decoder returned {frames.shape} for "
@@ -354,6 +337,9 @@ class MultiViewClipDataset(Dataset):
                                "pass size=(width, height) to resize at decode")
         w, h = self.size if self.size is not None else (next(iter(sizes)) if sizes else (1, 1))
         jobs = [(v, c) for v, c in enumerate(cams) if present[v]]
+        if len(jobs) > self.pool.max_open:
+            raise ValueError(f"max_open_videos={self.pool.max_open} is less than the {len(jobs)} views of a clip; "
+                             "raise it (the views of one clip are open at the same time)")
         ex = self._pool_executor(len(jobs))
         frames = np.zeros((len(cams), self.num_frames, h, w, 3), np.uint8)
         args = [(s, c, info["frame_indices"][v], info["valid"][v]) for v, c in jobs]

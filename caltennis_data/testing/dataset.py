@@ -40,9 +40,14 @@ class RecordingTruth:
 
 
 def write_verify_record(path: Path, video: Path, passed: bool = True) -> Path:
-    """A face-anonymization verification record (the fields the pack fallback reads)."""
-    path.write_text(json.dumps({"type": "caltennis.deface_verification", "video": video.name,
-                                "passed": bool(passed), "status": "passed" if passed else "failed"}))
+    """A minimal face-anonymization verification record for ``video``, as the privacy gate reads it
+    (type, ``passed``, ``anonymized_sha256`` of the file). Test videos have no faces to verify."""
+    from caltennis_data.privacy.verify import VERIFY_RECORD_TYPE, sha256_file
+
+    path.write_text(json.dumps({"type": VERIFY_RECORD_TYPE, "schema_version": 1, "anonymized": video.name,
+                                "anonymized_sha256": sha256_file(video), "passed": bool(passed),
+                                "findings": [] if passed else [{"code": "FACE_OUTSIDE_MASK", "severity": "error",
+                                                                  "message": "synthetic failure"}]}))
     return path
 
 
