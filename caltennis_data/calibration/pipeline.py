@@ -138,7 +138,7 @@ def _placement(camera_id: str):
 
 
 def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
-                    fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 5,
+                    fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 4,
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
@@ -175,7 +175,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     for h in distinct[:n_distinct]:
         try:
             quick.append(refine_camera(ev, h.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
-                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (16, 8, 4))))
+                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (24, 8))))
         except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate start: skip it
             log.debug("hypothesis refinement failed: %s", exc)
     if not quick:

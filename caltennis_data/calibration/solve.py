@@ -79,6 +79,18 @@ def keypoint_lines(court: CourtModel = COURT) -> dict[str, tuple[str, str]]:
     return {k: v for k, v in out.items() if k in court.keypoint_names}
 
 
+def _rot(r: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula for one rotation vector (fast scalar path for the residuals)."""
+    th = float(np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))
+    if th < 1e-12:
+        return np.eye(3)
+    kx, ky, kz = r[0] / th, r[1] / th, r[2] / th
+    c, s_, v = np.cos(th), np.sin(th), 1 - np.cos(th)
+    return np.array([[c + kx * kx * v, kx * ky * v - kz * s_, kx * kz * v + ky * s_],
+                     [ky * kx * v + kz * s_, c + ky * ky * v, ky * kz * v - kx * s_],
+                     [kz * kx * v - ky * s_, kz * ky * v + kx * s_, c + kz * kz * v]])
+
+
 def _camera(params: np.ndarray, K0: np.ndarray, width: int, height: int, fit_k1: bool, camera_id: str) -> Camera:
     R = axis_angle_to_matrix(params[:3])
     f = K0[0, 0] * params[6]
@@ -89,7 +101,7 @@ def _camera(params: np.ndarray, K0: np.ndarray, width: int, height: int, fit_k1:
 
 def _project(params: np.ndarray, K0: np.ndarray, X: np.ndarray, fit_k1: bool) -> np.ndarray:
     """Light projection for the residuals (no Camera validation): world (M, 3) -> pixels (M, 2)."""
-    R = axis_angle_to_matrix(params[:3])
+    R = _rot(params[:3])
     pc = X @ R.T + params[3:6]
     with np.errstate(divide="ignore", invalid="ignore"):
         xy = pc[:, :2] / pc[:, 2:3]
@@ -116,7 +128,7 @@ def _undistort_norm(pix: np.ndarray, f: float, cx: float, cy: float, k1: float) 
 
 def _model_segments_norm(params: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Model segments (S, 2, 3) to normalized image lines (S, 3) (unit normal), ends (S, 2, 2), valid (S,)."""
-    R = axis_angle_to_matrix(params[:3])
+    R = _rot(params[:3])
     pc = ends @ R.T + params[3:6]  # (S, 2, 3)
     za, zb = pc[:, 0, 2], pc[:, 1, 2]
     zmin = 0.05
@@ -130,9 +142,7 @@ def _model_segments_norm(params: np.ndarray, ends: np.ndarray) -> tuple[np.ndarr
             src[bad] = dst[bad] + (src[bad] - dst[bad]) * s[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         na, nb = a[:, :2] / a[:, 2:3], b[:, :2] / b[:, 2:3]
-    ha = np.concatenate([na, np.ones((len(na), 1))], 1)
-    hb = np.concatenate([nb, np.ones((len(nb), 1))], 1)
-    ln = np.cross(ha, hb)
+    ln = np.cross(a, b)  # the same line through the camera-frame ends (homogeneous)
     nrm = np.linalg.norm(ln[:, :2], axis=1)
     valid &= nrm > 1e-12
     ln = ln / np.where(nrm > 1e-12, nrm, 1.0)[:, None]
@@ -221,7 +231,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     """
     W, H = evidence.width, evidence.height
     scale = W / 1920.0
-    bands = bands_px if bands_px is not None else tuple(max(1.5, b * scale) for b in (16.0, 8.0, 4.0, 3.0))
+    bands = bands_px if bands_px is not None else tuple(max(1.5, b * scale) for b in (24.0, 12.0, 6.0, 3.0))
     rng = np.random.default_rng(seed)
     pts, wts = evidence.points, evidence.weights
     if len(pts) > max_pixels:
@@ -309,8 +319,12 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
 
 
 def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_lines: dict, f: float, cx: float,
-                        cy: float, k1: float, W: int, H: int, min_pixels: int = 15) -> dict[str, np.ndarray]:
-    """Intersections of fitted image lines at court keypoints (pixels, distorted), inside the image."""
+                        cy: float, k1: float, W: int, H: int, min_pixels: int = 15,
+                        min_sin: float = 0.17) -> dict[str, np.ndarray]:
+    """Intersections of fitted image lines at court keypoints (pixels, distorted), inside the image.
+
+    Only where the two lines cross at more than ~10 degrees (``min_sin``) in the image.
+    """
     fitted: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for j, name in enumerate(names):
         sel = assign == j
@@ -326,6 +340,9 @@ def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_
             continue
         p = np.cross(fitted[la][0], fitted[lb][0])
         if abs(p[2]) < 1e-12:
+            continue
+        # Lines meeting at a shallow angle give an ill-defined intersection: not a keypoint.
+        if abs(fitted[la][0][0] * fitted[lb][0][1] - fitted[la][0][1] * fitted[lb][0][0]) < min_sin:
             continue
         xy = p[:2] / p[2]
         # Only where both lines are actually seen near the intersection (not far extrapolations).

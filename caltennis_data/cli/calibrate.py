@@ -1,0 +1,61 @@
+"""``caltennis calibrate RECORDING``: calibrate every camera from the court lines."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers) -> None:
+    """Register ``caltennis calibrate``."""
+    p = subparsers.add_parser(
+        "calibrate", help="calibrate each camera of a recording from the tennis court lines",
+        description="Calibrate every camera of a recording folder automatically from the court: a median "
+        "background over frames spread across the video (players vanish), white-line detection, a hypothesis "
+        "search matching image lines to the ITF court, then a joint refinement of pose and focal length "
+        "(bounded around the iPhone metadata prior). Writes RECORDING/calib/<camera>.json (calibration "
+        "JSON), overlay_<camera>.png and court_diagram.png. A camera that cannot be calibrated is reported "
+        "with the reason and nothing is written for it; the exit code is then 1. Videos are never modified.",
+    )
+    p.add_argument("recording", metavar="RECORDING", help="recording folder (<camera_id>.mov files)")
+    p.add_argument("--camera", action="append", metavar="ID", help="only this camera (repeatable)")
+    p.add_argument("--frames", type=int, default=9, metavar="N",
+                   help="frames spread over each video for the median background (default 9)")
+    p.add_argument("--manual", metavar="POINTS.json",
+                   help="manual keypoint clicks for some cameras (schema: docs/calibration.md)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default RECORDING/calib)")
+    p.add_argument("--no-pictures", action="store_true", help="do not write the overlay/diagram PNGs")
+    p.add_argument("--json", action="store_true", help="print one JSON object with every camera's result")
+    p.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from caltennis_data.calibration import calibrate_recording
+    from caltennis_data.cli.main import EXIT_FINDINGS, EXIT_OK, print_json
+    from caltennis_data.errors import CalibrationError, UsageError
+
+    if args.frames < 1:
+        raise UsageError(f"--frames must be >= 1, got {args.frames}")
+    if args.manual and not Path(args.manual).is_file():
+        raise UsageError(f"--manual {args.manual}: file not found")
+    results = calibrate_recording(args.recording, cameras=args.camera, frames=args.frames, out_dir=args.out,
+                                  manual=args.manual, pictures=not args.no_pictures, progress=not args.json)
+    out = Path(args.out) if args.out else Path(args.recording) / "calib"
+    failed = {cid: str(r) for cid, r in results.items() if isinstance(r, CalibrationError)}
+    if args.json:
+        print_json({"type": "caltennis.calibration_report", "recording": str(args.recording), "out_dir": str(out),
+                    "cameras": {cid: ({"camera_id": cid, "ok": False, "error": str(r)}
+                                      if isinstance(r, CalibrationError) else r.to_dict())
+                                for cid, r in results.items()}})
+    else:
+        for cid, r in results.items():
+            if isinstance(r, CalibrationError):
+                print(f"{cid}: FAILED: {r}")
+            else:
+                c = r.position
+                print(f"{cid}: ok ({r.method}) RMSE {r.rmse_px:.2f} px, {r.n_points} points, {r.n_lines} lines, "
+                      f"f/f0 {r.focal_prior_ratio:.3f} ({r.intrinsics.source}), camera at ({c[0]:.2f}, {c[1]:.2f}) m, "
+                      f"height {r.height_m:.2f} m, heading {r.heading_deg:.0f} deg, confidence {r.confidence:.2f}")
+        print(f"wrote {out}/ ({len(results) - len(failed)} of {len(results)} cameras calibrated)")
+    return EXIT_FINDINGS if failed else EXIT_OK
