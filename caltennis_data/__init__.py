@@ -84,6 +84,10 @@ from caltennis_data.protocol import (  # noqa: E402
 __all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording", "CheckReport",
             "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"]
 # --- calibration ---
+from caltennis_data.calibration import CalibrationResult, calibrate_camera, calibrate_recording  # noqa: E402
+from caltennis_data.geometry.draw import draw_court_diagram, draw_court_overlay  # noqa: E402
+
+__all__ += ["calibrate_camera", "calibrate_recording", "CalibrationResult", "draw_court_overlay", "draw_court_diagram"]
 # --- sync ---
 from caltennis_data.sync import (  # noqa: E402
     CameraSync, PairEstimate, PoseTrack, SyncResult, load_sync, pose_pair_offset, save_sync, solve_offsets,
