@@ -133,6 +133,28 @@ def loop_suite(ja, jb, fps, cam_a, cam_b):
     return out
 
 
+def time_pipeline(n: int, cam_a: Camera, cam_b: Camera, chunk: int, workers: int) -> dict:
+    """evaluate_session on two views of one person over ``n`` frames (60 Hz, clocks 7 ms apart)."""
+    from caltennis_data.evaluation import evaluate_session
+    from caltennis_data.predictions import Predictions
+
+    rng = np.random.default_rng(1)
+    t = np.arange(n) / 60.0
+    base = rng.normal(scale=0.35, size=(1, 24, 3)) + [0.0, 8.0, 1.0]
+    path = np.stack([np.sin(t * 0.7) * 3, np.cos(t * 0.5) * 2, 0 * t], axis=1)[:, None]
+    preds, pts = {}, {}
+    for cam, shift in ((cam_a, 0.0), (cam_b, 0.007)):
+        court = base + path + rng.normal(scale=0.01, size=(n, 24, 3))
+        pts[cam.camera_id] = t + shift
+        preds[cam.camera_id] = Predictions("bench", "1", "S", cam.camera_id, "smpl24", np.arange(n), np.zeros(n, np.int64),
+                                           cam.world_to_camera(court), pts_s=t + shift)
+    t0 = time.perf_counter()
+    r = evaluate_session(preds, {cam_a.camera_id: cam_a, cam_b.camera_id: cam_b},
+                         {cam_a.camera_id: 0.0, cam_b.camera_id: -0.007}, chunk_frames=chunk, workers=workers)
+    dt = time.perf_counter() - t0
+    return {"frames": n, "seconds": round(dt, 2), "rows": r.n_rows, "frames_per_second": round(r.n_rows / dt)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=5_000_000)
@@ -140,11 +162,13 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--baseline", type=int, default=2000, help="frames for the per-frame loop")
     ap.add_argument("--pool", type=int, default=6, help="distinct pre-generated chunks")
+    ap.add_argument("--pipeline-frames", type=int, default=300_000,
+                    help="also time evaluate_session (lift, sync, association, suite) on 2 views of this many frames")
     ap.add_argument("--json", help="write the figures to this JSON file")
     args = ap.parse_args(argv)
     fps = 60.0
-    cam_a = Camera.from_look_at([-9, -6, 1.6], [0, 8, 1], focal_px=1400.0)
-    cam_b = Camera.from_look_at([9, -6, 1.6], [0, 8, 1], focal_px=1400.0)
+    cam_a = Camera.from_look_at([-9, -6, 1.6], [0, 8, 1], focal_px=1400.0, camera_id="A")
+    cam_b = Camera.from_look_at([9, -6, 1.6], [0, 8, 1], focal_px=1400.0, camera_id="B")
     t0 = time.perf_counter()
     pool = make_pool(args.pool, args.chunk)
     gen_s = time.perf_counter() - t0
@@ -187,6 +211,7 @@ def main(argv=None) -> int:
                                             - np.nan_to_num([r["stab"] for r in rows], nan=-1)))),
         "consensus_dev": float(np.nanmax(np.abs(vec["consensus_dev_a_m"][1:-1] - [r["cons_a"] for r in rows]))),
     }
+    pipe = time_pipeline(args.pipeline_frames, cam_a, cam_b, args.chunk, args.workers) if args.pipeline_frames else None
     loop_per_frame = loop_s / nb
     vec_per_frame = suite_s / n_done
     figures = {
@@ -201,6 +226,7 @@ def main(argv=None) -> int:
         "baseline_extrapolated_seconds": round(loop_per_frame * n_done, 1),
         "speedup": round(loop_per_frame / vec_per_frame, 1),
         "max_abs_difference_vs_loop_m": agree,
+        "pipeline": pipe,
         "target": {"seconds": 60, "peak_rss_gb": 4.0},
         "meets_target": bool(suite_s <= 60 and rss_gb <= 4.0),
         "checksum": checksum,

@@ -72,20 +72,24 @@ def consensus_pose(joints: Sequence[np.ndarray], cameras: Sequence[Camera],
     """
     if len(joints) != len(cameras) or not joints:
         raise ValueError(f"need one camera per view, got {len(joints)} views and {len(cameras)} cameras")
-    X = np.stack([np.asarray(j, float) for j in joints])  # (V, N, J, 3)
-    V = X.shape[0]
+    views = [np.asarray(j, float) for j in joints]
+    V = len(views)
+    shape = views[0].shape
+    if any(v.shape != shape for v in views):
+        raise ValueError(f"every view must have the same shape, got {[v.shape for v in views]}")
+    if params.axis == "optical":
+        A = np.stack([depth_precision(c.optical_axis, params) for c in cameras])  # (V, 3, 3)
+        if all(np.isfinite(v.sum()) for v in views):  # the common case: every view has every joint
+            P_inv = np.linalg.inv(A.sum(axis=0))
+            out = views[0].reshape(-1, 3) @ (P_inv @ A[0]).T
+            for v in range(1, V):
+                out += views[v].reshape(-1, 3) @ (P_inv @ A[v]).T
+            return out.reshape(shape)
+    X = np.stack(views)  # (V, N, J, 3)
     ok = np.isfinite(X).all(axis=-1)  # (V, N, J)
     Xz = np.where(ok[..., None], X, 0.0)
     if params.axis == "optical":
-        A = np.stack([depth_precision(c.optical_axis, params) for c in cameras])  # (V, 3, 3)
-        shape = X.shape[1:]
         flat = Xz.reshape(V, -1, 3)  # (V, N*J, 3): one GEMM per view and subset
-        if ok.all():  # the common case: every view has every joint
-            P_inv = np.linalg.inv(A.sum(axis=0))
-            out = np.zeros_like(flat[0])
-            for v in range(V):
-                out += flat[v] @ (P_inv @ A[v]).T
-            return out.reshape(shape)
         code = np.zeros(ok.shape[1:], dtype=np.int64)
         for v in range(V):
             code |= ok[v].astype(np.int64) << v

@@ -172,18 +172,27 @@ def mpjpe(ja: np.ndarray, jb: np.ndarray) -> np.ndarray:
     return _norm(ja - jb).mean(axis=1)
 
 
+def _sum9(m: np.ndarray) -> np.ndarray:
+    """Sum over the last two axes of (N, 3, 3) (a flat reduction is much faster than axis=(1, 2))."""
+    return np.ascontiguousarray(m).reshape(len(m), 9).sum(axis=1)
+
+
+def _rotation_svd(cov: np.ndarray) -> np.ndarray:
+    """Reference path: ``R = V Z U^T`` from the SVD ``K = U S V^T`` (reflection excluded)."""
+    u, _, vt = np.linalg.svd(cov)
+    d = np.where(np.linalg.det(u) * np.linalg.det(vt) < 0, -1.0, 1.0)
+    vt[:, 2, :] *= d[:, None]  # Z V^T
+    return vt.transpose(0, 2, 1) @ u.transpose(0, 2, 1)  # R = V Z U^T
+
+
 def _procrustes_centered(src: np.ndarray, dst: np.ndarray):
     mu_s, mu_d = src.mean(axis=1), dst.mean(axis=1)
     xs, xd = src - mu_s[:, None], dst - mu_d[:, None]
-    var_s = np.sum(xs * xs, axis=(1, 2))
+    var_s = (xs * xs).reshape(len(xs), -1).sum(axis=1)
     cov = xs.transpose(0, 2, 1) @ xd  # K = X_s^T X_d = sum_k x_k y_k^T, (N, 3, 3)
-    u, sv, vt = np.linalg.svd(cov)
-    d = np.where(np.linalg.det(u) * np.linalg.det(vt) < 0, -1.0, 1.0)
-    vt[:, 2, :] *= d[:, None]  # Z V^T
-    R = vt.transpose(0, 2, 1) @ u.transpose(0, 2, 1)  # R = V Z U^T
-    sv[:, 2] *= d
+    R = _rotation_svd(cov)
     with np.errstate(invalid="ignore", divide="ignore"):
-        scale = sv.sum(axis=1) / var_s  # tr(R K) = sum of singular values after the sign fix
+        scale = _sum9(R * cov.transpose(0, 2, 1)) / var_s  # tr(R K) / ||X_s||^2
     return scale, R, mu_s, mu_d, xs, xd
 
 

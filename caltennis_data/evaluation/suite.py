@@ -36,9 +36,17 @@ SCENE_COLUMNS = (
 
 
 def _bbox_height_px(joints: np.ndarray, camera: Camera) -> np.ndarray:
-    uv = camera.project(joints)
+    """Height (px) of the projected joints' bounding box; NaN when a joint is behind the camera."""
+    if camera.dist:
+        v = camera.project(joints)[..., 1]
+    else:  # distortion-free: only the image row is needed
+        R, t, K = camera.R_w2c, camera.t_w2c, camera.K
+        y = joints @ R[1] + t[1]
+        z = joints @ R[2] + t[2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v = np.where(z > 0, K[1, 1] * y / z + K[1, 2], np.nan)
     with np.errstate(invalid="ignore"):
-        return np.nanmax(uv[..., 1], axis=1) - np.nanmin(uv[..., 1], axis=1)
+        return v.max(axis=1) - v.min(axis=1)
 
 
 def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | JointSet,
