@@ -5,9 +5,9 @@ session, in a pytest temporary folder; see :mod:`caltennis_data.testing.sessions
 presets). Each is ``(recording_dir, truth_dir)``; the truth is read with
 :func:`caltennis_data.synth.load_truth`. Tests must not write into them (copy first).
 
-``small_recording``      4 cameras W_01 W_02 E_03 E_04, 640x360 @ 60 fps, 2.5 s, 2 players, hard court
+``small_recording``      4 cameras W_01 W_02 E_03 E_04, 640x360 @ 60 fps, 2.0 s, 2 players, hard court
 ``two_cam_recording``    2 cameras X1 X2, 640x360, 2.0 s, 1 player, clay
-``vfr_recording``        2 cameras, 640x360, 3.0 s, 2 players, VFR + dropped frames, +-50 ppm drift,
+``vfr_recording``        2 cameras, 640x360, 2.5 s, 2 players, VFR + dropped frames, +-50 ppm drift,
                          frame code in the top-left corner
 ``six_cam_recording``    6 cameras, 480x270, 1.5 s, 2 players, grass
 
@@ -32,7 +32,7 @@ def synth_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def small_recording(synth_cache):
-    """(recording_dir, truth_dir): 4 cameras, 640x360 @ 60 fps, 2.5 s, 2 players, hard court."""
+    """(recording_dir, truth_dir): 4 cameras, 640x360 @ 60 fps, 2.0 s, 2 players, hard court."""
     return small_session("small", root=synth_cache)
 
 
@@ -44,7 +44,7 @@ def two_cam_recording(synth_cache):
 
 @pytest.fixture(scope="session")
 def vfr_recording(synth_cache):
-    """(recording_dir, truth_dir): 2 cameras, VFR with drops, drift, frame code, 3 s."""
+    """(recording_dir, truth_dir): 2 cameras, VFR with drops, drift, frame code, 2.5 s."""
     return small_session("vfr", root=synth_cache)
 
 

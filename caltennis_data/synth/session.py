@@ -90,6 +90,19 @@ class SynthResult:
                 "timings_s": dict(self.timings_s)}
 
 
+def _aligned(img: np.ndarray, alignment: int = 64) -> np.ndarray:
+    """A copy of ``img`` whose buffer starts on an ``alignment``-byte boundary.
+
+    FFmpeg's RGB->YUV conversion takes different SIMD paths for differently aligned inputs and
+    rounds differently; fixed alignment keeps encoded output identical for identical frames.
+    """
+    buf = np.empty(img.nbytes + alignment, np.uint8)
+    off = (-buf.ctypes.data) % alignment
+    out = buf[off:off + img.nbytes].reshape(img.shape)
+    out[...] = img
+    return out
+
+
 def _check_args(cameras, seconds, players, surface, size, fps, codec, drift_ppm):
     if int(cameras) not in (2, 4, 6):
         raise UsageError(f"cameras must be 2, 4 or 6 (the protocol layouts), got {cameras}")
@@ -202,7 +215,7 @@ def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 
                                  "faces": [fb.to_dict() for fb in fboxes]})
                     if bar is not None:
                         bar.update(1)
-                    yield img
+                    yield _aligned(img)
 
             # audio: every hit, delayed by its distance to this camera
             onsets, dists = [], []
@@ -222,7 +235,7 @@ def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 
                                "com.apple.quicktime.model": phone[0], "com.apple.quicktime.software": phone[2]},
                 video_metadata={"com.apple.quicktime.camera.focal_length.35mm_equivalent": "24.00mm",
                                 "com.apple.quicktime.camera.lens_model": phone[1]},
-                creation_time=created, threads=2,
+                creation_time=created, threads=1,  # x264 with 2+ threads is not bit-reproducible here
             )
             videos[cam.camera_id] = path
             face_rows[cam.camera_id] = rows

@@ -8,9 +8,9 @@ an interrupted generation is redone, never reused half-written.
 
 Presets (``SMALL_PRESETS``):
 
-``"small"``       4 cameras (W_01, W_02, E_03, E_04), 640x360 at 60 fps, 2.5 s, 2 players, hard court
+``"small"``       4 cameras (W_01, W_02, E_03, E_04), 640x360 at 60 fps, 2.0 s, 2 players, hard court
 ``"two_cam"``     2 cameras (X1, X2), 640x360, 2.0 s, 1 player (ball machine), clay
-``"vfr"``         2 cameras, 640x360, 3.0 s, 2 players, VFR with dropped frames, +-50 ppm drift,
+``"vfr"``         2 cameras, 640x360, 2.5 s, 2 players, VFR with dropped frames, +-50 ppm drift,
                   frame code drawn
 ``"six_cam"``     6 cameras, 480x270, 1.5 s, 2 players, grass
 """
@@ -28,9 +28,9 @@ from typing import Any
 __all__ = ["SMALL_PRESETS", "small_session", "small_predictions", "cache_root"]
 
 SMALL_PRESETS: dict[str, dict[str, Any]] = {
-    "small": dict(cameras=4, seconds=2.5, players=2, surface="hard", size=(640, 360), fps=60, seed=0),
+    "small": dict(cameras=4, seconds=2.0, players=2, surface="hard", size=(640, 360), fps=60, seed=0),
     "two_cam": dict(cameras=2, seconds=2.0, players=1, surface="clay", size=(640, 360), fps=60, seed=1),
-    "vfr": dict(cameras=2, seconds=3.0, players=2, surface="hard", size=(640, 360), fps=60, vfr=True, drift_ppm=50.0,
+    "vfr": dict(cameras=2, seconds=2.5, players=2, surface="hard", size=(640, 360), fps=60, vfr=True, drift_ppm=50.0,
                 frame_code=True, seed=2),
     "six_cam": dict(cameras=6, seconds=1.5, players=2, surface="grass", size=(480, 270), fps=60, seed=3),
 }
