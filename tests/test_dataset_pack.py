@@ -360,7 +360,7 @@ def test_pts_not_increasing_in_the_dataset(packed, tmp_path):
     from caltennis_data.dataset.features import rows_to_table
 
     pq.write_table(rows_to_table("pts", t), f)
-    with pytest.raises(DatasetError, match="camera W_01: .*not strictly increasing at frame 11"):
+    with pytest.raises(DatasetError, match="camera W_01: .*timestamps not increasing at frame 11"):
         DatasetRoot(root).session(SID).pts_s("W_01")
 
 

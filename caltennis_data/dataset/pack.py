@@ -36,6 +36,7 @@ from caltennis_data import _version
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
 from caltennis_data.dataset.features import rows_to_table
+from caltennis_data.dataset.reader import check_pts
 from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.units import Pathlike
@@ -194,13 +195,7 @@ def _probe(path: Path, what: str) -> dict[str, Any]:
     pts = np.asarray(info.pts_s, dtype=np.float64)
     if pts.ndim != 1 or len(pts) == 0:
         raise DatasetError(f"{what}: {path} has no decodable video frames")
-    if not np.all(np.isfinite(pts)):
-        raise DatasetError(f"{what}: {path} has frames without a timestamp (PTS); re-export the video")
-    bad = np.flatnonzero(np.diff(pts) <= 0)
-    if len(bad):
-        i = int(bad[0])
-        raise DatasetError(f"{what}: {path} timestamps not increasing at frame {i + 1} ({pts[i]:.6f} s then "
-                           f"{pts[i + 1]:.6f} s); re-mux the video so PTS are strictly increasing")
+    check_pts(pts, what=what, source=path, fix="re-mux the video so PTS are strictly increasing")
     fps = float((len(pts) - 1) / (pts[-1] - pts[0])) if len(pts) > 1 else float(getattr(info, "fps", 0.0) or 0.0)
     return {"pts": pts, "codec": str(getattr(info, "codec", "") or ""), "width": int(info.width),
             "height": int(info.height), "fps": fps}

@@ -34,7 +34,7 @@ from caltennis_data.errors import DatasetError
 from caltennis_data.geometry import Camera
 from caltennis_data.units import Pathlike
 
-__all__ = ["DatasetRoot", "SessionView", "read_table", "read_pts"]
+__all__ = ["DatasetRoot", "SessionView", "read_table", "read_pts", "check_pts"]
 
 
 def read_table(path: Pathlike, table: str, *, what: str) -> list[dict[str, Any]]:
@@ -57,6 +57,22 @@ def read_table(path: Pathlike, table: str, *, what: str) -> list[dict[str, Any]]
     if missing:
         raise DatasetError(f"{what}: {path} lacks columns {sorted(missing)}; re-pack the session")
     return t.to_pylist()
+
+
+def check_pts(pts: np.ndarray, *, what: str, source: Any, fix: str) -> None:
+    """Raise :class:`DatasetError` unless ``pts`` (N,) is finite and strictly increasing.
+
+    The message names ``what`` (session/camera), ``source`` (the file), the first bad frame and
+    ``fix`` (what to do).
+    """
+    if not np.all(np.isfinite(pts)):
+        raise DatasetError(f"{what}: {source} has frames without a finite timestamp (PTS) from frame "
+                           f"{int(np.argmin(np.isfinite(pts)))}; {fix}")
+    bad = np.flatnonzero(np.diff(pts) <= 0)
+    if len(bad):
+        i = int(bad[0])
+        raise DatasetError(f"{what}: {source} timestamps not increasing at frame {i + 1} ({pts[i]:.6f} s then "
+                           f"{pts[i + 1]:.6f} s); {fix}")
 
 
 def read_pts(path: Pathlike, *, what: str) -> np.ndarray:
@@ -82,13 +98,7 @@ def read_pts(path: Pathlike, *, what: str) -> np.ndarray:
         raise DatasetError(f"{what}: {rows_path} has no frames")
     if not np.array_equal(idx, np.arange(len(pts))):
         raise DatasetError(f"{what}: {rows_path} frame_index is not 0..{len(pts) - 1}; re-pack the session")
-    if not np.all(np.isfinite(pts)):
-        raise DatasetError(f"{what}: {rows_path} has non-finite PTS at frame {int(np.argmin(np.isfinite(pts)))}")
-    bad = np.flatnonzero(np.diff(pts) <= 0)
-    if len(bad):
-        i = int(bad[0])
-        raise DatasetError(f"{what}: {rows_path} PTS not strictly increasing at frame {i + 1} "
-                           f"({pts[i]:.6f} s then {pts[i + 1]:.6f} s); re-pack the session")
+    check_pts(pts, what=what, source=rows_path, fix="re-pack the session")
     pts.setflags(write=False)
     return pts
 

@@ -64,6 +64,7 @@ def make_recording(
     anonymized: bool = True,
     split: str = "train",
     gop: int = 8,
+    crf: int = 20,
     seed: int = 0,
 ) -> RecordingTruth:
     """Write a recording folder with frame-coded videos and known truth.
@@ -83,6 +84,7 @@ def make_recording(
             ``<camera>.verify.json``.
         split: The split written to ``session.json``.
         gop: Keyframe interval of the videos.
+        crf: Encoder quality (x264 CRF).
         seed: Texture seed.
     """
     out = Path(out_dir)
@@ -96,7 +98,8 @@ def make_recording(
     for i, cam_id in enumerate(cameras):
         kw = dict((vfr or {}).get(cam_id, {}))
         pts, _ = vfr_pts(counts[i], fps, **kw)
-        video = make_test_video(out / f"{cam_id}.mov", pts_s=pts, width=w, height=h, fps=fps, gop=gop, seed=seed + i)
+        video = make_test_video(out / f"{cam_id}.mov", pts_s=pts, width=w, height=h, fps=fps, gop=gop, crf=crf,
+                                seed=seed + i)
         pts_all[cam_id] = np.asarray(video.pts_s)
         cam = camera_for(cam_id, w, h, seed=seed + i)
         cam = cam.with_intrinsics(cam.K, (0.01 * (i + 1), -0.002, 0.0, 0.0, 0.0))
