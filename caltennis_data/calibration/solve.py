@@ -29,7 +29,8 @@ from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 from caltennis_data.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
-__all__ = ["SolveResult", "refine_camera", "keypoint_lines", "coverage", "refine_from_points"]
+__all__ = ["SolveResult", "refine_camera", "keypoint_lines", "coverage", "refine_from_points", "net_tape_segments",
+           "NET_TAPE_CENTRE_BELOW_TOP"]
 
 
 @dataclass(frozen=True)
@@ -94,7 +95,8 @@ def _rot(r: np.ndarray) -> np.ndarray:
 def _camera(params: np.ndarray, K0: np.ndarray, width: int, height: int, fit_k1: bool, camera_id: str) -> Camera:
     R = axis_angle_to_matrix(params[:3])
     f = K0[0, 0] * params[6]
-    K = np.array([[f, 0, K0[0, 2]], [0, f, K0[1, 2]], [0, 0, 1.0]])
+    dcx, dcy = (params[8], params[9]) if len(params) >= 10 else (0.0, 0.0)
+    K = np.array([[f, 0, K0[0, 2] + dcx], [0, f, K0[1, 2] + dcy], [0, 0, 1.0]])
     dist = (float(params[7]), 0.0, 0.0, 0.0, 0.0) if fit_k1 else ()
     return Camera(K=K, R_w2c=R, t_w2c=params[3:6], width=width, height=height, dist=dist, camera_id=camera_id)
 
@@ -108,7 +110,7 @@ def _project(params: np.ndarray, K0: np.ndarray, X: np.ndarray, fit_k1: bool) ->
     if fit_k1:
         xy = xy * (1 + params[7] * (xy ** 2).sum(1))[:, None]
     f = K0[0, 0] * params[6]
-    uv = xy * f + K0[:2, 2]
+    uv = xy * f + K0[:2, 2] + params[8:10]
     uv[pc[:, 2] <= 0] = np.nan
     return uv
 
@@ -214,7 +216,9 @@ def coverage(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT, 
 def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court: CourtModel = COURT,
                   focal_bounds: tuple[float, float] = (0.8, 1.2), fit_k1: bool = False,
                   bands_px: tuple[float, ...] | None = None, max_pixels: int = 6000,
-                  extra_points: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0) -> SolveResult:
+                  extra_points: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0,
+                  fit_principal_point: bool = True, pp_sigma_rel: float = 0.01, pp_bound_rel: float = 0.03,
+                  min_tape_pixels: int = 60) -> SolveResult:
     """Refine ``init`` against all line evidence (see the module docstring).
 
     Args:
@@ -228,6 +232,11 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         max_pixels: Use at most this many line pixels (random subset).
         extra_points: Optional (world (M, 3), pixels (M, 2)) correspondences, e.g. net-post tops.
         seed: Seed of the pixel subset.
+        fit_principal_point: Refine the principal point when the net tape (off the ground plane) is
+            seen by at least ``min_tape_pixels`` line pixels; one planar view alone cannot fix it.
+        pp_sigma_rel: Standard deviation of its prior about the image centre, times the width.
+        pp_bound_rel: Its bound about the image centre, times the width.
+        min_tape_pixels: See ``fit_principal_point``.
     """
     W, H = evidence.width, evidence.height
     scale = W / 1920.0
@@ -239,41 +248,55 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         pts, wts = pts[sel], wts[sel]
     names = [ln.name for ln in court.lines]
     ends = np.stack([np.stack([np.asarray(ln.start), np.asarray(ln.end)]) for ln in court.lines])
+    n_ground = len(names)
+    tape = net_tape_segments(court)
+    names = names + ["net_tape_left", "net_tape_right"]
+    ends = np.concatenate([ends, tape])
     kp_lines = keypoint_lines(court)
     kp_names = list(kp_lines)
     kp_world = court.keypoints(kp_names)
     f0 = K0[0, 0]
-    cx, cy = K0[0, 2], K0[1, 2]
     r0 = matrix_to_axis_angle(init.R_w2c)
     k1_0 = float(init.dist[0]) if (fit_k1 and init.dist) else 0.0
     ratio0 = float(np.clip(init.focal_px / f0, focal_bounds[0] + 1e-6, focal_bounds[1] - 1e-6))
-    x = np.concatenate([r0, init.t_w2c, [ratio0], [k1_0] if fit_k1 else []])
-    lo = np.full(len(x), -np.inf)
-    hi = np.full(len(x), np.inf)
-    lo[6], hi[6] = focal_bounds
-    if fit_k1:
-        lo[7], hi[7] = -0.5, 0.5
+    pp0 = init.K[:2, 2] - K0[:2, 2]
+    # Full parameter vector: rotvec (3), t (3), f / f0, k1, principal-point offset (2, px).
+    x = np.concatenate([r0, init.t_w2c, [ratio0, k1_0], pp0])
+    lo_full = np.full(10, -np.inf)
+    hi_full = np.full(10, np.inf)
+    lo_full[6], hi_full[6] = focal_bounds
+    lo_full[7], hi_full[7] = -0.5, 0.5
+    pp_max = pp_bound_rel * W
+    lo_full[8:10], hi_full[8:10] = -pp_max, pp_max
+    free = list(range(7)) + ([7] if fit_k1 else [])
+    sigma_pp = pp_sigma_rel * W
     f_scale = max(0.75, 1.0 * scale)
     obs_kp: dict[str, np.ndarray] = {}
     assign = np.full(len(pts), -1)
     for it, band in enumerate(bands):
         f = f0 * x[6]
-        k1 = x[7] if fit_k1 else 0.0
-        q = _undistort_norm(pts, f, cx, cy, k1)
+        cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
+        q = _undistort_norm(pts, f, cx, cy, x[7])
         lines_n, seg_ends, valid = _model_segments_norm(x, ends)
         assign, _ = _associate(q, lines_n, seg_ends, valid, f, band)
-        obs_kp = _observed_keypoints(q, assign, names, kp_lines, f, cx, cy, k1, W, H)
+        obs_kp = _observed_keypoints(q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx, cy, x[7], W,
+                                     H)
         use = assign >= 0
         if use.sum() < 20:
             break
+        # The principal point is observable only with off-plane evidence (the net tape).
+        n_tape = int((assign >= n_ground).sum())
+        fp_free = free + ([8, 9] if (fit_principal_point and n_tape >= min_tape_pixels) else [])
         p_use, w_use, a_use = pts[use], wts[use], assign[use]
         kp_idx = [kp_names.index(k) for k in obs_kp]
         kp_obs = np.array([obs_kp[k] for k in obs_kp]).reshape(-1, 2)
+        template = x.copy()
 
-        def residuals(p: np.ndarray) -> np.ndarray:
+        def residuals(pf: np.ndarray) -> np.ndarray:
+            p = template.copy()
+            p[fp_free] = pf
             fp = f0 * p[6]
-            k1p = p[7] if fit_k1 else 0.0
-            qq = _undistort_norm(p_use, fp, cx, cy, k1p)
+            qq = _undistort_norm(p_use, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
             ln, _, _ = _model_segments_norm(p, ends)
             lsel = ln[a_use]
             r_line = (qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)
@@ -284,22 +307,22 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             if extra_points is not None:
                 r_ex = (_project(p, K0, extra_points[0], fit_k1) - extra_points[1]).ravel()
                 parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
-            if fit_k1:
-                parts.append(np.array([p[7] * 2.0]))  # weak pull of k1 towards 0
+            parts.append(np.array([p[7] * 2.0, p[8] / sigma_pp, p[9] / sigma_pp]))  # weak priors
             return np.concatenate(parts)
 
-        x0 = np.clip(x, lo + 1e-9, hi - 1e-9)
-        sol = least_squares(residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=f_scale, method="trf",
-                            x_scale="jac", tr_solver="lsmr",
+        x0 = np.clip(x[fp_free], lo_full[fp_free] + 1e-9, hi_full[fp_free] - 1e-9)
+        sol = least_squares(residuals, x0, bounds=(lo_full[fp_free], hi_full[fp_free]), loss="soft_l1",
+                            f_scale=f_scale, method="trf", x_scale="jac", tr_solver="lsmr",
                             max_nfev=40 if it < len(bands) - 1 else 100)
-        x = sol.x
+        x = template.copy()
+        x[fp_free] = sol.x
     cam = _camera(x, K0, W, H, fit_k1, init.camera_id)
     f = f0 * x[6]
-    k1 = x[7] if fit_k1 else 0.0
-    q = _undistort_norm(pts, f, cx, cy, k1)
+    cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
+    q = _undistort_norm(pts, f, cx, cy, x[7])
     lines_n, seg_ends, valid = _model_segments_norm(x, ends)
     assign, dist = _associate(q, lines_n, seg_ends, valid, f, bands[-1])
-    obs_kp = _observed_keypoints(q, assign, names, kp_lines, f, cx, cy, k1, W, H)
+    obs_kp = _observed_keypoints(q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx, cy, x[7], W, H)
     if obs_kp:
         proj = cam.project(court.keypoints(list(obs_kp)))
         err = np.linalg.norm(proj - np.array(list(obs_kp.values())), axis=1)
@@ -309,7 +332,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     use = assign >= 0
     line_rmse = float(np.sqrt(np.mean(dist[use] ** 2))) if use.any() else float("nan")
     counts = np.bincount(assign[use], minlength=len(names))
-    used = tuple(n for n, c in zip(names, counts) if c >= 15)
+    used = tuple(n for n, c in zip(names[:n_ground], counts[:n_ground]) if c >= 15)
     cov, explained, score = coverage(cam, evidence, court)
     ratio = float(x[6])
     at_bound = ratio <= focal_bounds[0] + 1e-3 or ratio >= focal_bounds[1] - 1e-3
@@ -318,12 +341,27 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
                        keypoints={k: tuple(map(float, v)) for k, v in obs_kp.items()}, lines_used=used)
 
 
+#: Height of the net tape's centreline below the net top (the tape is 5-6.35 cm tall; ITF Rule 3).
+NET_TAPE_CENTRE_BELOW_TOP = 0.03
+
+
+def net_tape_segments(court: CourtModel = COURT) -> np.ndarray:
+    """The net tape's centreline as two straight 3D segments (post to centre strap), (2, 2, 3).
+
+    The net top sags linearly from the posts to the centre strap (``CourtModel.net_polyline``),
+    so each half is a straight line in space, off the ground plane.
+    """
+    top = court.net_polyline(3)
+    top = top - np.array([0.0, 0.0, NET_TAPE_CENTRE_BELOW_TOP])
+    return np.stack([np.stack([top[0], top[1]]), np.stack([top[1], top[2]])])
+
+
 def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_lines: dict, f: float, cx: float,
                         cy: float, k1: float, W: int, H: int, min_pixels: int = 15,
-                        min_sin: float = 0.17) -> dict[str, np.ndarray]:
+                        min_sin: float = 0.1) -> dict[str, np.ndarray]:
     """Intersections of fitted image lines at court keypoints (pixels, distorted), inside the image.
 
-    Only where the two lines cross at more than ~10 degrees (``min_sin``) in the image.
+    Only where the two lines cross at more than ~6 degrees (``min_sin``) in the image.
     """
     fitted: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for j, name in enumerate(names):
@@ -385,7 +423,7 @@ def refine_from_points(world: np.ndarray, pixels: np.ndarray, K0: np.ndarray, wi
     x0 = np.concatenate([matrix_to_axis_angle(R0), t0, [ratio0]])
 
     def residuals(p: np.ndarray) -> np.ndarray:
-        return (_camera(np.concatenate([p, [0.0]]) if len(p) == 7 else p, K0, width, height, False, camera_id)
+        return (_camera(np.concatenate([p, [0.0, 0.0, 0.0]]), K0, width, height, False, camera_id)
                 .project(world) - pixels).ravel()
 
     if fit_focal and len(world) >= 5:
@@ -398,6 +436,6 @@ def refine_from_points(world: np.ndarray, pixels: np.ndarray, K0: np.ndarray, wi
         sol = least_squares(lambda p: np.nan_to_num(residuals(np.concatenate([p, [ratio0]])), nan=1e4), x0[:6],
                             method="lm")
         x = np.concatenate([sol.x, [ratio0]])
-    cam = _camera(np.concatenate([x, [0.0]]), K0, width, height, False, camera_id)
+    cam = _camera(np.concatenate([x, [0.0, 0.0, 0.0]]), K0, width, height, False, camera_id)
     err = np.linalg.norm(cam.project(world) - pixels, axis=1)
     return cam, float(np.sqrt(np.mean(err ** 2))), float(x[6])
