@@ -307,19 +307,25 @@ class MultiViewClipDataset(Dataset):
         d["_executor"], d["_executor_pid"] = None, None
         return d
 
-    def _decode_view(self, s: SessionView, cam: str, fi: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    #: Frames asked of a reader per call: bounds the decoder's temporary copies (the backend keeps
+    #: decoding forward across calls, so chunking costs no extra seeks).
+    DECODE_CHUNK = 32
+
+    def _decode_view(self, s: SessionView, cam: str, fi: np.ndarray, valid: np.ndarray, out: np.ndarray) -> None:
+        """Decode one view's frames straight into ``out`` ([T, H, W, 3] or [T, 3, H, W], zeroed)."""
+        path = s.video_path(cam)  # checked even when no frame is needed: a missing file is an error
         uniq = np.unique(fi[valid])
         w, h = self.size if self.size is not None else (s.videos[cam]["width"], s.videos[cam]["height"])
-        out = np.zeros((len(fi), h, w, 3), np.uint8)
-        path = s.video_path(cam)  # checked even when no frame is needed: a missing file is an error
-        if len(uniq) == 0:
-            return out
-        frames = self.pool.get_frames(path, uniq)
-        if frames.shape != (len(uniq), h, w, 3):
-            raise DatasetError(f"session {s.session_id} camera {cam}: decoder returned {frames.shape} for "
-                               f"{len(uniq)} frames of {w}x{h} from {path}")
-        out[valid] = frames[np.searchsorted(uniq, fi[valid])]
-        return out
+        slots = {int(k): np.flatnonzero(fi == k) for k in uniq}
+        for c0 in range(0, len(uniq), self.DECODE_CHUNK):
+            chunk = uniq[c0 : c0 + self.DECODE_CHUNK]
+            frames = self.pool.get_frames(path, chunk)
+            if frames.shape != (len(chunk), h, w, 3):
+                raise DatasetError(f"session {s.session_id} camera {cam}: decoder returned {frames.shape} for "
+                                   f"{len(chunk)} frames of {w}x{h} from {path}")
+            for k, frame in zip(chunk.tolist(), frames):
+                for j in slots[k]:
+                    out[j] = frame.transpose(2, 0, 1) if self.channels_first else frame
 
     def __getitem__(self, index: int) -> dict[str, Any]:
         return self._decode(self.clip_info(index))
@@ -341,15 +347,13 @@ class MultiViewClipDataset(Dataset):
             raise ValueError(f"max_open_videos={self.pool.max_open} is less than the {len(jobs)} views of a clip; "
                              "raise it (the views of one clip are open at the same time)")
         ex = self._pool_executor(len(jobs))
-        frames = np.zeros((len(cams), self.num_frames, h, w, 3), np.uint8)
-        args = [(s, c, info["frame_indices"][v], info["valid"][v]) for v, c in jobs]
+        shape = (len(cams), self.num_frames) + ((3, h, w) if self.channels_first else (h, w, 3))
+        frames = np.zeros(shape, np.uint8)  # the only full-size buffer: views decode into it
+        args = [(s, c, info["frame_indices"][v], info["valid"][v], frames[v]) for v, c in jobs]
         results = ex.map(lambda a: self._decode_view(*a), args) if ex is not None else map(
             lambda a: self._decode_view(*a), args)
-        for (v, _), arr in zip(jobs, results):
-            frames[v] = arr
+        list(results)  # re-raise the first error of any view
         t = torch.from_numpy(frames)
-        if self.channels_first:
-            t = t.permute(0, 1, 4, 2, 3).contiguous()
         calib = self._calibration(s, cams, present)
         item: dict[str, Any] = {"frames": t}
         for k in ("valid", "timestamps", "query_times", "frame_indices", "view_present"):
