@@ -143,3 +143,11 @@ def test_cli_sync_source_file(packed, tmp_path):
     # ModelA is the truth: with the right offsets its MPJPE median is < 5 mm (test_cli_two_models);
     # 0.25 s of clock error on one camera compares different instants of the motion
     assert c["mpjpe_mm"]["median"] > 20
+
+
+def test_evaluate_named_folders_and_out_dir(packed, tmp_path):
+    tmp, root, sess, dirs = packed
+    res = evaluate(root, {"first": dirs["ModelA"], "second": dirs["ModelB"]}, out_dir=tmp_path / "ev")
+    assert res.models == ["first", "second"]
+    summary = json.loads((tmp_path / "ev" / "summary.json").read_text())
+    assert set(summary["models"]) == {"first", "second"}

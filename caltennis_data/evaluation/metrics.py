@@ -28,7 +28,7 @@ and in ``docs/evaluation.md``).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from itertools import combinations
 from typing import Any, Sequence
 

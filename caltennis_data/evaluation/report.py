@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from caltennis_data.evaluation.pipeline import SHAPE_METRICS, SUMMARY_METRICS, EvaluationResult
+from caltennis_data.evaluation.result import SHAPE_METRICS, SUMMARY_METRICS, EvaluationResult
 from caltennis_data.units import Pathlike
 
 __all__ = ["write_report", "plot_report"]
