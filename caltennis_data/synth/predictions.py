@@ -29,7 +29,8 @@ Error terms (parameters of :class:`PredictionProfile`, all in metres / seconds):
 ``id_switches_per_min``, ``breaks_per_min``, ``missing_frac``
     Identity switches (two tracks swap ids from a random frame on), trajectory breaks (0.1-0.5 s
     gap, then a new track id) and randomly missing frames; players whose pelvis is outside the
-    image are not reported when ``drop_out_of_view``.
+    image are not reported when ``drop_out_of_view``; with ``renumber_tracks`` the model's
+    track ids are a random numbering from 1 (else track id = player index).
 
 Profiles (:data:`PREDICTION_PROFILES`):
 
@@ -79,6 +80,7 @@ class PredictionProfile:
     breaks_per_min: float = 0.0
     missing_frac: float = 0.0
     drop_out_of_view: bool = False
+    renumber_tracks: bool = False
 
     def to_dict(self) -> dict:
         return {"type": "caltennis.synth_prediction_profile", **asdict(self)}
@@ -87,7 +89,7 @@ class PredictionProfile:
 _REALISTIC = PredictionProfile(
     "realistic", depth_bias_rel=0.05, depth_drift_rel=0.03, depth_power=1.0, jitter_m=0.006, extremity_m=0.03,
     shape_bias_rel=0.03, float_bias_m=0.03, float_drift_m=0.015, id_switches_per_min=1.0, breaks_per_min=1.5,
-    missing_frac=0.02, drop_out_of_view=True)
+    missing_frac=0.02, drop_out_of_view=True, renumber_tracks=True)
 
 #: name -> profile
 PREDICTION_PROFILES: Mapping[str, PredictionProfile] = {
@@ -141,7 +143,7 @@ def predictions_for_camera(truth: Truth, camera_id: str, profile: PredictionProf
     track_of = np.tile(np.arange(P)[:, None], (1, N))  # (P, N) track id per player per frame
     rng_tracks = np.random.default_rng([seed, cam_index, 0x1D])
     keep = np.ones((P, N), bool)
-    if profile.name != "perfect":
+    if profile.renumber_tracks:
         perm = rng_tracks.permutation(P) + 1  # models number people from 1 in their own order
         track_of = np.tile(perm[:, None], (1, N))
     duration_min = max((st[-1] - st[0]) / 60.0, 1e-9)
@@ -189,7 +191,7 @@ def predictions_for_camera(truth: Truth, camera_id: str, profile: PredictionProf
         if profile.jitter_m:
             out = out + rng.normal(0, profile.jitter_m, out.shape)
         conf = np.ones((N, 24))
-        if profile.name != "perfect":
+        if profile.extremity_m or profile.depth_bias_rel or profile.depth_drift_rel:
             conf[:, _HANDS] = 0.6
             conf[:, _FEET] = 0.7
             conf = np.clip(conf - 0.01 * np.abs(dz)[:, None], 0.05, 1.0)
