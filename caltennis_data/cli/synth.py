@@ -35,6 +35,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--frame-code", action="store_true", help="draw each frame's index in its corner")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--truth", metavar="TRUTH_DIR", default=None, help="truth folder (default OUT_DIR-truth)")
+    p.add_argument("--workers", type=int, default=1, help="cameras rendered in parallel processes (default 1)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run_synth)
 
@@ -62,7 +63,7 @@ def _run_synth(args: argparse.Namespace) -> int:
     res = synthesize_session(args.out_dir, cameras=args.cameras, seconds=args.seconds, players=args.players,
                              surface=args.surface, size=args.size, fps=args.fps, codec=args.codec, vfr=args.vfr,
                              drift_ppm=args.drift_ppm, frame_code=args.frame_code, seed=args.seed,
-                             truth_dir=args.truth, progress=not args.json)
+                             truth_dir=args.truth, progress=not args.json, workers=args.workers)
     if args.json:
         print_json(res.to_dict())
     else:

@@ -90,6 +90,44 @@ class SynthResult:
                 "timings_s": dict(self.timings_s)}
 
 
+def _render_camera(job: dict, on_frame=None) -> tuple[str, Path, list[dict], float]:
+    """Render, encode and write one camera's video; returns (camera id, path, face rows, seconds)."""
+    tc = time.perf_counter()
+    cam, tm, phone, motion, seed, k = job["cam"], job["tm"], job["phone"], job["motion"], job["seed"], job["k"]
+    bg = render_background(cam, job["surface"], seed=seed)
+    renderer = FrameRenderer(cam, bg, job["shapes"], job["styles"], face_textures(),
+                             noise_sigma=2.0 if job["noise"] else 0.0, seed=seed * 31 + k)
+    rows: list[dict] = []
+
+    def frames():
+        for i, (pts, s) in enumerate(zip(tm.pts_s, tm.session_time_s)):
+            j = interpolate(motion.time_s, motion.joints, s, axis=1)
+            fd = interpolate(motion.time_s, motion.face_dir, s, axis=1)
+            rk = interpolate(motion.time_s, motion.racket, s, axis=1)
+            ball = interpolate(motion.time_s, motion.ball, s)
+            img, fboxes = renderer.render(j, fd, rk, ball, np.random.default_rng([seed, k, i]), noise=job["noise"])
+            if job["frame_code"]:
+                draw_frame_code(img, i)
+            rows.append({"frame_index": i, "pts_s": float(pts), "session_time_s": float(s),
+                         "faces": [fb.to_dict() for fb in fboxes]})
+            if on_frame is not None:
+                on_frame(1)
+            yield _aligned(img)
+
+    duration = float(tm.pts_s[-1]) + 1.0 / job["fps"]
+    audio = synthesize_audio(duration, job["onsets"], job["dists"], np.random.default_rng([seed, k, 0xA0D]))
+    path = job["out"] / f"{cam.camera_id}.mov"
+    write_video(
+        path, frames(), tm.pts_s, codec=job["codec"], crf=job["crf"], audio=audio, audio_rate=AUDIO_RATE,
+        file_metadata={"com.apple.quicktime.creationdate": tm.creationdate, "com.apple.quicktime.make": "Apple",
+                       "com.apple.quicktime.model": phone[0], "com.apple.quicktime.software": phone[2]},
+        video_metadata={"com.apple.quicktime.camera.focal_length.35mm_equivalent": "24.00mm",
+                        "com.apple.quicktime.camera.lens_model": phone[1]},
+        creation_time=datetime.fromtimestamp(tm.creation_s, timezone.utc), threads=1,
+    )
+    return cam.camera_id, path, rows, time.perf_counter() - tc
+
+
 def _aligned(img: np.ndarray, alignment: int = 64) -> np.ndarray:
     """A copy of ``img`` whose buffer starts on an ``alignment``-byte boundary.
 
@@ -127,7 +165,7 @@ def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 
                        surface: str = "hard", size: tuple[int, int] = (1920, 1080), fps: float = 60,
                        codec: str = "h264", vfr: bool = False, drift_ppm: float = 0.0, frame_code: bool = False,
                        seed: int = 0, truth_dir: Pathlike | None = None, progress: bool = True,
-                       noise: bool = True, crf: int = 20) -> SynthResult:
+                       noise: bool = True, crf: int = 20, workers: int = 1) -> SynthResult:
     """Generate a synthetic recording folder and its truth sidecar.
 
     Args:
@@ -148,6 +186,8 @@ def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 
         progress: Show a progress bar on stderr.
         noise: Add sensor noise (False for geometry tests).
         crf: Encoder quality (x264/x265 constant rate factor).
+        workers: Cameras rendered in parallel processes (1 = in this process). The output does
+            not depend on it.
 
     Returns:
         A :class:`SynthResult`.
@@ -193,53 +233,34 @@ def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 
     videos: dict[str, Path] = {}
     face_rows: dict[str, list[dict]] = {}
     hit_cams: list[dict] = [{} for _ in motion.hits]
+    jobs = []
+    for k, (cam, tm, phone) in enumerate(zip(cams, timing, phones)):
+        # audio: every hit, delayed by its distance to this camera
+        onsets, dists = [], []
+        for h, hit in enumerate(motion.hits):
+            arr_pts, delay = hit_arrival_pts(hit.time_s, np.array(hit.position), cam.centre, tm.offset_s, tm.drift_ppm)
+            onsets.append(arr_pts)
+            dists.append(delay * 343.0)
+            hit_cams[h][cam.camera_id] = {"delay_s": delay, "arrival_session_s": hit.time_s + delay,
+                                          "arrival_pts_s": arr_pts}
+        jobs.append(dict(k=k, cam=cam, tm=tm, phone=phone, onsets=onsets, dists=dists, out=out, surface=surface,
+                         seed=int(seed), noise=noise, frame_code=frame_code, codec=codec, crf=crf, fps=fps,
+                         shapes=shapes, styles=styles, motion=motion))
+    workers = max(1, min(int(workers or 1), len(jobs)))
     try:
-        for k, (cam, tm, phone) in enumerate(zip(cams, timing, phones)):
-            tc = time.perf_counter()
-            bg = render_background(cam, surface, seed=int(seed))
-            renderer = FrameRenderer(cam, bg, shapes, styles, faces, noise_sigma=2.0 if noise else 0.0,
-                                     seed=int(seed) * 31 + k)
-            rows: list[dict] = []
-            st = tm.session_time_s
+        if workers == 1:
+            for job in jobs:
+                cid, path, rows, secs = _render_camera(job, bar.update if bar is not None else None)
+                videos[cid], face_rows[cid], timings[f"render_encode:{cid}"] = path, rows, secs
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
 
-            def frames(cam=cam, tm=tm, renderer=renderer, rows=rows, st=st, k=k):
-                for i, (pts, s) in enumerate(zip(tm.pts_s, st)):
-                    j = interpolate(motion.time_s, motion.joints, s, axis=1)
-                    fd = interpolate(motion.time_s, motion.face_dir, s, axis=1)
-                    rk = interpolate(motion.time_s, motion.racket, s, axis=1)
-                    ball = interpolate(motion.time_s, motion.ball, s)
-                    img, fboxes = renderer.render(j, fd, rk, ball, np.random.default_rng([int(seed), k, i]), noise=noise)
-                    if frame_code:
-                        draw_frame_code(img, i)
-                    rows.append({"frame_index": i, "pts_s": float(pts), "session_time_s": float(s),
-                                 "faces": [fb.to_dict() for fb in fboxes]})
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+                for cid, path, rows, secs in pool.map(_render_camera, jobs):
+                    videos[cid], face_rows[cid], timings[f"render_encode:{cid}"] = path, rows, secs
                     if bar is not None:
-                        bar.update(1)
-                    yield _aligned(img)
-
-            # audio: every hit, delayed by its distance to this camera
-            onsets, dists = [], []
-            for h, hit in enumerate(motion.hits):
-                arr_pts, delay = hit_arrival_pts(hit.time_s, np.array(hit.position), cam.centre, tm.offset_s, tm.drift_ppm)
-                onsets.append(arr_pts)
-                dists.append(delay * 343.0)
-                hit_cams[h][cam.camera_id] = {"delay_s": delay, "arrival_session_s": hit.time_s + delay,
-                                              "arrival_pts_s": arr_pts}
-            duration = float(tm.pts_s[-1]) + 1.0 / fps
-            audio = synthesize_audio(duration, onsets, dists, np.random.default_rng([int(seed), k, 0xA0D]))
-            created = datetime.fromtimestamp(tm.creation_s, timezone.utc)
-            path = out / f"{cam.camera_id}.mov"
-            write_video(
-                path, frames(), tm.pts_s, codec=codec, crf=crf, audio=audio, audio_rate=AUDIO_RATE,
-                file_metadata={"com.apple.quicktime.creationdate": tm.creationdate, "com.apple.quicktime.make": "Apple",
-                               "com.apple.quicktime.model": phone[0], "com.apple.quicktime.software": phone[2]},
-                video_metadata={"com.apple.quicktime.camera.focal_length.35mm_equivalent": "24.00mm",
-                                "com.apple.quicktime.camera.lens_model": phone[1]},
-                creation_time=created, threads=1,  # x264 with 2+ threads is not bit-reproducible here
-            )
-            videos[cam.camera_id] = path
-            face_rows[cam.camera_id] = rows
-            timings[f"render_encode:{cam.camera_id}"] = time.perf_counter() - tc
+                        bar.update(len(rows))
     finally:
         if bar is not None:
             bar.close()
