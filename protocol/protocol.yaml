@@ -54,8 +54,8 @@ sync:
   min_confidence: 0.5           # a camera's sync confidence below -> SYNC_CONFIDENCE_LOW
   max_drift_ppm: 200.0          # |drift| above -> SYNC_DRIFT_HIGH (phone clocks drift ~10-50 ppm)
 
-# Each half-court a layout films must be in view of >= min_cameras calibrated cameras, each
-# seeing >= min_fraction of its ground area (sampled on a 0.5 m grid) -> else COVERAGE_INSUFFICIENT.
+# Each half-court a layout films: >= min_fraction of its ground area (sampled on a 0.5 m grid)
+# must be in view of >= min_cameras calibrated cameras at once -> else COVERAGE_INSUFFICIENT.
 coverage:
   min_cameras: 2
   min_fraction: 0.8

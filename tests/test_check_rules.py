@@ -336,7 +336,11 @@ def test_camera_turned_away_loses_coverage(rec):
     write_layout_calibration(rec, "X1", aim_offset_m=(0.0, -12.5, 0.0))
     r = check(rec)
     assert problems(r) == {"CAMERA_HEADING_OUT_OF_SPEC": ["X1"], "COVERAGE_INSUFFICIENT": [None]}
-    assert r.cameras["X1"]["half_court_visible"]["near"] < 0.8
+    seen_by_x1 = r.cameras["X1"]["half_court_visible"]["near"]
+    assert seen_by_x1 < 0.8 and r.cameras["X2"]["half_court_visible"]["near"] == 1.0
+    # X2 sees all of it, so the area seen by both is what X1 sees
+    cov = next(f for f in r.findings if f.code == "COVERAGE_INSUFFICIENT")
+    assert cov.measured == pytest.approx(seen_by_x1, abs=1e-3) and cov.expected == 0.8
 
 
 @pytest.mark.parametrize("rmse,code", [(3.0, "CALIB_REPROJ_ERROR_HIGH"), (1.7, "CALIB_REPROJ_ERROR_ELEVATED")])

@@ -202,8 +202,8 @@ _ROWS: tuple[CodeInfo, ...] = (
              "The camera points further away from the layout's aim point than the tolerance.",
              "Aim the phone at the centre of its half-court (GUIDE.md) and check the framing."),
     CodeInfo("COVERAGE_INSUFFICIENT", "calibration", "error",
-             "A half-court the layout films is seen (with enough of its area in view) by fewer than two cameras, "
-             "so 3D triangulation there is impossible.",
+             "Too little of a half-court the layout films is in view of at least two cameras at once "
+             "(overlap), so 3D triangulation there is impossible.",
              "Re-aim the cameras so every covered half-court is in full view of at least two of them."),
     # -- sync -------------------------------------------------------------------------------------
     CodeInfo("SYNC_MISSING", "sync", "warning",

@@ -26,7 +26,7 @@ from caltennis_data.protocol.checks.video import probe_field
 from caltennis_data.protocol.context import CheckContext, optional_module
 from caltennis_data.protocol.findings import Finding, make_finding
 
-__all__ = ["half_court_visibility", "heading_of"]
+__all__ = ["half_court_grid", "half_court_visibility", "heading_of"]
 
 
 def heading_of(camera) -> float:
@@ -35,19 +35,18 @@ def heading_of(camera) -> float:
     return float(math.atan2(axis[1], axis[0]))
 
 
-def half_court_visibility(camera, half: str, spacing_m: float = 0.5) -> float:
-    """Fraction of the ``half`` ("near"/"far") doubles half-court's ground area inside the image.
-
-    The half-court is sampled on a ``spacing_m`` grid (cell centres).
-    """
+def half_court_grid(half: str, spacing_m: float = 0.5) -> np.ndarray:
+    """Ground points (N, 3) on a ``spacing_m`` grid (cell centres) over the doubles half-court."""
     poly = COURT.half_court_polygon(half)
     x0, x1 = poly[:, 0].min(), poly[:, 0].max()
     y0, y1 = poly[:, 1].min(), poly[:, 1].max()
-    xs = np.arange(x0 + spacing_m / 2, x1, spacing_m)
-    ys = np.arange(y0 + spacing_m / 2, y1, spacing_m)
-    gx, gy = np.meshgrid(xs, ys)
-    pts = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
-    return float(np.mean(camera.sees(pts)))
+    gx, gy = np.meshgrid(np.arange(x0 + spacing_m / 2, x1, spacing_m), np.arange(y0 + spacing_m / 2, y1, spacing_m))
+    return np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
+
+
+def half_court_visibility(camera, half: str, spacing_m: float = 0.5) -> float:
+    """Fraction of the ``half`` ("near"/"far") doubles half-court's ground area inside the image."""
+    return float(np.mean(camera.sees(half_court_grid(half, spacing_m))))
 
 
 def _load_calibrations(ctx: CheckContext, cams: list[str]) -> Iterator[Finding]:
@@ -205,24 +204,28 @@ def check_placement(ctx: CheckContext) -> Iterator[Finding]:
 
 @register("calibration")
 def check_coverage(ctx: CheckContext) -> Iterator[Finding]:
-    """Each half-court the layout covers is seen (>= min_fraction of its area) by >= min_cameras cameras."""
+    """Each half-court the layout covers: >= min_fraction of its area in view of >= min_cameras cameras."""
     if ctx.layout is None:
         return
     cov = ctx.section("coverage")
     min_frac, min_cams = float(cov.get("min_fraction", 0.8)), int(cov.get("min_cameras", 2))
     halves = sorted({p.covers for p in ctx.layout.cameras.values()})
-    for cam, camera in sorted(ctx.cameras.items()):
-        ctx.note(cam, half_court_visible={h: round(half_court_visibility(camera, h), 3) for h in ("near", "far")})
+    seen = {h: {cam: camera.sees(half_court_grid(h)) for cam, camera in sorted(ctx.cameras.items())}
+            for h in ("near", "far")}
+    for cam in sorted(ctx.cameras):
+        ctx.note(cam, half_court_visible={h: round(float(np.mean(seen[h][cam])), 3) for h in ("near", "far")})
     for half in halves:
-        seen = [cam for cam, camera in sorted(ctx.cameras.items())
-                if ctx.summary[cam]["half_court_visible"][half] >= min_frac]
-        if len(seen) >= min_cams:
+        masks = list(seen[half].values())
+        count = np.sum(masks, axis=0) if masks else np.zeros(len(half_court_grid(half)))
+        overlap = float(np.mean(count >= min_cams))
+        if overlap >= min_frac:
             continue
         uncalibrated = [c for c in ctx.layout.cameras if c not in ctx.cameras]
-        if uncalibrated and len(seen) + len(uncalibrated) >= min_cams:
+        if uncalibrated:
             yield ctx.skipped(f"coverage of the {half} half-court", f"cameras {uncalibrated} are not calibrated",
                               suggestion="Run `caltennis calibrate RECORDING`, then check again.")
             continue
-        yield make_finding("COVERAGE_INSUFFICIENT", f"the {half} half-court is in view (>= {min_frac:.0%} of its area) "
-                           f"of {len(seen)} camera(s) {seen}, expected >= {min_cams}", measured=len(seen),
-                           expected=min_cams)
+        views = ", ".join(f"{c} {np.mean(m):.0%}" for c, m in seen[half].items())
+        yield make_finding("COVERAGE_INSUFFICIENT", f"{overlap:.0%} of the {half} half-court is in view of >= {min_cams} "
+                           f"cameras, expected >= {min_frac:.0%} (each camera sees: {views})",
+                           measured=round(overlap, 3), expected=min_frac)
