@@ -18,8 +18,9 @@ of video. On a fixed tripod, faces are where people are, so per frame we run:
   padded by one face size per side, upsampled so the face is ~40 px. This keeps static people
   found by a full pass covered on every frame in between.
 
-Detections of all passes are merged with NMS (IoU 0.3); each keeps the name of the pass that
-gave its highest score. Everything here runs on the RGB frame only (no truth, no labels).
+Detections of all passes are merged with NMS (IoU 0.3); each kept box is grown to the union
+of the boxes it suppressed (two passes disagreeing on a face's extent never shrink its mask)
+and keeps the name of the pass that gave its highest score. Everything here runs on the RGB frame only (no truth, no labels).
 """
 
 from __future__ import annotations
@@ -92,6 +93,20 @@ class FrameDetections:
 
     def __len__(self) -> int:
         return len(self.passes)
+
+
+def _union_of_overlapping(boxes: np.ndarray, i: int, iou: float = 0.3) -> np.ndarray:
+    """Box ``i`` grown to cover every box it suppressed in NMS (privacy: never shrink a face)."""
+    b = boxes[i]
+    xx1 = np.maximum(b[0], boxes[:, 0])
+    yy1 = np.maximum(b[1], boxes[:, 1])
+    xx2 = np.minimum(b[2], boxes[:, 2])
+    yy2 = np.minimum(b[3], boxes[:, 3])
+    inter = np.maximum(0, xx2 - xx1) * np.maximum(0, yy2 - yy1)
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    ov = inter / np.maximum(area + (b[2] - b[0]) * (b[3] - b[1]) - inter, 1e-9)
+    sel = boxes[ov > iou]
+    return np.array([sel[:, 0].min(), sel[:, 1].min(), sel[:, 2].max(), sel[:, 3].max()], np.float32)
 
 
 def _merge_boxes(boxes: list[list[float]]) -> list[list[float]]:
@@ -235,7 +250,8 @@ class SmallFaceDetector:
         scores = np.concatenate([d.scores for _, d in results if len(d)])
         names = [n for n, d in results for _ in range(len(d))]
         keep = nms(boxes, scores, 0.3)
-        boxes, scores = boxes[keep], scores[keep]
+        boxes = np.stack([_union_of_overlapping(boxes, i) for i in keep]) if len(keep) else boxes[keep]
+        scores = scores[keep]
         passes = tuple(names[i] for i in keep)
         for b in boxes:
             self._tracks.append((t, b.copy()))

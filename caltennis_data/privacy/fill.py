@@ -12,6 +12,7 @@ Modes (``size`` = the larger side of the mask's bounding box, in the plane's pix
   overlapping masks with different grids would re-sharpen each other).
 * ``solid``: the mean colour of the ellipse.
 
+Overlapping ellipses are filled as one region (no edge between two fills inside the mask).
 Pixels outside the ellipses are never touched. Each function works on one image plane
 (``(H, W)`` uint8), so the same code fills RGB images channel by channel and the Y, U and V
 planes of a 4:2:0 frame (chroma at half resolution: boxes scaled by 0.5), which keeps every
@@ -20,8 +21,8 @@ pixel outside the masks bit-exact before encoding.
 **Sharpness-drop factor** (:data:`SHARPNESS_FACTOR`): inside the mask (ellipse eroded by
 1 px), the variance of the Laplacian after filling
 divided by the same measure on the original must be at most this factor. Measured on pasted
-faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.025,
-pixelate <= 0.035, solid <= 0.02 (maxima; medians ~0.01); the documented limit is 0.1 for every mode, so encoding noise does
+faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.03,
+pixelate <= 0.045, solid <= 0.02 (maxima; medians ~0.01); the documented limit is 0.1 for every mode, so encoding noise does
 not trip it, while a light blur (box 3x3: ~0.3) does.
 """
 
@@ -64,8 +65,17 @@ def _ellipse(box, shape, scale: float = 1.0):
     return (slice(ya, yb), slice(xa, xb)), inside
 
 
+def _union(boxes, shape, scale: float) -> np.ndarray:
+    from caltennis_data.privacy.masks import rasterize_masks
+
+    return rasterize_masks(boxes, shape[0], shape[1], scale=scale)
+
+
 def fill_plane(plane: np.ndarray, boxes, mode: str = "blur", *, scale: float = 1.0) -> np.ndarray:
-    """Fill the ellipses inscribed in ``boxes`` of one ``(H, W)`` uint8 plane, in place.
+    """Fill the union of the ellipses inscribed in ``boxes`` of one ``(H, W)`` uint8 plane, in place.
+
+    Overlapping ellipses are filled together, one connected region at a time, so that no edge
+    between two fills is left inside the masked area.
 
     Args:
         plane: The image plane (modified in place and returned).
@@ -77,37 +87,42 @@ def fill_plane(plane: np.ndarray, boxes, mode: str = "blur", *, scale: float = 1
 
     if mode not in FILL_MODES:
         raise ValueError(f"mode must be one of {FILL_MODES}, got {mode!r}")
+    boxes = list(boxes)
+    if not boxes:
+        return plane
     h, w = plane.shape
-    for box in boxes:
-        e = _ellipse(box, (h, w), scale)
-        if e is None:
-            continue
-        (sy, sx), inside = e
+    union = _union(boxes, (h, w), scale)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(union.astype(np.uint8), connectivity=8)
+    for i in range(1, n):
+        x, y, bw, bh, _ = stats[i]
+        sy, sx = slice(y, y + bh), slice(x, x + bw)
+        inside = labels[sy, sx] == i
         region = plane[sy, sx]
-        rh, rw = region.shape
-        size = max(rh, rw)
+        size = max(bh, bw)
         if mode == "solid":
-            plane[sy, sx][inside] = int(round(float(region[inside].mean())))
+            region[inside] = int(round(float(region[inside].mean())))
             continue
         b = block_size(mode, size)
         if mode == "pixelate":
             out = region.astype(np.float32)
-            for by in range(0, rh, b):
-                for bx in range(0, rw, b):
+            for by in range(0, bh, b):
+                for bx in range(0, bw, b):
                     blk = out[by:by + b, bx:bx + b]
-                    blk[...] = blk.mean()
+                    sel = inside[by:by + b, bx:bx + b]
+                    if sel.any():
+                        blk[sel] = blk[sel].mean()
             out = cv2.GaussianBlur(out, (0, 0), b / 2.0)
             filled = np.clip(np.round(out), 0, 255).astype(np.uint8)
         else:  # blur: coarse average, smooth upsampling, Gaussian of one block
             m = 2 * b  # margin so the Gaussian sees real surroundings, not a border
-            ya, yb = max(0, sy.start - m), min(h, sy.stop + m)
-            xa, xb = max(0, sx.start - m), min(w, sx.stop + m)
+            ya, yb = max(0, y - m), min(h, y + bh + m)
+            xa, xb = max(0, x - m), min(w, x + bw + m)
             big = plane[ya:yb, xa:xb]
             small = cv2.resize(big, (max(1, round(big.shape[1] / b)), max(1, round(big.shape[0] / b))),
                                interpolation=cv2.INTER_AREA)
             up = cv2.resize(small, (big.shape[1], big.shape[0]), interpolation=cv2.INTER_LINEAR)
             up = cv2.GaussianBlur(up, (0, 0), float(b))
-            filled = up[sy.start - ya:sy.stop - ya, sx.start - xa:sx.stop - xa]
+            filled = up[y - ya:y - ya + bh, x - xa:x - xa + bw]
         region[inside] = filled[inside]
     return plane
 
@@ -150,13 +165,15 @@ def _laplacian(gray: np.ndarray) -> np.ndarray:
     return cv2.Laplacian(gray.astype(np.float32), cv2.CV_32F, ksize=1)
 
 
-def mask_sharpness(gray: np.ndarray, box, mode: str) -> float | None:
+def mask_sharpness(gray: np.ndarray, box, mode: str, union: np.ndarray | None = None) -> float | None:
     """Variance of the Laplacian inside a mask ellipse (eroded by 1 px).
 
     Args:
         gray: ``(H, W)`` luma (uint8 or float).
         box: The mask box in full-frame pixels.
         mode: The fill mode (the same measure for every mode; kept for future modes).
+        union: ``(H, W)`` bool union of all masks of the frame; when given, the ellipse is
+            intersected with the union eroded by 1 px (the pixels the fill owns entirely).
 
     Returns:
         The variance, or ``None`` when the mask has too few pixels to measure.
@@ -167,6 +184,9 @@ def mask_sharpness(gray: np.ndarray, box, mode: str) -> float | None:
     if e is None:
         return None
     (sy, sx), inside = e
+    if union is not None:
+        inside &= cv2.erode(union[sy, sx].astype(np.uint8), np.ones((3, 3), np.uint8),
+                            borderType=cv2.BORDER_REPLICATE).astype(bool)
     inside = cv2.erode(inside.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     lap = _laplacian(gray[sy, sx])
     vals = lap[inside]

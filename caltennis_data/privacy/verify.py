@@ -287,10 +287,10 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         if ya.shape == yb.shape:
             psnrs.append(_psnr(rgb_a, rgb_b, ~raster))
         for m in ms:
-            sa = mask_sharpness(ya, m.box, mode)
+            sa = mask_sharpness(ya, m.box, mode, raster)
             if sa is None or sa < MIN_ORIGINAL_SHARPNESS or ya.shape != yb.shape:
                 continue
-            sb = mask_sharpness(yb, m.box, mode)
+            sb = mask_sharpness(yb, m.box, mode, raster)
             counts["masks_checked"] += 1
             ratio = (sb or 0.0) / sa
             ratios.append(ratio)
