@@ -15,10 +15,9 @@ Everything is left in ``out_dir``: ``recording/``, ``truth/``, ``predictions/<mo
 from __future__ import annotations
 
 import json
-import sys
+import logging
 import tempfile
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -81,7 +80,7 @@ class _Runner:
         except Exception as exc:  # noqa: BLE001 - the demo reports every failure and goes on
             st.status, st.detail = "failed", f"{type(exc).__name__}: {exc}"
             self.echo(f"   FAILED: {st.detail}")
-            self.echo("".join(traceback.format_exception(exc)[-3:]).rstrip())
+            logging.getLogger(__name__).debug("demo step %s failed", name, exc_info=True)
         st.seconds = time.perf_counter() - t0
         for k, v in st.outputs.items():
             self.echo(f"   -> {k}: {v}")
@@ -95,7 +94,7 @@ def _truth_offsets(truth: Path) -> dict[str, float]:
     return out
 
 
-def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: float = 8.0, players: int = 2,
+def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: float = 10.0, players: int = 2,
              size: tuple[int, int] = (1920, 1080), seed: int = 0, echo: Callable[[str], None] | None = None) -> DemoReport:
     """Run the whole chain on a synthetic session and leave everything in ``out_dir``.
 
@@ -184,7 +183,7 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         st.outputs["sync"] = str(rec / "sync.json")
         return "\n".join(lines)
 
-    run.step("sync", "4. Synchronize the cameras from the ball-hit sounds", sync, needs=("synth", "calibrate"))
+    run.step("sync", "4. Synchronize the cameras from the ball-hit sounds", sync, needs=("synth",))
 
     def deface(st: DemoStep) -> str:
         from caltennis_data.privacy import deface_recording, verify_anonymization

@@ -19,7 +19,7 @@ def add_parser(sub) -> None:
                        "load, evaluate two synthetic models and analyse them. Outputs stay in --out.")
     p.add_argument("--out", help="output folder (default: a new temporary folder, printed)")
     p.add_argument("--cameras", type=int, choices=(2, 4, 6), default=4)
-    p.add_argument("--seconds", type=float, default=8.0)
+    p.add_argument("--seconds", type=float, default=10.0, help="session length (the protocol asks for >= 10 s)")
     p.add_argument("--players", type=int, default=2)
     p.add_argument("--size", type=_size, default=(1920, 1080), help="video size WxH (default 1920x1080)")
     p.add_argument("--seed", type=int, default=0)
