@@ -19,7 +19,9 @@ Three steps:
 
 from __future__ import annotations
 
+import hashlib
 import logging
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -47,7 +49,35 @@ def audio_silence(samples: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x ** 2))) if x.size else 0.0
 
 
+_CACHE: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
+_CACHE_SIZE = 24
+
+
+def _cached(kind: str, samples: np.ndarray, rate: int, compute):
+    """Memo of per-track results (a camera's track is used by every pair it is in).
+
+    Keyed by the array's identity, shape and a strided fingerprint of its values, so a new
+    array that reuses a freed id is not mistaken for the old one.
+    """
+    x = np.asarray(samples)
+    flat = x.reshape(-1)
+    fp = hashlib.sha1(np.ascontiguousarray(flat[:: max(1, flat.size // 4096)]).tobytes()).hexdigest()
+    key = (kind, id(samples), x.shape, int(rate), fp)
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    value = compute()
+    _CACHE[key] = value
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
+
+
 def _mono_highpass(samples: np.ndarray, rate: int) -> np.ndarray:
+    return _cached("hp", samples, rate, lambda: _mono_highpass_uncached(samples, rate))
+
+
+def _mono_highpass_uncached(samples: np.ndarray, rate: int) -> np.ndarray:
     from scipy.signal import butter, sosfilt
 
     x = np.asarray(samples, dtype=np.float64)
@@ -70,6 +100,10 @@ def onset_envelope(samples: np.ndarray, rate: int, *, env_rate: int = ENVELOPE_R
     Returns:
         (m,) onset strength; frame ``i`` covers samples ``[i*rate/env_rate, (i+1)*rate/env_rate)``.
     """
+    return _cached(f"env{env_rate}", samples, rate, lambda: _onset_envelope(samples, rate, env_rate))
+
+
+def _onset_envelope(samples: np.ndarray, rate: int, env_rate: int) -> np.ndarray:
     x = _mono_highpass(samples, rate)
     hop = rate / env_rate
     m = int(len(x) // hop)
@@ -146,11 +180,15 @@ def _broad_correlation(x: np.ndarray, y: np.ndarray, lags: np.ndarray, sigma: fl
 
     xs = gaussian_filter1d(np.asarray(x, float), sigma)
     ys = gaussian_filter1d(np.asarray(y, float), sigma)
-    xs -= xs.mean()
-    ys -= ys.mean()
+    # smoothed signals are band-limited: correlate at a step of sigma/4 samples, then interpolate
+    q = max(1, int(sigma // 4))
+    xs, ys = xs[::q] - xs[::q].mean(), ys[::q] - ys[::q].mean()
     nfft = 1 << int(np.ceil(np.log2(max(len(xs) + len(ys), 2))))
     cc = np.fft.irfft(np.fft.rfft(xs, nfft) * np.conj(np.fft.rfft(ys, nfft)), nfft)
-    return cc[np.asarray(lags) % nfft] / (np.linalg.norm(xs) * np.linalg.norm(ys) + 1e-30)
+    lags = np.asarray(lags)
+    coarse = np.arange(int(np.floor(lags.min() / q)) - 1, int(np.ceil(lags.max() / q)) + 2)
+    vals = cc[coarse % nfft] / (np.linalg.norm(xs) * np.linalg.norm(ys) + 1e-30)
+    return np.interp(lags / q, coarse, vals)
 
 
 def _ncc(long: np.ndarray, short: np.ndarray) -> np.ndarray:
@@ -254,6 +292,11 @@ def detect_hits(samples: np.ndarray, rate: int, start_s: float, *, min_separatio
     energy jump within 1 ms), at least ``min_separation_s`` from a stronger one.
     """
     env = onset_envelope(samples, rate)
+    key = f"hits{min_separation_s}/{k_mad}/{start_s}"
+    return _cached(key, samples, rate, lambda: _detect_hits(env, start_s, min_separation_s, k_mad)).copy()
+
+
+def _detect_hits(env: np.ndarray, start_s: float, min_separation_s: float, k_mad: float) -> np.ndarray:
     if env.size == 0:
         return np.zeros(0)
     med = float(np.median(env))
@@ -476,7 +519,21 @@ def solve_hits(arrivals: Mapping[str, np.ndarray], ref: str, *,
             init[h] = [grid[g, 0], grid[g, 1], T[g]]
         x0 = np.concatenate([[offs0[c] for c in usable], [drifts0[c] for c in usable] if fit_drift else [],
                              init.ravel()])
-        sol = least_squares(model, x0, loss="soft_l1", f_scale=0.001, x_scale="jac")
+        # each residual (camera c, hit h) depends on c's offset (and drift) and h's (x, y, T) only:
+        # a sparse Jacobian keeps hundreds of hits cheap
+        from scipy.sparse import lil_matrix
+
+        sparsity = lil_matrix((len(all_cams) * H, x0.size), dtype=np.int8)
+        for ci in range(len(all_cams)):
+            rows = ci * H + np.arange(H)
+            if ci > 0:
+                sparsity[rows, ci - 1] = 1
+                if fit_drift:
+                    sparsity[rows, nc + ci - 1] = 1
+            for q in range(3):
+                sparsity[rows, nc + nd + 3 * np.arange(H) + q] = 1
+        sol = least_squares(model, x0, loss="soft_l1", f_scale=0.001, x_scale="jac", jac_sparsity=sparsity,
+                            method="trf")
         o = sol.x[:nc]
         offs = {c: float(o[i]) for i, c in enumerate(usable)}
         drifts = {c: float(sol.x[nc + i]) if fit_drift else 0.0 for i, c in enumerate(usable)}

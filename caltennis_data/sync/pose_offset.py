@@ -47,6 +47,45 @@ STABLE_JOINTS: tuple[int, ...] = (0, 1, 2, 16, 17)
 SYNC_MAX_GAP_S = 0.1
 
 
+class _Lerp:
+    """Lean linear interpolation of one track for the many evaluations of the objective.
+
+    Same rule as :meth:`PoseTrack.at` (no interpolation across gaps > max_gap_s or track breaks,
+    nothing outside the track), with the per-interval quantities precomputed once.
+    """
+
+    def __init__(self, track: PoseTrack, max_gap_s: float | None, min_conf: float):
+        from caltennis_data.predictions.interpolate import default_max_gap_s
+
+        self.t = track.times_s
+        self.j = track.joints
+        n = len(track)
+        gap = default_max_gap_s(self.t) if max_gap_s is None else float(max_gap_s)
+        if n >= 2:
+            dt = np.diff(self.t)
+            self.ok = (dt <= gap + 1e-9) & (track.segments[1:] == track.segments[:-1])
+            self.inv_dt = 1.0 / np.where(dt > 0, dt, 1.0)
+            self.dj = np.diff(self.j, axis=0)
+            if track.conf is not None:
+                bad = np.minimum(track.conf[:-1], track.conf[1:]) < min_conf  # (n-1, J)
+                self.j0 = np.where(bad[..., None], np.nan, self.j[:-1])
+            else:
+                self.j0 = self.j[:-1]
+        self.n = n
+
+    def at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(joints (M, J, 3) of the valid queries, index of the valid queries)."""
+        if self.n < 2:
+            return np.zeros((0,) + self.j.shape[1:]), np.zeros(0, dtype=np.int64)
+        i = np.searchsorted(self.t, q, side="right") - 1
+        inside = (i >= 0) & (i < self.n - 1)
+        ic = np.clip(i, 0, self.n - 2)
+        v = np.flatnonzero(inside & self.ok[ic])
+        iv = ic[v]
+        w = ((q[v] - self.t[iv]) * self.inv_dt[iv])[:, None, None]
+        return self.j0[iv] + w * self.dj[iv], v
+
+
 class _Pairs:
     """Pre-extracted query samples of camera a's tracks, paired with b's tracks."""
 
@@ -55,20 +94,25 @@ class _Pairs:
                  window: tuple[float, float] | None, max_gap_s: float | None, center: bool = True,
                  mode: str = "combined"):
         self.items = []
-        total = sum(len(tracks_a[i]) for i, _ in pairs)
+        sels = []
+        for i, _ in pairs:
+            t = tracks_a[i].times_s
+            sel = np.arange(len(t)) if window is None else np.flatnonzero((t >= window[0]) & (t < window[1]))
+            sels.append(sel)
+        total = sum(len(x) for x in sels)
         stride = 1 if not max_frames or total <= max_frames else int(np.ceil(total / max_frames))
-        for i, k in pairs:
+        lerps: dict[int, _Lerp] = {}
+        for (i, k), sel in zip(pairs, sels):
             ta = tracks_a[i]
-            sel = np.arange(0, len(ta), stride)
+            sel = sel[::stride]
             t = ta.times_s[sel]
-            if window is not None:
-                m = (t >= window[0]) & (t < window[1])
-                sel, t = sel[m], t[m]
             ja = ta.joints[sel]
             if ta.conf is not None:
                 ja = np.where((ta.conf[sel] >= min_conf)[..., None], ja, np.nan)
             keep = np.isfinite(ja).any(axis=(1, 2))
-            self.items.append((t[keep], ja[keep], tracks_b[k]))
+            if k not in lerps:
+                lerps[k] = _Lerp(tracks_b[k], max_gap_s, min_conf)
+            self.items.append((t[keep], ja[keep], lerps[k]))
         self.min_conf = min_conf
         self.max_gap_s = max_gap_s
         self.center = center
@@ -77,14 +121,16 @@ class _Pairs:
     def distances(self, d: float) -> np.ndarray:
         """All finite per-(frame, joint) distances (m) at offset d."""
         out = []
-        for t, ja, tb in self.items:
-            jb, ok = tb.at(t - d, self.max_gap_s, min_conf=self.min_conf)
-            if not ok.any():
+        for t, ja, lerp in self.items:
+            jb, v = lerp.at(t - d)
+            if v.size == 0:
                 continue
-            diff = ja[ok] - jb[ok]
+            diff = ja[v] - jb
             if self.mode == "absolute":
                 if self.center:
-                    diff = diff - np.nanmedian(diff.reshape(-1, 3), axis=0)
+                    flat = diff.reshape(-1, 3)
+                    fin = flat[np.isfinite(flat[:, 0])]
+                    diff = diff - (np.median(fin, axis=0) if fin.size else 0.0)
                 dist = np.sqrt(np.einsum("njc,njc->nj", diff, diff))
             else:
                 # body configuration: each view's joints relative to their own centroid, which no
@@ -99,7 +145,8 @@ class _Pairs:
                 if self.mode == "relative":
                     dist = dist_rel
                 else:
-                    ct = cen - np.nanmedian(cen, axis=0) if self.center else cen
+                    fc = cen[cnt > 0]
+                    ct = cen - (np.median(fc, axis=0) if fc.size else 0.0) if self.center else cen
                     dist = np.concatenate([dist_rel, np.sqrt(np.sum(ct * ct, axis=1))[:, None]], axis=1)
             out.append(dist[np.isfinite(dist)])
         return np.concatenate(out) if out else np.zeros(0)
@@ -189,7 +236,9 @@ def pose_pair_offset(
     min_conf: float = 0.5,
     max_gap_s: float | None = SYNC_MAX_GAP_S,
     min_samples: int = 50,
-    coarse_max_frames: int | None = 6000,
+    coarse_max_frames: int | None = 2500,
+    fine_max_frames: int | None = 6000,
+    max_frames: int | None = 30000,
     assoc_max_m: float = 4.0,
     window: tuple[float, float] | None = None,
     center: bool = True,
@@ -204,12 +253,15 @@ def pose_pair_offset(
         a, b: camera ids (for messages and the result).
         search_s: (low, high) range of candidate offsets, seconds.
         coarse_step_s: coarse grid step; None = the median frame interval of camera a.
-        fine_step_s: fine grid step (default 1 ms); the fine grid spans +-1.5 coarse steps.
+        fine_step_s: fine grid step (default 1 ms); the fine grid spans +-(half a coarse step + 3 ms).
         min_conf: per-joint confidence threshold.
         max_gap_s: largest sample spacing interpolated across (None = PoseTrack default of
             2.5 median frame intervals).
         min_samples: fewest (frame, joint) distances for a candidate to count.
         coarse_max_frames: subsample camera a to this many frames on the coarse grid.
+        fine_max_frames: ... and to this many on the 1 ms grid.
+        max_frames: ... and to this many (evenly spaced) for the final +-refine_halfwidth points
+            (None = every frame; 30000 = every frame of a 4-minute 2-player 60 Hz pair).
         assoc_max_m: tracks of a and b whose objective never drops below this are different people.
         window: only use camera a's frames with PTS in [start, end) (drift windows).
         center: subtract, at each candidate offset, the median displacement between the two views
@@ -266,15 +318,30 @@ def pose_pair_offset(
             f"pose {a}-{b}: the best offset {1000 * d0:+.0f} ms is at the edge of the search range "
             f"[{1000 * lo:+.0f}, {1000 * hi:+.0f}] ms: the true offset is probably outside it (widen the range)",))
 
-    full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, None, window, max_gap_s, center, mode)
-    n_fine = int(np.ceil(1.5 * coarse_step_s / fine_step_s))
+    # 1 ms grid over +-1.5 coarse steps on (at most) fine_max_frames frames, then every frame on
+    # the +-refine_halfwidth points around its best, which the parabola is fitted to
+    mid = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, fine_max_frames, window, max_gap_s, center, mode)
+    full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, max_frames, window, max_gap_s, center, mode)
+    n_fine = int(np.ceil((0.5 * coarse_step_s + 0.003) / fine_step_s))  # the coarse best is within half a step
     fine_lags = d0 + fine_step_s * np.arange(-n_fine, n_fine + 1)
-    fine = np.array([full.objective(float(d), min_samples)[0] for d in fine_lags])
+    m_min = min(min_samples, max(10, min_samples * fine_max_frames // n_full)) if fine_max_frames else min_samples
+    fine = np.array([mid.objective(float(d), m_min)[0] for d in fine_lags])
     if not np.isfinite(fine).any():
         return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
             f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset",))
     j = int(np.nanargmin(fine))
-    est = _refine(fine_lags, fine, j, refine_halfwidth)
+    hw = max(1, refine_halfwidth)
+    ref_lags = fine_lags[j] + fine_step_s * np.arange(-hw, hw + 1)
+    ref_vals = np.array([full.objective(float(d), min_samples)[0] for d in ref_lags])
+    if not np.isfinite(ref_vals).any():
+        return PairEstimate(a, b, float("nan"), 0.0, "poses", lags_s=lags, curve=curve, warnings=(
+            f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset",))
+    k = int(np.nanargmin(ref_vals))
+    if k in (0, len(ref_vals) - 1):  # the subsampled grid was off: re-centre once on all frames
+        ref_lags = ref_lags[k] + fine_step_s * np.arange(-hw, hw + 1)
+        ref_vals = np.array([full.objective(float(d), min_samples)[0] for d in ref_lags])
+        k = int(np.nanargmin(ref_vals))
+    est = _refine(ref_lags, ref_vals, k, refine_halfwidth)
     _, n = full.objective(est, 1)
     warnings = quality.warnings
     for w in warnings:
