@@ -59,6 +59,12 @@ def loop_suite(ja, jb, fps, cam_a, cam_b):
     params = M.MetricParams()
     cons_p = ConsensusParams()
     thr = np.array([params.ankle_height_m] * 2 + [params.toe_height_m] * 2)
+    half = int(round(params.floor_window_s * fps)) // 2
+    floors = []
+    for j in (ja, jb):  # each view's floor: min over the window of the 5-frame mean of the lowest foot
+        low = j[:, feet, 2].min(axis=1)
+        sm = [np.mean(low[[min(max(i, 0), len(j) - 1) for i in range(t - 2, t + 3)]]) for t in range(len(j))]
+        floors.append([min(sm[max(0, t - half): t + half + 1]) for t in range(len(j))])
     out = []
     for n in range(1, len(ja) - 1):
         a, b = ja[n], jb[n]
@@ -77,8 +83,8 @@ def loop_suite(ja, jb, fps, cam_a, cam_b):
         row["foot_vel"] = np.mean(np.linalg.norm(va - vb, axis=1))
         row["foot_h"] = np.mean(np.abs(a[feet, 2] - b[feet, 2]))
         stab = []
-        for j, v in ((ja, va), (jb, vb)):
-            g = (j[n, feet, 2] <= thr) & (np.linalg.norm(v, axis=1) < params.contact_speed_mps)
+        for j, v, fl in ((ja, va, floors[0]), (jb, vb, floors[1])):
+            g = (j[n, feet, 2] - fl[n] <= thr) & (np.linalg.norm(v, axis=1) < params.contact_speed_mps)
             com = w @ j[n]
             comv = (w @ j[n + 1] - w @ j[n - 1]) * fps / 2
             leg = np.mean([np.linalg.norm(j[n, 1 + s] - j[n, 4 + s]) + np.linalg.norm(j[n, 4 + s] - j[n, 7 + s])
@@ -200,8 +206,10 @@ def main(argv=None) -> int:
     ja, jb = pool[0]
     nb = min(args.baseline, len(ja) - 2)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rows = loop_suite(ja[: nb + 2], jb[: nb + 2], fps, cam_a, cam_b)
     loop_s = time.perf_counter() - t0
+    loop_cpu_s = time.process_time() - c0
     # the two implementations agree on the subset
     vec = pair_metrics(ja[: nb + 2], jb[: nb + 2], fps, "smpl24", cam_a, cam_b)
     agree = {
@@ -224,7 +232,11 @@ def main(argv=None) -> int:
         "peak_rss_gb": round(rss_gb, 3), "input_generation_seconds": round(gen_s, 2),
         "baseline_frames": nb, "baseline_seconds": round(loop_s, 2),
         "baseline_extrapolated_seconds": round(loop_per_frame * n_done, 1),
-        "speedup": round(loop_per_frame / vec_per_frame, 1),
+        "baseline_cpu_seconds": round(loop_cpu_s, 2),
+        "baseline_extrapolated_cpu_seconds": round(loop_cpu_s / nb * n_done, 1),
+        "speedup_wall": round(loop_per_frame / vec_per_frame, 1),
+        "speedup_cpu": round((loop_cpu_s / nb) / (suite_cpu_s / n_done), 1),
+        "suite_wall_on_idle_2_cores_estimate_s": round(suite_cpu_s / 2, 1),
         "max_abs_difference_vs_loop_m": agree,
         "pipeline": pipe,
         "target": {"seconds": 60, "peak_rss_gb": 4.0},

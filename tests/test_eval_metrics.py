@@ -134,14 +134,27 @@ def ref_hull_distance(p, pts):
     return min(seg(p, hull[i], hull[(i + 1) % len(hull)]) for i in range(len(hull)))
 
 
+def ref_floor(j, fps, window_s):
+    """Per-frame floor: min over the window of the 5-frame centred mean of the lowest foot."""
+    n = len(j)
+    low = [min(j[t, k, 2] for k in FEET) for t in range(n)]
+    smooth = []
+    for t in range(n):
+        idx = [min(max(i, 0), n - 1) for i in range(t - 2, t + 3)]  # 'nearest' padding
+        smooth.append(sum(low[i] for i in idx) / 5)
+    half = int(round(window_s * fps)) // 2
+    return [min(smooth[max(0, t - half): t + half + 1]) for t in range(n)]
+
+
 def ref_stability(j, fps, params=M.MetricParams(), xcom=False):
     out = np.full(len(j), np.nan)
     thr = [params.ankle_height_m, params.ankle_height_m, params.toe_height_m, params.toe_height_m]
+    floor = ref_floor(j, fps, params.floor_window_s) if params.contact_floor == "view" else [0.0] * len(j)
     for n in range(1, len(j) - 1):
         grounded = []
         for i, k in enumerate(FEET):
             v = ref_vel(j[:, k], n, fps)
-            if j[n, k, 2] <= thr[i] and np.linalg.norm(v) < params.contact_speed_mps:
+            if j[n, k, 2] - floor[n] <= thr[i] and np.linalg.norm(v) < params.contact_speed_mps:
                 grounded.append(j[n, k, :2])
         if not grounded:
             continue
@@ -207,10 +220,13 @@ def test_com_matches_table():
 
 @pytest.mark.parametrize("seed", [0, 5, 6])
 @pytest.mark.parametrize("xcom", [False, True])
-def test_stability_matches_reference(seed, xcom):
+@pytest.mark.parametrize("floor", ["court", "view"])
+def test_stability_matches_reference(seed, xcom, floor):
     ja, _ = random_pose_pair(n=30, seed=seed)
-    got = M.stability_distance(ja, 60.0, "smpl24", xcom=xcom)
-    ref = ref_stability(ja, 60.0, xcom=xcom)
+    ja[:, FEET, 2] += 0.03 * np.sin(np.arange(30) / 4.0)[:, None]  # a floor that moves a little
+    params = M.MetricParams(contact_floor=floor, floor_window_s=0.25)
+    got = M.stability_distance(ja, 60.0, "smpl24", params, xcom=xcom)
+    ref = ref_stability(ja, 60.0, params, xcom=xcom)
     assert np.isfinite(ref).sum() > 5  # the fixture really has grounded frames
     assert_close(got, ref)
 
@@ -308,25 +324,46 @@ def test_stability_inside_and_outside_hull():
     P = np.array([0.2 + 1.0, 0.1, 1.0])
     j[:, others] = P
     com = M.centre_of_mass(j, w)[0]
-    d = M.stability_distance(j, fps)
+    d = M.stability_distance(j, fps, params=M.MetricParams(contact_floor="court"))
     assert np.isnan(d[0])  # no speed at the first frame: not grounded
     np.testing.assert_allclose(d[1:-1], com[0] - 0.4, rtol=1e-12)  # straight out along +X
     j[:, others] = [0.2, 0.1, 1.0]
     assert np.all(M.stability_distance(j, fps)[1:-1] == 0.0)
-    # flight: feet high -> undefined
-    j[:, FEET, 2] = 0.5
-    assert np.all(np.isnan(M.stability_distance(j, fps)))
+    # feet high: flight against the court plane; a view's own floor follows a floating body
+    court = M.MetricParams(contact_floor="court")
+    inside = M.stability_distance(j, fps)
+    j[:, FEET, 2] += 0.5
+    assert np.all(np.isnan(M.stability_distance(j, fps, params=court)))
+    np.testing.assert_array_equal(M.stability_distance(j, fps), inside)
 
 
 def test_streaming_equals_whole_array():
     ja, jb = random_pose_pair(n=101, seed=12)
     whole = pair_metrics(ja, jb, 60.0, "smpl24")
-    parts = list(stream_pair_metrics(lambda lo, hi: {"ja": ja[lo:hi], "jb": jb[lo:hi]}, 101, chunk_frames=7,
+    # the per-view floor needs the whole run: computed once, handed to every chunk (as the pipeline does)
+    fa, fb = (M.estimate_floor(j[:, FEET, 2], 60.0) for j in (ja, jb))
+    parts = list(stream_pair_metrics(lambda lo, hi: {"ja": ja[lo:hi], "jb": jb[lo:hi], "floor_a": fa[lo:hi],
+                                                     "floor_b": fb[lo:hi]}, 101, chunk_frames=7,
                                      workers=2, fps=60.0, joint_set="smpl24"))
     assert [p[0] for p in parts] == list(range(0, 101, 7))
     for k, v in whole.items():
         got = np.concatenate([p[2][k] for p in parts])
         assert_close(got, v)
+
+
+def test_estimate_floor_follows_drift_and_ignores_dips():
+    fps = 60.0
+    n = 600
+    t = np.arange(n) / fps
+    z = np.full((n, 4), 0.3)
+    z[:, 0] = 0.02 + 0.1 * np.sin(2 * np.pi * t / 30)  # one foot on a slowly drifting floor (max 21 mm/s)
+    z[300, 0] = -0.5  # a single-frame dip
+    f = M.estimate_floor(z, fps, 2.0)
+    # within the 1 s half-window lag of the drift, away from the dip's window
+    assert np.max(np.abs(f[:230] - z[:230, 0])) < 0.025
+    assert f.min() > -0.2  # the dip is averaged down (5 frames), not taken as the floor
+    z[100:120] = np.nan
+    assert np.all(np.isfinite(M.estimate_floor(z, fps, 2.0)))
 
 
 def test_metric_params_validation_and_roundtrip():

@@ -50,6 +50,7 @@ __all__ = [
     "foot_velocity_disagreement",
     "foot_height_disagreement",
     "grounded_mask",
+    "estimate_floor",
     "hull_distance",
     "centre_of_mass",
     "stability_distance",
@@ -76,24 +77,41 @@ class MetricParams:
             EDGE-derived skating 0.05). Default 0.05.
         ankle_height_m: An ankle joint (7/8) is grounded when at most this high (HuMoR/EDGE 0.08;
             we allow 0.10 because the SMPL ankle joint of a flat foot sits ~0.08 m up). Default 0.10.
-        contact_speed_mps: ...and its speed is below this (HuMoR 0.005 m/frame at 30 fps = 0.15
-            m/s; WHAM/EDGE 0.01 m/frame = 0.3 m/s). Default 0.3 m/s. ``None`` = height only:
-            predictions whose whole body jitters in depth (several m/s) have no grounded foot
-            under the speed test, so stability is undefined on those frames (counted, not scored).
+        contact_speed_mps: ...and its speed is below this. Default 1.0 m/s (HumanML3D's
+            ``foot_detect``, ~0.9 m/s). The mocap-derived 0.15 m/s (HuMoR) and 0.3 m/s (WHAM/EDGE,
+            0.01 m/frame at 30 fps) assume smooth data: at 60 Hz, 6 mm of per-frame jitter alone
+            gives ~0.4 m/s central-difference speed, and with 0.3 m/s the synthetic ``realistic``
+            profile had support in both views on 1 of 145 frames (1.0 m/s: 60). ``None`` = height
+            only. Frames without support in a view are not scored for stability (counted).
         xcom_leg_length_m: Pendulum length ``l`` of the extrapolated CoM (Hof et al. 2005,
             J. Biomech. 38:1-8: XcoM = CoM + v sqrt(l/g)); None = per frame, mean over sides of
             thigh + shank + ankle height from the joints.
         com_sex: de Leva column used for the CoM weights (``"neutral"`` = mean of male/female).
+        contact_floor: What foot heights are measured from for the contact test: ``"court"`` (the
+            court plane Z = 0, as the paper's definition reads) or ``"view"`` (default): each view's
+            own floor, :func:`estimate_floor` of its foot heights (lowest foot, 5-frame mean, minimum
+            over a ``floor_window_s`` window). Lifted monocular predictions float or sink by several
+            cm and their depth error moves the feet up and down along the descending viewing ray,
+            so against Z = 0 almost no foot is "grounded" (synthetic ``realistic`` profile, height
+            test only: 0 of 145 frames with support in both views against Z = 0, 77 against each
+            view's floor). The foot-height metric always uses Z = 0.
+        floor_window_s: Window of the per-view floor estimate (s).
     """
 
     pelvis: tuple[int, ...] = (0,)
     toe_height_m: float = 0.05
     ankle_height_m: float = 0.10
-    contact_speed_mps: float | None = 0.3
+    contact_speed_mps: float | None = 1.0
     xcom_leg_length_m: float | None = None
     com_sex: str = "neutral"
+    contact_floor: str = "view"
+    floor_window_s: float = 2.0
 
     def __post_init__(self) -> None:
+        if self.contact_floor not in ("court", "view"):
+            raise ValueError(f"contact_floor must be 'court' or 'view', got {self.contact_floor!r}")
+        if not self.floor_window_s > 0:
+            raise ValueError(f"floor_window_s must be positive, got {self.floor_window_s}")
         for name in ("toe_height_m", "ankle_height_m", "contact_speed_mps"):
             if name == "contact_speed_mps" and self.contact_speed_mps is None:
                 continue
@@ -282,8 +300,38 @@ def centre_of_mass(joints: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.matmul(_f64(weights), _f64(joints))
 
 
+def estimate_floor(foot_z: np.ndarray, fps: float, window_s: float = 2.0) -> np.ndarray:
+    """A view's own floor height per frame, from its foot joints' heights.
+
+    ``floor[t] = min over |t' - t| <= window_s / 2 of mean_{5 frames}(min over feet of z)``: in any
+    couple of seconds of play a foot touches the ground, and the 5-frame mean keeps single noisy
+    dips from setting the floor. NaN frames are ignored (a window of only NaN gives NaN).
+
+    Args:
+        foot_z: (N, K) foot joint heights (court Z, m) on a uniform grid.
+        fps: Grid rate (Hz).
+        window_s: Window length (s).
+
+    Returns:
+        (N,) floor height (m).
+    """
+    from scipy.ndimage import minimum_filter1d, uniform_filter1d
+
+    z = np.asarray(foot_z, float)
+    low = np.min(np.where(np.isfinite(z), z, np.inf), axis=1)
+    finite = np.isfinite(low)
+    if not finite.any():
+        return np.full(len(z), np.nan)
+    filled = np.where(finite, low, np.interp(np.arange(len(low)), np.flatnonzero(finite), low[finite]))
+    smooth = uniform_filter1d(filled, size=min(5, len(filled)), mode="nearest")
+    size = max(1, int(round(window_s * fps)) | 1)
+    floor = minimum_filter1d(smooth, size=size, mode="nearest")
+    has = minimum_filter1d(np.where(finite, 0, 1).astype(np.int8), size=size, mode="nearest") == 0
+    return np.where(has, floor, np.nan)
+
+
 def grounded_mask(foot_joints: np.ndarray, fps: float, height_thr_m: np.ndarray,
-                  speed_thr_mps: float | None) -> np.ndarray:
+                  speed_thr_mps: float | None, floor_z: np.ndarray | None = None) -> np.ndarray:
     """Which foot joints touch the ground: height <= threshold **and** speed < threshold.
 
     Args:
@@ -291,6 +339,7 @@ def grounded_mask(foot_joints: np.ndarray, fps: float, height_thr_m: np.ndarray,
         fps: Frame rate of the grid (for the speed).
         height_thr_m: (K,) height threshold per foot joint.
         speed_thr_mps: Speed threshold, or None for a height-only test.
+        floor_z: (N,) floor height to measure from (default the court plane, 0).
 
     Returns:
         (N, K) bool; with a speed test, False where the speed is undefined (first/last frame,
@@ -298,7 +347,8 @@ def grounded_mask(foot_joints: np.ndarray, fps: float, height_thr_m: np.ndarray,
     """
     fj = _f64(foot_joints)
     with np.errstate(invalid="ignore"):
-        low = fj[..., 2] <= np.asarray(height_thr_m, float)
+        h = fj[..., 2] if floor_z is None else fj[..., 2] - np.asarray(floor_z, float)[:, None]
+        low = h <= np.asarray(height_thr_m, float)
         if speed_thr_mps is None:
             return low
         speed = _norm(central_velocity(fj, fps))
@@ -396,7 +446,8 @@ def stability_distance(joints: np.ndarray, fps: float, joint_set: str | JointSet
     j = _f64(joints)
     feet, thr = _foot_setup(js, params)
     if grounded is None:
-        grounded = grounded_mask(j[:, feet], fps, thr, params.contact_speed_mps)
+        floor = estimate_floor(j[:, feet, 2], fps, params.floor_window_s) if params.contact_floor == "view" else None
+        grounded = grounded_mask(j[:, feet], fps, thr, params.contact_speed_mps, floor)
     if com is None:
         com = centre_of_mass(j, com_weights(js, params.com_sex))
     point = com[:, :2]
@@ -420,8 +471,10 @@ def contact_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: 
     js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
     ja, jb = _check_pair(ja, jb)
     feet, thr = _foot_setup(js, params)
-    ga = grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps)
-    gb = grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps)
+    fa = estimate_floor(ja[:, feet, 2], fps, params.floor_window_s) if params.contact_floor == "view" else None
+    fb = estimate_floor(jb[:, feet, 2], fps, params.floor_window_s) if params.contact_floor == "view" else None
+    ga = grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps, fa)
+    gb = grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps, fb)
     out = (ga != gb).mean(axis=1)
     undefined = np.isnan(central_velocity(ja[:, feet[0]] + jb[:, feet[0]], fps)[:, 0])
     return np.where(undefined, np.nan, out)

@@ -22,7 +22,7 @@ from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
 from caltennis_data.evaluation.consensus import ConsensusParams
-from caltennis_data.evaluation.metrics import MetricParams
+from caltennis_data.evaluation.metrics import MetricParams, estimate_floor
 from caltennis_data.evaluation.report import write_report
 from caltennis_data.evaluation.result import EvaluationResult
 from caltennis_data.evaluation.suite import stream_pair_metrics
@@ -158,10 +158,19 @@ def _score_segment(result: EvaluationResult, seg: np.ndarray, times: np.ndarray,
         ja, _ = tra.at(t, max_gap_s=va.max_gap_s)
         jb, _ = trb.at(t, max_gap_s=vb.max_gap_s)
         kw: dict[str, Any] = {"ja": ja, "jb": jb, "betas_a": va.betas_at(ta, t), "betas_b": vb.betas_at(tb, t)}
+        if floors:
+            kw["floor_a"], kw["floor_b"] = floors["a"][lo:hi], floors["b"][lo:hi]
         if vta is not None and vtb is not None:
             kw["verts_a"] = vta.at(t, max_gap_s=va.max_gap_s)[0]
             kw["verts_b"] = vtb.at(t, max_gap_s=vb.max_gap_s)[0]
         return kw
+
+    floors: dict[str, np.ndarray] = {}
+    if params.contact_floor == "view":  # each view's floor over the whole segment, before chunking
+        feet = list(js.feet)
+        for tag, tr, v in (("a", tra, va), ("b", trb, vb)):
+            fz = tr.select_joints(feet).at(t_seg, max_gap_s=v.max_gap_s)[0][..., 2]
+            floors[tag] = estimate_floor(fz, fps, params.floor_window_s)
 
     pair = f"{va.camera_id}-{vb.camera_id}"
     person = f"{va.camera_id}:{ta}|{vb.camera_id}:{tb}"

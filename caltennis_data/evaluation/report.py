@@ -97,6 +97,9 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
         x = np.arange(len(models))
         ax.bar(x, vals, yerr=np.array(errs).T if errs else None, capsize=3,
                color=[colors[i % len(colors)] for i in range(len(models))])
+        if not np.isfinite(np.asarray(vals, float)).any():
+            ax.text(0.5, 0.5, "no scored frames", ha="center", va="center", transform=ax.transAxes, color="0.4")
+            ax.set_yticks([])
         ax.set_xticks(x, models, rotation=30, fontsize=7)
         ax.set_title(k, fontsize=9)
     for ax in axes.ravel()[len(keys):]:

@@ -54,7 +54,8 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
                  params: M.MetricParams = M.MetricParams(),
                  consensus: ConsensusParams = ConsensusParams(),
                  betas_a: np.ndarray | None = None, betas_b: np.ndarray | None = None,
-                 verts_a: np.ndarray | None = None, verts_b: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                 verts_a: np.ndarray | None = None, verts_b: np.ndarray | None = None,
+                 floor_a: np.ndarray | None = None, floor_b: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Every per-frame metric and scene column for aligned court-frame joints of two views.
 
     Args:
@@ -65,6 +66,9 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
         params, consensus: Metric and consensus parameters.
         betas_a, betas_b: (N, B) shape coefficients, or None.
         verts_a, verts_b: (N, V, 3) court-frame vertices, or None (then ``pve_m`` is NaN).
+        floor_a, floor_b: (N,) each view's floor height for the contact test when
+            ``params.contact_floor == "view"``; None = estimated from these frames (give them when
+            streaming a long run in chunks, computed once over the whole run).
 
     Returns:
         Column name -> (N,) float64 array (names in :data:`METRIC_COLUMNS`, :data:`SCENE_COLUMNS`).
@@ -88,8 +92,15 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
     out["foot_vel_mps"] = M.foot_velocity_disagreement(ja, jb, fps, feet)
     out["foot_height_m"] = M.foot_height_disagreement(ja, jb, feet)
     thr = np.array([params.ankle_height_m] * 2 + [params.toe_height_m] * 2)
-    ga = M.grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps)
-    gb = M.grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps)
+    if params.contact_floor == "view":
+        if floor_a is None:
+            floor_a = M.estimate_floor(ja[:, feet, 2], fps, params.floor_window_s)
+        if floor_b is None:
+            floor_b = M.estimate_floor(jb[:, feet, 2], fps, params.floor_window_s)
+    else:
+        floor_a = floor_b = None
+    ga = M.grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps, floor_a)
+    gb = M.grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps, floor_b)
     w = com_weights(js, params.com_sex)
     com_a, com_b = M.centre_of_mass(ja, w), M.centre_of_mass(jb, w)
     sa = M.stability_distance(ja, fps, js, params, grounded=ga, com=com_a)
