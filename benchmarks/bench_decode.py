@@ -60,28 +60,30 @@ def make_clip(path: Path, seconds: float, bitrate: float) -> Path:
     return path
 
 
-def limit_fps(path: Path, repeats: int) -> float:
-    return max(_limit_once(path) for _ in range(repeats))
+def limit_fps(path: Path, repeats: int) -> tuple[float, float]:
+    """Best (frames/s, CPU ms/frame) of ``repeats`` runs of the limit loop."""
+    runs = [timed(lambda: _limit_once(path)) for _ in range(repeats)]
+    return max(n / w for w, _, n in runs), min(1e3 * c / n for _, c, n in runs)
 
 
-def _limit_once(path: Path) -> float:
+def _limit_once(path: Path) -> int:
     import av
 
     with av.open(str(path)) as c:
         s = c.streams.video[0]
         s.thread_type = "AUTO"
-        t = time.perf_counter()
         n = 0
         for f in c.decode(s):
             f.to_ndarray(format="rgb24")
             n += 1
-        return n / (time.perf_counter() - t)
+        return n
 
 
-def timed(fn) -> tuple[float, int]:
-    t = time.perf_counter()
+def timed(fn) -> tuple[float, float, int]:
+    """(wall s, CPU s of this process and all its threads, frames)."""
+    t, c = time.perf_counter(), time.process_time()
     n = fn()
-    return time.perf_counter() - t, n
+    return time.perf_counter() - t, time.process_time() - c, n
 
 
 def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np.random.Generator,
@@ -122,7 +124,9 @@ def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np
     for name, fn in [("sequential", sequential), ("clips_2s", clips), ("sparse_batch", sparse_batch),
                      ("sparse_single", sparse_single)]:
         # Best of `repeats`: the machine is shared, and interference only ever slows a run down.
-        out[name] = max(n / dt for dt, n in (timed(fn) for _ in range(repeats)))
+        runs = [timed(fn) for _ in range(repeats)]
+        out[name] = max(n / w for w, _, n in runs)
+        out[name + "_cpu_ms"] = min(1e3 * c / n for _, c, n in runs)
     return out
 
 
@@ -151,15 +155,19 @@ def main(argv=None) -> int:
           f"probe (all PTS, no decoding) {probe_ms:.0f} ms", file=sys.stderr)
     load0 = os.getloadavg()[0]
     limits = [limit_fps(clip, args.repeats)]
-    print(f"limit (PyAV threaded decode + rgb24): {limits[0]:.1f} frames/s", file=sys.stderr)
+    print(f"limit (PyAV threaded decode + rgb24): {limits[0][0]:.1f} frames/s, {limits[0][1]:.1f} CPU ms/frame",
+          file=sys.stderr)
     rng = np.random.default_rng(1)
     rows = []
     for backend, threads in [("pyav", 0), ("pyav", 1), ("decord", 0), ("decord", 1)]:
         r = bench_backend(clip, backend, threads, p.frame_count, rng, args.repeats)
+        limits.append(limit_fps(clip, args.repeats))  # re-measured after every backend
+        # Each row is compared with the limit measured just before and just after it.
+        r["limit"] = 0.5 * (limits[-2][0] + limits[-1][0])
+        r["limit_cpu_ms"] = 0.5 * (limits[-2][1] + limits[-1][1])
         rows.append(r)
         print(r, file=sys.stderr)
-        limits.append(limit_fps(clip, args.repeats))  # re-measured between backends
-    limit = max(limits)
+    limit = max(x[0] for x in limits)
     load1 = os.getloadavg()[0]
 
     lines = [
@@ -169,29 +177,36 @@ def main(argv=None) -> int:
         f"Clip: synthetic textured moving 1920x1080 H.264, 60 fps, {p.frame_count} frames, GOP 60, "
         f"{mbit:.1f} Mbit/s. Probe with all {p.frame_count} PTS (packets demuxed, not decoded): {probe_ms:.0f} ms.",
         "",
-        f"**Limit** (same run): PyAV threaded sequential decode to RGB = **{limit:.1f} frames/s** (best of "
-        f"{len(limits)} measurements between the backends: {', '.join(f'{x:.1f}' for x in limits)}).",
+        f"**Limit** (same run): PyAV threaded sequential decode to RGB = **{limit:.1f} frames/s** at best "
+        f"({', '.join(f'{x[0]:.1f}' for x in limits)} frames/s; {', '.join(f'{x[1]:.1f}' for x in limits)} CPU ms/frame, "
+        "measured before the first and after every backend).",
         f"Every figure is the best of {args.repeats} runs; 1-min load average {load0:.1f} at the start, "
-        f"{load1:.1f} at the end (a shared machine: absolute figures are noisy, compare within the table).",
+        f"{load1:.1f} at the end on {os.cpu_count()} cores shared with other jobs, so wall-clock figures are "
+        "noisy: each row's ratio uses the limit measured just before and after it, and the CPU cost per "
+        "frame (process CPU time over all threads; less sensitive to other jobs) is given too.",
         "",
-        "frames/s (ratio to the limit); threads 0 = automatic (2 cores here), 1 = one decoder thread "
-        "(the DataLoader-worker setting). Exact = frame codes of the sparse requests all match.",
+        "Wall: frames/s (ratio to the adjacent limit). CPU: ms of CPU per frame (limit's / ours: >1 = cheaper "
+        "than the limit). threads 0 = automatic, 1 = one decoder thread (the DataLoader-worker setting). "
+        "Exact = the frame codes of all sparse requests match.",
         "",
         "| backend | threads | sequential | 2-s clips, random starts | sparse (one sorted request of 30) | sparse (1 frame/request, random order) | exact |",
         "|---|---|---|---|---|---|---|",
     ]
+    keys = ("sequential", "clips_2s", "sparse_batch", "sparse_single")
     for r in rows:
-        cells = [f"{r[k]:.1f} ({r[k] / limit:.2f}x)" for k in ("sequential", "clips_2s", "sparse_batch", "sparse_single")]
+        cells = [f"{r[k]:.1f} ({r[k] / r['limit']:.2f}x); CPU {r[k + '_cpu_ms']:.1f} ms ({r['limit_cpu_ms'] / r[k + '_cpu_ms']:.2f}x)"
+                 for k in keys]
         exact = "yes" if r.get("sparse_exact") and r.get("single_exact") else "NO"
         lines.append(f"| {r['backend']} | {r['threads']} | " + " | ".join(cells) + f" | {exact} |")
     best = {}
     for r in rows:
         if r.get("sparse_exact") and r.get("single_exact"):
             best.setdefault(r["threads"], []).append(r)
-    lines += ["", "Faster exact backend per setting (mean of the four access patterns, as ratios to the limit):"]
+    lines += ["", "Faster exact backend per thread setting (geometric mean over the four access patterns of the "
+              "wall-clock ratio to the adjacent limit):"]
     for th, rs in sorted(best.items()):
-        score = {r["backend"]: np.mean([r[k] / limit for k in ("sequential", "clips_2s", "sparse_batch", "sparse_single")]) for r in rs}
-        lines.append(f"- threads {th}: " + ", ".join(f"{b} {s:.2f}" for b, s in score.items())
+        score = {r["backend"]: float(np.exp(np.mean([np.log(r[k] / r["limit"]) for k in keys]))) for r in rs}
+        lines.append(f"- threads {th}: " + ", ".join(f"{b} {v:.2f}" for b, v in score.items())
                      + f" -> **{max(score, key=score.get)}**")
     text = "\n".join(lines) + "\n"
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

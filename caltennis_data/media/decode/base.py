@@ -8,6 +8,7 @@ those frames, whatever the GOP structure or frame rate.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from enum import Enum
 from pathlib import Path
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from caltennis_data.media.probe import PacketIndex
 
-__all__ = ["DecoderBackend", "FrameBackend", "resize_frames"]
+__all__ = ["DecoderBackend", "FrameBackend", "resize_frame", "resize_frames"]
 
 
 class DecoderBackend(str, Enum):
@@ -49,23 +50,38 @@ class FrameBackend(ABC):
         self.threads = threads
 
     @abstractmethod
-    def decode(self, indices: np.ndarray) -> list[np.ndarray]:
-        """Decode the frames ``indices`` (sorted, unique, in range) as (H, W, 3) uint8 RGB."""
+    def decode(self, indices: np.ndarray) -> Iterator[np.ndarray]:
+        """Yield the frames ``indices`` (sorted, unique, in range) in order, as (H, W, 3) uint8 RGB.
+
+        A generator, so the caller can copy each frame into its output and drop it before the
+        next is decoded (holding them all costs a page fault per 4 KiB of every frame).
+        """
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the decoder."""
 
 
-def resize_frames(frames: np.ndarray | list[np.ndarray], size: tuple[int, int] | None) -> list[np.ndarray]:
-    """Resize RGB frames to ``size`` = (width, height) with OpenCV (area when shrinking)."""
-    if size is None:
-        return list(frames)
+def resize_frame(frame: np.ndarray, size: tuple[int, int] | None, out: np.ndarray | None = None) -> np.ndarray:
+    """Resize one RGB frame to ``size`` = (width, height) with OpenCV (area when shrinking).
+
+    Args:
+        frame: (H, W, 3) uint8.
+        size: Target (width, height), or ``None`` for no resize.
+        out: Optional (h, w, 3) uint8 destination, written in place.
+    """
+    if size is None or (frame.shape[1], frame.shape[0]) == tuple(size):
+        if out is None:
+            return frame
+        out[...] = frame
+        return out
     w, h = size
-    out = []
-    for f in frames:
-        if f.shape[1] == w and f.shape[0] == h:
-            out.append(f)
-            continue
-        interp = cv2.INTER_AREA if (w < f.shape[1] and h < f.shape[0]) else cv2.INTER_LINEAR
-        out.append(cv2.resize(f, (w, h), interpolation=interp))
+    interp = cv2.INTER_AREA if (w < frame.shape[1] and h < frame.shape[0]) else cv2.INTER_LINEAR
+    if out is None:
+        return cv2.resize(frame, (w, h), interpolation=interp)
+    cv2.resize(frame, (w, h), dst=out, interpolation=interp)
     return out
+
+
+def resize_frames(frames, size: tuple[int, int] | None) -> list[np.ndarray]:
+    """:func:`resize_frame` over a sequence of frames (returns a list)."""
+    return [resize_frame(f, size) for f in frames]

@@ -10,6 +10,7 @@ frame table (:func:`decord_refusal`), and ``backend="auto"`` never picks it.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,8 @@ from caltennis_data.media.decode.base import FrameBackend
 from caltennis_data.media.probe import PacketIndex
 
 __all__ = ["DecordBackend", "decord_refusal", "EXACT_CODECS"]
+
+_CHUNK = 16
 
 #: Codecs on which decord's random access was exact in our frame-code tests.
 EXACT_CODECS = frozenset({"h264"})
@@ -61,14 +64,17 @@ class DecordBackend(FrameBackend):
         super().__init__(path, index, threads)
         self._vr = _open(path, threads)
 
-    def decode(self, indices: np.ndarray) -> list[np.ndarray]:
-        try:
-            batch = self._vr.get_batch([int(i) for i in indices]).asnumpy()
-        except Exception as exc:
-            raise DecodeError(f"{self.path}: decord failed to decode frames {list(indices[:5])}... ({exc})") from exc
-        if batch.shape[0] != len(indices):
-            raise DecodeError(f"{self.path}: decord returned {batch.shape[0]} frames for {len(indices)}")
-        return list(batch)
+    def decode(self, indices: np.ndarray) -> Iterator[np.ndarray]:
+        # In chunks: decord returns a whole batch at once, and a batch of 1080p frames is 6 MB each.
+        for s in range(0, len(indices), _CHUNK):
+            chunk = [int(i) for i in indices[s : s + _CHUNK]]
+            try:
+                batch = self._vr.get_batch(chunk).asnumpy()
+            except Exception as exc:
+                raise DecodeError(f"{self.path}: decord failed to decode frames {chunk[:5]}... ({exc})") from exc
+            if batch.shape[0] != len(chunk):
+                raise DecodeError(f"{self.path}: decord returned {batch.shape[0]} frames for {len(chunk)}")
+            yield from batch
 
     def close(self) -> None:
         self._vr = None

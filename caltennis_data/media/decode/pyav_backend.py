@@ -10,6 +10,7 @@ inherits with dead threads: the worker then hangs on its first conversion [measu
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -98,11 +99,9 @@ class PyAVBackend(FrameBackend):
                 f"{self.path}: decoding failed while looking for frame {want} ({exc}); the file is corrupt."
             ) from exc
 
-    def decode(self, indices: np.ndarray) -> list[np.ndarray]:
-        out: list[np.ndarray] = []
-        for t in (int(x) for x in indices):
-            out.append(self._decode_one(t))
-        return out
+    def decode(self, indices: np.ndarray) -> Iterator[np.ndarray]:
+        for t in indices:
+            yield self._decode_one(int(t))
 
     def _decode_one(self, t: int) -> np.ndarray:
         key = self._keyframe_at_or_before(t)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data.errors import DecodeError, FrameTimestampError, UsageError
-from caltennis_data.media.decode.base import DecoderBackend, FrameBackend, resize_frames
+from caltennis_data.media.decode.base import DecoderBackend, FrameBackend, resize_frame
 from caltennis_data.media.decode.decord_backend import DecordBackend, decord_refusal
 from caltennis_data.media.decode.pyav_backend import PyAVBackend
 from caltennis_data.media.probe import PacketIndex, open_container, scan_video_packets
@@ -215,13 +215,23 @@ class VideoReader:
         if arr.size == 0:
             return np.zeros((0, h, w, 3), np.uint8)
         uniq, inverse = np.unique(arr, return_inverse=True)
-        decoded = self._decoder_for_this_process().decode(uniq)
-        if len(decoded) != uniq.size:
-            raise DecodeError(f"{self.path}: the decoder returned {len(decoded)} frames for {uniq.size} requested")
-        decoded = resize_frames(decoded, self.size)
+        # Rows of `out` per unique index: each decoded frame goes straight to its first row.
+        order = np.argsort(inverse.reshape(-1), kind="stable")
+        bounds = np.searchsorted(inverse.reshape(-1)[order], np.arange(uniq.size + 1))
         out = np.empty((arr.size, h, w, 3), np.uint8)
-        for j, k in enumerate(inverse.reshape(-1)):
-            out[j] = decoded[k]
+        n = 0
+        for n, frame in enumerate(self._decoder_for_this_process().decode(uniq), start=1):
+            rows = order[bounds[n - 1] : bounds[n]]
+            if frame.shape[:2] != self._native_size[::-1]:
+                raise DecodeError(f"{self.path}: the decoder returned a {frame.shape[1]}x{frame.shape[0]} frame, "
+                                  f"the stream is {self._native_size[0]}x{self._native_size[1]}")
+            resize_frame(frame, self.size, out[rows[0]])
+            if rows.size > 1:
+                out[rows[1:]] = out[rows[0]]
+            if n == uniq.size:
+                break
+        if n != uniq.size:
+            raise DecodeError(f"{self.path}: the decoder returned {n} frames for {uniq.size} requested")
         return out
 
     def get_frame(self, index: int) -> np.ndarray:
