@@ -313,36 +313,40 @@ class FrameRenderer:
         frame[sl] = np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
     def _shadows(self, frame, joints, rackets):
+        """Soft shadows of every body capsule, cast on the ground along :data:`SUN_DIRECTION`."""
         s = SUN_DIRECTION
-        mask = None
+        segs = []
+        f = self._K[0, 0]
         for p in range(len(joints)):
-            jp = joints[p]
-            caps = _capsules(jp, self.shapes[p], self.styles[p])
-            pts_a = np.array([c[0] for c in caps])
-            pts_b = np.array([c[1] for c in caps])
+            caps = _capsules(joints[p], self.shapes[p], self.styles[p])
+            pa = np.array([c[0] for c in caps])
+            pb = np.array([c[1] for c in caps])
             radii = np.array([(c[2] + c[3]) / 2 for c in caps])
-            ga = pts_a + s * (pts_a[:, 2:3] / -s[2])
-            gb = pts_b + s * (pts_b[:, 2:3] / -s[2])
-            ua, va, za = self._proj(ga)
-            ub, vb, zb = self._proj(gb)
-            if mask is None:
-                mask = np.zeros((self.H, self.W), np.uint8)
-            f = self._K[0, 0]
-            for n in range(len(caps)):
-                if za[n] <= 0.3 or zb[n] <= 0.3:
-                    continue
-                th = max(1, int(round(2 * radii[n] * f / ((za[n] + zb[n]) / 2))))
-                p1 = (int(round(ua[n] * 4)), int(round(va[n] * 4)))
-                p2 = (int(round(ub[n] * 4)), int(round(vb[n] * 4)))
-                if max(abs(p1[0]), abs(p1[1]), abs(p2[0]), abs(p2[1])) > 1e6:
-                    continue
-                cv2.line(mask, p1, p2, 255, th, cv2.LINE_AA, shift=2)
-        if mask is None or not mask.any():
+            ua, va, za = self._proj(pa + s * (pa[:, 2:3] / -s[2]))
+            ub, vb, zb = self._proj(pb + s * (pb[:, 2:3] / -s[2]))
+            ok = (za > 0.3) & (zb > 0.3)
+            th = np.maximum(1, np.round(2 * radii * f / ((za + zb) / 2 + 1e-9)))
+            segs.append(np.stack([ua, va, ub, vb, th], 1)[ok])
+        for seg in segs:  # one window per player: players far apart do not make one huge mask
+            self._shadow_window(frame, seg)
+
+    def _shadow_window(self, frame, seg):
+        seg = seg[np.all(np.isfinite(seg), 1) & (np.abs(seg[:, :4]) < 1e5).all(1)]
+        if not len(seg):
             return
-        ys, xs = np.nonzero(mask)
-        y0, y1 = max(0, ys.min() - 4), min(self.H, ys.max() + 5)
-        x0, x1 = max(0, xs.min() - 4), min(self.W, xs.max() + 5)
-        m = cv2.GaussianBlur(mask[y0:y1, x0:x1], (0, 0), 1.2).astype(np.float32) / 255.0
+        pad = seg[:, 4].max() + 6
+        x0 = int(max(0, np.floor(min(seg[:, 0].min(), seg[:, 2].min()) - pad)))
+        y0 = int(max(0, np.floor(min(seg[:, 1].min(), seg[:, 3].min()) - pad)))
+        x1 = int(min(self.W, np.ceil(max(seg[:, 0].max(), seg[:, 2].max()) + pad)))
+        y1 = int(min(self.H, np.ceil(max(seg[:, 1].max(), seg[:, 3].max()) + pad)))
+        if x1 <= x0 or y1 <= y0:
+            return
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        for ua, va, ub, vb, th in seg:
+            p1 = (int(round((ua - x0) * 4)), int(round((va - y0) * 4)))
+            p2 = (int(round((ub - x0) * 4)), int(round((vb - y0) * 4)))
+            cv2.line(mask, p1, p2, 255, int(th), cv2.LINE_AA, shift=2)
+        m = cv2.GaussianBlur(mask, (0, 0), 1.2).astype(np.float32) / 255.0
         m *= self.bg.ground_mask[y0:y1, x0:x1]
         m *= 1.0 - self.bg.net_alpha[y0:y1, x0:x1]
         region = frame[y0:y1, x0:x1].astype(np.float32) * (1 - 0.42 * m[..., None])
@@ -457,14 +461,15 @@ def _raster_capsule(C, A, Z, ID, x0, y0, pa, pb, colour, pid):
     a0, a1, b0, b1 = _window(x0, y0, A.shape, min(ua, ub) - rmax, max(ua, ub) + rmax, min(va, vb) - rmax, max(va, vb) + rmax)
     if a1 <= a0 or b1 <= b0:
         return
-    yy, xx = np.mgrid[b0:b1, a0:a1].astype(np.float32)
-    xx += x0
-    yy += y0
-    dx, dy = ub - ua, vb - va
+    px = np.arange(a0 + x0, a1 + x0, dtype=np.float32)[None, :] - np.float32(ua)  # (1, w) relative to A
+    py = np.arange(b0 + y0, b1 + y0, dtype=np.float32)[:, None] - np.float32(va)  # (h, 1)
+    dx, dy = np.float32(ub - ua), np.float32(vb - va)
     L2 = dx * dx + dy * dy
-    s = np.clip(((xx - ua) * dx + (yy - va) * dy) / L2, 0, 1) if L2 > 1e-9 else np.zeros_like(xx)
-    qx, qy = ua + s * dx, va + s * dy
-    ex, ey = xx - qx, yy - qy
+    if L2 > 1e-9:
+        s = np.clip((px * (dx / L2)) + (py * (dy / L2)), 0, 1)
+    else:
+        s = np.zeros((b1 - b0, a1 - a0), np.float32)
+    ex, ey = px - s * dx, py - s * dy
     d = np.sqrt(ex * ex + ey * ey)
     r = ra + s * (rb - ra)
     cov = np.clip(r - d + 0.5, 0, 1)
@@ -485,8 +490,8 @@ def _raster_sphere(C, A, Z, ID, x0, y0, pc, colour, pid):
     a0, a1, b0, b1 = _window(x0, y0, A.shape, uc - rmax, uc + rmax, vc - rmax, vc + rmax)
     if a1 <= a0 or b1 <= b0:
         return
-    yy, xx = np.mgrid[b0:b1, a0:a1].astype(np.float32)
-    ex, ey = xx + x0 - uc, yy + y0 - vc
+    ex = np.arange(a0 + x0, a1 + x0, dtype=np.float32)[None, :] - np.float32(uc)
+    ey = np.arange(b0 + y0, b1 + y0, dtype=np.float32)[:, None] - np.float32(vc)
     d = np.sqrt(ex * ex + ey * ey)
     cov = np.clip(rp - d + 0.5, 0, 1)
     if not (cov > 0).any():
