@@ -151,3 +151,24 @@ def test_evaluate_named_folders_and_out_dir(packed, tmp_path):
     assert res.models == ["first", "second"]
     summary = json.loads((tmp_path / "ev" / "summary.json").read_text())
     assert set(summary["models"]) == {"first", "second"}
+
+
+def test_run_model_frames_input_and_bad_output(packed, tmp_path):
+    tmp, root, sess, _ = packed
+    seen = {}
+
+    def frames_model(frames, camera):
+        seen[camera.camera_id] = frames.shape
+        n = frames.shape[0]
+        return {"joints_cam": np.zeros((n, 24, 3)) + [0, 0, 8.0], "frame_index": np.arange(n)}
+
+    run_model(frames_model, root, cache_dir=tmp_path / "c1", inputs="frames", progress=False, score=False)
+    assert seen["W_01"] == (90, 64, 96, 3)
+
+    def bad_model(video, camera):
+        return np.zeros((5, 24, 3))  # 5 rows for a 90-frame video
+
+    from caltennis_data.errors import PredictionError
+
+    with pytest.raises(PredictionError, match="5 rows but the video has 90 frames"):
+        run_model(bad_model, root, cache_dir=tmp_path / "c2", progress=False)
