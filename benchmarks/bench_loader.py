@@ -170,6 +170,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=4.0, help="length of each 1080p camera video, s")
     ap.add_argument("--clips", type=int, default=1000, help="random clips for the latency/RSS part")
     ap.add_argument("--skip-throughput", action="store_true")
+    ap.add_argument("--skip-random", action="store_true")
     args = ap.parse_args()
     print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}, "
           f"load average {os.getloadavg()[0]:.1f}")
@@ -210,6 +211,8 @@ def main() -> None:
             print(f"  torchcodec per-timestamp decode (approximate seek, 120 frames): {tc:7.1f} frames/s "
                   f"-> loader (main process) is {fps0 / tc:.2f}x")
 
+    if args.skip_random:
+        return
     print(f"part 2: random access, {args.clips} random 2 s clips (T=4 at 2 fps) on 4 x 256x144@60, 20 s, main process")
     small = make_root(args.work, "small", size=(256, 144), n_frames=1200, crf=23, gop=30)
     r = random_access(small, args.clips)

@@ -41,7 +41,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, get_worker_info
 
 from caltennis_data.dataset.reader import DatasetRoot, SessionView
 from caltennis_data.dataset.sampling import ClipIndex, clip_starts, default_tolerance, nearest_frames, query_times
@@ -368,6 +368,18 @@ class MultiViewClipDataset(Dataset):
                 f"@ {self.target_fps:g} Hz, split={self.split!r}, cameras={self.cameras})")
 
 
+def _stack(parts: Sequence[torch.Tensor]) -> torch.Tensor:
+    """``torch.stack``; in a DataLoader worker, straight into shared memory (as torch's default
+    collate does), which saves the copy the worker would otherwise make to send the batch."""
+    if get_worker_info() is None:
+        return torch.stack(list(parts))
+    elem = parts[0]
+    numel = sum(p.numel() for p in parts)
+    storage = elem._typed_storage()._new_shared(numel, device=elem.device)
+    out = elem.new(storage).resize_(len(parts), *elem.shape)
+    return torch.stack(list(parts), out=out)
+
+
 def collate_clips(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Batch clip items, padding a different number of views with invalid views.
 
@@ -395,7 +407,7 @@ def collate_clips(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                     pad.fill_(-1)
                 x = torch.cat([x, pad])
             parts.append(x)
-        out[key] = torch.stack(parts)
+        out[key] = _stack(parts)
     out["query_times"] = torch.stack([b["query_times"] for b in batch])
     out["camera_ids"] = [list(b["camera_ids"]) + [""] * (V - len(b["camera_ids"])) for b in batch]
     out["session_id"] = [b["session_id"] for b in batch]
