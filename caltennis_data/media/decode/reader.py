@@ -61,7 +61,8 @@ class VideoReader:
         tolerance_s: Default tolerance of :meth:`get_frames_at`; ``None`` = half a nominal frame
             interval.
 
-    Frame ``i`` is the ``i``-th frame in presentation order (``pts_s[i]``). Example::
+    Frame ``i`` is the ``i``-th frame in presentation order (``pts_s[i]``). Frames are returned as
+    stored, not rotated by the display matrix (see ``VideoProbe.rotation``). Example::
 
         reader = VideoReader("W_01.mov", size=(640, 360))
         clip = reader.get_range(120, 240)                 # (120, 360, 640, 3) uint8
