@@ -73,16 +73,6 @@ class Association:
     matched_tracks: list[dict] = field(default_factory=list)
 
 
-def _pelvis(view: ViewTracks, times: np.ndarray) -> dict[int, np.ndarray]:
-    out = {}
-    for tid, tr in view.tracks.items():
-        j, ok = tr.select_joints([0]).at(times, max_gap_s=view.max_gap_s)
-        p = j[:, 0, :]
-        p[~ok] = np.nan
-        out[tid] = p
-    return out
-
-
 def ray_distance(ca: np.ndarray, pa: np.ndarray, cb: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """Closest-approach distance of the rays from centres ``ca``/``cb`` (3,) through points (N, 3).
 
@@ -105,80 +95,93 @@ def ray_distance(ca: np.ndarray, pa: np.ndarray, cb: np.ndarray, pb: np.ndarray)
     return np.linalg.norm(w0 + s[:, None] * ua - t[:, None] * ub, axis=-1)
 
 
+def _window_pelvis(view: ViewTracks, tw: np.ndarray) -> dict[int, np.ndarray]:
+    """Pelvis (n, 3) of the tracks whose span overlaps the window times ``tw``."""
+    out = {}
+    for tid, tr in view.tracks.items():
+        t0, t1 = tr.span_s
+        if not (t1 >= tw[0] - 1e-9 and t0 <= tw[-1] + 1e-9):
+            continue
+        j, ok = tr.select_joints([0]).at(tw, max_gap_s=view.max_gap_s)
+        if ok.any():
+            p = j[:, 0, :]
+            p[~ok] = np.nan
+            out[tid] = p
+    return out
+
+
 def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
               params: AssociationParams = AssociationParams()) -> Association:
     """Match persons of two views on the grid ``times`` (see module docstring).
 
+    Works window by window on the tracks present in each window only, so memory stays bounded
+    by the window length whatever the session length and the number of (broken) tracks.
+
     Returns:
         An :class:`Association` whose runs hold, per matched (track_a, track_b), the grid frame
-        indices where both are present and within the gate.
+        indices where both are present and within the gates.
     """
     from scipy.optimize import linear_sum_assignment
 
     times = np.asarray(times, float)
     T = times.size
-    pa, pb = _pelvis(view_a, times), _pelvis(view_b, times)
-    ids_a, ids_b = sorted(pa), sorted(pb)
     cover = ((times >= view_a.span_s[0] - 1e-9) & (times <= view_a.span_s[1] + 1e-9)
              & (times >= view_b.span_s[0] - 1e-9) & (times <= view_b.span_s[1] + 1e-9))
-    present_a = np.stack([np.isfinite(pa[t][:, 0]) for t in ids_a]) if ids_a else np.zeros((0, T), bool)
-    present_b = np.stack([np.isfinite(pb[t][:, 0]) for t in ids_b]) if ids_b else np.zeros((0, T), bool)
-    n_a, n_b = present_a.sum(axis=0), present_b.sum(axis=0)
-    matched = np.zeros((len(ids_a), T), dtype=bool)
-    partner = np.full((len(ids_a), T), -1, dtype=np.int64)
-    if ids_a and ids_b and T:
-        dt = np.median(np.diff(times)) if T > 1 else 1.0
-        w = max(1, int(round(params.window_s / dt)))
-        plane = np.full((len(ids_a), len(ids_b), T), np.nan)
-        ray = np.full((len(ids_a), len(ids_b), T), np.nan)
-        ca, cb = view_a.camera.centre, view_b.camera.centre
-        for i, ta in enumerate(ids_a):
-            for k, tb in enumerate(ids_b):
-                plane[i, k] = np.linalg.norm(pa[ta][:, :2] - pb[tb][:, :2], axis=1)
-                ray[i, k] = ray_distance(ca, pa[ta], cb, pb[tb])
-        gate = (ray <= params.max_ray_dist_m) & (plane <= params.max_dist_m)  # False where NaN
+    n_a = np.zeros(T, np.int64)
+    n_b = np.zeros(T, np.int64)
+    m = np.zeros(T, np.int64)
+    frames: dict[tuple[int, int], list[np.ndarray]] = {}
+    plane_d: dict[tuple[int, int], list[np.ndarray]] = {}
+    ray_d: dict[tuple[int, int], list[np.ndarray]] = {}
+    ca, cb = view_a.camera.centre, view_b.camera.centre
+    dt = np.median(np.diff(times)) if T > 1 else 1.0
+    w = max(1, int(round(params.window_s / dt)))
+    for s in range(0, T, w):
+        e = min(T, s + w)
+        tw = times[s:e]
+        pa, pb = _window_pelvis(view_a, tw), _window_pelvis(view_b, tw)
+        for pw, n in ((pa, n_a), (pb, n_b)):
+            for p in pw.values():
+                n[s:e] += np.isfinite(p[:, 0])
+        if not pa or not pb or not cover[s:e].any():
+            continue
+        ids_a, ids_b = sorted(pa), sorted(pb)
+        plane = np.stack([np.stack([np.linalg.norm(pa[ta][:, :2] - pb[tb][:, :2], axis=1) for tb in ids_b])
+                          for ta in ids_a])  # (na, nb, n)
+        ray = np.stack([np.stack([ray_distance(ca, pa[ta], cb, pb[tb]) for tb in ids_b]) for ta in ids_a])
         dist = ray + params.plane_weight * plane
-        # per frame, keep a window's match only where the two are each other's best candidate
-        # (an id switch inside the window would otherwise pair the wrong persons until it ends)
-        with warnings.catch_warnings():
+        with warnings.catch_warnings():  # all-NaN slices (pairs never together) are expected
             warnings.simplefilter("ignore", RuntimeWarning)
+            gate = (ray <= params.max_ray_dist_m) & (plane <= params.max_dist_m)  # False where NaN
+            # per frame, keep a window's match only where the two are each other's best candidate
+            # (an id switch inside the window would otherwise pair the wrong persons until it ends)
             inf = np.where(np.isfinite(dist), dist, np.inf)
-            mutual = (inf <= inf.min(axis=1, keepdims=True)) & (inf <= inf.min(axis=0, keepdims=True))
-        gate &= mutual
-        for s in range(0, T, w):
-            e = min(T, s + w)
-            if not cover[s:e].any():
+            gate &= (inf <= inf.min(axis=1, keepdims=True)) & (inf <= inf.min(axis=0, keepdims=True))
+            enough = np.isfinite(dist).sum(axis=2) >= max(1, int(np.ceil(params.min_overlap * (e - s))))
+            cost = np.nanmedian(dist, axis=2)
+            ok = (enough & (np.nanmedian(ray, axis=2) <= params.max_ray_dist_m)
+                  & (np.nanmedian(plane, axis=2) <= params.max_dist_m))
+        if not ok.any():
+            continue
+        rows, cols = linear_sum_assignment(np.where(ok, cost, 1e6))
+        for i, k in zip(rows, cols):
+            if not ok[i, k]:
                 continue
-            block = dist[:, :, s:e]
-            both = np.isfinite(block)
-            enough = both.sum(axis=2) >= max(1, int(np.ceil(params.min_overlap * (e - s))))
-            with warnings.catch_warnings():  # all-NaN slices (pairs never together) are expected
-                warnings.simplefilter("ignore", RuntimeWarning)
-                cost = np.nanmedian(block, axis=2)
-                med_ray = np.nanmedian(ray[:, :, s:e], axis=2)
-                med_plane = np.nanmedian(plane[:, :, s:e], axis=2)
-            ok = enough & (med_ray <= params.max_ray_dist_m) & (med_plane <= params.max_dist_m)
-            if not ok.any():
+            frame_ok = gate[i, k] & cover[s:e]
+            if not frame_ok.any():
                 continue
-            big = 1e6
-            rows, cols = linear_sum_assignment(np.where(ok, cost, big))
-            for i, k in zip(rows, cols):
-                if not ok[i, k]:
-                    continue
-                frame_ok = gate[i, k, s:e] & cover[s:e]
-                matched[i, s:e] |= frame_ok
-                partner[i, s:e] = np.where(frame_ok, k, partner[i, s:e])
+            key = (ids_a[i], ids_b[k])
+            frames.setdefault(key, []).append(s + np.flatnonzero(frame_ok))
+            plane_d.setdefault(key, []).append(plane[i, k][frame_ok])
+            ray_d.setdefault(key, []).append(ray[i, k][frame_ok])
+            m[s:e] += frame_ok
     assoc = Association(pair=(view_a.camera_id, view_b.camera_id))
-    for i, ta in enumerate(ids_a):
-        for k, tb in enumerate(ids_b):
-            idx = np.flatnonzero(partner[i] == k)
-            if idx.size:
-                d = np.linalg.norm(pa[ta][idx, :2] - pb[tb][idx, :2], axis=1)
-                assoc.runs.append((ta, tb, idx))
-                assoc.matched_tracks.append({"track_a": ta, "track_b": tb, "n_frames": int(idx.size),
-                                             "median_dist_m": float(np.median(d)),
-                                             "median_ray_dist_m": float(np.median(ray[i, k, idx]))})
-    m = matched.sum(axis=0)
+    for key in sorted(frames):
+        idx = np.concatenate(frames[key])
+        assoc.runs.append((key[0], key[1], idx))
+        assoc.matched_tracks.append({"track_a": key[0], "track_b": key[1], "n_frames": int(idx.size),
+                                     "median_dist_m": float(np.median(np.concatenate(plane_d[key]))),
+                                     "median_ray_dist_m": float(np.median(np.concatenate(ray_d[key])))})
     both_have = cover & (n_a > 0) & (n_b > 0)
     assoc.counts = {
         "grid_frames": int(T),
