@@ -244,6 +244,7 @@ def pose_pair_offset(
     center: bool = True,
     mode: str = "combined",
     refine_halfwidth: int = 3,
+    warn: bool = True,
 ) -> PairEstimate:
     """Offset ``offset_b - offset_a`` of a camera pair from its lifted pose tracks.
 
@@ -272,6 +273,7 @@ def pose_pair_offset(
             during strokes) plus the centred centroid displacement as one more term;
             ``"relative"``: configuration only; ``"absolute"``: joint positions (the paper's
             objective; slowly varying depth errors bias it by tens of ms on short clips).
+        warn: log curve warnings (False for the many narrow drift windows; they stay in the result).
         refine_halfwidth: the sub-millisecond step fits a parabola through the 1 ms points within
             this many steps of the best (1 = the classic 3-point vertex).
 
@@ -345,7 +347,7 @@ def pose_pair_offset(
     _, n = full.objective(est, 1)
     warnings = quality.warnings
     for w in warnings:
-        log.warning(w)
+        log.log(logging.WARNING if warn else logging.DEBUG, w)
     ta = np.concatenate([nonempty_a[i].times_s for i, _ in pairs])
     win = window if window is not None else (float(ta.min()), float(ta.max()))
     return PairEstimate(a, b, float(est), quality.confidence, "poses", n_samples=n, lags_s=lags, curve=curve,

@@ -206,7 +206,7 @@ def windowed_pose_offsets(tracks_a: Sequence[PoseTrack], tracks_b: Sequence[Pose
     tb, ds, cs = [], [], []
     for lo, hi in zip(edges[:-1], edges[1:]):
         e = pose_pair_offset(tracks_a, tracks_b, a=a, b=b, search_s=(d0 - halfwidth_s, d0 + halfwidth_s),
-                             window=(float(lo), float(hi)), **kwargs)
+                             window=(float(lo), float(hi)), warn=False, **kwargs)
         if e.ok:
             centre = 0.5 * (lo + min(hi, t1))
             tb.append(centre - e.offset_s)
