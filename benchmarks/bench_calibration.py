@@ -88,6 +88,9 @@ def main(argv=None) -> int:
             read_spread_frames(video, args.frames)
             t_read = time.perf_counter() - t0
             base = _errors(_protocol_camera(cid, truth), truth)
+            # The rotation that an unmodelled principal-point offset turns into (see docs/calibration.md).
+            pp_off = np.hypot(truth.K[0, 2] - (truth.width - 1) / 2, truth.K[1, 2] - (truth.height - 1) / 2)
+            pp_deg = float(np.degrees(np.arctan(pp_off / truth.focal_px)))
             t0 = time.perf_counter()
             try:
                 res = calibrate_camera(video, cid, frames=args.frames)
@@ -96,7 +99,7 @@ def main(argv=None) -> int:
                            rot=err[1], focal=err[2], conf=res.confidence, n_points=res.n_points, reason="")
             except CalibrationError as exc:
                 row = dict(session=rec.name, camera=cid, ok=False, reason=str(exc))
-            row.update(runtime=time.perf_counter() - t0, read=t_read, base_centre=base[0], base_rot=base[1],
+            row.update(pp_deg=pp_deg, runtime=time.perf_counter() - t0, read=t_read, base_centre=base[0], base_rot=base[1],
                        base_focal=base[2])
             rows.append(row)
             print(row, file=sys.stderr)
@@ -133,15 +136,20 @@ def main(argv=None) -> int:
         f"<= 5 | reading the frames alone: {np.median(rd):.2f} s (calibration / reading = "
         f"{np.median(rt) / max(np.median(rd), 1e-9):.1f}x) |",
         "",
-        "| session | camera | ok | RMSE px (1080p) | centre cm | rot deg | focal % | conf | s | reason |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "`pp deg` is atan(|true principal-point offset| / f): the rotation error an unmodelled principal point",
+        "alone causes (calibration fixes the principal point at the image centre).",
+        "",
+        "| session | camera | ok | RMSE px (1080p) | centre cm | rot deg | pp deg | focal % | conf | s | reason |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r["ok"]:
             lines.append(f"| {r['session']} | {r['camera']} | yes | {r['rmse']:.2f} | {100 * r['centre']:.1f} | "
-                         f"{r['rot']:.3f} | {100 * r['focal']:.2f} | {r['conf']:.2f} | {r['runtime']:.1f} | |")
+                         f"{r['rot']:.3f} | {r['pp_deg']:.3f} | {100 * r['focal']:.2f} | {r['conf']:.2f} | "
+                         f"{r['runtime']:.1f} | |")
         else:
-            lines.append(f"| {r['session']} | {r['camera']} | no | | | | | | {r['runtime']:.1f} | {r['reason'][:140]} |")
+            lines.append(f"| {r['session']} | {r['camera']} | no | | | | {r['pp_deg']:.3f} | | | {r['runtime']:.1f} | "
+                         f"{r['reason'][:140]} |")
     text = "\n".join(lines) + "\n"
     print(text)
     out = Path(args.out)

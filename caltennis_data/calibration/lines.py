@@ -5,8 +5,9 @@ Line pixels: court lines are *thin bright ridges* of a *neutral* colour. Whateve
 paint is high in every channel; so the detector works on the per-pixel minimum over R, G, B
 ("whiteness"). A white top-hat (whiteness minus its morphological opening with a square a few
 line-widths wide) keeps structures thinner than the square and drops broad ones: shading,
-shadows (steps, not ridges), mowing stripes. The threshold adapts to the image's own top-hat
-noise, so worn, low-contrast lines still come out. This follows the idea of Farin et al.,
+shadows (steps, not ridges), mowing stripes. The threshold adapts to the local top-hat
+noise, so worn, low-contrast lines on a flat surface still come out while textured trees and
+fences stay out. This follows the idea of Farin et al.,
 "Robust camera calibration for sport videos using court models" (SPIE 2004): a line pixel is
 brighter than its neighbours at a distance tau on both sides.
 
@@ -67,7 +68,7 @@ class LineEvidence:
         points: (N, 2) float, (x, y) of the line pixels.
         weights: (N,) float, top-hat strength of each pixel relative to the median line pixel's.
         lines: Detected straight lines, strongest first.
-        threshold: The top-hat threshold used (grey levels).
+        threshold: The median of the (local) top-hat threshold used (grey levels).
         width, height: Image size.
     """
 
@@ -117,6 +118,22 @@ def line_response(image: np.ndarray, kernel_px: int | None = None) -> np.ndarray
     return _response_and_background(image, kernel_px)[0]
 
 
+def _local_threshold(resp: np.ndarray, min_level: float, factor: float) -> np.ndarray:
+    """Per-pixel threshold: ``factor`` x the local mean top-hat (window width / 12, lines clipped out).
+
+    Flat court surface has a low mean top-hat, so faint far lines pass there; trees, fences and
+    the net mesh have a high one, so their clutter does not.
+    """
+    import cv2
+
+    H, W = resp.shape
+    med = float(np.median(resp[::4, ::4]))
+    cap = np.minimum(resp, 3.0 * med + 1.0)
+    k = _odd(W / 12)
+    local = cv2.blur(cap, (k, k))
+    return np.maximum(min_level, factor * local).astype(np.float32)
+
+
 def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
     """Threshold above the top-hat's own noise: median + 8 robust standard deviations."""
     sub = resp[::4, ::4].ravel()
@@ -126,12 +143,14 @@ def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
 
 
 def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None,
-                 max_lines: int = 40, max_texture: float | None = None) -> LineEvidence:
+                 max_lines: int = 60, max_texture: float | None = None,
+                 noise_factor: float = 4.0) -> LineEvidence:
     """Line pixels and straight lines of an RGB image (H, W, 3) uint8 (the median background).
 
     Args:
         image: The image.
         min_level: Lowest top-hat threshold (grey levels), whatever the noise.
+        noise_factor: The threshold is this times the local mean top-hat (see :func:`_local_threshold`).
         kernel_px: Top-hat square side (default: width / 80, about 2.5x the widest line).
         max_lines: Keep at most this many lines (strongest first).
         max_texture: If given, drop line pixels where the line-free background's local standard
@@ -142,8 +161,9 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
 
     H, W = image.shape[:2]
     resp, opened = _response_and_background(image, kernel_px)
-    thr = _adaptive_threshold(resp, min_level)
-    mask = resp > thr
+    thr_map = _local_threshold(resp, min_level, noise_factor)
+    thr = float(np.median(thr_map))
+    mask = resp > thr_map
     # Court lines are painted on a flat surface: where the line-free background is textured
     # (trees, fences, hills, the net mesh, spectators), bright thin bits are not court lines.
     if max_texture is not None:
@@ -163,7 +183,7 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
     # sub-pixel precision even where a thin far line lights a single pixel row.
     r = resp[ys, xs].astype(np.float64)
     weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
-    lines = _fit_lines(mask, points, weights, W, H, 3 * max_lines)[:max_lines]
+    lines = _fit_lines(mask, points, weights, W, H, 2 * max_lines)[:max_lines]
     return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
                         width=W, height=H)
 

@@ -139,7 +139,8 @@ def _placement(camera_id: str):
 
 def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
                     fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 4,
-                    frames_used: Iterable[float] = (), evidence: LineEvidence | None = None) -> CalibrationResult:
+                    frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
+                    min_confidence: float = 0.4) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -153,6 +154,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         n_distinct: Distinct ones among them refined before choosing.
         frames_used: PTS of the frames behind ``image`` (recorded in the result).
         evidence: Pre-computed line evidence of ``image`` (else detected here).
+        min_confidence: Refuse results below this confidence (see :func:`confidence_score`).
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
@@ -184,7 +186,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     best = quick[0]
     final = refine_camera(ev, best.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1)
     # Margin to the best *different* solution.
-    others = [r.score for r in quick[1:] if not _same_solution(r.camera, best.camera)]
+    others = [r.score for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
     margin = 1.0 if not others or best.score <= 0 else (best.score - max(others)) / abs(best.score)
     for r in quick:
         log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
@@ -217,6 +219,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
             f"{who}: two different court labelings explain the lines equally well (score margin "
             f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
     conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
+    if conf < min_confidence:
+        raise CalibrationError(
+            f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
+            f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
+            f"lines found, score margin {100 * margin:.0f}%); more of the court must be in view, or use --manual")
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
     frames = tuple(float(t) for t in frames_used)
     cam = cam.with_extra(

@@ -8,11 +8,15 @@ radial distortion term ``k1``. Residuals, minimised jointly with a robust (soft-
   distance (pixels) to that line's projection. Pixels are undistorted with the current ``k1``
   so projected court lines stay straight. Associations are re-made a few times with a shrinking
   band (coarse-to-fine), so a hypothesis a few pixels off still locks on;
-* **keypoints**: where two matched lines meet at a court keypoint (line-centre intersections),
-  the intersection of their fitted image lines versus the keypoint's reprojection;
+* **keypoints**: where two matched lines cross at a court keypoint (line-centre intersections,
+  at more than ~6 degrees in the image), the distances of the keypoint's reprojection to the two
+  fitted image lines (the point error where they cross at a right angle, and well conditioned
+  where they cross at a shallow angle);
+* **the net tape** (off the ground plane): its pixels against its two straight 3D halves, which
+  also makes the principal point observable;
 * **off-plane points** (optional, e.g. net-post tops from manual clicks): reprojection error.
 
-The reported ``rmse_px`` is the keypoint reprojection RMSE; ``line_rmse_px`` the RMS distance of
+The reported ``rmse_px`` is the keypoint reprojection RMSE in that sense; ``line_rmse_px`` the RMS distance of
 the inlier line pixels (it includes the painted width). ``coverage`` is the fraction of the
 model's line samples that project into the image *and* land on line pixels.
 """
@@ -217,7 +221,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
                   focal_bounds: tuple[float, float] = (0.8, 1.2), fit_k1: bool = False,
                   bands_px: tuple[float, ...] | None = None, max_pixels: int = 6000,
                   extra_points: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0,
-                  fit_principal_point: bool = True, pp_sigma_rel: float = 0.01, pp_bound_rel: float = 0.03,
+                  fit_principal_point: bool = False, pp_sigma_rel: float = 0.01, pp_bound_rel: float = 0.03,
                   min_tape_pixels: int = 60) -> SolveResult:
     """Refine ``init`` against all line evidence (see the module docstring).
 
@@ -272,6 +276,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     sigma_pp = pp_sigma_rel * W
     f_scale = max(0.75, 1.0 * scale)
     obs_kp: dict[str, np.ndarray] = {}
+    obs_lines: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     assign = np.full(len(pts), -1)
     for it, band in enumerate(bands):
         f = f0 * x[6]
@@ -279,8 +284,8 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         q = _undistort_norm(pts, f, cx, cy, x[7])
         lines_n, seg_ends, valid = _model_segments_norm(x, ends)
         assign, _ = _associate(q, lines_n, seg_ends, valid, f, band)
-        obs_kp = _observed_keypoints(q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx, cy, x[7], W,
-                                     H)
+        obs_kp, obs_lines = _observed_keypoints(q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx,
+                                                cy, x[7], W, H)
         use = assign >= 0
         if use.sum() < 20:
             break
@@ -289,7 +294,8 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         fp_free = free + ([8, 9] if (fit_principal_point and n_tape >= min_tape_pixels) else [])
         p_use, w_use, a_use = pts[use], wts[use], assign[use]
         kp_idx = [kp_names.index(k) for k in obs_kp]
-        kp_obs = np.array([obs_kp[k] for k in obs_kp]).reshape(-1, 2)
+        kp_l1 = np.array([obs_lines[k][0] for k in obs_kp]).reshape(-1, 3)
+        kp_l2 = np.array([obs_lines[k][1] for k in obs_kp]).reshape(-1, 3)
         template = x.copy()
 
         def residuals(pf: np.ndarray) -> np.ndarray:
@@ -302,7 +308,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             r_line = (qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)
             parts = [r_line]
             if len(kp_idx):
-                r_kp = (_project(p, K0, kp_world[kp_idx], fit_k1) - kp_obs).ravel()
+                r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], kp_l1, kp_l2) * fp
                 parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
             if extra_points is not None:
                 r_ex = (_project(p, K0, extra_points[0], fit_k1) - extra_points[1]).ravel()
@@ -322,11 +328,12 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     q = _undistort_norm(pts, f, cx, cy, x[7])
     lines_n, seg_ends, valid = _model_segments_norm(x, ends)
     assign, dist = _associate(q, lines_n, seg_ends, valid, f, bands[-1])
-    obs_kp = _observed_keypoints(q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx, cy, x[7], W, H)
+    obs_kp, obs_lines = _observed_keypoints(q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx, cy,
+                                            x[7], W, H)
     if obs_kp:
-        proj = cam.project(court.keypoints(list(obs_kp)))
-        err = np.linalg.norm(proj - np.array(list(obs_kp.values())), axis=1)
-        rmse = float(np.sqrt(np.mean(err ** 2)))
+        r = _keypoint_line_residuals(x, court.keypoints(list(obs_kp)), np.array([obs_lines[k][0] for k in obs_kp]),
+                                     np.array([obs_lines[k][1] for k in obs_kp])) * f
+        rmse = float(np.sqrt(np.mean((r.reshape(-1, 2) ** 2).sum(1))))
     else:
         rmse = float("nan")
     use = assign >= 0
@@ -359,7 +366,8 @@ def net_tape_segments(court: CourtModel = COURT) -> np.ndarray:
 def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_lines: dict, f: float, cx: float,
                         cy: float, k1: float, W: int, H: int, min_pixels: int = 15,
                         min_sin: float = 0.1) -> dict[str, np.ndarray]:
-    """Intersections of fitted image lines at court keypoints (pixels, distorted), inside the image.
+    """Intersections of fitted image lines at court keypoints (pixels, distorted), inside the image,
+    and the two fitted lines (normalized, undistorted) through each.
 
     Only where the two lines cross at more than ~6 degrees (``min_sin``) in the image.
     """
@@ -373,6 +381,7 @@ def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_
             s = qq @ d
             fitted[name] = (ln, np.array([s.min(), s.max()]))
     out: dict[str, np.ndarray] = {}
+    out_lines: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for kp, (la, lb) in kp_lines.items():
         if la not in fitted or lb not in fitted:
             continue
@@ -397,7 +406,24 @@ def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_
         pix = np.array([xd[0] * f + cx, xd[1] * f + cy])
         if -0.5 <= pix[0] <= W - 0.5 and -0.5 <= pix[1] <= H - 0.5:
             out[kp] = pix
-    return out
+            out_lines[kp] = (fitted[la][0], fitted[lb][0])
+    return out, out_lines
+
+
+def _keypoint_line_residuals(params: np.ndarray, world: np.ndarray, l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+    """Distances (normalized units, (2M,)) of reprojected keypoints to the two fitted lines through each.
+
+    Where the lines cross at a right angle this is the point reprojection error; where they cross
+    at a shallow angle it stays well conditioned (a point error along the lines is not observable).
+    """
+    R = _rot(params[:3])
+    pc = world @ R.T + params[3:6]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = pc[:, :2] / pc[:, 2:3]
+    d1 = xy[:, 0] * l1[:, 0] + xy[:, 1] * l1[:, 1] + l1[:, 2]
+    d2 = xy[:, 0] * l2[:, 0] + xy[:, 1] * l2[:, 1] + l2[:, 2]
+    out = np.stack([d1, d2], 1).ravel()
+    return np.where(pc[:, 2].repeat(2) > 0, out, np.nan)
 
 
 def refine_from_points(world: np.ndarray, pixels: np.ndarray, K0: np.ndarray, width: int, height: int, *,
