@@ -227,8 +227,8 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
         plans.append(_PlayerPlan(side=side, home=home))
 
     hits_meta = []  # (t, player, kind)
-    breaks = [(t0 - 1.0, t0 + 2.2)]  # players walk in from the back fence before the first serve
-    t = t0 + 2.6
+    breaks = [(t0 - 1.0, t0 + 2.6)]  # players walk in from the back fence before the first serve
+    t = t0 + 3.4
     k = 0
     server = 0
     point_shots = int(rng.integers(3, 8))
@@ -485,10 +485,10 @@ def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, bal
             crouch += 0.07 * np.exp(-(stroke[1] * 2.5) ** 2)
         if jump is None:
             recent = [j for j in jumps if 0 <= t - j[1] <= 0.3]
-            if recent:
-                crouch += 0.08 * (1 - (t - recent[-1][1]) / 0.3)
-        if sp > 1.5 and jump is None:  # running bob
-            crouch += 0.02 * (1 + np.sin(2 * np.pi * t * 3.2))
+            if recent:  # absorb the landing: knees bend and straighten again (continuous)
+                crouch += 0.08 * np.sin(np.pi * (t - recent[-1][1]) / 0.3)
+        if jump is None:  # running bob, fading in with speed
+            crouch += 0.02 * float(np.clip(sp - 1.0, 0.0, 1.0)) * (1 + np.sin(2 * np.pi * t * 3.2))
         pelvis = np.array([root_xy[n, 0], root_xy[n, 1], shape.pelvis_height - crouch + jump_z])
         kind_s = stroke if stroke is not None else ("ready", 0.0)
         if stroke is not None:
@@ -509,7 +509,7 @@ def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, bal
             ankles[f] = np.array([xy[0], xy[1], shape.ankle_height + z])
             foot_dirs[f] = np.array([np.cos(fyaw), np.sin(fyaw), 0.0])
             lifts[f] = z
-        # lower the pelvis if a leg cannot reach its ankle
+        # lower the pelvis if a leg cannot reach its ankle (so planted feet never slide)
         drop = 0.0
         for f in ("L", "R"):
             h = hips[f]
@@ -522,7 +522,7 @@ def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, bal
             pelvis[2] -= drop
             for f in hips:
                 hips[f][2] -= drop
-        # still out of reach: the body leans towards the planted foot (feet never slide)
+        # still out of reach: the body leans towards the foot
         for f in ("L", "R"):
             d = ankles[f] - hips[f]
             dn = np.linalg.norm(d)

@@ -46,7 +46,7 @@ from caltennis_data.units import Pathlike
 
 __all__ = ["SynthResult", "synthesize_session", "IPHONE_MODELS", "GENERATOR_VERSION"]
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 #: (model, lens model, software) of the simulated phones (main 1x camera, 24 mm equivalent)
 IPHONE_MODELS = (
     ("iPhone 14 Pro", "iPhone 14 Pro back triple camera 6.86mm f/1.78", "17.5.1"),
