@@ -8,7 +8,7 @@ scikit-image (astronaut + LFW crops) pasted as heads of moving "players" at know
 
 Methods, all through the same CenterFace runner (onnxruntime CPU, same threads):
 
-* ``ours``: :class:`caltennis_data.privacy.detect.SmallFaceDetector` (full 2x pass every 15
+* ``ours``: :class:`caltennis_data.privacy.detect.SmallFaceDetector` (full 2x pass every 30
   frames + motion/track crops up to 3x) with our masks (1.8x/2.0x head ellipse, +-3 frames
   temporal dilation), on every frame in order (it is stateful).
 * ``deface default``: emulation of ``deface`` 1.5.0's CLI defaults -- whole frame at native
@@ -157,22 +157,68 @@ def fidelity(tmp: Path) -> dict:
     return out
 
 
+def synth_session_recall(tmp: Path, seconds: float, size=(1280, 720)) -> dict:
+    """Recall of deface_video's masks on a synthetic session's truth faces (synth helper's truth)."""
+    import json
+
+    from caltennis_data.privacy.masks import read_mask_log
+    from caltennis_data.privacy.video import deface_video
+    from caltennis_data.synth.session import synthesize_session
+
+    rec = tmp / "REC"
+    synthesize_session(rec, cameras=2, seconds=seconds, players=2, size=size, progress=False, seed=5)
+    truth = tmp / "REC-truth"
+    hits = {b: 0 for b in BINS}
+    tot = {b: 0 for b in BINS}
+    small = {"<10": [0, 0]}
+    fps = []
+    for video in sorted(rec.glob("*.mov")):
+        faces_file = truth / "faces" / f"{video.stem}.jsonl"
+        if not faces_file.is_file():
+            continue
+        r = deface_video(video, tmp / "anon" / video.name)
+        fps.append(r.fps)
+        _, per = read_mask_log(r.mask_log)
+        for line in faces_file.read_text().splitlines():
+            row = json.loads(line)
+            t = int(row["frame_index"])
+            faces = [f for f in row.get("faces", []) if f.get("visible", True)]
+            if not faces:
+                continue
+            raster = rasterize_masks([m.box for m in per.get(t, [])], size[1], size[0])
+            for f in faces:
+                b = size_bin(float(f["size_px"]))
+                ok = box_coverage(f["box"], raster) >= 0.9
+                if b in tot:
+                    tot[b] += 1
+                    hits[b] += ok
+                else:
+                    small["<10"][0] += ok
+                    small["<10"][1] += 1
+    return {"recall": {b: (hits[b] / tot[b] if tot[b] else None) for b in BINS}, "counts": tot,
+            "below_10px": small["<10"], "fps": float(np.mean(fps)) if fps else None, "size": size,
+            "seconds": seconds}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--deface-every", type=int, default=3, help="run the deface emulations on every N-th frame")
     ap.add_argument("--scales", default="1,2,3", help="deface --scale factors to emulate")
     ap.add_argument("--out", default=None, help="write a markdown section here")
+    ap.add_argument("--synth-seconds", type=float, default=0.5,
+                    help="also score a synthetic session of this length (0 = skip)")
     args = ap.parse_args(argv)
     model = CenterFace(num_threads=args.threads)
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}"
     print(f"machine: {machine}; backend {model.backend}; threads {args.threads}", flush=True)
     scene = make_scene(args.frames, seed=11)
-    sub = list(range(0, args.frames, 3))
+    sub = list(range(0, args.frames, args.deface_every))
     rows = []
     m_ours, fps_ours, cost = ours(model, scene, DetectorSettings())
     rec, r16, fp, tot = evaluate(m_ours, scene, list(range(args.frames)))
-    rows.append(("ours (full 2x every 15 + crops <=3x, +-3 dilation)", rec, r16, fp, fps_ours))
+    rows.append(("ours (full 2x every 30 + crops <=3x, +-3 dilation)", rec, r16, fp, fps_ours))
     print("ours", rec, r16, fp, fps_ours, "MP/frame", cost / 1e6, flush=True)
     deface_rows = {}
     for s in [float(x) for x in args.scales.split(",")]:
@@ -200,8 +246,10 @@ def main(argv=None) -> int:
               f"ours {fps_ours:.3f} fps -> {speed:.2f}x", flush=True)
     with tempfile.TemporaryDirectory() as td:
         fid = fidelity(Path(td))
+        syn = synth_session_recall(Path(td), args.synth_seconds) if args.synth_seconds > 0 else None
     for mode, f in fid.items():
         print(mode, f, flush=True)
+    print("synthetic session", syn, flush=True)
     if args.out:
         lines = ["# Privacy: face anonymization benchmark", "",
                  f"`python benchmarks/bench_deface.py --frames {args.frames}` on {machine}; CenterFace via "
@@ -209,7 +257,7 @@ def main(argv=None) -> int:
                  "frames/s are pessimistic, ratios are from the same run).", "",
                  f"Synthetic 1920x1080 set: 16 faces (astronaut + LFW) on moving/standing players, "
                  f"{args.frames} frames; truth faces per bin: " + ", ".join(f"{k}: {v}" for k, v in tot.items()) +
-                 ". deface rows run on every 3rd frame (stateless per frame).", "",
+                 f". deface rows run on every {args.deface_every}-th frame (stateless per frame).", "",
                  "| method | recall 10-16 | 16-24 | 24-40 | 40+ | recall >= 16 px | FP mask area (% frame) | frames/s |",
                  "|---|---|---|---|---|---|---|---|"]
         for name, rc, r, f, fps in rows:
@@ -229,6 +277,13 @@ def main(argv=None) -> int:
             lines.append(f"| {mode} | {f['passed']} | {f['psnr_min']} / {f['psnr_mean']} | {f['sharp_max']} / "
                          f"{f['sharp_median']} | {f['frames'][0]} -> {f['frames'][1]} | {f['pts_identical']} | "
                          f"{f['audio_identical']} | {f['output_dets_inside']} / {f['output_dets_outside']} | {f['fps']:.2f} |")
+        if syn is not None:
+            lines += ["", f"Synthetic session (`synthesize_session`, 2 cameras x {syn['seconds']} s, 2 players, "
+                      f"{syn['size'][0]}x{syn['size'][1]}; truth faces from `<RECORDING>-truth/faces/<camera>.jsonl`, "
+                      "visible faces): recall per bin " +
+                      ", ".join(f"{b}: {'n/a' if v is None else f'{v:.3f}'} (n={syn['counts'][b]})" for b, v in syn["recall"].items()) +
+                      f"; faces < 10 px covered {syn['below_10px'][0]}/{syn['below_10px'][1]}; "
+                      f"deface_video {syn['fps'] or 0:.2f} frames/s (end to end, with encode)."]
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text("\n".join(lines) + "\n")
         print("wrote", args.out)

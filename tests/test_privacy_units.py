@@ -175,3 +175,24 @@ def test_yuv_fill_matches_plane_fill():
     np.testing.assert_array_equal(u, u_ref)
     with pytest.raises(ValueError, match="mode"):
         fill_plane(u_ref, [box], "gaussian")
+
+
+def test_schedule_full_then_track_for_static_and_motion_for_moving(models):
+    from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
+
+    faces = [FaceSpec(16, 80, 60, 0, 0, 0), FaceSpec(18, 250, 70, 4, 0, 11)]
+    sc = render_face_scene(352, 224, 8, faces, seed=9)
+    det = SmallFaceDetector(DetectorSettings(full_every=6, track_ttl=10), models["onnxruntime"])
+    seen = []
+    for t, f in enumerate(sc.frames):
+        d = det(f)
+        seen.append(d)
+        for x1, y1, x2, y2, _ in sc.boxes[t]:
+            cx, cy = (x1 + x2) / 2, (y1 + y2) / 2
+            assert any(b[0] <= cx <= b[2] and b[1] <= cy <= b[3] for b in d.boxes), (t, cx, cy)
+    assert set(seen[0].passes) == {"full"} and "full" in seen[6].passes
+    assert all("full" not in d.passes for d in seen[1:6])
+    assert all("track" in d.passes or "motion" in d.passes for d in seen[1:6])
+    # cost on in-between frames is a fraction of a 2x full pass
+    full_cost = 352 * 224 * 4
+    assert max(sum(d.cost_px.values()) for d in seen[1:6]) < 0.8 * full_cost

@@ -208,3 +208,8 @@ def test_folder_to_folder_cli_keeps_names(case, tmp_path):
     names = sorted(p.name for p in (rec / "anonymized").iterdir())
     assert names == ["E_03.masks.jsonl", "E_03.mov", "W_01.masks.jsonl", "W_01.mov"]
     assert probe_video(rec / "anonymized" / "E_03.mov").frame_count == 5
+    assert main(["deface", "--verify", "--step", "2", str(rec), str(rec / "anonymized")]) == 0
+    for cam in ("E_03", "W_01"):
+        r = json.loads((rec / "anonymized" / f"{cam}.verify.json").read_text())
+        assert r["passed"] and r["counts"]["faces_in_original"] >= 1
+        assert require_verified(rec / "anonymized" / f"{cam}.mov").passed

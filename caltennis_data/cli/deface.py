@@ -13,7 +13,7 @@ def add_parser(subparsers) -> None:
         "deface", help="blur faces in videos (small-face safe) or verify an anonymized video",
         description="caltennis deface INPUT OUTPUT: anonymize a video file (to a file) or every video of a "
         "folder (to a folder, same names); writes <output stem>.masks.jsonl beside each output. "
-        "caltennis deface --verify ORIGINAL ANONYMIZED: exit 0 when every face of the original is inside "
+        "caltennis deface --verify ORIGINAL ANONYMIZED (files, or the two folders): exit 0 when every face of the original is inside "
         "a logged mask and every mask is obscured, 1 otherwise (printing what and where); writes "
         "<anonymized stem>.verify.json.")
     p.add_argument("input", metavar="INPUT", help="video file or recording folder (ORIGINAL with --verify)")
@@ -23,7 +23,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mode", choices=("blur", "solid", "pixelate"), default="blur", help="fill mode (default blur)")
     p.add_argument("--workers", type=int, default=2, help="videos processed in parallel for a folder (default 2)")
     p.add_argument("--crf", type=int, default=None, help="x264 CRF of the output (default 16)")
-    p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 15)")
+    p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 30)")
     p.add_argument("--step", type=int, default=1, help="--verify: detect faces on every N-th frame (default 1)")
     p.add_argument("--scale", type=float, default=3.0, help="--verify: upsampling of the sensitive pass (default 3)")
     p.add_argument("--mask-log", default=None, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")
@@ -37,21 +37,27 @@ def _run(args: argparse.Namespace) -> int:
     from caltennis_data.errors import UsageError
 
     if args.verify:
-        from caltennis_data.privacy.verify import verify_anonymization
+        from caltennis_data.privacy.verify import verify_anonymization, verify_recording
 
-        r = verify_anonymization(args.input, args.output, args.mask_log, threshold=args.threshold,
-                                 scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
-        if args.json:
-            print_json(r.to_dict())
+        kw = dict(threshold=args.threshold, scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
+        if Path(args.input).is_dir():
+            if args.mask_log:
+                raise UsageError("--mask-log applies to one video, not to a folder")
+            results = verify_recording(args.input, args.output, **kw)
         else:
-            for f in r.findings:
-                print(str(f))
-            c = r.counts
-            print(f"{'PASS' if r.passed else 'FAIL'}: {c['faces_in_original']} faces in the original on "
-                  f"{c['frames_checked_for_faces']} frames, {c['faces_unmasked']} outside the masks; "
-                  f"{c['masks_not_obscured']}/{c['masks_checked']} masks not obscured; PSNR outside masks "
-                  f"min {c['psnr_outside_masks_min_db']} dB; record {r.record_path}")
-        return EXIT_OK if r.passed else EXIT_FINDINGS
+            results = [verify_anonymization(args.input, args.output, args.mask_log, **kw)]
+        if args.json:
+            print_json([r.to_dict() for r in results] if len(results) > 1 else results[0].to_dict())
+        else:
+            for r in results:
+                for f in r.findings:
+                    print(f"{Path(r.anonymized).name}: {f}")
+                c = r.counts
+                print(f"{'PASS' if r.passed else 'FAIL'} {r.anonymized}: {c['faces_in_original']} faces in the "
+                      f"original on {c['frames_checked_for_faces']} frames, {c['faces_unmasked']} outside the masks; "
+                      f"{c['masks_not_obscured']}/{c['masks_checked']} masks not obscured; PSNR outside masks "
+                      f"min {c['psnr_outside_masks_min_db']} dB; record {r.record_path}")
+        return EXIT_OK if all(r.passed for r in results) else EXIT_FINDINGS
 
     from caltennis_data.privacy.detect import DetectorSettings
     from caltennis_data.privacy.video import ENCODE_CRF, deface_recording, deface_video

@@ -16,11 +16,12 @@ from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, SHARPNESS_FACTOR
 from caltennis_data.privacy.gate import UnverifiedVideoWarning, VerificationRecord, require_verified
 from caltennis_data.privacy.masks import MaskEntry, MaskSettings, read_mask_log
-from caltennis_data.privacy.verify import Finding, VerifyResult, verify_anonymization
+from caltennis_data.privacy.verify import Finding, VerifyResult, verify_anonymization, verify_recording
 from caltennis_data.privacy.video import DefaceResult, deface_recording, deface_video
 
 __all__ = [
-    "deface_video", "deface_recording", "DefaceResult", "verify_anonymization", "VerifyResult", "Finding",
+    "deface_video", "deface_recording", "DefaceResult", "verify_anonymization", "verify_recording", "VerifyResult",
+    "Finding",
     "require_verified", "VerificationRecord", "UnverifiedVideoWarning", "CenterFace", "FaceDetections",
     "find_centerface_model", "DetectorSettings", "SmallFaceDetector", "MaskSettings", "MaskEntry",
     "read_mask_log", "FILL_MODES", "SHARPNESS_FACTOR",

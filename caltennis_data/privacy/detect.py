@@ -6,17 +6,19 @@ from 10 px). Upsampling every 1080p frame 2-3x costs 4-9x a native pass, too slo
 of video. On a fixed tripod, faces are where people are, so per frame we run:
 
 * **full** -- the whole frame upsampled by ``full_scale`` (default 2x) on frame 0 and every
-  ``full_every`` frames (default 15, i.e. 4 per second at 60 fps), and whenever the crops
+  ``full_every`` frames (default 30, i.e. twice per second at 60 fps), and whenever the crops
   below would cost more than a full pass (first frames, camera shake, lighting jumps). This is
   what finds people who stand still (background subtraction absorbs them).
 * **motion** -- crops around moving regions (OpenCV MOG2 background subtraction on a 1/4-size
   grey frame, dilated, connected components). Each crop is upsampled by a factor chosen from
   the blob's height: a person ``h`` px tall has a face of about ``h / 7.5`` px (adult head
   proportions), so the scale is ``clip(target_face_px / (h / 7.5), 1, roi_scale)`` with
-  ``target_face_px`` 36 and ``roi_scale`` 3: far players get 3x, near players 1x.
+  ``target_face_px`` 36 and ``roi_scale`` 3: far players get 3x, near players 1x. For an
+  upright blob only its top half is searched (the head is in the top quarter of a person).
 * **track** -- crops around every face seen in the last ``track_ttl`` frames (default 30),
   padded by one face size per side, upsampled so the face is ~40 px. This keeps static people
-  found by a full pass covered on every frame in between.
+  found by a full pass covered on every frame in between. A track crop that lies inside a
+  motion crop searched at >= 0.8x its scale is skipped (the motion crop covers it).
 
 Detections of all passes are merged with NMS (IoU 0.3); each kept box is grown to the union
 of the boxes it suppressed (two passes disagreeing on a face's extent never shrink its mask)
@@ -49,6 +51,9 @@ class DetectorSettings:
         motion_downscale: Background subtraction runs on frames shrunk by this factor.
         motion_min_area: Ignore moving blobs smaller than this (pixels at full resolution).
         roi_pad: Padding of a motion crop, as a fraction of its size (each side), plus 8 px.
+        head_fraction: For an upright blob (taller than 1.3x its width: a standing or running
+            person) only its top ``head_fraction`` is searched: the head is in the top quarter
+            of an upright person. Other blob shapes (bending, merged people) are searched whole.
         track_ttl: Frames a face keeps its track crop after it was last seen.
         max_roi_cost: When the crops' upsampled pixels exceed this fraction of a full pass,
             run the full pass instead.
@@ -56,12 +61,13 @@ class DetectorSettings:
 
     threshold: float = 0.2
     full_scale: float = 2.0
-    full_every: int = 15
+    full_every: int = 30
     roi_scale: float = 3.0
     target_face_px: float = 36.0
     motion_downscale: int = 4
     motion_min_area: int = 64
     roi_pad: float = 0.2
+    head_fraction: float = 0.5
     track_ttl: int = 30
     max_roi_cost: float = 0.8
 
@@ -182,7 +188,10 @@ class SmallFaceDetector:
             face = max(bh / 7.5, 1.0)
             scale = float(np.clip(s.target_face_px / face, 1.0, s.roi_scale))
             px, py = s.roi_pad * (b[2] - b[0]) + 8, s.roi_pad * bh + 8
-            plan.append(("motion", [b[0] - px, b[1] - py, b[2] + px, b[3] + py], scale))
+            bottom = b[3]
+            if bh > 1.3 * (b[2] - b[0]):
+                bottom = b[1] + s.head_fraction * bh
+            plan.append(("motion", [b[0] - px, b[1] - py, b[2] + px, bottom + py], scale))
         for _, tb in self._tracks:
             fw, fh = tb[2] - tb[0], tb[3] - tb[1]
             size = max(fw, fh, 4.0)
@@ -194,6 +203,11 @@ class SmallFaceDetector:
             x2, y2 = min(float(w), b[2]), min(float(h), b[3])
             if x2 - x1 >= 4 and y2 - y1 >= 4:
                 out.append((name, [x1, y1, x2, y2], scale))
+        # a track crop inside a motion crop searched at (nearly) the same scale adds nothing
+        motion_crops = [(b, sc) for n, b, sc in out if n == "motion"]
+        out = [(n, b, sc) for n, b, sc in out if n != "track" or not any(
+            mb[0] <= b[0] and mb[1] <= b[1] and mb[2] >= b[2] and mb[3] >= b[3] and msc >= 0.8 * sc
+            for mb, msc in motion_crops)]
         return out, frac
 
     # -- detection --------------------------------------------------------------------------

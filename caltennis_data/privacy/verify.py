@@ -42,7 +42,7 @@ from caltennis_data.errors import UsageError
 from caltennis_data.privacy.fill import MIN_ORIGINAL_SHARPNESS, SHARPNESS_FACTOR, mask_sharpness
 from caltennis_data.privacy.masks import mask_log_path, rasterize_masks, read_mask_log
 
-__all__ = ["Finding", "VerifyResult", "verify_anonymization", "verify_record_path", "sha256_file",
+__all__ = ["Finding", "VerifyResult", "verify_anonymization", "verify_recording", "verify_record_path", "sha256_file",
            "VERIFY_RECORD_TYPE", "COVER_FRACTION", "PSNR_MIN_DB"]
 
 VERIFY_RECORD_TYPE = "caltennis.deface_verification"
@@ -359,3 +359,33 @@ def _json_default(o):
 def _sensitive(model, rgb: np.ndarray, threshold: float, scale: float):
     d = model.detect(rgb, threshold, scale=scale)
     return d.boxes, d.scores
+
+
+def verify_recording(recording_dir, anonymized_dir=None, **kwargs) -> list[VerifyResult]:
+    """Verify every anonymized video of a folder against the same-named original.
+
+    Args:
+        recording_dir: Folder with the original camera videos.
+        anonymized_dir: Folder with the outputs (default ``<recording_dir>/anonymized``).
+        **kwargs: Passed to :func:`verify_anonymization` (``frame_step``, ``scale``, ...).
+
+    Returns:
+        One :class:`VerifyResult` per anonymized video, in file-name order.
+
+    Raises:
+        UsageError: When a folder is missing, has no videos, or an original is missing.
+    """
+    rec = Path(recording_dir)
+    anon = Path(anonymized_dir) if anonymized_dir is not None else rec / "anonymized"
+    if not anon.is_dir():
+        raise UsageError(f"anonymized folder {anon} does not exist; run `caltennis deface {rec} {anon}` first")
+    videos = sorted(p for p in anon.iterdir() if p.suffix.lower() in (".mov", ".mp4", ".m4v") and not p.name.startswith("."))
+    if not videos:
+        raise UsageError(f"no anonymized videos in {anon}")
+    out = []
+    for v in videos:
+        original = rec / v.name
+        if not original.is_file():
+            raise UsageError(f"{v.name}: no original {original} to verify against")
+        out.append(verify_anonymization(original, v, **kwargs))
+    return out
