@@ -80,12 +80,19 @@ class LineEvidence:
     width: int
     height: int
 
-    def support_map(self, radius_px: float) -> np.ndarray:
-        """(H, W) float32: +1 within ``radius_px`` of a line pixel, -0.5 elsewhere (hypothesis score)."""
+    def distance_map(self) -> np.ndarray:
+        """(H, W) float32: distance (px) of each pixel to the nearest line pixel (computed once)."""
         import cv2
 
-        dt = cv2.distanceTransform((~self.mask).astype(np.uint8), cv2.DIST_L2, 3)
-        return np.where(dt <= radius_px, 1.0, -0.5).astype(np.float32)
+        cached = self.__dict__.get("_dt")
+        if cached is None:
+            cached = cv2.distanceTransform((~self.mask).astype(np.uint8), cv2.DIST_L2, 3)
+            object.__setattr__(self, "_dt", cached)
+        return cached
+
+    def support_map(self, radius_px: float) -> np.ndarray:
+        """(H, W) float32: +1 within ``radius_px`` of a line pixel, -0.5 elsewhere (hypothesis score)."""
+        return np.where(self.distance_map() <= radius_px, 1.0, -0.5).astype(np.float32)
 
 
 def whiteness(image: np.ndarray) -> np.ndarray:

@@ -148,7 +148,9 @@ def _model_segments_norm(params: np.ndarray, ends: np.ndarray) -> tuple[np.ndarr
             src[bad] = dst[bad] + (src[bad] - dst[bad]) * s[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         na, nb = a[:, :2] / a[:, 2:3], b[:, :2] / b[:, 2:3]
-    ln = np.cross(a, b)  # the same line through the camera-frame ends (homogeneous)
+    # the same line through the camera-frame ends (homogeneous): a x b, written out (np.cross is slow)
+    ln = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                   a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
     nrm = np.linalg.norm(ln[:, :2], axis=1)
     valid &= nrm > 1e-12
     ln = ln / np.where(nrm > 1e-12, nrm, 1.0)[:, None]
@@ -198,7 +200,7 @@ def coverage(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT, 
     ok = camera.sees(pts)
     if not ok.any():
         return 0.0, 0.0, 0.0
-    dt = cv2.distanceTransform((~evidence.mask).astype(np.uint8), cv2.DIST_L2, 3)
+    dt = evidence.distance_map()
     ui = np.clip(np.round(uv[ok, 0]).astype(int), 0, evidence.width - 1)
     vi = np.clip(np.round(uv[ok, 1]).astype(int), 0, evidence.height - 1)
     cov = float((dt[vi, ui] <= radius).mean())
