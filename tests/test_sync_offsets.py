@@ -208,3 +208,22 @@ def test_windowed_offsets_follow_the_drift():
     A, B = sample_track(m, pts, 0.0), sample_track(m, pts, -0.1, drift_ppm=-40.0)
     tb, ds, _ = windowed_pose_offsets([A], [B], -0.1, window_s=60.0)
     np.testing.assert_allclose(ds, -0.1 - 40e-6 * tb, atol=0.0005)
+
+
+def test_objective_interpolation_matches_posetrack_at():
+    # the objective's lean interpolation is a second implementation of PoseTrack.at
+    from caltennis_data.predictions.interpolate import PoseTrack
+    from caltennis_data.sync.pose_offset import _Lerp
+
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(0, 10, 400))
+    j = rng.normal(size=(400, 5, 3))
+    conf = rng.uniform(0, 1, (400, 5))
+    seg = (t > 6).astype(int)
+    tr = PoseTrack(t, j, conf, segments=seg)
+    q = rng.uniform(-1, 11, 3000)
+    ref, ok = tr.at(q, 0.05, min_conf=0.4)
+    got, v = _Lerp(tr, 0.05, 0.4).at(q)
+    exact = np.isin(q, t)  # PoseTrack.at also accepts queries exactly on an isolated sample
+    assert set(np.flatnonzero(ok & ~exact)) <= set(v) <= set(np.flatnonzero(ok))
+    np.testing.assert_allclose(got, ref[v], equal_nan=True, atol=1e-12)
