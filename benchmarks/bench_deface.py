@@ -57,11 +57,15 @@ def degrade(frames: np.ndarray, quality: int) -> np.ndarray:
     return out
 
 
-def make_scene(n_frames: int, seed: int, optics_sigma: float = 1.2, jpeg_quality: int = 70):
+def make_scene(n_frames: int, seed: int, optics_sigma: float = 1.2, jpeg_quality: int = 70, players: int = 12):
     from caltennis_data.testing.privacy import FaceScene
 
     rng = np.random.default_rng(seed)
     sizes = [10, 11, 13, 14, 15, 17, 19, 22, 26, 31, 38, 50]
+    if players == 4:  # a singles/doubles court: two far and two near players
+        sizes = [12, 15, 26, 45]
+    elif players != 12:
+        raise ValueError(f"players must be 12 (dense stress set) or 4 (tennis-like), got {players}")
     faces = []
     for i, s in enumerate(sizes):
         col, row = i % 6, i // 6
@@ -207,13 +211,16 @@ def main(argv=None) -> int:
     ap.add_argument("--deface-every", type=int, default=3, help="run the deface emulations on every N-th frame")
     ap.add_argument("--scales", default="1,2,3", help="deface --scale factors to emulate")
     ap.add_argument("--out", default=None, help="write a markdown section here")
+    ap.add_argument("--players", type=int, default=12, help="12 (dense stress set) or 4 (tennis-like court)")
+    ap.add_argument("--no-fidelity", action="store_true", help="skip the output-fidelity part")
+    ap.add_argument("--synth-size", default="1920x1080", help="synthetic session video size")
     ap.add_argument("--synth-seconds", type=float, default=0.5,
                     help="also score a synthetic session of this length (0 = skip)")
     args = ap.parse_args(argv)
     model = CenterFace(num_threads=args.threads)
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}"
     print(f"machine: {machine}; backend {model.backend}; threads {args.threads}", flush=True)
-    scene = make_scene(args.frames, seed=11)
+    scene = make_scene(args.frames, seed=11, players=args.players)
     sub = list(range(0, args.frames, args.deface_every))
     rows = []
     m_ours, fps_ours, cost = ours(model, scene, DetectorSettings())
@@ -228,25 +235,24 @@ def main(argv=None) -> int:
         rows.append((name, rec_d, r16_d, fp_d, fps))
         deface_rows[s] = (rec_d, r16_d, fps)
         print(name, rec_d, r16_d, fp_d, fps, flush=True)
-    # deface at equal recall: the cheapest scale whose recall >= ours in every bin (>= 16 px bins
-    # if none matches in all bins)
+    # deface at equal recall: the cheapest emulated scale whose recall >= ours, (a) in every bin,
+    # (b) in the >= 16 px bins (the recall target)
     def ge(a, b, bins):
         return all(a[k] >= b[k] - 1e-9 for k in bins)
 
-    eq = [s for s, (rd, _, _) in sorted(deface_rows.items()) if ge(rd, rec, BINS)]
-    basis = "all bins"
-    if not eq:
-        eq = [s for s, (rd, _, _) in sorted(deface_rows.items()) if ge(rd, rec, BINS[1:])]
-        basis = ">= 16 px bins"
-    speed = None
-    if eq:
-        s_eq = eq[0]
-        speed = fps_ours / deface_rows[s_eq][2]
-        print(f"deface at equal recall ({basis}): --scale {s_eq:g}x, {deface_rows[s_eq][2]:.3f} fps; "
-              f"ours {fps_ours:.3f} fps -> {speed:.2f}x", flush=True)
+    ratios = {}
+    for basis, bins in (("all bins", BINS), (">= 16 px bins", BINS[1:])):
+        eq = [s for s, (rd, _, _) in sorted(deface_rows.items()) if ge(rd, rec, bins)]
+        ratios[basis] = (eq[0], fps_ours / deface_rows[eq[0]][2]) if eq else None
+        print(f"deface at equal recall ({basis}):",
+              f"--scale {eq[0]:g}x -> ours {ratios[basis][1]:.2f}x faster" if eq else "no emulated scale", flush=True)
+    fid, syn = {}, None
     with tempfile.TemporaryDirectory() as td:
-        fid = fidelity(Path(td))
-        syn = synth_session_recall(Path(td), args.synth_seconds) if args.synth_seconds > 0 else None
+        if not args.no_fidelity:
+            fid = fidelity(Path(td))
+        if args.synth_seconds > 0:
+            w, h = (int(v) for v in args.synth_size.split("x"))
+            syn = synth_session_recall(Path(td), args.synth_seconds, (w, h))
     for mode, f in fid.items():
         print(mode, f, flush=True)
     print("synthetic session", syn, flush=True)
@@ -255,7 +261,8 @@ def main(argv=None) -> int:
                  f"`python benchmarks/bench_deface.py --frames {args.frames}` on {machine}; CenterFace via "
                  f"{model.backend}, {args.threads} threads, shared machine (other jobs running: absolute "
                  "frames/s are pessimistic, ratios are from the same run).", "",
-                 f"Synthetic 1920x1080 set: 16 faces (astronaut + LFW) on moving/standing players, "
+                 f"Synthetic 1920x1080 set: {args.players} faces (astronaut + LFW) on moving/standing players "
+                 "(every 4th stands still), softened (sigma 1.2 px) and JPEG-70 compressed, "
                  f"{args.frames} frames; truth faces per bin: " + ", ".join(f"{k}: {v}" for k, v in tot.items()) +
                  f". deface rows run on every {args.deface_every}-th frame (stateless per frame).", "",
                  "| method | recall 10-16 | 16-24 | 24-40 | 40+ | recall >= 16 px | FP mask area (% frame) | frames/s |",
@@ -265,12 +272,12 @@ def main(argv=None) -> int:
         lines.append("")
         lines.append(f"Mean upsampled pixels per frame through CenterFace, ours: {cost / 1e6:.2f} MP "
                      f"(deface 1x: 2.09 MP, 2x: 8.36 MP, 3x: 18.8 MP).")
-        if speed is not None:
-            lines.append(f"**Throughput vs deface at equal recall ({basis}: --scale {eq[0]:g}x): {speed:.2f}x** "
+        for basis, r in ratios.items():
+            lines.append(f"- Equal recall ({basis}): no emulated deface scale reaches our recall." if r is None else
+                         f"- **Throughput vs deface at equal recall ({basis}: --scale {r[0]:g}x): {r[1]:.2f}x** "
                          "(target >= 5x).")
-        else:
-            lines.append("No emulated deface scale reached our recall: throughput ratio not defined.")
-        lines += ["", "Output fidelity (`deface_video` on a 960x540 24-frame VFR clip with AAC audio, x264 CRF 16):", "",
+        if fid:
+            lines += ["", "Output fidelity (`deface_video` on a 960x540 24-frame VFR clip with AAC audio, x264 CRF 16):", "",
                   "| mode | verify passed | PSNR outside masks min / mean (dB) | sharpness ratio max / median | frames | PTS identical | audio bit-identical | output detections inside / outside masks | frames/s |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for mode, f in fid.items():

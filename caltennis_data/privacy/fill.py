@@ -22,7 +22,7 @@ pixel outside the masks bit-exact before encoding.
 1 px), the variance of the Laplacian after filling
 divided by the same measure on the original must be at most this factor. Measured on pasted
 faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.03,
-pixelate <= 0.045, solid <= 0.02 (maxima; medians ~0.01); the documented limit is 0.1 for every mode, so encoding noise does
+pixelate <= 0.045, solid <= 0.05 (maxima over two runs; medians ~0.01); the documented limit is 0.1 for every mode, so encoding noise does
 not trip it, while a light blur (box 3x3: ~0.3) does.
 """
 
