@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data.media import VideoReader, probe_video, read_frame_code, write_video
+from caltennis_data.media.decode.pyav_backend import PyAVBackend
 from caltennis_data.media.framecode import draw_frame_code
 
 
@@ -106,6 +107,16 @@ def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np
 
     sparse_idx = rng.choice(n_frames, size=30, replace=False)
 
+    def core():
+        # The backend alone (frames converted to RGB, then dropped): what the reader adds on top
+        # is writing every frame into the freshly allocated array it returns.
+        if backend != "pyav":
+            return 0
+        b = PyAVBackend(path, index, threads)
+        n = sum(1 for _ in b.decode(np.arange(n_frames)))
+        b.close()
+        return n
+
     def sparse_batch():
         r = VideoReader(path, backend, threads=threads)
         frames = r.get_frames(sparse_idx)
@@ -120,9 +131,12 @@ def bench_backend(path: Path, backend: str, threads: int, n_frames: int, rng: np
         out["single_exact"] = bool(ok)
         return 15
 
-    VideoReader(path, backend).frame_count  # index scan and file cache warm-up, not timed
-    for name, fn in [("sequential", sequential), ("clips_2s", clips), ("sparse_batch", sparse_batch),
-                     ("sparse_single", sparse_single)]:
+    index = VideoReader(path, backend)._ensure_index()  # index scan and file cache warm-up, not timed
+    patterns = [("sequential", sequential), ("clips_2s", clips), ("sparse_batch", sparse_batch),
+                ("sparse_single", sparse_single)]
+    if backend == "pyav":
+        patterns.append(("core", core))
+    for name, fn in patterns:
         # Best of `repeats`: the machine is shared, and interference only ever slows a run down.
         runs = [timed(fn) for _ in range(repeats)]
         out[name] = max(n / w for w, _, n in runs)
@@ -198,6 +212,12 @@ def main(argv=None) -> int:
                  for k in keys]
         exact = "yes" if r.get("sparse_exact") and r.get("single_exact") else "NO"
         lines.append(f"| {r['backend']} | {r['threads']} | " + " | ".join(cells) + f" | {exact} |")
+    for r in rows:
+        if "core" in r:
+            lines.append(f"\nPyAV backend alone (threads {r['threads']}; sequential decode + RGB conversion, frames dropped "
+                         f"instead of returned): {r['core']:.1f} frames/s ({r['core'] / r['limit']:.2f}x), CPU "
+                         f"{r['core_cpu_ms']:.1f} ms/frame ({r['limit_cpu_ms'] / r['core_cpu_ms']:.2f}x). The difference to "
+                         "the sequential column is the cost of the returned arrays (fresh memory for every frame).")
     best = {}
     for r in rows:
         if r.get("sparse_exact") and r.get("single_exact"):
