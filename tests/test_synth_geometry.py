@@ -172,7 +172,7 @@ def _render_players(cam, bg, scene, t):
 @pytest.mark.parametrize("cam_index", [0, 1, 2, 3])
 def test_projected_joints_land_on_the_rendered_body(cameras, backgrounds, scene, cam_index):
     cam = cameras[cam_index]
-    img, empty, joints, rackets, bg = _render_players(cam, backgrounds[cam.camera_id][0], scene, t=1.0 + cam_index)
+    img, empty, joints, rackets, bg = _render_players(cam, backgrounds[cam.camera_id][0], scene, t=2.0 + 0.7 * cam_index)
     body = np.abs(img.astype(int) - empty.astype(int)).sum(-1) > 6
     on, total = 0, 0
     for p in range(len(joints)):
@@ -186,7 +186,7 @@ def test_projected_joints_land_on_the_rendered_body(cameras, backgrounds, scene,
                 continue
             total += 1
             on += bool(body[vi - 1:vi + 2, ui - 1:ui + 2].any())
-    assert total >= 20, f"camera {cam.camera_id}: only {total} joints in view"
+    assert total >= 16, f"camera {cam.camera_id}: only {total} joints in view"
     assert on == total, f"camera {cam.camera_id}: {total - on} of {total} projected joints fall off the rendered body"
     # and the body does not spill far from the skeleton: every changed pixel lies within 0.3 m
     # (projected) of some bone

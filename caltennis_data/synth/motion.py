@@ -227,8 +227,8 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
         plans.append(_PlayerPlan(side=side, home=home))
 
     hits_meta = []  # (t, player, kind)
-    breaks = [(t0 - 1.0, t0 + 2.6)]  # players walk in from the back fence before the first serve
-    t = t0 + 3.4
+    breaks = [(t0 - 1.0, t0 + 1.2)]  # players walk in from behind the baseline before the first serve
+    t = t0 + 1.6
     k = 0
     server = 0
     point_shots = int(rng.integers(3, 8))
@@ -260,13 +260,23 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
         ready = plan.home.copy()
         for b0, b1 in breaks:  # between points: walk towards the back fence, turn, walk back
             back = np.array([np.clip(plan.home[0] + rng.normal(0, 2.0), -6, 6), -fs * (yb + rng.uniform(2.5, 4.0))])
-            if b0 < t0:
+            if b0 < t0:  # the walk-in: from a little behind the home position
+                back = plan.home + np.array([rng.normal(0, 0.8), -fs * rng.uniform(0.8, 1.6)])
                 plan.waypoints.append((b0, back))
                 plan.waypoints.append((b0 + 0.3, back))
             else:
                 plan.waypoints.append((b0 + 0.2 + 0.45 * (b1 - b0), back))
                 plan.waypoints.append((b0 + 0.2 + 0.55 * (b1 - b0), back))
             plan.walks.append((b0, b1))
+        last_t, last_p = t0 + 0.3, plan.home.copy()  # where the rally footwork starts from
+
+        def reachable(t_arr: float, target: np.ndarray, vmax: float) -> np.ndarray:
+            """``target``, or as far towards it as an average speed ``vmax`` allows since the last waypoint."""
+            d = target - last_p
+            dist = float(np.linalg.norm(d))
+            lim = vmax * max(t_arr - last_t, 0.0)
+            return target if dist <= lim else last_p + d * (lim / dist)
+
         for j, (th, who, kind) in enumerate(hits_meta):
             mine = who == i
             if mine:
@@ -276,23 +286,25 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
                     plan.waypoints.append((th - 1.6, pos))
                     plan.waypoints.append((th + 0.05, pos))
                     plan.jumps.append((th - 0.10, th + 0.22, 0.22, 0.16))
+                    last_t, last_p = th + 0.05, pos
                 else:
                     r = rng.random()
                     reach = rng.uniform(0, 0.9) if r < 0.55 else rng.uniform(0.9, 2.3) if r < 0.9 else rng.uniform(2.3, 3.2)
                     pos = plan.home + np.array([np.sign(rng.normal()) * reach, fs * rng.uniform(-0.6, 2.0)])
                     pos[0] = np.clip(pos[0], -6.5, 6.5)
+                    pos = reachable(th - 0.12, pos, 3.0)  # a sprint averages <= 3 m/s (peaks ~5.6)
                     plan.waypoints.append((th - 0.12, pos))
                     plan.waypoints.append((th + 0.25, pos))
+                    last_t, last_p = th + 0.25, pos
                 plan.strokes.append((th, kind))
             else:
                 other_side = who == -1 or sides[who] != plan.side
-                if other_side:  # opponent strikes: be ready and split step
-                    rp = plan.home + rng.normal(0, 0.25, 2)
-                    prev_t = plan.waypoints[-1][0]
-                    if th - 0.5 > prev_t:
-                        plan.waypoints.append((th - 0.3, rp))
-                        plan.waypoints.append((th + 0.12, rp))
-                        plan.jumps.append((th - 0.24, th - 0.03, 0.07 + 0.03 * rng.random(), 0.26))
+                if other_side and th - 0.5 > last_t:  # opponent strikes: recover, be ready, split step
+                    rp = reachable(th - 0.3, plan.home + rng.normal(0, 0.25, 2), 2.4)
+                    plan.waypoints.append((th - 0.3, rp))
+                    plan.waypoints.append((th + 0.12, rp))
+                    plan.jumps.append((th - 0.24, th - 0.03, 0.07 + 0.03 * rng.random(), 0.26))
+                    last_t, last_p = th + 0.12, rp
         plan.waypoints.sort(key=lambda w: w[0])
     return plans, hits_meta, sides
 
