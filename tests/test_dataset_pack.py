@@ -227,6 +227,7 @@ def test_privacy_gate_override_is_recorded_and_push_refuses(tmp_path):
     assert "unverified faces" in (tmp_path / "root" / "README.md").read_text()
     with pytest.raises(PrivacyError, match="refusing to publish"):
         push_dataset(tmp_path / "root", "user/caltennis", dry_run=True)
+    assert main(["push", str(tmp_path / "root"), "user/caltennis", "--dry-run"]) == 1
 
 
 def test_failed_verification_record_is_refused(tmp_path):

@@ -98,3 +98,5 @@ def test_all_entry_points_agree(synth, tmp_path):
     item = mv[0]
     assert item["query_times"][0].item() == pytest.approx(rows[0]["start_time_s"])
     assert item["frames"].shape[:2] == (2, 30)
+    with pytest.raises(caltennis_data.UsageError, match="clips="):
+        MultiViewClipDataset(b, clip_seconds=1.0)

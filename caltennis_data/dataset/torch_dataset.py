@@ -45,7 +45,7 @@ from torch.utils.data import Dataset, get_worker_info
 
 from caltennis_data.dataset.reader import DatasetRoot, SessionView
 from caltennis_data.dataset.sampling import ClipIndex, clip_starts, default_tolerance, nearest_frames, query_times
-from caltennis_data.errors import DatasetError
+from caltennis_data.errors import DatasetError, UsageError
 from caltennis_data.geometry.camera import stack_cameras
 from caltennis_data.units import Pathlike
 
@@ -167,6 +167,10 @@ class MultiViewClipDataset(Dataset):
     ):
         if isinstance(source, DatasetRoot):
             self.root = source
+        elif hasattr(source, "features") and hasattr(source, "column_names"):
+            raise UsageError("a loaded `datasets` table does not know where its videos are: pass the dataset root "
+                             "(or repo id) as source and the loaded clips as clips=, e.g. "
+                             "MultiViewClipDataset(root, clips=load_dataset(root, 'clips', split='train'), ...)")
         else:
             from caltennis_data.dataset.hf import resolve_root
 
