@@ -20,7 +20,6 @@ and file.
 from __future__ import annotations
 
 import glob
-import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
