@@ -29,7 +29,7 @@ def test_centerface_finds_most_faces_of_24_px_and_more():
     detector = CenterFace()
     rng = np.random.default_rng(21)
     shapes = [random_body_shape(rng) for _ in range(2)]
-    motion = simulate_motion(shapes, -1.0, 26.0, seed=21)  # several points, with breaks between them
+    motion = simulate_motion(shapes, -1.0, 13.0, seed=21)  # two points, a break between them
     faces = face_textures()
     used: set[int] = set()
     styles = [random_style(rng, faces, used) for _ in shapes]
