@@ -191,3 +191,17 @@ def test_pelvis_offset_correct_transform():
     np.testing.assert_allclose(fk(go2, tr2), target, atol=1e-9)
     naive = tr @ A.T + b
     assert np.abs(fk(go2, naive) - target).max() > 0.05
+
+
+def test_window_median_matches_numpy():
+    import warnings
+
+    from caltennis_data.evaluation.association import _nanmedian_last
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(4, 3, 9))
+    x[rng.uniform(size=x.shape) < 0.4] = np.nan
+    x[0, 0] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        np.testing.assert_allclose(_nanmedian_last(x), np.nanmedian(x, axis=2), equal_nan=True)

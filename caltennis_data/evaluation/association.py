@@ -95,14 +95,25 @@ def ray_distance(ca: np.ndarray, pa: np.ndarray, cb: np.ndarray, pb: np.ndarray)
     return np.linalg.norm(w0 + s[:, None] * ua - t[:, None] * ub, axis=-1)
 
 
-def _window_pelvis(view: ViewTracks, tw: np.ndarray) -> dict[int, np.ndarray]:
+def _nanmedian_last(x: np.ndarray) -> np.ndarray:
+    """Median over the last axis ignoring NaN (NaN where all are NaN); far faster than
+    ``np.nanmedian`` on the many small arrays of the window loop."""
+    xs = np.sort(x, axis=-1)  # NaN sorts last
+    cnt = np.isfinite(x).sum(axis=-1)
+    lo = np.clip((cnt - 1) // 2, 0, None)[..., None]
+    hi = np.clip(cnt // 2, 0, x.shape[-1] - 1)[..., None]
+    med = 0.5 * (np.take_along_axis(xs, lo, -1) + np.take_along_axis(xs, hi, -1))[..., 0]
+    return np.where(cnt > 0, med, np.nan)
+
+
+def _window_pelvis(pelvis_tracks: dict, max_gap_s: float, tw: np.ndarray) -> dict[int, np.ndarray]:
     """Pelvis (n, 3) of the tracks whose span overlaps the window times ``tw``."""
     out = {}
-    for tid, tr in view.tracks.items():
+    for tid, tr in pelvis_tracks.items():
         t0, t1 = tr.span_s
         if not (t1 >= tw[0] - 1e-9 and t0 <= tw[-1] + 1e-9):
             continue
-        j, ok = tr.select_joints([0]).at(tw, max_gap_s=view.max_gap_s)
+        j, ok = tr.at(tw, max_gap_s=max_gap_s)
         if ok.any():
             p = j[:, 0, :]
             p[~ok] = np.nan
@@ -136,10 +147,12 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
     ca, cb = view_a.camera.centre, view_b.camera.centre
     dt = np.median(np.diff(times)) if T > 1 else 1.0
     w = max(1, int(round(params.window_s / dt)))
+    pel_a = {tid: tr.select_joints([0]) for tid, tr in view_a.tracks.items()}  # once, not per window
+    pel_b = {tid: tr.select_joints([0]) for tid, tr in view_b.tracks.items()}
     for s in range(0, T, w):
         e = min(T, s + w)
         tw = times[s:e]
-        pa, pb = _window_pelvis(view_a, tw), _window_pelvis(view_b, tw)
+        pa, pb = _window_pelvis(pel_a, view_a.max_gap_s, tw), _window_pelvis(pel_b, view_b.max_gap_s, tw)
         for pw, n in ((pa, n_a), (pb, n_b)):
             for p in pw.values():
                 n[s:e] += np.isfinite(p[:, 0])
@@ -158,9 +171,9 @@ def associate(view_a: ViewTracks, view_b: ViewTracks, times: np.ndarray,
             inf = np.where(np.isfinite(dist), dist, np.inf)
             gate &= (inf <= inf.min(axis=1, keepdims=True)) & (inf <= inf.min(axis=0, keepdims=True))
             enough = np.isfinite(dist).sum(axis=2) >= max(1, int(np.ceil(params.min_overlap * (e - s))))
-            cost = np.nanmedian(dist, axis=2)
-            ok = (enough & (np.nanmedian(ray, axis=2) <= params.max_ray_dist_m)
-                  & (np.nanmedian(plane, axis=2) <= params.max_dist_m))
+            cost = _nanmedian_last(dist)
+            ok = (enough & (_nanmedian_last(ray) <= params.max_ray_dist_m)
+                  & (_nanmedian_last(plane) <= params.max_dist_m))
         if not ok.any():
             continue
         rows, cols = linear_sum_assignment(np.where(ok, cost, 1e6))
