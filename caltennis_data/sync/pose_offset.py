@@ -188,7 +188,7 @@ def _associate(tracks_a, tracks_b, lags, min_conf, assoc_max_m, max_gap_s, min_s
     D = np.full((len(tracks_a), len(tracks_b)), np.inf)
     for i, ta in enumerate(tracks_a):
         for k, tb in enumerate(tracks_b):
-            p = _Pairs([ta], [tb], [(0, 0)], min_conf, 600, None, max_gap_s, center=False)
+            p = _Pairs([ta], [tb], [(0, 0)], min_conf, 600, None, max_gap_s, center=False, mode="absolute")
             vals = [p.objective(d, max(10, min_samples // 10))[0] for d in lags]
             vals = [v for v in vals if np.isfinite(v)]
             if vals:
