@@ -44,8 +44,8 @@ def main() -> None:
     root = Path(a.out or tempfile.mkdtemp(prefix="bench-synth-"))
     print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, cpu_count={os.cpu_count()}, "
           f"load average at start {os.getloadavg()[0]:.1f}")
-    small = run(root / "small", (640, 360), a.seconds, a.workers, "baseline")
     full = run(root / "full", (1920, 1080), a.seconds, a.workers, "target")
+    small = run(root / "small", (640, 360), a.seconds, a.workers, "baseline")
     print(f"ratio full/small: {full / small:.2f}x  (pixels: 9x); target {'met' if full < 300 else 'NOT met'} "
           f"(< 300 s); load average at end {os.getloadavg()[0]:.1f}")
     shutil.rmtree(root, ignore_errors=True)
