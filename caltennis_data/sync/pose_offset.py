@@ -47,6 +47,10 @@ STABLE_JOINTS: tuple[int, ...] = (0, 1, 2, 16, 17)
 SYNC_MAX_GAP_S = 0.1
 
 
+#: Query-grid step as a fraction of the frame interval (1 / golden ratio: equidistributed phases).
+_PHASE_STEP = 0.6180339887498949
+
+
 class _Lerp:
     """Lean linear interpolation of one track for the many evaluations of the objective.
 
@@ -93,26 +97,33 @@ class _Pairs:
                  pairs: list[tuple[int, int]], min_conf: float, max_frames: int | None,
                  window: tuple[float, float] | None, max_gap_s: float | None, center: bool = True,
                  mode: str = "combined"):
+        # Query times: a grid whose step is an irrational fraction of camera a's frame interval,
+        # and *both* views are interpolated there. Querying b only, at a's frame times, makes the
+        # interpolation noise depend on the sub-frame phase between the cameras (averaging two
+        # noisy samples halves their variance mid-way), which puts false minima half a frame away
+        # from the truth; on this grid every offset sees the same mix of phases.
         self.items = []
-        sels = []
+        grids = []
         for i, _ in pairs:
-            t = tracks_a[i].times_s
-            sel = np.arange(len(t)) if window is None else np.flatnonzero((t >= window[0]) & (t < window[1]))
-            sels.append(sel)
-        total = sum(len(x) for x in sels)
-        stride = 1 if not max_frames or total <= max_frames else int(np.ceil(total / max_frames))
-        lerps: dict[int, _Lerp] = {}
-        for (i, k), sel in zip(pairs, sels):
             ta = tracks_a[i]
-            sel = sel[::stride]
-            t = ta.times_s[sel]
-            ja = ta.joints[sel]
-            if ta.conf is not None:
-                ja = np.where((ta.conf[sel] >= min_conf)[..., None], ja, np.nan)
+            if len(ta) < 2:
+                grids.append(np.zeros(0))
+                continue
+            h = ta.median_dt_s() * _PHASE_STEP
+            lo, hi = ta.span_s
+            if window is not None:
+                lo, hi = max(lo, window[0]), min(hi, window[1])
+            grids.append(lo + h * np.arange(max(0, int(np.floor((hi - lo) / h)))) if hi > lo else np.zeros(0))
+        total = sum(len(g) for g in grids)
+        stride = 1 if not max_frames or total <= max_frames else int(np.ceil(total / max_frames))
+        lerps_b: dict[int, _Lerp] = {}
+        for (i, k), q in zip(pairs, grids):
+            q = q[::stride]
+            ja, v = _Lerp(tracks_a[i], max_gap_s, min_conf).at(q)
             keep = np.isfinite(ja).any(axis=(1, 2))
-            if k not in lerps:
-                lerps[k] = _Lerp(tracks_b[k], max_gap_s, min_conf)
-            self.items.append((t[keep], ja[keep], lerps[k]))
+            if k not in lerps_b:
+                lerps_b[k] = _Lerp(tracks_b[k], max_gap_s, min_conf)
+            self.items.append((q[v][keep], ja[keep], lerps_b[k]))
         self.min_conf = min_conf
         self.max_gap_s = max_gap_s
         self.center = center
