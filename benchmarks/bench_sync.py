@@ -48,7 +48,7 @@ def p95(x) -> float:
 
 
 # ---------------------------------------------------------------------------------------- 1 speed
-def bench_speed(minutes: float) -> dict:
+def _speed_inputs(minutes: float):
     dur = 60.0 * minutes
     m1, m2 = player_motion(31), player_motion(32, side=-1)
     pa = camera_pts(dur, fps=60, seed=1, vfr=True, drop_rate=0.01)
@@ -58,18 +58,35 @@ def bench_speed(minutes: float) -> dict:
          sample_track(m2, pa, 0.0, noise_m=0.03, bias_m=[-0.3, 0.8, 0], seed=2)]
     B = [sample_track(m1, pb, d_true, noise_m=0.03, bias_m=[-0.2, -0.5, 0], seed=3),
          sample_track(m2, pb, d_true, noise_m=0.03, bias_m=[0.5, 0.1, 0], seed=4)]
-    t0 = time.perf_counter()
-    e = pose_pair_offset(A, B)
-    t_fast = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    best, _, _ = brute_force_offset(A, B)  # every frame, 2001 candidates, same objective
-    t_brute = time.perf_counter() - t0
-    out = {"frames_a": int(sum(len(t) for t in A)), "t_fast_s": t_fast, "t_brute_s": t_brute,
-           "ratio": t_brute / t_fast, "err_fast_ms": 1000 * abs(e.offset_s - d_true),
-           "err_brute_ms": 1000 * abs(best - d_true), "minutes": minutes}
-    print(f"[speed] {minutes:.0f} min 60 Hz pair, 2 players ({out['frames_a']} track frames in a): "
-          f"coarse-to-fine {t_fast:.2f} s (error {out['err_fast_ms']:.2f} ms), brute-force 1 ms grid "
-          f"{t_brute:.2f} s (error {out['err_brute_ms']:.2f} ms), speed-up x{out['ratio']:.1f}")
+    return A, B, d_true
+
+
+def _timed(fn):
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def bench_speed(minutes: float, brute_minutes: float) -> dict:
+    """Coarse-to-fine on a ``minutes`` pair; both methods on a ``brute_minutes`` pair (the brute
+    force on 10 minutes takes tens of CPU minutes; its cost is linear in the frame count, so the
+    10-minute figure is extrapolated from the measured one and labelled so)."""
+    A, B, d_true = _speed_inputs(minutes)
+    e, w_fast, c_fast = _timed(lambda: pose_pair_offset(A, B))
+    A2, B2, _ = _speed_inputs(brute_minutes)
+    e2, w_fast2, c_fast2 = _timed(lambda: pose_pair_offset(A2, B2))
+    (best, _, _), w_brute, c_brute = _timed(lambda: brute_force_offset(A2, B2))
+    out = {"minutes": minutes, "brute_minutes": brute_minutes, "frames_a": int(sum(len(t) for t in A)),
+           "wall_fast_s": w_fast, "cpu_fast_s": c_fast, "err_fast_ms": 1000 * abs(e.offset_s - d_true),
+           "wall_fast2_s": w_fast2, "cpu_fast2_s": c_fast2, "err_fast2_ms": 1000 * abs(e2.offset_s - d_true),
+           "wall_brute_s": w_brute, "cpu_brute_s": c_brute, "err_brute_ms": 1000 * abs(best - d_true),
+           "ratio_cpu": c_brute / max(c_fast2, 1e-9),
+           "cpu_brute_extrapolated_s": c_brute * minutes / brute_minutes}
+    print(f"[speed] {minutes:.0f} min 60 Hz pair, 2 players: coarse-to-fine {c_fast:.2f} s CPU ({w_fast:.2f} s wall), "
+          f"error {out['err_fast_ms']:.2f} ms")
+    print(f"[speed] {brute_minutes:.0f} min pair: coarse-to-fine {c_fast2:.2f} s CPU (error {out['err_fast2_ms']:.2f} ms) "
+          f"vs brute-force 1 ms grid {c_brute:.1f} s CPU ({w_brute:.1f} s wall, error {out['err_brute_ms']:.2f} ms): "
+          f"x{out['ratio_cpu']:.0f}; brute force on {minutes:.0f} min extrapolated {out['cpu_brute_extrapolated_s']:.0f} s CPU")
     return out
 
 
@@ -238,11 +255,19 @@ def bench_bias(work: Path, seed: int, seconds: float) -> dict:
 def write_report(path: Path, speed: dict, acc: dict | None, drift: dict, bias: dict | None, wall: float) -> None:
     L = ["# Sync benchmark (`benchmarks/bench_sync.py`)", "",
          f"Machine: {machine()}. Wall time of the run: {wall:.0f} s.", "",
-         "## Speed: pose-based pair offset, 10-minute 60 Hz pair", "",
-         "| method | time (s) | offset error (ms) |", "|---|---|---|",
-         f"| coarse-to-fine (frame step, 1 ms, parabola) | {speed['t_fast_s']:.2f} | {speed['err_fast_ms']:.2f} |",
-         f"| brute force, 1 ms grid over [-1, 1] s, every frame | {speed['t_brute_s']:.2f} | {speed['err_brute_ms']:.2f} |",
-         "", f"Speed-up x{speed['ratio']:.1f}; target <= 1 s per pair.", ""]
+         f"## Speed: pose-based pair offset (two players, 60 Hz, VFR, noise and bias)", "",
+         "CPU seconds of this process (`time.process_time`; the machine was shared with other jobs, so "
+         "wall time was several times larger).", "",
+         "| pair length | method | CPU (s) | wall (s) | offset error (ms) |", "|---|---|---|---|---|",
+         f"| {speed['minutes']:.0f} min | coarse-to-fine (frame step, 1 ms, parabola) | {speed['cpu_fast_s']:.2f} | "
+         f"{speed['wall_fast_s']:.2f} | {speed['err_fast_ms']:.2f} |",
+         f"| {speed['brute_minutes']:.0f} min | coarse-to-fine | {speed['cpu_fast2_s']:.2f} | {speed['wall_fast2_s']:.2f} | "
+         f"{speed['err_fast2_ms']:.2f} |",
+         f"| {speed['brute_minutes']:.0f} min | brute force, 1 ms grid over [-1, 1] s, every frame | {speed['cpu_brute_s']:.1f} | "
+         f"{speed['wall_brute_s']:.1f} | {speed['err_brute_ms']:.2f} |",
+         f"| {speed['minutes']:.0f} min | brute force (extrapolated linearly in frames) | "
+         f"{speed['cpu_brute_extrapolated_s']:.0f} | - | - |",
+         "", f"Speed-up on the same inputs x{speed['ratio_cpu']:.0f} (CPU); target <= 1 s per 10-minute pair.", ""]
     if acc:
         L += ["## Accuracy against synthetic truth", "",
               "Sessions: " + "; ".join(acc["sessions"]) + ". Error of `offset_c - offset_ref` over the "
@@ -306,7 +331,7 @@ def main(argv=None) -> int:
     work = Path(args.work) if args.work else Path("/tmp/caltennis_bench_sync")
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    speed = bench_speed(1.0 if args.quick else 10.0)
+    speed = bench_speed(1.0 if args.quick else 10.0, 0.5 if args.quick else 2.0)
     acc = bench_accuracy(work, [1] if args.quick else [1, 2, 3], cams6=not args.quick, seconds=args.seconds)
     drift = bench_drift()
     bias = None if args.quick else bench_bias(work, 7, max(args.seconds, 30.0))
