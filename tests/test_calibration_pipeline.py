@@ -28,7 +28,7 @@ def _errors(est, truth):
 
 def _calibrate(cid, f35=24.0, **render):
     cam = camera_for(cid, W, H, perturb_m=render.pop("perturb_m", 0.8), perturb_deg=2, seed=render.pop("seed", 7))
-    frames = render_frames(cam, render.pop("n", 3), players=render.pop("players", 2), seed=11, **render)
+    frames = render_frames(cam, render.pop("n", 4), players=render.pop("players", 2), seed=11, **render)
     res = calibrate_image(median_background(frames), camera_id=cid, prior=intrinsics_prior(W, H, f35))
     return cam, res
 

@@ -151,13 +151,15 @@ def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
 
 def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None,
                  max_lines: int = 60, max_texture: float | None = None,
-                 noise_factor: float = 4.0) -> LineEvidence:
+                 noise_factor: float = 4.0, max_density: float | None = 0.3) -> LineEvidence:
     """Line pixels and straight lines of an RGB image (H, W, 3) uint8 (the median background).
 
     Args:
         image: The image.
         min_level: Lowest top-hat threshold (grey levels), whatever the noise.
         noise_factor: The threshold is this times the local mean top-hat (see :func:`_local_threshold`).
+        max_density: Drop line pixels where more than this share of a window (width / 40) is
+            line pixels (the net mesh, foliage); None: keep all.
         kernel_px: Top-hat square side (default: width / 80, about 2.5x the widest line).
         max_lines: Keep at most this many lines (strongest first).
         max_texture: If given, drop line pixels where the line-free background's local standard
@@ -173,6 +175,12 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
     mask = resp > thr_map
     # Court lines are painted on a flat surface: where the line-free background is textured
     # (trees, fences, hills, the net mesh, spectators), bright thin bits are not court lines.
+    if max_density is not None:
+        # Dense clutter (the net mesh, foliage, chain-link) lights a large share of a window;
+        # painted lines, even where they cross, only a thin strip of it.
+        k = _odd(W / 40)
+        density = cv2.blur(mask.astype(np.float32), (k, k))
+        mask &= density < max_density
     if max_texture is not None:
         k = _odd(W / 40)
         m1 = cv2.blur(opened, (k, k))

@@ -302,8 +302,12 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
 
 def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtModel = COURT,
                       focal_bounds: tuple[float, float] = (0.8, 1.2), top_k: int = 8,
-                      support_radius_px: float | None = None, camera_id: str = "") -> list[Hypothesis]:
+                      support_radius_px: float | None = None, camera_id: str = "",
+                      near: tuple | None = None) -> list[Hypothesis]:
     """The best-scoring distinct camera hypotheses for the evidence, best first.
+
+    ``near = (position (3,), radius_m)`` keeps only cameras (or their 180-degree twins) within
+    ``radius_m`` of ``position`` horizontally (the protocol placement of the camera id).
 
     Raises:
         CalibrationError: When the lines cannot support a calibration (says which are missing).
@@ -368,10 +372,16 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
     ok, ratio, R, t, C = _decompose(Hn, mids[idx], focal_bounds)
     ok &= fin & _extent_ok(Hn, idx, names, lines, K0, court, margin_px=0.03 * W)
+    if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
+        pos, radius = np.asarray(near[0], float)[:2], float(near[1])
+        d = np.minimum(np.hypot(C[:, 0] - pos[0], C[:, 1] - pos[1]), np.hypot(-C[:, 0] - pos[0], -C[:, 1] - pos[1]))
+        ok &= d <= radius
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
-            f"focal-length bounds {focal_bounds} of the prior; the lines found may not be court lines")
+            f"focal-length bounds {focal_bounds} of the prior"
+            + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
+            + "; the lines found may not be court lines, or the camera id is wrong")
     sel = np.nonzero(ok)[0]
     Kf = np.repeat(K0[None], len(sel), axis=0)
     Kf[:, 0, 0] *= ratio[sel]

@@ -130,6 +130,13 @@ def _same_solution(a: Camera, b: Camera, tol_m: float = 0.5, tol_deg: float = 2.
     return False
 
 
+def _near_placement(cam: Camera, position, radius_m: float) -> bool:
+    """The camera (or its 180-degree twin) stands within ``radius_m`` of ``position`` (horizontally)."""
+    p = np.asarray(position, float)[:2]
+    c = cam.centre[:2]
+    return bool(min(np.hypot(*(c - p)), np.hypot(*(-c - p))) <= radius_m)
+
+
 def _placement(camera_id: str):
     try:
         return load_protocol().placement(camera_id)
@@ -140,7 +147,7 @@ def _placement(camera_id: str):
 def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
                     fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 4,
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
-                    min_confidence: float = 0.4) -> CalibrationResult:
+                    min_confidence: float = 0.4, placement_radius_m: float | None = 8.0) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -155,6 +162,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         frames_used: PTS of the frames behind ``image`` (recorded in the result).
         evidence: Pre-computed line evidence of ``image`` (else detected here).
         min_confidence: Refuse results below this confidence (see :func:`confidence_score`).
+        placement_radius_m: For a protocol camera id, only consider cameras within this distance
+            (horizontally) of the protocol placement (or of its 180-degree twin); None: no limit.
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
@@ -166,9 +175,13 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                          f"the image is {W}x{H}")
     K0 = prior.K
     ev = evidence if evidence is not None else detect_lines(image)
-    hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
-                             camera_id=camera_id)
     scale = W / 1920.0
+    placement = _placement(camera_id)
+    # The protocol id says roughly where the camera stands: labelings that put it somewhere else
+    # entirely (e.g. the court squeezed into the net mesh) are not candidates.
+    near = (placement.position, placement_radius_m) if placement is not None and placement_radius_m else None
+    hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
+                             camera_id=camera_id, near=near)
     quick: list[SolveResult] = []
     distinct = []
     for h in hyps:  # near-identical starting cameras refine to the same solution: refine one of them
@@ -182,6 +195,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
             log.debug("hypothesis refinement failed: %s", exc)
     if not quick:
         raise CalibrationError(f"camera {camera_id}: none of the {len(hyps)} court hypotheses could be refined")
+    if placement is not None and placement_radius_m:
+        quick = [r for r in quick if _near_placement(r.camera, placement.position, placement_radius_m)] or quick
     quick.sort(key=lambda r: -(r.score - (1e9 if r.at_focal_bound else 0)))
     best = quick[0]
     final = refine_camera(ev, best.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1)
@@ -191,7 +206,6 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     for r in quick:
         log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
                   r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
-    placement = _placement(camera_id)
     cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
     who = f"camera {camera_id}"
     rmse_1080 = final.rmse_px * 1080.0 / H
@@ -218,6 +232,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         raise CalibrationError(
             f"{who}: two different court labelings explain the lines equally well (score margin "
             f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
+    if placement is not None and placement_radius_m and not _near_placement(cam, placement.position,
+                                                                             placement_radius_m):
+        raise CalibrationError(
+            f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
+            f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
     conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
     if conf < min_confidence:
         raise CalibrationError(

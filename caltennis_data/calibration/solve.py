@@ -182,12 +182,26 @@ def _fit_line_norm(q: np.ndarray) -> np.ndarray:
     return np.array([n[0], n[1], -n @ m])
 
 
+def behind_net(centre: np.ndarray, points: np.ndarray, court: CourtModel = COURT) -> np.ndarray:
+    """(N,) bool: the line of sight from ``centre`` to each ground point passes through the net.
+
+    Lines seen through the net mesh are mostly not detectable; they do not count as missing.
+    """
+    c = np.asarray(centre, float)
+    p = np.asarray(points, float)
+    cross = np.sign(p[:, 1]) * np.sign(c[1]) < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = c[1] / (c[1] - p[:, 1])
+    q = c + (p - c) * s[:, None]
+    return cross & (np.abs(q[:, 0]) <= court.x_net_post) & (q[:, 2] <= 1.07)
+
+
 def coverage(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT, radius_px: float | None = None,
              spacing: float = 0.1) -> tuple[float, float, float]:
     """How well a camera explains the line evidence, both ways round.
 
     Returns:
-        (coverage: fraction of the model-line samples in view that land on line pixels,
+        (coverage: fraction of the model-line samples in view (and not behind the net) that land on line pixels,
         explained: weighted fraction of the line pixels within ``radius_px`` of a projected model line,
         score: ``explained * coverage``, what hypotheses are ranked by).
     """
@@ -197,7 +211,7 @@ def coverage(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT, 
     pts_list = [ln.sample(spacing) for ln in court.lines]
     pts = np.concatenate(pts_list)
     uv = camera.project(pts)
-    ok = camera.sees(pts)
+    ok = camera.sees(pts) & ~behind_net(camera.centre, pts, court)
     if not ok.any():
         return 0.0, 0.0, 0.0
     dt = evidence.distance_map()
@@ -344,7 +358,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     used = tuple(n for n, c in zip(names[:n_ground], counts[:n_ground]) if c >= 15)
     cov, explained, score = coverage(cam, evidence, court)
     ratio = float(x[6])
-    at_bound = ratio <= focal_bounds[0] + 1e-3 or ratio >= focal_bounds[1] - 1e-3
+    at_bound = ratio <= focal_bounds[0] * 1.01 or ratio >= focal_bounds[1] * 0.99  # on or within 1 % of it
     return SolveResult(camera=cam, rmse_px=rmse, line_rmse_px=line_rmse, n_points=len(obs_kp), n_lines=len(used),
                        focal_prior_ratio=ratio, at_focal_bound=at_bound, coverage=cov, explained=explained, score=score,
                        keypoints={k: tuple(map(float, v)) for k, v in obs_kp.items()}, lines_used=used)
