@@ -222,12 +222,16 @@ def main(argv=None) -> int:
     for r in rows:
         if r.get("sparse_exact") and r.get("single_exact"):
             best.setdefault(r["threads"], []).append(r)
-    lines += ["", "Faster exact backend per thread setting (geometric mean over the four access patterns of the "
-              "wall-clock ratio to the adjacent limit):"]
+    lines += ["", "Faster exact backend per thread setting, geometric mean over the four access patterns of "
+              "(a) the wall-clock ratio to the adjacent limit and (b) the CPU-cost ratio (limit / ours; robust to "
+              "the load of other jobs, which changes during a run):"]
     for th, rs in sorted(best.items()):
-        score = {r["backend"]: float(np.exp(np.mean([np.log(r[k] / r["limit"]) for k in keys]))) for r in rs}
-        lines.append(f"- threads {th}: " + ", ".join(f"{b} {v:.2f}" for b, v in score.items())
-                     + f" -> **{max(score, key=score.get)}**")
+        wall = {r["backend"]: float(np.exp(np.mean([np.log(r[k] / r["limit"]) for k in keys]))) for r in rs}
+        cpu = {r["backend"]: float(np.exp(np.mean([np.log(r["limit_cpu_ms"] / r[k + "_cpu_ms"]) for k in keys])))
+               for r in rs}
+        lines.append(f"- threads {th}: wall " + ", ".join(f"{b} {v:.3f}" for b, v in wall.items())
+                     + f" -> {max(wall, key=wall.get)}; CPU " + ", ".join(f"{b} {v:.3f}" for b, v in cpu.items())
+                     + f" -> **{max(cpu, key=cpu.get)}**")
     text = "\n".join(lines) + "\n"
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(args.out).with_suffix(".tmp")
