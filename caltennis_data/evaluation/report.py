@@ -126,8 +126,9 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
         for i, m in enumerate(models):
             v = v_all[model_col == m]
             v = v[np.isfinite(v)]
-            if v.size:
-                ax.hist(v, bins=bins, histtype="step", color=colors[i % len(colors)], label=m, density=True)
+            if v.size:  # values beyond the 99th percentile of all models go into the last bin
+                ax.hist(np.clip(v, bins[0], bins[-1]), bins=bins, histtype="step", color=colors[i % len(colors)],
+                        label=m, density=True)
         ax.set_xlabel(label)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("per-frame error distributions")
