@@ -7,7 +7,7 @@ from caltennis_data.calibration.background import median_background, sample_time
 from caltennis_data.calibration.lines import detect_lines, whiteness
 from caltennis_data.calibration.match import (ROT_Z_180, line_families, resolve_end_for_end,
                                               search_hypotheses)
-from caltennis_data.calibration.solve import keypoint_lines, refine_camera, refine_from_points
+from caltennis_data.calibration.solve import behind_net, keypoint_lines, refine_camera, refine_from_points
 from caltennis_data.errors import CalibrationError
 from caltennis_data.geometry.court import COURT
 from caltennis_data.geometry.intrinsics import intrinsics_prior
@@ -49,11 +49,12 @@ def test_whiteness_is_channel_minimum():
 
 
 def _expected_lines(cam, min_len_px=60):
-    """Model lines whose visible part is long enough to be detected, with their true image line."""
+    """Model lines whose visible part (in view, not seen through the net mesh) is long enough to be
+    detected, with their true image line."""
     out = {}
     for ln in COURT.lines:
         pts = ln.sample(0.1)
-        vis = cam.sees(pts, margin=2)
+        vis = cam.sees(pts, margin=2) & ~behind_net(cam.centre, pts)
         uv = cam.project(pts[vis])
         if len(uv) >= 2 and np.linalg.norm(uv[-1] - uv[0]) >= min_len_px:
             out[ln.name] = uv
@@ -84,13 +85,14 @@ def test_line_families_follow_court_directions(s06):
     n = np.stack([K0.T @ ln.coeffs for ln in ev.lines])
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     vx, vy = cam.R_w2c @ [1.0, 0, 0], cam.R_w2c @ [0, 1.0, 0]
+    sup = np.array([ln.support for ln in ev.lines], float)
     axes = []
     for fam in (fa, fb):
-        top = fam[:2]  # the strongest two members (the hypotheses also try weaker ones)
-        if np.abs(n[top] @ vx).max() < 0.01:
-            axes.append("x")
-        elif np.abs(n[top] @ vy).max() < 0.01:
-            axes.append("y")
+        # most of each family's line support runs along one court axis
+        fx = sup[[k for k in fam if abs(n[k] @ vx) < 0.02]].sum() / sup[fam].sum()
+        fy = sup[[k for k in fam if abs(n[k] @ vy) < 0.02]].sum() / sup[fam].sum()
+        assert max(fx, fy) >= 0.7, (fx, fy)
+        axes.append("x" if fx > fy else "y")
     assert sorted(axes) == ["x", "y"]
 
 

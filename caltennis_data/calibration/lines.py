@@ -198,7 +198,7 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
     # sub-pixel precision even where a thin far line lights a single pixel row.
     r = resp[ys, xs].astype(np.float64)
     weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
-    lines = _fit_lines(mask, points, weights, W, H, 2 * max_lines)[:max_lines]
+    lines = _fit_lines(mask, points, weights, W, H, 5 * max_lines)[:max_lines]
     return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
                         width=W, height=H)
 
@@ -277,18 +277,25 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
     min_len = max(12, W / 50)
     claimed = np.zeros(len(points), bool)
     cand = []
-    for rep in reps:
+    for rep, members in zip(reps, clusters):
         dist = np.abs(points @ rep[:2] + rep[2])
-        cand.append((int((dist < band).sum()), rep))
+        # The stretch of the image the candidate's Hough segments cover (plus 10 % of the image
+        # diagonal): the refit may not wander to a collinear piece elsewhere (a fence post).
+        d = np.array([-rep[1], rep[0]])
+        se = np.concatenate([segs[members][:, :2] @ d, segs[members][:, 2:] @ d])
+        span = (se.min() - 0.1 * diag, se.max() + 0.1 * diag)
+        cand.append((int((dist < band).sum()), rep, span))
     cand.sort(key=lambda c: -c[0])
     lines: list[ImageLine] = []
-    for _, rep in cand:
+    for _, rep, span in cand:
+        along = points @ np.array([-rep[1], rep[0]])
+        in_span = (along >= span[0]) & (along <= span[1])
         for _attempt in range(3):  # a candidate may hold several collinear pieces (a line and a post)
             coeffs = rep
             sel = None
             for _ in range(3):
                 sd = points @ coeffs[:2] + coeffs[2]
-                near = (np.abs(sd) < 3 * band) & ~claimed
+                near = (np.abs(sd) < 3 * band) & ~claimed & in_span
                 lo_w, hi_w = _ridge_extent(sd[near], band)
                 sel = near & (sd >= lo_w) & (sd <= hi_w)
                 if sel.sum() < 10:
@@ -299,7 +306,7 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
             dirn = np.array([-coeffs[1], coeffs[0]])
             s = points[sel] @ dirn
             # The longest run of support: 1D occupancy in small bins, islands shorter than 4 bins
-            # (where another line crosses the extension of this one) dropped, gaps of up to 5 % of
+            # (where another line crosses the extension of this one) dropped, gaps of up to 2.5 % of
             # the image diagonal bridged.
             order_s = np.argsort(s)
             ss = s[order_s]
@@ -313,7 +320,7 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
                 break
             merged = [list(islands[0])]
             for a, e in islands[1:]:
-                if (a - merged[-1][1]) * binw <= 0.05 * diag:
+                if (a - merged[-1][1]) * binw <= 0.025 * diag:
                     merged[-1][1] = e
                 else:
                     merged.append([a, e])
@@ -335,3 +342,4 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
         if len(lines) >= max_lines:
             break
     return sorted(lines, key=lambda ln: -ln.support)
+
