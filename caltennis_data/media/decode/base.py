@@ -23,8 +23,9 @@ __all__ = ["DecoderBackend", "FrameBackend", "resize_frame", "resize_frames"]
 class DecoderBackend(str, Enum):
     """Which decoder a :class:`VideoReader` uses.
 
-    ``AUTO`` is PyAV: exact on every file we test, and the faster one in
-    ``benchmarks/bench_decode.py``. ``DECORD`` refuses files on which it is known to return wrong
+    ``AUTO`` is PyAV: exact on every file we test (H.264 and HEVC), and the faster one in
+    ``benchmarks/bench_decode.py`` (1080p60 H.264, 26 Mbit/s, 2 cores: sequential 48-52 vs 34-36
+    frames/s, CPU per frame 10.5-13.4 vs 18.6-19.3 ms; cheaper in every access pattern). ``DECORD`` refuses files on which it is known to return wrong
     frames (anything but H.264, or a frame table that disagrees with the container's PTS).
     """
 
