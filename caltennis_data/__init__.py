@@ -138,3 +138,13 @@ from caltennis_data.evaluation.runner import run_model  # noqa: E402
 
 __all__ += ["evaluate", "evaluate_session", "run_model", "EvaluationResult"]
 # --- stats ---
+from caltennis_data.stats import (  # noqa: E402
+    AnalysisResult, DatasetStats, analyze_evaluations, dataset_stats, pose_space_metrics, save_dataset_stats,
+)
+
+__all__ += ["dataset_stats", "save_dataset_stats", "DatasetStats", "analyze_evaluations", "AnalysisResult",
+            "pose_space_metrics"]
+# --- demo ---
+from caltennis_data.demo import DemoReport, run_demo  # noqa: E402
+
+__all__ += ["run_demo", "DemoReport"]

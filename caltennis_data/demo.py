@@ -121,7 +121,7 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         from caltennis_data.synth.contact_sheet import contact_sheet
 
         res = synthesize_session(rec, cameras=cameras, seconds=seconds, players=players, size=size, seed=seed,
-                                 truth_dir=truth, progress=True)
+                                 truth_dir=truth, progress=True, workers=2)
         state["session_id"] = res.session_id
         sheet = contact_sheet(rec, out / "contact_sheet.png", time_s=seconds / 2)
         st.outputs.update(recording=str(rec), truth=str(truth), contact_sheet=str(sheet))
@@ -162,9 +162,14 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
                          f"{np.degrees(rotation_angle_between(est.R_w2c, tru.R_w2c)):18.3f}  "
                          f"{100 * (est.focal_px / tru.focal_px - 1):13.2f}")
         st.outputs.update(calibration=str(rec / "calib"), court_diagram=str(rec / "calib" / "court_diagram.png"))
+        for cam in results:
+            if not isinstance(results[cam], Exception):
+                st.outputs[f"overlay {cam}"] = str(rec / "calib" / f"overlay_{cam}.png")
+        echo("\n".join(lines))
         if failed:
-            raise RuntimeError(f"calibration failed for {failed}:\n" + "\n".join(lines))
-        return "\n".join(lines)
+            raise RuntimeError(f"{len(failed)} of {len(results)} cameras could not be calibrated ({', '.join(failed)}); "
+                               "the recording cannot be packed without them")
+        return None
 
     run.step("calibrate", "3. Calibrate every camera from the court lines", calibrate, needs=("synth",))
 
@@ -186,16 +191,18 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
     run.step("sync", "4. Synchronize the cameras from the ball-hit sounds", sync, needs=("synth",))
 
     def deface(st: DemoStep) -> str:
-        from caltennis_data.privacy import deface_recording, verify_anonymization
+        from caltennis_data.privacy import deface_recording, verify_recording
 
         anon = rec / "anonymized"
-        results = deface_recording(rec, anon)
-        lines = []
-        for path in sorted(anon.glob("*.mov")):
-            v = verify_anonymization(rec / path.name, path)
-            lines.append(f"   {path.stem:<7} verification {'PASSED' if v.passed else 'FAILED'}")
+        deface_recording(rec, anon, workers=2)
+        # Verification re-detects faces at the most sensitive setting (3x upsampled full frames) on
+        # every `frame_step`-th frame of the original and the output.
+        checks = verify_recording(rec, anon, frame_step=30)
+        lines = [f"   {Path(c.anonymized).stem:<7} verification {'PASSED' if c.passed else 'FAILED'}  {c.counts}"
+                 for c in checks]
         st.outputs["anonymized"] = str(anon)
-        st.detail = f"{len(results) if hasattr(results, '__len__') else ''} videos"
+        if not all(c.passed for c in checks):
+            raise RuntimeError("face verification failed:\n" + "\n".join(lines))
         return "\n".join(lines)
 
     run.step("deface", "5. Blur every face and verify", deface, needs=("synth",))
@@ -204,10 +211,8 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         from caltennis_data.protocol import check_recording
 
         report_ = check_recording(rec)
-        path = rec / "check.json"
-        path.write_text(json.dumps(report_.to_dict(), indent=2))
-        st.outputs["check_report"] = str(path)
-        text = report_.summary() if hasattr(report_, "summary") else str(report_)
+        st.outputs["check_report"] = str(report_.write_json(rec / "check.json"))
+        text = report_.summary()
         if not report_.valid:
             raise RuntimeError("the synthetic recording failed the protocol check:\n" + text)
         return text
@@ -219,9 +224,9 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         from caltennis_data.synth import synthesize_predictions
 
         lines = []
-        for model, profile in DEMO_MODELS.items():
+        for i, (model, profile) in enumerate(DEMO_MODELS.items()):
             d = out / "predictions" / model
-            synthesize_predictions(rec, truth, d, model=model, profile=profile, seed=seed)
+            synthesize_predictions(rec, truth, d, model=model, profile=profile, seed=seed + i)
             st.outputs[model] = str(d)
             lines.append(f"   {model}: synthetic profile {profile!r}")
         return "\n".join(lines)
@@ -243,7 +248,7 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         from caltennis_data.dataset import MultiViewClipDataset
 
         clips = datasets.load_dataset(str(out / "dataset"), "clips", split="train")
-        ds = MultiViewClipDataset(out / "dataset", clip_seconds=1.0, target_fps=30.0, decode_size=(480, 270))
+        ds = MultiViewClipDataset(out / "dataset", clip_seconds=1.0, target_fps=30.0, size=(480, 270))
         item = ds[0]
         return (f"   datasets.load_dataset(root, 'clips'): {len(clips)} clips\n"
                 f"   MultiViewClipDataset: {len(ds)} items; item 0: frames {tuple(item['frames'].shape)} "
@@ -255,9 +260,10 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
     def evaluate(st: DemoStep) -> str:
         from caltennis_data.evaluation import evaluate as evaluate_
 
-        res = evaluate_(out / "dataset", {m: out / "predictions" / m for m in DEMO_MODELS}, out_dir=out / "eval")
-        st.outputs["eval"] = str(out / "eval")
-        return res.table() if hasattr(res, "table") else str(res)
+        res = evaluate_(out / "dataset", [out / "predictions" / m for m in DEMO_MODELS], out_dir=out / "eval")
+        st.outputs.update(eval=str(out / "eval"), summary=str(out / "eval" / "summary.json"),
+                          plots=str(out / "eval" / "plots"))
+        return res.table()
 
     run.step("evaluate", "10. Score both models (the paper's multi-view consistency table)", evaluate,
              needs=("pack", "predict"))
