@@ -25,6 +25,7 @@ import logging
 import sys
 from typing import Any, Callable, Sequence
 
+from caltennis_data._json import jsonable
 from caltennis_data._version import __version__
 
 __all__ = ["main", "build_parser", "COMMANDS", "EXIT_OK", "EXIT_FINDINGS", "EXIT_USAGE", "EXIT_FAILED"]
@@ -83,21 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def print_json(obj: Any) -> None:
     """Print one JSON document to stdout (NaN/inf become null)."""
-    print(json.dumps(_jsonable(obj), indent=2, allow_nan=False))
-
-
-def _jsonable(obj: Any) -> Any:
-    import math
-
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if hasattr(obj, "tolist"):
-        return _jsonable(obj.tolist())
-    return obj
+    print(json.dumps(jsonable(obj), indent=2, allow_nan=False))
 
 
 def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argparse.Namespace) -> int:

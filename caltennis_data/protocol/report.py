@@ -26,13 +26,13 @@ Per-camera summary keys are facts measured by the checks that ran (absent when n
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from caltennis_data._json import jsonable
 from caltennis_data.protocol.codes import GROUPS, SEVERITIES
 from caltennis_data.protocol.findings import Finding
 from caltennis_data.units import Pathlike
@@ -123,7 +123,7 @@ class CheckReport:
             "exit_code": self.exit_code, "tool_version": self.tool_version,
             "protocol_version": self.protocol_version, "recording": self.recording, "layout": self.layout,
             "quick": self.quick, "strict": self.strict, "counts": self.counts, "checks": list(self.checks),
-            "cameras": _jsonable(cams), "findings": [_jsonable(f.to_dict()) for f in self.findings],
+            "cameras": jsonable(cams), "findings": [jsonable(f.to_dict()) for f in self.findings],
         }
 
     def to_json(self) -> str:
@@ -184,20 +184,6 @@ class CheckReport:
             lines.append("the checker could not finish (CHECK_CRASHED): this says nothing about the recording")
         lines.append(f"{paint(verdict, verdict)}: {tail}")
         return "\n".join(lines) + "\n"
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if hasattr(obj, "tolist"):
-        return _jsonable(obj.tolist())
-    if hasattr(obj, "item"):
-        return obj.item()
-    return obj
 
 
 def _write_atomic(path: Path, text: str) -> Path:

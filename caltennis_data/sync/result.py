@@ -26,6 +26,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from caltennis_data._json import jsonable
 from caltennis_data.errors import FormatError, SyncError
 from caltennis_data.units import Pathlike
 
@@ -187,7 +188,7 @@ class SyncResult:
                               "the reference camera's offset is 0",
                 "source": self.source,
                 "cameras": {c: s.to_dict() for c, s in self.cameras.items()},
-                "pairs": [_clean(p) for p in self.pairs], "notes": _clean(self.notes)}
+                "pairs": [jsonable(p) for p in self.pairs], "notes": jsonable(self.notes)}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> "SyncResult":
@@ -211,20 +212,6 @@ class SyncResult:
                        dict(d.get("notes", {})))
         except ValueError as exc:
             raise FormatError(f"{source}: {exc}") from exc
-
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, Mapping):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _clean(obj.item())
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    return obj
 
 
 def save_sync(result: SyncResult, path: Pathlike) -> Path:

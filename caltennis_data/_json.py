@@ -1,0 +1,46 @@
+"""JSON helpers shared by every record writer: strict JSON values and atomic file writes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = ["jsonable", "write_json_atomic"]
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NumPy scalars/arrays turned into Python values, mapping keys into strings, and
+    NaN/inf into None, so ``json.dumps(..., allow_nan=False)`` accepts it (strict JSON has no NaN).
+
+    Example:
+        >>> jsonable({"a": np.float64("nan"), 1: np.arange(2), "b": (np.int64(3), 0.5)})
+        {'a': None, '1': [0, 1], 'b': [3, 0.5]}
+    """
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:
+    """Write ``jsonable(obj)`` as strict JSON to ``path`` through a temporary name and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(jsonable(obj), indent=indent, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+    return path
