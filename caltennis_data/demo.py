@@ -94,6 +94,24 @@ def _truth_offsets(truth: Path) -> dict[str, float]:
     return out
 
 
+def _simulated_clicks(truth: Path, cameras: list[str], path: Path, seed: int) -> Path:
+    """A manual-points JSON for ``cameras``: the visible court keypoints of the truth cameras, +-1 px."""
+    from caltennis_data.calibration.manual import MANUAL_POINTS_TYPE
+    from caltennis_data.geometry import COURT, load_camera
+
+    rng = np.random.default_rng(seed)
+    data: dict[str, Any] = {"type": MANUAL_POINTS_TYPE, "schema_version": 1, "cameras": {}}
+    for cam in cameras:
+        c = load_camera(truth / "cameras" / f"{cam}.json")
+        pts = COURT.keypoints()
+        seen = c.sees(pts, margin=5)
+        uv = c.project(pts) + rng.normal(0, 1.0, (len(pts), 2))
+        data["cameras"][cam] = {"points": {n: uv[i].round(1).tolist() for i, n in enumerate(COURT.keypoint_names)
+                                           if seen[i]}}
+    path.write_text(json.dumps(data, indent=2))
+    return path
+
+
 def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: float = 10.0, players: int = 2,
              size: tuple[int, int] = (1920, 1080), seed: int = 0, echo: Callable[[str], None] | None = None) -> DemoReport:
     """Run the whole chain on a synthetic session and leave everything in ``out_dir``.
@@ -149,27 +167,38 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         from caltennis_data.geometry.rotations import rotation_angle_between
 
         results = calibrate_recording(rec)
-        lines = ["   camera  rmse px  centre err (cm)  rotation err (deg)  focal err (%)   [errors vs the synthetic truth]"]
-        failed = []
-        for cam, res in results.items():
+        failed = [c for c, r in results.items() if isinstance(r, Exception)]
+        for cam in failed:
+            echo(f"   {cam}: automatic calibration failed: {results[cam]}")
+        if failed:
+            # What a contributor does then: click a few court keypoints (the manual fallback). The
+            # demo has no person to click, so it writes the clicks a careful person would make --
+            # the truth's keypoints projected into the image, with 1 px of click noise -- and says so.
+            clicks = _simulated_clicks(truth, failed, out / "manual_clicks.json", seed)
+            echo(f"   -> SIMULATED manual clicks for {', '.join(failed)} (from the synthetic truth, standing in "
+                 f"for a person): {clicks}")
+            results.update(calibrate_recording(rec, cameras=failed, manual=clicks))
+            st.outputs["manual_clicks"] = str(clicks)
+        lines = ["   camera  method        rmse px  centre err (cm)  rotation err (deg)  focal err (%)   "
+                 "[errors vs the synthetic truth]"]
+        still = []
+        for cam, res in sorted(results.items()):
             if isinstance(res, Exception):
-                failed.append(cam)
+                still.append(cam)
                 lines.append(f"   {cam:<7} FAILED: {res}")
                 continue
             est, tru = load_camera(rec / "calib" / f"{cam}.json"), load_camera(truth / "cameras" / f"{cam}.json")
-            lines.append(f"   {cam:<7} {est.extra.get('rmse_px', float('nan')):7.2f}  "
+            lines.append(f"   {cam:<7} {est.extra.get('method', ''):<12} {est.extra.get('rmse_px', float('nan')):8.2f}  "
                          f"{100 * np.linalg.norm(est.centre - tru.centre):15.1f}  "
                          f"{np.degrees(rotation_angle_between(est.R_w2c, tru.R_w2c)):18.3f}  "
                          f"{100 * (est.focal_px / tru.focal_px - 1):13.2f}")
+            st.outputs[f"overlay {cam}"] = str(rec / "calib" / f"overlay_{cam}.png")
         st.outputs.update(calibration=str(rec / "calib"), court_diagram=str(rec / "calib" / "court_diagram.png"))
-        for cam in results:
-            if not isinstance(results[cam], Exception):
-                st.outputs[f"overlay {cam}"] = str(rec / "calib" / f"overlay_{cam}.png")
-        echo("\n".join(lines))
-        if failed:
-            raise RuntimeError(f"{len(failed)} of {len(results)} cameras could not be calibrated ({', '.join(failed)}); "
-                               "the recording cannot be packed without them")
-        return None
+        st.detail = f"automatic: {len(results) - len(failed)}/{len(results)} cameras"
+        if still:
+            echo("\n".join(lines))
+            raise RuntimeError(f"{len(still)} cameras could not be calibrated ({', '.join(still)})")
+        return "\n".join(lines)
 
     run.step("calibrate", "3. Calibrate every camera from the court lines", calibrate, needs=("synth",))
 
@@ -212,10 +241,8 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
 
         report_ = check_recording(rec)
         st.outputs["check_report"] = str(report_.write_json(rec / "check.json"))
-        text = report_.summary()
-        if not report_.valid:
-            raise RuntimeError("the synthetic recording failed the protocol check:\n" + text)
-        return text
+        state["check_valid"] = report_.valid
+        return report_.summary()
 
     run.step("check", "6. Check the recording against the capture protocol", check,
              needs=("calibrate", "sync", "deface"))
@@ -236,9 +263,14 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
     def pack(st: DemoStep) -> str:
         from caltennis_data.dataset import pack_recording
 
-        res = pack_recording(rec, out / "dataset")
+        override = not state.get("check_valid", False)
+        if override:
+            echo("   !!! the protocol check FAILED (see above): packing anyway with --allow-protocol-errors, which "
+                 "is recorded in the dataset's metadata. A real recording with these errors should be fixed first.")
+        res = pack_recording(rec, out / "dataset", allow_protocol_errors=override)
         st.outputs["dataset"] = str(out / "dataset")
-        return f"   {res}"
+        return (f"   session {res.session_id}: cameras {', '.join(res.cameras)}, {res.num_clips} clips"
+                + (f", overrides: {', '.join(res.overrides)}" if res.overrides else ""))
 
     run.step("pack", "8. Pack the recording into a dataset root", pack, needs=("check",))
 

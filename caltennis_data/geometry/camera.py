@@ -38,6 +38,9 @@ __all__ = ["Camera", "CAMERA_JSON_TYPE", "load_camera", "save_camera", "stack_ca
 
 CAMERA_JSON_TYPE = "caltennis.camera"
 _CORE_KEYS = {"type", "schema_version", "camera_id", "K", "dist", "R_w2c", "t_w2c", "width", "height"}
+#: The optional quality fields of docs/formats.md (calibration) and the synthetic truth's clock fields.
+QUALITY_KEYS = frozenset({"rmse_px", "method", "intrinsics_source", "frames_used", "n_points", "n_lines",
+                          "focal_prior_ratio", "confidence", "offset_s", "drift_ppm"})
 
 
 def _as_matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -347,8 +350,7 @@ def load_camera(path: Pathlike, *, width: int | None = None, height: int | None 
         raise FormatError(f"{path}: not valid JSON ({exc}); re-run `caltennis calibrate` or fix the file") from exc
     if not isinstance(data, dict):
         raise FormatError(f"{path}: calibration JSON must be an object, got {type(data).__name__}")
-    unknown = set(data) - _CORE_KEYS - {"rmse_px", "method", "intrinsics_source", "frames_used", "offset_s",
-                                           "drift_ppm", "confidence", "extra"}
+    unknown = set(data) - _CORE_KEYS - QUALITY_KEYS
     if unknown and data.get("type") == CAMERA_JSON_TYPE:
         # Not an error: quality fields grow over time. Kept in Camera.extra.
         warnings.warn(f"{path}: keeping unknown calibration keys {sorted(unknown)} in Camera.extra", stacklevel=2)
