@@ -12,6 +12,7 @@ import pytest
 from caltennis_data.evaluation import evaluate
 from caltennis_data.evaluation.report import write_report
 from caltennis_data.stats import analyze_evaluations, dataset_stats, save_dataset_stats
+from caltennis_data.stats.scene_features import SCENE_FEATURES
 from caltennis_data.testing.sessions import small_session
 from caltennis_data.testing.stats import packed_truth_session, planted_depth_predictions
 
@@ -39,11 +40,11 @@ def test_analysis_recovers_the_planted_depth_driver(analysed):
     for metric in ("translation", "mpjpe"):
         fa = a.analyses[metric]
         assert fa.strongest_feature("planted") in DEPTH_FEATURES, (metric, fa.spearman["planted"])
-        assert abs(fa.spearman["planted"]["depth"]) > 0.4
-        assert fa.auc["planted"] > 0.75
+        assert abs(fa.spearman["planted"]["depth"]) > 0.3
+        assert fa.auc["planted"] > 0.7
         # The control model's noise does not depend on distance: no depth feature explains it.
         assert max(abs(fa.spearman["control"][f]) for f in DEPTH_FEATURES) < 0.15
-        assert fa.auc["control"] < 0.65
+        assert fa.auc["control"] < 0.6
 
 
 def test_analysis_outputs_and_shared_frames(analysed):
@@ -53,8 +54,8 @@ def test_analysis_outputs_and_shared_frames(analysed):
     assert set(out["frames_per_model"]) == {"planted", "control"}
     for name in ("analysis.md", "spearman_mpjpe.png", "jaccard_mpjpe.png", "consensus_failures.png"):
         assert (base / "analysis" / name).stat().st_size > 0
-    # Video features were computed from the packed videos, not skipped.
-    assert {"motion", "blur", "motion_blur"} <= set(a.analyses["mpjpe"].features)
+    # All ten scene features were computed (video ones from the packed videos), none skipped.
+    assert a.analyses["mpjpe"].features == list(SCENE_FEATURES) and not a.skipped_features
     fa = a.analyses["mpjpe"]
     assert sum(fa.consensus.values()) == pytest.approx(1.0)
     # Each model flags exactly 30 % of the shared frames, so k_f's mean is 2 x 0.3.

@@ -17,6 +17,7 @@ import numpy as np
 
 from caltennis_data.evaluation import metrics as M
 from caltennis_data.evaluation.consensus import ConsensusParams, consensus_pose, view_deviation
+from caltennis_data.evaluation.scene import pose_scene_features
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.joints import JointSet, com_weights, get_joint_set
 
@@ -31,7 +32,8 @@ METRIC_COLUMNS = (
 #: per-frame scene descriptors (for failure analysis)
 SCENE_COLUMNS = (
     "court_x_m", "court_y_m", "depth_a_m", "depth_b_m", "cam_dist_a_m", "cam_dist_b_m",
-    "bbox_h_a_px", "bbox_h_b_px",
+    "bbox_h_a_px", "bbox_h_b_px", "body_height_a_m", "body_height_b_m", "spread_a_px", "spread_b_px",
+    "foreshortening_a", "foreshortening_b",
 )
 
 
@@ -125,6 +127,10 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
             out[f"depth_{tag}_m"] = cam.world_to_camera(p)[:, 2]
             out[f"cam_dist_{tag}_m"] = M._norm(p - cam.centre)
             out[f"bbox_h_{tag}_px"] = _bbox_height_px(j, cam)
+            view = pose_scene_features(j, cam)
+            out[f"body_height_{tag}_m"] = view["height"]
+            out[f"spread_{tag}_px"] = view["joint_spread"]
+            out[f"foreshortening_{tag}"] = view["foreshortening"]
     else:
         for c in ("consensus_dev_a_m", "consensus_dev_b_m") + SCENE_COLUMNS:
             out[c] = nan

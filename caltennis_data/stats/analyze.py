@@ -13,7 +13,7 @@ person and frame; schema in :mod:`caltennis_data.evaluation.report`) and builds 
   dominated by the farther one (monocular depth error grows with distance), so a pair's depth
   and camera distance are those of its **farther view** and its scale (projected box height /
   focal length) that of its **smaller view**; body height, joint spread and foreshortening
-  (when the evaluation recorded them) are the mean of the two. The video features (motion,
+  (:mod:`caltennis_data.evaluation.scene`) are the mean of the two. The video features (motion,
   acceleration, blur, motion blur) come from camera A's video in the dataset root, in a box
   around the person (the projection of a 2 m x 0.8 m x 0.8 m box standing at the person's court
   position). What cannot be computed is skipped and reported, never invented.

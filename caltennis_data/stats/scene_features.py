@@ -29,6 +29,7 @@ from typing import Callable, Sequence
 import cv2
 import numpy as np
 
+from caltennis_data.evaluation.scene import pose_scene_features
 from caltennis_data.geometry.camera import Camera
 
 __all__ = ["SCENE_FEATURES", "pose_scene_features", "video_scene_features", "person_boxes"]
@@ -36,43 +37,12 @@ __all__ = ["SCENE_FEATURES", "pose_scene_features", "video_scene_features", "per
 SCENE_FEATURES = ("motion", "acceleration", "depth", "cam_distance", "scale", "height", "joint_spread",
                   "foreshortening", "blur", "motion_blur")
 
-# SMPL-24 limbs used for foreshortening: (proximal, distal).
-_LIMBS = ((1, 4), (4, 7), (2, 5), (5, 8), (16, 18), (18, 20), (17, 19), (19, 21), (0, 12))
-
-
 def person_boxes(joints_world: np.ndarray, camera: Camera, pad: float = 0.15) -> np.ndarray:
     """(N, 4) pixel boxes x1, y1, x2, y2 around the projected joints, padded by ``pad`` x size."""
     uv = camera.project(joints_world)
     lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
     size = (hi - lo) * pad
     return np.concatenate([lo - size, hi + size], axis=1)
-
-
-def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, np.ndarray]:
-    """The pose features for (N, 24, 3) court-frame joints seen by ``camera``; each (N,)."""
-    j = np.asarray(joints_world, dtype=float)
-    if j.ndim != 3 or j.shape[1] < 24 or j.shape[2] != 3:
-        raise ValueError(f"joints_world must have shape (N, 24, 3), got {j.shape}")
-    uv, z = camera.project(j, return_depth=True)
-    f = camera.focal_px
-    lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
-    centroid = np.nanmean(uv, axis=1, keepdims=True)
-    ratios = []
-    for a, b in _LIMBS:
-        length = np.linalg.norm(j[:, b] - j[:, a], axis=-1)
-        proj = np.linalg.norm(uv[:, b] - uv[:, a], axis=-1)
-        zmid = (z[:, a] + z[:, b]) / 2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratios.append(proj * zmid / (f * length))
-    feet = j[:, [7, 8, 10, 11], 2].min(axis=1)
-    return {
-        "depth": np.nanmean(z, axis=1),
-        "cam_distance": np.linalg.norm(j.mean(axis=1) - camera.centre, axis=-1),
-        "scale": (hi[:, 1] - lo[:, 1]) / f,
-        "height": j[:, 15, 2] - feet,
-        "joint_spread": np.sqrt(np.nanmean(((uv - centroid) ** 2).sum(-1), axis=1)),
-        "foreshortening": np.nanvar(np.stack(ratios, axis=1), axis=1),
-    }
 
 
 def _crop(img: np.ndarray, box: np.ndarray, s: float) -> np.ndarray:

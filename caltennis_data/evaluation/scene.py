@@ -1,0 +1,49 @@
+"""Per-view pose descriptors of a scene (for the failure analysis): depth, distance, apparent
+scale, body height, joint spread and foreshortening of a person seen by one camera.
+
+They live here, below the statistics layer, because the evaluation writes them into every
+``per_frame.parquet`` row; :mod:`caltennis_data.stats.scene_features` documents their units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from caltennis_data.geometry.camera import Camera
+
+__all__ = ["pose_scene_features"]
+
+# SMPL-24 limbs used for foreshortening: (proximal, distal).
+_LIMBS = ((1, 4), (4, 7), (2, 5), (5, 8), (16, 18), (18, 20), (17, 19), (19, 21), (0, 12))
+
+
+def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, np.ndarray]:
+    """The pose features for (N, J, 3) court-frame joints (SMPL/SMPL-X body order) seen by ``camera``.
+
+    Returns:
+        ``depth``, ``cam_distance``, ``scale``, ``height``, ``joint_spread``, ``foreshortening``, each (N,);
+        definitions and units in :mod:`caltennis_data.stats.scene_features`.
+    """
+    j = np.asarray(joints_world, dtype=float)
+    if j.ndim != 3 or j.shape[1] < 22 or j.shape[2] != 3:
+        raise ValueError(f"joints_world must have shape (N, J >= 22, 3) in SMPL/SMPL-X body order, got {j.shape}")
+    uv, z = camera.project(j, return_depth=True)
+    f = camera.focal_px
+    lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
+    centroid = np.nanmean(uv, axis=1, keepdims=True)
+    ratios = []
+    for a, b in _LIMBS:
+        length = np.linalg.norm(j[:, b] - j[:, a], axis=-1)
+        proj = np.linalg.norm(uv[:, b] - uv[:, a], axis=-1)
+        zmid = (z[:, a] + z[:, b]) / 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios.append(proj * zmid / (f * length))
+    feet = j[:, [7, 8, 10, 11], 2].min(axis=1)
+    return {
+        "depth": np.nanmean(z, axis=1),
+        "cam_distance": np.linalg.norm(j.mean(axis=1) - camera.centre, axis=-1),
+        "scale": (hi[:, 1] - lo[:, 1]) / f,
+        "height": j[:, 15, 2] - feet,
+        "joint_spread": np.sqrt(np.nanmean(((uv - centroid) ** 2).sum(-1), axis=1)),
+        "foreshortening": np.nanvar(np.stack(ratios, axis=1), axis=1),
+    }
