@@ -6,7 +6,6 @@ The failure drivers are planted in the predictions, so the analysis must find th
 
 import json
 
-import numpy as np
 import pytest
 
 from caltennis_data.evaluation import evaluate

@@ -20,7 +20,7 @@ The analysis set is the frames every model scored; nothing else is filtered.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
 from scipy import stats as _st

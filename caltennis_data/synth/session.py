@@ -19,9 +19,6 @@ the audio track (:mod:`.audio`), and the file written by
 from __future__ import annotations
 
 import hashlib
-import json
-import os
-import shutil
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
