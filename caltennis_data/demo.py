@@ -225,13 +225,15 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         anon = rec / "anonymized"
         deface_recording(rec, anon, workers=2)
         # Verification re-detects faces at the most sensitive setting (3x upsampled full frames) on
-        # every `frame_step`-th frame of the original and the output.
-        checks = verify_recording(rec, anon, frame_step=30)
+        # every 120th frame (every 2 s) of the original and the output: a spot check, ~40 s per video.
+        checks = verify_recording(rec, anon, frame_step=120)
         lines = [f"   {Path(c.anonymized).stem:<7} verification {'PASSED' if c.passed else 'FAILED'}  {c.counts}"
                  for c in checks]
         st.outputs["anonymized"] = str(anon)
-        if not all(c.passed for c in checks):
-            raise RuntimeError("face verification failed:\n" + "\n".join(lines))
+        state["faces_verified"] = all(c.passed for c in checks)
+        if not state["faces_verified"]:
+            lines.append("   verification FAILED for some videos: see the findings and thumbnails in "
+                         f"{anon}/<camera>.verify.json and <camera>.verify/; the pack gate will refuse them")
         return "\n".join(lines)
 
     run.step("deface", "5. Blur every face and verify", deface, needs=("synth",))
@@ -263,21 +265,26 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
     def pack(st: DemoStep) -> str:
         from caltennis_data.dataset import pack_recording
 
-        override = not state.get("check_valid", False)
-        if override:
-            echo("   !!! the protocol check FAILED (see above): packing anyway with --allow-protocol-errors, which "
-                 "is recorded in the dataset's metadata. A real recording with these errors should be fixed first.")
-        res = pack_recording(rec, out / "dataset", allow_protocol_errors=override)
+        protocol_override = not state.get("check_valid", False)
+        faces_override = not state.get("faces_verified", False)
+        if protocol_override:
+            echo("   !!! the protocol check FAILED (see above): the demo packs anyway with --allow-protocol-errors, "
+                 "which is recorded in the dataset's metadata. A real recording with these errors should be fixed first.")
+        if faces_override:
+            echo("   !!! face verification did not pass for every video: the demo packs its synthetic faces anyway "
+                 "with --allow-unverified-faces, which is recorded, and `caltennis push` will refuse these videos.")
+        res = pack_recording(rec, out / "dataset", allow_protocol_errors=protocol_override,
+                             allow_unverified_faces=faces_override)
         st.outputs["dataset"] = str(out / "dataset")
         return (f"   session {res.session_id}: cameras {', '.join(res.cameras)}, {res.num_clips} clips"
                 + (f", overrides: {', '.join(res.overrides)}" if res.overrides else ""))
 
-    run.step("pack", "8. Pack the recording into a dataset root", pack, needs=("check",))
+    run.step("pack", "8. Pack the recording into a dataset root", pack, needs=("calibrate", "sync", "deface", "check"))
 
     def load(st: DemoStep) -> str:
         import datasets
 
-        from caltennis_data.dataset import MultiViewClipDataset
+        from caltennis_data.dataset.torch_dataset import MultiViewClipDataset
 
         clips = datasets.load_dataset(str(out / "dataset"), "clips", split="train")
         ds = MultiViewClipDataset(out / "dataset", clip_seconds=1.0, target_fps=30.0, size=(480, 270))

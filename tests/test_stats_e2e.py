@@ -66,6 +66,7 @@ def test_dataset_stats_on_the_packed_session(analysed):
     s = dataset_stats(root, predictions=planted, k=50)
     c = s.counts
     assert c["sessions"] == 1 and c["videos"] == 2 and c["cameras_per_session"] == {"2": 1}
+    assert c["players"] == 1  # the two_cam preset has one player
     assert c["frames"] == 2 * 20 * 60
     assert c["avg_sequence_s"] == pytest.approx(20.0, abs=0.05)
     # Depth range from the lifted pelvis positions against the truth's camera centres.

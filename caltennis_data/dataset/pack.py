@@ -141,6 +141,15 @@ def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> di
         if not isinstance(e, dict) or "offset_s" not in e:
             raise DatasetError(f"{path}: camera {cam} of session {session_id} has no offset_s; "
                                f"re-run `caltennis sync` (file has {sorted(entries)})")
+        if e["offset_s"] is None and e.get("synchronized") is False:
+            # `caltennis sync` marks a camera it could not place in time (offset null) instead of
+            # guessing. It is packed with a NaN offset: no synchronized clip or evaluation uses it.
+            log.warning("session %s camera %s is NOT synchronized (%s): its video is packed, but it appears in no "
+                        "synchronized clip and the evaluation excludes it; re-run `caltennis sync` to fix",
+                        session_id, cam, e.get("reason", "no reason given"))
+            out[cam] = {"offset_s": float("nan"), "drift_ppm": 0.0, "confidence": 0.0,
+                        "method": str(e.get("method") or ""), "synchronized": False}
+            continue
         try:
             off = float(e["offset_s"])
             drift = float(e.get("drift_ppm") or 0.0)

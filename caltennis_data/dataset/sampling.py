@@ -74,8 +74,12 @@ def clip_starts(spans: Sequence[tuple[float, float]], duration_s: float, stride_
     """
     if not spans:
         return np.zeros(0)
-    a = np.array([s[0] for s in spans])
-    b = np.array([s[1] for s in spans])
+    a = np.array([s[0] for s in spans], dtype=float)
+    b = np.array([s[1] for s in spans], dtype=float)
+    placed = np.isfinite(a) & np.isfinite(b)  # an unsynchronized view (NaN offset) covers no clip
+    if not placed.any():
+        return np.zeros(0)
+    a, b = a[placed], b[placed]
     t0, t1 = float(a.min()), float(b.max())
     n = int(np.floor((t1 - duration_s - t0) / stride_s + 1e-9)) + 1
     if n <= 0:

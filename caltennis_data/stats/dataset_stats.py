@@ -120,8 +120,7 @@ def dataset_stats(root: Pathlike | DatasetRoot, predictions: Pathlike | None = N
         cams_per_session.append(len(s.camera_ids))
         layout = str(s.info.get("camera_layout") or len(s.camera_ids))
         configs[layout] = configs.get(layout, 0) + 1
-        for p in s.info.get("players") or []:
-            players.add(p if isinstance(p, str) else str(p.get("id", p)) if isinstance(p, dict) else str(p))
+        players.update(str(p) for p in s.info.get("player_ids") or [])
         for cam in s.camera_ids:
             pts = s.pts_s(cam)
             frames += len(pts)
