@@ -8,7 +8,8 @@ from typing import Mapping
 
 import numpy as np
 
-from caltennis_data.errors import CalibrationError
+from caltennis_data.errors import CalibrationError, FormatError
+from caltennis_data.geometry.camera import load_camera
 from caltennis_data.geometry.draw import draw_court_diagram, draw_court_overlay
 from caltennis_data.protocol import load_protocol
 from caltennis_data.units import Pathlike
@@ -64,15 +65,23 @@ def write_pictures(results: Mapping[str, object], backgrounds: Mapping[str, np.n
         stale = out / f"overlay_{cid}.png"
         if stale.exists():
             stale.unlink()
+    # The diagram is of the whole session: cameras calibrated by an earlier run into the same
+    # folder (e.g. `--camera X` or a manual pass for one camera) are drawn too.
+    shown = {cid: r.camera for cid, r in ok.items()}
+    for path in sorted(out.glob("*.json")):
+        if path.stem not in results:
+            try:
+                shown[path.stem] = load_camera(path)
+            except FormatError:
+                continue
     protocol = load_protocol()
-    layout = protocol.layout_for_cameras(results)
+    layout = protocol.layout_for_cameras(set(shown) | set(failed))
     expected = dict(layout.cameras) if layout is not None else {
-        cid: pl for cid in results if (pl := protocol.placement(cid)) is not None}
+        cid: pl for cid in set(shown) | set(failed) if (pl := protocol.placement(cid)) is not None}
     import matplotlib.pyplot as plt
 
-    fig = draw_court_diagram({cid: r.camera for cid, r in ok.items()}, out / "court_diagram.png",
-                             expected=expected, failed=failed,
-                             title=f"Calibrated cameras ({len(ok)} of {len(results)})")
+    fig = draw_court_diagram(shown, out / "court_diagram.png", expected=expected, failed=failed,
+                             title=f"Calibrated cameras ({len(shown)} of {len(set(shown) | set(failed))})")
     plt.close(fig)
     written.append(out / "court_diagram.png")
     return written
