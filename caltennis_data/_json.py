@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["jsonable", "write_json_atomic"]
+__all__ = ["jsonable", "write_json_atomic", "read_json_object"]
 
 
 def jsonable(obj: Any) -> Any:
@@ -34,6 +34,28 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     return obj
+
+
+def read_json_object(path: str | os.PathLike, what: str, *, error: type[Exception] = ValueError,
+                     hint: str = "") -> dict[str, Any]:
+    """Read a JSON file that must hold an object; any problem raises ``error`` naming the file.
+
+    Args:
+        path: The file.
+        what: What the file is, for the message (e.g. ``"calibration file"``).
+        error: The exception type to raise (the caller's layer's error, e.g. ``DatasetError``).
+        hint: Appended to the invalid-JSON message, e.g. what to re-run.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{path}: {what} is not valid JSON ({exc}){hint}") from exc
+    if not isinstance(data, dict):
+        raise error(f"{path}: {what} must hold a JSON object, got {type(data).__name__}")
+    return data
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:

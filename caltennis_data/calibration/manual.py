@@ -27,12 +27,12 @@ A single camera may also be given as ``{"type": "caltennis.manual_points", "came
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from caltennis_data._json import read_json_object
 from caltennis_data.calibration.solve import refine_from_points
 from caltennis_data.errors import CalibrationError, FormatError
 from caltennis_data.geometry.court import COURT, CourtModel
@@ -57,12 +57,7 @@ def load_manual_points(source: Pathlike | Mapping[str, Any]) -> dict[str, dict[s
     else:
         path = Path(source)
         where = str(path)
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise FormatError(f"{path}: manual points file not found") from None
-        except json.JSONDecodeError as exc:
-            raise FormatError(f"{path}: not valid JSON ({exc})") from exc
+        data = read_json_object(path, "manual points file", error=FormatError)
     if not isinstance(data, Mapping) or data.get("type") != MANUAL_POINTS_TYPE:
         raise FormatError(f"{where}: expected a JSON object with \"type\": \"{MANUAL_POINTS_TYPE}\" "
                           "(see caltennis_data.calibration.manual for the schema)")

@@ -37,6 +37,7 @@ from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
 from caltennis_data.dataset.features import rows_to_table
 from caltennis_data.dataset.reader import check_pts
+from caltennis_data._json import read_json_object
 from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.units import Pathlike
@@ -80,20 +81,8 @@ class PackResult:
 
 
 # -- inputs ------------------------------------------------------------------------------------
-def _read_json(path: Path, what: str) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DatasetError(f"{what}: {path} not found") from None
-    except json.JSONDecodeError as exc:
-        raise DatasetError(f"{what}: {path} is not valid JSON ({exc})") from exc
-    if not isinstance(data, dict):
-        raise DatasetError(f"{what}: {path} must hold a JSON object, got {type(data).__name__}")
-    return data
-
-
 def _read_session_notes(recording: Path) -> dict[str, Any]:
-    notes = _read_json(recording / "session.json", f"recording {recording}")
+    notes = read_json_object(recording / "session.json", f"recording {recording} session notes", error=DatasetError)
     if notes.get("type", SESSION_NOTES_TYPE) != SESSION_NOTES_TYPE:
         raise DatasetError(f"{recording / 'session.json'}: 'type' is {notes.get('type')!r}, expected {SESSION_NOTES_TYPE!r}")
     sid = notes.get("session_id") or recording.name
@@ -129,7 +118,7 @@ def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> di
                                  "synchronized": False}}
         raise DatasetError(f"session {session_id}: sync file {path} not found; run `caltennis sync RECORDING` "
                            "or pass --sync FILE (docs/formats.md, sync.json)")
-    data = _read_json(path, f"session {session_id} sync")
+    data = read_json_object(path, f"session {session_id} sync file", error=DatasetError)
     if data.get("type", SYNC_TYPE) != SYNC_TYPE:
         raise DatasetError(f"{path}: 'type' is {data.get('type')!r}, expected {SYNC_TYPE!r}")
     entries = data.get("cameras")

@@ -31,6 +31,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from caltennis_data._json import read_json_object
 from caltennis_data.errors import FormatError
 from caltennis_data.units import Pathlike
 
@@ -342,14 +343,8 @@ def save_camera(camera: Camera, path: Pathlike, **extra: Any) -> Path:
 def load_camera(path: Pathlike, *, width: int | None = None, height: int | None = None) -> Camera:
     """Read a calibration JSON file. The camera id defaults to the file stem."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FormatError(f"{path}: calibration file not found") from None
-    except json.JSONDecodeError as exc:
-        raise FormatError(f"{path}: not valid JSON ({exc}); re-run `caltennis calibrate` or fix the file") from exc
-    if not isinstance(data, dict):
-        raise FormatError(f"{path}: calibration JSON must be an object, got {type(data).__name__}")
+    data = read_json_object(path, "calibration file", error=FormatError,
+                            hint="; re-run `caltennis calibrate` or fix the file")
     unknown = set(data) - _CORE_KEYS - QUALITY_KEYS
     if unknown and data.get("type") == CAMERA_JSON_TYPE:
         # Not an error: quality fields grow over time. Kept in Camera.extra.
