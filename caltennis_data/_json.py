@@ -1,4 +1,4 @@
-"""JSON helpers shared by every record writer: strict JSON values and atomic file writes."""
+"""JSON helpers shared across layers: strict JSON values, and reading a JSON object with a clear error."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["jsonable", "write_json_atomic", "read_json_object"]
+__all__ = ["jsonable", "read_json_object"]
 
 
 def jsonable(obj: Any) -> Any:
@@ -56,13 +56,3 @@ def read_json_object(path: str | os.PathLike, what: str, *, error: type[Exceptio
     if not isinstance(data, dict):
         raise error(f"{path}: {what} must hold a JSON object, got {type(data).__name__}")
     return data
-
-
-def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:
-    """Write ``jsonable(obj)`` as strict JSON to ``path`` through a temporary name and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(jsonable(obj), indent=indent, allow_nan=False) + "\n")
-    os.replace(tmp, path)
-    return path
