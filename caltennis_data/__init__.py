@@ -15,7 +15,17 @@ function-local imports are needed to dodge cycles):
 
 The names exported here are the public API. Deliberately internal: anything under a module or
 package whose name starts with ``_``, the CLI modules, and helpers not listed in ``__all__``.
+
+Only the version and the exception types are imported eagerly. Every other public name is looked
+up in :data:`_EXPORTS` and its module imported on first access (PEP 562), so ``import
+caltennis_data`` and ``caltennis --help`` stay fast and a command pays only for what it uses
+(scipy, torch, onnxruntime, PyAV...).
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 from caltennis_data._version import __version__
 from caltennis_data.errors import (
@@ -34,117 +44,55 @@ from caltennis_data.errors import (
     SyncError,
     UsageError,
 )
-from caltennis_data.geometry import (
-    COURT,
-    ITF,
-    STANDARD_KEYPOINTS,
-    Camera,
-    CourtLine,
-    CourtModel,
-    IntrinsicsPrior,
-    focal_px_from_35mm,
-    intrinsics_prior,
-    load_camera,
-    save_camera,
-)
 
-__all__ = [
-    "__version__",
-    # errors
-    "CaltennisError", "UsageError", "FormatError", "PredictionError", "DatasetError", "MediaError",
-    "ProbeError", "DecodeError", "FrameTimestampError", "CalibrationError", "SyncError", "PrivacyError",
-    "ProtocolError", "MissingDependencyError",
-    # geometry
-    "COURT", "ITF", "STANDARD_KEYPOINTS", "Camera", "CourtLine", "CourtModel", "IntrinsicsPrior",
-    "focal_px_from_35mm", "intrinsics_prior", "load_camera", "save_camera",
-]
+_ERRORS = ("CaltennisError", "UsageError", "FormatError", "PredictionError", "DatasetError", "MediaError",
+           "ProbeError", "DecodeError", "FrameTimestampError", "CalibrationError", "SyncError", "PrivacyError",
+           "ProtocolError", "MissingDependencyError")
 
-# Each capability adds its public names below, in its own block (imports + __all__ += [...]).
-# --- media ---
-from caltennis_data.media import (  # noqa: E402
-    DecoderBackend, ReaderCache, VideoProbe, VideoReader, get_reader, probe_video, read_audio, write_video,
-)
+#: module -> the public names it provides, imported on first access. Grouped by capability in the
+#: import direction above; a capability adds its names to its own row.
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "caltennis_data.geometry": ("COURT", "ITF", "STANDARD_KEYPOINTS", "Camera", "CourtLine", "CourtModel",
+                                "IntrinsicsPrior", "focal_px_from_35mm", "intrinsics_prior", "load_camera",
+                                "save_camera"),
+    "caltennis_data.geometry.draw": ("draw_court_overlay", "draw_court_diagram"),
+    "caltennis_data.media": ("probe_video", "VideoProbe", "VideoReader", "DecoderBackend", "ReaderCache",
+                             "get_reader", "write_video", "read_audio"),
+    "caltennis_data.synth": ("synthesize_session", "synthesize_predictions", "SynthResult", "PREDICTION_PROFILES",
+                             "PredictionProfile", "contact_sheet", "load_truth", "Truth"),
+    "caltennis_data.protocol": ("load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording",
+                                "CheckReport", "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"),
+    "caltennis_data.calibration": ("calibrate_camera", "calibrate_recording", "CalibrationResult"),
+    "caltennis_data.sync": ("CameraSync", "PairEstimate", "PoseTrack", "SyncResult", "load_sync",
+                            "pose_pair_offset", "save_sync", "solve_offsets", "sync_recording", "validate_sync"),
+    "caltennis_data.privacy": ("deface_video", "deface_recording", "verify_anonymization", "require_verified",
+                               "DefaceResult", "VerifyResult", "VerificationRecord"),
+    "caltennis_data.predictions": ("Predictions", "save_predictions", "load_predictions"),
+    "caltennis_data.predictions.directory": ("load_prediction_dir",),
+    "caltennis_data.predictions.adapters": ("from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo"),
+    "caltennis_data.dataset": ("load_dataset", "pack_recording", "push_dataset", "DatasetRoot"),
+    "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "collate_clips"),
+    "caltennis_data.dataset.iterable": ("IterableClipDataset",),
+    "caltennis_data.evaluation": ("evaluate", "evaluate_session", "EvaluationResult"),
+    "caltennis_data.evaluation.runner": ("run_model",),
+    "caltennis_data.stats": ("dataset_stats", "save_dataset_stats", "DatasetStats", "analyze_evaluations",
+                             "AnalysisResult", "pose_space_metrics"),
+    "caltennis_data.demo": ("run_demo", "DemoReport"),
+}
 
-__all__ += ["probe_video", "VideoProbe", "VideoReader", "DecoderBackend", "ReaderCache", "get_reader",
-            "write_video", "read_audio"]
-# --- synth ---
-from caltennis_data.synth import (  # noqa: E402
-    PREDICTION_PROFILES, PredictionProfile, SynthResult, Truth, contact_sheet, load_truth, synthesize_predictions,
-    synthesize_session,
-)
+_MODULE_OF: dict[str, str] = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ += ["synthesize_session", "synthesize_predictions", "SynthResult", "PREDICTION_PROFILES", "PredictionProfile",
-            "contact_sheet", "load_truth", "Truth"]
-# --- protocol ---
-from caltennis_data.protocol import (  # noqa: E402
-    FINDING_CODES, CameraPlacement, CheckConfig, CheckReport, Finding, Layout, Protocol, check_recording,
-    load_check_config, load_protocol,
-)
-
-__all__ += ["load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording", "CheckReport",
-            "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"]
-# --- calibration ---
-from caltennis_data.calibration import CalibrationResult, calibrate_camera, calibrate_recording  # noqa: E402
-from caltennis_data.geometry.draw import draw_court_diagram, draw_court_overlay  # noqa: E402
-
-__all__ += ["calibrate_camera", "calibrate_recording", "CalibrationResult", "draw_court_overlay", "draw_court_diagram"]
-# --- sync ---
-from caltennis_data.sync import (  # noqa: E402
-    CameraSync, PairEstimate, PoseTrack, SyncResult, load_sync, pose_pair_offset, save_sync, solve_offsets,
-    sync_recording, validate_sync,
-)
-
-__all__ += ["CameraSync", "PairEstimate", "PoseTrack", "SyncResult", "load_sync", "pose_pair_offset", "save_sync",
-            "solve_offsets", "sync_recording", "validate_sync"]
-# --- privacy ---
-from caltennis_data.privacy import (  # noqa: E402
-    DefaceResult, VerificationRecord, VerifyResult, deface_recording, deface_video, require_verified,
-    verify_anonymization,
-)
-
-__all__ += ["deface_video", "deface_recording", "verify_anonymization", "require_verified", "DefaceResult",
-            "VerifyResult", "VerificationRecord"]
-# --- predictions ---
-from caltennis_data.predictions import Predictions, load_predictions, save_predictions  # noqa: E402
-from caltennis_data.predictions.adapters import from_genmo, from_gvhmr, from_prompthmr, from_tram, from_wham  # noqa: E402
-from caltennis_data.predictions.directory import load_prediction_dir  # noqa: E402
-
-__all__ += ["Predictions", "save_predictions", "load_predictions", "load_prediction_dir",
-            "from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo"]
-# --- dataset ---
-from caltennis_data.dataset import DatasetRoot, load_dataset, pack_recording, push_dataset  # noqa: E402
-
-# The torch loaders import torch (~2 s), so they load on first attribute access. Other blocks may
-# add names to _LAZY (name -> module) rather than define a second __getattr__.
-_LAZY: dict[str, str] = globals().get("_LAZY", {})
-_LAZY.update({"MultiViewClipDataset": "caltennis_data.dataset.torch_dataset",
-              "collate_clips": "caltennis_data.dataset.torch_dataset",
-              "IterableClipDataset": "caltennis_data.dataset.iterable"})
+__all__ = ["__version__", *_ERRORS, *_MODULE_OF]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
+def __getattr__(name: str) -> Any:
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'caltennis_data' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
 
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'caltennis_data' has no attribute {name!r}")
 
-
-__all__ += ["load_dataset", "pack_recording", "push_dataset", "DatasetRoot", "MultiViewClipDataset",
-            "collate_clips", "IterableClipDataset"]
-# --- evaluation ---
-from caltennis_data.evaluation import EvaluationResult, evaluate, evaluate_session  # noqa: E402
-from caltennis_data.evaluation.runner import run_model  # noqa: E402
-
-__all__ += ["evaluate", "evaluate_session", "run_model", "EvaluationResult"]
-# --- stats ---
-from caltennis_data.stats import (  # noqa: E402
-    AnalysisResult, DatasetStats, analyze_evaluations, dataset_stats, pose_space_metrics, save_dataset_stats,
-)
-
-__all__ += ["dataset_stats", "save_dataset_stats", "DatasetStats", "analyze_evaluations", "AnalysisResult",
-            "pose_space_metrics"]
-# --- demo ---
-from caltennis_data.demo import DemoReport, run_demo  # noqa: E402
-
-__all__ += ["run_demo", "DemoReport"]
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
