@@ -54,7 +54,7 @@ def _ellipse_alpha(h: int, w: int, feather: float = 0.12) -> np.ndarray:
 @lru_cache(maxsize=1)
 def face_textures() -> tuple[FaceTexture, ...]:
     """All face textures: the astronaut first, then the 100 LFW faces (tinted by skin tone)."""
-    data = require_package("skimage.data", "privacy", pip_name="scikit-image", purpose="synthetic faces")
+    data = require_package("skimage.data", "synth", pip_name="scikit-image", purpose="synthetic faces")
     import cv2
 
     out = []
