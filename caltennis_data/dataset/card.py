@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.features import TABLES
 from caltennis_data.errors import DatasetError
@@ -84,11 +85,7 @@ def render_card(root: Pathlike, splits_by_config: Mapping[str, Sequence[str]], *
 
 def write_card(root: Pathlike, text: str) -> Path:
     """Write ``README.md`` atomically."""
-    path = Path(root) / layout.CARD_PATH
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(Path(root) / layout.CARD_PATH, text)
 
 
 def read_card_yaml(root: Pathlike) -> dict[str, Any]:

@@ -35,6 +35,7 @@ import re
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data.errors import DatasetError
 from caltennis_data.units import Pathlike
 
@@ -165,12 +166,7 @@ def resolve_inside(root: Pathlike, rel: str, *, what: str = "path") -> Path:
 
 def write_json_atomic(path: Pathlike, data: Any) -> Path:
     """Write JSON to a temporary name beside ``path``, then rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
 def read_info(root: Pathlike) -> dict[str, Any]:

@@ -13,21 +13,15 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._atomic import atomic_path, write_text_atomic
 from caltennis_data.evaluation.result import SHAPE_METRICS, SUMMARY_METRICS, EvaluationResult
 from caltennis_data.units import Pathlike
 
 __all__ = ["write_report", "plot_report"]
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = True) -> dict[str, Path]:
@@ -39,13 +33,12 @@ def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = T
     paths = {"summary": out / "summary.json", "per_frame": out / "per_frame.parquet", "table": out / "table.txt",
              "matches": out / "matches.json"}
     summary = result.summary()
-    _atomic_write_text(paths["summary"], json.dumps(summary, indent=2) + "\n")
-    _atomic_write_text(paths["table"], result.table() + "\n")
-    _atomic_write_text(paths["matches"], json.dumps({"matches": result.matches, "exclusions": result.exclusions,
+    write_text_atomic(paths["summary"], json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(paths["table"], result.table() + "\n")
+    write_text_atomic(paths["matches"], json.dumps({"matches": result.matches, "exclusions": result.exclusions,
                                                      "notes": result.notes}, indent=2, default=float) + "\n")
-    tmp = out / f".per_frame.parquet.tmp-{os.getpid()}"
-    pq.write_table(result.to_arrow(), tmp)
-    os.replace(tmp, paths["per_frame"])
+    with atomic_path(paths["per_frame"]) as tmp:
+        pq.write_table(result.to_arrow(), tmp)
     if plots:
         paths.update(plot_report(result, out / "plots", summary=summary))
     return paths
@@ -162,8 +155,7 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
     return path

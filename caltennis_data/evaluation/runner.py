@@ -21,7 +21,6 @@ inference time in ``CACHE/<model>/model.json``; re-running skips cached views (`
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.evaluation.pipeline import EvaluationResult, evaluate
 from caltennis_data.geometry import Camera
@@ -68,9 +68,7 @@ def as_predictions(out: Any, *, model: str, session_id: str, camera_id: str, n_f
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 def run_model(model: Callable[[Any, Camera], Any], dataset_or_root: Any, *, cache_dir: Pathlike,

@@ -24,13 +24,13 @@ naming the file and field:
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from caltennis_data._atomic import atomic_path
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.joints import JOINT_SETS, get_joint_set
 from caltennis_data.units import Pathlike
@@ -337,9 +337,7 @@ def save_predictions(pred: Predictions, path: Pathlike, *, check: bool = True) -
         raise PredictionError(f"{path}: unsupported suffix {path.suffix!r}; use one of {PREDICTION_SUFFIXES}")
     if check:
         validate(pred.with_info(source=str(path)), nonfinite="error")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:
         if path.suffix == ".npz":
             arrays = {k: np.asarray(v) for k, v in pred.metadata().items()}
             arrays.update({k: getattr(pred, k) for k in _ARRAY_KEYS if getattr(pred, k) is not None})
@@ -347,10 +345,6 @@ def save_predictions(pred: Predictions, path: Pathlike, *, check: bool = True) -
                 np.savez_compressed(fh, **arrays)
         else:
             _write_parquet(pred, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

@@ -14,6 +14,7 @@ from typing import Mapping
 
 import numpy as np
 
+from caltennis_data._atomic import write_bytes_atomic
 from caltennis_data.geometry import COURT
 from caltennis_data.protocol.spec import Layout
 from caltennis_data.units import Pathlike
@@ -121,14 +122,7 @@ def layout_png(layout: Layout, **kwargs) -> bytes:
 
 def save_layout_png(layout: Layout, path: Pathlike, **kwargs) -> Path:
     """Write :func:`layout_png` to ``path`` atomically."""
-    import os
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(layout_png(layout, **kwargs))
-    os.replace(tmp, path)
-    return path
+    return write_bytes_atomic(path, layout_png(layout, **kwargs))
 
 
 def layouts_markdown(protocol, image_dir: str = "diagrams") -> str:

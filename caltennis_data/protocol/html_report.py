@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import base64
 import html
-import os
 from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data.geometry import COURT
 from caltennis_data.protocol.report import CheckReport
 from caltennis_data.units import Pathlike
@@ -125,12 +125,7 @@ def write_html_report(report: CheckReport, path: Pathlike) -> Path:
     if uri:
         parts.append(f"<h2>Placement</h2><img src='{uri}'>")
     parts.append("</body></html>\n")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text("".join(parts))
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, "".join(parts))
 
 
 def _fmt(v) -> str:

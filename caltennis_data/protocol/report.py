@@ -26,12 +26,12 @@ Per-camera summary keys are facts measured by the checks that ran (absent when n
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data._json import jsonable
 from caltennis_data.protocol.codes import GROUPS, SEVERITIES
 from caltennis_data.protocol.findings import Finding
@@ -187,8 +187,4 @@ class CheckReport:
 
 
 def _write_atomic(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, text)

@@ -23,13 +23,13 @@ person and frame; schema in :mod:`caltennis_data.evaluation.report`) and builds 
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data.errors import UsageError
 from caltennis_data.stats.failure import FailureAnalysis, analyze_failures
 from caltennis_data.stats.scene_features import SCENE_FEATURES, video_scene_features
@@ -292,7 +292,5 @@ def _write(result: AnalysisResult, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for name, text in (("analysis.json", json.dumps(result.to_dict(), indent=2, default=float)),
                        ("analysis.md", result.markdown())):
-        tmp = out / f".{name}.tmp-{os.getpid()}"
-        tmp.write_text(text)
-        os.replace(tmp, out / name)
+        write_text_atomic(out / name, text)
     save_analysis_plots(result.analyses, out)

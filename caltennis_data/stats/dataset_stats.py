@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.errors import UsageError
 from caltennis_data.stats.articulation import ROM_SOURCE, articulation
@@ -167,7 +168,6 @@ def dataset_stats(root: Pathlike | DatasetRoot, predictions: Pathlike | None = N
 def save_dataset_stats(stats: DatasetStats, out_dir: Pathlike) -> list[Path]:
     """Write ``stats.json``, ``stats.md`` and the plots into ``out_dir``; returns the paths."""
     import json
-    import os
 
     from caltennis_data.stats.plots import save_dataset_plots
 
@@ -175,8 +175,5 @@ def save_dataset_stats(stats: DatasetStats, out_dir: Pathlike) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, text in (("stats.json", json.dumps(stats.to_dict(), indent=2, default=float)), ("stats.md", stats.markdown())):
-        tmp = out / f".{name}.tmp-{os.getpid()}"
-        tmp.write_text(text)
-        os.replace(tmp, out / name)
-        written.append(out / name)
+        written.append(write_text_atomic(out / name, text))
     return written + save_dataset_plots(stats, out)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from caltennis_data._atomic import atomic_path
 from caltennis_data.sync.estimate import PairEstimate
 from caltennis_data.units import Pathlike
 
@@ -56,10 +56,7 @@ def plot_curves(pairs: Sequence[PairEstimate], path: Pathlike, *, result=None, m
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=6, loc="upper right")
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=90)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
-    os.replace(tmp, out)
-    return out
+    return Path(path)

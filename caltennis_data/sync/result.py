@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data._json import jsonable
 from caltennis_data.errors import FormatError, SyncError
 from caltennis_data.units import Pathlike
@@ -216,12 +216,7 @@ class SyncResult:
 
 def save_sync(result: SyncResult, path: Pathlike) -> Path:
     """Write ``sync.json`` atomically (temporary file, then ``os.replace``); returns the path."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n")
-    os.replace(tmp, p)
-    return p
+    return write_text_atomic(path, json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n")
 
 
 def load_sync(path: Pathlike) -> SyncResult:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from caltennis_data._atomic import atomic_path
 from caltennis_data.errors import FormatError
 from caltennis_data.media.decode import VideoReader
 from caltennis_data.media.probe import probe_video
@@ -71,9 +71,7 @@ def contact_sheet(recording_dir: Pathlike, out_png: Pathlike, time_s: float = 1.
         r, c = divmod(k, cols)
         sheet[r * th:r * th + t.shape[0], c * tile_width:(c + 1) * tile_width] = t
     out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}.png")
-    if not cv2.imwrite(str(tmp), sheet):
-        raise OSError(f"could not write {out}")
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        if not cv2.imwrite(str(tmp), sheet):
+            raise OSError(f"could not write {out}")
     return out
