@@ -227,3 +227,23 @@ def test_objective_interpolation_matches_posetrack_at():
     exact = np.isin(q, t)  # PoseTrack.at also accepts queries exactly on an isolated sample
     assert set(np.flatnonzero(ok & ~exact)) <= set(v) <= set(np.flatnonzero(ok))
     np.testing.assert_allclose(got, ref[v], equal_nan=True, atol=1e-12)
+
+
+def test_audio_hit_just_after_a_camera_starts_is_matched():
+    # B's clock runs 0.5 s behind A's: the first hit reaches B 0.12 s after B started, so the
+    # search window around its predicted arrival starts before B's first sample. It must still
+    # be matched (it used to be dropped, leaving a 10-s session one hit short of MIN_HITS).
+    from caltennis_data.testing.sync import SyntheticHits
+
+    mics = {"A": MICS["W_01"], "B": MICS["E_03"]}
+    hits = SyntheticHits(np.array([0.58, 2.1, 3.9, 6.2, 8.0]),
+                         np.array([[0.0, -11.0, 1.0], [1.0, 11.0, 1.2], [-2.0, -10.0, 0.9], [2.0, 12.0, 1.0],
+                                   [0.5, -11.5, 1.1]]))
+    aud = {"A": hit_audio(hits, mics["A"], 0.0, 10.0, rate=24000, seed=1),
+           "B": hit_audio(hits, mics["B"], 0.5, 10.0, rate=24000, seed=2)}
+    travel_b = np.linalg.norm(hits.positions - mics["B"], axis=1) / 343.0
+    expected_b = hits.times_s + travel_b - 0.5  # arrival in B's own clock
+    assert expected_b[0] < 0.12  # the case under test: within the search half-width of B's start
+    _, arr = hit_arrivals(aud, {"B": 0.5}, "A")
+    assert np.all(np.isfinite(arr["B"]))
+    assert np.max(np.abs(arr["B"] - expected_b)) < 0.002  # the audio target (2 ms)

@@ -365,13 +365,16 @@ def _match_hits(yr, rr, sr, hits, y, rate, start, d, window_s=(-0.01, 0.05), sea
         c0 = t + window_s[0] - d - search_halfwidth_s
         j0 = int(round((c0 - start) * rate))
         j1 = j0 + int(round((window_s[1] - window_s[0] + 2 * search_halfwidth_s) * rate))
-        if j0 < 0 or j1 > len(y):
-            continue
-        seg_c = y[j0:j1]
         if rate != rr:  # resample the reference window to this camera's rate
             from scipy.signal import resample
 
             seg_r = resample(seg_r, int(round(len(seg_r) * rate / rr)))
+        # A search window that runs past either end of this camera's audio is cut to what exists
+        # (a hit just after one camera started is still heard); too short a rest = not heard.
+        j0, j1 = max(j0, 0), min(j1, len(y))
+        if j1 - j0 < len(seg_r) + 2:
+            continue
+        seg_c = y[j0:j1]
         # seg_c[k] ~ seg_r[k - L]: the hit window starts L samples into seg_c
         cc = _ncc(seg_c, seg_r)
         k = int(np.argmax(cc))

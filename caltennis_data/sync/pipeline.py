@@ -226,8 +226,9 @@ def sync_from_audio(audios: dict[str, tuple | None], *, cameras: Sequence[str],
         n_own = int(detect_hits(*audios[c]).size)
         need = max(MIN_HITS, int(np.ceil(MIN_HIT_FRACTION * min(hits_ref.size, n_own))))
         if n < need or not np.isfinite(off):
+            heard = int(np.isfinite(arrivals[c]).sum())  # (n counts only hits the solve could use)
             cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, sol.method, False, n_samples=n,
-                                     reason=f"only {n} of {min(hits_ref.size, n_own)} ball hits matched with "
+                                     reason=f"only {heard} of {min(hits_ref.size, n_own)} ball hits matched with "
                                             f"{reference} (need {need}): no common time window, or a wrong "
                                             "coarse alignment")
         elif rms > max_rms:
