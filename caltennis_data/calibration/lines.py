@@ -335,7 +335,11 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
             run_idx = np.nonzero(sel)[0][order_s[keep]]
             coeffs = _tls_fit(points[run_idx], weights[run_idx])
             claimed[run_idx] = True
+            # The ends along the *refitted* line (its normal may have flipped sign in the refit).
             foot = -coeffs[2] * coeffs[:2]
+            dirn = np.array([-coeffs[1], coeffs[0]])
+            s_run = points[run_idx] @ dirn
+            lo, hi = float(s_run.min()), float(s_run.max())
             lines.append(ImageLine(coeffs=coeffs, p0=foot + lo * dirn, p1=foot + hi * dirn, support=int(count)))
             if len(lines) >= max_lines:
                 break
