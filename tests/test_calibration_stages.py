@@ -106,7 +106,21 @@ def test_hypotheses_are_proper_cameras_above_ground_and_include_truth(s06):
         assert h.camera.centre[2] > 0  # mirror labelings put the camera underground: rejected
     near = [min(np.linalg.norm(h.camera.centre - cam.centre), np.linalg.norm(ROT_Z_180 @ h.camera.centre - cam.centre))
             for h in hyps]
-    assert min(near) < 1.0
+    assert min(near) < 2.5  # a coarse camera from four lines, on the right side of the court...
+    # ...from which the refinement reaches the truth (up to the 180-degree twin).
+    refined = [refine_camera(ev, h.camera, K0).camera for h in hyps[:4]]
+    near = [min(np.linalg.norm(c.centre - cam.centre), np.linalg.norm(ROT_Z_180 @ c.centre - cam.centre))
+            for c in refined]
+    assert min(near) < 0.15
+
+
+def test_height_range_keeps_only_cameras_at_tripod_height(s06):
+    cam, _, ev = s06
+    K0 = intrinsics_prior(W, H, 24.0).K
+    hyps = search_hypotheses(ev, K0, camera_id="S_06", top_k=50, height_range=(1.2, 2.1))
+    assert hyps and all(1.2 <= h.camera.centre[2] <= 2.1 for h in hyps)
+    with pytest.raises(CalibrationError, match="at a height of 40-50 m"):
+        search_hypotheses(ev, K0, camera_id="S_06", height_range=(40.0, 50.0))
 
 
 def test_end_for_end_resolution_by_placement_and_convention():

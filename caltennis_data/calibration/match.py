@@ -303,11 +303,13 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
 def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtModel = COURT,
                       focal_bounds: tuple[float, float] = (0.8, 1.2), top_k: int = 8,
                       support_radius_px: float | None = None, camera_id: str = "",
-                      near: tuple | None = None) -> list[Hypothesis]:
+                      near: tuple | None = None, height_range: tuple[float, float] | None = None) -> list[Hypothesis]:
     """The best-scoring distinct camera hypotheses for the evidence, best first.
 
     ``near = (position (3,), radius_m)`` keeps only cameras (or their 180-degree twins) within
-    ``radius_m`` of ``position`` horizontally (the protocol placement of the camera id).
+    ``radius_m`` of ``position`` horizontally (the protocol placement of the camera id);
+    ``height_range = (lo, hi)`` only cameras whose centre is lo..hi metres above the court (the
+    protocol's tripod height with a margin for the coarse focal length of a hypothesis).
 
     Raises:
         CalibrationError: When the lines cannot support a calibration (says which are missing).
@@ -376,11 +378,14 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
         d = np.minimum(np.hypot(C[:, 0] - pos[0], C[:, 1] - pos[1]), np.hypot(-C[:, 0] - pos[0], -C[:, 1] - pos[1]))
         ok &= d <= radius
+    if height_range is not None:
+        ok &= (C[:, 2] >= height_range[0]) & (C[:, 2] <= height_range[1])
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
             f"focal-length bounds {focal_bounds} of the prior"
             + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
+            + (f" at a height of {height_range[0]:g}-{height_range[1]:g} m" if height_range is not None else "")
             + "; the lines found may not be court lines, or the camera id is wrong")
     sel = np.nonzero(ok)[0]
     Kf = np.repeat(K0[None], len(sel), axis=0)
