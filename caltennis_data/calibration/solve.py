@@ -54,6 +54,7 @@ class SolveResult:
         score: ``coverage * explained``.
         keypoints: Observed keypoints: name -> (x, y) pixel.
         lines_used: Names of the model lines with evidence.
+        principal_point_estimated: The principal point was refined (else held at the prior's).
     """
 
     camera: Camera
@@ -68,6 +69,7 @@ class SolveResult:
     score: float
     keypoints: dict = field(default_factory=dict)
     lines_used: tuple[str, ...] = ()
+    principal_point_estimated: bool = False
 
 
 def keypoint_lines(court: CourtModel = COURT) -> dict[str, tuple[str, str]]:
@@ -238,7 +240,8 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
                   bands_px: tuple[float, ...] | None = None, max_pixels: int = 6000,
                   extra_points: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0,
                   fit_principal_point: bool = False, pp_sigma_rel: float = 0.01, pp_bound_rel: float = 0.03,
-                  min_tape_pixels: int = 60) -> SolveResult:
+                  min_tape_pixels: int = 60, height_prior: tuple[float, float] | None = None,
+                  height_prior_weight: float = 1.0, principal_point_axes: str = "xy") -> SolveResult:
     """Refine ``init`` against all line evidence (see the module docstring).
 
     Args:
@@ -257,6 +260,10 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         pp_sigma_rel: Standard deviation of its prior about the image centre, times the width.
         pp_bound_rel: Its bound about the image centre, times the width.
         min_tape_pixels: See ``fit_principal_point``.
+        height_prior: ``(height_m, sigma_m)``: a Gaussian prior on the camera centre's height (the
+            protocol's tripod height); None: no prior.
+        height_prior_weight: Its residual, ``(z - height_m) / sigma_m``, times this (in units of
+            the pixel residuals: 1 weighs a one-sigma height error like one line pixel one pixel off).
     """
     W, H = evidence.width, evidence.height
     scale = W / 1920.0
@@ -294,6 +301,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     obs_kp: dict[str, np.ndarray] = {}
     obs_lines: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     assign = np.full(len(pts), -1)
+    pp_estimated = False
     for it, band in enumerate(bands):
         f = f0 * x[6]
         cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
@@ -307,11 +315,15 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             break
         # The principal point is observable only with off-plane evidence (the net tape).
         n_tape = int((assign >= n_ground).sum())
-        fp_free = free + ([8, 9] if (fit_principal_point and n_tape >= min_tape_pixels) else [])
+        pp_axes = {"x": [8], "y": [9], "xy": [8, 9]}[principal_point_axes]
+        fp_free = free + (pp_axes if (fit_principal_point and n_tape >= min_tape_pixels) else [])
         p_use, w_use, a_use = pts[use], wts[use], assign[use]
         kp_idx = [kp_names.index(k) for k in obs_kp]
-        kp_l1 = np.array([obs_lines[k][0] for k in obs_kp]).reshape(-1, 3)
-        kp_l2 = np.array([obs_lines[k][1] for k in obs_kp]).reshape(-1, 3)
+        # The fitted image lines through the keypoints, in (undistorted) pixels: in normalized
+        # coordinates they would pin the principal point to this iteration's value.
+        K_it_inv = np.linalg.inv(np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]]))
+        kp_l1 = np.array([obs_lines[k][0] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
+        kp_l2 = np.array([obs_lines[k][1] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
         template = x.copy()
 
         def residuals(pf: np.ndarray) -> np.ndarray:
@@ -324,20 +336,29 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             r_line = (qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)
             parts = [r_line]
             if len(kp_idx):
-                r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], kp_l1, kp_l2) * fp
+                Kp = np.array([[fp, 0, K0[0, 2] + p[8]], [0, fp, K0[1, 2] + p[9]], [0, 0, 1.0]])
+                l1, l2 = kp_l1 @ Kp, kp_l2 @ Kp
+                l1 = l1 / np.linalg.norm(l1[:, :2], axis=1, keepdims=True)
+                l2 = l2 / np.linalg.norm(l2[:, :2], axis=1, keepdims=True)
+                r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], l1, l2) * fp
                 parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
             if extra_points is not None:
                 r_ex = (_project(p, K0, extra_points[0], fit_k1) - extra_points[1]).ravel()
                 parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
             parts.append(np.array([p[7] * 2.0, p[8] / sigma_pp, p[9] / sigma_pp]))  # weak priors
+            if height_prior is not None:
+                Rp = _rot(p[:3])
+                z = -(Rp[:, 2] @ p[3:6])  # centre height: -(R^T t)_z
+                parts.append(np.array([(z - height_prior[0]) / height_prior[1] * height_prior_weight]))
             return np.concatenate(parts)
 
         x0 = np.clip(x[fp_free], lo_full[fp_free] + 1e-9, hi_full[fp_free] - 1e-9)
         sol = least_squares(residuals, x0, bounds=(lo_full[fp_free], hi_full[fp_free]), loss="soft_l1",
-                            f_scale=f_scale, method="trf", x_scale="jac", tr_solver="lsmr",
+                            f_scale=f_scale, method="trf", x_scale="jac", tr_solver="exact",
                             max_nfev=40 if it < len(bands) - 1 else 100)
         x = template.copy()
         x[fp_free] = sol.x
+        pp_estimated = 8 in fp_free or 9 in fp_free
     cam = _camera(x, K0, W, H, fit_k1, init.camera_id)
     f = f0 * x[6]
     cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
@@ -361,7 +382,8 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     at_bound = ratio <= focal_bounds[0] * 1.01 or ratio >= focal_bounds[1] * 0.99  # on or within 1 % of it
     return SolveResult(camera=cam, rmse_px=rmse, line_rmse_px=line_rmse, n_points=len(obs_kp), n_lines=len(used),
                        focal_prior_ratio=ratio, at_focal_bound=at_bound, coverage=cov, explained=explained, score=score,
-                       keypoints={k: tuple(map(float, v)) for k, v in obs_kp.items()}, lines_used=used)
+                       keypoints={k: tuple(map(float, v)) for k, v in obs_kp.items()}, lines_used=used,
+                       principal_point_estimated=pp_estimated)
 
 
 #: Height of the net tape's centreline below the net top (the tape is 5-6.35 cm tall; ITF Rule 3).
