@@ -137,6 +137,52 @@ def _near_placement(cam: Camera, position, radius_m: float) -> bool:
     return bool(min(np.hypot(*(c - p)), np.hypot(*(-c - p))) <= radius_m)
 
 
+#: Slack (metres) on the protocol's tripod-height tolerance for a *hypothesis* camera, whose focal
+#: length is only the closed-form estimate from four lines (a few per cent off scales the height).
+HYPOTHESIS_HEIGHT_SLACK_M = 0.5
+
+
+def _height_range(placement) -> tuple[float, float] | None:
+    """Heights allowed for a hypothesis of a protocol camera (tripod height +- tolerance + slack)."""
+    if placement is None:
+        return None
+    cam = load_protocol()["camera"]
+    h0, tol = float(cam.get("tripod_height_m", 1.65)), float(cam.get("tripod_height_tolerance_m", 0.2))
+    return (max(0.3, h0 - tol - HYPOTHESIS_HEIGHT_SLACK_M), h0 + tol + HYPOTHESIS_HEIGHT_SLACK_M)
+
+
+#: A refined protocol camera must stand within this many times the protocol's tolerances of its
+#: placement (height: tripod height; position: horizontal distance). A mislabelled court gives a
+#: camera at the wrong height or place: refused, not written (see docs/calibration.md).
+PLACEMENT_GATE_FACTOR = 2.0
+
+
+def _check_protocol_placement(who: str, cam: Camera, placement) -> None:
+    """Raise when the refined camera breaks the protocol's placement (height, position) badly."""
+    spec = load_protocol()["camera"]
+    h0, h_tol = float(spec.get("tripod_height_m", 1.65)), float(spec.get("tripod_height_tolerance_m", 0.2))
+    p_tol = float(spec.get("position_tolerance_m", 2.0))
+    h = float(cam.centre[2])
+    if abs(h - h0) > PLACEMENT_GATE_FACTOR * h_tol:
+        raise CalibrationError(
+            f"{who}: the best court fit puts the camera {h:.2f} m above the court, but the protocol's tripod is "
+            f"{h0:g} +- {h_tol:g} m; refusing it (the court lines are likely mislabelled). Check the tripod "
+            "height, or calibrate manually with --manual")
+    d = float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2], float))))
+    if d > PLACEMENT_GATE_FACTOR * p_tol:
+        raise CalibrationError(
+            f"{who}: the best court fit puts the camera {d:.1f} m from its protocol placement (tolerance "
+            f"{p_tol:g} m); refusing it (the court lines are likely mislabelled, or the camera id is wrong). "
+            "Check the camera id, or calibrate manually with --manual")
+
+
+def _height_prior(placement, sigma_m: float | None) -> tuple[float, float] | None:
+    """(tripod height, sigma) of a protocol camera, or None."""
+    if placement is None or sigma_m is None:
+        return None
+    return float(load_protocol()["camera"].get("tripod_height_m", 1.65)), float(sigma_m)
+
+
 def _placement(camera_id: str):
     try:
         return load_protocol().placement(camera_id)
@@ -147,7 +193,9 @@ def _placement(camera_id: str):
 def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
                     fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 4,
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
-                    min_confidence: float = 0.4, placement_radius_m: float | None = 8.0) -> CalibrationResult:
+                    min_confidence: float = 0.4, placement_radius_m: float | None = 8.0,
+                    principal_point: str = "x", height_prior_sigma_m: float | None = None,
+                    height_prior_weight: float = 1.0) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -164,6 +212,12 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         min_confidence: Refuse results below this confidence (see :func:`confidence_score`).
         placement_radius_m: For a protocol camera id, only consider cameras within this distance
             (horizontally) of the protocol placement (or of its 180-degree twin); None: no limit.
+        principal_point: Which principal-point coordinates the final refinement estimates (with a
+            Gaussian prior at the image centre, see docs/calibration.md): ``"x"`` (default; the
+            horizontal one, which the court lines constrain), ``"xy"`` or ``"centre"`` (fixed).
+        height_prior_sigma_m: For a protocol camera, a Gaussian prior on the camera height at the
+            protocol's tripod height with this standard deviation; None: no prior.
+        height_prior_weight: Weight of that prior (see :func:`~caltennis_data.calibration.solve.refine_camera`).
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
@@ -180,8 +234,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     # The protocol id says roughly where the camera stands: labelings that put it somewhere else
     # entirely (e.g. the court squeezed into the net mesh) are not candidates.
     near = (placement.position, placement_radius_m) if placement is not None and placement_radius_m else None
+    heights = _height_range(placement)
     hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
-                             camera_id=camera_id, near=near)
+                             camera_id=camera_id, near=near, height_range=heights)
     quick: list[SolveResult] = []
     distinct = []
     for h in hyps:  # near-identical starting cameras refine to the same solution: refine one of them
@@ -199,7 +254,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         quick = [r for r in quick if _near_placement(r.camera, placement.position, placement_radius_m)] or quick
     quick.sort(key=lambda r: -(r.score - (1e9 if r.at_focal_bound else 0)))
     best = quick[0]
-    final = refine_camera(ev, best.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1)
+    hp = _height_prior(placement, height_prior_sigma_m)
+    final = refine_camera(ev, best.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
+                          fit_principal_point=principal_point != "centre", min_tape_pixels=0,
+                          principal_point_axes=principal_point if principal_point != "centre" else "xy",
+                          height_prior=hp, height_prior_weight=height_prior_weight)
     # Margin to the best *different* solution.
     others = [r.score for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
     margin = 1.0 if not others or best.score <= 0 else (best.score - max(others)) / abs(best.score)
@@ -237,6 +296,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         raise CalibrationError(
             f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
             f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
+    if placement is not None:
+        _check_protocol_placement(who, cam, placement)
     conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
     if conf < min_confidence:
         raise CalibrationError(
@@ -248,7 +309,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     cam = cam.with_extra(
         rmse_px=round(final.rmse_px, 4), method="court_lines", intrinsics_source=prior.source,
         frames_used=len(frames), n_points=final.n_points, n_lines=final.n_lines,
-        focal_prior_ratio=round(final.focal_prior_ratio, 5), confidence=round(conf, 4))
+        focal_prior_ratio=round(final.focal_prior_ratio, 5), confidence=round(conf, 4),
+        principal_point_estimated=final.principal_point_estimated)
     return CalibrationResult(
         camera_id=camera_id, camera=cam, rmse_px=final.rmse_px, line_rmse_px=final.line_rmse_px,
         n_points=final.n_points, n_lines=final.n_lines, focal_prior_ratio=final.focal_prior_ratio, confidence=conf,
