@@ -4,6 +4,15 @@ Targets (issue #5): success on >= 95 % of cameras; for successes RMSE <= 1.5 px 
 centre error <= 10 cm, rotation error <= 0.3 deg, focal error <= 2 %; <= 5 s per camera at 1080p
 on 2 cores including frame reading.
 
+Sessions: every surface x layout combination (``--surfaces`` x ``--layouts``), ``--repeats``
+sessions each, seeds ``--seed``, ``--seed`` + 1, ... in that order: perturbed placements (the
+synth defaults), players on court. Synthetic sessions are cached in ``--work`` (re-used when
+present). The truth is read from the ``-truth`` sidecar only to score the results.
+
+A success that misses the accuracy targets badly (centre > 30 cm, rotation > 1 deg or focal
+> 5 %: a mislabelled court, not imprecision) is counted as a **wrong success**: worse than a
+loud failure, and reported separately.
+
 Baselines measured in the same run:
 
 * accuracy: the camera the protocol prescribes (its placement and aim, the metadata focal
@@ -12,10 +21,9 @@ Baselines measured in the same run:
 
 Usage::
 
-    python benchmarks/bench_calibration.py [--sessions 6:hard,4:clay,2:grass] [--size 1920x1080]
-        [--seconds 3] [--frames 9] [--work DIR] [--out benchmarks/results/calibration.md]
-
-Synthetic sessions are cached in ``--work`` (re-used when present).
+    python benchmarks/bench_calibration.py [--surfaces hard,clay,grass] [--layouts 2,4,6] [--repeats 1]
+        [--seed 21] [--size 1920x1080] [--seconds 2] [--frames 9] [--work DIR]
+        [--out benchmarks/results/calibration.md]
 """
 
 from __future__ import annotations
@@ -28,6 +36,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+#: A success this far off is a mislabelled court, not imprecision (see the module docstring).
+WRONG_CENTRE_M, WRONG_ROT_DEG, WRONG_FOCAL = 0.30, 1.0, 0.05
 
 
 def _errors(est, truth):
@@ -52,14 +63,32 @@ def _pct(a, q):
     return float(np.percentile(a, q)) if len(a) else float("nan")
 
 
+def _max(a):
+    return float(np.max(a)) if len(a) else float("nan")
+
+
+def session_specs(surfaces, layouts, repeats: int, seed: int, size) -> list[tuple[str, int, str, int]]:
+    """(name, layout, surface, seed) of every benchmark session, in seed order."""
+    W, H = size
+    out = []
+    k = 0
+    for _ in range(repeats):
+        for surface in surfaces:
+            for layout in layouts:
+                out.append((f"L{layout}_{surface}_{W}x{H}_s{seed + k}", int(layout), surface, seed + k))
+                k += 1
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sessions", default="6:hard,4:clay,2:grass",
-                    help="comma list of layout:surface (default 6:hard,4:clay,2:grass)")
+    ap.add_argument("--surfaces", default="hard,clay,grass")
+    ap.add_argument("--layouts", default="2,4,6")
+    ap.add_argument("--repeats", type=int, default=1, help="sessions per surface x layout")
     ap.add_argument("--size", default="1920x1080")
-    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--frames", type=int, default=9)
-    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--seed", type=int, default=21)
     ap.add_argument("--work", default="/tmp/caltennis_bench_calibration")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "calibration.md"))
     args = ap.parse_args(argv)
@@ -72,15 +101,18 @@ def main(argv=None) -> int:
 
     W, H = (int(v) for v in args.size.split("x"))
     work = Path(args.work)
+    specs = session_specs(args.surfaces.split(","), args.layouts.split(","), args.repeats, args.seed, (W, H))
+    for name, layout, surface, seed in specs:
+        rec = work / name
+        if not (Path(str(rec) + "-truth") / "cameras").is_dir():
+            print(f"synthesizing {name} ...", file=sys.stderr)
+            synthesize_session(rec, cameras=layout, seconds=args.seconds, size=(W, H), surface=surface, seed=seed,
+                               progress=False)
+    load_before = os.getloadavg()
     rows = []
-    for k, spec in enumerate(args.sessions.split(",")):
-        layout, surface = spec.split(":")
-        rec = work / f"L{layout}_{surface}_{W}x{H}_s{args.seed + k}"
+    for name, layout, surface, seed in specs:
+        rec = work / name
         truth_dir = Path(str(rec) + "-truth")
-        if not (truth_dir / "cameras").is_dir():
-            print(f"synthesizing {rec.name} ...", file=sys.stderr)
-            synthesize_session(rec, cameras=int(layout), seconds=args.seconds, size=(W, H), surface=surface,
-                               seed=args.seed + k, progress=False)
         for video in sorted(rec.glob("*.mov")):
             cid = video.stem
             truth = load_camera(truth_dir / "cameras" / f"{cid}.json")
@@ -91,71 +123,95 @@ def main(argv=None) -> int:
             # The rotation that an unmodelled principal-point offset turns into (see docs/calibration.md).
             pp_off = np.hypot(truth.K[0, 2] - (truth.width - 1) / 2, truth.K[1, 2] - (truth.height - 1) / 2)
             pp_deg = float(np.degrees(np.arctan(pp_off / truth.focal_px)))
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 res = calibrate_camera(video, cid, frames=args.frames)
                 err = _errors(res.camera, truth)
-                row = dict(session=rec.name, camera=cid, ok=True, rmse=res.rmse_px * 1080.0 / H, centre=err[0],
-                           rot=err[1], focal=err[2], conf=res.confidence, n_points=res.n_points, reason="")
+                wrong = err[0] > WRONG_CENTRE_M or err[1] > WRONG_ROT_DEG or err[2] > WRONG_FOCAL
+                row = dict(session=name, surface=surface, camera=cid, ok=True, wrong=wrong,
+                           rmse=res.rmse_px * 1080.0 / H, centre=err[0], rot=err[1], focal=err[2],
+                           conf=res.confidence, n_points=res.n_points,
+                           pp_fit=bool(res.camera.extra.get("principal_point_estimated", False)), reason="")
             except CalibrationError as exc:
-                row = dict(session=rec.name, camera=cid, ok=False, reason=str(exc))
-            row.update(pp_deg=pp_deg, runtime=time.perf_counter() - t0, read=t_read, base_centre=base[0], base_rot=base[1],
-                       base_focal=base[2])
+                row = dict(session=name, surface=surface, camera=cid, ok=False, wrong=False, reason=str(exc))
+            row.update(pp_deg=pp_deg, runtime=time.perf_counter() - t0, cpu=time.process_time() - c0, read=t_read,
+                       base_centre=base[0], base_rot=base[1], base_focal=base[2])
             rows.append(row)
-            print(row, file=sys.stderr)
-    ok = [r for r in rows if r["ok"]]
-    arr = {k: np.array([r[k] for r in ok]) for k in ("rmse", "centre", "rot", "focal", "conf")}
-    rt = np.array([r["runtime"] for r in rows])
-    rd = np.array([r["read"] for r in rows])
-    meets = [r for r in ok if r["rmse"] <= 1.5 and r["centre"] <= 0.10 and r["rot"] <= 0.3 and r["focal"] <= 0.02]
-    lines = [
-        "# Calibration benchmark (synthetic sessions vs truth)",
-        "",
-        f"Machine: {platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}; "
-        f"Python {platform.python_version()}. Sessions: {args.sessions} at {W}x{H}, {args.seconds:g} s, "
-        f"{args.frames} frames per camera, players on court, perturbed placements (synth defaults). "
-        "The machine was shared with other jobs while this ran: runtimes are upper bounds.",
-        "",
-        f"**Success: {len(ok)}/{len(rows)} cameras ({100 * len(ok) / max(1, len(rows)):.0f} %; target >= 95 %).** "
-        f"Successes meeting all four accuracy targets: {len(meets)}/{len(ok)}.",
-        "",
-        "| figure (successes) | median | p90 | max | target | protocol camera (no calibration), median |",
-        "|---|---|---|---|---|---|",
-        f"| RMSE at 1080p (px) | {_pct(arr['rmse'], 50):.2f} | {_pct(arr['rmse'], 90):.2f} | "
-        f"{np.max(arr['rmse']) if len(ok) else float('nan'):.2f} | <= 1.5 | - |",
-        f"| centre error (cm) | {100 * _pct(arr['centre'], 50):.1f} | {100 * _pct(arr['centre'], 90):.1f} | "
-        f"{100 * np.max(arr['centre']) if len(ok) else float('nan'):.1f} | <= 10 | "
-        f"{100 * np.median([r['base_centre'] for r in rows]):.1f} |",
-        f"| rotation error (deg) | {_pct(arr['rot'], 50):.3f} | {_pct(arr['rot'], 90):.3f} | "
-        f"{np.max(arr['rot']) if len(ok) else float('nan'):.3f} | <= 0.3 | "
-        f"{np.median([r['base_rot'] for r in rows]):.3f} |",
-        f"| focal error (%) | {100 * _pct(arr['focal'], 50):.2f} | {100 * _pct(arr['focal'], 90):.2f} | "
-        f"{100 * np.max(arr['focal']) if len(ok) else float('nan'):.2f} | <= 2 | "
-        f"{100 * np.median([r['base_focal'] for r in rows]):.2f} |",
-        f"| runtime per camera incl. frame reading (s) | {_pct(rt, 50):.2f} | {_pct(rt, 90):.2f} | {np.max(rt):.2f} | "
-        f"<= 5 | reading the frames alone: {np.median(rd):.2f} s (calibration / reading = "
-        f"{np.median(rt) / max(np.median(rd), 1e-9):.1f}x) |",
-        "",
-        "`pp deg` is atan(|true principal-point offset| / f): the rotation error an unmodelled principal point",
-        "alone causes (calibration fixes the principal point at the image centre).",
-        "",
-        "| session | camera | ok | RMSE px (1080p) | centre cm | rot deg | pp deg | focal % | conf | s | reason |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if r["ok"]:
-            lines.append(f"| {r['session']} | {r['camera']} | yes | {r['rmse']:.2f} | {100 * r['centre']:.1f} | "
-                         f"{r['rot']:.3f} | {r['pp_deg']:.3f} | {100 * r['focal']:.2f} | {r['conf']:.2f} | "
-                         f"{r['runtime']:.1f} | |")
-        else:
-            lines.append(f"| {r['session']} | {r['camera']} | no | | | | {r['pp_deg']:.3f} | | | {r['runtime']:.1f} | "
-                         f"{r['reason'][:140]} |")
-    text = "\n".join(lines) + "\n"
+            print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, file=sys.stderr)
+    load_after = os.getloadavg()
+    text = report(rows, args, (W, H), specs, load_before, load_after)
     print(text)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     return 0
+
+
+def report(rows, args, size, specs, load_before, load_after) -> str:
+    """The markdown report: distribution per figure, success rate, baselines, per-camera rows."""
+    W, H = size
+    ok = [r for r in rows if r["ok"]]
+    right = [r for r in ok if not r["wrong"]]
+    arr = {k: np.array([r[k] for r in ok]) for k in ("rmse", "centre", "rot", "focal", "conf")}
+    rt = np.array([r["runtime"] for r in rows])
+    cpu = np.array([r["cpu"] for r in rows])
+    rd = np.array([r["read"] for r in rows])
+    meets = [r for r in ok if r["rmse"] <= 1.5 and r["centre"] <= 0.10 and r["rot"] <= 0.3 and r["focal"] <= 0.02]
+    n_pp = sum(r["pp_fit"] for r in ok)
+    surf = []
+    for s in args.surfaces.split(","):
+        rs = [r for r in rows if r["surface"] == s]
+        surf.append(f"{s} {sum(r['ok'] and not r['wrong'] for r in rs)}/{len(rs)}")
+    lines = [
+        "# Calibration benchmark (synthetic sessions vs truth)",
+        "",
+        f"Machine: {platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}; "
+        f"Python {platform.python_version()}; os.getloadavg() before {tuple(round(v, 2) for v in load_before)}, "
+        f"after {tuple(round(v, 2) for v in load_after)} (the cores are shared with other jobs: wall times are "
+        "upper bounds, CPU times are this process's).",
+        "",
+        f"Sessions: {len(specs)} ({args.repeats} x surfaces {args.surfaces} x layouts {args.layouts}; seeds "
+        f"{specs[0][3]}-{specs[-1][3]}), {W}x{H}, {args.seconds:g} s at 60 Hz, {args.frames} frames per camera, "
+        f"players on court, perturbed placements (synth defaults): {len(rows)} cameras.",
+        "",
+        f"**Success: {len(right)}/{len(rows)} cameras ({100 * len(right) / max(1, len(rows)):.0f} %; target >= 95 %)"
+        f"; wrong successes (centre > {100 * WRONG_CENTRE_M:.0f} cm, rotation > {WRONG_ROT_DEG:g} deg or focal > "
+        f"{100 * WRONG_FOCAL:.0f} %): {len(ok) - len(right)}; loud failures: {len(rows) - len(ok)}.** "
+        f"Per surface: {', '.join(surf)}. Successes meeting all four accuracy targets: {len(meets)}/{len(ok)}. "
+        f"Principal point estimated: {n_pp}/{len(ok)}.",
+        "",
+        "| figure (all successes) | median | p90 | max | target | protocol camera (no calibration), median |",
+        "|---|---|---|---|---|---|",
+        f"| RMSE at 1080p (px) | {_pct(arr['rmse'], 50):.2f} | {_pct(arr['rmse'], 90):.2f} | "
+        f"{_max(arr['rmse']):.2f} | <= 1.5 | - |",
+        f"| centre error (cm) | {100 * _pct(arr['centre'], 50):.1f} | {100 * _pct(arr['centre'], 90):.1f} | "
+        f"{100 * _max(arr['centre']):.1f} | <= 10 | {100 * np.median([r['base_centre'] for r in rows]):.1f} |",
+        f"| rotation error (deg) | {_pct(arr['rot'], 50):.3f} | {_pct(arr['rot'], 90):.3f} | "
+        f"{_max(arr['rot']):.3f} | <= 0.3 | {np.median([r['base_rot'] for r in rows]):.3f} |",
+        f"| focal error (%) | {100 * _pct(arr['focal'], 50):.2f} | {100 * _pct(arr['focal'], 90):.2f} | "
+        f"{100 * _max(arr['focal']):.2f} | <= 2 | {100 * np.median([r['base_focal'] for r in rows]):.2f} |",
+        f"| wall time per camera incl. frame reading (s) | {_pct(rt, 50):.2f} | {_pct(rt, 90):.2f} | {_max(rt):.2f} | "
+        f"<= 5 | reading the frames alone: {np.median(rd):.2f} s (calibration / reading = "
+        f"{np.median(rt) / max(np.median(rd), 1e-9):.1f}x) |",
+        f"| CPU time per camera (s) | {_pct(cpu, 50):.2f} | {_pct(cpu, 90):.2f} | {_max(cpu):.2f} | - | - |",
+        "",
+        "`pp deg` is atan(|true principal-point offset| / f): the rotation error an unmodelled principal point",
+        "alone causes; `pp` says whether the calibration estimated the principal point (else: image centre).",
+        "",
+        "| session | camera | ok | RMSE px (1080p) | centre cm | rot deg | pp deg | pp | focal % | conf | wall s | cpu s "
+        "| reason |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if r["ok"]:
+            lines.append(f"| {r['session']} | {r['camera']} | {'WRONG' if r['wrong'] else 'yes'} | {r['rmse']:.2f} | "
+                         f"{100 * r['centre']:.1f} | {r['rot']:.3f} | {r['pp_deg']:.3f} | "
+                         f"{'yes' if r['pp_fit'] else 'no'} | {100 * r['focal']:.2f} | {r['conf']:.2f} | "
+                         f"{r['runtime']:.1f} | {r['cpu']:.1f} | |")
+        else:
+            lines.append(f"| {r['session']} | {r['camera']} | no | | | | {r['pp_deg']:.3f} | | | | {r['runtime']:.1f} | "
+                         f"{r['cpu']:.1f} | {r['reason'][:140]} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
