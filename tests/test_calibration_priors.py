@@ -1,0 +1,92 @@
+"""Calibration priors and gates against known cameras: the principal point, the protocol's tripod
+height and placement (a mislabelled court must be refused, not written)."""
+
+import numpy as np
+import pytest
+
+from caltennis_data.calibration import calibrate_image
+from caltennis_data.calibration.background import median_background
+from caltennis_data.calibration.lines import detect_lines
+from caltennis_data.calibration.pipeline import _check_protocol_placement
+from caltennis_data.calibration.solve import refine_camera
+from caltennis_data.errors import CalibrationError
+from caltennis_data.geometry.intrinsics import intrinsics_prior
+from caltennis_data.geometry.rotations import rotation_angle_between
+from caltennis_data.protocol import load_protocol
+from caltennis_data.testing.calibration import camera_for, render_court, render_frames
+
+W, H = 960, 540
+
+
+def _with_pp(cam, dx: float, dy: float):
+    K = cam.K.copy()
+    K[0, 2] += dx
+    K[1, 2] += dy
+    return cam.with_intrinsics(K, ())
+
+
+@pytest.fixture(scope="module")
+def shifted_s06():
+    """S_06 whose principal point is 8 px (0.8 % of the width) right of the centre, 2 px down."""
+    cam = _with_pp(camera_for("S_06", W, H, perturb_m=0.5, perturb_deg=1, seed=4), 8.0, 2.0)
+    bg = median_background(render_frames(cam, 4, players=2, surface="hard", seed=4))
+    return cam, bg, detect_lines(bg)
+
+
+def test_horizontal_principal_point_is_estimated(shifted_s06):
+    cam, bg, ev = shifted_s06
+    prior = intrinsics_prior(W, H, 24.0)
+    fixed = calibrate_image(bg, camera_id="S_06", prior=prior, evidence=ev, principal_point="centre")
+    free = calibrate_image(bg, camera_id="S_06", prior=prior, evidence=ev)  # default: "x"
+    assert not fixed.camera.extra["principal_point_estimated"] and fixed.camera.K[0, 2] == prior.K[0, 2]
+    assert free.camera.extra["principal_point_estimated"]
+    # The estimate moves most of the way to the true offset, and the rotation error shrinks with it.
+    assert abs(free.camera.K[0, 2] - cam.K[0, 2]) < 3.0, free.camera.K[0, 2] - prior.K[0, 2]
+    rot_fixed = np.degrees(rotation_angle_between(fixed.camera.R_w2c, cam.R_w2c))
+    rot_free = np.degrees(rotation_angle_between(free.camera.R_w2c, cam.R_w2c))
+    assert rot_free < 0.6 * rot_fixed and rot_free < 0.2, (rot_fixed, rot_free)
+
+
+def test_refinement_does_not_pin_the_principal_point_to_its_start(shifted_s06):
+    # Started from the true pose with the principal point at the centre (0.8 % off), a refinement
+    # with a free principal point moves it towards the truth.
+    cam, _, ev = shifted_s06
+    K0 = intrinsics_prior(W, H, 24.0).K
+    start = cam.with_intrinsics(np.array([[cam.focal_px, 0, K0[0, 2]], [0, cam.focal_px, K0[1, 2]], [0, 0, 1.0]]), ())
+    r = refine_camera(ev, start, K0, fit_principal_point=True, principal_point_axes="x", min_tape_pixels=0)
+    assert r.principal_point_estimated
+    assert abs(r.camera.K[0, 2] - cam.K[0, 2]) < 0.5 * abs(K0[0, 2] - cam.K[0, 2])
+    assert r.camera.K[1, 2] == K0[1, 2]  # the vertical coordinate stays at the prior
+
+
+def test_height_prior_pulls_the_height():
+    cam = camera_for("W_02", W, H, perturb_m=0.3, perturb_deg=1, seed=6)
+    ev = detect_lines(render_court(cam, seed=6))
+    K0 = intrinsics_prior(W, H, 24.0).K
+    free = refine_camera(ev, cam, K0)
+    pulled = refine_camera(ev, cam, K0, height_prior=(cam.centre[2] + 0.5, 0.01), height_prior_weight=1e3)
+    assert abs(free.camera.centre[2] - cam.centre[2]) < 0.1
+    assert pulled.camera.centre[2] > free.camera.centre[2] + 0.3  # a strong prior wins over the lines
+
+
+def test_camera_off_the_protocol_tripod_height_is_refused():
+    spec = load_protocol()["camera"]
+    h0 = float(spec["tripod_height_m"])
+    pl = load_protocol().placement("S_06")
+    ok = camera_for("S_06", W, H)
+    _check_protocol_placement("camera S_06", ok, pl)  # at the protocol placement: accepted
+    high = ok.with_pose(ok.R_w2c, -ok.R_w2c @ (ok.centre + np.array([0, 0, 1.0])))
+    with pytest.raises(CalibrationError, match=f"{h0 + 1.0:.2f} m above the court.*tripod"):
+        _check_protocol_placement("camera S_06", high, pl)
+    far = ok.with_pose(ok.R_w2c, -ok.R_w2c @ (ok.centre + np.array([5.0, 0, 0])))
+    with pytest.raises(CalibrationError, match="5.0 m from its protocol placement"):
+        _check_protocol_placement("camera S_06", far, pl)
+
+
+def test_a_camera_on_a_3_m_stand_fails_loudly_instead_of_a_wrong_calibration():
+    # The protocol asks for 1.65 m; a camera at 3.2 m is calibrated correctly or refused by name.
+    cam = camera_for("S_06", W, H, seed=2)
+    c = cam.centre + np.array([0, 0, 1.55])
+    cam = cam.with_pose(cam.R_w2c, -cam.R_w2c @ c)
+    with pytest.raises(CalibrationError, match="camera S_06"):
+        calibrate_image(render_court(cam, seed=2), camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
