@@ -300,6 +300,22 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
     return ok, ratio, R, t, C
 
 
+def _keep_first_members(fam_a: list[int], fam_b: list[int], first: tuple[list[int], list[int]], ground: set[int],
+                        max_extra: int = 2) -> tuple[list[int], list[int]]:
+    """Add back (at most ``max_extra`` per family) lines of the first split that the re-split lost.
+
+    The re-split after the horizon cut can settle on a vanishing point that a clutter line pulls
+    away, losing a short court line (a far service line stub) that the first split had; such a line
+    is kept if it is below the horizon and not in the other family.
+    """
+    out = []
+    for fam, other in ((fam_a, fam_b), (fam_b, fam_a)):
+        src = max(first, key=lambda f: len(set(f) & set(fam)))
+        extra = [k for k in src if k in ground and k not in fam and k not in other][:max_extra]
+        out.append(list(fam) + extra)
+    return out[0], out[1]
+
+
 def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtModel = COURT,
                       focal_bounds: tuple[float, float] = (0.8, 1.2), top_k: int = 8,
                       support_radius_px: float | None = None, camera_id: str = "",
@@ -322,6 +338,8 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
             f"{who}only {len(lines)} court line(s) found in the image; need at least 4 (e.g. the baseline, the "
             "service line and two sidelines). Is the court in view, in focus and lit?")
     fam_a, fam_b = line_families(lines, K0)
+    first = (list(fam_a), list(fam_b))
+    ground = np.arange(len(lines))
     for _ in range(2):  # court lines lie on the ground: drop what is above the horizon, re-split
         up = ground_up(lines, fam_a, fam_b, K0)
         if up is None:
@@ -332,6 +350,7 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
         if len(fa) < 2 or len(fb) < 2:
             break
         fam_a, fam_b = [int(ground[k]) for k in fa], [int(ground[k]) for k in fb]
+    fam_a, fam_b = _keep_first_members(fam_a, fam_b, first, set(ground.tolist()))
     if len(fam_a) < 2 or len(fam_b) < 2:
         raise CalibrationError(
             f"{who}the court lines run in only one direction ({len(fam_a)} and {len(fam_b)} lines in the two "
