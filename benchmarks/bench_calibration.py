@@ -9,9 +9,11 @@ sessions each, seeds ``--seed``, ``--seed`` + 1, ... in that order: perturbed pl
 synth defaults), players on court. Synthetic sessions are cached in ``--work`` (re-used when
 present). The truth is read from the ``-truth`` sidecar only to score the results.
 
-A success that misses the accuracy targets badly (centre > 30 cm, rotation > 1 deg or focal
-> 5 %: a mislabelled court, not imprecision) is counted as a **wrong success**: worse than a
-loud failure, and reported separately.
+A success that misses the accuracy targets badly (centre > 30 cm, focal > 5 %, or rotation
+> 1 deg more than the true principal-point offset alone explains: a mislabelled court, not
+imprecision) is counted as a **wrong success**: worse than a loud failure, and reported
+separately. (The vertical principal-point coordinate is not estimated, see docs/calibration.md:
+its offset shows up as rotation error, which the rotation column reports in full.)
 
 Baselines measured in the same run:
 
@@ -127,7 +129,7 @@ def main(argv=None) -> int:
             try:
                 res = calibrate_camera(video, cid, frames=args.frames)
                 err = _errors(res.camera, truth)
-                wrong = err[0] > WRONG_CENTRE_M or err[1] > WRONG_ROT_DEG or err[2] > WRONG_FOCAL
+                wrong = err[0] > WRONG_CENTRE_M or err[1] > WRONG_ROT_DEG + pp_deg or err[2] > WRONG_FOCAL
                 row = dict(session=name, surface=surface, camera=cid, ok=True, wrong=wrong,
                            rmse=res.rmse_px * 1080.0 / H, centre=err[0], rot=err[1], focal=err[2],
                            conf=res.confidence, n_points=res.n_points,
@@ -175,7 +177,7 @@ def report(rows, args, size, specs, load_before, load_after) -> str:
         f"players on court, perturbed placements (synth defaults): {len(rows)} cameras.",
         "",
         f"**Success: {len(right)}/{len(rows)} cameras ({100 * len(right) / max(1, len(rows)):.0f} %; target >= 95 %)"
-        f"; wrong successes (centre > {100 * WRONG_CENTRE_M:.0f} cm, rotation > {WRONG_ROT_DEG:g} deg or focal > "
+        f"; wrong successes (centre > {100 * WRONG_CENTRE_M:.0f} cm, rotation > {WRONG_ROT_DEG:g} deg + pp deg or focal > "
         f"{100 * WRONG_FOCAL:.0f} %): {len(ok) - len(right)}; loud failures: {len(rows) - len(ok)}.** "
         f"Per surface: {', '.join(surf)}. Successes meeting all four accuracy targets: {len(meets)}/{len(ok)}. "
         f"Principal point estimated: {n_pp}/{len(ok)}.",
