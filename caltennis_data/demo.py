@@ -194,7 +194,11 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
                          f"{100 * (est.focal_px / tru.focal_px - 1):13.2f}")
             st.outputs[f"overlay {cam}"] = str(rec / "calib" / f"overlay_{cam}.png")
         st.outputs.update(calibration=str(rec / "calib"), court_diagram=str(rec / "calib" / "court_diagram.png"))
-        st.detail = f"automatic: {len(results) - len(failed)}/{len(results)} cameras"
+        st.detail = f"automatic: {len(results) - len(failed)}/{len(results)} cameras" + (
+            f"; SIMULATED manual clicks (from the truth) for {', '.join(failed)}" if failed else "")
+        if failed:
+            lines.append(f"   !! {len(failed)} of {len(results)} cameras ({', '.join(failed)}) are calibrated from "
+                         "SIMULATED manual clicks, not from the court lines")
         if still:
             echo("\n".join(lines))
             raise RuntimeError(f"{len(still)} cameras could not be calibrated ({', '.join(still)})")

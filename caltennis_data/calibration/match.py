@@ -300,6 +300,13 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
     return ok, ratio, R, t, C
 
 
+def _max_abs_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest finite |a - b| (inf when no entry is finite: probes behind the camera)."""
+    d = np.abs(a - b)
+    d = d[np.isfinite(d)]
+    return float(d.max()) if d.size else float("inf")
+
+
 def _keep_first_members(fam_a: list[int], fam_b: list[int], first: tuple[list[int], list[int]], ground: set[int],
                         max_extra: int = 2) -> tuple[list[int], list[int]]:
     """Add back (at most ``max_extra`` per family) lines of the first split that the re-split lost.
@@ -425,8 +432,7 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
         # Distinct up to the 180-degree twin (identical projections).
         sig = cam.project(probe)
         sig_twin = cam.project(probe @ ROT_Z_180.T)
-        if any(np.nanmax(np.abs(sig - q)) < 3 * radius or np.nanmax(np.abs(sig_twin - q)) < 3 * radius
-               for q in seen):
+        if any(_max_abs_diff(sig, q) < 3 * radius or _max_abs_diff(sig_twin, q) < 3 * radius for q in seen):
             continue
         seen.append(sig)
         out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]), names[s]))
