@@ -193,3 +193,16 @@ def test_keypoint_line_table_names_real_keypoints():
             ln = COURT.line(name)
             d = np.cross(np.subtract(p, ln.start), ln.direction)
             assert np.linalg.norm(d) < 1e-9
+
+
+@pytest.mark.parametrize("cid,surface", [("W_01", "hard"), ("E_04", "grass"), ("S_06", "clay")])
+def test_detected_line_ends_lie_on_their_pixels(cid, surface):
+    # Each line's end points are where its supporting pixels end, not mirrored along the line.
+    cam = camera_for(cid, W, H, perturb_m=0.5, perturb_deg=1, seed=8)
+    ev = detect_lines(render_court(cam, surface=surface, seed=8))
+    dt = ev.distance_map()
+    assert len(ev.lines) >= 4
+    for ln in ev.lines:
+        for p in (ln.p0, ln.p1):
+            x, y = np.clip(np.round(p).astype(int), 0, [W - 1, H - 1])
+            assert dt[y, x] <= 6.0, (ln.p0, ln.p1, ln.support)  # within the fitting band (3 x 2 px)
