@@ -90,3 +90,49 @@ def test_a_camera_on_a_3_m_stand_fails_loudly_instead_of_a_wrong_calibration():
     cam = cam.with_pose(cam.R_w2c, -cam.R_w2c @ c)
     with pytest.raises(CalibrationError, match="camera S_06"):
         calibrate_image(render_court(cam, seed=2), camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
+
+
+def test_keypoint_span_counts_court_lines_each_way():
+    from caltennis_data.calibration.pipeline import _keypoint_span
+
+    across, along = _keypoint_span(["near_baseline_x_left_doubles", "near_baseline_x_left_singles",
+                                    "near_baseline_x_right_doubles", "near_baseline_x_right_singles"])
+    assert across == {"near_baseline"} and len(along) == 4  # all on one line: not enough
+    across, along = _keypoint_span(["near_baseline_x_left_singles", "near_service_x_left_singles", "near_t"])
+    assert across == {"near_baseline", "near_service_line"}
+    assert along == {"left_singles_sideline", "centre_service_line"}
+
+
+def _no_line_hypotheses(*args, **kwargs):
+    raise CalibrationError("camera S_06: no labeling (the line hypotheses are switched off by this test)")
+
+
+def test_protocol_start_alone_reaches_the_truth(monkeypatch):
+    import caltennis_data.calibration.pipeline as pipeline
+
+    cam = camera_for("S_06", W, H, perturb_m=0.3, perturb_deg=1, seed=12)
+    img = render_court(cam, seed=12)
+    monkeypatch.setattr(pipeline, "search_hypotheses", _no_line_hypotheses)
+    res = calibrate_image(img, camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.1
+    with pytest.raises(CalibrationError, match="switched off"):  # without it: the search's own error
+        calibrate_image(img, camera_id="S_06", prior=intrinsics_prior(W, H, 24.0), protocol_start=False)
+
+
+def test_protocol_start_far_from_the_truth_fails_loudly(monkeypatch):
+    # A camera 4 m and 10 degrees away from its placement: the protocol start cannot reach it, and
+    # what it reaches must be refused (mentioning the search's reason first), never written.
+    import caltennis_data.calibration.pipeline as pipeline
+    from caltennis_data.geometry.rotations import axis_angle_to_matrix
+
+    cam = camera_for("S_06", W, H, seed=3)
+    c = cam.centre + np.array([4.0, 1.5, 0.0])
+    R = axis_angle_to_matrix(np.deg2rad([0.0, 10.0, 0.0])) @ cam.R_w2c
+    cam = cam.with_pose(R, -R @ c)
+    monkeypatch.setattr(pipeline, "search_hypotheses", _no_line_hypotheses)
+    try:
+        res = calibrate_image(render_court(cam, seed=3), camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
+    except CalibrationError as exc:
+        assert "switched off" in str(exc) and "protocol placement" in str(exc)
+    else:
+        assert np.linalg.norm(res.camera.centre - cam.centre) < 0.15  # or right

@@ -137,6 +137,10 @@ def _near_placement(cam: Camera, position, radius_m: float) -> bool:
     return bool(min(np.hypot(*(c - p)), np.hypot(*(-c - p))) <= radius_m)
 
 
+#: Association bands (pixels at 1920 wide) of the protocol-start candidate, coarse to fine: the
+#: protocol camera is typically a few tens of pixels off in the image.
+PROTOCOL_START_BANDS_PX = (64.0, 32.0, 16.0, 8.0)
+
 #: Slack (metres) on the protocol's tripod-height tolerance for a *hypothesis* camera, whose focal
 #: length is only the closed-form estimate from four lines (a few per cent off scales the height).
 HYPOTHESIS_HEIGHT_SLACK_M = 0.5
@@ -176,6 +180,20 @@ def _check_protocol_placement(who: str, cam: Camera, placement) -> None:
             "Check the camera id, or calibrate manually with --manual")
 
 
+def _keypoint_span(keypoints: Mapping[str, Any]) -> tuple[set[str], set[str]]:
+    """The court lines across (along X) and along (Y) that the observed keypoints lie on.
+
+    Keypoints on fewer than two lines each way (e.g. all on one baseline) do not determine a
+    camera: a mislabelled court can fit them as well as the right one.
+    """
+    from caltennis_data.calibration.solve import keypoint_lines
+
+    table = keypoint_lines()
+    across = {table[k][0] for k in keypoints if k in table}
+    along = {table[k][1] for k in keypoints if k in table}
+    return across, along
+
+
 def _height_prior(placement, sigma_m: float | None) -> tuple[float, float] | None:
     """(tripod height, sigma) of a protocol camera, or None."""
     if placement is None or sigma_m is None:
@@ -195,7 +213,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
                     min_confidence: float = 0.4, placement_radius_m: float | None = 8.0,
                     principal_point: str = "x", height_prior_sigma_m: float | None = None,
-                    height_prior_weight: float = 1.0) -> CalibrationResult:
+                    height_prior_weight: float = 1.0, protocol_start: bool = True) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -218,6 +236,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         height_prior_sigma_m: For a protocol camera, a Gaussian prior on the camera height at the
             protocol's tripod height with this standard deviation; None: no prior.
         height_prior_weight: Weight of that prior (see :func:`~caltennis_data.calibration.solve.refine_camera`).
+        protocol_start: For a protocol camera id, also refine the camera the protocol prescribes
+            (its placement and aim) as one more candidate.
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
@@ -235,8 +255,14 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     # entirely (e.g. the court squeezed into the net mesh) are not candidates.
     near = (placement.position, placement_radius_m) if placement is not None and placement_radius_m else None
     heights = _height_range(placement)
-    hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
-                             camera_id=camera_id, near=near, height_range=heights)
+    search_error: CalibrationError | None = None
+    try:
+        hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
+                                 camera_id=camera_id, near=near, height_range=heights)
+    except CalibrationError as exc:
+        if placement is None or not protocol_start:
+            raise
+        hyps, search_error = [], exc  # the protocol start below may still find the court
     quick: list[SolveResult] = []
     distinct = []
     for h in hyps:  # near-identical starting cameras refine to the same solution: refine one of them
@@ -248,7 +274,20 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                                        max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (24, 8))))
         except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate start: skip it
             log.debug("hypothesis refinement failed: %s", exc)
+    if placement is not None and protocol_start:
+        # One more candidate: the camera the protocol prescribes (placement, aim, prior focal
+        # length), refined from wide association bands. It competes with the line hypotheses on
+        # the same score and passes the same gates.
+        start = Camera.from_look_at(placement.position, placement.aim, prior.focal_px, W, H, camera_id=camera_id)
+        try:
+            quick.append(refine_camera(ev, start, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
+                                       max_pixels=2000,
+                                       bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX)))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("protocol-start refinement failed: %s", exc)
     if not quick:
+        if search_error is not None:
+            raise search_error
         raise CalibrationError(f"camera {camera_id}: none of the {len(hyps)} court hypotheses could be refined")
     if placement is not None and placement_radius_m:
         quick = [r for r in quick if _near_placement(r.camera, placement.position, placement_radius_m)] or quick
@@ -270,40 +309,54 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     rmse_1080 = final.rmse_px * 1080.0 / H
     max_rmse = float(load_protocol()["calibration"].get("rmse_px_max", 2.0))
     min_kp = int(load_protocol()["calibration"].get("min_keypoints", 6))
-    if final.at_focal_bound:
-        raise CalibrationError(
-            f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
-            f"{prior.source}) hit its bound {focal_bounds}; the metadata focal length or zoom is wrong, or the lines "
-            "were mismatched. Pass the right focal length, or calibrate manually with --manual")
-    if final.n_points < 4 or final.n_lines < 4:
-        raise CalibrationError(
-            f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
-            "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)")
-    if not np.isfinite(rmse_1080) or rmse_1080 > max_rmse:
-        raise CalibrationError(
-            f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px ({rmse_1080:.2f} px at "
-            f"1080p) > {max_rmse} px allowed by the protocol; the court lines may be hidden or the lens distorted")
-    if final.coverage < 0.5:
-        raise CalibrationError(
-            f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
-            "in view (need 50%); the lines may be mismatched")
-    if margin < 0.02:
-        raise CalibrationError(
-            f"{who}: two different court labelings explain the lines equally well (score margin "
-            f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
-    if placement is not None and placement_radius_m and not _near_placement(cam, placement.position,
-                                                                             placement_radius_m):
-        raise CalibrationError(
-            f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
-            f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
-    if placement is not None:
-        _check_protocol_placement(who, cam, placement)
-    conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
-    if conf < min_confidence:
-        raise CalibrationError(
-            f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
-            f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
-            f"lines found, score margin {100 * margin:.0f}%); more of the court must be in view, or use --manual")
+    try:
+        if final.at_focal_bound:
+            raise CalibrationError(
+                f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
+                f"{prior.source}) hit its bound {focal_bounds}; the metadata focal length or zoom is wrong, or the lines "
+                "were mismatched. Pass the right focal length, or calibrate manually with --manual")
+        if final.n_points < 4 or final.n_lines < 4:
+            raise CalibrationError(
+                f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
+                "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)")
+        span_x, span_y = _keypoint_span(final.keypoints)
+        if len(span_x) < 2 or len(span_y) < 2:
+            raise CalibrationError(
+                f"{who}: the {final.n_points} line intersections found lie on only {len(span_x)} court line(s) across "
+                f"({', '.join(sorted(span_x)) or 'none'}) and {len(span_y)} along ({', '.join(sorted(span_y)) or 'none'}); "
+                "need intersections on two lines each way (e.g. the baseline and the service line, and two sidelines), "
+                "else the fit is not determined; aim the camera at the half-court or calibrate manually with --manual")
+        if not np.isfinite(rmse_1080) or rmse_1080 > max_rmse:
+            raise CalibrationError(
+                f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px ({rmse_1080:.2f} px at "
+                f"1080p) > {max_rmse} px allowed by the protocol; the court lines may be hidden or the lens distorted")
+        if final.coverage < 0.5:
+            raise CalibrationError(
+                f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
+                "in view (need 50%); the lines may be mismatched")
+        if margin < 0.02:
+            raise CalibrationError(
+                f"{who}: two different court labelings explain the lines equally well (score margin "
+                f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
+        if placement is not None and placement_radius_m and not _near_placement(cam, placement.position,
+                                                                                 placement_radius_m):
+            raise CalibrationError(
+                f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
+                f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
+        if placement is not None:
+            _check_protocol_placement(who, cam, placement)
+        conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
+        if conf < min_confidence:
+            raise CalibrationError(
+                f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
+                f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
+                f"lines found, score margin {100 * margin:.0f}%); more of the court must be in view, or use --manual")
+    except CalibrationError as gate_exc:
+        if search_error is None:
+            raise
+        # The line hypotheses had already failed: say why first, then what the protocol start gave.
+        detail = str(gate_exc).removeprefix(f"{who}: ")
+        raise CalibrationError(f"{search_error} (refining from the protocol placement instead: {detail})") from gate_exc
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
     frames = tuple(float(t) for t in frames_used)
     cam = cam.with_extra(
