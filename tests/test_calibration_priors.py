@@ -136,3 +136,18 @@ def test_protocol_start_far_from_the_truth_fails_loudly(monkeypatch):
         assert "switched off" in str(exc) and "protocol placement" in str(exc)
     else:
         assert np.linalg.norm(res.camera.centre - cam.centre) < 0.15  # or right
+
+
+def test_principal_point_flag_round_trips_without_warnings(tmp_path, shifted_s06):
+    import warnings
+
+    from caltennis_data.geometry.camera import load_camera
+
+    cam, bg, ev = shifted_s06
+    res = calibrate_image(bg, camera_id="S_06", prior=intrinsics_prior(W, H, 24.0), evidence=ev)
+    res.save(tmp_path / "S_06.json")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        back = load_camera(tmp_path / "S_06.json")
+    assert back.extra["principal_point_estimated"] is True
+    np.testing.assert_allclose(back.K, res.camera.K)

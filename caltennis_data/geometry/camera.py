@@ -41,7 +41,7 @@ CAMERA_JSON_TYPE = "caltennis.camera"
 _CORE_KEYS = {"type", "schema_version", "camera_id", "K", "dist", "R_w2c", "t_w2c", "width", "height"}
 #: The optional quality fields of docs/formats.md (calibration) and the synthetic truth's clock fields.
 QUALITY_KEYS = frozenset({"rmse_px", "method", "intrinsics_source", "frames_used", "n_points", "n_lines",
-                          "focal_prior_ratio", "confidence", "offset_s", "drift_ppm"})
+                          "focal_prior_ratio", "confidence", "principal_point_estimated", "offset_s", "drift_ppm"})
 
 
 def _as_matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
