@@ -285,18 +285,21 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
     front_ok = np.all(np.sign(wz) == sgn[:, None], axis=1) & (sgn != 0)
     lam = lam * sgn
     r1, r2 = g1 * lam[:, None], g2 * lam[:, None]
-    r3 = np.cross(r1, r2)
-    M = np.stack([r1, r2, r3], axis=2)
-    U, _, Vt = np.linalg.svd(M)
-    R = U @ Vt
-    det = np.linalg.det(R)
     t = g3 * lam[:, None]
-    C = -np.einsum("nji,nj->ni", R, t)
-    ok = ratio_ok & front_ok & (det > 0) & (C[:, 2] > 0.3) & (C[:, 2] < 15.0) & (np.hypot(C[:, 0], C[:, 1]) < 80)
     # Orthonormality of the scaled columns: wrong labelings rarely give a near-rotation.
     c1, c2 = r1 / np.linalg.norm(r1, axis=1, keepdims=True), r2 / np.linalg.norm(r2, axis=1, keepdims=True)
     ortho = np.abs(np.einsum("ni,ni->n", c1, c2))
-    ok &= ortho < 0.2
+    ok = ratio_ok & front_ok & (ortho < 0.2)
+    # The rotation (an SVD each) only where the cheap tests passed.
+    R = np.repeat(np.eye(3)[None], len(Hn), axis=0)
+    C = np.zeros((len(Hn), 3))
+    k = np.nonzero(ok)[0]
+    if len(k):
+        M = np.stack([r1[k], r2[k], np.cross(r1[k], r2[k])], axis=2)
+        U, _, Vt = np.linalg.svd(M)
+        R[k] = U @ Vt
+        C[k] = -np.einsum("nji,nj->ni", R[k], t[k])
+        ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < 15.0) & (np.hypot(C[k, 0], C[k, 1]) < 80)
     return ok, ratio, R, t, C
 
 
@@ -373,18 +376,11 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     pairs_a = list(combinations(fam_a, 2))
     pairs_b = list(combinations(fam_b, 2))
     # Corners: intersections of the X-direction lines (i, j) with the Y-direction lines (k, l).
-    img_sets, mod_sets, names = [], [], []
-    for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a)):
-        for (i, j) in fam_x_pairs:
-            for (k, l) in fam_y_pairs:
-                quad = (i, j, k, l)
-                for (a, b) in permutations(range(len(ax)), 2):
-                    for (c, d) in permutations(range(len(ay)), 2):
-                        img_sets.append(quad)
-                        mod_sets.append((a, b, c, d))
-                        names.append((ax[a][0], ax[b][0], ay[c][0], ay[d][0]))
-    idx = np.asarray(img_sets)
-    mod = np.asarray(mod_sets)
+    quads = [(i, j, k, l) for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a))
+             for (i, j) in fam_x_pairs for (k, l) in fam_y_pairs]
+    labels = [(a, b, c, d) for (a, b) in permutations(range(len(ax)), 2) for (c, d) in permutations(range(len(ay)), 2)]
+    idx = np.repeat(np.asarray(quads, dtype=np.intp).reshape(-1, 4), len(labels), axis=0)
+    mod = np.tile(np.asarray(labels, dtype=np.intp), (len(quads), 1))
     yv = np.array([-m[2] for _, m in ax])  # model line Y / _SCALE
     xv = np.array([-m[2] for _, m in ay])
     ya, yb_, xc, xd_ = yv[mod[:, 0]], yv[mod[:, 1]], xv[mod[:, 2]], xv[mod[:, 3]]
@@ -399,13 +395,18 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
     ok, ratio, R, t, C = _decompose(Hn, mids[idx], focal_bounds)
-    ok &= fin & _extent_ok(Hn, idx, names, lines, K0, court, margin_px=0.03 * W)
+    ok &= fin
     if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
         d = np.minimum(np.hypot(C[:, 0] - pos[0], C[:, 1] - pos[1]), np.hypot(-C[:, 0] - pos[0], -C[:, 1] - pos[1]))
         ok &= d <= radius
     if height_range is not None:
         ok &= (C[:, 2] >= height_range[0]) & (C[:, 2] <= height_range[1])
+    cand = np.nonzero(ok)[0]  # the (costlier) extent check only where everything else passed
+    # Model-line ids in _HYP_LINES order: the X-direction lines come first, then the Y-direction ones.
+    nid = np.stack([mod[cand, 0], mod[cand, 1], mod[cand, 2] + len(ax), mod[cand, 3] + len(ax)], axis=1)
+    if len(cand):
+        ok[cand] = _extent_ok(Hn[cand], idx[cand], nid, lines, K0, court, margin_px=0.03 * W)
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
@@ -435,7 +436,9 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
         if any(_max_abs_diff(sig, q) < 3 * radius or _max_abs_diff(sig_twin, q) < 3 * radius for q in seen):
             continue
         seen.append(sig)
-        out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]), names[s]))
+        a, b, c, d = mod[s]
+        out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]),
+                              (ax[a][0], ax[b][0], ay[c][0], ay[d][0])))
         if len(out) >= top_k:
             break
     return out
@@ -445,11 +448,13 @@ _HYP_LINES = ("far_baseline", "far_service_line", "near_service_line", "near_bas
               "left_singles_sideline", "centre_service_line", "right_singles_sideline", "right_doubles_sideline")
 
 
-def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0: np.ndarray, court: CourtModel,
+def _extent_ok(Hn: np.ndarray, idx: np.ndarray, nid: np.ndarray, lines, K0: np.ndarray, court: CourtModel,
                margin_px: float) -> np.ndarray:
     """The observed segment of each used line lies within its model segment's projection.
 
-    Checked in the image (normalized by the prior), where far-away errors stay small.
+    ``Hn`` (N, 3, 3) ground homographies, ``idx`` (N, 4) image-line indices, ``nid`` (N, 4) their
+    model lines as indices into ``_HYP_LINES``. Checked in the image (normalized by the prior),
+    where far-away errors stay small.
     """
     K0inv = np.linalg.inv(K0)
     f0 = K0[0, 0]
@@ -460,8 +465,6 @@ def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0: np.ndarr
         seg[ln.name] = (ln.start[:2], ln.end[:2])
     seg["centre_service_line"] = ((0.0, -court.y_baseline), (0.0, court.y_baseline))  # + centre marks
     model_ends = np.array([[seg[n][0], seg[n][1]] for n in _HYP_LINES])  # (9, 2, 2)
-    name_idx = {n: i for i, n in enumerate(_HYP_LINES)}
-    nid = np.array([[name_idx[n] for n in quad] for quad in names])  # (N, 4)
     me = model_ends[nid]  # (N, 4, 2, 2)
     me_h = np.concatenate([me, np.ones(me.shape[:3] + (1,))], axis=3)
     proj = np.einsum("nij,nlkj->nlki", Hn, me_h)  # (N, 4, 2, 3)
