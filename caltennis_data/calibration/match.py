@@ -285,29 +285,57 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
     front_ok = np.all(np.sign(wz) == sgn[:, None], axis=1) & (sgn != 0)
     lam = lam * sgn
     r1, r2 = g1 * lam[:, None], g2 * lam[:, None]
-    r3 = np.cross(r1, r2)
-    M = np.stack([r1, r2, r3], axis=2)
-    U, _, Vt = np.linalg.svd(M)
-    R = U @ Vt
-    det = np.linalg.det(R)
     t = g3 * lam[:, None]
-    C = -np.einsum("nji,nj->ni", R, t)
-    ok = ratio_ok & front_ok & (det > 0) & (C[:, 2] > 0.3) & (C[:, 2] < 15.0) & (np.hypot(C[:, 0], C[:, 1]) < 80)
     # Orthonormality of the scaled columns: wrong labelings rarely give a near-rotation.
     c1, c2 = r1 / np.linalg.norm(r1, axis=1, keepdims=True), r2 / np.linalg.norm(r2, axis=1, keepdims=True)
     ortho = np.abs(np.einsum("ni,ni->n", c1, c2))
-    ok &= ortho < 0.2
+    ok = ratio_ok & front_ok & (ortho < 0.2)
+    # The rotation (an SVD each) only where the cheap tests passed.
+    R = np.repeat(np.eye(3)[None], len(Hn), axis=0)
+    C = np.zeros((len(Hn), 3))
+    k = np.nonzero(ok)[0]
+    if len(k):
+        M = np.stack([r1[k], r2[k], np.cross(r1[k], r2[k])], axis=2)
+        U, _, Vt = np.linalg.svd(M)
+        R[k] = U @ Vt
+        C[k] = -np.einsum("nji,nj->ni", R[k], t[k])
+        ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < 15.0) & (np.hypot(C[k, 0], C[k, 1]) < 80)
     return ok, ratio, R, t, C
+
+
+def _max_abs_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest finite |a - b| (inf when no entry is finite: probes behind the camera)."""
+    d = np.abs(a - b)
+    d = d[np.isfinite(d)]
+    return float(d.max()) if d.size else float("inf")
+
+
+def _keep_first_members(fam_a: list[int], fam_b: list[int], first: tuple[list[int], list[int]], ground: set[int],
+                        max_extra: int = 2) -> tuple[list[int], list[int]]:
+    """Add back (at most ``max_extra`` per family) lines of the first split that the re-split lost.
+
+    The re-split after the horizon cut can settle on a vanishing point that a clutter line pulls
+    away, losing a short court line (a far service line stub) that the first split had; such a line
+    is kept if it is below the horizon and not in the other family.
+    """
+    out = []
+    for fam, other in ((fam_a, fam_b), (fam_b, fam_a)):
+        src = max(first, key=lambda f: len(set(f) & set(fam)))
+        extra = [k for k in src if k in ground and k not in fam and k not in other][:max_extra]
+        out.append(list(fam) + extra)
+    return out[0], out[1]
 
 
 def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtModel = COURT,
                       focal_bounds: tuple[float, float] = (0.8, 1.2), top_k: int = 8,
                       support_radius_px: float | None = None, camera_id: str = "",
-                      near: tuple | None = None) -> list[Hypothesis]:
+                      near: tuple | None = None, height_range: tuple[float, float] | None = None) -> list[Hypothesis]:
     """The best-scoring distinct camera hypotheses for the evidence, best first.
 
     ``near = (position (3,), radius_m)`` keeps only cameras (or their 180-degree twins) within
-    ``radius_m`` of ``position`` horizontally (the protocol placement of the camera id).
+    ``radius_m`` of ``position`` horizontally (the protocol placement of the camera id);
+    ``height_range = (lo, hi)`` only cameras whose centre is lo..hi metres above the court (the
+    protocol's tripod height with a margin for the coarse focal length of a hypothesis).
 
     Raises:
         CalibrationError: When the lines cannot support a calibration (says which are missing).
@@ -320,6 +348,8 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
             f"{who}only {len(lines)} court line(s) found in the image; need at least 4 (e.g. the baseline, the "
             "service line and two sidelines). Is the court in view, in focus and lit?")
     fam_a, fam_b = line_families(lines, K0)
+    first = (list(fam_a), list(fam_b))
+    ground = np.arange(len(lines))
     for _ in range(2):  # court lines lie on the ground: drop what is above the horizon, re-split
         up = ground_up(lines, fam_a, fam_b, K0)
         if up is None:
@@ -330,6 +360,7 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
         if len(fa) < 2 or len(fb) < 2:
             break
         fam_a, fam_b = [int(ground[k]) for k in fa], [int(ground[k]) for k in fb]
+    fam_a, fam_b = _keep_first_members(fam_a, fam_b, first, set(ground.tolist()))
     if len(fam_a) < 2 or len(fam_b) < 2:
         raise CalibrationError(
             f"{who}the court lines run in only one direction ({len(fam_a)} and {len(fam_b)} lines in the two "
@@ -345,18 +376,11 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     pairs_a = list(combinations(fam_a, 2))
     pairs_b = list(combinations(fam_b, 2))
     # Corners: intersections of the X-direction lines (i, j) with the Y-direction lines (k, l).
-    img_sets, mod_sets, names = [], [], []
-    for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a)):
-        for (i, j) in fam_x_pairs:
-            for (k, l) in fam_y_pairs:
-                quad = (i, j, k, l)
-                for (a, b) in permutations(range(len(ax)), 2):
-                    for (c, d) in permutations(range(len(ay)), 2):
-                        img_sets.append(quad)
-                        mod_sets.append((a, b, c, d))
-                        names.append((ax[a][0], ax[b][0], ay[c][0], ay[d][0]))
-    idx = np.asarray(img_sets)
-    mod = np.asarray(mod_sets)
+    quads = [(i, j, k, l) for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a))
+             for (i, j) in fam_x_pairs for (k, l) in fam_y_pairs]
+    labels = [(a, b, c, d) for (a, b) in permutations(range(len(ax)), 2) for (c, d) in permutations(range(len(ay)), 2)]
+    idx = np.repeat(np.asarray(quads, dtype=np.intp).reshape(-1, 4), len(labels), axis=0)
+    mod = np.tile(np.asarray(labels, dtype=np.intp), (len(quads), 1))
     yv = np.array([-m[2] for _, m in ax])  # model line Y / _SCALE
     xv = np.array([-m[2] for _, m in ay])
     ya, yb_, xc, xd_ = yv[mod[:, 0]], yv[mod[:, 1]], xv[mod[:, 2]], xv[mod[:, 3]]
@@ -371,16 +395,24 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
     ok, ratio, R, t, C = _decompose(Hn, mids[idx], focal_bounds)
-    ok &= fin & _extent_ok(Hn, idx, names, lines, K0, court, margin_px=0.03 * W)
+    ok &= fin
     if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
         d = np.minimum(np.hypot(C[:, 0] - pos[0], C[:, 1] - pos[1]), np.hypot(-C[:, 0] - pos[0], -C[:, 1] - pos[1]))
         ok &= d <= radius
+    if height_range is not None:
+        ok &= (C[:, 2] >= height_range[0]) & (C[:, 2] <= height_range[1])
+    cand = np.nonzero(ok)[0]  # the (costlier) extent check only where everything else passed
+    # Model-line ids in _HYP_LINES order: the X-direction lines come first, then the Y-direction ones.
+    nid = np.stack([mod[cand, 0], mod[cand, 1], mod[cand, 2] + len(ax), mod[cand, 3] + len(ax)], axis=1)
+    if len(cand):
+        ok[cand] = _extent_ok(Hn[cand], idx[cand], nid, lines, K0, court, margin_px=0.03 * W)
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
             f"focal-length bounds {focal_bounds} of the prior"
             + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
+            + (f" at a height of {height_range[0]:g}-{height_range[1]:g} m" if height_range is not None else "")
             + "; the lines found may not be court lines, or the camera id is wrong")
     sel = np.nonzero(ok)[0]
     Kf = np.repeat(K0[None], len(sel), axis=0)
@@ -401,11 +433,12 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
         # Distinct up to the 180-degree twin (identical projections).
         sig = cam.project(probe)
         sig_twin = cam.project(probe @ ROT_Z_180.T)
-        if any(np.nanmax(np.abs(sig - q)) < 3 * radius or np.nanmax(np.abs(sig_twin - q)) < 3 * radius
-               for q in seen):
+        if any(_max_abs_diff(sig, q) < 3 * radius or _max_abs_diff(sig_twin, q) < 3 * radius for q in seen):
             continue
         seen.append(sig)
-        out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]), names[s]))
+        a, b, c, d = mod[s]
+        out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]),
+                              (ax[a][0], ax[b][0], ay[c][0], ay[d][0])))
         if len(out) >= top_k:
             break
     return out
@@ -415,11 +448,13 @@ _HYP_LINES = ("far_baseline", "far_service_line", "near_service_line", "near_bas
               "left_singles_sideline", "centre_service_line", "right_singles_sideline", "right_doubles_sideline")
 
 
-def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0: np.ndarray, court: CourtModel,
+def _extent_ok(Hn: np.ndarray, idx: np.ndarray, nid: np.ndarray, lines, K0: np.ndarray, court: CourtModel,
                margin_px: float) -> np.ndarray:
     """The observed segment of each used line lies within its model segment's projection.
 
-    Checked in the image (normalized by the prior), where far-away errors stay small.
+    ``Hn`` (N, 3, 3) ground homographies, ``idx`` (N, 4) image-line indices, ``nid`` (N, 4) their
+    model lines as indices into ``_HYP_LINES``. Checked in the image (normalized by the prior),
+    where far-away errors stay small.
     """
     K0inv = np.linalg.inv(K0)
     f0 = K0[0, 0]
@@ -430,8 +465,6 @@ def _extent_ok(Hn: np.ndarray, idx: np.ndarray, names: list, lines, K0: np.ndarr
         seg[ln.name] = (ln.start[:2], ln.end[:2])
     seg["centre_service_line"] = ((0.0, -court.y_baseline), (0.0, court.y_baseline))  # + centre marks
     model_ends = np.array([[seg[n][0], seg[n][1]] for n in _HYP_LINES])  # (9, 2, 2)
-    name_idx = {n: i for i, n in enumerate(_HYP_LINES)}
-    nid = np.array([[name_idx[n] for n in quad] for quad in names])  # (N, 4)
     me = model_ends[nid]  # (N, 4, 2, 2)
     me_h = np.concatenate([me, np.ones(me.shape[:3] + (1,))], axis=3)
     proj = np.einsum("nij,nlkj->nlki", Hn, me_h)  # (N, 4, 2, 3)
