@@ -174,3 +174,76 @@ def test_drawing_helpers(tmp_path):
 
     fig = draw_court_diagram(cams, tmp_path / "d.png", expected=dict(load_protocol().layout(6).cameras))
     assert (tmp_path / "d.png").stat().st_size > 1000 and fig is not None
+
+
+def _near_tie(monkeypatch, competitor_pose):
+    """calibrate_image where the quick stage sees two candidates scoring within 0.2 %: the
+    (perturbed) true camera and ``competitor_pose(true camera)``. The quick refinement is
+    replaced by "keep the start, score it"; the final refinements are the real ones."""
+    from caltennis_data.calibration import pipeline
+    from caltennis_data.calibration.match import Hypothesis
+    from caltennis_data.calibration.solve import SolveResult
+
+    cam = camera_for("W_02", W, H, perturb_m=0.3, perturb_deg=1, seed=3)
+    bg = median_background(render_frames(cam, 3, players=1, seed=5, surface="hard"))
+    start = cam.with_pose(cam.R_w2c, cam.t_w2c + np.array([0.05, 0.0, 0.0]))
+    other = competitor_pose(cam)
+    monkeypatch.setattr(pipeline, "search_hypotheses", lambda *a, **k: [Hypothesis(start, 1.0, (), ()),
+                                                                       Hypothesis(other, 0.99, (), ())])
+    real = pipeline.refine_camera
+
+    def fake_quick(ev, init, K0, **kw):
+        if kw.get("max_pixels") == 2000:  # the quick stage
+            score = 0.5 if init is start else 0.499
+            return SolveResult(camera=init, rmse_px=0.5, line_rmse_px=0.5, n_points=8, n_lines=8,
+                               focal_prior_ratio=1.0, at_focal_bound=False, coverage=0.9, explained=0.6,
+                               score=score, keypoints={})
+        return real(ev, init, K0, **kw)
+
+    monkeypatch.setattr(pipeline, "refine_camera", fake_quick)
+    return cam, lambda: calibrate_image(bg, camera_id="W_02", prior=intrinsics_prior(W, H, 24.0), protocol_start=False)
+
+
+def test_near_tie_that_converges_onto_the_winner_is_not_ambiguous(monkeypatch):
+    # The competitor is the 180-degree twin 1.2 m off (beyond the 1 m de-duplication of starts):
+    # the same labeling, not yet converged.
+    from caltennis_data.calibration.match import ROT_Z_180
+
+    def twin_off(c):
+        twin = c.with_pose(c.R_w2c @ ROT_Z_180, c.t_w2c)
+        return twin.with_pose(twin.R_w2c, twin.t_w2c + twin.R_w2c @ np.array([1.2, 0.0, 0.0]))
+
+    cam, run = _near_tie(monkeypatch, twin_off)
+    res = run()
+    dc, dr, df = _errors(res.camera, cam)
+    assert dc < 0.25 and dr < 0.4 and df < 0.03, (dc, dr, df)
+
+
+def test_near_tie_between_different_labelings_stays_ambiguous(monkeypatch):
+    # Control: a competitor whose full refinement converges to a *different* camera explaining
+    # the lines as well as the winner must still fail the ambiguity gate loudly.
+    from caltennis_data.calibration import pipeline
+    from caltennis_data.calibration.solve import SolveResult
+
+    def shifted(c):
+        return c.with_pose(c.R_w2c, c.t_w2c + c.R_w2c @ np.array([0.0, -4.0, 0.0]))
+
+    cam, run = _near_tie(monkeypatch, shifted)
+    inner = pipeline.refine_camera
+    seen = {}
+
+    def full(ev, init, K0, **kw):
+        out = inner(ev, init, K0, **kw)
+        if kw.get("max_pixels") != 2000:
+            if "winner" not in seen:
+                seen["winner"] = out
+            else:  # the competitor: somewhere else, as good as the winner
+                return SolveResult(camera=shifted(cam), rmse_px=out.rmse_px, line_rmse_px=out.line_rmse_px,
+                                   n_points=out.n_points, n_lines=out.n_lines, focal_prior_ratio=1.0,
+                                   at_focal_bound=False, coverage=out.coverage, explained=out.explained,
+                                   score=seen["winner"].score, keypoints={})
+        return out
+
+    monkeypatch.setattr(pipeline, "refine_camera", full)
+    with pytest.raises(CalibrationError, match="W_02.*equally well"):
+        run()

@@ -120,6 +120,16 @@ def confidence_score(coverage: float, rmse_px: float, height: int, margin: float
     return float(np.clip(c * min(1.0, n_points / max(1, min_points)), 0.0, 1.0))
 
 
+#: Competitors within this relative score of the winner after the quick refinement are refined
+#: fully before the ambiguity gate (2 %) is applied to converged solutions.
+AMBIGUITY_RECHECK_MARGIN = 0.05
+
+
+def _margin(best: float, others: list[float]) -> float:
+    """Relative score gap of ``best`` to the best of ``others`` (1 when there is none)."""
+    return 1.0 if not others or best <= 0 else (best - max(others)) / abs(best)
+
+
 def _same_solution(a: Camera, b: Camera, tol_m: float = 0.5, tol_deg: float = 2.0) -> bool:
     """Two cameras are the same solution (up to the court's 180-degree twin)."""
     from caltennis_data.geometry.rotations import rotation_angle_between
@@ -299,8 +309,30 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                           principal_point_axes=principal_point if principal_point != "centre" else "xy",
                           height_prior=hp, height_prior_weight=height_prior_weight)
     # Margin to the best *different* solution.
-    others = [r.score for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
-    margin = 1.0 if not others or best.score <= 0 else (best.score - max(others)) / abs(best.score)
+    others = [r for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
+    margin = _margin(best.score, [r.score for r in others])
+    # A near tie on the quick (coarse) refinement may be the same labeling not yet converged (e.g.
+    # the 180-degree twin 0.6 m off): refine the close competitors like the winner and compare
+    # converged solutions; one that converges onto the winner is not a different labeling.
+    if margin < AMBIGUITY_RECHECK_MARGIN and others and final.score > 0:
+        rechecked = []
+        for r in sorted(others, key=lambda r: -r.score):
+            if _margin(best.score, [r.score]) >= AMBIGUITY_RECHECK_MARGIN or len(rechecked) >= 2:
+                rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
+                continue
+            try:
+                full = refine_camera(ev, r.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
+                                     fit_principal_point=principal_point != "centre", min_tape_pixels=0,
+                                     principal_point_axes=principal_point if principal_point != "centre" else "xy",
+                                     height_prior=hp, height_prior_weight=height_prior_weight)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                log.debug("competitor refinement failed: %s", exc)
+                rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
+                continue
+            if full.at_focal_bound or _same_solution(full.camera, final.camera):
+                continue
+            rechecked.append(full.score)
+        margin = _margin(final.score, rechecked)
     for r in quick:
         log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
                   r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
