@@ -201,7 +201,7 @@ def _near_tie(monkeypatch, competitor_pose):
         return real(ev, init, K0, **kw)
 
     monkeypatch.setattr(pipeline, "refine_camera", fake_quick)
-    return cam, lambda: calibrate_image(bg, camera_id="W_02", prior=intrinsics_prior(W, H, 24.0), protocol_start=False)
+    return cam, lambda: calibrate_image(bg, camera_id="W_02", prior=intrinsics_prior(W, H, 24.0), protocol_start=False), other
 
 
 def test_near_tie_that_converges_onto_the_winner_is_not_ambiguous(monkeypatch):
@@ -213,7 +213,7 @@ def test_near_tie_that_converges_onto_the_winner_is_not_ambiguous(monkeypatch):
         twin = c.with_pose(c.R_w2c @ ROT_Z_180, c.t_w2c)
         return twin.with_pose(twin.R_w2c, twin.t_w2c + twin.R_w2c @ np.array([1.2, 0.0, 0.0]))
 
-    cam, run = _near_tie(monkeypatch, twin_off)
+    cam, run, _ = _near_tie(monkeypatch, twin_off)
     res = run()
     dc, dr, df = _errors(res.camera, cam)
     assert dc < 0.25 and dr < 0.4 and df < 0.03, (dc, dr, df)
@@ -228,22 +228,38 @@ def test_near_tie_between_different_labelings_stays_ambiguous(monkeypatch):
     def shifted(c):
         return c.with_pose(c.R_w2c, c.t_w2c + c.R_w2c @ np.array([0.0, -4.0, 0.0]))
 
-    cam, run = _near_tie(monkeypatch, shifted)
+    cam, run, other = _near_tie(monkeypatch, shifted)
     inner = pipeline.refine_camera
-    seen = {}
+    winner = []
 
     def full(ev, init, K0, **kw):
         out = inner(ev, init, K0, **kw)
-        if kw.get("max_pixels") != 2000:
-            if "winner" not in seen:
-                seen["winner"] = out
-            else:  # the competitor: somewhere else, as good as the winner
-                return SolveResult(camera=shifted(cam), rmse_px=out.rmse_px, line_rmse_px=out.line_rmse_px,
-                                   n_points=out.n_points, n_lines=out.n_lines, focal_prior_ratio=1.0,
-                                   at_focal_bound=False, coverage=out.coverage, explained=out.explained,
-                                   score=seen["winner"].score, keypoints={})
-        return out
+        if kw.get("max_pixels") == 2000:
+            return out
+        if init is not other:
+            winner.append(out)
+            return out
+        # the competitor's full refinement: somewhere else, as good as the winner
+        return SolveResult(camera=shifted(cam), rmse_px=out.rmse_px, line_rmse_px=out.line_rmse_px,
+                           n_points=out.n_points, n_lines=out.n_lines, focal_prior_ratio=1.0, at_focal_bound=False,
+                           coverage=out.coverage, explained=out.explained, score=winner[-1].score, keypoints={})
 
     monkeypatch.setattr(pipeline, "refine_camera", full)
     with pytest.raises(CalibrationError, match="W_02.*equally well"):
         run()
+
+
+def test_final_camera_is_converged():
+    # The returned camera is a fixed point of the fine-band refinement (the final refinement is
+    # repeated until the camera stops moving; one pass can stop short on side cameras).
+    from caltennis_data.calibration.lines import detect_lines
+    from caltennis_data.calibration.solve import refine_camera
+
+    cam = camera_for("E_03", W, H, perturb_m=0.8, perturb_deg=2, seed=7)
+    bg = median_background(render_frames(cam, 4, players=2, seed=11, surface="hard"))
+    prior = intrinsics_prior(W, H, 24.0)
+    res = calibrate_image(bg, camera_id="E_03", prior=prior)
+    again = refine_camera(detect_lines(bg), res.camera, prior.K, fit_principal_point=True, min_tape_pixels=0,
+                          principal_point_axes="x", bands_px=(3.0, 1.5))
+    assert np.linalg.norm(again.camera.centre - res.camera.centre) < 0.03
+    assert np.degrees(rotation_angle_between(again.camera.R_w2c, res.camera.R_w2c)) < 0.05

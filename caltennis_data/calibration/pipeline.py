@@ -150,6 +150,8 @@ def _near_placement(cam: Camera, position, radius_m: float) -> bool:
 #: Association bands (pixels at 1920 wide) of the protocol-start candidate, coarse to fine: the
 #: protocol camera is typically a few tens of pixels off in the image.
 PROTOCOL_START_BANDS_PX = (64.0, 32.0, 16.0, 8.0)
+#: Extra fine-band passes of the final refinement, stopped once the camera moves less than this.
+FINAL_EXTRA_PASSES, FINAL_CONVERGED_M = 3, 0.02
 
 #: Slack (metres) on the protocol's tripod-height tolerance for a *hypothesis* camera, whose focal
 #: length is only the closed-form estimate from four lines (a few per cent off scales the height).
@@ -308,6 +310,21 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                           fit_principal_point=principal_point != "centre", min_tape_pixels=0,
                           principal_point_axes=principal_point if principal_point != "centre" else "xy",
                           height_prior=hp, height_prior_weight=height_prior_weight)
+    # The fine bands again from where that ended, until the camera stops moving: along the grazing
+    # side-camera lines one pass can stop short (a hard benchmark camera 32 cm off after one pass,
+    # 11 cm after two, 2.5 cm after three).
+    for _ in range(FINAL_EXTRA_PASSES):
+        again = refine_camera(ev, final.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
+                              fit_principal_point=principal_point != "centre", min_tape_pixels=0,
+                              principal_point_axes=principal_point if principal_point != "centre" else "xy",
+                              height_prior=hp, height_prior_weight=height_prior_weight,
+                              bands_px=tuple(max(1.5, b * scale) for b in (6.0, 3.0)))
+        moved = float(np.linalg.norm(again.camera.centre - final.camera.centre))
+        if again.score < final.score - 1e-3:
+            break
+        final = again
+        if moved < FINAL_CONVERGED_M:
+            break
     # Margin to the best *different* solution.
     others = [r for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
     margin = _margin(best.score, [r.score for r in others])
