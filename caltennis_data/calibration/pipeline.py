@@ -152,6 +152,8 @@ def _near_placement(cam: Camera, position, radius_m: float) -> bool:
 PROTOCOL_START_BANDS_PX = (64.0, 32.0, 16.0, 8.0)
 #: Extra fine-band passes of the final refinement, stopped once the camera moves less than this.
 FINAL_EXTRA_PASSES, FINAL_CONVERGED_M = 3, 0.02
+#: Focal-length bounds (x the prior) of the held-focal protocol start's wide-band stage.
+PRIOR_FOCAL_HOLD = (0.995, 1.005)
 
 #: Slack (metres) on the protocol's tripod-height tolerance for a *hypothesis* camera, whose focal
 #: length is only the closed-form estimate from four lines (a few per cent off scales the height).
@@ -297,6 +299,17 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                                        bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX)))
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("protocol-start refinement failed: %s", exc)
+        # And the same start with the focal length held at the prior through the wide bands,
+        # freed only for the narrow ones: when the far lines are missing, focal length and
+        # distance trade off along the grazing lines and the free start can slide to a focal bound.
+        try:
+            held = refine_camera(ev, start, K0, court=court, focal_bounds=PRIOR_FOCAL_HOLD, fit_k1=False,
+                                 max_pixels=2000,
+                                 bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX))
+            quick.append(refine_camera(ev, held.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
+                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (24, 8))))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("held-focal protocol-start refinement failed: %s", exc)
     if not quick:
         if search_error is not None:
             raise search_error
