@@ -263,3 +263,32 @@ def test_final_camera_is_converged():
                           principal_point_axes="x", bands_px=(3.0, 1.5))
     assert np.linalg.norm(again.camera.centre - res.camera.centre) < 0.03
     assert np.degrees(rotation_angle_between(again.camera.R_w2c, res.camera.R_w2c)) < 0.05
+
+
+@pytest.mark.parametrize("cid", ["W_01", "E_04"])
+def test_protocol_start_alone_with_focal_held(monkeypatch, cid):
+    # When the line hypotheses fail (far lines not found), the protocol starts are all there is:
+    # the held-focal variant's wide-band stage keeps the prior focal length, and the camera must
+    # come out right (or fail loudly), never on the focal bound.
+    from caltennis_data.calibration import pipeline
+
+    def no_hypotheses(*a, **k):
+        raise CalibrationError(f"camera {cid}: no labeling (test: line hypotheses disabled)")
+
+    calls = []
+    inner = pipeline.refine_camera
+
+    def spy(ev, init, K0, **kw):
+        out = inner(ev, init, K0, **kw)
+        if kw.get("focal_bounds") == pipeline.PRIOR_FOCAL_HOLD:
+            calls.append(out.focal_prior_ratio)
+        return out
+
+    monkeypatch.setattr(pipeline, "search_hypotheses", no_hypotheses)
+    monkeypatch.setattr(pipeline, "refine_camera", spy)
+    cam = camera_for(cid, W, H, perturb_m=0.5, perturb_deg=2, seed=4)
+    bg = median_background(render_frames(cam, 3, players=2, seed=6, surface="grass"))
+    res = calibrate_image(bg, camera_id=cid, prior=intrinsics_prior(W, H, 24.0))
+    assert calls and all(abs(r - 1) <= 0.0051 for r in calls)
+    dc, dr, df = _errors(res.camera, cam)
+    assert dc < 0.25 and dr < 0.4 and df < 0.03, (dc, dr, df)
