@@ -120,6 +120,16 @@ def confidence_score(coverage: float, rmse_px: float, height: int, margin: float
     return float(np.clip(c * min(1.0, n_points / max(1, min_points)), 0.0, 1.0))
 
 
+#: Competitors within this relative score of the winner after the quick refinement are refined
+#: fully before the ambiguity gate (2 %) is applied to converged solutions.
+AMBIGUITY_RECHECK_MARGIN = 0.05
+
+
+def _margin(best: float, others: list[float]) -> float:
+    """Relative score gap of ``best`` to the best of ``others`` (1 when there is none)."""
+    return 1.0 if not others or best <= 0 else (best - max(others)) / abs(best)
+
+
 def _same_solution(a: Camera, b: Camera, tol_m: float = 0.5, tol_deg: float = 2.0) -> bool:
     """Two cameras are the same solution (up to the court's 180-degree twin)."""
     from caltennis_data.geometry.rotations import rotation_angle_between
@@ -140,6 +150,10 @@ def _near_placement(cam: Camera, position, radius_m: float) -> bool:
 #: Association bands (pixels at 1920 wide) of the protocol-start candidate, coarse to fine: the
 #: protocol camera is typically a few tens of pixels off in the image.
 PROTOCOL_START_BANDS_PX = (64.0, 32.0, 16.0, 8.0)
+#: Extra fine-band passes of the final refinement, stopped once the camera moves less than this.
+FINAL_EXTRA_PASSES, FINAL_CONVERGED_M = 3, 0.02
+#: Focal-length bounds (x the prior) of the held-focal protocol start's wide-band stage.
+PRIOR_FOCAL_HOLD = (0.995, 1.005)
 
 #: Slack (metres) on the protocol's tripod-height tolerance for a *hypothesis* camera, whose focal
 #: length is only the closed-form estimate from four lines (a few per cent off scales the height).
@@ -285,6 +299,17 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                                        bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX)))
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("protocol-start refinement failed: %s", exc)
+        # And the same start with the focal length held at the prior through the wide bands,
+        # freed only for the narrow ones: when the far lines are missing, focal length and
+        # distance trade off along the grazing lines and the free start can slide to a focal bound.
+        try:
+            held = refine_camera(ev, start, K0, court=court, focal_bounds=PRIOR_FOCAL_HOLD, fit_k1=False,
+                                 max_pixels=2000,
+                                 bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX))
+            quick.append(refine_camera(ev, held.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
+                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (24, 8))))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("held-focal protocol-start refinement failed: %s", exc)
     if not quick:
         if search_error is not None:
             raise search_error
@@ -298,9 +323,46 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                           fit_principal_point=principal_point != "centre", min_tape_pixels=0,
                           principal_point_axes=principal_point if principal_point != "centre" else "xy",
                           height_prior=hp, height_prior_weight=height_prior_weight)
+    # The fine bands again from where that ended, until the camera stops moving: along the grazing
+    # side-camera lines one pass can stop short (a hard benchmark camera 32 cm off after one pass,
+    # 11 cm after two, 2.5 cm after three).
+    for _ in range(FINAL_EXTRA_PASSES):
+        again = refine_camera(ev, final.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
+                              fit_principal_point=principal_point != "centre", min_tape_pixels=0,
+                              principal_point_axes=principal_point if principal_point != "centre" else "xy",
+                              height_prior=hp, height_prior_weight=height_prior_weight,
+                              bands_px=tuple(max(1.5, b * scale) for b in (6.0, 3.0)))
+        moved = float(np.linalg.norm(again.camera.centre - final.camera.centre))
+        if again.score < final.score - 1e-3:
+            break
+        final = again
+        if moved < FINAL_CONVERGED_M:
+            break
     # Margin to the best *different* solution.
-    others = [r.score for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
-    margin = 1.0 if not others or best.score <= 0 else (best.score - max(others)) / abs(best.score)
+    others = [r for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
+    margin = _margin(best.score, [r.score for r in others])
+    # A near tie on the quick (coarse) refinement may be the same labeling not yet converged (e.g.
+    # the 180-degree twin 0.6 m off): refine the close competitors like the winner and compare
+    # converged solutions; one that converges onto the winner is not a different labeling.
+    if margin < AMBIGUITY_RECHECK_MARGIN and others and final.score > 0:
+        rechecked = []
+        for r in sorted(others, key=lambda r: -r.score):
+            if _margin(best.score, [r.score]) >= AMBIGUITY_RECHECK_MARGIN or len(rechecked) >= 2:
+                rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
+                continue
+            try:
+                full = refine_camera(ev, r.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
+                                     fit_principal_point=principal_point != "centre", min_tape_pixels=0,
+                                     principal_point_axes=principal_point if principal_point != "centre" else "xy",
+                                     height_prior=hp, height_prior_weight=height_prior_weight)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                log.debug("competitor refinement failed: %s", exc)
+                rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
+                continue
+            if full.at_focal_bound or _same_solution(full.camera, final.camera):
+                continue
+            rechecked.append(full.score)
+        margin = _margin(final.score, rechecked)
     for r in quick:
         log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
                   r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
