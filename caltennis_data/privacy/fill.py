@@ -18,24 +18,45 @@ Pixels outside the ellipses are never touched. Each function works on one image 
 planes of a 4:2:0 frame (chroma at half resolution: boxes scaled by 0.5), which keeps every
 pixel outside the masks bit-exact before encoding.
 
-**Sharpness-drop factor** (:data:`SHARPNESS_FACTOR`): inside the mask (ellipse eroded by
-1 px), the variance of the Laplacian after filling
-divided by the same measure on the original must be at most this factor. Measured on pasted
-faces of 10-120 px after x264 CRF 16 encoding (``benchmarks/bench_deface.py``): blur <= 0.03,
-pixelate <= 0.045, solid <= 0.05 (maxima over two runs; medians ~0.01); the documented limit is 0.1 for every mode, so encoding noise does
-not trip it, while a light blur (box 3x3: ~0.3) does.
+**Obscuration check** (:func:`mask_sharpness`, :data:`SHARPNESS_FACTOR`,
+:data:`RESIDUAL_FLOOR`): inside the mask (ellipse intersected with the frame's mask union, then
+eroded by :data:`MASK_ERODE_PX` = 2 px, i.e. the interior the fill owns), the variance of the
+Laplacian of the output luma must be at most ``max(factor * original, floor)``:
+
+* **relative factor 0.1** (every mode): measured on pasted faces of 10-120 px after x264
+  CRF 16 (``benchmarks/bench_deface.py``) blur <= 0.03, pixelate <= 0.045, solid <= 0.05; on
+  the 1080p demo session's masks of real detections (original variance 117-3300) <= 0.066
+  (blur), 0.084 (pixelate), 0.015 (solid). A light 3x3 box blur gives up to 0.35.
+* **absolute floor** (per mode): what x264 CRF 16 leaves inside a *correctly* filled mask
+  (block ringing from sharp edges just outside the mask, smooth fill gradients). Without it the
+  ratio is ill-conditioned where the original has almost nothing to remove: temporally dilated
+  masks over plain court/background (original variance 5-35) gave ratios 0.10-0.62 on the
+  demo session and were flagged although they were filled like all others (the former
+  ``MASK_NOT_OBSCURED`` failures). Measured residual on the demo session (2 cameras x 90
+  frames, 356 masks, interior eroded by 2 px): blur max 12.4 (p99 10.8), solid max 11.3
+  (p99 8.8), pixelate max 41.3 (p99 27.8): floors 20 / 20 / 50. The lowest original variance of
+  a mask around a real detection was 117, so the floor relaxes the relative bound to at most
+  ~0.17 (blur/solid) for the flattest real faces. A light 3x3 box blur (what the check exists
+  to catch) is flagged on 0.61 of the real-face masks with the floor of 20 vs 0.63 without it
+  (E_03, 54 detection masks: one more passes); the others are small faces that a 3x3 blur
+  already smooths below 0.1 of the original (this Laplacian measures the finest detail only).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FILL_MODES", "SHARPNESS_FACTOR", "fill_plane", "fill_rgb", "fill_yuv420",
-           "mask_sharpness", "block_size"]
+__all__ = ["FILL_MODES", "SHARPNESS_FACTOR", "RESIDUAL_FLOOR", "MASK_ERODE_PX", "fill_plane", "fill_rgb", "fill_yuv420",
+           "mask_sharpness", "is_obscured", "block_size"]
 
 FILL_MODES = ("blur", "pixelate", "solid")
 #: Maximum (sharpness inside the mask after) / (before) per mode; see the module docstring.
 SHARPNESS_FACTOR: dict[str, float] = {"blur": 0.1, "pixelate": 0.1, "solid": 0.1}
+#: Residual Laplacian variance inside a mask that x264 CRF 16 leaves after a correct fill
+#: (measured maxima 12.4 / 41.3 / 11.3 on the demo session, see the module docstring).
+RESIDUAL_FLOOR: dict[str, float] = {"blur": 20.0, "pixelate": 50.0, "solid": 20.0}
+#: The measured interior: the mask eroded by this many pixels (x264 ringing from the mask edge).
+MASK_ERODE_PX = 2
 #: Below this Laplacian variance the original has nothing to obscure (flat area): not checked.
 MIN_ORIGINAL_SHARPNESS = 4.0
 
@@ -165,8 +186,17 @@ def _laplacian(gray: np.ndarray) -> np.ndarray:
     return cv2.Laplacian(gray.astype(np.float32), cv2.CV_32F, ksize=1)
 
 
+def is_obscured(original: float, output: float, mode: str) -> bool:
+    """Whether a mask's output sharpness passes the check (see the module docstring).
+
+    >>> is_obscured(600.0, 50.0, "blur"), is_obscured(6.6, 4.1, "blur"), is_obscured(300.0, 90.0, "blur")
+    (True, True, False)
+    """
+    return output <= max(SHARPNESS_FACTOR.get(mode, 0.1) * original, RESIDUAL_FLOOR.get(mode, 20.0))
+
+
 def mask_sharpness(gray: np.ndarray, box, mode: str, union: np.ndarray | None = None) -> float | None:
-    """Variance of the Laplacian inside a mask ellipse (eroded by 1 px).
+    """Variance of the Laplacian inside a mask ellipse (eroded by :data:`MASK_ERODE_PX`).
 
     Args:
         gray: ``(H, W)`` luma (uint8 or float).
@@ -187,7 +217,8 @@ def mask_sharpness(gray: np.ndarray, box, mode: str, union: np.ndarray | None = 
     if union is not None:
         inside &= cv2.erode(union[sy, sx].astype(np.uint8), np.ones((3, 3), np.uint8),
                             borderType=cv2.BORDER_REPLICATE).astype(bool)
-    inside = cv2.erode(inside.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    k = 2 * MASK_ERODE_PX + 1
+    inside = cv2.erode(inside.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
     lap = _laplacian(gray[sy, sx])
     vals = lap[inside]
     if vals.size < 4:

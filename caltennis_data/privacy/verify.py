@@ -6,16 +6,27 @@ Checks (codes as in ``caltennis check``; errors fail the verification, warnings 
 ``FACES_UNMASKED``          error     a face CenterFace finds in the *original* at the most
                                       sensitive setting (whole frame upsampled ``scale`` = 3x,
                                       threshold 0.2) that is not covered (>= 80 % of its box)
-                                      by the logged masks of that frame
-``MASK_NOT_OBSCURED``       error     a logged mask whose sharpness (Laplacian variance, see
-                                      :mod:`caltennis_data.privacy.fill`) dropped by less than
-                                      the documented factor of its fill mode
+                                      by the logged masks of that frame; on every
+                                      ``frame_step``-th frame (1 = every frame)
+``MASK_NOT_OBSCURED``       error     a logged mask whose interior sharpness (Laplacian
+                                      variance, see :mod:`caltennis_data.privacy.fill`) is above
+                                      ``max(factor * original, floor)`` of its fill mode; on
+                                      **every** frame, every logged mask
 ``FRAMES_MISMATCH``         error     frame count, resolution or any PTS differs from the original
 ``AUDIO_MISMATCH``          error     audio present in one file only, or durations differ
 ``OUTPUT_FACE_OUTSIDE_MASK`` warning  a detection on the *output* outside the masks (thumbnail
                                       of the output written for human review)
-``PSNR_LOW``                warning   PSNR outside the masks below 40 dB on some frame
+``PSNR_LOW``                warning   PSNR outside the masks below 40 dB on some frame (Y, U and
+                                      V samples of the 4:2:0 decode, every frame)
 ==========================  ========  ==========================================================
+
+Cost: decoding is cheap (planar 4:2:0, no RGB conversion except on sampled frames); the
+sensitive pass on the original (18.7 MP per 1080p frame at 3x) is what costs, so it runs on
+sampled frames. The output pass (``OUTPUT_FACE_OUTSIDE_MASK``) runs on the same sampled frames
+but only on crops around the masks, at the same scale: outside the masks the output equals the
+original up to the re-encode (PSNR checked on every frame), so any face there is already a
+``FACES_UNMASKED`` error of the original pass; near the masks is where a fill could create or
+leave something face-like.
 
 "Zero detections on the output" cannot be the test: CenterFace fires on its own blurred
 blobs, so detections *inside* masks are counted, not flagged.
@@ -31,6 +42,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -39,7 +51,8 @@ import numpy as np
 
 from caltennis_data._version import __version__
 from caltennis_data.errors import UsageError
-from caltennis_data.privacy.fill import MIN_ORIGINAL_SHARPNESS, SHARPNESS_FACTOR, mask_sharpness
+from caltennis_data.privacy.fill import (MASK_ERODE_PX, MIN_ORIGINAL_SHARPNESS, RESIDUAL_FLOOR, SHARPNESS_FACTOR,
+                                         is_obscured, mask_sharpness)
 from caltennis_data.privacy.masks import mask_log_path, rasterize_masks, read_mask_log
 
 __all__ = ["Finding", "VerifyResult", "verify_anonymization", "verify_recording", "verify_record_path", "sha256_file",
@@ -150,26 +163,46 @@ def _coverage(box, mask: np.ndarray) -> float:
     return float(mask[y1:y2, x1:x2].mean())
 
 
-def _psnr(a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> float:
-    if not keep.any():
+def _sq_err(a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> tuple[float, int]:
+    """Sum of squared differences over ``keep`` and the number of samples (uint8 planes)."""
+    import cv2
+
+    d = cv2.absdiff(a, b)
+    d[~keep] = 0
+    n = int(np.count_nonzero(keep))
+    return float(np.dot(d.ravel().astype(np.float32), d.ravel().astype(np.float32))), n
+
+
+def _psnr_yuv(a: np.ndarray, b: np.ndarray, width: int, height: int, boxes) -> float:
+    """PSNR over the Y, U and V samples of two 4:2:0 frames outside the masks (chroma masks at
+    half scale, exactly the pixels :func:`caltennis_data.privacy.fill.fill_yuv420` may change)."""
+    keep_y = ~rasterize_masks(boxes, height, width) if boxes else np.ones((height, width), bool)
+    se, n = _sq_err(a[:height], b[:height], keep_y)
+    cw, ch = width // 2, height // 2
+    keep_c = ~rasterize_masks(boxes, ch, cw, scale=0.5) if boxes else np.ones((ch, cw), bool)
+    fa, fb = a[height:].reshape(-1), b[height:].reshape(-1)
+    for k in range(2):
+        pa = fa[k * cw * ch:(k + 1) * cw * ch].reshape(ch, cw)
+        pb = fb[k * cw * ch:(k + 1) * cw * ch].reshape(ch, cw)
+        e, m = _sq_err(np.ascontiguousarray(pa), np.ascontiguousarray(pb), keep_c)
+        se, n = se + e, n + m
+    if n == 0 or se == 0:
         return float("inf")
-    d = a.astype(np.float32)[keep] - b.astype(np.float32)[keep]
-    mse = float(np.mean(d * d))
-    return float("inf") if mse == 0 else 10.0 * np.log10(255.0 ** 2 / mse)
+    return 10.0 * np.log10(255.0 ** 2 * n / se)
 
 
 def _frames(path: Path):
-    """Yield (pts seconds, rgb (H, W, 3), luma (H, W)) in presentation order."""
+    """Yield (pts seconds, av.VideoFrame, yuv420p array (H*3/2, W)) in presentation order."""
     import av
 
     with av.open(str(path)) as c:
         s = c.streams.video[0]
         s.thread_type = "AUTO"
         for f in c.decode(s):
-            rgb = f.to_ndarray(format="rgb24")
-            y = f.reformat(format="gray").to_ndarray() if f.format.name not in ("yuv420p", "yuvj420p") else \
-                f.to_ndarray()[: f.height]
-            yield float(f.pts * s.time_base) if f.pts is not None else None, rgb, y
+            yuv = f.to_ndarray() if f.format.name in ("yuv420p", "yuvj420p") else None
+            if yuv is None or yuv.shape != (f.height * 3 // 2, f.width):
+                yuv = f.reformat(format="yuv420p").to_ndarray()
+            yield float(f.pts * s.time_base) if f.pts is not None else None, f, yuv
 
 
 def _audio_duration(path: Path) -> float | None:
@@ -243,6 +276,7 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
     header, masks = read_mask_log(log_path)
     mode = header.get("mode", "blur")
     factor = SHARPNESS_FACTOR.get(mode, 0.1)
+    floor = RESIDUAL_FLOOR.get(mode, 20.0)
     thumbs = anon.with_name(anon.stem + ".verify")
     findings: list[Finding] = []
     counts = {"frames": 0, "frames_checked_for_faces": 0, "faces_in_original": 0, "faces_unmasked": 0,
@@ -268,6 +302,8 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
     psnrs: list[float] = []
     ratios: list[float] = []
     bar = None
+    t_start = time.perf_counter()
+    t_detect = 0.0
     if progress:
         from tqdm import tqdm
 
@@ -279,51 +315,66 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         counts["thumbnails"] += 1
         return _thumbnail(rgb, box, thumbs, name)
 
-    for i, ((ta, rgb_a, ya), (tb, rgb_b, yb)) in enumerate(zip(_frames(orig), _frames(anon))):
+    for i, ((ta, fa, yuv_a), (tb, fb, yuv_b)) in enumerate(zip(_frames(orig), _frames(anon))):
         counts["frames"] += 1
         ms = masks.get(i, [])
         boxes = [m.box for m in ms]
-        raster = rasterize_masks(boxes, ya.shape[0], ya.shape[1]) if boxes else np.zeros(ya.shape, bool)
-        if ya.shape == yb.shape:
-            psnrs.append(_psnr(rgb_a, rgb_b, ~raster))
+        if yuv_a.shape != yuv_b.shape:
+            continue  # FRAMES_MISMATCH already reported (resolution)
+        h, w = fa.height, fa.width
+        ya, yb = yuv_a[:h], yuv_b[:h]
+        raster = rasterize_masks(boxes, h, w) if boxes else np.zeros((h, w), bool)
+        psnrs.append(_psnr_yuv(yuv_a, yuv_b, w, h, boxes))
         for m in ms:
             sa = mask_sharpness(ya, m.box, mode, raster)
-            if sa is None or sa < MIN_ORIGINAL_SHARPNESS or ya.shape != yb.shape:
+            if sa is None or sa < MIN_ORIGINAL_SHARPNESS:
                 continue
-            sb = mask_sharpness(yb, m.box, mode, raster)
+            sb = mask_sharpness(yb, m.box, mode, raster) or 0.0
             counts["masks_checked"] += 1
-            ratio = (sb or 0.0) / sa
+            ratio = sb / sa
             ratios.append(ratio)
-            if ratio > factor:
+            if not is_obscured(sa, sb, mode):
                 counts["masks_not_obscured"] += 1
                 findings.append(Finding("MASK_NOT_OBSCURED", "error",
-                                        f"sharpness inside the mask dropped only to {ratio:.3f} of the original "
-                                        f"(mode {mode!r} must reach <= {factor})", i, ta, m.box, ratio,
-                                        thumb(rgb_b, m.box, f"mask_f{i:06d}_{counts['masks_not_obscured']}.png")))
+                                        f"sharpness inside the mask is {sb:.1f} = {ratio:.3f} of the original "
+                                        f"{sa:.1f} (mode {mode!r} must reach <= {factor} of it or <= {floor})",
+                                        i, ta, m.box, ratio,
+                                        thumb(fb.to_ndarray(format="rgb24"), m.box,
+                                              f"mask_f{i:06d}_{counts['masks_not_obscured']}.png")))
         if i % frame_step == 0:
+            t0 = time.perf_counter()
             counts["frames_checked_for_faces"] += 1
-            for b, s in zip(*_sensitive(model, rgb_a, threshold, scale)):
+            rgb_a = fa.to_ndarray(format="rgb24")
+            rgb_b = None
+            for bx, sc in zip(*_sensitive(model, rgb_a, threshold, scale)):
                 counts["faces_in_original"] += 1
-                cov = _coverage(b, raster)
+                cov = _coverage(bx, raster)
                 if cov < COVER_FRACTION:
                     counts["faces_unmasked"] += 1
+                    rgb_b = fb.to_ndarray(format="rgb24") if rgb_b is None else rgb_b
                     findings.append(Finding("FACES_UNMASKED", "error",
-                                            f"face (score {s:.2f}) in the original is only {cov:.0%} inside the "
-                                            "logged masks", i, ta, tuple(b), float(s),
-                                            thumb(rgb_b, b, f"unmasked_f{i:06d}_{counts['faces_unmasked']}.png")))
-            for b, s in zip(*_sensitive(model, rgb_b, threshold, scale)):
-                if _coverage(b, raster) >= COVER_FRACTION:
-                    counts["output_detections_inside_masks"] += 1
-                else:
-                    counts["output_detections_outside_masks"] += 1
-                    findings.append(Finding("OUTPUT_FACE_OUTSIDE_MASK", "warning",
-                                            f"detection (score {s:.2f}) on the output outside the masks: review "
-                                            "the thumbnail", i, tb, tuple(b), float(s),
-                                            thumb(rgb_b, b, f"output_f{i:06d}_{counts['output_detections_outside_masks']}.png")))
+                                            f"face (score {sc:.2f}) in the original is only {cov:.0%} inside the "
+                                            "logged masks", i, ta, tuple(bx), float(sc),
+                                            thumb(rgb_b, bx, f"unmasked_f{i:06d}_{counts['faces_unmasked']}.png")))
+            if boxes:
+                rgb_b = fb.to_ndarray(format="rgb24") if rgb_b is None else rgb_b
+                for bx, sc in zip(*_sensitive_near_masks(model, rgb_b, boxes, threshold, scale)):
+                    if _coverage(bx, raster) >= COVER_FRACTION:
+                        counts["output_detections_inside_masks"] += 1
+                    else:
+                        counts["output_detections_outside_masks"] += 1
+                        findings.append(Finding(
+                            "OUTPUT_FACE_OUTSIDE_MASK", "warning",
+                            f"detection (score {sc:.2f}) on the output outside the masks: review the thumbnail",
+                            i, tb, tuple(bx), float(sc),
+                            thumb(rgb_b, bx, f"output_f{i:06d}_{counts['output_detections_outside_masks']}.png")))
+            t_detect += time.perf_counter() - t0
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
+    counts["seconds"] = round(time.perf_counter() - t_start, 2)
+    counts["seconds_detection"] = round(t_detect, 2)
     finite = [p for p in psnrs if np.isfinite(p)]
     counts["psnr_outside_masks_min_db"] = round(float(min(finite)), 3) if finite else None
     counts["psnr_outside_masks_mean_db"] = round(float(np.mean(finite)), 3) if finite else None
@@ -334,7 +385,8 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         findings.append(Finding("PSNR_LOW", "warning", f"PSNR outside the masks {min(finite):.1f} dB < "
                                 f"{PSNR_MIN_DB} dB", frame=i, value=min(finite)))
     settings = {"threshold": threshold, "scale": scale, "frame_step": frame_step, "cover_fraction": COVER_FRACTION,
-                "mode": mode, "sharpness_factor": factor, "model_sha256": model.model_sha256,
+                "mode": mode, "sharpness_factor": factor, "residual_floor": floor,
+                "mask_erode_px": MASK_ERODE_PX, "output_pass": "crops around masks", "model_sha256": model.model_sha256,
                 "deface_settings": header.get("settings", {})}
     result = VerifyResult(
         passed=not any(f.severity == "error" for f in findings), original=str(orig), anonymized=str(anon),
@@ -361,12 +413,41 @@ def _sensitive(model, rgb: np.ndarray, threshold: float, scale: float):
     return d.boxes, d.scores
 
 
-def verify_recording(recording_dir, anonymized_dir=None, **kwargs) -> list[VerifyResult]:
+def _sensitive_near_masks(model, rgb: np.ndarray, boxes, threshold: float, scale: float):
+    """The sensitive pass on crops around the masks only (each mask padded by its own size)."""
+    from caltennis_data.privacy.detect import _merge_boxes
+
+    h, w = rgb.shape[:2]
+    crops = []
+    for x1, y1, x2, y2 in boxes:
+        s = max(x2 - x1, y2 - y1, 8.0)
+        crops.append([max(0.0, x1 - s), max(0.0, y1 - s), min(float(w), x2 + s), min(float(h), y2 + s)])
+    out_b, out_s = [], []
+    for x1, y1, x2, y2 in _merge_boxes(crops):
+        xa, ya, xb, yb = int(x1), int(y1), int(np.ceil(x2)), int(np.ceil(y2))
+        if xb - xa < 4 or yb - ya < 4:
+            continue
+        d = model.detect(np.ascontiguousarray(rgb[ya:yb, xa:xb]), threshold, scale=scale)
+        if len(d):
+            out_b.append(d.boxes + np.array([xa, ya, xa, ya], np.float32))
+            out_s.append(d.scores)
+    if not out_b:
+        return np.zeros((0, 4), np.float32), np.zeros((0,), np.float32)
+    return np.concatenate(out_b), np.concatenate(out_s)
+
+
+def _verify_one(args: tuple) -> dict:
+    original, anonymized, kwargs = args
+    return verify_anonymization(original, anonymized, **kwargs).to_dict()
+
+
+def verify_recording(recording_dir, anonymized_dir=None, *, workers: int = 1, **kwargs) -> list[VerifyResult]:
     """Verify every anonymized video of a folder against the same-named original.
 
     Args:
         recording_dir: Folder with the original camera videos.
         anonymized_dir: Folder with the outputs (default ``<recording_dir>/anonymized``).
+        workers: Videos verified at once (one process each; give each ``num_threads=1``).
         **kwargs: Passed to :func:`verify_anonymization` (``frame_step``, ``scale``, ...).
 
     Returns:
@@ -382,10 +463,18 @@ def verify_recording(recording_dir, anonymized_dir=None, **kwargs) -> list[Verif
     videos = sorted(p for p in anon.iterdir() if p.suffix.lower() in (".mov", ".mp4", ".m4v") and not p.name.startswith("."))
     if not videos:
         raise UsageError(f"no anonymized videos in {anon}")
-    out = []
+    jobs = []
     for v in videos:
         original = rec / v.name
         if not original.is_file():
             raise UsageError(f"{v.name}: no original {original} to verify against")
-        out.append(verify_anonymization(original, v, **kwargs))
-    return out
+        jobs.append((str(original), str(v), kwargs))
+    if workers <= 1 or len(jobs) == 1:
+        return [VerifyResult.from_dict(_verify_one(j)) for j in jobs]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn, not fork: see deface_recording (onnxruntime thread pools in a forked child)
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        return [VerifyResult.from_dict(d) for d in pool.map(_verify_one, jobs)]
