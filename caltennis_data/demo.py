@@ -224,16 +224,25 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
 
         anon = rec / "anonymized"
         deface_recording(rec, anon, workers=2)
-        # Verification re-detects faces at the most sensitive setting (3x upsampled full frames) on
-        # every 120th frame (every 2 s) of the original and the output: a spot check, ~40 s per video.
-        checks = verify_recording(rec, anon, frame_step=120)
-        lines = [f"   {Path(c.anonymized).stem:<7} verification {'PASSED' if c.passed else 'FAILED'}  {c.counts}"
-                 for c in checks]
+        # Verification checks every logged mask on every frame (obscured, PSNR outside, PTS, audio)
+        # and re-detects faces at the most sensitive setting (3x upsampled full frames) on every
+        # 120th frame (every 2 s) of the original: a spot check of what the schedule may have missed.
+        checks = verify_recording(rec, anon, frame_step=120, workers=2, num_threads=1)
+        lines = []
+        for c in checks:
+            k = c.counts
+            lines.append(f"   {Path(c.anonymized).stem:<7} verification {'PASSED' if c.passed else 'FAILED'}: "
+                         f"{k['masks_checked']} masks checked, {k['masks_not_obscured']} not obscured; "
+                         f"{k['faces_in_original']} faces re-detected on {k['frames_checked_for_faces']} frames, "
+                         f"{k['faces_unmasked']} unmasked; PSNR outside masks >= {k['psnr_outside_masks_min_db']} dB; "
+                         f"{k['seconds']:.0f} s")
+            lines += [f"      {f}" for f in c.errors[:5]]
         st.outputs["anonymized"] = str(anon)
         state["faces_verified"] = all(c.passed for c in checks)
+        state["faces_failed"] = [Path(c.anonymized).stem for c in checks if not c.passed]
         if not state["faces_verified"]:
-            lines.append("   verification FAILED for some videos: see the findings and thumbnails in "
-                         f"{anon}/<camera>.verify.json and <camera>.verify/; the pack gate will refuse them")
+            lines.append("   verification FAILED for " + ", ".join(state["faces_failed"]) + ": see the findings and "
+                         f"thumbnails in {anon}/<camera>.verify.json and <camera>.verify/; the pack gate will refuse them")
         return "\n".join(lines)
 
     run.step("deface", "5. Blur every face and verify", deface, needs=("synth",))
@@ -271,8 +280,14 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
             echo("   !!! the protocol check FAILED (see above): the demo packs anyway with --allow-protocol-errors, "
                  "which is recorded in the dataset's metadata. A real recording with these errors should be fixed first.")
         if faces_override:
-            echo("   !!! face verification did not pass for every video: the demo packs its synthetic faces anyway "
-                 "with --allow-unverified-faces, which is recorded, and `caltennis push` will refuse these videos.")
+            # only for a genuine verification failure (listed in the deface step): never silently
+            echo("   " + "!" * 100)
+            echo("   !!! FACE VERIFICATION FAILED for " + ", ".join(state.get("faces_failed", ["?"])) + ": the demo packs "
+                 "its synthetic faces anyway with --allow-unverified-faces. The override is recorded in the dataset's "
+                 "metadata and `caltennis push` will refuse these videos. A real recording must be fixed instead.")
+            echo("   " + "!" * 100)
+        else:
+            echo("   every anonymized video passed verification: packed through the privacy gate, no override")
         res = pack_recording(rec, out / "dataset", allow_protocol_errors=protocol_override,
                              allow_unverified_faces=faces_override)
         st.outputs["dataset"] = str(out / "dataset")
