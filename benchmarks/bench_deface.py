@@ -100,34 +100,66 @@ def evaluate(masks_per_frame: dict[int, list], scene, frames: list[int]):
     return recall, n16 / max(d16, 1), float(np.mean(fp_area)), tot
 
 
-def deface_emulation(model: CenterFace, scene, frames: list[int], scale: float):
+def deface_itself(scene, frames: list[int], in_shape):
+    """deface 1.5.0 as its CLI runs a frame: its own ``CenterFace`` (default backend) and
+    ``anonymize_frame`` with the CLI defaults (threshold 0.2, mask scale 1.3, blur, ellipse).
+
+    Returns the masks per frame (the ellipses ``anonymize_frame`` blurred, via deface's own
+    ``scale_bb`` and clipping), frames/s, and the backend deface chose.
+    """
+    import deface.deface as dd
+    from deface.centerface import CenterFace as DefaceCenterFace
+
+    cf = DefaceCenterFace(in_shape=in_shape)  # --scale WxH; None = native
+    h, w = scene.frames.shape[1:3]
     masks: dict[int, list] = {}
+    cf(scene.frames[frames[0]].copy(), threshold=0.2)  # warm-up (not timed)
     t0 = time.perf_counter()
     for t in frames:
-        img = scene.frames[t]
-        d: FaceDetections = model.detect(img, 0.2, scale=scale)
+        frame = scene.frames[t].copy()
+        dets, _ = cf(frame, threshold=0.2)
+        dd.anonymize_frame(dets, frame, mask_scale=1.3, replacewith="blur", ellipse=True, draw_scores=False,
+                           replaceimg=None, mosaicsize=20)
         out = []
-        for x1, y1, x2, y2 in d.boxes:
-            w, h = x2 - x1, y2 - y1  # deface scale_bb(mask_scale=1.3): each side out by 0.3 w/h
-            out.append((max(0, x1 - 0.3 * w), max(0, y1 - 0.3 * h), min(1920, x2 + 0.3 * w), min(1080, y2 + 0.3 * h)))
+        for det in dets:
+            x1, y1, x2, y2 = dd.scale_bb(*det[:4].astype(int), 1.3)
+            out.append((max(0, x1), max(0, y1), min(w - 1, x2), min(h - 1, y2)))
         masks[t] = out
     dt = time.perf_counter() - t0
-    return masks, len(frames) / dt
+    return masks, len(frames) / dt, cf.backend
 
 
-def ours(model: CenterFace, scene, settings: DetectorSettings):
+def ours(model: CenterFace, scene, settings: DetectorSettings, mask_settings: MaskSettings):
+    """Our schedule as ``deface_video`` runs it (detection frames, skipped frames fed as luma),
+    masks built with the same look-ahead, and the blur fill applied: timed per frame."""
+    import cv2
+
+    from caltennis_data.privacy.fill import fill_rgb
+
     det = SmallFaceDetector(settings, model)
-    dets = {}
+    n = len(scene.frames)
+    h, w = scene.frames.shape[1:3]
+    dets: dict[int, list] = {}
+    masks: dict[int, list] = {}
     costs = []
+    k = mask_settings.dilate_frames
     t0 = time.perf_counter()
-    for t, img in enumerate(scene.frames):
-        fd = det(img)
-        costs.append(sum(fd.cost_px.values()))
-        dets[t] = [(tuple(b), float(s), p) for b, s, p in zip(fd.boxes, fd.scores, fd.passes)]
+    for t in range(n + k):
+        if t < n:
+            img = scene.frames[t]
+            if t == n - 1 or det.is_detection_frame():  # deface_video also detects on the last frame
+                fd = det(img, force=True)
+                costs.append(sum(fd.cost_px.values()))
+                dets[t] = [(tuple(b), float(s), p) for b, s, p in zip(fd.boxes, fd.scores, fd.passes)]
+            else:
+                det.skip(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
+                costs.append(0)
+        e = t - k  # emit with the same look-ahead as deface_video
+        if 0 <= e < n:
+            masks[e] = [m.box for m in dilate_detections(dets, e, 0.0, w, h, None, mask_settings)]
+            fill_rgb(scene.frames[e], masks[e], "blur")
     dt = time.perf_counter() - t0
-    ms = MaskSettings()
-    masks = {t: [m.box for m in dilate_detections(dets, t, 0.0, 1920, 1080, None, ms)] for t in range(len(scene.frames))}
-    return masks, len(scene.frames) / dt, float(np.mean(costs))
+    return masks, n / dt, float(np.mean(costs))
 
 
 def fidelity(tmp: Path) -> dict:
@@ -204,48 +236,70 @@ def synth_session_recall(tmp: Path, seconds: float, size=(1280, 720)) -> dict:
             "seconds": seconds}
 
 
+def _fmt(r: dict) -> str:
+    return " | ".join("n/a" if np.isnan(r[b]) else f"{r[b]:.3f}" for b in BINS)
+
+
+def run_set(args, model, players: int) -> dict:
+    """One face set: ours and deface itself (default and each --scale), in this order, same frames."""
+    scene = make_scene(args.frames, seed=11, players=players)
+    sub = list(range(0, args.frames, args.deface_every))
+    settings, mask_settings = DetectorSettings(), MaskSettings()
+    rows = []
+    load0 = os.getloadavg()
+    m_ours, fps_ours, cost = ours(model, scene, settings, mask_settings)
+    rec, r16, fp, tot = evaluate(m_ours, scene, list(range(args.frames)))
+    rows.append({"name": f"ours (CenterFace every {settings.detect_every} frames: crops <= {settings.roi_scale:g}x, "
+                 f"full {settings.full_scale:g}x every {settings.full_every}; interpolation, +-{mask_settings.dilate_frames} dilation)",
+                 "recall": rec, "r16": r16, "fp": fp, "fps": fps_ours, "load": os.getloadavg()[0]})
+    print(f"[{players} players] ours", rec, r16, fp, f"{fps_ours:.3f} fps", f"{cost / 1e6:.2f} MP/frame",
+          "load", os.getloadavg(), flush=True)
+    h, w = scene.frames.shape[1:3]
+    dfc = {}
+    backend = None
+    for sc in [float(x) for x in args.scales.split(",")]:
+        in_shape = None if sc == 1 else (round(w * sc), round(h * sc))
+        m, fps, backend = deface_itself(scene, sub, in_shape)
+        rec_d, r16_d, fp_d, _ = evaluate(m, scene, sub)
+        name = ("deface default (native, thr 0.2, mask scale 1.3)" if sc == 1 else
+                f"deface --scale {in_shape[0]}x{in_shape[1]} ({sc:g}x)")
+        rows.append({"name": name, "recall": rec_d, "r16": r16_d, "fp": fp_d, "fps": fps, "load": os.getloadavg()[0],
+                     "scale": sc})
+        dfc[sc] = rows[-1]
+        print(f"[{players} players] {name}", rec_d, r16_d, fp_d, f"{fps:.3f} fps", "load", os.getloadavg(), flush=True)
+
+    def ge(a, b, bins):
+        return all(np.isnan(b[k]) or a[k] >= b[k] - 1e-9 for k in bins)
+
+    ratios = {}
+    for basis, bins in ((">= 16 px bins", BINS[1:]), ("all bins", BINS)):
+        eq = [sc for sc, r in sorted(dfc.items()) if ge(r["recall"], rec, bins)]
+        ratios[basis] = (eq[0], fps_ours / dfc[eq[0]]["fps"]) if eq else None
+    return {"players": players, "rows": rows, "tot": tot, "cost": cost, "ratios": ratios, "backend": backend,
+            "sub": len(sub), "load_before": load0, "default_ratio": fps_ours / dfc[1.0]["fps"] if 1.0 in dfc else None}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=30)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--deface-every", type=int, default=3, help="run the deface emulations on every N-th frame")
-    ap.add_argument("--scales", default="1,2,3", help="deface --scale factors to emulate")
-    ap.add_argument("--out", default=None, help="write a markdown section here")
-    ap.add_argument("--players", type=int, default=12, help="12 (dense stress set) or 4 (tennis-like court)")
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--threads", type=int, default=1, help="onnxruntime threads of ours (deface uses its defaults)")
+    ap.add_argument("--deface-every", type=int, default=4, help="run deface on every N-th frame (it is stateless)")
+    ap.add_argument("--scales", default="1,2", help="deface --scale factors (1 = its default, native)")
+    ap.add_argument("--sets", default="12,4", help="face sets: 12 (dense stress set), 4 (tennis-like court)")
+    ap.add_argument("--out", default=None, help="write the markdown results here")
     ap.add_argument("--no-fidelity", action="store_true", help="skip the output-fidelity part")
     ap.add_argument("--synth-size", default="1920x1080", help="synthetic session video size")
     ap.add_argument("--synth-seconds", type=float, default=0.5,
                     help="also score a synthetic session of this length (0 = skip)")
     args = ap.parse_args(argv)
-    model = CenterFace(num_threads=args.threads)
-    machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}"
-    print(f"machine: {machine}; backend {model.backend}; threads {args.threads}", flush=True)
-    scene = make_scene(args.frames, seed=11, players=args.players)
-    sub = list(range(0, args.frames, args.deface_every))
-    rows = []
-    m_ours, fps_ours, cost = ours(model, scene, DetectorSettings())
-    rec, r16, fp, tot = evaluate(m_ours, scene, list(range(args.frames)))
-    rows.append(("ours (full 2x every 30 + crops <=3x, +-3 dilation)", rec, r16, fp, fps_ours))
-    print("ours", rec, r16, fp, fps_ours, "MP/frame", cost / 1e6, flush=True)
-    deface_rows = {}
-    for s in [float(x) for x in args.scales.split(",")]:
-        m, fps = deface_emulation(model, scene, sub, s)
-        rec_d, r16_d, fp_d, _ = evaluate(m, scene, sub)
-        name = "deface default (native, thr 0.2)" if s == 1 else f"deface --scale {s:g}x (thr 0.2)"
-        rows.append((name, rec_d, r16_d, fp_d, fps))
-        deface_rows[s] = (rec_d, r16_d, fps)
-        print(name, rec_d, r16_d, fp_d, fps, flush=True)
-    # deface at equal recall: the cheapest emulated scale whose recall >= ours, (a) in every bin,
-    # (b) in the >= 16 px bins (the issue's recall target)
-    def ge(a, b, bins):
-        return all(a[k] >= b[k] - 1e-9 for k in bins)
+    import deface
+    import onnxruntime
 
-    ratios = {}
-    for basis, bins in (("all bins", BINS), (">= 16 px bins", BINS[1:])):
-        eq = [s for s, (rd, _, _) in sorted(deface_rows.items()) if ge(rd, rec, bins)]
-        ratios[basis] = (eq[0], fps_ours / deface_rows[eq[0]][2]) if eq else None
-        print(f"deface at equal recall ({basis}):",
-              f"--scale {eq[0]:g}x -> ours {ratios[basis][1]:.2f}x faster" if eq else "no emulated scale", flush=True)
+    model = CenterFace(num_threads=args.threads)
+    machine = (f"{platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}, "
+               f"Python {platform.python_version()}, onnxruntime {onnxruntime.__version__}, deface {deface.__version__}")
+    print(f"machine: {machine}; ours: {model.backend}, {args.threads} thread(s); load {os.getloadavg()}", flush=True)
+    sets = [run_set(args, model, int(p)) for p in args.sets.split(",")]
     fid, syn = {}, None
     with tempfile.TemporaryDirectory() as td:
         if not args.no_fidelity:
@@ -256,43 +310,61 @@ def main(argv=None) -> int:
     for mode, f in fid.items():
         print(mode, f, flush=True)
     print("synthetic session", syn, flush=True)
-    if args.out:
-        lines = ["# Privacy: face anonymization benchmark", "",
-                 f"`python benchmarks/bench_deface.py --frames {args.frames}` on {machine}; CenterFace via "
-                 f"{model.backend}, {args.threads} threads, shared machine (other jobs running: absolute "
-                 "frames/s are pessimistic, ratios are from the same run).", "",
-                 f"Synthetic 1920x1080 set: {args.players} faces (astronaut + LFW) on moving/standing players "
-                 "(every 4th stands still), softened (sigma 1.2 px) and JPEG-70 compressed, "
-                 f"{args.frames} frames; truth faces per bin: " + ", ".join(f"{k}: {v}" for k, v in tot.items()) +
-                 f". deface rows run on every {args.deface_every}-th frame (stateless per frame).", "",
-                 "| method | recall 10-16 | 16-24 | 24-40 | 40+ | recall >= 16 px | FP mask area (% frame) | frames/s |",
-                 "|---|---|---|---|---|---|---|---|"]
-        for name, rc, r, f, fps in rows:
-            lines.append(f"| {name} | " + " | ".join(f"{rc[b]:.3f}" for b in BINS) + f" | {r:.3f} | {100 * f:.3f} | {fps:.3f} |")
+    lines = ["# Privacy: face anonymization benchmark", "",
+             f"`python benchmarks/bench_deface.py {' '.join(argv if argv is not None else sys.argv[1:])}` on {machine}. "
+             f"Ours: our CenterFace runner on {model.backend}, {args.threads} thread(s). deface: **deface itself** "
+             f"(`deface.centerface.CenterFace`, default backend = `{sets[0]['backend']}` here since the `onnx` package is "
+             "not installed, + `deface.deface.anonymize_frame`, CLI defaults: threshold 0.2, mask scale 1.3, blur, "
+             "ellipse; `in_shape` = `--scale WxH`), in the same run on the same frames. Shared 2-core machine: "
+             "absolute frames/s depend on the load (1-minute load average printed per row); the ratio is the "
+             "comparison.", "",
+             "Frames/s = detection + masks + fill per frame (decode/encode excluded for both). Recall = share of "
+             "truth face boxes >= 90 % inside that frame's masks, **every frame** for ours (masks between detection "
+             "frames come from interpolation/dilation), every "
+             f"{args.deface_every}-th frame for deface (stateless per frame). FP mask area = mask pixels farther than one "
+             "face size from every truth face, % of the frame.", ""]
+    for st in sets:
+        lines += [f"## {'Dense stress set (12 players)' if st['players'] == 12 else 'Tennis-like court (4 players: two far, two near)'}", "",
+                  f"Synthetic 1920x1080 set: {st['players']} faces (astronaut + LFW) on moving/standing players (every 4th "
+                  f"stands still), softened (sigma 1.2 px) and JPEG-70 compressed, {args.frames} frames; truth faces per "
+                  "bin (ours, every frame): " + ", ".join(f"{k}: {v}" for k, v in st["tot"].items()) + ".", "",
+                  "| method | recall 10-16 | 16-24 | 24-40 | 40+ | recall >= 16 px | FP mask area (% frame) | frames/s | load |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in st["rows"]:
+            lines.append(f"| {r['name']} | {_fmt(r['recall'])} | {r['r16']:.3f} | {100 * r['fp']:.3f} | "
+                         f"{r['fps']:.3f} | {r['load']:.1f} |")
+        lines += ["", f"Ours: {st['cost'] / 1e6:.2f} MP per frame through CenterFace on average (deface native: "
+                  "2.09 MP, 2x: 8.36 MP)."]
+        for basis, r in st["ratios"].items():
+            lines.append(f"- Deface at equal recall ({basis}): none of the scales run reaches our recall." if r is None
+                         else f"- **Throughput vs deface at equal recall ({basis}: --scale {r[0]:g}x): {r[1]:.2f}x** "
+                              "(target >= 5x).")
+        if st["default_ratio"] is not None:
+            lines.append(f"- vs deface default: {st['default_ratio']:.2f}x.")
         lines.append("")
-        lines.append(f"Mean upsampled pixels per frame through CenterFace, ours: {cost / 1e6:.2f} MP "
-                     f"(deface 1x: 2.09 MP, 2x: 8.36 MP, 3x: 18.8 MP).")
-        for basis, r in ratios.items():
-            lines.append(f"- Equal recall ({basis}): no emulated deface scale reaches our recall." if r is None else
-                         f"- **Throughput vs deface at equal recall ({basis}: --scale {r[0]:g}x): {r[1]:.2f}x** "
-                         "(target >= 5x).")
-        if fid:
-            lines += ["", "Output fidelity (`deface_video` on a 960x540 24-frame VFR clip with AAC audio, x264 CRF 16):", "",
+    if fid:
+        lines += ["## Output fidelity", "",
+                  "`deface_video` on a 960x540 24-frame VFR clip with AAC audio, x264 CRF 16; verified with "
+                  "`verify_anonymization` (PSNR over Y, U, V outside the masks; sharpness = Laplacian variance in the "
+                  "masks' 2 px-eroded interior, output / original):", "",
                   "| mode | verify passed | PSNR outside masks min / mean (dB) | sharpness ratio max / median | frames | PTS identical | audio bit-identical | output detections inside / outside masks | frames/s |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for mode, f in fid.items():
             lines.append(f"| {mode} | {f['passed']} | {f['psnr_min']} / {f['psnr_mean']} | {f['sharp_max']} / "
                          f"{f['sharp_median']} | {f['frames'][0]} -> {f['frames'][1]} | {f['pts_identical']} | "
                          f"{f['audio_identical']} | {f['output_dets_inside']} / {f['output_dets_outside']} | {f['fps']:.2f} |")
-        if syn is not None:
-            lines += ["", f"Synthetic session (`synthesize_session`, 2 cameras x {syn['seconds']} s, 2 players, "
-                      f"{syn['size'][0]}x{syn['size'][1]}; truth faces from `<RECORDING>-truth/faces/<camera>.jsonl`, "
-                      "visible faces): recall per bin " +
-                      ", ".join(f"{b}: {'n/a' if v is None else f'{v:.3f}'} (n={syn['counts'][b]})" for b, v in syn["recall"].items()) +
-                      f"; faces < 10 px covered {syn['below_10px'][0]}/{syn['below_10px'][1]}; "
-                      f"deface_video {syn['fps'] or 0:.2f} frames/s (end to end, with encode)."]
+    if syn is not None:
+        lines += ["", f"Synthetic session (`synthesize_session`, 2 cameras x {syn['seconds']} s, 2 players, "
+                  f"{syn['size'][0]}x{syn['size'][1]}; truth faces from `<RECORDING>-truth/faces/<camera>.jsonl`, "
+                  "visible faces): recall per bin " +
+                  ", ".join(f"{b}: {'n/a' if v is None else f'{v:.3f}'} (n={syn['counts'][b]})" for b, v in syn["recall"].items()) +
+                  f"; faces < 10 px covered {syn['below_10px'][0]}/{syn['below_10px'][1]}; "
+                  f"deface_video {syn['fps'] or 0:.2f} frames/s (end to end, with decode and encode)."]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text("\n".join(lines) + "\n")
+        Path(args.out).write_text(text)
         print("wrote", args.out)
     return 0
 

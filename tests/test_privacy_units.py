@@ -182,7 +182,7 @@ def test_schedule_full_then_track_for_static_and_motion_for_moving(models):
 
     faces = [FaceSpec(16, 80, 60, 0, 0, 0), FaceSpec(18, 250, 70, 4, 0, 11)]
     sc = render_face_scene(352, 224, 8, faces, seed=9)
-    det = SmallFaceDetector(DetectorSettings(full_every=6, track_ttl=10), models["onnxruntime"])
+    det = SmallFaceDetector(DetectorSettings(full_every=6, track_ttl=10, detect_every=1), models["onnxruntime"])
     seen = []
     for t, f in enumerate(sc.frames):
         d = det(f)

@@ -147,14 +147,14 @@ def test_interrupted_runs_leave_no_output_and_original_intact(case, tmp_path):
     code = textwrap.dedent(f"""
         import os, signal
         from caltennis_data.privacy import detect, video
-        orig = detect.SmallFaceDetector.__call__
+        orig = detect.SmallFaceDetector._feed  # runs on every frame, detection frame or not
         n = [0]
-        def call(self, frame):
+        def feed(self, gray):
             n[0] += 1
             if n[0] == 9:
                 os.kill(os.getpid(), signal.SIGKILL)
-            return orig(self, frame)
-        detect.SmallFaceDetector.__call__ = call
+            return orig(self, gray)
+        detect.SmallFaceDetector._feed = feed
         video.deface_video({str(src)!r}, {str(out)!r})
     """)
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
@@ -166,22 +166,22 @@ def test_interrupted_runs_leave_no_output_and_original_intact(case, tmp_path):
     # KeyboardInterrupt in-process: cleaned up immediately
     from caltennis_data.privacy import detect
 
-    orig = detect.SmallFaceDetector.__call__
+    orig = detect.SmallFaceDetector._feed
     calls = [0]
 
-    def interrupt(self, frame):
+    def interrupt(self, gray):
         calls[0] += 1
         if calls[0] == 5:
             raise KeyboardInterrupt
-        return orig(self, frame)
+        return orig(self, gray)
 
     out2 = tmp_path / "ctrlc.mov"
-    detect.SmallFaceDetector.__call__ = interrupt
+    detect.SmallFaceDetector._feed = interrupt
     try:
         with pytest.raises(KeyboardInterrupt):
             deface_video(src, out2)
     finally:
-        detect.SmallFaceDetector.__call__ = orig
+        detect.SmallFaceDetector._feed = orig
     assert not out2.exists() and not list(tmp_path.glob(".ctrlc.tmp-*"))
     # re-running is safe: completes and removes the dead process's temporary
     deface_video(src, out)

@@ -19,11 +19,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("input", metavar="INPUT", help="video file or recording folder (ORIGINAL with --verify)")
     p.add_argument("output", metavar="OUTPUT", help="output video or folder (ANONYMIZED with --verify)")
     p.add_argument("--verify", action="store_true", help="verify OUTPUT against the original INPUT instead")
-    p.add_argument("--threshold", type=float, default=0.2, help="CenterFace threshold (default 0.2)")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="CenterFace threshold (default 0.15 to anonymize, 0.2 for the --verify pass)")
     p.add_argument("--mode", choices=("blur", "solid", "pixelate"), default="blur", help="fill mode (default blur)")
     p.add_argument("--workers", type=int, default=2, help="videos processed in parallel for a folder (default 2)")
     p.add_argument("--crf", type=int, default=None, help="x264 CRF of the output (default 16)")
-    p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 30)")
+    p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 60)")
+    p.add_argument("--detect-every", type=int, default=None,
+                   help="run CenterFace on every N-th frame, interpolating masks in between (default 3)")
     p.add_argument("--step", type=int, default=1, help="--verify: detect faces on every N-th frame (default 1)")
     p.add_argument("--scale", type=float, default=3.0, help="--verify: upsampling of the sensitive pass (default 3)")
     p.add_argument("--mask-log", default=None, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")
@@ -39,7 +42,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.verify:
         from caltennis_data.privacy.verify import verify_anonymization, verify_recording
 
-        kw = dict(threshold=args.threshold, scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
+        kw = dict(threshold=0.2 if args.threshold is None else args.threshold, scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
         if Path(args.input).is_dir():
             if args.mask_log:
                 raise UsageError("--mask-log applies to one video, not to a folder")
@@ -63,8 +66,13 @@ def _run(args: argparse.Namespace) -> int:
     from caltennis_data.privacy.video import ENCODE_CRF, deface_recording, deface_video
 
     src, dst = Path(args.input), Path(args.output)
-    det = DetectorSettings(threshold=args.threshold, **({"full_every": args.full_every} if args.full_every else {}))
-    kw = dict(threshold=args.threshold, mode=args.mode, detector=det, crf=args.crf or ENCODE_CRF)
+    from caltennis_data.privacy.masks import MaskSettings
+
+    threshold = DetectorSettings().threshold if args.threshold is None else args.threshold
+    sched = {k: v for k, v in (("full_every", args.full_every), ("detect_every", args.detect_every)) if v}
+    det = DetectorSettings(threshold=threshold, **sched)
+    masks = MaskSettings(dilate_frames=max(MaskSettings().dilate_frames, 2 * det.detect_every))
+    kw = dict(threshold=threshold, mode=args.mode, detector=det, masks=masks, crf=args.crf or ENCODE_CRF)
     if src.is_dir():
         results = deface_recording(src, dst, workers=args.workers, **kw)
     elif src.is_file():

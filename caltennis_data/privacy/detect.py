@@ -3,10 +3,15 @@
 CenterFace at native resolution misses most faces under ~20 px (measured on pasted faces:
 recall 0-0.5 at 10-16 px, 1.0 from 24 px; at 2x upsampling 1.0 from 12-14 px; at 3x 1.0
 from 10 px). Upsampling every 1080p frame 2-3x costs 4-9x a native pass, too slow for 51 h
-of video. On a fixed tripod, faces are where people are, so per frame we run:
+of video. On a fixed tripod, faces are where people are, and at 60 Hz a player moves a few
+pixels per frame, so CenterFace runs on every ``detect_every``-th frame only (default 3: 20
+detections per second); the frames in between are masked by interpolating the boxes of the
+detection frames around them and by temporal dilation
+(:func:`caltennis_data.privacy.masks.dilate_detections`). The background model is fed every
+frame (grey, 1/4 size: cheap). On a detection frame we run:
 
 * **full** -- the whole frame upsampled by ``full_scale`` (default 2x) on frame 0 and every
-  ``full_every`` frames (default 30, i.e. twice per second at 60 fps), and whenever the crops
+  ``full_every`` frames (default 60, i.e. once per second at 60 fps), and whenever the crops
   below would cost more than a full pass (first frames, camera shake, lighting jumps). This is
   what finds people who stand still (background subtraction absorbs them).
 * **motion** -- crops around moving regions (OpenCV MOG2 background subtraction on a 1/4-size
@@ -43,9 +48,12 @@ class DetectorSettings:
     """Settings of :class:`SmallFaceDetector` (all recorded in the mask log header).
 
     Attributes:
-        threshold: CenterFace heatmap threshold (deface's CLI default is 0.2; lower = safer).
+        threshold: CenterFace heatmap threshold (deface's CLI default is 0.2; lower = safer; 0.15
+            keeps a low-contrast 26 px face that scores 0.21-0.32 found on every detection frame).
         full_scale: Upsampling of the periodic full-frame pass.
-        full_every: Run the full pass every this many frames (1 = every frame).
+        full_every: Run the full pass every this many frames (a multiple of ``detect_every``).
+        detect_every: Run CenterFace on every this many frames (1 = every frame); the masks'
+            temporal dilation (``MaskSettings.dilate_frames``) must be at least this.
         roi_scale: Maximum upsampling of motion/track crops.
         target_face_px: Face height the crops are upsampled to reach.
         motion_downscale: Background subtraction runs on frames shrunk by this factor.
@@ -59,9 +67,10 @@ class DetectorSettings:
             run the full pass instead.
     """
 
-    threshold: float = 0.2
+    threshold: float = 0.15
     full_scale: float = 2.0
-    full_every: int = 30
+    full_every: int = 60
+    detect_every: int = 3
     roi_scale: float = 3.0
     target_face_px: float = 36.0
     motion_downscale: int = 4
@@ -74,8 +83,9 @@ class DetectorSettings:
     def __post_init__(self) -> None:
         if not 0 < self.threshold < 1:
             raise ValueError(f"threshold must be in (0, 1), got {self.threshold}")
-        if self.full_every < 1:
-            raise ValueError(f"full_every must be >= 1, got {self.full_every}")
+        if self.detect_every < 1 or self.full_every < 1 or self.full_every % self.detect_every:
+            raise ValueError(f"detect_every must be >= 1 and full_every a multiple of it, got "
+                             f"detect_every={self.detect_every}, full_every={self.full_every}")
         if self.full_scale <= 0 or self.roi_scale <= 0:
             raise ValueError(f"scales must be positive, got full_scale={self.full_scale}, roi_scale={self.roi_scale}")
 
@@ -96,6 +106,8 @@ class FrameDetections:
     passes: tuple[str, ...]
     #: Upsampled pixels processed for this frame (a cost measure), per pass.
     cost_px: dict[str, int] = field(default_factory=dict)
+    #: False on frames between detection frames (no CenterFace run: masks come from neighbours).
+    ran: bool = True
 
     def __len__(self) -> int:
         return len(self.passes)
@@ -154,16 +166,22 @@ class SmallFaceDetector:
         self._index = 0
 
     # -- regions ----------------------------------------------------------------------------
-    def _motion_regions(self, frame: np.ndarray) -> tuple[list[list[float]], float]:
+    def _feed(self, gray: np.ndarray) -> np.ndarray:
+        """Update the background model with a grey frame; the foreground mask (1/4 size)."""
+        import cv2
+
+        s = self.settings
+        h, w = gray.shape[:2]
+        small = cv2.resize(gray, (max(1, w // s.motion_downscale), max(1, h // s.motion_downscale)),
+                           interpolation=cv2.INTER_AREA)
+        return self._bg.apply(small)
+
+    def _motion_regions(self, frame: np.ndarray, gray: np.ndarray | None = None) -> tuple[list[list[float]], float]:
         """Moving blobs as boxes in full-resolution pixels, and the moving fraction of the frame."""
         import cv2
 
         s = self.settings
-        h, w = frame.shape[:2]
-        small = cv2.resize(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY), (max(1, w // s.motion_downscale),
-                                                                      max(1, h // s.motion_downscale)),
-                           interpolation=cv2.INTER_AREA)
-        fg = self._bg.apply(small)
+        fg = self._feed(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY) if gray is None else gray)
         fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
         fg = cv2.dilate(fg, np.ones((5, 5), np.uint8))
         frac = float(np.count_nonzero(fg)) / fg.size
@@ -177,11 +195,12 @@ class SmallFaceDetector:
             boxes.append([x * f, y * f, (x + bw) * f, (y + bh) * f])
         return boxes, frac
 
-    def _crop_plan(self, frame: np.ndarray) -> tuple[list[tuple[str, list[float], float]], float]:
+    def _crop_plan(self, frame: np.ndarray, gray: np.ndarray | None = None
+                   ) -> tuple[list[tuple[str, list[float], float]], float]:
         """Crops ``(pass, box, scale)`` for this frame, and the fraction of the frame moving."""
         s = self.settings
         h, w = frame.shape[:2]
-        motion, frac = self._motion_regions(frame)
+        motion, frac = self._motion_regions(frame, gray)
         plan = []
         for b in _merge_boxes(motion):
             bh = b[3] - b[1]
@@ -192,22 +211,29 @@ class SmallFaceDetector:
             if bh > 1.3 * (b[2] - b[0]):
                 bottom = b[1] + s.head_fraction * bh
             plan.append(("motion", [b[0] - px, b[1] - py, b[2] + px, bottom + py], scale))
-        for _, tb in self._tracks:
-            fw, fh = tb[2] - tb[0], tb[3] - tb[1]
-            size = max(fw, fh, 4.0)
-            scale = float(np.clip(40.0 / size, 1.0, s.roi_scale))
-            plan.append(("track", [tb[0] - size, tb[1] - size, tb[2] + size, tb[3] + size], scale))
         out = []
         for name, b, scale in plan:
             x1, y1 = max(0.0, b[0]), max(0.0, b[1])
             x2, y2 = min(float(w), b[2]), min(float(h), b[3])
             if x2 - x1 >= 4 and y2 - y1 >= 4:
                 out.append((name, [x1, y1, x2, y2], scale))
-        # a track crop inside a motion crop searched at (nearly) the same scale adds nothing
-        motion_crops = [(b, sc) for n, b, sc in out if n == "motion"]
-        out = [(n, b, sc) for n, b, sc in out if n != "track" or not any(
-            mb[0] <= b[0] and mb[1] <= b[1] and mb[2] >= b[2] and mb[3] >= b[3] and msc >= 0.8 * sc
-            for mb, msc in motion_crops)]
+        motion_crops = [(b, sc) for _, b, sc in out]
+        for _, tb in self._tracks:
+            fw, fh = tb[2] - tb[0], tb[3] - tb[1]
+            size = max(fw, fh, 4.0)
+            scale = float(np.clip(40.0 / size, 1.0, s.roi_scale))
+            move = 4.0 * s.detect_every  # how far the face may have moved since its last detection
+            # a face whose reachable area lies inside a motion crop searched at (nearly) the same
+            # scale is already searched: no track crop for it
+            reach = [tb[0] - move, tb[1] - move, tb[2] + move, tb[3] + move]
+            if any(mb[0] <= max(0.0, reach[0]) and mb[1] <= max(0.0, reach[1]) and mb[2] >= min(float(w), reach[2])
+                   and mb[3] >= min(float(h), reach[3]) and msc >= 0.8 * scale for mb, msc in motion_crops):
+                continue
+            pad = size + move
+            x1, y1 = max(0.0, tb[0] - pad), max(0.0, tb[1] - pad)
+            x2, y2 = min(float(w), tb[2] + pad), min(float(h), tb[3] + pad)
+            if x2 - x1 >= 4 and y2 - y1 >= 4:
+                out.append(("track", [x1, y1, x2, y2], scale))
         return out, frac
 
     # -- detection --------------------------------------------------------------------------
@@ -228,23 +254,47 @@ class SmallFaceDetector:
         lms = d.landmarks * np.array([sx, sy], np.float32) + np.array([x1, y1], np.float32)
         return FaceDetections(boxes, d.scores, lms)
 
-    def __call__(self, frame: np.ndarray) -> FrameDetections:
-        """Detect faces in the next frame of the video.
+    def is_detection_frame(self, index: int | None = None) -> bool:
+        """Whether frame ``index`` (default: the next frame) runs CenterFace."""
+        return (self._index if index is None else index) % self.settings.detect_every == 0
+
+    def skip(self, gray: np.ndarray) -> FrameDetections:
+        """Advance over a frame that is not a detection frame (only feeds the background model).
+
+        Args:
+            gray: ``(H, W)`` uint8 luma of the frame (the Y plane of a 4:2:0 decode).
+        """
+        if self.is_detection_frame():
+            raise ValueError(f"frame {self._index} is a detection frame: call the detector on it")
+        self._feed(gray)
+        self._index += 1
+        return FrameDetections(np.zeros((0, 4), np.float32), np.zeros((0,), np.float32), (), {}, ran=False)
+
+    def __call__(self, frame: np.ndarray, gray: np.ndarray | None = None, *, force: bool = False) -> FrameDetections:
+        """Detect faces in the next frame of the video (or only advance, between detection frames).
 
         Args:
             frame: ``(H, W, 3)`` uint8 RGB.
+            gray: Its luma, when already at hand (else computed from ``frame``).
+            force: Detect even if it is not a detection frame (the last frame of a video: the
+                frames before it have no later detection frame to interpolate towards).
 
         Returns:
-            The merged detections of this frame, in frame pixels.
+            The merged detections of this frame, in frame pixels (``ran`` False and no boxes on
+            frames between detection frames).
         """
         if frame.ndim != 3 or frame.shape[2] != 3:
             raise ValueError(f"frame must be (H, W, 3) RGB, got shape {frame.shape}")
+        if not (force or self.is_detection_frame()):
+            import cv2
+
+            return self.skip(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY) if gray is None else gray)
         s = self.settings
         h, w = frame.shape[:2]
         t = self._index
         self._index += 1
         self._tracks = [(seen, b) for seen, b in self._tracks if t - seen <= s.track_ttl]
-        plan, _ = self._crop_plan(frame)  # always feed the background model
+        plan, _ = self._crop_plan(frame, gray)  # feeds the background model too
         full_cost = int(h * w * s.full_scale ** 2)
         roi_cost = int(sum((b[2] - b[0]) * (b[3] - b[1]) * sc * sc for _, b, sc in plan))
         run_full = t % s.full_every == 0 or roi_cost > s.max_roi_cost * full_cost
@@ -274,13 +324,16 @@ class SmallFaceDetector:
         return FrameDetections(boxes, scores, passes, cost)
 
     def _dedupe_tracks(self, t: int) -> list[tuple[int, np.ndarray]]:
+        """Keep one track per face: an older track near a fresh detection (within one face size
+        plus the distance a face moves since) is the same face."""
         fresh = [b for seen, b in self._tracks if seen == t]
         out = [(t, b) for b in fresh]
         for seen, b in self._tracks:
             if seen == t:
                 continue
             cx, cy = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
-            if not any(f[0] - (f[2] - f[0]) <= cx <= f[2] + (f[2] - f[0]) and
-                       f[1] - (f[3] - f[1]) <= cy <= f[3] + (f[3] - f[1]) for f in fresh):
+            move = 4.0 * (t - seen)  # a face moving up to 4 px/frame since it was seen
+            if not any(f[0] - (f[2] - f[0]) - move <= cx <= f[2] + (f[2] - f[0]) + move and
+                       f[1] - (f[3] - f[1]) - move <= cy <= f[3] + (f[3] - f[1]) + move for f in fresh):
                 out.append((seen, b))
         return out

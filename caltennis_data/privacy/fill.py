@@ -2,8 +2,9 @@
 
 Modes (``size`` = the larger side of the mask's bounding box, in the plane's pixels):
 
-* ``blur`` (default): average down to blocks of ``max(2, size/6)`` px, smooth back up
-  (bilinear), then a Gaussian with sigma = one block. What is left is a smooth blob of about
+* ``blur`` (default): average down to blocks of ``max(2, size/6)`` px, a Gaussian of sigma
+  one block at that coarse scale, then smooth (bicubic) upsampling (same result as a
+  full-resolution Gaussian of one block, at 1/block^2 of its cost). What is left is a smooth blob of about
   6 x 6 colour samples: no edges, no features. (A light box blur, deface's default, leaves
   enough for CenterFace to fire again at 0.26-0.46.)
 * ``pixelate``: blocks of ``max(3, size/5)`` px, each the mean of its pixels (a mosaic of
@@ -92,11 +93,45 @@ def _union(boxes, shape, scale: float) -> np.ndarray:
     return rasterize_masks(boxes, shape[0], shape[1], scale=scale)
 
 
+def _groups(boxes, scale: float, shape) -> list[tuple[tuple[int, int, int, int], list]]:
+    """Boxes (scaled to the plane) grouped so that no ellipse of one group touches another's:
+    ``((xa, ya, xb, yb) pixel region, member boxes)`` per group."""
+    h, w = shape
+    rects = []
+    for bx in boxes:
+        x1, y1, x2, y2 = (float(v) * scale for v in bx)
+        if x2 <= x1 or y2 <= y1:
+            continue
+        rects.append([x1, y1, x2, y2, [bx]])
+    merged = True
+    while merged and len(rects) > 1:  # merge boxes closer than 1 px (8-connected ellipses)
+        merged = False
+        out: list[list] = []
+        for r in rects:
+            for o in out:
+                if r[0] < o[2] + 1 and o[0] < r[2] + 1 and r[1] < o[3] + 1 and o[1] < r[3] + 1:
+                    o[0], o[1], o[2], o[3] = min(o[0], r[0]), min(o[1], r[1]), max(o[2], r[2]), max(o[3], r[3])
+                    o[4] += r[4]
+                    merged = True
+                    break
+            else:
+                out.append(r)
+        rects = out
+    groups = []
+    for x1, y1, x2, y2, members in rects:
+        xa, ya = max(0, int(np.floor(x1))), max(0, int(np.floor(y1)))
+        xb, yb = min(w, int(np.ceil(x2))), min(h, int(np.ceil(y2)))
+        if xb > xa and yb > ya:
+            groups.append(((xa, ya, xb, yb), members))
+    return groups
+
+
 def fill_plane(plane: np.ndarray, boxes, mode: str = "blur", *, scale: float = 1.0) -> np.ndarray:
     """Fill the union of the ellipses inscribed in ``boxes`` of one ``(H, W)`` uint8 plane, in place.
 
     Overlapping ellipses are filled together, one connected region at a time, so that no edge
-    between two fills is left inside the masked area.
+    between two fills is left inside the masked area. Work is local to each group of
+    overlapping boxes (no full-frame pass).
 
     Args:
         plane: The image plane (modified in place and returned).
@@ -106,46 +141,58 @@ def fill_plane(plane: np.ndarray, boxes, mode: str = "blur", *, scale: float = 1
     """
     import cv2
 
+    from caltennis_data.privacy.masks import rasterize_masks
+
     if mode not in FILL_MODES:
         raise ValueError(f"mode must be one of {FILL_MODES}, got {mode!r}")
     boxes = list(boxes)
     if not boxes:
         return plane
     h, w = plane.shape
-    union = _union(boxes, (h, w), scale)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(union.astype(np.uint8), connectivity=8)
-    for i in range(1, n):
-        x, y, bw, bh, _ = stats[i]
-        sy, sx = slice(y, y + bh), slice(x, x + bw)
-        inside = labels[sy, sx] == i
-        region = plane[sy, sx]
-        size = max(bh, bw)
-        if mode == "solid":
-            region[inside] = int(round(float(region[inside].mean())))
-            continue
-        b = block_size(mode, size)
-        if mode == "pixelate":
-            out = region.astype(np.float32)
-            for by in range(0, bh, b):
-                for bx in range(0, bw, b):
-                    blk = out[by:by + b, bx:bx + b]
-                    sel = inside[by:by + b, bx:bx + b]
-                    if sel.any():
-                        blk[sel] = blk[sel].mean()
-            out = cv2.GaussianBlur(out, (0, 0), b / 2.0)
-            filled = np.clip(np.round(out), 0, 255).astype(np.uint8)
-        else:  # blur: coarse average, smooth upsampling, Gaussian of one block
-            m = 2 * b  # margin so the Gaussian sees real surroundings, not a border
-            ya, yb = max(0, y - m), min(h, y + bh + m)
-            xa, xb = max(0, x - m), min(w, x + bw + m)
-            big = plane[ya:yb, xa:xb]
-            small = cv2.resize(big, (max(1, round(big.shape[1] / b)), max(1, round(big.shape[0] / b))),
-                               interpolation=cv2.INTER_AREA)
-            up = cv2.resize(small, (big.shape[1], big.shape[0]), interpolation=cv2.INTER_LINEAR)
-            up = cv2.GaussianBlur(up, (0, 0), float(b))
-            filled = up[y - ya:y - ya + bh, x - xa:x - xa + bw]
-        region[inside] = filled[inside]
+    for (gxa, gya, gxb, gyb), members in _groups(boxes, scale, (h, w)):
+        local = [(b[0] * scale - gxa, b[1] * scale - gya, b[2] * scale - gxa, b[3] * scale - gya) for b in members]
+        union = rasterize_masks(local, gyb - gya, gxb - gxa)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(union.astype(np.uint8), connectivity=8)
+        for i in range(1, n):
+            lx, ly, bw, bh, _ = stats[i]
+            x, y = gxa + lx, gya + ly
+            sy, sx = slice(y, y + bh), slice(x, x + bw)
+            inside = labels[ly:ly + bh, lx:lx + bw] == i
+            _fill_region(plane, sy, sx, inside, mode, x, y, bw, bh)
     return plane
+
+
+def _fill_region(plane, sy, sx, inside, mode, x, y, bw, bh) -> None:
+    import cv2
+
+    h, w = plane.shape
+    region = plane[sy, sx]
+    size = max(bh, bw)
+    if mode == "solid":
+        region[inside] = int(round(float(region[inside].mean())))
+        return
+    b = block_size(mode, size)
+    if mode == "pixelate":
+        out = region.astype(np.float32)
+        for by in range(0, bh, b):
+            for bx in range(0, bw, b):
+                blk = out[by:by + b, bx:bx + b]
+                sel = inside[by:by + b, bx:bx + b]
+                if sel.any():
+                    blk[sel] = blk[sel].mean()
+        out = cv2.GaussianBlur(out, (0, 0), b / 2.0)
+        filled = np.clip(np.round(out), 0, 255).astype(np.uint8)
+    else:  # blur: coarse average, Gaussian of one block at the coarse scale, smooth upsampling
+        m = 2 * b  # margin so the Gaussian sees real surroundings, not a border
+        ya, yb = max(0, y - m), min(h, y + bh + m)
+        xa, xb = max(0, x - m), min(w, x + bw + m)
+        big = plane[ya:yb, xa:xb]
+        small = cv2.resize(big, (max(1, round(big.shape[1] / b)), max(1, round(big.shape[0] / b))),
+                           interpolation=cv2.INTER_AREA)
+        small = cv2.GaussianBlur(small.astype(np.float32), (0, 0), 1.0)
+        up = cv2.resize(small, (big.shape[1], big.shape[0]), interpolation=cv2.INTER_CUBIC)
+        filled = np.clip(np.round(up), 0, 255).astype(np.uint8)[y - ya:y - ya + bh, x - xa:x - xa + bw]
+    region[inside] = filled[inside]
 
 
 def fill_rgb(image: np.ndarray, boxes, mode: str = "blur") -> np.ndarray:

@@ -7,16 +7,26 @@ by 0.1 face heights (hair, ears, forehead), and at least ``min_pad_px`` larger o
 check: ``(0.5/0.9)^2 + (0.6/1.0)^2 < 1``; deface uses 1.6x).
 
 **Temporal dilation**: a face detected at frame ``t`` is also masked on frames ``t-k .. t+k``
-(``k`` default 3), its ellipse grown by ``grow_per_frame`` face sizes per side per frame of
+(``k`` default 6 = two detection frames of the default schedule, so one detection frame that
+misses a face is covered), its ellipse grown by ``grow_per_frame`` face sizes per side per frame of
 distance (a player running 5 m/s at 20 m moves ~6 px/frame at 1080p / 60 fps). Frames masked
 only through dilation are logged with ``dilated_from`` = the frame of the detection.
+
+**Interpolation** between detection frames (the detector runs CenterFace on every
+``detect_every``-th frame only): a frame that was not a detection frame is also masked with
+each face box of the detection frames within ``dilate_frames`` before it linearly interpolated
+towards its match after it (nearest centre within ``max(2 face sizes, 10 px per frame)``; each
+face taken from the nearest detection frame that found it, so a detection frame that missed a
+face is bridged), grown like a dilated mask by the distance to the nearer detection frame; logged with ``pass`` ``"interp"`` and
+``dilated_from`` = the previous detection frame. Dilated masks of the neighbours that overlap an
+interpolated box (IoU > 0.2) are not added again.
 
 Mask log ``<output stem>.masks.jsonl``: line 1 is a header
 ``{"type": "caltennis.deface_masks", "schema_version": 1, "video": ..., "width", "height",
 "n_frames", "mode", "settings": {...}, "model_sha256"}``; then one line per mask
 ``{"frame": int, "pts": float seconds, "box": [x1, y1, x2, y2] (the ellipse's bounding box,
 frame pixels), "face_box": [...] (the detection), "score": float, "pass": "full"|"motion"|
-"track", "dilated_from": int | null}``.
+"track"|"interp", "dilated_from": int | null}``.
 """
 
 from __future__ import annotations
@@ -45,7 +55,7 @@ class MaskSettings:
     pad_h: float = 2.0
     shift_up: float = 0.1
     min_pad_px: float = 3.0
-    dilate_frames: int = 3
+    dilate_frames: int = 6
     grow_per_frame: float = 0.1
 
     def to_dict(self) -> dict:
@@ -109,10 +119,12 @@ def head_mask_box(face_box, width: int, height: int, settings: MaskSettings = Ma
 def dilate_detections(dets: dict[int, list[tuple[tuple, float, str]]], frame: int, pts: float,
                       width: int, height: int, n_frames: int | None,
                       settings: MaskSettings = MaskSettings()) -> list[MaskEntry]:
-    """All masks of ``frame``: its own detections plus those within ``±dilate_frames``.
+    """All masks of ``frame``: its own detections, interpolated ones, and those within ``±dilate_frames``.
 
     Args:
-        dets: frame index -> list of ``(face_box, score, pass)`` (frames ``frame ± k`` needed).
+        dets: detection frame index -> list of ``(face_box, score, pass)`` (frames ``frame ± k``
+            needed). Only frames on which the detector ran are keys (an empty list = ran, found
+            nothing); other frames are "between detection frames" and get interpolated masks.
         frame: The frame to build masks for.
         pts: Its presentation time (seconds), logged.
         width, height: Frame size.
@@ -122,6 +134,12 @@ def dilate_detections(dets: dict[int, list[tuple[tuple, float, str]]], frame: in
     out = [MaskEntry(frame, pts, head_mask_box(b, width, height, settings), tuple(float(v) for v in b),
                      float(s), p, None) for b, s, p in dets.get(frame, [])]
     faces = [m.face_box for m in out]
+    if frame not in dets:
+        for b, s, src, grow in _interpolated(dets, frame, settings.dilate_frames):
+            faces.append(b)
+            out.append(MaskEntry(frame, pts, head_mask_box(b, width, height, settings,
+                                                           grow=settings.grow_per_frame * grow),
+                                 b, s, "interp", src))
     for dt in range(1, settings.dilate_frames + 1):
         for src in (frame - dt, frame + dt):
             for b, s, p in dets.get(src, []):
@@ -130,6 +148,53 @@ def dilate_detections(dets: dict[int, list[tuple[tuple, float, str]]], frame: in
                 box = head_mask_box(b, width, height, settings, grow=settings.grow_per_frame * dt)
                 faces.append(tuple(float(v) for v in b))
                 out.append(MaskEntry(frame, pts, box, tuple(float(v) for v in b), float(s), p, src))
+    return out
+
+
+def _nearest_faces(dets, frames) -> list[tuple[tuple, float, int]]:
+    """One box per face over ``frames`` (nearest first): a box of a farther frame whose centre
+    lies within one face size of a nearer frame's box is the same face and is left out."""
+    out: list[tuple[tuple, float, int]] = []
+    for f in frames:
+        fresh = []
+        for b, s, _ in dets.get(f, []):
+            box = tuple(float(v) for v in b)
+            c = ((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
+            size = max(box[2] - box[0], box[3] - box[1])
+            if not any(abs((o[0] + o[2]) / 2 - c[0]) < size + 4.0 * abs(f - of) and
+                       abs((o[1] + o[3]) / 2 - c[1]) < size + 4.0 * abs(f - of) for o, _, of in out):
+                fresh.append((box, float(s), f))
+        out += fresh
+    return out
+
+
+def _interpolated(dets, frame: int, k: int) -> list[tuple[tuple, float, int, float]]:
+    """Face boxes of the detection frames within ``k`` before and after ``frame``, matched per
+    face (nearest centre) and interpolated to it: (box, score, from frame, grow frames).
+
+    Each face is taken from the nearest detection frame that found it, so one detection frame
+    that missed a face is bridged by the ones around it."""
+    before = _nearest_faces(dets, [f for f in range(frame - 1, frame - k - 1, -1) if f in dets])
+    after = _nearest_faces(dets, [f for f in range(frame + 1, frame + k + 1) if f in dets])
+    out = []
+    used: set[int] = set()
+    for a, s, fa in before:
+        size = max(a[2] - a[0], a[3] - a[1])
+        ca = ((a[0] + a[2]) / 2, (a[1] + a[3]) / 2)
+        best, best_d = None, None
+        for j, (c, _, fb) in enumerate(after):
+            if j in used:
+                continue
+            d = float(np.hypot((c[0] + c[2]) / 2 - ca[0], (c[1] + c[3]) / 2 - ca[1]))
+            if d <= max(2.0 * size, 10.0 * (fb - fa)) and (best_d is None or d < best_d):
+                best, best_d = j, d
+        if best is None:
+            continue  # appears/disappears: the dilated masks of the neighbours cover it
+        used.add(best)
+        c, _, fb = after[best]
+        u = (frame - fa) / (fb - fa)
+        out.append((tuple(round(a[i] + u * (c[i] - a[i]), 2) for i in range(4)), s, fa,
+                    float(min(frame - fa, fb - frame))))
     return out
 
 

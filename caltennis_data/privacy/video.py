@@ -119,7 +119,7 @@ def _container_format(path: Path) -> str:
     return "mov" if path.suffix.lower() == ".mov" else "mp4"
 
 
-def deface_video(input_path, output_path, *, threshold: float = 0.2, mode: str = "blur",
+def deface_video(input_path, output_path, *, threshold: float = 0.15, mode: str = "blur",
                  detector: DetectorSettings | None = None, masks: MaskSettings | None = None,
                  crf: int = ENCODE_CRF, preset: str = "medium", model_path=None,
                  backend: str = "auto", num_threads: int | None = 1, progress: bool = False) -> DefaceResult:
@@ -163,6 +163,9 @@ def deface_video(input_path, output_path, *, threshold: float = 0.2, mode: str =
         raise UsageError(f"output {dst} is the input video: originals are never overwritten; choose another path")
     det_settings = DetectorSettings.from_dict({**(detector or DetectorSettings()).to_dict(), "threshold": threshold})
     mask_settings = masks or MaskSettings()
+    if mask_settings.dilate_frames < det_settings.detect_every:
+        raise UsageError(f"masks.dilate_frames ({mask_settings.dilate_frames}) must be >= detector.detect_every "
+                         f"({det_settings.detect_every}): frames between detection frames need both neighbours")
     probe = probe_video(src)
     try:
         qt = read_quicktime_metadata(src) if src.suffix.lower() in VIDEO_SUFFIXES else None
@@ -257,12 +260,15 @@ def deface_video(input_path, output_path, *, threshold: float = 0.2, mode: str =
                         yuv = frame.to_ndarray()
                         if yuv.shape != (height * 3 // 2, width):  # padded line sizes
                             yuv = frame.reformat(format="yuv420p").to_ndarray()
-                        rgb = frame.to_ndarray(format="rgb24")
-                        fd = detector_obj(rgb)
-                        cost_total += sum(fd.cost_px.values())
-                        dets[index] = [(tuple(float(v) for v in b), float(s), p)
-                                       for b, s, p in zip(fd.boxes, fd.scores, fd.passes)]
-                        n_det += len(fd)
+                        last = bool(probe.frame_count) and index == probe.frame_count - 1
+                        if last or detector_obj.is_detection_frame():
+                            fd = detector_obj(frame.to_ndarray(format="rgb24"), yuv[:height], force=last)
+                            cost_total += sum(fd.cost_px.values())
+                            dets[index] = [(tuple(float(v) for v in b), float(s), p)
+                                           for b, s, p in zip(fd.boxes, fd.scores, fd.passes)]
+                            n_det += len(fd)
+                        else:  # between detection frames: masks come from interpolation/dilation
+                            detector_obj.skip(np.ascontiguousarray(yuv[:height]))
                         pts_ticks = frame.pts if frame.pts is not None else index
                         buf.append((index, pts_ticks, float(pts_ticks * tb), np.ascontiguousarray(yuv)))
                         index += 1
