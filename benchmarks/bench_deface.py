@@ -1,29 +1,34 @@
-"""Benchmark: small-face recall, false-positive mask area and speed of our schedule vs deface.
+"""Benchmark: small-face recall, false-positive mask area and speed of our schedule vs deface itself.
 
-Run: ``python benchmarks/bench_deface.py [--frames 30] [--out benchmarks/results/privacy.md]``
+Run: ``python benchmarks/bench_deface.py [--frames 60] [--out benchmarks/results/privacy.md]``
+(needs ``pip install imageio-ffmpeg`` besides the ``--no-deps`` deface wheel: ``deface.deface``
+imports it at module level; it is a benchmark-only requirement, the package never imports deface).
 
-Set: 1920x1080 synthetic frames (``caltennis_data.testing.privacy``): real faces from
+Sets: 1920x1080 synthetic frames (``caltennis_data.testing.privacy``): real faces from
 scikit-image (astronaut + LFW crops) pasted as heads of moving "players" at known face heights
-10-64 px, softened like optics do (sigma 0.8 px) with sensor noise. Truth boxes are known.
+10-50 px, softened (sigma 1.2 px) and JPEG-70 compressed. Truth boxes are known. Two sets: a
+dense stress set (12 players) and a tennis-like court (4 players: two far, two near).
 
-Methods, all through the same CenterFace runner (onnxruntime CPU, same threads):
+Methods, in the same run on the same frames:
 
-* ``ours``: :class:`caltennis_data.privacy.detect.SmallFaceDetector` (full 2x pass every 30
-  frames + motion/track crops up to 3x) with our masks (1.8x/2.0x head ellipse, +-3 frames
-  temporal dilation), on every frame in order (it is stateful).
-* ``deface default``: emulation of ``deface`` 1.5.0's CLI defaults -- whole frame at native
-  resolution, threshold 0.2, NMS 0.3, mask = ellipse in the box scaled by 1.6 (``mask_scale``
-  1.3), no temporal smoothing. (Difference: deface stretches 1080 -> 1088 rows; we pad.)
-* ``deface --scale 2x`` / ``3x``: the same at 3840x2160 / 5760x3240 input.
+* ``ours``: :class:`caltennis_data.privacy.detect.SmallFaceDetector` exactly as ``deface_video``
+  drives it (CenterFace on every 3rd frame and the last one, luma-only background update in
+  between), masks from :func:`caltennis_data.privacy.masks.dilate_detections` with the same
+  look-ahead, and the blur fill; our CenterFace runner on onnxruntime, ``--threads`` threads.
+* ``deface``: **deface 1.5.0 itself**: ``deface.centerface.CenterFace`` with its default backend
+  (``auto``: onnxruntime only if the ``onnx`` package imports, else OpenCV DNN) and
+  ``deface.deface.anonymize_frame`` per frame with the CLI defaults (threshold 0.2, mask scale
+  1.3, blur, ellipse); ``--scale WxH`` = ``in_shape``. Stateless per frame, so it runs on every
+  ``--deface-every``-th frame.
 
-deface's per-frame methods are stateless, so they run on every 3rd frame only (same frames for
-all of them); recall and frames/s are per processed frame. A face counts as found when >= 90 %
-of its truth box lies inside the masks of that frame. False-positive mask area = mask pixels not
-within 2x of any truth face box, as a fraction of the frame.
+A face counts as found when >= 90 % of its truth box lies inside that frame's mask ellipses; ours
+is scored on every frame. False-positive mask area = mask pixels not within one face size of any
+truth face box, as a fraction of the frame. "Deface at equal recall" = the cheapest scale run
+whose recall is >= ours in every >= 16 px bin (the issue's target), and in all bins.
 
 Also measured: output fidelity of ``deface_video`` on a 960x540 VFR clip with AAC audio (PSNR
-outside masks vs the original decode, frame count, PTS, audio), and sharpness-drop ratios per
-fill mode from ``verify_anonymization``.
+outside masks vs the original decode, frame count, PTS, audio) and sharpness ratios per fill
+mode from ``verify_anonymization``; recall of ``deface_video`` on a synthetic session's faces.
 """
 
 from __future__ import annotations

@@ -196,3 +196,62 @@ def test_schedule_full_then_track_for_static_and_motion_for_moving(models):
     # cost on in-between frames is a fraction of a 2x full pass
     full_cost = 352 * 224 * 4
     assert max(sum(d.cost_px.values()) for d in seen[1:6]) < 0.8 * full_cost
+
+
+def test_interpolation_covers_frames_between_detections_and_bridges_a_miss():
+    from caltennis_data.testing.privacy import box_coverage
+
+    def truth(t):  # a 10 px face moving 10 px/frame to the right (fast far player)
+        return (100.0 + 10 * t, 200.0, 110.0 + 10 * t, 212.0)
+
+    s = MaskSettings()  # +-6 frames: two detection frames of the default schedule (every 3rd)
+    # the detector ran on frames 0, 3, 6, 9, 12 and missed the face on frame 3
+    dets = {0: [(truth(0), 0.5, "motion")], 3: [], 6: [(truth(6), 0.5, "motion")], 9: [(truth(9), 0.5, "motion")],
+            12: [(truth(12), 0.5, "motion")]}
+    for t in range(0, 13):
+        ms = dilate_detections(dets, t, t / 60, 640, 360, None, s)
+        cov = box_coverage(truth(t), rasterize_masks([m.box for m in ms], 360, 640))
+        assert cov == 1.0, (t, cov, ms)
+        if t % 3:
+            assert any(m.pass_name == "interp" for m in ms), t
+    # the scenario is not trivial: dilation alone (no face after frame 0) leaves frame 3 uncovered
+    only_first = {0: dets[0], 3: []}
+    ms = dilate_detections(only_first, 3, 0.05, 640, 360, None, s)
+    assert box_coverage(truth(3), rasterize_masks([m.box for m in ms], 360, 640)) < 0.5
+    # two faces crossing paths are each matched to their own continuation
+    a0, a6 = (100.0, 50.0, 110.0, 62.0), (160.0, 50.0, 170.0, 62.0)
+    b0, b6 = (300.0, 50.0, 310.0, 62.0), (240.0, 50.0, 250.0, 62.0)
+    two = {0: [(a0, 0.5, "motion"), (b0, 0.5, "motion")], 6: [(b6, 0.5, "motion"), (a6, 0.5, "motion")]}
+    interp = sorted(m.face_box for m in dilate_detections(two, 3, 0.05, 640, 360, None, s) if m.pass_name == "interp")
+    assert interp == [(130.0, 50.0, 140.0, 62.0), (270.0, 50.0, 280.0, 62.0)]
+
+
+def test_detector_runs_centerface_on_every_third_frame_only(models):
+    from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
+
+    sc = render_face_scene(256, 160, 7, [FaceSpec(20, 100, 60, 2, 0, 3)], seed=4)
+    det = SmallFaceDetector(DetectorSettings(detect_every=3, full_every=6), models["onnxruntime"])
+    ran = []
+    for t, f in enumerate(sc.frames):
+        assert det.is_detection_frame() == (t % 3 == 0)
+        d = det(f)
+        ran.append(d.ran)
+        if not d.ran:
+            assert len(d) == 0 and not d.cost_px
+    assert ran == [True, False, False, True, False, False, True]
+    with pytest.raises(ValueError, match="detection frame"):
+        SmallFaceDetector(DetectorSettings(), models["onnxruntime"]).skip(sc.frames[0][:, :, 0])
+    with pytest.raises(ValueError, match="multiple"):
+        DetectorSettings(detect_every=3, full_every=10)
+
+
+def test_obscured_check_tolerates_encoding_noise_not_detail():
+    from caltennis_data.privacy.fill import RESIDUAL_FLOOR, is_obscured
+
+    for mode in ("blur", "pixelate", "solid"):
+        # plain background under a dilated mask: tiny residual, whatever the ratio
+        assert is_obscured(6.6, 0.6 * 6.6, mode)
+        # a face (variance 500) smoothed to a tenth: obscured; a light blur keeping 30 %: not
+        assert is_obscured(500.0, 0.1 * 500.0, mode)
+        assert not is_obscured(1000.0, 300.0, mode)
+        assert not is_obscured(500.0, RESIDUAL_FLOOR[mode] + 0.2 * 500.0, mode)

@@ -141,6 +141,27 @@ def test_verify_catches_missed_face_and_unobscured_mask(case, tmp_path):
         require_verified(fake)
 
 
+def test_verify_catches_a_weakly_blurred_mask(case, tmp_path, monkeypatch):
+    import cv2
+
+    from caltennis_data.privacy import video
+
+    def weak_fill(yuv, width, height, boxes, mode="blur"):  # a light 3x3 box blur, luma only
+        y = yuv[:height]
+        r = rasterize_masks(boxes, height, width)
+        y[r] = cv2.blur(y, (3, 3))[r]
+        return yuv
+
+    monkeypatch.setattr(video, "fill_yuv420", weak_fill)
+    weak = tmp_path / "weak.mov"
+    deface_video(case["src"], weak)
+    r = verify_anonymization(case["src"], weak, frame_step=9)
+    assert not r.passed
+    codes = {f.code for f in r.errors}
+    assert codes == {"MASK_NOT_OBSCURED"}, codes  # every face is inside a logged mask, just not hidden
+    assert r.counts["masks_not_obscured"] >= 0.3 * r.counts["masks_checked"]
+
+
 def test_interrupted_runs_leave_no_output_and_original_intact(case, tmp_path):
     src = case["src"]
     out = tmp_path / "killed" / "W_01.mov"

@@ -13,11 +13,12 @@ distance (a player running 5 m/s at 20 m moves ~6 px/frame at 1080p / 60 fps). F
 only through dilation are logged with ``dilated_from`` = the frame of the detection.
 
 **Interpolation** between detection frames (the detector runs CenterFace on every
-``detect_every``-th frame only): a frame that was not a detection frame is also masked with
+``detect_every``-th frame only): every frame is also masked with
 each face box of the detection frames within ``dilate_frames`` before it linearly interpolated
 towards its match after it (nearest centre within ``max(2 face sizes, 10 px per frame)``; each
 face taken from the nearest detection frame that found it, so a detection frame that missed a
-face is bridged), grown like a dilated mask by the distance to the nearer detection frame; logged with ``pass`` ``"interp"`` and
+face is bridged, also on that frame itself), grown like a dilated mask by the distance to the
+nearer detection frame (boxes overlapping the frame's own detections, IoU > 0.2, are left out); logged with ``pass`` ``"interp"`` and
 ``dilated_from`` = the previous detection frame. Dilated masks of the neighbours that overlap an
 interpolated box (IoU > 0.2) are not added again.
 
@@ -124,7 +125,7 @@ def dilate_detections(dets: dict[int, list[tuple[tuple, float, str]]], frame: in
     Args:
         dets: detection frame index -> list of ``(face_box, score, pass)`` (frames ``frame ± k``
             needed). Only frames on which the detector ran are keys (an empty list = ran, found
-            nothing); other frames are "between detection frames" and get interpolated masks.
+            nothing); interpolation uses the detection frames around ``frame``.
         frame: The frame to build masks for.
         pts: Its presentation time (seconds), logged.
         width, height: Frame size.
@@ -134,12 +135,13 @@ def dilate_detections(dets: dict[int, list[tuple[tuple, float, str]]], frame: in
     out = [MaskEntry(frame, pts, head_mask_box(b, width, height, settings), tuple(float(v) for v in b),
                      float(s), p, None) for b, s, p in dets.get(frame, [])]
     faces = [m.face_box for m in out]
-    if frame not in dets:
-        for b, s, src, grow in _interpolated(dets, frame, settings.dilate_frames):
-            faces.append(b)
-            out.append(MaskEntry(frame, pts, head_mask_box(b, width, height, settings,
-                                                           grow=settings.grow_per_frame * grow),
-                                 b, s, "interp", src))
+    for b, s, src, grow in _interpolated(dets, frame, settings.dilate_frames):
+        if any(_iou(f, b) > 0.2 for f in faces):
+            continue  # detected on this frame itself
+        faces.append(b)
+        out.append(MaskEntry(frame, pts, head_mask_box(b, width, height, settings,
+                                                       grow=settings.grow_per_frame * grow),
+                             b, s, "interp", src))
     for dt in range(1, settings.dilate_frames + 1):
         for src in (frame - dt, frame + dt):
             for b, s, p in dets.get(src, []):
