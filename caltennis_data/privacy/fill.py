@@ -26,21 +26,25 @@ Laplacian of the output luma must be at most ``max(factor * original, floor)``:
 
 * **relative factor 0.1** (every mode): measured on pasted faces of 10-120 px after x264
   CRF 16 (``benchmarks/bench_deface.py``) blur <= 0.03, pixelate <= 0.045, solid <= 0.05; on
-  the 1080p demo session's masks of real detections (original variance 117-3300) <= 0.066
-  (blur), 0.084 (pixelate), 0.015 (solid). A light 3x3 box blur gives up to 0.35.
+  the 1080p demo session's masks with original variance >= 100 (real faces: median 4100)
+  <= 0.142 (blur: the one small face below, which the floor admits), 0.080 (pixelate), 0.045
+  (solid). A light 3x3 box blur gives up to 0.36.
 * **absolute floor** (per mode): what x264 CRF 16 leaves inside a *correctly* filled mask
-  (block ringing from sharp edges just outside the mask, smooth fill gradients). Without it the
-  ratio is ill-conditioned where the original has almost nothing to remove: temporally dilated
-  masks over plain court/background (original variance 5-35) gave ratios 0.10-0.62 on the
-  demo session and were flagged although they were filled like all others (the former
-  ``MASK_NOT_OBSCURED`` failures). Measured residual on the demo session (2 cameras x 90
-  frames, 356 masks, interior eroded by 2 px): blur max 12.4 (p99 10.8), solid max 11.3
-  (p99 8.8), pixelate max 41.3 (p99 27.8): floors 20 / 20 / 50. The lowest original variance of
-  a mask around a real detection was 117, so the floor relaxes the relative bound to at most
-  ~0.17 (blur/solid) for the flattest real faces. A light 3x3 box blur (what the check exists
-  to catch) is flagged on 0.61 of the real-face masks with the floor of 20 vs 0.63 without it
-  (E_03, 54 detection masks: one more passes); the others are small faces that a 3x3 blur
-  already smooths below 0.1 of the original (this Laplacian measures the finest detail only).
+  (block ringing from sharp edges just outside the mask, such as a racket or a shirt edge; smooth
+  fill gradients). Without it the ratio is ill-conditioned where the original has little to
+  remove: temporally dilated masks over plain court (original variance 5-35) gave ratios
+  0.10-0.62 on the demo session and were flagged although filled like all others (the former
+  ``MASK_NOT_OBSCURED`` failures); a small real face (original 156) after a correct blur read 2.5
+  before encoding and 22.1 after. Measured on the 4-camera 1080p demo session (3 s, seed 0,
+  1697 masks with original >= 4, interior eroded by 2 px, each mode encoded like
+  ``deface_video``): residual over the masks where the ratio alone would fail (ratio > 0.1):
+  blur 62 masks, max 22.1; pixelate 55, max 5.3; solid 3, max 2.9; over all masks: blur max
+  61.5 (p99.9 29.8), pixelate max 208 (p99.9 76), solid max 16.0 (earlier 2-camera sample:
+  pixelate up to 41 at low ratios). Floors: **blur 30, pixelate 50, solid 20**. The lowest
+  original variance of a mask around a real detection was 60, so for the flattest real faces
+  the floor relaxes the bound to at most ~0.5 (blur); in the same session a light 3x3 box blur
+  (what the check exists to catch) is still flagged on 502 of 1697 masks at these floors (616
+  at 20, 301 at 50), so its video fails verification (tested).
 """
 
 from __future__ import annotations
@@ -54,8 +58,8 @@ FILL_MODES = ("blur", "pixelate", "solid")
 #: Maximum (sharpness inside the mask after) / (before) per mode; see the module docstring.
 SHARPNESS_FACTOR: dict[str, float] = {"blur": 0.1, "pixelate": 0.1, "solid": 0.1}
 #: Residual Laplacian variance inside a mask that x264 CRF 16 leaves after a correct fill
-#: (measured maxima 12.4 / 41.3 / 11.3 on the demo session, see the module docstring).
-RESIDUAL_FLOOR: dict[str, float] = {"blur": 20.0, "pixelate": 50.0, "solid": 20.0}
+#: (measured on the demo session, see the module docstring).
+RESIDUAL_FLOOR: dict[str, float] = {"blur": 30.0, "pixelate": 50.0, "solid": 20.0}
 #: The measured interior: the mask eroded by this many pixels (x264 ringing from the mask edge).
 MASK_ERODE_PX = 2
 #: Below this Laplacian variance the original has nothing to obscure (flat area): not checked.
