@@ -22,7 +22,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--threshold", type=float, default=None,
                    help="CenterFace threshold (default 0.15 to anonymize, 0.2 for the --verify pass)")
     p.add_argument("--mode", choices=("blur", "solid", "pixelate"), default="blur", help="fill mode (default blur)")
-    p.add_argument("--workers", type=int, default=2, help="videos processed in parallel for a folder (default 2)")
+    p.add_argument("--workers", type=int, default=2, help="videos processed (or verified) in parallel for a folder (default 2)")
     p.add_argument("--crf", type=int, default=None, help="x264 CRF of the output (default 16)")
     p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 60)")
     p.add_argument("--detect-every", type=int, default=None,
@@ -46,7 +46,8 @@ def _run(args: argparse.Namespace) -> int:
         if Path(args.input).is_dir():
             if args.mask_log:
                 raise UsageError("--mask-log applies to one video, not to a folder")
-            results = verify_recording(args.input, args.output, **kw)
+            results = verify_recording(args.input, args.output, workers=args.workers,
+                                       **(dict(kw, num_threads=1) if args.workers > 1 else kw))
         else:
             results = [verify_anonymization(args.input, args.output, args.mask_log, **kw)]
         if args.json:
