@@ -68,6 +68,18 @@ def test_backends_agree_and_find_the_astronaut(models):
     np.testing.assert_allclose(found["onnxruntime"].scores, found["opencv"].scores, atol=1e-3)
 
 
+def test_backends_agree_when_the_input_size_changes(models):
+    import skimage.data as sd
+
+    img = sd.astronaut()
+    crops = [img, np.ascontiguousarray(img[20:276, 100:356]), img]  # 512, 256, 512 again
+    for crop in crops:
+        a = models["onnxruntime"].detect(crop, 0.3)
+        b = models["opencv"].detect(crop, 0.3)
+        assert len(a) == len(b) == 1, (crop.shape, len(a), len(b))
+        np.testing.assert_allclose(a.boxes, b.boxes, atol=0.5)
+
+
 def test_scale_maps_boxes_back(models):
     import skimage.data as sd
 

@@ -20,8 +20,8 @@ Facts about the model used here (CenterFace, Xu et al. 2019, arXiv 1911.03599; t
 The model file declares a fixed ``10x3x32x32`` input. OpenCV DNN reshapes on the fly; for
 onnxruntime we rewrite the declared input/output dimensions to symbolic ones in memory
 (a few lines of protobuf wire-format editing, :func:`_make_dims_symbolic`), so no ``onnx``
-package is needed. :func:`benchmark_backends` measures both; ``backend="auto"`` picks the one
-that was faster on this machine class (see ``benchmarks/results/privacy.md``).
+package is needed. ``backend="auto"`` picks onnxruntime, the faster and (with changing crop
+sizes) the only correct one on this machine class (see ``docs/privacy.md``).
 """
 
 from __future__ import annotations
@@ -299,8 +299,12 @@ class CenterFace:
     Args:
         model_path: ``centerface.onnx``; default :func:`find_centerface_model`.
         backend: ``"onnxruntime"``, ``"opencv"`` or ``"auto"`` (onnxruntime when it imports,
-            else OpenCV DNN: onnxruntime 1.32 measured 1.2-1.3x faster than OpenCV 4.14 DNN on
-            one thread, 256 px tiles and 1080p alike; both give the same detections, see tests).
+            else OpenCV DNN). onnxruntime 1.32 measured 1.1-1.3x faster than OpenCV 4.14 DNN on
+            one thread (256/512 px crops and 1080p). Both give the same detections on the first
+            input size a net sees, but OpenCV 4.14 DNN gives different, spurious boxes once the
+            input size changes (see ``docs/privacy.md``), so the OpenCV backend re-reads the net
+            for every new input size (correct, but slow with the detector's varying crops:
+            prefer onnxruntime).
         num_threads: Intra-op threads (default 1: parallelism comes from one process per
             video; set higher for a single video).
 
@@ -341,10 +345,17 @@ class CenterFace:
         else:
             import cv2
 
-            self._net = cv2.dnn.readNetFromONNX(str(self.model_path))
-            self._net.setPreferableBackend(cv2.dnn.DNN_BACKEND_OPENCV)
-            self._net.setPreferableTarget(cv2.dnn.DNN_TARGET_CPU)
+            self._net_shape = None
+            self._net = self._read_net()
             self._outputs = list(self._net.getUnconnectedOutLayersNames())
+
+    def _read_net(self):
+        import cv2
+
+        net = cv2.dnn.readNetFromONNX(str(self.model_path))
+        net.setPreferableBackend(cv2.dnn.DNN_BACKEND_OPENCV)
+        net.setPreferableTarget(cv2.dnn.DNN_TARGET_CPU)
+        return net
 
     def _forward(self, blob: np.ndarray) -> list[np.ndarray]:
         with self._lock:
@@ -354,6 +365,11 @@ class CenterFace:
 
             if self.num_threads:
                 cv2.setNumThreads(self.num_threads)
+            if self._net_shape is not None and self._net_shape != blob.shape:
+                # OpenCV 4.14 DNN returns wrong maps for a new input size on a net that already
+                # ran another one (measured: 103 boxes instead of 1): one net per size
+                self._net = self._read_net()
+            self._net_shape = blob.shape
             self._net.setInput(blob)
             return list(self._net.forward(self._outputs))
 

@@ -91,12 +91,6 @@ def _ellipse(box, shape, scale: float = 1.0):
     return (slice(ya, yb), slice(xa, xb)), inside
 
 
-def _union(boxes, shape, scale: float) -> np.ndarray:
-    from caltennis_data.privacy.masks import rasterize_masks
-
-    return rasterize_masks(boxes, shape[0], shape[1], scale=scale)
-
-
 def _groups(boxes, scale: float, shape) -> list[tuple[tuple[int, int, int, int], list]]:
     """Boxes (scaled to the plane) grouped so that no ellipse of one group touches another's:
     ``((xa, ya, xb, yb) pixel region, member boxes)`` per group."""
