@@ -117,6 +117,7 @@ def test_head_ellipse_contains_face_box():
         inner = r[int(face[1]):int(face[3]), int(face[0]):int(face[2])]
         assert inner.all(), (fw, fh)
         assert box[1] < face[1] - 0.2 * fh  # padded above (hair)
+        assert box[2] - box[0] >= 24 and box[3] - box[1] >= 24  # never below a macroblock-safe size
 
 
 def test_temporal_dilation_and_log_roundtrip(tmp_path):

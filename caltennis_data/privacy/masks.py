@@ -3,7 +3,10 @@
 A face box from the detector covers forehead to chin. The mask is an **ellipse** inscribed in
 the box widened to ``pad_w`` (1.8x) and heightened to ``pad_h`` (2.0x) around a centre moved up
 by 0.1 face heights (hair, ears, forehead), and at least ``min_pad_px`` larger on each side
-(sub-pixel and motion slack for 10 px faces). The ellipse contains the whole face box (corner
+(sub-pixel and motion slack for 10 px faces), and at least ``min_size_px`` (24 px) wide and
+tall: masks smaller than an H.264 macroblock are not kept smooth by x264 CRF 16 when a strong edge
+(an arm, a racket) crosses them (measured on the 10 s demo session: 11-15 px masks read 0.13-0.46
+of the original's sharpness after encoding although 0.014-0.024 before; at 24 px: <= 0.006). The ellipse contains the whole face box (corner
 check: ``(0.5/0.9)^2 + (0.6/1.0)^2 < 1``; deface uses 1.6x).
 
 **Temporal dilation**: a face detected at frame ``t`` is also masked on frames ``t-k .. t+k``
@@ -56,6 +59,7 @@ class MaskSettings:
     pad_h: float = 2.0
     shift_up: float = 0.1
     min_pad_px: float = 3.0
+    min_size_px: float = 24.0
     dilate_frames: int = 6
     grow_per_frame: float = 0.1
 
@@ -105,14 +109,14 @@ def head_mask_box(face_box, width: int, height: int, settings: MaskSettings = Ma
         grow: Extra growth in face sizes per side (temporal dilation).
 
     >>> head_mask_box((100, 100, 110, 112), 1920, 1080)
-    (96.0, 92.8, 114.0, 116.8)
+    (93.0, 92.8, 117.0, 116.8)
     """
     x1, y1, x2, y2 = (float(v) for v in face_box)
     fw, fh = x2 - x1, y2 - y1
     size = max(fw, fh)
     cx, cy = (x1 + x2) / 2, (y1 + y2) / 2 - settings.shift_up * fh
-    hw = max(settings.pad_w * fw / 2, fw / 2 + settings.min_pad_px) + grow * size
-    hh = max(settings.pad_h * fh / 2, fh / 2 + settings.min_pad_px) + grow * size
+    hw = max(settings.pad_w * fw / 2, fw / 2 + settings.min_pad_px, settings.min_size_px / 2) + grow * size
+    hh = max(settings.pad_h * fh / 2, fh / 2 + settings.min_pad_px, settings.min_size_px / 2) + grow * size
     return (round(max(0.0, cx - hw), 2), round(max(0.0, cy - hh), 2),
             round(min(float(width), cx + hw), 2), round(min(float(height), cy + hh), 2))
 
