@@ -206,3 +206,32 @@ def test_detected_line_ends_lie_on_their_pixels(cid, surface):
         for p in (ln.p0, ln.p1):
             x, y = np.clip(np.round(p).astype(int), 0, [W - 1, H - 1])
             assert dt[y, x] <= 6.0, (ln.p0, ln.p1, ln.support)  # within the fitting band (3 x 2 px)
+
+
+
+
+def test_lines_seen_through_the_net_mesh_are_found(tmp_path):
+    """A grass side camera sees the far service line through the net (a short synthesized session,
+    its video as calibration reads it): the dark cords cut the grass into bright cells, the net
+    region is dense and the density filter dropped it all. The mesh closing finds the
+    line behind the net to 1 px; without it, it was missed (~28 px off). ~12 s."""
+    from caltennis_data.geometry.camera import load_camera
+    from caltennis_data.synth import synthesize_session
+
+    rec = tmp_path / "s"
+    synthesize_session(rec, cameras=2, seconds=0.25, size=(1920, 1080), surface="grass", seed=27,
+                       truth_dir=tmp_path / "truth", progress=False)
+    cam = load_camera(tmp_path / "truth" / "cameras" / "X1.json")
+    from caltennis_data.calibration.background import read_spread_frames
+
+    bg = median_background(read_spread_frames(rec / "X1.mov", 5)[0])
+    pts = COURT.line("far_service_line").sample(0.1)
+    vis = cam.sees(pts, margin=2) & behind_net(cam.centre, pts)
+    uv = cam.project(pts[vis])
+    assert np.linalg.norm(uv[-1] - uv[0]) >= 90  # a long piece of it is behind the net
+
+    def off(ev):
+        return min(np.abs(ln.distance(uv)).max() for ln in ev.lines)
+
+    assert off(detect_lines(bg, mesh_close_px="auto")) < 1.0
+    assert off(detect_lines(bg)) > 5.0

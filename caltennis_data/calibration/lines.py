@@ -11,6 +11,9 @@ fences stay out. This follows the idea of Farin et al.,
 "Robust camera calibration for sport videos using court models" (SPIE 2004): a line pixel is
 brighter than its neighbours at a distance tau on both sides.
 
+Far lines seen through the net mesh (side cameras) are found by a second top-hat after a grey
+closing that fills the mesh cords, in the large dense region the density test drops.
+
 Lines: probabilistic Hough segments on the cleaned mask are grouped into lines (same direction,
 collinear within a few pixels) and each line is refitted by weighted total least squares to the
 line pixels in a band around it.
@@ -151,7 +154,8 @@ def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
 
 def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None,
                  max_lines: int = 60, max_texture: float | None = None,
-                 noise_factor: float = 4.0, max_density: float | None = 0.3) -> LineEvidence:
+                 noise_factor: float = 4.0, max_density: float | None = 0.3,
+                 mesh_close_px: int | None | str = None) -> LineEvidence:
     """Line pixels and straight lines of an RGB image (H, W, 3) uint8 (the median background).
 
     Args:
@@ -162,6 +166,11 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
             line pixels (the net mesh, foliage); None: keep all.
         kernel_px: Top-hat square side (default: width / 80, about 2.5x the widest line).
         max_lines: Keep at most this many lines (strongest first).
+        mesh_close_px: Grey-closing square (px) that fills the net's mesh threads, for a second
+            top-hat in the region the density test drops (far lines seen through the net); "auto":
+            width / 384 (5 px at 1920), odd, at least 3; None (default): off. Calibration uses it
+            only when the plain detection fails (see ``calibrate_image``): on cameras that
+            calibrate without it, the extra pixels cost accuracy (benchmark, grass).
         max_texture: If given, drop line pixels where the line-free background's local standard
             deviation (grey levels, window width / 40) exceeds it (trees, fences). Off by default:
             it also removes lines on the court's own edge against the surround.
@@ -180,7 +189,36 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
         # painted lines, even where they cross, only a thin strip of it.
         k = _odd(W / 40)
         density = cv2.blur(mask.astype(np.float32), (k, k))
-        mask &= density < max_density
+        dense = density >= max_density
+        mask &= ~dense
+        if mesh_close_px == "auto":
+            mesh_close_px = _odd(W / 384)  # 5 px at 1920: fills dark cords up to 4 px wide
+        if mesh_close_px and dense.any():
+            # Far lines seen *through the net*: the dark mesh cords cut the grass into small
+            # bright cells that all pass the top-hat, so the whole net region is dense and dropped.
+            # A grey closing thinner than a mesh cell fills the cords (white paint stays). The mesh
+            # is where that closing lifts many pixels (>= 25 % of a window by > 4 grey levels);
+            # dense grass texture, fences and line junctions are barely changed by it. There, and
+            # only in dense regions of at least 1 % of the image, the top-hat of the closed image
+            # is thresholded again, no lower than the first pass, with the same density test.
+            w0 = cv2.GaussianBlur(whiteness(image), (3, 3), 0.7)
+            wc = cv2.morphologyEx(w0, cv2.MORPH_CLOSE,
+                                  cv2.getStructuringElement(cv2.MORPH_RECT, (mesh_close_px, mesh_close_px)))
+            lifted = cv2.blur(((wc - w0) > 4.0).astype(np.float32), (k, k))
+            dense &= lifted >= 0.25
+            nd, lab_d, st_d, _ = cv2.connectedComponentsWithStats(dense.astype(np.uint8), connectivity=8)
+            large = st_d[:, cv2.CC_STAT_AREA] >= 0.01 * W * H
+            large[0] = False
+            dense = large[lab_d]
+        if mesh_close_px and dense.any():
+            kk = _odd(kernel_px if kernel_px is not None else W / 80)
+            resp2 = wc - cv2.morphologyEx(wc, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (kk, kk)))
+            thr2 = np.maximum(thr_map, _local_threshold(resp2, min_level, noise_factor))
+            mask2 = dense & (resp2 > thr2)
+            density2 = cv2.blur(mask2.astype(np.float32), (k, k))
+            mask2 &= density2 < max_density
+            mask |= mask2
+            resp = np.where(mask2, resp2, resp)
     if max_texture is not None:
         k = _odd(W / 40)
         m1 = cv2.blur(opened, (k, k))

@@ -227,7 +227,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
                     min_confidence: float = 0.4, placement_radius_m: float | None = 8.0,
                     principal_point: str = "x", height_prior_sigma_m: float | None = None,
-                    height_prior_weight: float = 1.0, protocol_start: bool = True) -> CalibrationResult:
+                    height_prior_weight: float = 1.0, protocol_start: bool = True,
+                    through_net_retry: bool = True) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -252,10 +253,33 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         height_prior_weight: Weight of that prior (see :func:`~caltennis_data.calibration.solve.refine_camera`).
         protocol_start: For a protocol camera id, also refine the camera the protocol prescribes
             (its placement and aim) as one more candidate.
+        through_net_retry: When ``evidence`` is not given and the calibration fails, retry once
+            with the line pixels seen through the net mesh (see :func:`detect_lines`).
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
     """
+    if evidence is None and through_net_retry:
+        # Plain line detection first; only if that fails, once more with the far lines seen
+        # through the net mesh (``detect_lines(mesh_close_px="auto")``), under the same gates.
+        kw = dict(camera_id=camera_id, prior=prior, court=court, fit_k1=fit_k1, focal_bounds=focal_bounds,
+                  n_candidates=n_candidates, n_distinct=n_distinct, frames_used=frames_used,
+                  min_confidence=min_confidence, placement_radius_m=placement_radius_m,
+                  principal_point=principal_point, height_prior_sigma_m=height_prior_sigma_m,
+                  height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net_retry=False)
+        frames_used = tuple(frames_used)
+        kw["frames_used"] = frames_used
+        plain = detect_lines(image)
+        try:
+            return calibrate_image(image, evidence=plain, **kw)
+        except CalibrationError as first:
+            meshed = detect_lines(image, mesh_close_px="auto")
+            if int(meshed.mask.sum()) == int(plain.mask.sum()):
+                raise
+            try:
+                return calibrate_image(image, evidence=meshed, **kw)
+            except CalibrationError:
+                raise first from None
     t0 = time.perf_counter()
     H, W = image.shape[:2]
     if (prior.width, prior.height) != (W, H):
