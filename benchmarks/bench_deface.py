@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from caltennis_data.privacy.centerface import CenterFace, FaceDetections
+from caltennis_data.privacy.centerface import CenterFace
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.masks import MaskSettings, dilate_detections, rasterize_masks
 from caltennis_data.testing.privacy import FaceSpec, box_coverage, render_face_scene, size_bin

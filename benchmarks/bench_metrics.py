@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from caltennis_data.evaluation import metrics as M
-from caltennis_data.evaluation.consensus import ConsensusParams, consensus_pose
+from caltennis_data.evaluation.consensus import ConsensusParams
 from caltennis_data.evaluation.suite import pair_metrics, stream_pair_metrics
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.joints import com_weights, get_joint_set
@@ -178,7 +178,6 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     pool = make_pool(args.pool, args.chunk)
     gen_s = time.perf_counter() - t0
-    n_chunks = math.ceil(args.frames / args.chunk)
 
     def get_chunk(lo, hi):
         # a pool chunk holds frames [start - 1, start + chunk + 1) of the run (halo included)

@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data.sync import brute_force_offset, pose_pair_offset, sync_recording
-from caltennis_data.sync.audio_offset import hit_arrivals
 from caltennis_data.sync.pipeline import sync_from_audio, sync_from_tracks
 from caltennis_data.testing.sync import camera_pts, hit_audio, player_motion, sample_track, synthetic_hits
 
@@ -255,7 +254,7 @@ def bench_bias(work: Path, seed: int, seconds: float) -> dict:
 def write_report(path: Path, speed: dict, acc: dict | None, drift: dict, bias: dict | None, wall: float) -> None:
     L = ["# Sync benchmark (`benchmarks/bench_sync.py`)", "",
          f"Machine: {machine()}. Wall time of the run: {wall:.0f} s.", "",
-         f"## Speed: pose-based pair offset (two players, 60 Hz, VFR, noise and bias)", "",
+         "## Speed: pose-based pair offset (two players, 60 Hz, VFR, noise and bias)", "",
          "CPU seconds of this process (`time.process_time`; the machine was shared with other jobs, so "
          "wall time was several times larger).", "",
          "| pair length | method | CPU (s) | wall (s) | offset error (ms) |", "|---|---|---|---|---|",

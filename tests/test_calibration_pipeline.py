@@ -6,7 +6,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from caltennis_data.calibration import calibrate_image, calibrate_recording, load_manual_points
+from caltennis_data.calibration import calibrate_image, load_manual_points
 from caltennis_data.calibration.background import median_background
 from caltennis_data.calibration.manual import calibrate_manual
 from caltennis_data.cli.main import main

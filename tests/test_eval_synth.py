@@ -8,9 +8,6 @@ disagreement does not exceed the mean true error (triangle inequality, frame by 
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 from caltennis_data.evaluation import evaluate_session
 from caltennis_data.evaluation.align import prepare_view
 from caltennis_data.predictions import load_prediction_dir

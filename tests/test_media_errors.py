@@ -10,7 +10,7 @@ import av
 import numpy as np
 import pytest
 
-from caltennis_data.errors import DecodeError, FrameTimestampError, MediaError, ProbeError
+from caltennis_data.errors import FrameTimestampError, MediaError, ProbeError
 from caltennis_data.media import VideoReader, probe_video, read_audio
 from caltennis_data.testing.videos import make_test_video, write_faststart_mp4
 

@@ -53,7 +53,7 @@ def _measure_line(paint: np.ndarray, cam, line_name: str, key: np.ndarray, other
     """Fit the rendered centreline of ``line_name`` near ``key``: (point, unit direction) in pixels."""
     ln = COURT.line(line_name)
     d3 = ln.direction
-    a, b = np.asarray(ln.start), np.asarray(ln.end)
+    a = np.asarray(ln.start)
     s_key = float(np.dot(key - a, d3))
     centres = []
     for sgn in (-1.0, 1.0):

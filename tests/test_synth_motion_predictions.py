@@ -126,7 +126,6 @@ def test_realistic_errors_concentrate_in_hands_and_feet(small_recording):
     ext, core = [], []
     for cid in truth.camera_ids:
         pred, true_cam = _errors(truth, cid, prof)
-        perm = {}
         for tid in np.unique(pred.track_id):
             rows = pred.track_id == tid
             # identify the player: the nearest true pelvis

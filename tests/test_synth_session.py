@@ -12,7 +12,6 @@ import json
 import math
 import struct
 from datetime import datetime
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -343,8 +343,6 @@ class CenterFace:
             self._session = ort.InferenceSession(_make_dims_symbolic(data, ins, outs), so,
                                                  providers=["CPUExecutionProvider"])
         else:
-            import cv2
-
             self._net_shape = None
             self._net = self._read_net()
             self._outputs = list(self._net.getUnconnectedOutLayersNames())

@@ -257,7 +257,6 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
     # Waypoints per player: ready/split-step around others' shots, planted at own hits.
     for i, plan in enumerate(plans):
         fs = plan.fsign
-        ready = plan.home.copy()
         for b0, b1 in breaks:  # between points: walk towards the back fence, turn, walk back
             back = np.array([np.clip(plan.home[0] + rng.normal(0, 2.0), -6, 6), -fs * (yb + rng.uniform(2.5, 4.0))])
             if b0 < t0:  # the walk-in: from a little behind the home position
