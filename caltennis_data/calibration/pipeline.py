@@ -160,12 +160,18 @@ PRIOR_FOCAL_HOLD = (0.995, 1.005)
 HYPOTHESIS_HEIGHT_SLACK_M = 0.5
 
 
+def _tripod_spec() -> tuple[float, float, float]:
+    """The protocol's (tripod height, its tolerance, position tolerance), metres."""
+    spec = load_protocol()["camera"]
+    return (float(spec.get("tripod_height_m", 1.65)), float(spec.get("tripod_height_tolerance_m", 0.2)),
+            float(spec.get("position_tolerance_m", 2.0)))
+
+
 def _height_range(placement) -> tuple[float, float] | None:
     """Heights allowed for a hypothesis of a protocol camera (tripod height +- tolerance + slack)."""
     if placement is None:
         return None
-    cam = load_protocol()["camera"]
-    h0, tol = float(cam.get("tripod_height_m", 1.65)), float(cam.get("tripod_height_tolerance_m", 0.2))
+    h0, tol, _ = _tripod_spec()
     return (max(0.3, h0 - tol - HYPOTHESIS_HEIGHT_SLACK_M), h0 + tol + HYPOTHESIS_HEIGHT_SLACK_M)
 
 
@@ -177,9 +183,7 @@ PLACEMENT_GATE_FACTOR = 2.0
 
 def _check_protocol_placement(who: str, cam: Camera, placement) -> None:
     """Raise when the refined camera breaks the protocol's placement (height, position) badly."""
-    spec = load_protocol()["camera"]
-    h0, h_tol = float(spec.get("tripod_height_m", 1.65)), float(spec.get("tripod_height_tolerance_m", 0.2))
-    p_tol = float(spec.get("position_tolerance_m", 2.0))
+    h0, h_tol, p_tol = _tripod_spec()
     h = float(cam.centre[2])
     if abs(h - h0) > PLACEMENT_GATE_FACTOR * h_tol:
         raise CalibrationError(
@@ -212,7 +216,7 @@ def _height_prior(placement, sigma_m: float | None) -> tuple[float, float] | Non
     """(tripod height, sigma) of a protocol camera, or None."""
     if placement is None or sigma_m is None:
         return None
-    return float(load_protocol()["camera"].get("tripod_height_m", 1.65)), float(sigma_m)
+    return _tripod_spec()[0], float(sigma_m)
 
 
 def _placement(camera_id: str):
@@ -263,12 +267,10 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         # Plain line detection first; only if that fails, once more with the far lines seen
         # through the net mesh (``detect_lines(mesh_close_px="auto")``), under the same gates.
         kw = dict(camera_id=camera_id, prior=prior, court=court, fit_k1=fit_k1, focal_bounds=focal_bounds,
-                  n_candidates=n_candidates, n_distinct=n_distinct, frames_used=frames_used,
+                  n_candidates=n_candidates, n_distinct=n_distinct, frames_used=tuple(frames_used),
                   min_confidence=min_confidence, placement_radius_m=placement_radius_m,
                   principal_point=principal_point, height_prior_sigma_m=height_prior_sigma_m,
                   height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net_retry=False)
-        frames_used = tuple(frames_used)
-        kw["frames_used"] = frames_used
         plain = detect_lines(image)
         try:
             return calibrate_image(image, evidence=plain, **kw)
@@ -288,6 +290,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     K0 = prior.K
     ev = evidence if evidence is not None else detect_lines(image)
     scale = W / 1920.0
+
+    def bands(px) -> tuple[float, ...]:  # association bands given at 1920 wide, for this image
+        return tuple(max(1.5, b * scale) for b in px)
     placement = _placement(camera_id)
     # The protocol id says roughly where the camera stands: labelings that put it somewhere else
     # entirely (e.g. the court squeezed into the net mesh) are not candidates.
@@ -309,7 +314,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     for h in distinct[:n_distinct]:
         try:
             quick.append(refine_camera(ev, h.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
-                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (24, 8))))
+                                       max_pixels=2000, bands_px=bands((24, 8))))
         except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate start: skip it
             log.debug("hypothesis refinement failed: %s", exc)
     if placement is not None and protocol_start:
@@ -320,7 +325,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         try:
             quick.append(refine_camera(ev, start, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
                                        max_pixels=2000,
-                                       bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX)))
+                                       bands_px=bands(PROTOCOL_START_BANDS_PX)))
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("protocol-start refinement failed: %s", exc)
         # And the same start with the focal length held at the prior through the wide bands,
@@ -329,9 +334,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         try:
             held = refine_camera(ev, start, K0, court=court, focal_bounds=PRIOR_FOCAL_HOLD, fit_k1=False,
                                  max_pixels=2000,
-                                 bands_px=tuple(max(1.5, b * scale) for b in PROTOCOL_START_BANDS_PX))
+                                 bands_px=bands(PROTOCOL_START_BANDS_PX))
             quick.append(refine_camera(ev, held.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
-                                       max_pixels=2000, bands_px=tuple(max(1.5, b * scale) for b in (24, 8))))
+                                       max_pixels=2000, bands_px=bands((24, 8))))
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("held-focal protocol-start refinement failed: %s", exc)
     if not quick:
@@ -342,20 +347,16 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         quick = [r for r in quick if _near_placement(r.camera, placement.position, placement_radius_m)] or quick
     quick.sort(key=lambda r: -(r.score - (1e9 if r.at_focal_bound else 0)))
     best = quick[0]
-    hp = _height_prior(placement, height_prior_sigma_m)
-    final = refine_camera(ev, best.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
-                          fit_principal_point=principal_point != "centre", min_tape_pixels=0,
-                          principal_point_axes=principal_point if principal_point != "centre" else "xy",
-                          height_prior=hp, height_prior_weight=height_prior_weight)
+    # The final refinement's settings (also for the extra passes and the ambiguity re-check).
+    fine = dict(court=court, focal_bounds=focal_bounds, fit_k1=fit_k1, fit_principal_point=principal_point != "centre",
+                min_tape_pixels=0, principal_point_axes=principal_point if principal_point != "centre" else "xy",
+                height_prior=_height_prior(placement, height_prior_sigma_m), height_prior_weight=height_prior_weight)
+    final = refine_camera(ev, best.camera, K0, **fine)
     # The fine bands again from where that ended, until the camera stops moving: along the grazing
     # side-camera lines one pass can stop short (a hard benchmark camera 32 cm off after one pass,
     # 11 cm after two, 2.5 cm after three).
     for _ in range(FINAL_EXTRA_PASSES):
-        again = refine_camera(ev, final.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
-                              fit_principal_point=principal_point != "centre", min_tape_pixels=0,
-                              principal_point_axes=principal_point if principal_point != "centre" else "xy",
-                              height_prior=hp, height_prior_weight=height_prior_weight,
-                              bands_px=tuple(max(1.5, b * scale) for b in (6.0, 3.0)))
+        again = refine_camera(ev, final.camera, K0, **fine, bands_px=bands((6.0, 3.0)))
         moved = float(np.linalg.norm(again.camera.centre - final.camera.centre))
         if again.score < final.score - 1e-3:
             break
@@ -375,10 +376,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                 rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
                 continue
             try:
-                full = refine_camera(ev, r.camera, K0, court=court, focal_bounds=focal_bounds, fit_k1=fit_k1,
-                                     fit_principal_point=principal_point != "centre", min_tape_pixels=0,
-                                     principal_point_axes=principal_point if principal_point != "centre" else "xy",
-                                     height_prior=hp, height_prior_weight=height_prior_weight)
+                full = refine_camera(ev, r.camera, K0, **fine)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 log.debug("competitor refinement failed: %s", exc)
                 rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
