@@ -173,10 +173,11 @@ def _sq_err(a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> tuple[float, int]
     return float(np.dot(d.ravel().astype(np.float32), d.ravel().astype(np.float32))), n
 
 
-def _psnr_yuv(a: np.ndarray, b: np.ndarray, width: int, height: int, boxes) -> float:
+def _psnr_yuv(a: np.ndarray, b: np.ndarray, width: int, height: int, boxes, luma_masks: np.ndarray) -> float:
     """PSNR over the Y, U and V samples of two 4:2:0 frames outside the masks (chroma masks at
-    half scale, exactly the pixels :func:`caltennis_data.privacy.fill.fill_yuv420` may change)."""
-    keep_y = ~rasterize_masks(boxes, height, width) if boxes else np.ones((height, width), bool)
+    half scale, exactly the pixels :func:`caltennis_data.privacy.fill.fill_yuv420` may change).
+    ``luma_masks`` is ``rasterize_masks(boxes, height, width)``, which the caller already has."""
+    keep_y = ~luma_masks
     se, n = _sq_err(a[:height], b[:height], keep_y)
     cw, ch = width // 2, height // 2
     keep_c = ~rasterize_masks(boxes, ch, cw, scale=0.5) if boxes else np.ones((ch, cw), bool)
@@ -324,7 +325,7 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         h, w = fa.height, fa.width
         ya, yb = yuv_a[:h], yuv_b[:h]
         raster = rasterize_masks(boxes, h, w) if boxes else np.zeros((h, w), bool)
-        psnrs.append(_psnr_yuv(yuv_a, yuv_b, w, h, boxes))
+        psnrs.append(_psnr_yuv(yuv_a, yuv_b, w, h, boxes, raster))
         for m in ms:
             sa = mask_sharpness(ya, m.box, mode, raster)
             if sa is None or sa < MIN_ORIGINAL_SHARPNESS:
@@ -415,6 +416,7 @@ def _sensitive(model, rgb: np.ndarray, threshold: float, scale: float):
 
 def _sensitive_near_masks(model, rgb: np.ndarray, boxes, threshold: float, scale: float):
     """The sensitive pass on crops around the masks only (each mask padded by its own size)."""
+    from caltennis_data.privacy.centerface import FaceDetections
     from caltennis_data.privacy.detect import _merge_boxes
 
     h, w = rgb.shape[:2]
@@ -422,18 +424,13 @@ def _sensitive_near_masks(model, rgb: np.ndarray, boxes, threshold: float, scale
     for x1, y1, x2, y2 in boxes:
         s = max(x2 - x1, y2 - y1, 8.0)
         crops.append([max(0.0, x1 - s), max(0.0, y1 - s), min(float(w), x2 + s), min(float(h), y2 + s)])
-    out_b, out_s = [], []
+    found = []
     for x1, y1, x2, y2 in _merge_boxes(crops):
         xa, ya, xb, yb = int(x1), int(y1), int(np.ceil(x2)), int(np.ceil(y2))
-        if xb - xa < 4 or yb - ya < 4:
-            continue
-        d = model.detect(np.ascontiguousarray(rgb[ya:yb, xa:xb]), threshold, scale=scale)
-        if len(d):
-            out_b.append(d.boxes + np.array([xa, ya, xa, ya], np.float32))
-            out_s.append(d.scores)
-    if not out_b:
-        return np.zeros((0, 4), np.float32), np.zeros((0,), np.float32)
-    return np.concatenate(out_b), np.concatenate(out_s)
+        if xb - xa >= 4 and yb - ya >= 4:
+            found.append(model.detect(np.ascontiguousarray(rgb[ya:yb, xa:xb]), threshold, scale=scale).shifted(xa, ya))
+    d = FaceDetections.concat(found)
+    return d.boxes, d.scores
 
 
 def _verify_one(args: tuple) -> dict:
