@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from caltennis_data._atomic import atomic_path
 from caltennis_data.errors import CalibrationError, FormatError
 from caltennis_data.geometry.camera import load_camera
 from caltennis_data.geometry.draw import draw_court_diagram, draw_court_overlay
@@ -29,10 +29,9 @@ def overlay_image(result, background: np.ndarray) -> np.ndarray:
 def _write_png(path: Path, rgb: np.ndarray) -> None:
     import cv2
 
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[..., ::-1])):
-        raise OSError(f"could not write {tmp}")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[..., ::-1])):
+            raise OSError(f"could not write {tmp}")
 
 
 def write_overlay(result, background: np.ndarray, path: Pathlike) -> Path:

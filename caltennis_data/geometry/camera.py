@@ -23,7 +23,6 @@ Files without ``type`` (as written by earlier CalTennis tooling, with only ``K``
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -31,6 +30,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data._json import read_json_object
 from caltennis_data.errors import FormatError
 from caltennis_data.units import Pathlike
@@ -331,13 +331,8 @@ class Camera:
 
 def save_camera(camera: Camera, path: Pathlike, **extra: Any) -> Path:
     """Write ``camera`` as calibration JSON atomically (temporary name, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     data = camera.with_extra(**extra).to_dict() if extra else camera.to_dict()
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 def load_camera(path: Pathlike, *, width: int | None = None, height: int | None = None) -> Camera:

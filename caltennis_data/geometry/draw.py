@@ -10,11 +10,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from caltennis_data._atomic import atomic_path
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, STANDARD_KEYPOINTS, CourtModel
 from caltennis_data.units import Pathlike
@@ -202,12 +202,7 @@ def draw_court_diagram(cameras: Mapping[str, Camera] | Sequence[Camera], path: P
                 bbox=dict(boxstyle="round", fc=(0.6, 0, 0, 0.8), ec="none"), zorder=8)
     fig.tight_layout()
     if path is not None:
-        import os
-
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png")
         plt.close(fig)
     return fig

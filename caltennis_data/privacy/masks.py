@@ -36,13 +36,13 @@ frame pixels), "face_box": [...] (the detection), "score": float, "pass": "full"
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._atomic import atomic_path
 from caltennis_data.errors import FormatError
 
 __all__ = ["MaskEntry", "MaskSettings", "head_mask_box", "dilate_detections", "rasterize_masks",
@@ -245,16 +245,10 @@ def mask_log_path(video_output) -> Path:
 def write_mask_log(path, header: dict, entries: Iterable[MaskEntry]) -> Path:
     """Write the mask log atomically (temporary name, then ``os.replace``)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps({"type": MASK_LOG_TYPE, "schema_version": 1, **header}) + "\n")
-            for e in entries:
-                fh.write(json.dumps(e.to_dict()) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps({"type": MASK_LOG_TYPE, "schema_version": 1, **header}) + "\n")
+        for e in entries:
+            fh.write(json.dumps(e.to_dict()) + "\n")
     return path
 
 

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
@@ -49,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._atomic import write_text_atomic
 from caltennis_data._version import __version__
 from caltennis_data.errors import UsageError
 from caltennis_data.privacy.fill import (MASK_ERODE_PX, MIN_ORIGINAL_SHARPNESS, RESIDUAL_FLOOR, SHARPNESS_FACTOR,
@@ -396,10 +396,8 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         record_path=str(verify_record_path(anon)) if write_record else None,
         created_utc=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
     if write_record:
-        rec = verify_record_path(anon)
-        tmp = rec.with_name(f".{rec.name}.tmp-{os.getpid()}")
-        tmp.write_text(json.dumps(result.to_dict(), indent=1, allow_nan=False, default=_json_default) + "\n")
-        os.replace(tmp, rec)
+        write_text_atomic(verify_record_path(anon),
+                          json.dumps(result.to_dict(), indent=1, allow_nan=False, default=_json_default) + "\n")
     return result
 
 

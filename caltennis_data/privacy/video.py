@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._atomic import temporary_sibling
 from caltennis_data.errors import MediaError, UsageError
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, fill_yuv420
@@ -90,12 +91,8 @@ class DefaceResult:
         return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
 
 
-def _tmp_name(path: Path) -> Path:
-    return path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-
-
 def _remove_stale_temporaries(path: Path) -> None:
-    """Delete ``.<stem>.tmp-<pid><suffix>`` files left by processes that no longer run."""
+    """Delete ``.<stem>.tmp-<pid><suffix>`` files (:func:`temporary_sibling`) left by processes that no longer run."""
     pat = re.compile(rf"^\.{re.escape(path.stem)}\.tmp-(\d+){re.escape(path.suffix)}$")
     if not path.parent.is_dir():
         return
@@ -176,7 +173,7 @@ def deface_video(input_path, output_path, *, threshold: float = 0.15, mode: str 
     dst.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(dst)
     log_path = mask_log_path(dst)
-    tmp = _tmp_name(dst)
+    tmp = temporary_sibling(dst)
     t_start = time.perf_counter()
     entries: list[MaskEntry] = []
     n_det = n_written = n_masked = 0
