@@ -29,6 +29,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from caltennis_data.calibration.lines import LineEvidence
+from caltennis_data.calibration.subpixel import LineCentres, NetTopEdges, net_top_segments
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 from caltennis_data.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
@@ -241,7 +242,8 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
                   extra_points: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0,
                   fit_principal_point: bool = False, pp_sigma_rel: float = 0.01, pp_bound_rel: float = 0.03,
                   min_tape_pixels: int = 60, height_prior: tuple[float, float] | None = None,
-                  height_prior_weight: float = 1.0, principal_point_axes: str = "xy") -> SolveResult:
+                  height_prior_weight: float = 1.0, principal_point_axes: str = "xy",
+                  net_top: NetTopEdges | None = None, line_centres: LineCentres | None = None) -> SolveResult:
     """Refine ``init`` against all line evidence (see the module docstring).
 
     Args:
@@ -264,6 +266,15 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             protocol's tripod height); None: no prior.
         height_prior_weight: Its residual, ``(z - height_m) / sigma_m``, times this (in units of
             the pixel residuals: 1 weighs a one-sigma height error like one line pixel one pixel off).
+        principal_point_axes: Which principal-point coordinates ``fit_principal_point`` frees:
+            ``"x"``, ``"y"`` or ``"xy"``.
+        net_top: Located points of the net's top edge (:func:`~caltennis_data.calibration.subpixel.measure_net_top`):
+            their distances to the projected net top replace the net-tape line pixels (which are
+            then left out), and count as off-plane evidence for ``fit_principal_point``.
+        line_centres: Located centres of the court lines
+            (:func:`~caltennis_data.calibration.subpixel.measure_court_lines`): their distances to
+            their projected lines replace the line pixels and the keypoints in the fit (the
+            line-pixel association is still made, for the reported keypoints and figures).
     """
     W, H = evidence.width, evidence.height
     scale = W / 1920.0
@@ -278,6 +289,17 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
     n_ground = len(names)
     tape = net_tape_segments(court)
     names = names + ["net_tape_left", "net_tape_right"]
+    if net_top is not None and len(net_top):
+        top_ends = net_top_segments(court)
+        top_half = (np.asarray(net_top.world)[:, 0] > 0).astype(int)  # segment 0: x < 0, 1: x > 0
+        top_pix = np.asarray(net_top.pixels, float)
+    else:
+        net_top = None
+    if line_centres is not None and len(line_centres):
+        lc_line = np.asarray(line_centres.line, int)
+        lc_pix = np.asarray(line_centres.pixels, float)
+    else:
+        line_centres = None
     ends = np.concatenate([ends, tape])
     kp_lines = keypoint_lines(court)
     kp_names = list(kp_lines)
@@ -314,7 +336,9 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         if use.sum() < 20:
             break
         # The principal point is observable only with off-plane evidence (the net tape).
-        n_tape = int((assign >= n_ground).sum())
+        n_tape = int((assign >= n_ground).sum()) if net_top is None else len(top_pix)
+        if net_top is not None:  # the located net top stands in for the (biased) tape pixels
+            use &= assign < n_ground
         pp_axes = {"x": [8], "y": [9], "xy": [8, 9]}[principal_point_axes]
         fp_free = free + (pp_axes if (fit_principal_point and n_tape >= min_tape_pixels) else [])
         p_use, w_use, a_use = pts[use], wts[use], assign[use]
@@ -330,18 +354,27 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             p = template.copy()
             p[fp_free] = pf
             fp = f0 * p[6]
-            qq = _undistort_norm(p_use, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
             ln, _, _ = _model_segments_norm(p, ends)
-            lsel = ln[a_use]
-            r_line = (qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)
-            parts = [r_line]
-            if len(kp_idx):
+            if line_centres is None:
+                qq = _undistort_norm(p_use, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
+                lsel = ln[a_use]
+                parts = [(qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)]
+            else:
+                qc = _undistort_norm(lc_pix, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
+                lsel = ln[lc_line]
+                parts = [np.nan_to_num((qc[:, 0] * lsel[:, 0] + qc[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp, nan=1e3)]
+            if len(kp_idx) and line_centres is None:
                 Kp = np.array([[fp, 0, K0[0, 2] + p[8]], [0, fp, K0[1, 2] + p[9]], [0, 0, 1.0]])
                 l1, l2 = kp_l1 @ Kp, kp_l2 @ Kp
                 l1 = l1 / np.linalg.norm(l1[:, :2], axis=1, keepdims=True)
                 l2 = l2 / np.linalg.norm(l2[:, :2], axis=1, keepdims=True)
                 r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], l1, l2) * fp
                 parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
+            if net_top is not None:
+                qt = _undistort_norm(top_pix, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
+                lt = _model_segments_norm(p, top_ends)[0][top_half]
+                r_top = (qt[:, 0] * lt[:, 0] + qt[:, 1] * lt[:, 1] + lt[:, 2]) * fp
+                parts.append(np.nan_to_num(r_top, nan=1e3))
             if extra_points is not None:
                 r_ex = (_project(p, K0, extra_points[0], fit_k1) - extra_points[1]).ravel()
                 parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
@@ -396,9 +429,7 @@ def net_tape_segments(court: CourtModel = COURT) -> np.ndarray:
     The net top sags linearly from the posts to the centre strap (``CourtModel.net_polyline``),
     so each half is a straight line in space, off the ground plane.
     """
-    top = court.net_polyline(3)
-    top = top - np.array([0.0, 0.0, NET_TAPE_CENTRE_BELOW_TOP])
-    return np.stack([np.stack([top[0], top[1]]), np.stack([top[1], top[2]])])
+    return net_top_segments(court) - np.array([0.0, 0.0, NET_TAPE_CENTRE_BELOW_TOP])
 
 
 def _observed_keypoints(q: np.ndarray, assign: np.ndarray, names: list[str], kp_lines: dict, f: float, cx: float,
