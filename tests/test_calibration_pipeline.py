@@ -250,19 +250,26 @@ def test_near_tie_between_different_labelings_stays_ambiguous(monkeypatch):
 
 
 def test_final_camera_is_converged():
-    # The returned camera is a fixed point of the fine-band refinement (the final refinement is
-    # repeated until the camera stops moving; one pass can stop short on side cameras).
+    # The returned camera is a fixed point of the final (edge) refinement: measuring the line
+    # centres and the net top again where it predicts them and refining does not move it (the
+    # passes repeat until the camera stops moving; one pass can stop short on side cameras).
     from caltennis_data.calibration.lines import detect_lines
     from caltennis_data.calibration.solve import refine_camera
+    from caltennis_data.calibration.subpixel import measure_court_lines, measure_net_top
 
     cam = camera_for("E_03", W, H, perturb_m=0.8, perturb_deg=2, seed=7)
     bg = median_background(render_frames(cam, 4, players=2, seed=11, surface="hard"))
     prior = intrinsics_prior(W, H, 24.0)
     res = calibrate_image(bg, camera_id="E_03", prior=prior)
     again = refine_camera(detect_lines(bg), res.camera, prior.K, fit_principal_point=True, min_tape_pixels=0,
-                          principal_point_axes="x", bands_px=(3.0, 1.5))
-    assert np.linalg.norm(again.camera.centre - res.camera.centre) < 0.03
+                          principal_point_axes="x", bands_px=(3.0,),
+                          line_centres=measure_court_lines(bg, res.camera), net_top=measure_net_top(bg, res.camera))
+    # (re-measuring picks slightly different samples: ~1 cm of jitter at this half resolution)
+    assert np.linalg.norm(again.camera.centre - res.camera.centre) < 0.02
     assert np.degrees(rotation_angle_between(again.camera.R_w2c, res.camera.R_w2c)) < 0.05
+    # and it is near the truth (the camera the frames were rendered with; its principal point is the centre)
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.05
+    assert np.degrees(rotation_angle_between(res.camera.R_w2c, cam.R_w2c)) < 0.1
 
 
 @pytest.mark.parametrize("cid", ["W_01", "E_04"])

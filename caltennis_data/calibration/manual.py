@@ -99,9 +99,11 @@ def calibrate_manual(entry: Mapping[str, Any], *, camera_id: str, prior: Intrins
     from caltennis_data.calibration.pipeline import CalibrationResult
 
     W, H = prior.width, prior.height
+    given = prior
     if entry.get("focal_length_35mm") is not None:
         prior = intrinsics_prior(W, H, entry["focal_length_35mm"])
-        prior = IntrinsicsPrior(prior.focal_px, prior.f35_mm, W, H, "manual", str(entry["focal_length_35mm"]))
+        prior = IntrinsicsPrior(prior.focal_px, prior.f35_mm, W, H, "manual", str(entry["focal_length_35mm"]),
+                                principal_point=given.principal_point)
     pts = dict(entry["points"])
     who = f"camera {camera_id} (manual points)"
     if len(pts) < 4:

@@ -198,6 +198,46 @@ def _check_protocol_placement(who: str, cam: Camera, placement) -> None:
             "Check the camera id, or calibrate manually with --manual")
 
 
+#: Passes of the edge refinement (measure where the camera predicts, refine, measure again...),
+#: stopped once the camera moves less than ``FINAL_CONVERGED_M``; it is skipped (the line-pixel
+#: fit kept) with fewer than ``EDGE_MIN_POINTS`` located line centres.
+EDGE_PASSES, EDGE_MIN_POINTS = 3, 200
+
+
+def _refine_on_edges(image: np.ndarray, ev: LineEvidence, start: SolveResult, K0: np.ndarray, fine: dict,
+                     bands_px: tuple[float, ...]) -> SolveResult:
+    """Refine against the sub-pixel line centres and net top, re-measured after each pass.
+
+    The line-pixel mask's centroids are biased by the surface colours on either side of a line
+    (0.1-0.4 px); the edge midpoints are not (see :mod:`~caltennis_data.calibration.subpixel`).
+    A pass that would lower the line-evidence score by more than 0.02 is not taken.
+    """
+    from caltennis_data.calibration.subpixel import measure_court_lines, measure_net_top
+
+    court = fine.get("court", COURT)
+    result = start
+    for _ in range(EDGE_PASSES):
+        centres = measure_court_lines(image, result.camera, court)
+        if len(centres) < EDGE_MIN_POINTS:
+            log.debug("edge refinement skipped: %d line centres located", len(centres))
+            break
+        top = measure_net_top(image, result.camera, court)
+        try:
+            again = refine_camera(ev, result.camera, K0, **fine, bands_px=bands_px, line_centres=centres,
+                                  net_top=top)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("edge refinement failed: %s", exc)
+            break
+        if again.at_focal_bound or again.score < start.score - 0.02:
+            log.debug("edge refinement pass not taken (score %.3f -> %.3f)", start.score, again.score)
+            break
+        moved = float(np.linalg.norm(again.camera.centre - result.camera.centre))
+        result = again
+        if moved < FINAL_CONVERGED_M:
+            break
+    return result
+
+
 def _keypoint_span(keypoints: Mapping[str, Any]) -> tuple[set[str], set[str]]:
     """The court lines across (along X) and along (Y) that the observed keypoints lie on.
 
@@ -230,9 +270,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                     fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 4,
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
                     min_confidence: float = 0.4, placement_radius_m: float | None = 8.0,
-                    principal_point: str = "x", height_prior_sigma_m: float | None = None,
+                    principal_point: str | None = None, height_prior_sigma_m: float | None = None,
                     height_prior_weight: float = 1.0, protocol_start: bool = True,
-                    through_net_retry: bool = True) -> CalibrationResult:
+                    through_net_retry: bool = True, edge_refinement: bool = True) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -250,8 +290,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         placement_radius_m: For a protocol camera id, only consider cameras within this distance
             (horizontally) of the protocol placement (or of its 180-degree twin); None: no limit.
         principal_point: Which principal-point coordinates the final refinement estimates (with a
-            Gaussian prior at the image centre, see docs/calibration.md): ``"x"`` (default; the
-            horizontal one, which the court lines constrain), ``"xy"`` or ``"centre"`` (fixed).
+            Gaussian prior at the prior's, see docs/calibration.md): ``"x"`` (the horizontal one,
+            which the court lines constrain), ``"xy"`` or ``"fixed"`` (held at the prior's; also
+            ``"centre"``). Default: ``"fixed"`` when ``prior`` has a known principal point, else ``"x"``.
         height_prior_sigma_m: For a protocol camera, a Gaussian prior on the camera height at the
             protocol's tripod height with this standard deviation; None: no prior.
         height_prior_weight: Weight of that prior (see :func:`~caltennis_data.calibration.solve.refine_camera`).
@@ -259,6 +300,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
             (its placement and aim) as one more candidate.
         through_net_retry: When ``evidence`` is not given and the calibration fails, retry once
             with the line pixels seen through the net mesh (see :func:`detect_lines`).
+        edge_refinement: End with the refinement against the sub-pixel line centres and net top
+            (:mod:`~caltennis_data.calibration.subpixel`) measured where the camera predicts them.
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
@@ -270,7 +313,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                   n_candidates=n_candidates, n_distinct=n_distinct, frames_used=tuple(frames_used),
                   min_confidence=min_confidence, placement_radius_m=placement_radius_m,
                   principal_point=principal_point, height_prior_sigma_m=height_prior_sigma_m,
-                  height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net_retry=False)
+                  height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net_retry=False,
+                  edge_refinement=edge_refinement)
         plain = detect_lines(image)
         try:
             return calibrate_image(image, evidence=plain, **kw)
@@ -288,6 +332,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         raise UsageError(f"camera {camera_id}: the intrinsics prior is for {prior.width}x{prior.height}, "
                          f"the image is {W}x{H}")
     K0 = prior.K
+    if principal_point is None:
+        principal_point = "fixed" if prior.principal_point is not None else "x"
+    if principal_point not in ("x", "xy", "fixed", "centre"):
+        raise UsageError(f"camera {camera_id}: principal_point must be 'x', 'xy' or 'fixed', got {principal_point!r}")
+    pp_held = principal_point in ("fixed", "centre")
     ev = evidence if evidence is not None else detect_lines(image)
     scale = W / 1920.0
 
@@ -321,7 +370,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         # One more candidate: the camera the protocol prescribes (placement, aim, prior focal
         # length), refined from wide association bands. It competes with the line hypotheses on
         # the same score and passes the same gates.
-        start = Camera.from_look_at(placement.position, placement.aim, prior.focal_px, W, H, camera_id=camera_id)
+        start = Camera.from_look_at(placement.position, placement.aim, prior.focal_px, W, H,
+                                    camera_id=camera_id).with_intrinsics(K0)  # the prior's principal point
         try:
             quick.append(refine_camera(ev, start, K0, court=court, focal_bounds=focal_bounds, fit_k1=False,
                                        max_pixels=2000,
@@ -348,8 +398,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     quick.sort(key=lambda r: -(r.score - (1e9 if r.at_focal_bound else 0)))
     best = quick[0]
     # The final refinement's settings (also for the extra passes and the ambiguity re-check).
-    fine = dict(court=court, focal_bounds=focal_bounds, fit_k1=fit_k1, fit_principal_point=principal_point != "centre",
-                min_tape_pixels=0, principal_point_axes=principal_point if principal_point != "centre" else "xy",
+    fine = dict(court=court, focal_bounds=focal_bounds, fit_k1=fit_k1, fit_principal_point=not pp_held,
+                min_tape_pixels=0, principal_point_axes="xy" if pp_held else principal_point,
                 height_prior=_height_prior(placement, height_prior_sigma_m), height_prior_weight=height_prior_weight)
     final = refine_camera(ev, best.camera, K0, **fine)
     # The fine bands again from where that ended, until the camera stops moving: along the grazing
@@ -388,6 +438,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     for r in quick:
         log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
                   r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
+    if edge_refinement:
+        final = _refine_on_edges(image, ev, final, K0, fine, bands((3.0,)))
     cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
     who = f"camera {camera_id}"
     rmse_1080 = final.rmse_px * 1080.0 / H
@@ -472,7 +524,8 @@ def _video_prior(video_path: Path, width: int, height: int, focal_length_35mm: f
 
 def calibrate_camera(video_path: Pathlike, camera_id: str | None = None, *, frames: int = 9,
                      focal_length_35mm: float | str | None = None, model: str | None = None,
-                     fit_k1: bool = False, court: CourtModel = COURT) -> CalibrationResult:
+                     principal_point: tuple[float, float] | None = None, fit_k1: bool = False,
+                     court: CourtModel = COURT) -> CalibrationResult:
     """Calibrate the camera that recorded ``video_path`` from the court lines.
 
     Args:
@@ -481,6 +534,9 @@ def calibrate_camera(video_path: Pathlike, camera_id: str | None = None, *, fram
         frames: Number of frames spread over the video for the median background.
         focal_length_35mm: Override the metadata's 35 mm-equivalent focal length.
         model: Override the metadata's phone model.
+        principal_point: The camera's known principal point ``(cx, cy)``, pixels of this video
+            (e.g. from a checkerboard calibration of the phone); held fixed. Default: the image
+            centre, with ``cx`` estimated (see docs/calibration.md).
         fit_k1: Refine one radial distortion term.
         court: Court model.
 
@@ -493,7 +549,7 @@ def calibrate_camera(video_path: Pathlike, camera_id: str | None = None, *, fram
     imgs, pts = read_spread_frames(path, frames)
     bg = median_background(imgs)
     H, W = bg.shape[:2]
-    prior = _video_prior(path, W, H, focal_length_35mm, model)
+    prior = _video_prior(path, W, H, focal_length_35mm, model).with_principal_point(principal_point)
     res = calibrate_image(bg, camera_id=cid, prior=prior, court=court, fit_k1=fit_k1, frames_used=pts)
     return _with_runtime(res, time.perf_counter() - t0)
 
@@ -515,6 +571,7 @@ def find_videos(recording_dir: Path) -> dict[str, Path]:
 
 def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None = None, frames: int = 9,
                         out_dir: Pathlike | None = None, manual: Pathlike | Mapping | None = None, *,
+                        principal_points: Mapping[str, tuple[float, float]] | None = None,
                         pictures: bool = True, progress: bool = False) -> dict[str, CalibrationResult | CalibrationError]:
     """Calibrate every camera of a recording; write ``calib/<camera>.json`` and pictures.
 
@@ -525,6 +582,8 @@ def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None =
         out_dir: Where to write (default ``RECORDING/calib``).
         manual: A manual-points JSON file (or its parsed content, see
             :mod:`caltennis_data.calibration.manual`); cameras it lists are calibrated from it.
+        principal_points: Known principal points, camera id -> ``(cx, cy)`` pixels (see
+            :func:`calibrate_camera`); the other cameras use the image centre.
         pictures: Also write ``overlay_<camera>.png`` and ``court_diagram.png``.
         progress: Show a progress bar on stderr.
 
@@ -545,6 +604,10 @@ def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None =
     if missing:
         raise UsageError(f"{rec}: no video for camera(s) {missing}; have {sorted(videos)}")
     manual_points = load_manual_points(manual) if manual is not None else {}
+    known_pp = dict(principal_points or {})
+    unknown = sorted(set(known_pp) - set(videos))
+    if unknown:
+        raise UsageError(f"{rec}: principal points given for camera(s) {unknown} with no video; have {sorted(videos)}")
     out = Path(out_dir) if out_dir is not None else rec / "calib"
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, CalibrationResult | CalibrationError] = {}
@@ -562,7 +625,7 @@ def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None =
             bg = median_background(imgs)
             backgrounds[cid] = bg
             H, W = bg.shape[:2]
-            prior = _video_prior(video, W, H, None, None)
+            prior = _video_prior(video, W, H, None, None).with_principal_point(known_pp.get(cid))
             if cid in manual_points:
                 res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
             else:

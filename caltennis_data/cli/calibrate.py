@@ -22,6 +22,10 @@ def add_parser(subparsers) -> None:
                    help="frames spread over each video for the median background (default 9)")
     p.add_argument("--manual", metavar="POINTS.json",
                    help="manual keypoint clicks for some cameras (schema: docs/calibration.md)")
+    p.add_argument("--principal-point", action="append", metavar="ID=CX,CY", default=[],
+                   help="a camera's known principal point in pixels of its video, e.g. from a checkerboard "
+                   "calibration of the phone (repeatable); held fixed. The court cannot measure the vertical "
+                   "coordinate, so without it the image centre is used (docs/calibration.md)")
     p.add_argument("--out", metavar="DIR", help="output folder (default RECORDING/calib)")
     p.add_argument("--no-pictures", action="store_true", help="do not write the overlay/diagram PNGs")
     p.add_argument("--json", action="store_true", help="print one JSON object with every camera's result")
@@ -40,7 +44,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.manual and not Path(args.manual).is_file():
         raise UsageError(f"--manual {args.manual}: file not found")
     results = calibrate_recording(args.recording, cameras=args.camera, frames=args.frames, out_dir=args.out,
-                                  manual=args.manual, pictures=not args.no_pictures, progress=not args.json)
+                                  manual=args.manual, principal_points=parse_principal_points(args.principal_point),
+                                  pictures=not args.no_pictures, progress=not args.json)
     out = Path(args.out) if args.out else Path(args.recording) / "calib"
     failed = {cid: str(r) for cid, r in results.items() if isinstance(r, CalibrationError)}
     if args.json:
@@ -59,3 +64,20 @@ def _run(args: argparse.Namespace) -> int:
                       f"height {r.height_m:.2f} m, heading {r.heading_deg:.0f} deg, confidence {r.confidence:.2f}")
         print(f"wrote {out}/ ({len(results) - len(failed)} of {len(results)} cameras calibrated)")
     return EXIT_FINDINGS if failed else EXIT_OK
+
+
+def parse_principal_points(values: list[str]) -> dict[str, tuple[float, float]]:
+    """``["W_01=961.5,540.2", ...]`` -> ``{"W_01": (961.5, 540.2)}``; a malformed value is a UsageError."""
+    from caltennis_data.errors import UsageError
+
+    out: dict[str, tuple[float, float]] = {}
+    for value in values:
+        cid, sep, xy = value.partition("=")
+        parts = xy.split(",")
+        try:
+            if not sep or not cid.strip() or len(parts) != 2:
+                raise ValueError
+            out[cid.strip()] = (float(parts[0]), float(parts[1]))
+        except ValueError:
+            raise UsageError(f"--principal-point {value!r}: expected ID=CX,CY in pixels, e.g. W_01=961.5,540.2") from None
+    return out

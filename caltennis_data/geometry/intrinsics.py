@@ -82,6 +82,10 @@ class IntrinsicsPrior:
         width, height: Image size in pixels.
         source: ``"metadata"`` (the focal-length tag), ``"model_table"`` or ``"default"``.
         detail: The tag value or model name behind ``source``.
+        principal_point: A known principal point ``(cx, cy)`` in pixels of this video (e.g. from a
+            checkerboard calibration of the phone, see docs/calibration.md), or None: the image
+            centre. Court calibration cannot measure the vertical coordinate (docs/calibration.md),
+            so a known one is held fixed and removes the pitch error it would otherwise leave.
     """
 
     focal_px: float
@@ -90,16 +94,31 @@ class IntrinsicsPrior:
     height: int
     source: str
     detail: str = ""
+    principal_point: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.principal_point is not None:
+            cx, cy = (float(v) for v in self.principal_point)
+            if not (0 <= cx <= self.width - 1 and 0 <= cy <= self.height - 1):
+                raise ValueError(f"principal point ({cx:g}, {cy:g}) is outside the {self.width}x{self.height} image")
+            object.__setattr__(self, "principal_point", (cx, cy))
 
     @property
     def K(self) -> np.ndarray:
-        """(3, 3) intrinsics with the principal point at the image centre."""
-        cx, cy = (self.width - 1) / 2, (self.height - 1) / 2
+        """(3, 3) intrinsics: the focal length, and the known principal point or the image centre."""
+        cx, cy = self.principal_point or ((self.width - 1) / 2, (self.height - 1) / 2)
         return np.array([[self.focal_px, 0, cx], [0, self.focal_px, cy], [0, 0, 1.0]])
+
+    def with_principal_point(self, principal_point: tuple[float, float] | None) -> "IntrinsicsPrior":
+        """The same prior with a known principal point (pixels), or None for the image centre."""
+        from dataclasses import replace
+
+        return replace(self, principal_point=None if principal_point is None else tuple(principal_point))
 
     def to_dict(self) -> dict:
         return {"focal_px": self.focal_px, "f35_mm": self.f35_mm, "width": self.width, "height": self.height,
-                "source": self.source, "detail": self.detail}
+                "source": self.source, "detail": self.detail,
+                "principal_point": None if self.principal_point is None else list(self.principal_point)}
 
 
 def intrinsics_prior(width: int, height: int, focal_length_35mm: str | float | None = None,
