@@ -36,8 +36,10 @@ from caltennis_data.geometry.court import COURT, CourtModel
 
 __all__ = ["NetTopEdges", "LineCentres", "measure_net_top", "measure_court_lines", "locate_bands", "net_top_segments"]
 
-#: Profile sampling step (pixels) and the half-length of the difference a rise is measured over.
-_STEP, _RISE_HALF_PX = 0.25, 0.5
+#: Profile sampling step (pixels) and the smoothing (Gaussian sigma, pixels) of the gradient images.
+_STEP, _GRADIENT_SIGMA_PX = 0.25, 0.7
+#: The widest edge separation accepted for a band thinner than the blur (pixels).
+_THIN_BAND_MAX_WIDTH_PX = 3.0
 
 
 @dataclass(frozen=True)
@@ -100,22 +102,35 @@ def _in_image(uv: np.ndarray, W: int, H: int, margin: float) -> np.ndarray:
             & (uv[:, 1] < H - 1 - margin))
 
 
-def _rises(grey: np.ndarray, uv: np.ndarray, normal: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """Brightness rise per pixel along ``normal`` at offsets ``s`` in [-reach, reach]: (s (S,), rise (M, S)).
+@dataclass(frozen=True)
+class _Gradient:
+    """The image's smoothed brightness gradient (grey levels per pixel), read along any direction."""
 
-    The rise is the difference over +-0.5 px, so the bilinear interpolation's kinks do not bias it;
-    offsets within 0.5 px of either end have no rise (-inf).
-    """
-    import cv2
+    gx: np.ndarray
+    gy: np.ndarray
 
-    s = np.arange(-reach - _RISE_HALF_PX, reach + _RISE_HALF_PX + 1e-9, _STEP)
-    X = (uv[:, None, 0] + s[None] * normal[:, None, 0]).astype(np.float32)
-    Y = (uv[:, None, 1] + s[None] * normal[:, None, 1]).astype(np.float32)
-    profile = cv2.remap(grey, X, Y, cv2.INTER_LINEAR)
-    k = int(round(_RISE_HALF_PX / _STEP))
-    rise = np.full(profile.shape, -np.inf, np.float32)
-    rise[:, k:-k] = (profile[:, 2 * k:] - profile[:, :-2 * k]) / (2 * _RISE_HALF_PX)
-    return s, rise
+    @classmethod
+    def of(cls, grey: np.ndarray) -> "_Gradient":
+        import cv2
+
+        g = cv2.GaussianBlur(np.asarray(grey, np.float32), (0, 0), _GRADIENT_SIGMA_PX)
+        return cls(cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8.0, cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8.0)
+
+    def along(self, uv: np.ndarray, normal: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """Brightness rise along ``normal`` at offsets ``s`` in [-reach, reach] from ``uv``: (s (S,), rise (M, S)).
+
+        Read from the smoothed gradient images (bicubic), not by differencing an interpolated
+        profile: a profile interpolated between pixels is piecewise linear, and its steepest
+        stretch sits between two pixel centres whatever the edge's true position.
+        """
+        import cv2
+
+        s = np.arange(-reach, reach + 1e-9, _STEP)
+        X = (uv[:, None, 0] + s[None] * normal[:, None, 0]).astype(np.float32)
+        Y = (uv[:, None, 1] + s[None] * normal[:, None, 1]).astype(np.float32)
+        gx = cv2.remap(self.gx, X, Y, cv2.INTER_CUBIC)
+        gy = cv2.remap(self.gy, X, Y, cv2.INTER_CUBIC)
+        return s, gx * normal[:, None, 0] + gy * normal[:, None, 1]
 
 
 def _peak(s: np.ndarray, values: np.ndarray, window: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -164,7 +179,7 @@ def measure_net_top(image: np.ndarray, camera: Camera, court: CourtModel = COURT
     if not ok.any():
         return NetTopEdges(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0))
     world, uv, down = world[ok], uv[ok], down[ok] / nrm[ok, None]
-    s, rise = _rises(whiteness(image), uv, down, half)
+    s, rise = _Gradient.of(whiteness(image)).along(uv, down, half + 1.0)
     offset, peak, interior = _peak(s, rise, np.broadcast_to(np.abs(s) <= half, rise.shape))
     # A step onto the tape: a clear rise, not on the end of the search (the edge may lie beyond).
     good = interior & (peak >= min_rise)
@@ -205,7 +220,7 @@ def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = C
 
     H, W = image.shape[:2]
     search = float(search_px) if search_px is not None else max(2.0, 3.0 * W / 1920.0)
-    grey = whiteness(image)
+    gradient = _Gradient.of(whiteness(image))
     chosen = [i for i, ln in enumerate(court.lines) if lines is None or ln.name in lines]
     # Every line's projected centreline (for the "another line within reach" test).
     seg_a, seg_b, seg_line = [], [], []
@@ -253,7 +268,7 @@ def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = C
         if good.sum() < 2:
             continue
         X, uv, normal, half_w = X[good], uv[good], normal[good], half_w[good]
-        centre, width, strength, keep = locate_bands(grey, uv, normal, half_w, search, min_rise)
+        centre, width, strength, keep = locate_bands(gradient, uv, normal, half_w, search, min_rise)
         out["line"].append(np.full(int(keep.sum()), i))
         out["world"].append(X[keep])
         out["pixels"].append((uv + centre[:, None] * normal)[keep])
@@ -266,12 +281,13 @@ def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = C
                        strength=np.concatenate(out["strength"]).astype(float))
 
 
-def locate_bands(grey: np.ndarray, uv: np.ndarray, normal: np.ndarray, half_w: np.ndarray, search: float,
-                 min_rise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def locate_bands(grey: "np.ndarray | _Gradient", uv: np.ndarray, normal: np.ndarray, half_w: np.ndarray,
+                 search: float, min_rise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Locate bright bands (painted lines) across ``normal`` near ``uv``, from their two edges.
 
     Args:
-        grey: (H, W) float32 image (e.g. :func:`~caltennis_data.calibration.lines.whiteness`).
+        grey: (H, W) grey image (e.g. :func:`~caltennis_data.calibration.lines.whiteness`), or its
+            gradient when several calls share one image.
         uv: (M, 2) predicted band centres, pixels.
         normal: (M, 2) unit image directions across the bands.
         half_w: (M,) predicted half-widths, pixels.
@@ -282,8 +298,8 @@ def locate_bands(grey: np.ndarray, uv: np.ndarray, normal: np.ndarray, half_w: n
         (centre offset along ``normal`` (M,), width (M,), the weaker edge's strength (M,), keep (M,)
         bool: both edges found, strong enough, and about the predicted width apart).
     """
-    r_max = float(half_w.max() + search + 1.5)
-    s, rise = _rises(grey, uv, normal, r_max)
+    gradient = grey if isinstance(grey, _Gradient) else _Gradient.of(grey)
+    s, rise = gradient.along(uv, normal, float(half_w.max() + search + 1.5))
     # The pair of edges about the predicted width apart: a centre c within ``search`` of the
     # prediction maximising rise(c - w/2) - rise(c + w/2).
     c_grid = np.arange(-search, search + 1e-9, _STEP)
@@ -293,7 +309,7 @@ def locate_bands(grey: np.ndarray, uv: np.ndarray, normal: np.ndarray, half_w: n
     pair = np.nan_to_num(pair, nan=-np.inf, posinf=-np.inf, neginf=-np.inf)
     c = c_grid[np.argmax(pair, axis=1)]
     # Each edge near where that pair puts it, on its own side of the centre.
-    win = np.maximum(1.0, 0.5 * half_w)[:, None]
+    win = np.maximum(1.5, 0.5 * half_w)[:, None]
     left = (s[None] <= c[:, None]) & (np.abs(s[None] - (c - half_w)[:, None]) <= win)
     right = (s[None] >= c[:, None]) & (np.abs(s[None] - (c + half_w)[:, None]) <= win)
     pos_l, up, in_l = _peak(s, rise, left)
@@ -301,5 +317,8 @@ def locate_bands(grey: np.ndarray, uv: np.ndarray, normal: np.ndarray, half_w: n
     width = pos_r - pos_l
     strength = np.minimum(up, down)
     keep = in_l & in_r & (strength >= min_rise) & (width > 0)
-    keep &= np.abs(width - 2 * half_w) <= np.maximum(1.5, half_w)
+    # About the predicted width apart; a band thinner than the blur shows its edges ~2 sigma apart
+    # (the extremes of a blurred line's derivative), whatever its own width.
+    slack = np.maximum(1.5, half_w)
+    keep &= (width >= 2 * half_w - slack) & (width <= np.maximum(2 * half_w + slack, _THIN_BAND_MAX_WIDTH_PX))
     return (pos_l + pos_r) / 2, width, strength, keep
