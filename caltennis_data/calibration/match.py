@@ -77,9 +77,15 @@ def _vp_misfit(lines, v: np.ndarray) -> np.ndarray:
     return _vp_misfit_arrays(p0, p1, v)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis, broadcast (written out: np.cross is slow on small arrays)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def _vp_misfit_arrays(p0: np.ndarray, p1: np.ndarray, v: np.ndarray) -> np.ndarray:
     m = (p0 + p1) / 2
-    l2 = np.cross(m, v[None, :])
+    l2 = _cross(m, v[None, :])
     nrm = np.hypot(l2[:, 0], l2[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         d = np.maximum(np.abs((l2 * p0).sum(1)), np.abs((l2 * p1).sum(1))) / nrm
@@ -116,15 +122,25 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
         return [], []
     p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
     p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
-    for i, j in combinations(range(len(lines)), 2):
-        if abs(lines[i].direction @ lines[j].coeffs[:2]) < 1e-4 and abs(lines[i].distance(lines[j].p0[None])[0]) < 2:
-            continue  # the same line twice
-        v = np.cross(lines[i].coeffs, lines[j].coeffs)
-        if not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-15:
-            continue
-        members = tuple(int(k) for k in np.nonzero(_vp_misfit_arrays(p0, p1, v) < tol_px)[0])
+    # Every pair's vanishing point and its members at once (the same test as _vp_misfit_arrays).
+    pairs = np.array(list(combinations(range(len(lines)), 2)), int).reshape(-1, 2)
+    coeffs = np.stack([ln.coeffs for ln in lines])
+    ci, cj = coeffs[pairs[:, 0]], coeffs[pairs[:, 1]]
+    vps = _cross(ci, cj)  # (P, 3)
+    mid = (p0 + p1) / 2
+    l2 = _cross(mid[None, :, :], vps[:, None, :])  # (P, L, 3)
+    nrm = np.hypot(l2[..., 0], l2[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mis = np.maximum(np.abs((l2 * p0[None]).sum(-1)), np.abs((l2 * p1[None]).sum(-1))) / nrm
+    member = np.where(nrm > 1e-12, mis, 0.0) < tol_px
+    dirs = np.stack([ln.direction for ln in lines])
+    same = (np.abs((dirs[pairs[:, 0]] * cj[:, :2]).sum(1)) < 1e-4) & (
+        np.abs((ci[:, :2] * p0[pairs[:, 1], :2]).sum(1) + ci[:, 2]) < 2)  # the same line twice
+    usable = ~same & np.all(np.isfinite(vps), axis=1) & (np.linalg.norm(vps, axis=1) >= 1e-15)
+    for k in np.flatnonzero(usable):
+        members = tuple(int(m) for m in np.flatnonzero(member[k]))
         if len(members) >= 2 and members not in props:
-            d = K0inv @ v
+            d = K0inv @ vps[k]
             props[members] = d / np.linalg.norm(d)
     keys = list(props)
     if not keys:
@@ -134,22 +150,29 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
     cosm = np.abs(vs @ vs.T)
     # The phone stands on a tripod, roughly level: the plane of the two directions (the ground)
     # has its normal near the camera's vertical axis. Fences, posts and trees fail this.
-    normals = np.cross(vs[:, None, :], vs[None, :, :])
+    normals = _cross(vs[:, None, :], vs[None, :, :])
     nn = np.linalg.norm(normals, axis=2)
     upright = np.abs(normals[..., 1]) > up_cos * np.maximum(nn, 1e-12)
     msup = np.array([sup[list(k)].sum() for k in keys])
     order = np.argsort(-msup)
     best_ab = (int(order[0]), -1)
-    for ai in order:
-        if msup[ai] + msup[order[0]] <= best_s:
-            break
-        for bi in order:
-            if bi == ai or cosm[ai, bi] > max_cos:
-                continue
-            b_members = [k for k in keys[bi] if k not in keys[ai]]
-            total = msup[ai] + sup[b_members].sum()
-            if len(b_members) >= 2 and total > best_s and upright[ai, bi]:
-                best, best_s, best_ab = (list(keys[ai]), b_members), total, (int(ai), int(bi))
+    # The best pair of proposals (a, b): a's support plus that of b's members not in a, over pairs
+    # nearly orthogonal, upright, with at least two members of b left; the first maximum in the
+    # order of decreasing support (a first, then b).
+    M = np.zeros((len(keys), len(lines)))
+    for r, k in enumerate(keys):
+        M[r, list(k)] = 1.0
+    shared = M @ M.T
+    only_b = M.sum(1)[None, :] - shared  # members of b not in a
+    total = msup[:, None] + (M @ sup)[None, :] - (M * sup) @ M.T
+    valid = (cosm <= max_cos) & upright & (only_b >= 2) & (total > best_s)
+    np.fill_diagonal(valid, False)
+    t_ord = np.where(valid, total, -np.inf)[np.ix_(order, order)]
+    if np.isfinite(t_ord).any():
+        flat = int(np.argmax(t_ord))
+        ai, bi = int(order[flat // len(order)]), int(order[flat % len(order)])
+        best = (list(keys[ai]), [k for k in keys[bi] if k not in keys[ai]])
+        best_ab = (ai, bi)
     fa, fb = best
     if best_ab[1] >= 0:
         # Short or sagging lines (a service line stub, the net tape) can pull a vanishing point
