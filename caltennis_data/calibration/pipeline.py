@@ -212,16 +212,17 @@ def _refine_on_edges(image: np.ndarray, ev: LineEvidence, start: SolveResult, K0
     (0.1-0.4 px); the edge midpoints are not (see :mod:`~caltennis_data.calibration.subpixel`).
     A pass that would lower the line-evidence score by more than 0.02 is not taken.
     """
-    from caltennis_data.calibration.subpixel import measure_court_lines, measure_net_top
+    from caltennis_data.calibration.subpixel import ImageGradient, measure_court_lines, measure_net_top
 
     court = fine.get("court", COURT)
+    gradient = ImageGradient.of(image)  # once for every pass
     result = start
     for _ in range(EDGE_PASSES):
-        centres = measure_court_lines(image, result.camera, court)
+        centres = measure_court_lines(gradient, result.camera, court)
         if len(centres) < EDGE_MIN_POINTS:
             log.debug("edge refinement skipped: %d line centres located", len(centres))
             break
-        top = measure_net_top(image, result.camera, court)
+        top = measure_net_top(gradient, result.camera, court)
         try:
             again = refine_camera(ev, result.camera, K0, **fine, bands_px=bands_px, line_centres=centres,
                                   net_top=top)

@@ -34,7 +34,8 @@ from caltennis_data.calibration.lines import whiteness
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
-__all__ = ["NetTopEdges", "LineCentres", "measure_net_top", "measure_court_lines", "locate_bands", "net_top_segments"]
+__all__ = ["NetTopEdges", "LineCentres", "ImageGradient", "measure_net_top", "measure_court_lines", "locate_bands",
+           "net_top_segments"]
 
 #: Profile sampling step (pixels) and the smoothing (Gaussian sigma, pixels) of the gradient images.
 _STEP, _GRADIENT_SIGMA_PX = 0.25, 0.7
@@ -103,18 +104,30 @@ def _in_image(uv: np.ndarray, W: int, H: int, margin: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _Gradient:
-    """The image's smoothed brightness gradient (grey levels per pixel), read along any direction."""
+class ImageGradient:
+    """An image's smoothed brightness gradient (grey levels per pixel), read along any direction.
+
+    Made once per image (``ImageGradient.of(image)``) and passed to the ``measure_*`` functions
+    when they are called repeatedly on the same image.
+    """
 
     gx: np.ndarray
     gy: np.ndarray
 
     @classmethod
-    def of(cls, grey: np.ndarray) -> "_Gradient":
+    def of(cls, image: "np.ndarray | ImageGradient") -> "ImageGradient":
+        """The gradient of an RGB image's whiteness (channel minimum), or of a grey image."""
         import cv2
 
-        g = cv2.GaussianBlur(np.asarray(grey, np.float32), (0, 0), _GRADIENT_SIGMA_PX)
+        if isinstance(image, ImageGradient):
+            return image
+        g = cv2.GaussianBlur(whiteness(image), (0, 0), _GRADIENT_SIGMA_PX)
         return cls(cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8.0, cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8.0)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the image."""
+        return self.gx.shape[:2]
 
     def along(self, uv: np.ndarray, normal: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         """Brightness rise along ``normal`` at offsets ``s`` in [-reach, reach] from ``uv``: (s (S,), rise (M, S)).
@@ -150,13 +163,13 @@ def _peak(s: np.ndarray, values: np.ndarray, window: np.ndarray) -> tuple[np.nda
     return s[j] + np.clip(frac, -0.5, 0.5) * _STEP, b, interior
 
 
-def measure_net_top(image: np.ndarray, camera: Camera, court: CourtModel = COURT, *, spacing_m: float = 0.02,
+def measure_net_top(image: "np.ndarray | ImageGradient", camera: Camera, court: CourtModel = COURT, *, spacing_m: float = 0.02,
                     search_px: float | None = None, min_rise: float = 4.0, post_margin_m: float = 0.15,
                     strap_half_m: float = 0.06) -> NetTopEdges:
     """Locate the net's top edge near where ``camera`` predicts it.
 
     Args:
-        image: The (background) RGB image (H, W, 3) uint8, or greyscale.
+        image: The (background) RGB image (H, W, 3) uint8, greyscale, or its :class:`ImageGradient`.
         camera: The current estimate; its prediction must be within ``search_px`` of the edge.
         court: Court model (net heights).
         spacing_m: Spacing of the search points along the net.
@@ -168,7 +181,8 @@ def measure_net_top(image: np.ndarray, camera: Camera, court: CourtModel = COURT
     Returns:
         The located points (possibly none: the net is out of view, hidden or featureless).
     """
-    H, W = image.shape[:2]
+    gradient = ImageGradient.of(image)
+    H, W = gradient.shape
     half = float(search_px) if search_px is not None else max(3.0, 4.0 * W / 1920.0)
     world = _net_top_points(court, spacing_m, post_margin_m, strap_half_m)
     uv, depth = camera.project(world, return_depth=True)
@@ -179,7 +193,7 @@ def measure_net_top(image: np.ndarray, camera: Camera, court: CourtModel = COURT
     if not ok.any():
         return NetTopEdges(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0))
     world, uv, down = world[ok], uv[ok], down[ok] / nrm[ok, None]
-    s, rise = _Gradient.of(whiteness(image)).along(uv, down, half + 1.0)
+    s, rise = gradient.along(uv, down, half + 1.0)
     offset, peak, interior = _peak(s, rise, np.broadcast_to(np.abs(s) <= half, rise.shape))
     # A step onto the tape: a clear rise, not on the end of the search (the edge may lie beyond).
     good = interior & (peak >= min_rise)
@@ -194,7 +208,7 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.linalg.norm(p[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=-1)
 
 
-def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = COURT, *,
+def measure_court_lines(image: "np.ndarray | ImageGradient", camera: Camera, court: CourtModel = COURT, *,
                         lines: tuple[str, ...] | None = None, spacing_px: float = 4.0,
                         search_px: float | None = None, min_rise: float = 3.0) -> LineCentres:
     """Locate the centres of the painted court lines near where ``camera`` predicts them.
@@ -207,7 +221,7 @@ def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = C
     measured width is far from the predicted one.
 
     Args:
-        image: The (background) RGB image (H, W, 3) uint8, or greyscale.
+        image: The (background) RGB image (H, W, 3) uint8, greyscale, or its :class:`ImageGradient`.
         camera: The current estimate (within ``search_px`` of the lines).
         court: Court model (line positions and widths).
         lines: Names of the lines to measure (default: all).
@@ -218,9 +232,9 @@ def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = C
     """
     from caltennis_data.calibration.solve import behind_net
 
-    H, W = image.shape[:2]
+    gradient = ImageGradient.of(image)
+    H, W = gradient.shape
     search = float(search_px) if search_px is not None else max(2.0, 3.0 * W / 1920.0)
-    gradient = _Gradient.of(whiteness(image))
     chosen = [i for i, ln in enumerate(court.lines) if lines is None or ln.name in lines]
     # Every line's projected centreline (for the "another line within reach" test).
     seg_a, seg_b, seg_line = [], [], []
@@ -281,7 +295,7 @@ def measure_court_lines(image: np.ndarray, camera: Camera, court: CourtModel = C
                        strength=np.concatenate(out["strength"]).astype(float))
 
 
-def locate_bands(grey: "np.ndarray | _Gradient", uv: np.ndarray, normal: np.ndarray, half_w: np.ndarray,
+def locate_bands(grey: "np.ndarray | ImageGradient", uv: np.ndarray, normal: np.ndarray, half_w: np.ndarray,
                  search: float, min_rise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Locate bright bands (painted lines) across ``normal`` near ``uv``, from their two edges.
 
@@ -298,7 +312,7 @@ def locate_bands(grey: "np.ndarray | _Gradient", uv: np.ndarray, normal: np.ndar
         (centre offset along ``normal`` (M,), width (M,), the weaker edge's strength (M,), keep (M,)
         bool: both edges found, strong enough, and about the predicted width apart).
     """
-    gradient = grey if isinstance(grey, _Gradient) else _Gradient.of(grey)
+    gradient = ImageGradient.of(grey)
     s, rise = gradient.along(uv, normal, float(half_w.max() + search + 1.5))
     # The pair of edges about the predicted width apart: a centre c within ``search`` of the
     # prediction maximising rise(c - w/2) - rise(c + w/2).
