@@ -14,7 +14,7 @@ import numpy as np
 from caltennis_data.errors import CalibrationError, MediaError
 from caltennis_data.units import Pathlike
 
-__all__ = ["median_background", "read_spread_frames", "sample_times"]
+__all__ = ["median_background", "read_spread_frames", "sample_times", "spread_frame_indices"]
 
 
 def median_background(frames: "list[np.ndarray] | np.ndarray") -> np.ndarray:
@@ -53,6 +53,21 @@ def sample_times(duration_s: float, n: int, margin: float = 0.05) -> np.ndarray:
     return np.linspace(margin * duration_s, (1 - margin) * duration_s, n)
 
 
+def spread_frame_indices(pts_s: np.ndarray, n: int) -> list[int]:
+    """Indices (sorted, unique) of the frames nearest ``n`` times spread evenly over the video.
+
+    Args:
+        pts_s: (N,) presentation time of every frame, seconds, increasing.
+        n: How many frames are wanted (at most N are returned; fewer when times share a frame).
+    """
+    pts = np.asarray(pts_s, float)
+    if len(pts) == 0:
+        return []
+    span = float(pts[-1] - pts[0])
+    times = sample_times(span, min(n, len(pts))) + pts[0] if span > 0 else pts[:1]
+    return sorted({int(np.argmin(np.abs(pts - t))) for t in times})
+
+
 def read_spread_frames(video_path: Pathlike, n: int = 9) -> tuple[list[np.ndarray], list[float]]:
     """Decode ``n`` RGB frames (H, W, 3) uint8 spread over the video, and their PTS (seconds).
 
@@ -72,9 +87,7 @@ def read_spread_frames(video_path: Pathlike, n: int = 9) -> tuple[list[np.ndarra
             pts = np.asarray(reader.pts_s, float)
             if len(pts) == 0:
                 raise CalibrationError(f"{path}: the video has no frames")
-            span = float(pts[-1] - pts[0])
-            times = sample_times(span, min(n, len(pts))) + pts[0] if span > 0 else pts[:1]
-            idx = sorted({int(np.argmin(np.abs(pts - t))) for t in times})
+            idx = spread_frame_indices(pts, n)
             frames = [np.asarray(f) for f in reader.get_frames(idx)]
     except MediaError as exc:
         raise CalibrationError(f"{path}: cannot read frames for calibration: {exc}") from exc
