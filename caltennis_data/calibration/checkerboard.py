@@ -326,9 +326,27 @@ class _Search:
     duplicates: int = 0
 
 
+def _add_view(search: _Search, grey: np.ndarray, time_s: float, board: tuple[int, int], max_edge_width_px: float,
+              min_change_px: float) -> None:
+    """Look for the board in one frame and keep the view if it is sharp and new."""
+    corners = detect_board(grey, board)
+    if corners is None:
+        return
+    search.found += 1
+    width = edge_width_px(grey, board, corners)
+    if width > max_edge_width_px:
+        search.blurry += 1
+    elif any(view_distance_px(corners, v.corners) < min_change_px for v in search.views):
+        search.duplicates += 1
+    else:
+        search.views.append(BoardView(corners, time_s, width))
+
+
 def find_board_views(video: Path, board: tuple[int, int], frames: int, *, max_edge_width_px: float,
                      min_change_px: float, progress: bool = False) -> _Search:
-    """Search ``frames`` frames spread over the video for the board; keep sharp, distinct views."""
+    """Search ``frames`` frames spread over the video (every frame of a shorter one) for the board;
+    keep the sharp, distinct views. ``min_change_px``: a view whose corners lie on average closer
+    than this to those of a kept view repeats it (pixels)."""
     import cv2
 
     from caltennis_data.media import VideoReader
@@ -337,27 +355,23 @@ def find_board_views(video: Path, board: tuple[int, int], frames: int, *, max_ed
     with VideoReader(video, threads=0) as reader:
         pts = reader.pts_s
         idx = list(range(len(pts))) if frames >= len(pts) else spread_frame_indices(pts, frames)
-        batches = [idx[i : i + _BATCH] for i in range(0, len(idx), _BATCH)]
+        bar = None
         if progress:
             from tqdm import tqdm
 
-            batches = tqdm(batches, desc="intrinsics", unit="batch")
-        for batch in batches:
-            for i, rgb in zip(batch, reader.get_frames(batch)):
-                search.frames_read += 1
-                grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-                corners = detect_board(grey, board)
-                if corners is None:
-                    continue
-                search.found += 1
-                width = edge_width_px(grey, board, corners)
-                if width > max_edge_width_px:
-                    search.blurry += 1
-                    continue
-                if any(view_distance_px(corners, v.corners) < min_change_px for v in search.views):
-                    search.duplicates += 1
-                    continue
-                search.views.append(BoardView(corners, float(pts[i]), width))
+            bar = tqdm(total=len(idx), desc="intrinsics", unit="frame")
+        try:
+            for start in range(0, len(idx), _BATCH):
+                batch = idx[start : start + _BATCH]
+                for i, rgb in zip(batch, reader.get_frames(batch)):
+                    search.frames_read += 1
+                    _add_view(search, cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), float(pts[i]), board,
+                              max_edge_width_px, min_change_px)
+                if bar is not None:
+                    bar.update(len(batch))
+        finally:
+            if bar is not None:
+                bar.close()
     return search
 
 
@@ -477,10 +491,10 @@ def calibrate_intrinsics(video: Pathlike, board: tuple[int, int], square_m: floa
            "cy": float(fit.std_intrinsics[3])}
     if fit.rmse_px > max_rmse_px * scale:
         raise CalibrationError(
-            f"{path}: reprojection RMSE {fit.rmse_px:.2f} px over {len(views)} views is above {max_rmse_px * scale:.2f} "
-            "px: the corners do not fit one camera. Likely causes: a board that is not flat (glue the print on a "
-            "rigid plate), motion blur or rolling shutter (hold each pose still), or stabilisation (turn Enhanced "
-            "Stabilization and Action mode off).")
+            f"{path}: reprojection RMSE {fit.rmse_px:.2f} px over {len(views)} views is above "
+            f"{max_rmse_px * scale:.2f} px: the corners do not fit one camera. Likely causes: a board that is not "
+            "flat (glue the print on a rigid plate), motion blur or rolling shutter (hold each pose still), or "
+            "stabilisation (turn Enhanced Stabilization and Action mode off).")
     worst = max(std["cx"], std["cy"])
     if worst > max_principal_std_px * scale:
         raise CalibrationError(

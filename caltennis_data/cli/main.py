@@ -39,6 +39,7 @@ COMMANDS: dict[str, str] = {
     "synth": "caltennis_data.cli.synth",
     "synth-predictions": "caltennis_data.cli.synth",
     "check": "caltennis_data.cli.check",
+    "intrinsics": "caltennis_data.cli.intrinsics",
     "calibrate": "caltennis_data.cli.calibrate",
     "sync": "caltennis_data.cli.sync",
     "deface": "caltennis_data.cli.deface",
