@@ -26,6 +26,10 @@ def add_parser(subparsers) -> None:
                    help="a camera's known principal point in pixels of its video, e.g. from a checkerboard "
                    "calibration of the phone (repeatable); held fixed. The court cannot measure the vertical "
                    "coordinate, so without it the image centre is used (docs/calibration.md)")
+    p.add_argument("--intrinsics", action="append", metavar="ID=FILE", default=[],
+                   help="a camera's intrinsics JSON from `caltennis intrinsics` (a checkerboard video of its phone); "
+                   "its principal point is held fixed, as with --principal-point (repeatable; a camera may not "
+                   "be given both)")
     p.add_argument("--out", metavar="DIR", help="output folder (default RECORDING/calib)")
     p.add_argument("--no-pictures", action="store_true", help="do not write the overlay/diagram PNGs")
     p.add_argument("--json", action="store_true", help="print one JSON object with every camera's result")
@@ -44,7 +48,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.manual and not Path(args.manual).is_file():
         raise UsageError(f"--manual {args.manual}: file not found")
     results = calibrate_recording(args.recording, cameras=args.camera, frames=args.frames, out_dir=args.out,
-                                  manual=args.manual, principal_points=parse_principal_points(args.principal_point),
+                                  manual=args.manual,
+                                  principal_points=known_principal_points(args.principal_point, args.intrinsics),
                                   pictures=not args.no_pictures, progress=not args.json)
     out = Path(args.out) if args.out else Path(args.recording) / "calib"
     failed = {cid: str(r) for cid, r in results.items() if isinstance(r, CalibrationError)}
@@ -81,3 +86,45 @@ def parse_principal_points(values: list[str]) -> dict[str, tuple[float, float]]:
         except ValueError:
             raise UsageError(f"--principal-point {value!r}: expected ID=CX,CY in pixels, e.g. W_01=961.5,540.2") from None
     return out
+
+
+def parse_intrinsics(values: list[str]) -> dict[str, tuple[float, float]]:
+    """``["W_01=phone_a.intrinsics.json", ...]`` -> ``{"W_01": (cx, cy)}`` from each file.
+
+    Raises:
+        UsageError: A malformed value, a missing file, or a camera given twice.
+        FormatError: A file that is not a valid intrinsics JSON.
+    """
+    from pathlib import Path
+
+    from caltennis_data.calibration.checkerboard import load_intrinsics
+    from caltennis_data.errors import UsageError
+
+    out: dict[str, tuple[float, float]] = {}
+    for value in values:
+        cid, sep, file = (part.strip() for part in value.partition("="))
+        if not sep or not cid or not file:
+            raise UsageError(f"--intrinsics {value!r}: expected ID=FILE, e.g. W_01=phone_a.intrinsics.json")
+        if cid in out:
+            raise UsageError(f"--intrinsics: camera {cid!r} is given more than once")
+        if not Path(file).is_file():
+            raise UsageError(f"--intrinsics {value!r}: file {file} not found")
+        out[cid] = load_intrinsics(file).principal_point
+    return out
+
+
+def known_principal_points(principal_point_values: list[str],
+                           intrinsics_values: list[str]) -> dict[str, tuple[float, float]]:
+    """The principal points of ``--principal-point`` and ``--intrinsics`` together.
+
+    Raises:
+        UsageError: A camera given by both (or a malformed value).
+    """
+    from caltennis_data.errors import UsageError
+
+    direct = parse_principal_points(principal_point_values)
+    from_files = parse_intrinsics(intrinsics_values)
+    both = sorted(set(direct) & set(from_files))
+    if both:
+        raise UsageError(f"camera(s) {both} given by both --principal-point and --intrinsics; keep one")
+    return {**direct, **from_files}
