@@ -6,8 +6,12 @@ court line: hypothesis search, mirror and 180-degree ambiguities), :mod:`~.solve
 refinement of pose and focal length against all line evidence), :mod:`~.pipeline` (per camera and
 per recording, quality gates, outputs), :mod:`~.manual` (clicked keypoints), :mod:`~.report`
 (overlay and court diagram PNGs). See docs/calibration.md.
+
+Apart from the court: :mod:`~.checkerboard` measures a phone's intrinsics (the principal point the
+court cannot measure) from a checkerboard video, once per phone. See docs/intrinsics.md.
 """
 
+from caltennis_data.calibration.checkerboard import IntrinsicsCalibration, calibrate_intrinsics, load_intrinsics
 from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
 from caltennis_data.calibration.pipeline import (
     CalibrationResult,
@@ -17,4 +21,4 @@ from caltennis_data.calibration.pipeline import (
 )
 
 __all__ = ["CalibrationResult", "calibrate_camera", "calibrate_image", "calibrate_recording", "calibrate_manual",
-           "load_manual_points"]
+           "load_manual_points", "IntrinsicsCalibration", "calibrate_intrinsics", "load_intrinsics"]
