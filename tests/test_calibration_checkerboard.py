@@ -10,13 +10,16 @@ from __future__ import annotations
 import hashlib
 import json
 
+import cv2
 import numpy as np
 import pytest
 
 from caltennis_data.calibration.checkerboard import (
     BoardView,
     IntrinsicsCalibration,
+    board_object_points,
     calibrate_intrinsics,
+    detect_board,
     load_intrinsics,
     most_varied_views,
 )
@@ -24,7 +27,7 @@ from caltennis_data.cli.calibrate import known_principal_points
 from caltennis_data.cli.intrinsics import parse_board
 from caltennis_data.cli.main import build_parser, main
 from caltennis_data.errors import CalibrationError, FormatError, UsageError
-from caltennis_data.testing.checkerboard import make_checkerboard_video
+from caltennis_data.testing.checkerboard import board_poses, make_checkerboard_video, render_checkerboard
 from caltennis_data.testing.videos import make_test_video
 
 W, H = 960, 540
@@ -62,6 +65,21 @@ def test_recovers_the_rendering_camera(board_video, calibrated):
     assert 0 < res.std_px["cx"] < 1.0 and 0 < res.std_px["cy"] < 1.0 and 0 < res.std_px["fx"] < 2.0
     assert abs(cx_err) < 5 * res.std_px["cx"] + 0.2 and abs(cy_err) < 5 * res.std_px["cy"] + 0.2
     assert (res.width, res.height, res.board, res.square_m) == (W, H, (9, 6), 0.025)
+
+
+def test_corners_at_full_hd():
+    # 1920x1080 takes the downscaled-detection path (factor 2), then cornerSubPix at full size.
+    K = np.array([[1228.8, 0, 959.5 + 18], [0, 1228.8, 539.5 - 26], [0, 0, 1]])
+    dist = np.array([-0.04, 0, 0, 0, 0])
+    R, t = board_poses(1, K, 1920, 1080, seed=3)[0]
+    grey = cv2.cvtColor(render_checkerboard(K, dist, R, t, 1920, 1080, supersample=2), cv2.COLOR_RGB2GRAY)
+    found = detect_board(grey, (9, 6))
+    pc = board_object_points((9, 6), 0.025) @ R.T + t
+    xy = pc[:, :2] / pc[:, 2:]
+    xy = xy * (1 + dist[0] * np.sum(xy**2, axis=1, keepdims=True))
+    truth = xy * 1228.8 + K[:2, 2]
+    err = min(np.abs(found - truth).max(), np.abs(found[::-1] - truth).max())
+    assert err < 0.3, err
 
 
 def test_prior_for_court_calibration(calibrated):

@@ -15,7 +15,8 @@ k2) -> one pass dropping outlier views -> gates on RMSE and on the principal poi
 Measured on the synthetic board videos of :mod:`caltennis_data.testing.checkerboard` (960x540,
 20 poses): ``findChessboardCornersSB`` alone places corners 0.10 px RMS from the truth, with
 ``CALIB_CB_ACCURACY`` 0.06 px at 4x the time, and followed by ``cornerSubPix`` 0.06 px at no
-extra cost; the calibrated fx/cx/cy errors fell from (0.8, 0.3, 0.2) px to (0.0, 0.1, 0.0) px.
+extra cost; on one such video the calibrated fx/cx/cy errors fell from (0.8, 0.3, 0.2) px to
+(0.0, 0.1, 0.0) px.
 
 Pixel coordinates are those of the stored frame as decoded (before any display rotation), with
 pixel centres at integers: the convention of :class:`~caltennis_data.geometry.Camera` and of
@@ -190,14 +191,15 @@ class IntrinsicsCalibration:
         source = data.get("source_video")
         if source is not None and not isinstance(source, str):
             raise FormatError(f"{where}: field 'source_video' must be a string or null, got {source!r}")
+        per_view = _finite_array(data, "per_view_rmse_px", where, None, default=[])
+        times = _finite_array(data, "view_times_s", where, None, default=[])
         return cls(K=K, dist=dist, width=width, height=height, rmse_px=_non_negative(data, "rmse_px", where),
                    n_views=_positive_int(data, "n_views", where), std_px=std_px,
-                   per_view_rmse_px=tuple(float(e) for e in _finite_array(data, "per_view_rmse_px", where, None,
-                                                                          default=[])),
-                   view_times_s=tuple(float(t) for t in _finite_array(data, "view_times_s", where, None, default=[])),
+                   per_view_rmse_px=tuple(per_view.tolist()), view_times_s=tuple(times.tolist()),
                    board=(cols, rows), square_m=_non_negative(board, "square_m", where, prefix="board."),
-                   source_video=source, frames_read=int(data.get("frames_read", 0) or 0),
-                   views_found=int(data.get("views_found", 0) or 0), rotation_deg=int(data.get("rotation_deg", 0) or 0))
+                   source_video=source, frames_read=_optional_int(data, "frames_read", where),
+                   views_found=_optional_int(data, "views_found", where),
+                   rotation_deg=_optional_int(data, "rotation_deg", where))
 
 
 def _is_number(value: Any) -> bool:
@@ -208,6 +210,14 @@ def _positive_int(data: Mapping[str, Any], key: str, where: str, prefix: str = "
     value = data.get(key)
     if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
         raise FormatError(f"{where}: field '{prefix}{key}' must be a positive integer, got {value!r}")
+    return value
+
+
+def _optional_int(data: Mapping[str, Any], key: str, where: str) -> int:
+    """An integer field that older or hand-written files may leave out (0 then)."""
+    value = data.get(key, 0)
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise FormatError(f"{where}: field '{key}' must be an integer, got {value!r}")
     return value
 
 
