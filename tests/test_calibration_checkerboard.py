@@ -186,7 +186,16 @@ def test_cli_writes_beside_the_video_and_keeps_it(board_video, capsys):
 def test_calibrate_takes_the_principal_point_from_intrinsics_files(calibrated, tmp_path):
     a = calibrated.save(tmp_path / "a.intrinsics.json")
     pps = known_principal_points(["E_03=961.5,540.2"], [f"W_01={a}", f"W_02 = {a}"])
-    assert pps == {"E_03": (961.5, 540.2), "W_01": calibrated.principal_point, "W_02": calibrated.principal_point}
+    assert set(pps) == {"E_03", "W_01", "W_02"} and pps["E_03"] == (961.5, 540.2)
+    assert pps["W_01"].principal_point == pps["W_02"].principal_point == calibrated.principal_point
+    # calibration takes the file's principal point, and refuses one measured in another video format
+    from caltennis_data.calibration.pipeline import _known_principal_point
+
+    W, H = calibrated.width, calibrated.height
+    assert _known_principal_point(pps["W_01"], "W_01", W, H) == calibrated.principal_point
+    assert (W, H) != (1920, 1080)
+    with pytest.raises(UsageError, match=f"W_01.*{W}x{H}.*1920x1080"):
+        _known_principal_point(pps["W_01"], "W_01", 1920, 1080)
     args = build_parser().parse_args(["calibrate", "rec", "--intrinsics", f"W_01={a}", "--intrinsics", f"W_02={a}"])
     assert args.intrinsics == [f"W_01={a}", f"W_02={a}"]
     with pytest.raises(UsageError, match="both"):

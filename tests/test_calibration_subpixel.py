@@ -176,6 +176,8 @@ def test_principal_point_option_parsing():
     for bad in ("W_01", "W_01=961.5", "=1,2", "W_01=a,b"):
         with pytest.raises(UsageError, match="ID=CX,CY"):
             parse_principal_points([bad])
+    with pytest.raises(UsageError, match="more than once"):
+        parse_principal_points(["W_01=961.5,540.25", "W_01=950,530"])
 
 
 def test_whiteness_is_what_the_edges_are_read_from():

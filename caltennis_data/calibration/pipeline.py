@@ -570,6 +570,16 @@ def find_videos(recording_dir: Path) -> dict[str, Path]:
     return out
 
 
+def _known_principal_point(known, camera_id: str, width: int, height: int) -> tuple[float, float] | None:
+    """``(cx, cy)`` of a given principal point or intrinsics calibration (checked against the video's size)."""
+    if known is None or isinstance(known, tuple):
+        return known
+    if (known.width, known.height) != (width, height):
+        raise UsageError(f"camera {camera_id}: its intrinsics were measured on {known.width}x{known.height} video, "
+                         f"but its video here is {width}x{height}; measure them in the recording's format")
+    return known.principal_point
+
+
 def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None = None, frames: int = 9,
                         out_dir: Pathlike | None = None, manual: Pathlike | Mapping | None = None, *,
                         principal_points: Mapping[str, tuple[float, float]] | None = None,
@@ -584,7 +594,8 @@ def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None =
         manual: A manual-points JSON file (or its parsed content, see
             :mod:`caltennis_data.calibration.manual`); cameras it lists are calibrated from it.
         principal_points: Known principal points, camera id -> ``(cx, cy)`` pixels (see
-            :func:`calibrate_camera`); the other cameras use the image centre.
+            :func:`calibrate_camera`) or an :class:`~caltennis_data.calibration.checkerboard.IntrinsicsCalibration`
+            (its image size must be the video's); the other cameras use the image centre.
         pictures: Also write ``overlay_<camera>.png`` and ``court_diagram.png``.
         progress: Show a progress bar on stderr.
 
@@ -626,7 +637,8 @@ def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None =
             bg = median_background(imgs)
             backgrounds[cid] = bg
             H, W = bg.shape[:2]
-            prior = _video_prior(video, W, H, None, None).with_principal_point(known_pp.get(cid))
+            prior = _video_prior(video, W, H, None, None).with_principal_point(_known_principal_point(
+                known_pp.get(cid), cid, W, H))
             if cid in manual_points:
                 res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
             else:

@@ -82,14 +82,18 @@ def parse_principal_points(values: list[str]) -> dict[str, tuple[float, float]]:
         try:
             if not sep or not cid.strip() or len(parts) != 2:
                 raise ValueError
-            out[cid.strip()] = (float(parts[0]), float(parts[1]))
+            xy_px = (float(parts[0]), float(parts[1]))
         except ValueError:
             raise UsageError(f"--principal-point {value!r}: expected ID=CX,CY in pixels, e.g. W_01=961.5,540.2") from None
+        if cid.strip() in out:
+            raise UsageError(f"--principal-point: camera {cid.strip()!r} is given more than once")
+        out[cid.strip()] = xy_px
     return out
 
 
-def parse_intrinsics(values: list[str]) -> dict[str, tuple[float, float]]:
-    """``["W_01=phone_a.intrinsics.json", ...]`` -> ``{"W_01": (cx, cy)}`` from each file.
+def parse_intrinsics(values: list[str]) -> dict:
+    """``["W_01=phone_a.intrinsics.json", ...]`` -> ``{"W_01": IntrinsicsCalibration}`` (its
+    principal point and image size are what calibration uses).
 
     Raises:
         UsageError: A malformed value, a missing file, or a camera given twice.
@@ -109,12 +113,11 @@ def parse_intrinsics(values: list[str]) -> dict[str, tuple[float, float]]:
             raise UsageError(f"--intrinsics: camera {cid!r} is given more than once")
         if not Path(file).is_file():
             raise UsageError(f"--intrinsics {value!r}: file {file} not found")
-        out[cid] = load_intrinsics(file).principal_point
+        out[cid] = load_intrinsics(file)
     return out
 
 
-def known_principal_points(principal_point_values: list[str],
-                           intrinsics_values: list[str]) -> dict[str, tuple[float, float]]:
+def known_principal_points(principal_point_values: list[str], intrinsics_values: list[str]) -> dict:
     """The principal points of ``--principal-point`` and ``--intrinsics`` together.
 
     Raises:
