@@ -250,11 +250,26 @@ def score_cameras(Hs: np.ndarray, support: np.ndarray, samples: np.ndarray, chun
     return out
 
 
+def _inv3(M: np.ndarray) -> np.ndarray:
+    """Inverses of a stack of 3x3 matrices (N, 3, 3) by the adjugate (faster than np.linalg.inv on
+    the hypothesis stacks); a singular one gives inf/nan entries where np.linalg.inv would raise."""
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    d, e, f = M[:, 1, 0], M[:, 1, 1], M[:, 1, 2]
+    g, h, i = M[:, 2, 0], M[:, 2, 1], M[:, 2, 2]
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    adj = np.stack([np.stack([A, c * h - b * i, b * f - c * e], -1),
+                    np.stack([B, a * i - c * g, c * d - a * f], -1),
+                    np.stack([C, b * g - a * h, a * e - b * d], -1)], 1)
+    det = a * A + b * B + c * C
+    with np.errstate(all="ignore"):
+        return adj / det[:, None, None]
+
+
 def _basis(P: np.ndarray) -> np.ndarray:
     """(N, 3, 3) matrices taking the projective basis e1, e2, e3, (1, 1, 1) to the points P (N, 4, 3)."""
     M = np.transpose(P[:, :3], (0, 2, 1))  # columns p1, p2, p3
     with np.errstate(all="ignore"):
-        lam = np.linalg.solve(M, P[:, 3][..., None])[..., 0]
+        lam = (_inv3(M) @ P[:, 3][..., None])[..., 0]
     return M * lam[:, None, :]
 
 
@@ -267,7 +282,7 @@ def _homographies(img_corners: np.ndarray, model_corners: np.ndarray) -> np.ndar
     A = _basis(model_corners)
     B = _basis(img_corners)
     with np.errstate(all="ignore"):
-        return B @ np.linalg.inv(A)
+        return B @ _inv3(A)
 
 
 def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, float]):
@@ -301,7 +316,7 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
     lam = 2.0 / (np.linalg.norm(g1, axis=1) + np.linalg.norm(g2, axis=1))
     # In front: back-project the observed segment points; depth has the sign of lam / w_z.
     with np.errstate(all="ignore"):
-        Hinv = np.linalg.inv(Hn)
+        Hinv = _inv3(Hn)
     w = np.einsum("nij,nkj->nki", Hinv, mids)
     wz = w[..., 2]
     sgn = np.sign(wz[:, 0])
