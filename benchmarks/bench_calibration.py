@@ -13,7 +13,10 @@ A success that misses the accuracy targets badly (centre > 30 cm, focal > 5 %, o
 > 1 deg more than the true principal-point offset alone explains: a mislabelled court, not
 imprecision) is counted as a **wrong success**: worse than a loud failure, and reported
 separately. (The vertical principal-point coordinate is not estimated, see docs/calibration.md:
-its offset shows up as rotation error, which the rotation column reports in full.)
+its offset shows up as rotation error, which the rotation column reports in full; a second
+calibration of each camera with its principal point measured from a checkerboard video, as
+docs/intrinsics.md asks contributors to do once per phone, shows what remains, and the
+line-of-sight error what the offset costs downstream.)
 
 Baselines measured in the same run:
 
@@ -35,6 +38,7 @@ import os
 import platform
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +53,22 @@ def _errors(est, truth):
     return (float(np.linalg.norm(est.centre - truth.centre)),
             float(np.degrees(rotation_angle_between(est.R_w2c, truth.R_w2c))),
             float(abs(est.focal_px / truth.focal_px - 1)))
+
+
+def ray_error_deg(est, truth, nx: int = 16, ny: int = 9) -> float:
+    """Median angle (deg) between the estimated and true lines of sight through a grid of pixels.
+
+    What lifting a per-view prediction into the court frame depends on: a camera whose pitch
+    absorbed an unmodelled principal-point offset still sends each pixel's ray where it belongs.
+    """
+    u, v = np.meshgrid(np.linspace(0, truth.width - 1, nx), np.linspace(0, truth.height - 1, ny))
+    pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], 1)
+    rays = []
+    for cam in (est, truth):
+        d = (cam.R_c2w @ np.linalg.solve(cam.K, pix.T)).T
+        rays.append(d / np.linalg.norm(d, axis=1, keepdims=True))
+    cos = np.clip((rays[0] * rays[1]).sum(1), -1.0, 1.0)
+    return float(np.degrees(np.median(np.arccos(cos))))
 
 
 def _protocol_camera(cid: str, truth):
@@ -67,6 +87,22 @@ def _pct(a, q):
 
 def _max(a):
     return float(np.max(a)) if len(a) else float("nan")
+
+
+def board_principal_point(path: Path, truth) -> tuple[float, float]:
+    """The principal point ``caltennis intrinsics`` measures from a checkerboard video filmed with
+    ``truth``'s intrinsics (rendered once, cached at ``path``)."""
+    from caltennis_data.calibration.checkerboard import calibrate_intrinsics
+    from caltennis_data.testing.checkerboard import make_checkerboard_video
+
+    W, H = truth.width, truth.height
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        off = (float(truth.K[0, 2] - (W - 1) / 2), float(truth.K[1, 2] - (H - 1) / 2))
+        make_checkerboard_video(path, width=W, height=H, n_poses=16, frames_per_pose=1,
+                                focal_rel=float(truth.focal_px / W), principal_offset_px=off, k1=0.0, supersample=2,
+                                seed=zlib.crc32(path.stem.encode()))
+    return calibrate_intrinsics(path, (9, 6), 0.025, image_size=(W, H), frames=16).principal_point
 
 
 def session_specs(surfaces, layouts, repeats: int, seed: int, size) -> list[tuple[str, int, str, int]]:
@@ -93,6 +129,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=21)
     ap.add_argument("--work", default="/tmp/caltennis_bench_calibration")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "calibration.md"))
+    ap.add_argument("--no-board", action="store_true",
+                    help="skip the second calibration of each camera with its principal point measured from a "
+                    "checkerboard video")
     args = ap.parse_args(argv)
 
     from caltennis_data.calibration import calibrate_camera
@@ -132,12 +171,24 @@ def main(argv=None) -> int:
                 wrong = err[0] > WRONG_CENTRE_M or err[1] > WRONG_ROT_DEG + pp_deg or err[2] > WRONG_FOCAL
                 row = dict(session=name, surface=surface, camera=cid, ok=True, wrong=wrong,
                            rmse=res.rmse_px * 1080.0 / H, centre=err[0], rot=err[1], focal=err[2],
-                           conf=res.confidence, n_points=res.n_points,
+                           ray=ray_error_deg(res.camera, truth), conf=res.confidence, n_points=res.n_points,
                            pp_fit=bool(res.camera.extra.get("principal_point_estimated", False)), reason="")
             except CalibrationError as exc:
                 row = dict(session=name, surface=surface, camera=cid, ok=False, wrong=False, reason=str(exc))
             row.update(pp_deg=pp_deg, runtime=time.perf_counter() - t0, cpu=time.process_time() - c0, read=t_read,
                        base_centre=base[0], base_rot=base[1], base_focal=base[2])
+            if not args.no_board:
+                # The contributor's workflow for the principal point the court cannot measure: the
+                # phone films a checkerboard once (here: a board video rendered with this camera's
+                # intrinsics), `caltennis intrinsics` measures it, calibration holds it fixed.
+                pp = board_principal_point(work / "boards" / f"{name}_{cid}.mov", truth)
+                row.update(board_pp_err=float(np.hypot(pp[0] - truth.K[0, 2], pp[1] - truth.K[1, 2])))
+                try:
+                    known = calibrate_camera(video, cid, frames=args.frames, principal_point=pp)
+                    kerr = _errors(known.camera, truth)
+                    row.update(known_ok=True, known_centre=kerr[0], known_rot=kerr[1], known_focal=kerr[2])
+                except CalibrationError:
+                    row.update(known_ok=False)
             rows.append(row)
             print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, file=sys.stderr)
     load_after = os.getloadavg()
@@ -154,7 +205,9 @@ def report(rows, args, size, specs, load_before, load_after) -> str:
     W, H = size
     ok = [r for r in rows if r["ok"]]
     right = [r for r in ok if not r["wrong"]]
-    arr = {k: np.array([r[k] for r in ok]) for k in ("rmse", "centre", "rot", "focal", "conf")}
+    arr = {k: np.array([r[k] for r in ok]) for k in ("rmse", "centre", "rot", "focal", "conf", "ray")}
+    known = [r for r in rows if r.get("known_ok")]
+    karr = {k: np.array([r[f"known_{k}"] for r in known]) for k in ("centre", "rot", "focal")}
     rt = np.array([r["runtime"] for r in rows])
     cpu = np.array([r["cpu"] for r in rows])
     rd = np.array([r["read"] for r in rows])
@@ -196,23 +249,48 @@ def report(rows, args, size, specs, load_before, load_after) -> str:
         f"<= 5 | reading the frames alone: {np.median(rd):.2f} s (calibration / reading = "
         f"{np.median(rt) / max(np.median(rd), 1e-9):.1f}x) |",
         f"| CPU time per camera (s) | {_pct(cpu, 50):.2f} | {_pct(cpu, 90):.2f} | {_max(cpu):.2f} | - | - |",
+        f"| line-of-sight error, median over a 16x9 pixel grid (deg) | {_pct(arr['ray'], 50):.3f} | "
+        f"{_pct(arr['ray'], 90):.3f} | {_max(arr['ray']):.3f} | - | - |",
         "",
+    ]
+    if known:
+        bpp = np.array([r["board_pp_err"] for r in rows])
+        lines += [
+            f"**With the principal point measured from a checkerboard** (the workflow of docs/intrinsics.md: a "
+            f"16-view board video rendered with each camera's intrinsics, `calibrate_intrinsics`, then "
+            f"`calibrate_camera(..., principal_point=...)`, held fixed): {len(known)}/{len(rows)} cameras calibrated; "
+            f"board principal-point error median {np.median(bpp):.2f} px, max {bpp.max():.2f} px.",
+            "",
+            "| figure (principal point from the board) | median | p90 | max | target |",
+            "|---|---|---|---|---|",
+            f"| centre error (cm) | {100 * _pct(karr['centre'], 50):.1f} | {100 * _pct(karr['centre'], 90):.1f} | "
+            f"{100 * _max(karr['centre']):.1f} | <= 10 |",
+            f"| rotation error (deg) | {_pct(karr['rot'], 50):.3f} | {_pct(karr['rot'], 90):.3f} | "
+            f"{_max(karr['rot']):.3f} | <= 0.3 |",
+            f"| focal error (%) | {100 * _pct(karr['focal'], 50):.2f} | {100 * _pct(karr['focal'], 90):.2f} | "
+            f"{100 * _max(karr['focal']):.2f} | <= 2 |",
+            "",
+        ]
+    lines += [
         "`pp deg` is atan(|true principal-point offset| / f): the rotation error an unmodelled principal point",
-        "alone causes; `pp` says whether the calibration estimated the principal point (else: image centre).",
+        "alone causes; `pp` says which principal-point coordinate the calibration estimated (x: the horizontal one; no: none, the image centre or the given one).",
         "",
-        "| session | camera | ok | RMSE px (1080p) | centre cm | rot deg | pp deg | pp | focal % | conf | wall s | cpu s "
-        "| reason |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "`rot (board pp)` is the rotation error with the principal point measured from the checkerboard.",
+        "",
+        "| session | camera | ok | RMSE px (1080p) | centre cm | rot deg | pp deg | rot (board pp) deg | ray deg | pp "
+        "| focal % | conf | wall s | cpu s | reason |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        kr = f"{r['known_rot']:.3f}" if r.get("known_ok") else ("failed" if "known_ok" in r else "")
         if r["ok"]:
             lines.append(f"| {r['session']} | {r['camera']} | {'WRONG' if r['wrong'] else 'yes'} | {r['rmse']:.2f} | "
-                         f"{100 * r['centre']:.1f} | {r['rot']:.3f} | {r['pp_deg']:.3f} | "
-                         f"{'yes' if r['pp_fit'] else 'no'} | {100 * r['focal']:.2f} | {r['conf']:.2f} | "
+                         f"{100 * r['centre']:.1f} | {r['rot']:.3f} | {r['pp_deg']:.3f} | {kr} | {r['ray']:.3f} | "
+                         f"{'x' if r['pp_fit'] else 'no'} | {100 * r['focal']:.2f} | {r['conf']:.2f} | "
                          f"{r['runtime']:.1f} | {r['cpu']:.1f} | |")
         else:
-            lines.append(f"| {r['session']} | {r['camera']} | no | | | | {r['pp_deg']:.3f} | | | | {r['runtime']:.1f} | "
-                         f"{r['cpu']:.1f} | {r['reason'][:140]} |")
+            lines.append(f"| {r['session']} | {r['camera']} | no | | | | {r['pp_deg']:.3f} | {kr} | | | | | "
+                         f"{r['runtime']:.1f} | {r['cpu']:.1f} | {r['reason'][:140]} |")
     return "\n".join(lines) + "\n"
 
 
