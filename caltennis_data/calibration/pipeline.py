@@ -572,8 +572,15 @@ def find_videos(recording_dir: Path) -> dict[str, Path]:
 
 def _known_principal_point(known, camera_id: str, width: int, height: int) -> tuple[float, float] | None:
     """``(cx, cy)`` of a given principal point or intrinsics calibration (checked against the video's size)."""
-    if known is None or isinstance(known, tuple):
-        return known
+    if known is None:
+        return None
+    if not hasattr(known, "principal_point"):  # a pair of numbers
+        try:
+            cx, cy = (float(v) for v in known)
+        except (TypeError, ValueError):
+            raise UsageError(f"camera {camera_id}: a principal point is (cx, cy) in pixels or an "
+                             f"IntrinsicsCalibration, got {known!r}") from None
+        return cx, cy
     if (known.width, known.height) != (width, height):
         raise UsageError(f"camera {camera_id}: its intrinsics were measured on {known.width}x{known.height} video, "
                          f"but its video here is {width}x{height}; measure them in the recording's format")
@@ -582,7 +589,7 @@ def _known_principal_point(known, camera_id: str, width: int, height: int) -> tu
 
 def calibrate_recording(recording_dir: Pathlike, cameras: Iterable[str] | None = None, frames: int = 9,
                         out_dir: Pathlike | None = None, manual: Pathlike | Mapping | None = None, *,
-                        principal_points: Mapping[str, tuple[float, float]] | None = None,
+                        principal_points: Mapping[str, Any] | None = None,
                         pictures: bool = True, progress: bool = False) -> dict[str, CalibrationResult | CalibrationError]:
     """Calibrate every camera of a recording; write ``calib/<camera>.json`` and pictures.
 

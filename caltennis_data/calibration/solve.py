@@ -16,6 +16,10 @@ radial distortion term ``k1``. Residuals, minimised jointly with a robust (soft-
   also makes the principal point observable;
 * **off-plane points** (optional, e.g. net-post tops from manual clicks): reprojection error.
 
+Given sub-pixel measurements (``line_centres``, ``net_top``: :mod:`~caltennis_data.calibration.subpixel`),
+their distances to the projected lines and net top replace the line pixels, keypoints and tape
+pixels in the fit: the final, edge refinement of ``calibrate_image``.
+
 The reported ``rmse_px`` is the keypoint reprojection RMSE in that sense; ``line_rmse_px`` the RMS distance of
 the inlier line pixels (it includes the painted width). ``coverage`` is the fraction of the
 model's line samples that project into the image *and* land on line pixels.
