@@ -168,6 +168,12 @@ def test_principal_point_prior_is_validated():
         prior.with_principal_point((2000.0, 540.0))
     assert np.allclose(prior.with_principal_point((950.0, 530.0)).K[:2, 2], (950.0, 530.0))
     assert np.allclose(prior.with_principal_point(None).K[:2, 2], (959.5, 539.5))
+    # calibrate_recording(principal_points=...) takes any (cx, cy) pair, e.g. a JSON list
+    from caltennis_data.calibration.pipeline import _known_principal_point
+
+    assert _known_principal_point([960, 540.5], "W_01", 1920, 1080) == (960.0, 540.5)
+    with pytest.raises(UsageError, match="W_01.*cx, cy"):
+        _known_principal_point([1.0, 2.0, 3.0], "W_01", 1920, 1080)
 
 
 def test_principal_point_option_parsing():
