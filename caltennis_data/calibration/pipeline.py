@@ -439,61 +439,71 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     for r in quick:
         log.debug("candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s", r.score, r.coverage,
                   r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
-    if edge_refinement:
-        final = _refine_on_edges(image, ev, final, K0, fine, bands((3.0,)))
-    cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
     who = f"camera {camera_id}"
-    rmse_1080 = final.rmse_px * 1080.0 / H
     max_rmse = float(load_protocol()["calibration"].get("rmse_px_max", 2.0))
     min_kp = int(load_protocol()["calibration"].get("min_keypoints", 6))
-    try:
-        if final.at_focal_bound:
-            raise CalibrationError(
-                f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
-                f"{prior.source}) hit its bound {focal_bounds}; the metadata focal length or zoom is wrong, or the lines "
-                "were mismatched. Pass the right focal length, or calibrate manually with --manual")
-        if final.n_points < 4 or final.n_lines < 4:
-            raise CalibrationError(
-                f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
-                "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)")
-        span_x, span_y = _keypoint_span(final.keypoints)
-        if len(span_x) < 2 or len(span_y) < 2:
-            raise CalibrationError(
-                f"{who}: the {final.n_points} line intersections found lie on only {len(span_x)} court line(s) across "
-                f"({', '.join(sorted(span_x)) or 'none'}) and {len(span_y)} along ({', '.join(sorted(span_y)) or 'none'}); "
-                "need intersections on two lines each way (e.g. the baseline and the service line, and two sidelines), "
-                "else the fit is not determined; aim the camera at the half-court or calibrate manually with --manual")
-        if not np.isfinite(rmse_1080) or rmse_1080 > max_rmse:
-            raise CalibrationError(
-                f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px ({rmse_1080:.2f} px at "
-                f"1080p) > {max_rmse} px allowed by the protocol; the court lines may be hidden or the lens distorted")
-        if final.coverage < 0.5:
-            raise CalibrationError(
-                f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
-                "in view (need 50%); the lines may be mismatched")
-        if margin < 0.02:
-            raise CalibrationError(
-                f"{who}: two different court labelings explain the lines equally well (score margin "
-                f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
-        if placement is not None and placement_radius_m and not _near_placement(cam, placement.position,
-                                                                                 placement_radius_m):
-            raise CalibrationError(
-                f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
-                f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
-        if placement is not None:
-            _check_protocol_placement(who, cam, placement)
-        conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
-        if conf < min_confidence:
-            raise CalibrationError(
-                f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
-                f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
-                f"lines found, score margin {100 * margin:.0f}%); more of the court must be in view, or use --manual")
-    except CalibrationError as gate_exc:
-        if search_error is None:
-            raise
-        # The line hypotheses had already failed: say why first, then what the protocol start gave.
-        detail = str(gate_exc).removeprefix(f"{who}: ")
-        raise CalibrationError(f"{search_error} (refining from the protocol placement instead: {detail})") from gate_exc
+
+    def gates(final: SolveResult) -> tuple[Camera, bool, float]:
+        """The quality gates (each failure says why): (camera after the 180-degree convention, flipped, confidence)."""
+        cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
+        rmse_1080 = final.rmse_px * 1080.0 / H
+        try:
+            if final.at_focal_bound:
+                raise CalibrationError(
+                    f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
+                    f"{prior.source}) hit its bound {focal_bounds}; the metadata focal length or zoom is wrong, or the lines "
+                    "were mismatched. Pass the right focal length, or calibrate manually with --manual")
+            if final.n_points < 4 or final.n_lines < 4:
+                raise CalibrationError(
+                    f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
+                    "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)")
+            span_x, span_y = _keypoint_span(final.keypoints)
+            if len(span_x) < 2 or len(span_y) < 2:
+                raise CalibrationError(
+                    f"{who}: the {final.n_points} line intersections found lie on only {len(span_x)} court line(s) across "
+                    f"({', '.join(sorted(span_x)) or 'none'}) and {len(span_y)} along ({', '.join(sorted(span_y)) or 'none'}); "
+                    "need intersections on two lines each way (e.g. the baseline and the service line, and two sidelines), "
+                    "else the fit is not determined; aim the camera at the half-court or calibrate manually with --manual")
+            if not np.isfinite(rmse_1080) or rmse_1080 > max_rmse:
+                raise CalibrationError(
+                    f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px ({rmse_1080:.2f} px at "
+                    f"1080p) > {max_rmse} px allowed by the protocol; the court lines may be hidden or the lens distorted")
+            if final.coverage < 0.5:
+                raise CalibrationError(
+                    f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
+                    "in view (need 50%); the lines may be mismatched")
+            if margin < 0.02:
+                raise CalibrationError(
+                    f"{who}: two different court labelings explain the lines equally well (score margin "
+                    f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
+            if placement is not None and placement_radius_m and not _near_placement(cam, placement.position,
+                                                                                     placement_radius_m):
+                raise CalibrationError(
+                    f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
+                    f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
+            if placement is not None:
+                _check_protocol_placement(who, cam, placement)
+            conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
+            if conf < min_confidence:
+                raise CalibrationError(
+                    f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
+                    f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
+                    f"lines found, score margin {100 * margin:.0f}%); more of the court must be in view, or use --manual")
+        except CalibrationError as gate_exc:
+            if search_error is None:
+                raise
+            # The line hypotheses had already failed: say why first, then what the protocol start gave.
+            detail = str(gate_exc).removeprefix(f"{who}: ")
+            raise CalibrationError(f"{search_error} (refining from the protocol placement instead: {detail})") from gate_exc
+        return cam, flipped, conf
+
+    # The gates apply to the line-pixel fit (the edge refinement must not rescue a fit they refuse:
+    # a 45 %-off focal prior's wrong fit crept over the coverage gate once refined on edges) and
+    # again to the edge-refined camera.
+    cam, flipped, conf = gates(final)
+    if edge_refinement:
+        final = _refine_on_edges(image, ev, final, K0, fine, bands((3.0,)))
+        cam, flipped, conf = gates(final)
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
     frames = tuple(float(t) for t in frames_used)
     cam = cam.with_extra(
