@@ -84,11 +84,12 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _vp_misfit_arrays(p0: np.ndarray, p1: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Misfit (L,) of segments p0-p1 (L, 3) to one vanishing point v (3,), or (P, L) to each of v (P, 3)."""
     m = (p0 + p1) / 2
-    l2 = _cross(m, v[None, :])
-    nrm = np.hypot(l2[:, 0], l2[:, 1])
+    l2 = _cross(m, v[..., None, :])
+    nrm = np.hypot(l2[..., 0], l2[..., 1])
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.maximum(np.abs((l2 * p0).sum(1)), np.abs((l2 * p1).sum(1))) / nrm
+        d = np.maximum(np.abs((l2 * p0).sum(-1)), np.abs((l2 * p1).sum(-1))) / nrm
     return np.where(nrm > 1e-12, d, 0.0)
 
 
@@ -122,17 +123,12 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
         return [], []
     p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
     p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
-    # Every pair's vanishing point and its members at once (the same test as _vp_misfit_arrays).
+    # Every pair's vanishing point and its members at once.
     pairs = np.array(list(combinations(range(len(lines)), 2)), int).reshape(-1, 2)
     coeffs = np.stack([ln.coeffs for ln in lines])
     ci, cj = coeffs[pairs[:, 0]], coeffs[pairs[:, 1]]
     vps = _cross(ci, cj)  # (P, 3)
-    mid = (p0 + p1) / 2
-    l2 = _cross(mid[None, :, :], vps[:, None, :])  # (P, L, 3)
-    nrm = np.hypot(l2[..., 0], l2[..., 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mis = np.maximum(np.abs((l2 * p0[None]).sum(-1)), np.abs((l2 * p1[None]).sum(-1))) / nrm
-    member = np.where(nrm > 1e-12, mis, 0.0) < tol_px
+    member = _vp_misfit_arrays(p0, p1, vps) < tol_px  # (P, L)
     dirs = np.stack([ln.direction for ln in lines])
     same = (np.abs((dirs[pairs[:, 0]] * cj[:, :2]).sum(1)) < 1e-4) & (
         np.abs((ci[:, :2] * p0[pairs[:, 1], :2]).sum(1) + ci[:, 2]) < 2)  # the same line twice
@@ -145,7 +141,7 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
     keys = list(props)
     if not keys:
         return [], []
-    best, best_s = (list(keys[0]), []), -1.0
+    best = (list(keys[0]), [])
     vs = np.stack([props[k] for k in keys])
     cosm = np.abs(vs @ vs.T)
     # The phone stands on a tripod, roughly level: the plane of the two directions (the ground)
@@ -165,7 +161,7 @@ def line_families(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray
     shared = M @ M.T
     only_b = M.sum(1)[None, :] - shared  # members of b not in a
     total = msup[:, None] + (M @ sup)[None, :] - (M * sup) @ M.T
-    valid = (cosm <= max_cos) & upright & (only_b >= 2) & (total > best_s)
+    valid = (cosm <= max_cos) & upright & (only_b >= 2)
     np.fill_diagonal(valid, False)
     t_ord = np.where(valid, total, -np.inf)[np.ix_(order, order)]
     if np.isfinite(t_ord).any():

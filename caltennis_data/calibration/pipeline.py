@@ -214,7 +214,7 @@ def _refine_on_edges(image: np.ndarray, ev: LineEvidence, start: SolveResult, K0
     """
     from caltennis_data.calibration.subpixel import ImageGradient, measure_court_lines, measure_net_top
 
-    court = fine.get("court", COURT)
+    court = fine["court"]
     gradient = ImageGradient.of(image)  # once for every pass
     result = start
     for _ in range(EDGE_PASSES):

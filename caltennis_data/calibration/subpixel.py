@@ -17,11 +17,13 @@ moves ~1 cm per 8 px). Only off-plane points tell the family apart, and weakly: 
 net top moves ~0.1 px per px of ``cy``. The tape's *upper edge* is the net top itself (the cord
 runs inside the folded tape; ITF Rule 3 measures the net height to it); seen from a tripod above
 the net it is a step from whatever is behind onto white tape. On benchmark images at the true
-camera the located edge points are 0.01 px off on average (0.3 px each).
+camera (1080p) the located edge points are 0.00-0.04 px off on average (0.06 px each). Even so the
+family stays nearly flat, so calibration holds ``cy`` (docs/calibration.md); the net top is then
+a few hundred of ~1500 points.
 
 The 3D net top is :meth:`~caltennis_data.geometry.court.CourtModel.net_polyline` (ITF heights,
-1.07 m at the posts, 0.914 m at the centre strap, straight in between): a net that is not at
-those heights biases ``cy`` by ~8 px per cm (see docs/calibration.md).
+1.07 m at the posts, 0.914 m at the centre strap, straight in between); a net off those heights
+pulls the pose a little.
 """
 
 from __future__ import annotations
