@@ -270,28 +270,35 @@ def _basis(P: np.ndarray) -> np.ndarray:
 
 
 def _homographies(img_corners: np.ndarray, model_corners: np.ndarray) -> np.ndarray:
-    """Homographies (N, 3, 3) taking 4 model corners (N, 4, 3) to 4 image corners (N, 4, 3).
+    """Homographies (Q * L, 3, 3) taking each of L sets of 4 model corners (L, 4, 3) to each of Q
+    sets of 4 image corners (Q, 4, 3); entry ``q * L + l`` pairs image set q with model set l.
 
     Projective-basis construction (Hartley & Zisserman, sec. 2.3): independent of the scale of each
-    homogeneous point, so image corners at infinity (parallel image lines) are fine.
+    homogeneous point, so image corners at infinity (parallel image lines) are fine. Each basis is
+    built once per corner set, not once per pair.
     """
-    A = _basis(model_corners)
+    A_inv = _inv3(_basis(model_corners))
     B = _basis(img_corners)
     with np.errstate(all="ignore"):
-        return B @ _inv3(A)
+        return (B[:, None] @ A_inv[None]).reshape(-1, 3, 3)
 
 
-def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, float]):
+def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bounds: tuple[float, float]):
     """Cameras from ground homographies in prior-normalized coordinates.
+
+    Each test runs only on the homographies that passed the cheaper ones before it (focal length,
+    then in front and orthonormal, then the rotation's SVD and the camera's height).
 
     Args:
         Hn: (N, 3, 3) mapping (X, Y, 1) metres to K0^-1-normalized image points.
-        mids: (N, k, 3) normalized image points on the observed segments (for the in-front sign).
+        mids: (M, 3) normalized image points on the observed segments (for the in-front sign).
+        mid_index: (N, k) the points of ``mids`` that homography n must see in front.
         focal_bounds: Allowed range of f / f0.
 
     Returns:
-        (ok (N,), ratio (N,) f / f0, R (N, 3, 3), t (N, 3)).
+        (ok (N,), ratio (N,) f / f0, R (N, 3, 3), t (N, 3), C (N, 3)); R, t and C only where ok.
     """
+    N = len(Hn)
     h1, h2, h3 = Hn[:, :, 0], Hn[:, :, 1], Hn[:, :, 2]
     A1 = h1[:, 0] * h2[:, 0] + h1[:, 1] * h2[:, 1]
     B1 = h1[:, 2] * h2[:, 2]
@@ -305,34 +312,38 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, focal_bounds: tuple[float, floa
     a2_ok = np.isfinite(a2) & (a2 > 0)
     a = np.sqrt(np.where(a2_ok, a2, 1.0))
     ratio = 1.0 / a
-    ratio_ok = a2_ok & (ratio >= lo * 0.9) & (ratio <= hi * 1.1)
+    ok = a2_ok & (ratio >= lo * 0.9) & (ratio <= hi * 1.1)
     ratio = np.clip(ratio, lo, hi)
-    D = np.stack([1.0 / ratio, 1.0 / ratio, np.ones_like(ratio)], axis=1)  # K_f^-1 K0 = diag(a, a, 1)
-    g1, g2, g3 = h1 * D, h2 * D, h3 * D
+    R, t, C = np.zeros((N, 3, 3)), np.zeros((N, 3)), np.zeros((N, 3))
+    k = np.nonzero(ok)[0]
+    if not len(k):
+        return ok, ratio, R, t, C
+    Hk = Hn[k]
+    D = np.stack([1.0 / ratio[k], 1.0 / ratio[k], np.ones(len(k))], axis=1)  # K_f^-1 K0 = diag(a, a, 1)
+    g1, g2, g3 = Hk[:, :, 0] * D, Hk[:, :, 1] * D, Hk[:, :, 2] * D
     lam = 2.0 / (np.linalg.norm(g1, axis=1) + np.linalg.norm(g2, axis=1))
     # In front: back-project the observed segment points; depth has the sign of lam / w_z.
     with np.errstate(all="ignore"):
-        Hinv = _inv3(Hn)
-    w = np.einsum("nij,nkj->nki", Hinv, mids)
+        Hinv = _inv3(Hk)
+    w = np.einsum("nij,nkj->nki", Hinv, mids[mid_index[k]])
     wz = w[..., 2]
     sgn = np.sign(wz[:, 0])
     front_ok = np.all(np.sign(wz) == sgn[:, None], axis=1) & (sgn != 0)
     lam = lam * sgn
     r1, r2 = g1 * lam[:, None], g2 * lam[:, None]
-    t = g3 * lam[:, None]
+    tk = g3 * lam[:, None]
     # Orthonormality of the scaled columns: wrong labelings rarely give a near-rotation.
     c1, c2 = r1 / np.linalg.norm(r1, axis=1, keepdims=True), r2 / np.linalg.norm(r2, axis=1, keepdims=True)
     ortho = np.abs(np.einsum("ni,ni->n", c1, c2))
-    ok = ratio_ok & front_ok & (ortho < 0.2)
-    # The rotation (an SVD each) only where the cheap tests passed.
-    R = np.repeat(np.eye(3)[None], len(Hn), axis=0)
-    C = np.zeros((len(Hn), 3))
-    k = np.nonzero(ok)[0]
-    if len(k):
-        M = np.stack([r1[k], r2[k], np.cross(r1[k], r2[k])], axis=2)
+    passed = front_ok & (ortho < 0.2)
+    ok[k] = passed
+    k, r1, r2, tk = k[passed], r1[passed], r2[passed], tk[passed]
+    if len(k):  # the rotation (an SVD each) only where the cheap tests passed
+        M = np.stack([r1, r2, np.cross(r1, r2)], axis=2)
         U, _, Vt = np.linalg.svd(M)
         R[k] = U @ Vt
-        C[k] = -np.einsum("nji,nj->ni", R[k], t[k])
+        t[k] = tk
+        C[k] = -np.einsum("nji,nj->ni", R[k], tk)
         ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < 15.0) & (np.hypot(C[k, 0], C[k, 1]) < 80)
     return ok, ratio, R, t, C
 
@@ -413,22 +424,28 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     quads = [(i, j, k, l) for fam_x_pairs, fam_y_pairs in ((pairs_a, pairs_b), (pairs_b, pairs_a))
              for (i, j) in fam_x_pairs for (k, l) in fam_y_pairs]
     labels = [(a, b, c, d) for (a, b) in permutations(range(len(ax)), 2) for (c, d) in permutations(range(len(ay)), 2)]
-    idx = np.repeat(np.asarray(quads, dtype=np.intp).reshape(-1, 4), len(labels), axis=0)
-    mod = np.tile(np.asarray(labels, dtype=np.intp), (len(quads), 1))
+    quads_a = np.asarray(quads, dtype=np.intp).reshape(-1, 4)
+    labels_a = np.asarray(labels, dtype=np.intp)
+    # Hypothesis n pairs quad n // len(labels) with label n % len(labels).
+    idx = np.repeat(quads_a, len(labels_a), axis=0)
+    mod = np.tile(labels_a, (len(quads_a), 1))
     yv = np.array([-m[2] for _, m in ax])  # model line Y / _SCALE
     xv = np.array([-m[2] for _, m in ay])
-    ya, yb_, xc, xd_ = yv[mod[:, 0]], yv[mod[:, 1]], xv[mod[:, 2]], xv[mod[:, 3]]
-    one = np.ones(len(mod))
+    # The model corners depend on the label only, the image corners on the quad only: their
+    # projective bases are built once each (not once per hypothesis) and combined per hypothesis.
+    ya, yb_, xc, xd_ = (yv[labels_a[:, 0]], yv[labels_a[:, 1]], xv[labels_a[:, 2]], xv[labels_a[:, 3]])
+    one = np.ones(len(labels_a))
     model_corners = np.stack([np.stack([xc, ya, one], 1), np.stack([xd_, ya, one], 1),
                               np.stack([xc, yb_, one], 1), np.stack([xd_, yb_, one], 1)], axis=1)
-    ni, nj, nk, nl = nrm[idx[:, 0]], nrm[idx[:, 1]], nrm[idx[:, 2]], nrm[idx[:, 3]]
+    ni, nj, nk, nl = (nrm[quads_a[:, 0]], nrm[quads_a[:, 1]], nrm[quads_a[:, 2]], nrm[quads_a[:, 3]])
     img_corners = np.stack([np.cross(ni, nk), np.cross(ni, nl), np.cross(nj, nk), np.cross(nj, nl)], axis=1)
-    Hn = _homographies(img_corners, model_corners) @ np.diag([1 / _SCALE, 1 / _SCALE, 1.0])
+    Hn = _homographies(img_corners, model_corners)
+    Hn[:, :, :2] *= 1 / _SCALE  # model units back to metres (the columns of X and Y)
     fin = np.all(np.isfinite(Hn), axis=(1, 2))
     Hn[~fin] = np.eye(3)
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
-    ok, ratio, R, t, C = _decompose(Hn, mids[idx], focal_bounds)
+    ok, ratio, R, t, C = _decompose(Hn, mids, idx, focal_bounds)
     ok &= fin
     if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
