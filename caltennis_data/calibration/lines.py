@@ -277,6 +277,11 @@ def _ridge_extent(sd: np.ndarray, band: float) -> tuple[float, float]:
     return max(-3 * band, min(-band, lo - lim - 0.5)), min(3 * band, max(band, hi - lim + 0.5))
 
 
+#: How far (px, anywhere in the image) a line's refit may move from the reference line of the
+#: pixel neighbourhood ``_fit_lines`` works on before the neighbourhood is re-centred.
+_REFIT_SLACK_PX = 40.0
+
+
 def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int, H: int,
                max_lines: int) -> list[ImageLine]:
     import cv2
@@ -326,24 +331,37 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
         cand.append((int((dist < band).sum()), rep, span))
     cand.sort(key=lambda c: -c[0])
     lines: list[ImageLine] = []
+    corners = np.array([[0.0, 0.0], [W, 0.0], [0.0, H], [W, H]])
+    reach = 3 * band + _REFIT_SLACK_PX
     for _, rep, span in cand:
-        along = points @ np.array([-rep[1], rep[0]])
-        in_span = (along >= span[0]) & (along <= span[1])
+        # Work on the pixels near the candidate only (within ``reach`` of a reference line): while
+        # a refit stays within _REFIT_SLACK_PX of the reference anywhere in the image, no pixel
+        # outside them can come within 3 bands of it (a line's distance to a pixel changes by at
+        # most its largest change at an image corner); when it moves further, the neighbourhood is
+        # re-centred on it. The same lines as fitting against every pixel, several times faster.
+        ref = None
         for _attempt in range(3):  # a candidate may hold several collinear pieces (a line and a post)
             coeffs = rep
             sel = None
             for _ in range(3):
-                sd = points @ coeffs[:2] + coeffs[2]
-                near = (np.abs(sd) < 3 * band) & ~claimed & in_span
+                aligned = coeffs if coeffs[:2] @ rep[:2] >= 0 else -coeffs  # the same line, normal as rep's
+                if ref is None or np.abs(corners @ (aligned[:2] - ref[:2]) + (aligned[2] - ref[2])).max() > _REFIT_SLACK_PX:
+                    ref = aligned
+                    sub = np.nonzero(np.abs(points @ ref[:2] + ref[2]) < reach)[0]
+                    pts_s, w_s = points[sub], weights[sub]
+                    along = pts_s @ np.array([-rep[1], rep[0]])
+                    in_span = (along >= span[0]) & (along <= span[1])
+                sd = pts_s @ coeffs[:2] + coeffs[2]
+                near = (np.abs(sd) < 3 * band) & ~claimed[sub] & in_span
                 lo_w, hi_w = _ridge_extent(sd[near], band)
                 sel = near & (sd >= lo_w) & (sd <= hi_w)
                 if sel.sum() < 10:
                     break
-                coeffs = _tls_fit(points[sel], weights[sel])
+                coeffs = _tls_fit(pts_s[sel], w_s[sel])
             if sel is None or sel.sum() < 10:
                 break
             dirn = np.array([-coeffs[1], coeffs[0]])
-            s = points[sel] @ dirn
+            s = pts_s[sel] @ dirn
             # The longest run of support: 1D occupancy in small bins, islands shorter than 4 bins
             # (where another line crosses the extension of this one) dropped, gaps of up to 2.5 % of
             # the image diagonal bridged.
@@ -371,7 +389,7 @@ def _fit_lines(mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int
             lo, hi = ss[keep][0], ss[keep][-1]
             if hi - lo < min_len or count < max(10, 0.4 * (hi - lo)):
                 break
-            run_idx = np.nonzero(sel)[0][order_s[keep]]
+            run_idx = sub[np.nonzero(sel)[0][order_s[keep]]]
             coeffs = _tls_fit(points[run_idx], weights[run_idx])
             claimed[run_idx] = True
             # The ends along the *refitted* line (its normal may have flipped sign in the refit).
