@@ -91,16 +91,25 @@ def keypoint_lines(court: CourtModel = COURT) -> dict[str, tuple[str, str]]:
     return {k: v for k, v in out.items() if k in court.keypoint_names}
 
 
+def _rot_batch(r: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula for rotation vectors (B, 3) -> rotation matrices (B, 3, 3)."""
+    r = np.asarray(r, float)
+    th = np.sqrt(r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1] + r[:, 2] * r[:, 2])
+    small = th < 1e-12
+    k = r / np.where(small, 1.0, th)[:, None]
+    kx, ky, kz = k[:, 0], k[:, 1], k[:, 2]
+    c, s_ = np.cos(th), np.sin(th)
+    v = 1 - c
+    R = np.stack([c + kx * kx * v, kx * ky * v - kz * s_, kx * kz * v + ky * s_,
+                  ky * kx * v + kz * s_, c + ky * ky * v, ky * kz * v - kx * s_,
+                  kz * kx * v - ky * s_, kz * ky * v + kx * s_, c + kz * kz * v], axis=1).reshape(-1, 3, 3)
+    R[small] = np.eye(3)
+    return R
+
+
 def _rot(r: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula for one rotation vector (fast scalar path for the residuals)."""
-    th = float(np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))
-    if th < 1e-12:
-        return np.eye(3)
-    kx, ky, kz = r[0] / th, r[1] / th, r[2] / th
-    c, s_, v = np.cos(th), np.sin(th), 1 - np.cos(th)
-    return np.array([[c + kx * kx * v, kx * ky * v - kz * s_, kx * kz * v + ky * s_],
-                     [ky * kx * v + kz * s_, c + ky * ky * v, ky * kz * v - kx * s_],
-                     [kz * kx * v - ky * s_, kz * ky * v + kx * s_, c + kz * kz * v]])
+    """Rodrigues' formula for one rotation vector (3,) -> (3, 3)."""
+    return _rot_batch(np.asarray(r, float)[None, :3])[0]
 
 
 def _camera(params: np.ndarray, K0: np.ndarray, width: int, height: int, fit_k1: bool, camera_id: str) -> Camera:
@@ -126,42 +135,55 @@ def _project(params: np.ndarray, K0: np.ndarray, X: np.ndarray, fit_k1: bool) ->
     return uv
 
 
-def _undistort_norm(pix: np.ndarray, f: float, cx: float, cy: float, k1: float) -> np.ndarray:
-    """Pixels (N, 2) to ideal normalized coordinates, inverting x_d = x (1 + k1 r^2)."""
-    xd = (pix[:, 0] - cx) / f
-    yd = (pix[:, 1] - cy) / f
-    if k1 == 0.0:
-        return np.stack([xd, yd], 1)
-    x, y = xd.copy(), yd.copy()
-    for _ in range(6):
-        r = 1 + k1 * (x * x + y * y)
-        x, y = xd / r, yd / r
-    return np.stack([x, y], 1)
+def _undistort_norm(pix: np.ndarray, f, cx, cy, k1) -> np.ndarray:
+    """Pixels (N, 2) to ideal normalized coordinates, inverting x_d = x (1 + k1 r^2).
+
+    ``f``, ``cx``, ``cy``, ``k1`` are scalars (returns (N, 2)) or arrays (B,) of B cameras (returns (B, N, 2)).
+    """
+    batch = np.ndim(f) > 0
+    f, cx, cy, k1 = (np.atleast_1d(np.asarray(v, float))[:, None] for v in (f, cx, cy, k1))
+    xd = (pix[None, :, 0] - cx) / f
+    yd = (pix[None, :, 1] - cy) / f
+    if np.any(k1 != 0.0):
+        x, y = xd.copy(), yd.copy()
+        for _ in range(6):
+            r = 1 + k1 * (x * x + y * y)
+            x, y = xd / r, yd / r
+        xd, yd = x, y
+    out = np.stack([xd, yd], -1)
+    return out if batch else out[0]
 
 
 def _model_segments_norm(params: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Model segments (S, 2, 3) to normalized image lines (S, 3) (unit normal), ends (S, 2, 2), valid (S,)."""
-    R = _rot(params[:3])
-    pc = ends @ R.T + params[3:6]  # (S, 2, 3)
-    za, zb = pc[:, 0, 2], pc[:, 1, 2]
+    """Model segments (S, 2, 3) to normalized image lines (S, 3) (unit normal), ends (S, 2, 2), valid (S,).
+
+    ``params`` (10,) for one camera, or (B, 10) for B cameras (then every output has a leading B axis).
+    """
+    P = np.asarray(params, float)
+    batch = P.ndim == 2
+    P = P if batch else P[None]
+    R = _rot_batch(P[:, :3])
+    pc = np.einsum("skj,bij->bski", ends, R) + P[:, None, None, 3:6]  # (B, S, 2, 3)
+    za, zb = pc[:, :, 0, 2], pc[:, :, 1, 2]
     zmin = 0.05
     valid = (za > zmin) | (zb > zmin)
     # Clip a segment end behind the camera to just in front of it.
-    a, b = pc[:, 0].copy(), pc[:, 1].copy()
+    a, b = pc[:, :, 0].copy(), pc[:, :, 1].copy()
     with np.errstate(divide="ignore", invalid="ignore"):
         for src, dst, z_src, z_dst in ((a, b, za, zb), (b, a, zb, za)):
             bad = (z_src <= zmin) & (z_dst > zmin)
-            s = (zmin - z_dst[bad]) / (z_src[bad] - z_dst[bad])
-            src[bad] = dst[bad] + (src[bad] - dst[bad]) * s[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        na, nb = a[:, :2] / a[:, 2:3], b[:, :2] / b[:, 2:3]
+            if bad.any():
+                s = (zmin - z_dst[bad]) / (z_src[bad] - z_dst[bad])
+                src[bad] = dst[bad] + (src[bad] - dst[bad]) * s[:, None]
+        na, nb = a[..., :2] / a[..., 2:3], b[..., :2] / b[..., 2:3]
     # the same line through the camera-frame ends (homogeneous): a x b, written out (np.cross is slow)
-    ln = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                   a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-    nrm = np.linalg.norm(ln[:, :2], axis=1)
+    ln = np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                   a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    nrm = np.sqrt(ln[..., 0] ** 2 + ln[..., 1] ** 2)
     valid &= nrm > 1e-12
-    ln = ln / np.where(nrm > 1e-12, nrm, 1.0)[:, None]
-    return ln, np.stack([na, nb], 1), valid
+    ln = ln / np.where(nrm > 1e-12, nrm, 1.0)[..., None]
+    out = ln, np.stack([na, nb], -2), valid
+    return out if batch else tuple(o[0] for o in out)
 
 
 def _associate(q: np.ndarray, lines_n: np.ndarray, seg_ends: np.ndarray, valid: np.ndarray, f: float,
@@ -354,43 +376,63 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
         kp_l2 = np.array([obs_lines[k][1] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
         template = x.copy()
 
-        def residuals(pf: np.ndarray) -> np.ndarray:
-            p = template.copy()
-            p[fp_free] = pf
-            fp = f0 * p[6]
-            ln, _, _ = _model_segments_norm(p, ends)
+        def residuals_batch(pf: np.ndarray) -> np.ndarray:
+            """Residuals (B, M) of B free-parameter vectors (B, len(fp_free))."""
+            p = np.repeat(template[None], len(pf), axis=0)
+            p[:, fp_free] = pf
+            fp = f0 * p[:, 6]
+            cxp, cyp = K0[0, 2] + p[:, 8], K0[1, 2] + p[:, 9]
+            ln = _model_segments_norm(p, ends)[0]  # (B, S, 3)
             if line_centres is None:
-                qq = _undistort_norm(p_use, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
-                lsel = ln[a_use]
-                parts = [(qq[:, 0] * lsel[:, 0] + qq[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp * np.sqrt(w_use)]
+                qq = _undistort_norm(p_use, fp, cxp, cyp, p[:, 7])
+                lsel = ln[:, a_use]
+                parts = [(qq[..., 0] * lsel[..., 0] + qq[..., 1] * lsel[..., 1] + lsel[..., 2]) * fp[:, None]
+                         * np.sqrt(w_use)]
             else:
-                qc = _undistort_norm(lc_pix, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
-                lsel = ln[lc_line]
-                parts = [np.nan_to_num((qc[:, 0] * lsel[:, 0] + qc[:, 1] * lsel[:, 1] + lsel[:, 2]) * fp, nan=1e3)]
+                qc = _undistort_norm(lc_pix, fp, cxp, cyp, p[:, 7])
+                lsel = ln[:, lc_line]
+                parts = [np.nan_to_num((qc[..., 0] * lsel[..., 0] + qc[..., 1] * lsel[..., 1] + lsel[..., 2])
+                                       * fp[:, None], nan=1e3)]
             if len(kp_idx) and line_centres is None:
-                Kp = np.array([[fp, 0, K0[0, 2] + p[8]], [0, fp, K0[1, 2] + p[9]], [0, 0, 1.0]])
-                l1, l2 = kp_l1 @ Kp, kp_l2 @ Kp
-                l1 = l1 / np.linalg.norm(l1[:, :2], axis=1, keepdims=True)
-                l2 = l2 / np.linalg.norm(l2[:, :2], axis=1, keepdims=True)
-                r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], l1, l2) * fp
+                Kp = np.zeros((len(p), 3, 3))
+                Kp[:, 0, 0] = Kp[:, 1, 1] = fp
+                Kp[:, 0, 2], Kp[:, 1, 2], Kp[:, 2, 2] = cxp, cyp, 1.0
+                l1, l2 = kp_l1[None] @ Kp, kp_l2[None] @ Kp
+                l1 = l1 / np.linalg.norm(l1[..., :2], axis=-1, keepdims=True)
+                l2 = l2 / np.linalg.norm(l2[..., :2], axis=-1, keepdims=True)
+                r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], l1, l2) * fp[:, None]
                 parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
             if net_top is not None:
-                qt = _undistort_norm(top_pix, fp, K0[0, 2] + p[8], K0[1, 2] + p[9], p[7])
-                lt = _model_segments_norm(p, top_ends)[0][top_half]
-                r_top = (qt[:, 0] * lt[:, 0] + qt[:, 1] * lt[:, 1] + lt[:, 2]) * fp
+                qt = _undistort_norm(top_pix, fp, cxp, cyp, p[:, 7])
+                lt = _model_segments_norm(p, top_ends)[0][:, top_half]
+                r_top = (qt[..., 0] * lt[..., 0] + qt[..., 1] * lt[..., 1] + lt[..., 2]) * fp[:, None]
                 parts.append(np.nan_to_num(r_top, nan=1e3))
             if extra_points is not None:
-                r_ex = (_project(p, K0, extra_points[0], fit_k1) - extra_points[1]).ravel()
+                r_ex = np.stack([(_project(pb, K0, extra_points[0], fit_k1) - extra_points[1]).ravel() for pb in p])
                 parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
-            parts.append(np.array([p[7] * 2.0, p[8] / sigma_pp, p[9] / sigma_pp]))  # weak priors
+            parts.append(np.stack([p[:, 7] * 2.0, p[:, 8] / sigma_pp, p[:, 9] / sigma_pp], 1))  # weak priors
             if height_prior is not None:
-                Rp = _rot(p[:3])
-                z = -(Rp[:, 2] @ p[3:6])  # centre height: -(R^T t)_z
-                parts.append(np.array([(z - height_prior[0]) / height_prior[1] * height_prior_weight]))
-            return np.concatenate(parts)
+                Rp = _rot_batch(p[:, :3])
+                z = -(Rp[:, :, 2] * p[:, 3:6]).sum(1)  # centre height: -(R^T t)_z
+                parts.append(((z - height_prior[0]) / height_prior[1] * height_prior_weight)[:, None])
+            return np.concatenate(parts, axis=1)
 
-        x0 = np.clip(x[fp_free], lo_full[fp_free] + 1e-9, hi_full[fp_free] - 1e-9)
-        sol = least_squares(residuals, x0, bounds=(lo_full[fp_free], hi_full[fp_free]), loss="soft_l1",
+        lo_free, hi_free = lo_full[fp_free], hi_full[fp_free]
+
+        def residuals(pf: np.ndarray) -> np.ndarray:
+            return residuals_batch(pf[None])[0]
+
+        def jacobian(pf: np.ndarray) -> np.ndarray:
+            # Forward differences with scipy's default steps (sqrt(eps) relative, away from a
+            # bound), all perturbed vectors evaluated in one batch: ~4x cheaper than one call each.
+            h = _FD_STEP * np.where(pf >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(pf))
+            h = np.where((pf + h > hi_free) | (pf + h < lo_free), -h, h)
+            dx = (pf + h) - pf
+            F = residuals_batch(np.concatenate([pf[None], pf[None] + np.diag(dx)]))
+            return ((F[1:] - F[0]) / dx[:, None]).T
+
+        x0 = np.clip(x[fp_free], lo_free + 1e-9, hi_free - 1e-9)
+        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lo_free, hi_free), loss="soft_l1",
                             f_scale=f_scale, method="trf", x_scale="jac", tr_solver="exact",
                             max_nfev=40 if it < len(bands) - 1 else 100)
         x = template.copy()
@@ -422,6 +464,9 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
                        keypoints={k: tuple(map(float, v)) for k, v in obs_kp.items()}, lines_used=used,
                        principal_point_estimated=pp_estimated)
 
+
+#: Relative step of the forward-difference Jacobian (scipy's default for '2-point').
+_FD_STEP = float(np.sqrt(np.finfo(float).eps))
 
 #: Height of the net tape's centreline below the net top (the tape is 5-6.35 cm tall; ITF Rule 3).
 NET_TAPE_CENTRE_BELOW_TOP = 0.03
@@ -488,15 +533,20 @@ def _keypoint_line_residuals(params: np.ndarray, world: np.ndarray, l1: np.ndarr
 
     Where the lines cross at a right angle this is the point reprojection error; where they cross
     at a shallow angle it stays well conditioned (a point error along the lines is not observable).
+    ``params`` (B, 10) and lines (B, M, 3) give (B, 2M).
     """
-    R = _rot(params[:3])
-    pc = world @ R.T + params[3:6]
+    P = np.asarray(params, float)
+    batch = P.ndim == 2
+    P, l1, l2 = (P, l1, l2) if batch else (P[None], l1[None], l2[None])
+    R = _rot_batch(P[:, :3])
+    pc = np.einsum("kj,bij->bki", world, R) + P[:, None, 3:6]
     with np.errstate(divide="ignore", invalid="ignore"):
-        xy = pc[:, :2] / pc[:, 2:3]
-    d1 = xy[:, 0] * l1[:, 0] + xy[:, 1] * l1[:, 1] + l1[:, 2]
-    d2 = xy[:, 0] * l2[:, 0] + xy[:, 1] * l2[:, 1] + l2[:, 2]
-    out = np.stack([d1, d2], 1).ravel()
-    return np.where(pc[:, 2].repeat(2) > 0, out, np.nan)
+        xy = pc[..., :2] / pc[..., 2:3]
+    d1 = xy[..., 0] * l1[..., 0] + xy[..., 1] * l1[..., 1] + l1[..., 2]
+    d2 = xy[..., 0] * l2[..., 0] + xy[..., 1] * l2[..., 1] + l2[..., 2]
+    out = np.stack([d1, d2], -1).reshape(len(P), -1)
+    out = np.where(np.repeat(pc[..., 2], 2, axis=1) > 0, out, np.nan)
+    return out if batch else out[0]
 
 
 def refine_from_points(world: np.ndarray, pixels: np.ndarray, K0: np.ndarray, width: int, height: int, *,
