@@ -21,11 +21,12 @@ line pixels in a band around it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LineEvidence", "ImageLine", "whiteness", "line_response", "detect_lines"]
+__all__ = ["LineEvidence", "ImageLine", "whiteness", "line_response", "detect_lines", "detect_lines_pair"]
 
 
 @dataclass(frozen=True)
@@ -176,22 +177,47 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
             deviation (grey levels, window width / 40) exceeds it (trees, fences). Off by default:
             it also removes lines on the court's own edge against the surround.
     """
+    plain, through_net = _detection(image, min_level=min_level, kernel_px=kernel_px, max_lines=max_lines,
+                                    max_texture=max_texture, noise_factor=noise_factor, max_density=max_density)
+    return plain() if mesh_close_px is None else through_net(mesh_close_px)
+
+
+def detect_lines_pair(image: np.ndarray, **kwargs) -> tuple[LineEvidence, Callable[[], LineEvidence]]:
+    """The plain :func:`detect_lines` evidence, and a function giving the through-the-net one
+    (``mesh_close_px="auto"``) on demand, sharing the work both need (same results as two calls).
+
+    ``kwargs`` are :func:`detect_lines`'s, without ``mesh_close_px``.
+    """
+    plain, through_net = _detection(image, **kwargs)
+    return plain(), lambda: through_net("auto")
+
+
+def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None, max_lines: int = 60,
+               max_texture: float | None = None, noise_factor: float = 4.0, max_density: float | None = 0.3):
+    """(plain(), through_net(mesh_close_px)): the two detections of :func:`detect_lines`, computed
+    lazily, the top-hat, its threshold and the density test shared."""
     import cv2
 
     H, W = image.shape[:2]
     resp, opened = _response_and_background(image, kernel_px)
     thr_map = _local_threshold(resp, min_level, noise_factor)
     thr = float(np.median(thr_map))
-    mask = resp > thr_map
+    mask0 = resp > thr_map
+    dense0 = None
     # Court lines are painted on a flat surface: where the line-free background is textured
     # (trees, fences, hills, the net mesh, spectators), bright thin bits are not court lines.
     if max_density is not None:
         # Dense clutter (the net mesh, foliage, chain-link) lights a large share of a window;
         # painted lines, even where they cross, only a thin strip of it.
         k = _odd(W / 40)
-        density = cv2.blur(mask.astype(np.float32), (k, k))
-        dense = density >= max_density
-        mask &= ~dense
+        density = cv2.blur(mask0.astype(np.float32), (k, k))
+        dense0 = density >= max_density
+        mask0 &= ~dense0
+
+    def through_net(mesh_close_px) -> LineEvidence:
+        mask, resp_m, dense = mask0.copy(), resp, dense0
+        if dense is None:
+            return finish(mask, resp_m)
         if mesh_close_px == "auto":
             mesh_close_px = _odd(W / 384)  # 5 px at 1920: fills dark cords up to 4 px wide
         if mesh_close_px and dense.any():
@@ -206,7 +232,7 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
             wc = cv2.morphologyEx(w0, cv2.MORPH_CLOSE,
                                   cv2.getStructuringElement(cv2.MORPH_RECT, (mesh_close_px, mesh_close_px)))
             lifted = cv2.blur(((wc - w0) > 4.0).astype(np.float32), (k, k))
-            dense &= lifted >= 0.25
+            dense = dense & (lifted >= 0.25)
             nd, lab_d, st_d, _ = cv2.connectedComponentsWithStats(dense.astype(np.uint8), connectivity=8)
             large = st_d[:, cv2.CC_STAT_AREA] >= 0.01 * W * H
             large[0] = False
@@ -219,27 +245,32 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
             density2 = cv2.blur(mask2.astype(np.float32), (k, k))
             mask2 &= density2 < max_density
             mask |= mask2
-            resp = np.where(mask2, resp2, resp)
-    if max_texture is not None:
-        k = _odd(W / 40)
-        m1 = cv2.blur(opened, (k, k))
-        m2 = cv2.blur(opened * opened, (k, k))
-        mask &= np.sqrt(np.maximum(m2 - m1 * m1, 0.0)) < max_texture
-    # Drop specks: components too small to be a piece of line.
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    min_extent = max(8, W // 120)
-    big = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_extent
-    big[0] = False
-    mask = big[lab]
-    ys, xs = np.nonzero(mask)
-    points = np.stack([xs, ys], axis=1).astype(np.float64)
-    # Weights proportional to the top-hat response: weighted fits then centre on the ridge with
-    # sub-pixel precision even where a thin far line lights a single pixel row.
-    r = resp[ys, xs].astype(np.float64)
-    weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
-    lines = _fit_lines(mask, points, weights, W, H, 5 * max_lines)[:max_lines]
-    return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
-                        width=W, height=H)
+            resp_m = np.where(mask2, resp2, resp)
+        return finish(mask, resp_m)
+
+    def finish(mask: np.ndarray, resp_m: np.ndarray) -> LineEvidence:
+        if max_texture is not None:
+            kt = _odd(W / 40)
+            m1 = cv2.blur(opened, (kt, kt))
+            m2 = cv2.blur(opened * opened, (kt, kt))
+            mask &= np.sqrt(np.maximum(m2 - m1 * m1, 0.0)) < max_texture
+        # Drop specks: components too small to be a piece of line.
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+        min_extent = max(8, W // 120)
+        big = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_extent
+        big[0] = False
+        mask = big[lab]
+        ys, xs = np.nonzero(mask)
+        points = np.stack([xs, ys], axis=1).astype(np.float64)
+        # Weights proportional to the top-hat response: weighted fits then centre on the ridge with
+        # sub-pixel precision even where a thin far line lights a single pixel row.
+        r = resp_m[ys, xs].astype(np.float64)
+        weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
+        lines = _fit_lines(mask, points, weights, W, H, 5 * max_lines)[:max_lines]
+        return LineEvidence(mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr,
+                            width=W, height=H)
+
+    return (lambda: finish(mask0.copy(), resp)), through_net
 
 
 def _tls_fit(pts: np.ndarray, w: np.ndarray) -> np.ndarray:

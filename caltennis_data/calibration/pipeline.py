@@ -17,7 +17,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
-from caltennis_data.calibration.lines import LineEvidence, detect_lines
+from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_pair
 from caltennis_data.calibration.match import ROT_Z_180, resolve_end_for_end, search_hypotheses
 from caltennis_data.calibration.solve import SolveResult, refine_camera
 from caltennis_data.errors import CalibrationError, UsageError
@@ -316,11 +316,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                   principal_point=principal_point, height_prior_sigma_m=height_prior_sigma_m,
                   height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net_retry=False,
                   edge_refinement=edge_refinement)
-        plain = detect_lines(image)
+        plain, through_net = detect_lines_pair(image)
         try:
             return calibrate_image(image, evidence=plain, **kw)
         except CalibrationError as first:
-            meshed = detect_lines(image, mesh_close_px="auto")
+            meshed = through_net()
             if int(meshed.mask.sum()) == int(plain.mask.sum()):
                 raise
             try:
