@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from caltennis_data.calibration.background import median_background, sample_times
-from caltennis_data.calibration.lines import detect_lines, detect_lines_pair, whiteness
+from caltennis_data.calibration.lines import detect_lines, detect_lines_through_net, whiteness
 from caltennis_data.calibration.match import (ROT_Z_180, line_families, resolve_end_for_end,
                                               search_hypotheses)
 from caltennis_data.calibration.solve import behind_net, keypoint_lines, refine_camera, refine_from_points
@@ -236,8 +236,8 @@ def test_lines_seen_through_the_net_mesh_are_found(tmp_path):
     meshed, plain = detect_lines(bg, mesh_close_px="auto"), detect_lines(bg)
     assert off(meshed) < 1.0
     assert off(plain) > 5.0
-    # detect_lines_pair shares the work of the two detections and gives the same evidence.
-    plain2, through_net = detect_lines_pair(bg)
-    for a, b in ((plain, plain2), (meshed, through_net())):
+    # detect_lines_through_net shares the work of the two detections and gives the same evidence.
+    meshed2, plain_detection = detect_lines_through_net(bg)
+    for a, b in ((meshed, meshed2), (plain, plain_detection())):
         assert np.array_equal(a.mask, b.mask) and np.array_equal(a.weights, b.weights)
         assert [ln.coeffs.tolist() for ln in a.lines] == [ln.coeffs.tolist() for ln in b.lines]

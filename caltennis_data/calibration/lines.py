@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LineEvidence", "ImageLine", "whiteness", "line_response", "detect_lines", "detect_lines_pair"]
+__all__ = ["LineEvidence", "ImageLine", "whiteness", "line_response", "detect_lines", "detect_lines_through_net"]
 
 
 @dataclass(frozen=True)
@@ -171,8 +171,7 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
         mesh_close_px: Grey-closing square (px) that fills the net's mesh threads, for a second
             top-hat in the region the density test drops (far lines seen through the net); "auto":
             width / 384 (5 px at 1920), odd, at least 3; None (default): off. Calibration uses it
-            only when the plain detection fails (see ``calibrate_image``): on cameras that
-            calibrate without it, the extra pixels cost accuracy (benchmark, grass).
+            (see ``calibrate_image``), and the plain detection only if that fails.
         max_texture: If given, drop line pixels where the line-free background's local standard
             deviation (grey levels, window width / 40) exceeds it (trees, fences). Off by default:
             it also removes lines on the court's own edge against the surround.
@@ -182,14 +181,15 @@ def detect_lines(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | 
     return plain() if mesh_close_px is None else through_net(mesh_close_px)
 
 
-def detect_lines_pair(image: np.ndarray, **kwargs) -> tuple[LineEvidence, Callable[[], LineEvidence]]:
-    """The plain :func:`detect_lines` evidence, and a function giving the through-the-net one
-    (``mesh_close_px="auto"``) on demand, sharing the work both need (same results as two calls).
+def detect_lines_through_net(image: np.ndarray, **kwargs) -> tuple[LineEvidence, Callable[[], LineEvidence]]:
+    """The line evidence with the lines seen through the net mesh (``detect_lines(image,
+    mesh_close_px="auto")``), and a function giving the plain :func:`detect_lines` evidence on
+    demand, sharing the work both need (the same results as two calls).
 
     ``kwargs`` are :func:`detect_lines`'s, without ``mesh_close_px``.
     """
     plain, through_net = _detection(image, **kwargs)
-    return plain(), lambda: through_net("auto")
+    return through_net("auto"), plain
 
 
 def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | None = None, max_lines: int = 60,

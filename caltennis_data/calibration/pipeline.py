@@ -17,7 +17,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
-from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_pair
+from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
 from caltennis_data.calibration.match import ROT_Z_180, resolve_end_for_end, search_hypotheses
 from caltennis_data.calibration.solve import SolveResult, refine_camera
 from caltennis_data.errors import CalibrationError, UsageError
@@ -273,7 +273,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                     min_confidence: float = 0.4, placement_radius_m: float | None = 8.0,
                     principal_point: str | None = None, height_prior_sigma_m: float | None = None,
                     height_prior_weight: float = 1.0, protocol_start: bool = True,
-                    through_net_retry: bool = True, edge_refinement: bool = True) -> CalibrationResult:
+                    through_net: bool = True, edge_refinement: bool = True) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -299,32 +299,35 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         height_prior_weight: Weight of that prior (see :func:`~caltennis_data.calibration.solve.refine_camera`).
         protocol_start: For a protocol camera id, also refine the camera the protocol prescribes
             (its placement and aim) as one more candidate.
-        through_net_retry: When ``evidence`` is not given and the calibration fails, retry once
-            with the line pixels seen through the net mesh (see :func:`detect_lines`).
+        through_net: When ``evidence`` is not given: detect the lines also where they are seen
+            through the net mesh (``detect_lines(mesh_close_px="auto")``), and if that calibration
+            fails, retry once with the plain detection; False: the plain detection only.
         edge_refinement: End with the refinement against the sub-pixel line centres and net top
             (:mod:`~caltennis_data.calibration.subpixel`) measured where the camera predicts them.
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
     """
-    if evidence is None and through_net_retry:
-        # Plain line detection first; only if that fails, once more with the far lines seen
-        # through the net mesh (``detect_lines(mesh_close_px="auto")``), under the same gates.
+    if evidence is None and through_net:
+        # The lines seen through the net mesh too (side cameras see the far court through it), and
+        # only if that fails, once more with the plain detection, under the same gates. The other
+        # order (plain first) cost a second calibration on the cameras that need the mesh, for the
+        # same accuracy on the others (72 benchmark cameras, docs/calibration.md).
         kw = dict(camera_id=camera_id, prior=prior, court=court, fit_k1=fit_k1, focal_bounds=focal_bounds,
                   n_candidates=n_candidates, n_distinct=n_distinct, frames_used=tuple(frames_used),
                   min_confidence=min_confidence, placement_radius_m=placement_radius_m,
                   principal_point=principal_point, height_prior_sigma_m=height_prior_sigma_m,
-                  height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net_retry=False,
+                  height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net=False,
                   edge_refinement=edge_refinement)
-        plain, through_net = detect_lines_pair(image)
+        meshed, plain_detection = detect_lines_through_net(image)
         try:
-            return calibrate_image(image, evidence=plain, **kw)
+            return calibrate_image(image, evidence=meshed, **kw)
         except CalibrationError as first:
-            meshed = through_net()
+            plain = plain_detection()
             if int(meshed.mask.sum()) == int(plain.mask.sum()):
                 raise
             try:
-                return calibrate_image(image, evidence=meshed, **kw)
+                return calibrate_image(image, evidence=plain, **kw)
             except CalibrationError:
                 raise first from None
     t0 = time.perf_counter()
