@@ -211,6 +211,8 @@ def report(rows, args, size, specs, load_before, load_after) -> str:
     rt = np.array([r["runtime"] for r in rows])
     cpu = np.array([r["cpu"] for r in rows])
     rd = np.array([r["read"] for r in rows])
+    okm = np.array([r["ok"] for r in rows], bool)
+    rt_ok = rt[okm]
     meets = [r for r in ok if r["rmse"] <= 1.5 and r["centre"] <= 0.10 and r["rot"] <= 0.3 and r["focal"] <= 0.02]
     n_pp = sum(r["pp_fit"] for r in ok)
     surf = []
@@ -235,7 +237,7 @@ def report(rows, args, size, specs, load_before, load_after) -> str:
         f"Per surface: {', '.join(surf)}. Successes meeting all four accuracy targets: {len(meets)}/{len(ok)}. "
         f"Principal point estimated: {n_pp}/{len(ok)}.",
         "",
-        "| figure (all successes) | median | p90 | max | target | protocol camera (no calibration), median |",
+        "| figure (all successes, unless said) | median | p90 | max | target | protocol camera (no calibration), median |",
         "|---|---|---|---|---|---|",
         f"| RMSE at 1080p (px) | {_pct(arr['rmse'], 50):.2f} | {_pct(arr['rmse'], 90):.2f} | "
         f"{_max(arr['rmse']):.2f} | <= 1.5 | - |",
@@ -245,10 +247,12 @@ def report(rows, args, size, specs, load_before, load_after) -> str:
         f"{_max(arr['rot']):.3f} | <= 0.3 | {np.median([r['base_rot'] for r in rows]):.3f} |",
         f"| focal error (%) | {100 * _pct(arr['focal'], 50):.2f} | {100 * _pct(arr['focal'], 90):.2f} | "
         f"{100 * _max(arr['focal']):.2f} | <= 2 | {100 * np.median([r['base_focal'] for r in rows]):.2f} |",
-        f"| wall time per camera incl. frame reading (s) | {_pct(rt, 50):.2f} | {_pct(rt, 90):.2f} | {_max(rt):.2f} | "
-        f"<= 5 | reading the frames alone: {np.median(rd):.2f} s (calibration / reading = "
+        f"| wall time per camera incl. frame reading, every camera (s) | {_pct(rt, 50):.2f} | {_pct(rt, 90):.2f} | "
+        f"{_max(rt):.2f} | <= 5 | reading the frames alone: {np.median(rd):.2f} s (calibration / reading = "
         f"{np.median(rt) / max(np.median(rd), 1e-9):.1f}x) |",
-        f"| CPU time per camera (s) | {_pct(cpu, 50):.2f} | {_pct(cpu, 90):.2f} | {_max(cpu):.2f} | - | - |",
+        f"| the same, successes only (s) | {_pct(rt_ok, 50):.2f} | {_pct(rt_ok, 90):.2f} | {_max(rt_ok):.2f} | <= 5 | "
+        f"failures: {', '.join(f'{t:.1f}' for t in rt[~okm]) or 'none'} |",
+        f"| CPU time per camera, every camera (s) | {_pct(cpu, 50):.2f} | {_pct(cpu, 90):.2f} | {_max(cpu):.2f} | - | - |",
         f"| line-of-sight error, median over a 16x9 pixel grid (deg) | {_pct(arr['ray'], 50):.3f} | "
         f"{_pct(arr['ray'], 90):.3f} | {_max(arr['ray']):.3f} | - | - |",
         "",

@@ -299,7 +299,7 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bo
         (ok (N,), ratio (N,) f / f0, R (N, 3, 3), t (N, 3), C (N, 3)); R, t and C only where ok.
     """
     N = len(Hn)
-    h1, h2, h3 = Hn[:, :, 0], Hn[:, :, 1], Hn[:, :, 2]
+    h1, h2 = Hn[:, :, 0], Hn[:, :, 1]
     A1 = h1[:, 0] * h2[:, 0] + h1[:, 1] * h2[:, 1]
     B1 = h1[:, 2] * h2[:, 2]
     A2 = (h1[:, 0] ** 2 + h1[:, 1] ** 2) - (h2[:, 0] ** 2 + h2[:, 1] ** 2)
