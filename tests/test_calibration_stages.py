@@ -167,6 +167,28 @@ def test_refinement_recovers_truth_from_a_rough_start(cid, surface):
     assert res.rmse_px < 0.75 and res.n_points >= 6 and res.coverage > 0.9
 
 
+def test_refinement_honours_off_plane_points(s06):
+    """Clicked off-plane points (the net-post tops and the net's centre) enter the fit: clicks 2 px
+    below where the true camera projects them pull the refined camera towards them. The fit is
+    given only 100 line pixels, so the three clicks weigh enough to move it measurably (with all
+    of them the line evidence holds the camera within hundredths of a pixel)."""
+    cam, _, ev = s06
+    X = np.array([[-COURT.x_net_post, 0.0, 1.07], [COURT.x_net_post, 0.0, 1.07], [0.0, 0.0, 0.914]])
+    assert cam.sees(X).all()
+    clicks = cam.project(X) + [0.0, 2.0]
+    K0 = intrinsics_prior(W, H, 24.0).K
+    R0 = axis_angle_to_matrix(np.deg2rad([0.2, -0.1, 0.1])) @ cam.R_w2c
+    start = cam.with_pose(R0, -R0 @ (cam.centre + [0.1, -0.1, 0.05]))
+
+    def off(res):  # mean distance of the reprojected points to the clicks
+        return np.linalg.norm(res.camera.project(X) - clicks, axis=1).mean()
+
+    plain = refine_camera(ev, start, K0, max_pixels=100)
+    clicked = refine_camera(ev, start, K0, max_pixels=100, extra_points=(X, clicks))
+    assert off(plain) > 1.5  # the lines alone do not put the points at the clicks
+    assert off(clicked) < off(plain) - 0.5, (off(plain), off(clicked))
+
+
 def test_refine_from_points_with_net_posts_recovers_focal():
     cam = camera_for("W_02", 1920, 1080, perturb_m=0.5, perturb_deg=1, seed=5)
     names = [n for n in COURT.keypoint_names if cam.sees(COURT.keypoint(n)[None])[0]]
