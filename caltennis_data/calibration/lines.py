@@ -115,11 +115,17 @@ def _odd(x: float) -> int:
     return k if k % 2 else k + 1
 
 
-def _response_and_background(image: np.ndarray, kernel_px: int | None) -> tuple[np.ndarray, np.ndarray]:
+def _smoothed_whiteness(image: np.ndarray) -> np.ndarray:
+    """:func:`whiteness` after a 3x3 Gaussian (sigma 0.7): what the top-hats are taken of."""
     import cv2
 
-    w = whiteness(image)
-    w = cv2.GaussianBlur(w, (3, 3), 0.7)
+    return cv2.GaussianBlur(whiteness(image), (3, 3), 0.7)
+
+
+def _top_hat(w: np.ndarray, kernel_px: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """White top-hat of ``w`` with a square ``kernel_px`` wide (default width / 80), and the opening."""
+    import cv2
+
     k = _odd(kernel_px if kernel_px is not None else w.shape[1] / 80)
     opened = cv2.morphologyEx(w, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
     return w - opened, opened
@@ -127,7 +133,7 @@ def _response_and_background(image: np.ndarray, kernel_px: int | None) -> tuple[
 
 def line_response(image: np.ndarray, kernel_px: int | None = None) -> np.ndarray:
     """White top-hat of the whiteness image (H, W) float32: bright structures thinner than ``kernel_px``."""
-    return _response_and_background(image, kernel_px)[0]
+    return _top_hat(_smoothed_whiteness(image), kernel_px)[0]
 
 
 def _local_threshold(resp: np.ndarray, min_level: float, factor: float) -> np.ndarray:
@@ -199,17 +205,18 @@ def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | No
     import cv2
 
     H, W = image.shape[:2]
-    resp, opened = _response_and_background(image, kernel_px)
+    w0 = _smoothed_whiteness(image)
+    resp, opened = _top_hat(w0, kernel_px)
     thr_map = _local_threshold(resp, min_level, noise_factor)
     thr = float(np.median(thr_map))
     mask0 = resp > thr_map
     dense0 = None
+    k = _odd(W / 40)  # window of the density and texture tests
     # Court lines are painted on a flat surface: where the line-free background is textured
     # (trees, fences, hills, the net mesh, spectators), bright thin bits are not court lines.
     if max_density is not None:
         # Dense clutter (the net mesh, foliage, chain-link) lights a large share of a window;
         # painted lines, even where they cross, only a thin strip of it.
-        k = _odd(W / 40)
         density = cv2.blur(mask0.astype(np.float32), (k, k))
         dense0 = density >= max_density
         mask0 &= ~dense0
@@ -228,7 +235,6 @@ def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | No
             # dense grass texture, fences and line junctions are barely changed by it. There, and
             # only in dense regions of at least 1 % of the image, the top-hat of the closed image
             # is thresholded again, no lower than the first pass, with the same density test.
-            w0 = cv2.GaussianBlur(whiteness(image), (3, 3), 0.7)
             wc = cv2.morphologyEx(w0, cv2.MORPH_CLOSE,
                                   cv2.getStructuringElement(cv2.MORPH_RECT, (mesh_close_px, mesh_close_px)))
             lifted = cv2.blur(((wc - w0) > 4.0).astype(np.float32), (k, k))
@@ -238,8 +244,7 @@ def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | No
             large[0] = False
             dense = large[lab_d]
         if mesh_close_px and dense.any():
-            kk = _odd(kernel_px if kernel_px is not None else W / 80)
-            resp2 = wc - cv2.morphologyEx(wc, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (kk, kk)))
+            resp2 = _top_hat(wc, kernel_px)[0]
             thr2 = np.maximum(thr_map, _local_threshold(resp2, min_level, noise_factor))
             mask2 = dense & (resp2 > thr2)
             density2 = cv2.blur(mask2.astype(np.float32), (k, k))
@@ -250,9 +255,8 @@ def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | No
 
     def finish(mask: np.ndarray, resp_m: np.ndarray) -> LineEvidence:
         if max_texture is not None:
-            kt = _odd(W / 40)
-            m1 = cv2.blur(opened, (kt, kt))
-            m2 = cv2.blur(opened * opened, (kt, kt))
+            m1 = cv2.blur(opened, (k, k))
+            m2 = cv2.blur(opened * opened, (k, k))
             mask &= np.sqrt(np.maximum(m2 - m1 * m1, 0.0)) < max_texture
         # Drop specks: components too small to be a piece of line.
         n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
