@@ -135,6 +135,12 @@ def _project(params: np.ndarray, K0: np.ndarray, X: np.ndarray, fit_k1: bool) ->
     return uv
 
 
+def _line_values(q: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """``a x + b y + c`` of points ``q`` (..., 2) on their lines ``(a, b, c)`` (..., 3): the signed
+    distance where ``a^2 + b^2 = 1``."""
+    return q[..., 0] * lines[..., 0] + q[..., 1] * lines[..., 1] + lines[..., 2]
+
+
 def _undistort_norm(pix: np.ndarray, f, cx, cy, k1) -> np.ndarray:
     """Pixels (N, 2) to ideal normalized coordinates, inverting x_d = x (1 + k1 r^2).
 
@@ -386,13 +392,11 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             if line_centres is None:
                 qq = _undistort_norm(p_use, fp, cxp, cyp, p[:, 7])
                 lsel = ln[:, a_use]
-                parts = [(qq[..., 0] * lsel[..., 0] + qq[..., 1] * lsel[..., 1] + lsel[..., 2]) * fp[:, None]
-                         * np.sqrt(w_use)]
+                parts = [_line_values(qq, lsel) * fp[:, None] * np.sqrt(w_use)]
             else:
                 qc = _undistort_norm(lc_pix, fp, cxp, cyp, p[:, 7])
                 lsel = ln[:, lc_line]
-                parts = [np.nan_to_num((qc[..., 0] * lsel[..., 0] + qc[..., 1] * lsel[..., 1] + lsel[..., 2])
-                                       * fp[:, None], nan=1e3)]
+                parts = [np.nan_to_num(_line_values(qc, lsel) * fp[:, None], nan=1e3)]
             if len(kp_idx) and line_centres is None:
                 Kp = np.zeros((len(p), 3, 3))
                 Kp[:, 0, 0] = Kp[:, 1, 1] = fp
@@ -405,7 +409,7 @@ def refine_camera(evidence: LineEvidence, init: Camera, K0: np.ndarray, *, court
             if net_top is not None:
                 qt = _undistort_norm(top_pix, fp, cxp, cyp, p[:, 7])
                 lt = _model_segments_norm(p, top_ends)[0][:, top_half]
-                r_top = (qt[..., 0] * lt[..., 0] + qt[..., 1] * lt[..., 1] + lt[..., 2]) * fp[:, None]
+                r_top = _line_values(qt, lt) * fp[:, None]
                 parts.append(np.nan_to_num(r_top, nan=1e3))
             if extra_points is not None:
                 r_ex = np.stack([(_project(pb, K0, extra_points[0], fit_k1) - extra_points[1]).ravel() for pb in p])
@@ -542,8 +546,7 @@ def _keypoint_line_residuals(params: np.ndarray, world: np.ndarray, l1: np.ndarr
     pc = np.einsum("kj,bij->bki", world, R) + P[:, None, 3:6]
     with np.errstate(divide="ignore", invalid="ignore"):
         xy = pc[..., :2] / pc[..., 2:3]
-    d1 = xy[..., 0] * l1[..., 0] + xy[..., 1] * l1[..., 1] + l1[..., 2]
-    d2 = xy[..., 0] * l2[..., 0] + xy[..., 1] * l2[..., 1] + l2[..., 2]
+    d1, d2 = _line_values(xy, l1), _line_values(xy, l2)
     out = np.stack([d1, d2], -1).reshape(len(P), -1)
     out = np.where(np.repeat(pc[..., 2], 2, axis=1) > 0, out, np.nan)
     return out if batch else out[0]
