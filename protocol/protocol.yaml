@@ -54,6 +54,18 @@ sync:
   min_confidence: 0.5           # a camera's sync confidence below -> SYNC_CONFIDENCE_LOW
   max_drift_ppm: 200.0          # |drift| above -> SYNC_DRIFT_HIGH (phone clocks drift ~10-50 ppm)
 
+# The weakest face-anonymization verification `pack` and `push` accept (docs/privacy.md): a
+# verification record whose sensitive pass used a higher threshold, a smaller upsampling, a
+# sparser frame step, a looser cover fraction or another model is refused. These are also the
+# defaults of `caltennis deface --verify`.
+privacy:
+  verification:
+    max_threshold: 0.2          # CenterFace score threshold of the sensitive pass, at most
+    min_scale: 3.0              # whole frame upsampled at least 3x (finds 10 px faces)
+    max_frame_step: 30          # faces searched on every 30th frame at least (0.5 s at 60 fps)
+    min_cover_fraction: 0.8     # a face is masked when >= 80 % of its box is inside the masks
+    model_sha256: "09189deaaf8646c5c51a68447e3c744ea1e211798155d4728c20507b9f5aefbc"  # CenterFace (deface 1.5.0)
+
 # Each half-court a layout films: >= min_fraction of its ground area (sampled on a 0.5 m grid)
 # must be in view of >= min_cameras calibrated cameras at once -> else COVERAGE_INSUFFICIENT.
 coverage:

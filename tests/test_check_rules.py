@@ -404,7 +404,7 @@ def test_privacy(rec):
     write_verify_record(anon / "X2.verify.json", anon / "X2.mov", passed=False)
     r = check(rec, quick=True)
     assert problems(r) == {"PRIVACY_VERIFY_FAILED": ["X2"]}
-    assert next(f for f in r.findings if f.code == "PRIVACY_VERIFY_FAILED").measured == ["FACE_OUTSIDE_MASK"]
+    assert next(f for f in r.findings if f.code == "PRIVACY_VERIFY_FAILED").measured == ["SETTINGS_BELOW_PROTOCOL"]
     write_verify_record(anon / "X2.verify.json", anon / "X2.mov")
     with open(anon / "X2.mov", "ab") as fh:  # edited after verification
         fh.write(b"\0")

@@ -15,20 +15,24 @@ def add_parser(subparsers) -> None:
         "folder (to a folder, same names); writes <output stem>.masks.jsonl beside each output. "
         "caltennis deface --verify ORIGINAL ANONYMIZED (files, or the two folders): exit 0 when every face of the original is inside "
         "a logged mask and every mask is obscured, 1 otherwise (printing what and where); writes "
-        "<anonymized stem>.verify.json.")
+        "<anonymized stem>.verify.json, the proof record pack and push check. Verification settings weaker than "
+        "protocol.yaml's privacy.verification (the defaults) always fail.")
     p.add_argument("input", metavar="INPUT", help="video file or recording folder (ORIGINAL with --verify)")
     p.add_argument("output", metavar="OUTPUT", help="output video or folder (ANONYMIZED with --verify)")
     p.add_argument("--verify", action="store_true", help="verify OUTPUT against the original INPUT instead")
     p.add_argument("--threshold", type=float, default=None,
-                   help="CenterFace threshold (default 0.15 to anonymize, 0.2 for the --verify pass)")
+                   help="CenterFace threshold (default 0.15 to anonymize; for --verify the protocol's 0.2, the most "
+                   "pack/push accept)")
     p.add_argument("--mode", choices=("blur", "solid", "pixelate"), default="blur", help="fill mode (default blur)")
     p.add_argument("--workers", type=int, default=2, help="videos processed (or verified) in parallel for a folder (default 2)")
     p.add_argument("--crf", type=int, default=None, help="x264 CRF of the output (default 16)")
     p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 60)")
     p.add_argument("--detect-every", type=int, default=None,
                    help="run CenterFace on every N-th frame, interpolating masks in between (default 3)")
-    p.add_argument("--step", type=int, default=1, help="--verify: detect faces on every N-th frame (default 1)")
-    p.add_argument("--scale", type=float, default=3.0, help="--verify: upsampling of the sensitive pass (default 3)")
+    p.add_argument("--step", type=int, default=None,
+                   help="--verify: detect faces on every N-th frame (default the protocol's 30, the most pack/push accept)")
+    p.add_argument("--scale", type=float, default=None,
+                   help="--verify: upsampling of the sensitive pass (default the protocol's 3, the least pack/push accept)")
     p.add_argument("--mask-log", default=None, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run)
@@ -42,7 +46,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.verify:
         from caltennis_data.privacy.verify import verify_anonymization, verify_recording
 
-        kw = dict(threshold=0.2 if args.threshold is None else args.threshold, scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
+        kw = dict(threshold=args.threshold, scale=args.scale, frame_step=args.step, progress=sys.stderr.isatty())
         if Path(args.input).is_dir():
             if args.mask_log:
                 raise UsageError("--mask-log applies to one video, not to a folder")

@@ -172,16 +172,20 @@ def _protocol_gate(recording: Path) -> tuple[str, list[str]]:
         "the protocol checker reported the recording invalid"]
 
 
-def _privacy_gate(video: Path, allow: bool) -> tuple[bool, dict[str, Any], str]:
+def _privacy_gate(video: Path, camera: str, original: Path, allow: bool):
     """The privacy gate of :mod:`caltennis_data.privacy` for one video: (passed, record, reason).
 
-    With ``allow`` the gate lets the video through (it warns loudly itself) and the returned
-    record says ``override: true``; without it a failing video raises :class:`PrivacyError`.
+    The record beside ``video`` must prove it an anonymized, verified copy of ``original`` (the
+    recording's ``<camera>.mov``) for ``camera``, with its mask log. With ``allow`` the gate
+    lets the video through (it warns loudly itself) and the returned record says ``override``;
+    without it a failing video raises :class:`PrivacyError`.
     """
     from caltennis_data.privacy.gate import require_verified
+    from caltennis_data.privacy.masks import mask_log_path
 
-    record = require_verified(video, allow_unverified=allow)
-    return bool(record.passed), record.to_dict(), record.reason or "verified"
+    record = require_verified(video, camera_id=camera, original=original, mask_log=mask_log_path(video),
+                              allow_unverified=allow)
+    return bool(record.passed), record, record.reason or "verified"
 
 
 # -- media -------------------------------------------------------------------------------------
@@ -339,7 +343,7 @@ def pack_recording(
             raise DatasetError(f"{what}: no video {recording / (cam + '.mov')} (or {anon_dir / (cam + '.mov')}); "
                                "every camera listed in session.json needs its file (moved or renamed?)")
         try:
-            ok, privacy_record, why = _privacy_gate(video, allow_unverified_faces)
+            ok, gated, why = _privacy_gate(video, cam, original or recording / f"{cam}.mov", allow_unverified_faces)
         except PrivacyError as exc:
             raise PrivacyError(f"{what}: {exc} Anonymize and verify with `caltennis deface`, or pass "
                                "--allow-unverified-faces (the dataset then may not be published)") from None
@@ -358,7 +362,7 @@ def pack_recording(
             raise DatasetError(f"{what}: {exc}") from exc
         sources[cam] = {"video": video, "verify": verify if ok and verify.is_file() else None,
                         "camera": camera, "calib_file": calib_file, "verified": ok, "why": why,
-                        "privacy": privacy_record}
+                        "privacy": gated.to_dict(), "gated": gated}
     overrides = sorted(set(overrides))
 
     root.mkdir(parents=True, exist_ok=True)
@@ -383,6 +387,10 @@ def pack_recording(
             dst = stage / Path(rel_video).relative_to(sdir_rel)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src["video"], dst)
+            if src["verified"]:  # hash the bytes actually packed, not the source
+                from caltennis_data.privacy.gate import require_same_bytes
+
+                require_same_bytes(dst, src["gated"])
             pts = probe["pts"]
             _write_parquet("pts", [{"frame_index": i, "pts_s": float(p)} for i, p in enumerate(pts)],
                            stage / Path(layout.pts_path(sid, cam)).relative_to(sdir_rel))

@@ -1,10 +1,21 @@
 """``caltennis push``: publish a dataset root to the Hugging Face Hub.
 
-Before anything is uploaded: the card is validated (:func:`caltennis_data.dataset.card.validate_card`),
-every session is read back (:class:`caltennis_data.DatasetRoot`: metadata, PTS, paths inside the
-root), and every video must pass the privacy gate: ``deface_status == "verified"`` and
-:func:`caltennis_data.privacy.require_verified` on the packed file (its verification record,
-beside it, must match its sha256). Nothing is uploaded when any check fails.
+Before anything is uploaded (and in ``--dry-run``):
+
+* the card is validated (:func:`caltennis_data.dataset.card.validate_card`);
+* every session's tables are read back and re-validated (:class:`caltennis_data.DatasetRoot`:
+  schema, paths inside the root, PTS; :func:`_check_session`: finite numbers, clips that point
+  at the session's cameras and frames, calibration JSON that is a valid camera, named by its
+  file and equal to its ``videos`` row);
+* every video passes the privacy gate again: ``deface_status == "verified"`` and
+  :func:`caltennis_data.privacy.require_verified` on the packed bytes with the packed record,
+  for its camera, against the original's and the mask log's sha256 that ``pack`` checked
+  (``pack.json``);
+* only the files the tables, the card and ``meta/`` reference are uploaded
+  (:func:`referenced_files`); any other file under the root is listed as not uploaded and the
+  push (dry or not) fails until it is moved out.
+
+Nothing is uploaded when any check fails.
 
 The upload is ``huggingface_hub.HfApi().upload_large_folder`` where it exists (huggingface_hub
 < 2), else ``upload_folder``, which in huggingface_hub 2.x is itself resumable and batched;
@@ -13,18 +24,21 @@ re-running continues where it stopped. ``dry_run=True`` only lists what would be
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import validate_card
 from caltennis_data.dataset.reader import DatasetRoot
-from caltennis_data.errors import DatasetError, PrivacyError
+from caltennis_data.errors import DatasetError, FormatError, PrivacyError
 from caltennis_data.units import Pathlike
 
-__all__ = ["PushPlan", "plan_push", "push_dataset"]
+__all__ = ["PushPlan", "plan_push", "push_dataset", "referenced_files"]
 
 log = logging.getLogger(__name__)
 
@@ -40,23 +54,124 @@ class PushPlan:
     repo_id: str
     files: tuple[str, ...]
     total_bytes: int
+    not_uploaded: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "caltennis.push_plan", "root": str(self.root), "repo_id": self.repo_id,
-                "files": list(self.files), "num_files": len(self.files), "total_bytes": self.total_bytes}
+                "files": list(self.files), "num_files": len(self.files), "total_bytes": self.total_bytes,
+                "not_uploaded": list(self.not_uploaded)}
 
 
-def _uploadable(root: Path) -> list[str]:
+def _files_on_disk(root: Path) -> list[str]:
     out = []
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
         if any(part.startswith(".") for part in Path(rel).parts):
-            continue  # .staging, temporary files, .git, .cache
+            continue  # .staging, temporary files, .git, .cache: never uploaded
         if p.is_symlink():
             layout.resolve_inside(root, rel, what="file to upload")  # a symlink out of the root is refused
         if p.is_file():
             out.append(rel)
     return out
+
+
+def referenced_files(root: Path, ds: DatasetRoot) -> set[str]:
+    """Files the card, ``meta/`` and the tables reference (relative POSIX paths).
+
+    The card and ``meta/``; per session its three tables, ``session.json``, ``sync.json``,
+    ``pack.json`` and, per ``videos`` row, its ``video_path``, ``pts_path``, ``calib_path`` and
+    ``verify_path`` (``docs/formats.md``).
+    """
+    refs = {layout.CARD_PATH} | {p.relative_to(root).as_posix() for p in (root / "meta").rglob("*") if p.is_file()}
+    for s in ds.sessions():
+        sdir = layout.session_dir(s.session_id)
+        refs |= {f"{sdir}/{name}" for name in ("session.json", "sync.json", "pack.json")}
+        refs |= {layout.meta_path(s.session_id, c, s.split) for c in layout.CONFIGS}
+        for row in s.videos.values():
+            refs |= {row[k] for k in ("video_path", "pts_path", "calib_path", "verify_path") if row[k]}
+    return refs
+
+
+def _finite(values, what: str) -> None:
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise DatasetError(f"{what} must be finite, got {arr.tolist()}; re-pack the session")
+
+
+def _check_session(root: Path, s) -> None:
+    """Re-validate one session's tables and calibration JSON (raises :class:`DatasetError`)."""
+    from caltennis_data.geometry import load_camera
+
+    frames = {}
+    for cam, row in s.videos.items():
+        what = f"session {s.session_id} camera {cam}"
+        frames[cam] = len(s.pts_s(cam))  # PTS readable, strictly increasing, as many as num_frames
+        try:
+            packed = s.camera(cam)  # K, R_w2c, t_w2c of the videos row: finite, valid K, rotation
+        except ValueError as exc:
+            raise DatasetError(f"{what}: invalid calibration in the videos table ({exc}); re-pack the session") from exc
+        _finite(packed.dist, f"{what} dist")
+        if row["synchronized"]:
+            _finite([row["offset_s"], row["drift_ppm"] or 0.0], f"{what} offset_s/drift_ppm")
+        rel = row["calib_path"]
+        if Path(rel).stem != cam:
+            raise DatasetError(f"{what}: calib_path {rel} is not named after the camera; re-pack the session")
+        try:
+            calib = load_camera(layout.resolve_inside(root, rel, what=f"{what} calib_path"))
+        except FormatError as exc:
+            raise DatasetError(f"{what}: {exc}; re-pack the session") from exc
+        _finite(calib.dist, f"{what} {rel} dist")
+        if calib.camera_id != cam:
+            raise DatasetError(f"{what}: {rel} says camera_id {calib.camera_id!r}; re-pack the session")
+        same = (np.array_equal(calib.K, packed.K) and np.array_equal(calib.R_w2c, packed.R_w2c)
+                and np.array_equal(calib.t_w2c, packed.t_w2c) and calib.dist == packed.dist
+                and calib.image_size == packed.image_size)
+        if not same:
+            raise DatasetError(f"{what}: {rel} differs from the calibration in the videos table (edited after "
+                               "packing?); re-pack the session")
+    for c in s.clips:
+        what = f"session {s.session_id} clip {c.get('clip_id')!r}"
+        cams, starts, counts, paths = c["camera_ids"], c["start_frames"], c["num_frames"], c["video_paths"]
+        if not (isinstance(cams, list) and len(cams) == c["num_cameras"] == len(starts) == len(counts) == len(paths)):
+            raise DatasetError(f"{what}: camera_ids, start_frames, num_frames and video_paths disagree with "
+                               "num_cameras; re-pack the session")
+        _finite([c["start_time_s"], c["end_time_s"]], f"{what} start/end time")
+        if not c["end_time_s"] > c["start_time_s"] or c["session_id"] != s.session_id:
+            raise DatasetError(f"{what}: empty window or another session's clip; re-pack the session")
+        for cam, i0, n, path in zip(cams, starts, counts, paths):
+            if cam not in frames or path != s.videos[cam]["video_path"]:
+                raise DatasetError(f"{what}: camera {cam!r} / video {path!r} is not one of the session's videos")
+            if not (0 <= i0 and 0 <= n and i0 + n <= frames[cam]):
+                raise DatasetError(f"{what}: frames {i0}..{i0 + n} of camera {cam} are outside its "
+                                   f"{frames[cam]} frames; re-pack the session")
+
+
+def _pack_gate_record(root: Path, s, cam: str) -> dict[str, Any]:
+    """The privacy gate's result for ``cam`` that ``pack`` wrote into the session's ``pack.json``."""
+    path = root / layout.session_dir(s.session_id) / "pack.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        gate = data["cameras"][cam]["privacy_gate"]
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+        raise PrivacyError(f"session {s.session_id} camera {cam}: {path} has no privacy gate record ({exc}); "
+                           "re-pack the session") from exc
+    return gate if isinstance(gate, dict) else {}
+
+
+def _reverify(root: Path, s, cam: str) -> None:
+    """The privacy gate again, on the packed bytes (raises :class:`PrivacyError`)."""
+    from caltennis_data.privacy.gate import require_verified
+
+    row = s.videos[cam]
+    if row["deface_status"] != "verified" or not row["verify_path"]:
+        raise PrivacyError(f"({row['video_path']}): {row['deface_status']}")
+    record = layout.resolve_inside(root, row["verify_path"], what=f"session {s.session_id} camera {cam} verify_path")
+    gate = _pack_gate_record(root, s, cam)
+    if gate.get("passed") is not True:
+        raise PrivacyError(f"pack.json says the privacy gate did not pass ({gate.get('reason')!r})")
+    require_verified(s.video_path(cam), camera_id=cam, record_path=record,
+                     original_sha256=gate.get("original_sha256") or "missing from pack.json",
+                     mask_log_sha256=gate.get("mask_log_sha256") or "missing from pack.json")
 
 
 def plan_push(root: Pathlike, repo_id: str) -> PushPlan:
@@ -73,27 +188,22 @@ def plan_push(root: Pathlike, repo_id: str) -> PushPlan:
     ds = DatasetRoot(root)
     if not ds.session_ids:
         raise DatasetError(f"{root}: no sessions to publish; pack a recording first")
-    from caltennis_data.privacy.gate import require_verified
     refused = []
     for s in ds.sessions():
+        _check_session(root, s)
         for cam in s.camera_ids:
-            row = s.videos[cam]
-            video = s.video_path(cam)
-            s.pts_s(cam)  # metadata readable and consistent
-            if row["deface_status"] != "verified" or not row["verify_path"]:
-                refused.append(f"session {s.session_id} camera {cam} ({row['video_path']}): {row['deface_status']}")
-                continue
-            layout.resolve_inside(root, row["verify_path"], what=f"session {s.session_id} camera {cam} verify_path")
             try:
-                require_verified(video)  # the record beside the packed video must match its sha256
+                _reverify(root, s, cam)
             except PrivacyError as exc:
                 refused.append(f"session {s.session_id} camera {cam}: {exc}")
     if refused:
         raise PrivacyError("refusing to publish videos without a passing face-anonymization verification: "
                            + "; ".join(refused) + ". Run `caltennis deface` and re-pack these sessions.")
-    files = _uploadable(root)
+    refs = referenced_files(root, ds)
+    on_disk = _files_on_disk(root)
+    files = [f for f in on_disk if f in refs]
     total = sum((root / f).stat().st_size for f in files)
-    return PushPlan(root, repo_id, tuple(files), total)
+    return PushPlan(root, repo_id, tuple(files), total, tuple(f for f in on_disk if f not in refs))
 
 
 def push_dataset(root: Pathlike, repo_id: str, dry_run: bool = False, *, private: bool = True) -> PushPlan:
@@ -111,6 +221,11 @@ def push_dataset(root: Pathlike, repo_id: str, dry_run: bool = False, *, private
     if "/" not in repo_id or repo_id.count("/") != 1:
         raise DatasetError(f"repo id must look like 'user/name', got {repo_id!r}")
     plan = plan_push(root, repo_id)
+    if plan.not_uploaded:
+        raise DatasetError(f"{plan.root}: {len(plan.not_uploaded)} file(s) under the root are referenced by no "
+                           "table, the card or meta/ and would NOT be uploaded: " + ", ".join(plan.not_uploaded)
+                           + ". Move them out of the dataset root (a raw video there could be published by "
+                           "other tools), then push again.")
     if dry_run:
         return plan
     from huggingface_hub import HfApi

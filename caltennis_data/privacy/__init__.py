@@ -5,7 +5,9 @@
 - :func:`verify_anonymization` (``caltennis deface --verify ORIGINAL ANONYMIZED``): every face
   of the original inside a logged mask, masks obscured, frames/PTS/audio identical; writes
   ``<anonymized stem>.verify.json``.
-- :func:`require_verified`: the gate ``pack``/``push`` call before including a video.
+- :func:`require_verified`: the gate ``pack``/``push`` call before including a video; the record
+  it accepts is a proof (:mod:`caltennis_data.privacy.proof`: hashes of the original, the
+  anonymized video and the mask log, camera, settings at least ``protocol.yaml``'s).
 
 See ``docs/privacy.md`` for the detection schedule, fill modes, measured figures and why the
 ``deface`` wheel is installed with ``--no-deps`` (never imported).
@@ -14,8 +16,9 @@ See ``docs/privacy.md`` for the detection schedule, fill modes, measured figures
 from caltennis_data.privacy.centerface import CenterFace, FaceDetections, find_centerface_model
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, SHARPNESS_FACTOR
-from caltennis_data.privacy.gate import UnverifiedVideoWarning, VerificationRecord, require_verified
+from caltennis_data.privacy.gate import UnverifiedVideoWarning, VerificationRecord, require_same_bytes, require_verified
 from caltennis_data.privacy.masks import MaskEntry, MaskSettings, read_mask_log
+from caltennis_data.privacy.proof import VerificationMinimum, record_problems, verification_minimum
 from caltennis_data.privacy.verify import Finding, VerifyResult, verify_anonymization, verify_recording
 from caltennis_data.privacy.video import DefaceResult, deface_recording, deface_video
 
@@ -24,5 +27,6 @@ __all__ = [
     "Finding",
     "require_verified", "VerificationRecord", "UnverifiedVideoWarning", "CenterFace", "FaceDetections",
     "find_centerface_model", "DetectorSettings", "SmallFaceDetector", "MaskSettings", "MaskEntry",
-    "read_mask_log", "FILL_MODES", "SHARPNESS_FACTOR",
+    "read_mask_log", "FILL_MODES", "SHARPNESS_FACTOR", "require_same_bytes", "record_problems", "verification_minimum",
+    "VerificationMinimum",
 ]

@@ -7,7 +7,10 @@ Checks (codes as in ``caltennis check``; errors fail the verification, warnings 
                                       sensitive setting (whole frame upsampled ``scale`` = 3x,
                                       threshold 0.2) that is not covered (>= 80 % of its box)
                                       by the logged masks of that frame; on every
-                                      ``frame_step``-th frame (1 = every frame)
+                                      ``frame_step``-th frame (default 30, the protocol's)
+``SETTINGS_BELOW_PROTOCOL`` error     threshold, scale, frame step, cover fraction or model
+                                      weaker than ``protocol.yaml`` ``privacy.verification``
+                                      (a weakened verification never passes)
 ``MASK_NOT_OBSCURED``       error     a logged mask whose interior sharpness (Laplacian
                                       variance, see :mod:`caltennis_data.privacy.fill`) is above
                                       ``max(factor * original, floor)`` of its fill mode; on
@@ -20,9 +23,13 @@ Checks (codes as in ``caltennis check``; errors fail the verification, warnings 
                                       V samples of the 4:2:0 decode, every frame)
 ==========================  ========  ==========================================================
 
-Cost: decoding is cheap (planar 4:2:0, no RGB conversion except on sampled frames); the
-sensitive pass on the original (18.7 MP per 1080p frame at 3x) is what costs, so it runs on
-sampled frames. The output pass (``OUTPUT_FACE_OUTSIDE_MASK``) runs on the same sampled frames
+Cost and memory: decoding is cheap (planar 4:2:0, no RGB conversion except on sampled
+frames, both videos streamed frame by frame); the sensitive pass on the original (18.7 MP per
+1080p frame at 3x) is what costs, so it runs on sampled frames, and on overlapping tiles of at
+most ``TILE_MAX_PX`` upsampled pixels (one 18.7 MP forward pass held ~4 GB of activations; the
+tiles keep a worker under 2 GB, ``benchmarks/results/privacy.md``). Tiles overlap by
+``TILE_OVERLAP_PX``, so a face up to that size lies whole inside one tile; larger faces are
+found by a coarse pass over the whole frame at ``COARSE_SCALE``. The output pass (``OUTPUT_FACE_OUTSIDE_MASK``) runs on the same sampled frames
 but only on crops around the masks, at the same scale: outside the masks the output equals the
 original up to the re-encode (PSNR checked on every frame), so any face there is already a
 ``FACES_UNMASKED`` error of the original pass; near the masks is where a fill could create or
@@ -31,9 +38,11 @@ leave something face-like.
 "Zero detections on the output" cannot be the test: CenterFace fires on its own blurred
 blobs, so detections *inside* masks are counted, not flagged.
 
-The record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``) holds
-``passed``, the sha256 of both videos and of the mask log, the settings, counts and findings;
-:func:`caltennis_data.privacy.gate.require_verified` reads it. Thumbnails (crops of the
+The record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``, schema 2,
+see :mod:`caltennis_data.privacy.proof`) binds the camera id, the sha256 of the original, of the
+anonymized video and of the mask log, the detector settings, the tool and protocol versions,
+and holds ``passed``, counts and findings; :func:`caltennis_data.privacy.gate.require_verified`
+checks it. Thumbnails (crops of the
 *anonymized* output, never of the original) go to ``<anonymized stem>.verify/``.
 """
 
@@ -41,6 +50,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
@@ -50,19 +60,28 @@ import numpy as np
 
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data._version import __version__
+from caltennis_data._workers import worker_pool
 from caltennis_data.errors import UsageError
 from caltennis_data.privacy.fill import (MASK_ERODE_PX, MIN_ORIGINAL_SHARPNESS, RESIDUAL_FLOOR, SHARPNESS_FACTOR,
                                          is_obscured, mask_sharpness)
 from caltennis_data.privacy.masks import mask_log_path, rasterize_masks, read_mask_log
+from caltennis_data.privacy.proof import (RECORD_SCHEMA_VERSION, VERIFY_RECORD_TYPE, settings_problems,
+                                          verification_minimum)
 
 __all__ = ["Finding", "VerifyResult", "verify_anonymization", "verify_recording", "verify_record_path", "sha256_file",
-           "VERIFY_RECORD_TYPE", "COVER_FRACTION", "PSNR_MIN_DB"]
+           "VERIFY_RECORD_TYPE", "COVER_FRACTION", "PSNR_MIN_DB", "tile_grid", "TILE_MAX_PX", "TILE_OVERLAP_PX",
+           "COARSE_SCALE"]
 
-VERIFY_RECORD_TYPE = "caltennis.deface_verification"
 #: A detection counts as masked when at least this fraction of its box lies inside masks.
 COVER_FRACTION = 0.8
 #: Fidelity target outside the masks.
 PSNR_MIN_DB = 40.0
+#: Largest upsampled tile of the sensitive pass, pixels (bounds the detector's activations).
+TILE_MAX_PX = 3_000_000
+#: Overlap of neighbouring tiles, frame pixels: a face up to this size lies whole in one tile.
+TILE_OVERLAP_PX = 96
+#: Scale of the whole-frame pass that finds faces larger than the tile overlap.
+COARSE_SCALE = 0.5
 
 
 def sha256_file(path, chunk: int = 1 << 22) -> str:
@@ -133,6 +152,9 @@ class VerifyResult:
     record_path: str | None = None
     created_utc: str = ""
     tool_version: str = __version__
+    camera_id: str = ""
+    protocol_version: str = ""
+    protocol_minimum: dict = field(default_factory=dict)
 
     @property
     def errors(self) -> list[Finding]:
@@ -145,7 +167,7 @@ class VerifyResult:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["findings"] = [f.to_dict() for f in self.findings]
-        return {"type": VERIFY_RECORD_TYPE, "schema_version": 1, **d}
+        return {"type": VERIFY_RECORD_TYPE, "schema_version": RECORD_SCHEMA_VERSION, **d}
 
     @classmethod
     def from_dict(cls, d: dict) -> "VerifyResult":
@@ -242,8 +264,9 @@ def _thumbnail(rgb: np.ndarray, box, folder: Path, name: str) -> str:
     return str(p)
 
 
-def verify_anonymization(original, anonymized, mask_log=None, *, threshold: float = 0.2, scale: float = 3.0,
-                         frame_step: int = 1, max_thumbnails: int = 50, write_record: bool = True,
+def verify_anonymization(original, anonymized, mask_log=None, *, threshold: float | None = None,
+                         scale: float | None = None, frame_step: int | None = None, camera_id: str | None = None,
+                         max_thumbnails: int = 50, write_record: bool = True,
                          model_path=None, backend: str = "auto", num_threads: int | None = None,
                          progress: bool = False) -> VerifyResult:
     """Check that an anonymized video hides every face of its original (see module docstring).
@@ -252,10 +275,14 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         original: The original video.
         anonymized: The output of :func:`caltennis_data.privacy.video.deface_video`.
         mask_log: Its mask log (default ``<anonymized stem>.masks.jsonl``).
-        threshold: CenterFace threshold of the sensitive detection pass.
-        scale: Upsampling of the whole frame for the sensitive pass (3x finds 10 px faces).
-        frame_step: Run the face detection on every ``frame_step``-th frame (PTS, masks'
-            sharpness and PSNR are checked on every frame).
+        threshold: CenterFace threshold of the sensitive detection pass (default: the protocol's
+            ``privacy.verification.max_threshold``, 0.2).
+        scale: Upsampling of the whole frame for the sensitive pass (default: the protocol's
+            ``min_scale``, 3x: finds 10 px faces).
+        frame_step: Run the face detection on every ``frame_step``-th frame (default: the
+            protocol's ``max_frame_step``, 30; PTS, masks' sharpness and PSNR are checked on every
+            frame). Settings weaker than the protocol's give a ``SETTINGS_BELOW_PROTOCOL`` error.
+        camera_id: The camera verified (default: the original's file stem, ``<camera>.mov``).
         max_thumbnails: Stop writing thumbnails after this many.
         write_record: Write ``<anonymized stem>.verify.json``.
         model_path, backend, num_threads: CenterFace options.
@@ -271,8 +298,17 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
     for p, what in ((orig, "original"), (anon, "anonymized")):
         if not p.is_file():
             raise UsageError(f"{what} video {p} does not exist")
-    if frame_step < 1:
-        raise UsageError(f"frame_step must be >= 1, got {frame_step}")
+    minimum = verification_minimum()
+    threshold = minimum.max_threshold if threshold is None else float(threshold)
+    scale = minimum.min_scale if scale is None else float(scale)
+    frame_step = minimum.max_frame_step if frame_step is None else frame_step
+    if isinstance(frame_step, bool) or not isinstance(frame_step, int) or frame_step < 1:
+        raise UsageError(f"frame_step must be an integer >= 1, got {frame_step!r}")
+    if not (math.isfinite(threshold) and 0 < threshold < 1):
+        raise UsageError(f"threshold must be in (0, 1), got {threshold}")
+    if not (math.isfinite(scale) and 0.25 <= scale <= 8):
+        raise UsageError(f"scale must be in [0.25, 8], got {scale}")
+    camera_id = orig.stem if camera_id is None else str(camera_id)
     log_path = Path(mask_log) if mask_log else mask_log_path(anon)
     header, masks = read_mask_log(log_path)
     mode = header.get("mode", "blur")
@@ -386,15 +422,22 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         findings.append(Finding("PSNR_LOW", "warning", f"PSNR outside the masks {min(finite):.1f} dB < "
                                 f"{PSNR_MIN_DB} dB", frame=i, value=min(finite)))
     settings = {"threshold": threshold, "scale": scale, "frame_step": frame_step, "cover_fraction": COVER_FRACTION,
+                "tile_max_px": TILE_MAX_PX, "tile_overlap_px": TILE_OVERLAP_PX, "coarse_scale": COARSE_SCALE,
                 "mode": mode, "sharpness_factor": factor, "residual_floor": floor,
                 "mask_erode_px": MASK_ERODE_PX, "output_pass": "crops around masks", "model_sha256": model.model_sha256,
                 "deface_settings": header.get("settings", {})}
+    weak = settings_problems(settings, minimum)
+    if weak:
+        findings.append(Finding("SETTINGS_BELOW_PROTOCOL", "error",
+                                "verification settings weaker than protocol.yaml privacy.verification: "
+                                + "; ".join(weak) + " (such a verification cannot pass; use the defaults)"))
     result = VerifyResult(
         passed=not any(f.severity == "error" for f in findings), original=str(orig), anonymized=str(anon),
         mask_log=str(log_path), original_sha256=sha256_file(orig), anonymized_sha256=sha256_file(anon),
         mask_log_sha256=sha256_file(log_path), settings=settings, counts=counts, findings=findings,
         record_path=str(verify_record_path(anon)) if write_record else None,
-        created_utc=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
+        created_utc=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), camera_id=camera_id,
+        protocol_version=minimum.protocol_version, protocol_minimum=minimum.to_dict())
     if write_record:
         write_text_atomic(verify_record_path(anon),
                           json.dumps(result.to_dict(), indent=1, allow_nan=False, default=_json_default) + "\n")
@@ -407,9 +450,60 @@ def _json_default(o):
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
 
+def tile_grid(width: int, height: int, scale: float, *, max_px: int = TILE_MAX_PX,
+              overlap: int = TILE_OVERLAP_PX) -> list[tuple[int, int, int, int]]:
+    """Equal-sized tiles ``(x, y, w, h)`` covering a ``width`` x ``height`` image whose upsampled
+    size (``w * h * scale**2``) is at most ``max_px``, neighbours overlapping by >= ``overlap``
+    pixels; the grid with the fewest total pixels. One tile when the whole image fits.
+
+    >>> tile_grid(320, 180, 3.0)
+    [(0, 0, 320, 180)]
+    >>> g = tile_grid(1920, 1080, 3.0); len(g), g[0][2:], g[-1][:2]
+    (8, (552, 588), (1368, 492))
+    """
+    if width * height * scale * scale <= max_px:
+        return [(0, 0, width, height)]
+    best = None
+    for nx in range(1, 33):
+        tw = min(width, math.ceil((width + (nx - 1) * overlap) / nx))
+        for ny in range(1, 33):
+            th = min(height, math.ceil((height + (ny - 1) * overlap) / ny))
+            if tw * th * scale * scale <= max_px:
+                if best is None or nx * ny * tw * th < best[0]:
+                    best = (nx * ny * tw * th, nx, ny, tw, th)
+                break  # more rows only add pixels
+    if best is None:
+        raise UsageError(f"cannot tile a {width}x{height} frame at scale {scale} into tiles of <= {max_px} px")
+    _, nx, ny, tw, th = best
+
+    def starts(n, size, full):
+        return [0] if n == 1 else [round(k * (full - size) / (n - 1)) for k in range(n)]
+
+    return [(x, y, tw, th) for y in starts(ny, th, height) for x in starts(nx, tw, width)]
+
+
 def _sensitive(model, rgb: np.ndarray, threshold: float, scale: float):
-    d = model.detect(rgb, threshold, scale=scale)
+    d = _sensitive_detections(model, rgb, threshold, scale)
     return d.boxes, d.scores
+
+
+def _sensitive_detections(model, rgb: np.ndarray, threshold: float, scale: float):
+    """The sensitive pass: ``rgb`` upsampled by ``scale``, on tiles of bounded size (plus a
+    coarse whole-image pass for faces larger than the tiles' overlap when tiled)."""
+    from caltennis_data.privacy.centerface import FaceDetections, nms
+
+    h, w = rgb.shape[:2]
+    tiles = tile_grid(w, h, scale)
+    found = []
+    for x, y, tw, th in tiles:
+        crop = rgb if len(tiles) == 1 else np.ascontiguousarray(rgb[y:y + th, x:x + tw])
+        found.append(model.detect(crop, threshold, scale=scale).shifted(x, y))
+    if len(tiles) > 1:
+        found.append(model.detect(rgb, threshold, scale=COARSE_SCALE))
+    d = FaceDetections.concat(found)
+    if len(tiles) > 1 and len(d):
+        d = d.take(nms(d.boxes, d.scores, 0.3))
+    return d
 
 
 def _sensitive_near_masks(model, rgb: np.ndarray, boxes, threshold: float, scale: float):
@@ -426,7 +520,8 @@ def _sensitive_near_masks(model, rgb: np.ndarray, boxes, threshold: float, scale
     for x1, y1, x2, y2 in _merge_boxes(crops):
         xa, ya, xb, yb = int(x1), int(y1), int(np.ceil(x2)), int(np.ceil(y2))
         if xb - xa >= 4 and yb - ya >= 4:
-            found.append(model.detect(np.ascontiguousarray(rgb[ya:yb, xa:xb]), threshold, scale=scale).shifted(xa, ya))
+            found.append(_sensitive_detections(model, np.ascontiguousarray(rgb[ya:yb, xa:xb]), threshold,
+                                               scale).shifted(xa, ya))
     d = FaceDetections.concat(found)
     return d.boxes, d.scores
 
@@ -466,10 +561,6 @@ def verify_recording(recording_dir, anonymized_dir=None, *, workers: int = 1, **
         jobs.append((str(original), str(v), kwargs))
     if workers <= 1 or len(jobs) == 1:
         return [VerifyResult.from_dict(_verify_one(j)) for j in jobs]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     # spawn, not fork: see deface_recording (onnxruntime thread pools in a forked child)
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+    with worker_pool(min(workers, len(jobs))) as pool:
         return [VerifyResult.from_dict(d) for d in pool.map(_verify_one, jobs)]

@@ -29,7 +29,7 @@ import os
 import re
 import time
 from collections import deque
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data._atomic import temporary_sibling
+from caltennis_data._workers import worker_pool
 from caltennis_data.errors import MediaError, UsageError
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, fill_yuv420
@@ -352,12 +353,9 @@ def deface_recording(recording_dir, out_dir=None, *, workers: int = 2, progress:
             from tqdm import tqdm
 
             bar = tqdm(total=len(jobs), unit="video", desc=f"deface {rec.name}")
-        import multiprocessing
-
         # spawn, not fork: a forked child inherits onnxruntime/OpenCV thread pools mid-state and
-        # can deadlock (seen under pytest)
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        # can deadlock (seen under pytest); workers die with this process (caltennis_data._workers)
+        with worker_pool(min(workers, len(jobs))) as pool:
             futs = {pool.submit(_deface_one, j): j[0] for j in jobs}
             for f in as_completed(futs):
                 results[futs[f]] = DefaceResult.from_dict(f.result())

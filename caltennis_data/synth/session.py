@@ -250,10 +250,9 @@ def synthesize_session(out_dir: Pathlike, *, cameras: int = 4, seconds: float = 
                 cid, path, rows, secs = _render_camera(job, bar.update if bar is not None else None)
                 videos[cid], face_rows[cid], timings[f"render_encode:{cid}"] = path, rows, secs
         else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
+            from caltennis_data._workers import worker_pool
 
-            with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+            with worker_pool(workers, start_method="fork") as pool:
                 for cid, path, rows, secs in pool.map(_render_camera, jobs):
                     videos[cid], face_rows[cid], timings[f"render_encode:{cid}"] = path, rows, secs
                     if bar is not None:

@@ -3,7 +3,8 @@
 :func:`make_recording` writes a complete recording folder (``docs/formats.md``): one frame-coded
 video per camera (each frame carries its index, see :mod:`caltennis_data.media.framecode`),
 ``session.json``, ``calib/<camera>.json``, ``sync.json`` with the given offsets, and optionally
-an ``anonymized/`` copy with a passing verification record. The returned :class:`RecordingTruth`
+``anonymized/``: each video run through the real ``deface`` and ``deface --verify``
+(:func:`anonymize_and_verify`), so its record is a real proof the privacy gate accepts. The returned :class:`RecordingTruth`
 holds the PTS written and the true cameras and offsets, so tests can check the dataset against
 values that did not go through the code under test.
 """
@@ -11,7 +12,6 @@ values that did not go through the code under test.
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -22,7 +22,7 @@ from caltennis_data.geometry import Camera, save_camera
 from caltennis_data.testing.calibration import camera_for
 from caltennis_data.testing.videos import make_test_video, vfr_pts
 
-__all__ = ["RecordingTruth", "make_recording", "write_verify_record"]
+__all__ = ["RecordingTruth", "make_recording", "write_verify_record", "anonymize_and_verify"]
 
 
 @dataclass(frozen=True)
@@ -39,16 +39,40 @@ class RecordingTruth:
         return np.asarray(self.pts_s[camera_id]) + self.offsets_s[camera_id]
 
 
-def write_verify_record(path: Path, video: Path, passed: bool = True) -> Path:
-    """A minimal face-anonymization verification record for ``video``, as the privacy gate reads it
-    (type, ``passed``, ``anonymized_sha256`` of the file). Test videos have no faces to verify."""
-    from caltennis_data.privacy.verify import VERIFY_RECORD_TYPE, sha256_file
+def write_verify_record(path: Path, video: Path, passed: bool = True, *, original: Path | None = None) -> Path:
+    """Run the real verification of the anonymized ``video`` against its original and write its record.
 
-    path.write_text(json.dumps({"type": VERIFY_RECORD_TYPE, "schema_version": 1, "anonymized": video.name,
-                                "anonymized_sha256": sha256_file(video), "passed": bool(passed),
-                                "findings": [] if passed else [{"code": "FACE_OUTSIDE_MASK", "severity": "error",
-                                                                  "message": "synthetic failure"}]}))
-    return path
+    Args:
+        path: Where the record goes: ``<video stem>.verify.json`` (where the gate looks).
+        video: An output of ``deface`` (with its mask log beside it).
+        passed: False makes a genuinely failing verification: it runs with a frame step one
+            above the protocol's maximum, so the verification reports ``SETTINGS_BELOW_PROTOCOL``.
+        original: The original (default: ``<video's folder>/../<video name>``, a recording's
+            ``<camera>.mov`` for ``anonymized/<camera>.mov``).
+    """
+    from caltennis_data.privacy.proof import verification_minimum
+    from caltennis_data.privacy.verify import verify_anonymization, verify_record_path
+
+    video = Path(video)
+    if Path(path) != verify_record_path(video):
+        raise ValueError(f"the record of {video} must be {verify_record_path(video)}, not {path}")
+    original = Path(original) if original is not None else video.parent.parent / video.name
+    step = None if passed else verification_minimum().max_frame_step + 1
+    result = verify_anonymization(original, video, frame_step=step, num_threads=1)
+    if result.passed != passed:
+        raise AssertionError(f"verification of {video} passed={result.passed}, expected {passed}: "
+                             f"{[str(f) for f in result.findings]}")
+    return Path(path)
+
+
+def anonymize_and_verify(original: Path, anonymized: Path) -> Path:
+    """``deface`` ``original`` into ``anonymized`` and verify it (real tools, test-sized videos);
+    returns the verification record's path."""
+    from caltennis_data.privacy.verify import verify_record_path
+    from caltennis_data.privacy.video import deface_video
+
+    deface_video(original, anonymized)
+    return write_verify_record(verify_record_path(anonymized), Path(anonymized), original=Path(original))
 
 
 def make_recording(
@@ -80,8 +104,8 @@ def make_recording(
             staggered values ``0.0, +0.1, -0.05, ...``.
         vfr: Per camera keyword arguments of :func:`caltennis_data.testing.videos.vfr_pts`
             (``drop=[...]``, ``slow_from``, ``slow_fps``, ``start_s``).
-        anonymized: Also write ``anonymized/<camera>.mov`` (a copy) and a passing
-            ``<camera>.verify.json``.
+        anonymized: Also write ``anonymized/<camera>.mov`` (the real ``deface`` output) and its
+            passing ``<camera>.verify.json`` (:func:`anonymize_and_verify`).
         split: The split written to ``session.json``.
         gop: Keyframe interval of the videos.
         crf: Encoder quality (x264 CRF).
@@ -106,9 +130,7 @@ def make_recording(
         cams[cam_id] = cam
         save_camera(cam, out / "calib" / f"{cam_id}.json", rmse_px=0.5 + 0.1 * i)
         if anonymized:
-            (out / "anonymized").mkdir(exist_ok=True)
-            shutil.copyfile(out / f"{cam_id}.mov", out / "anonymized" / f"{cam_id}.mov")
-            write_verify_record(out / "anonymized" / f"{cam_id}.verify.json", out / "anonymized" / f"{cam_id}.mov")
+            anonymize_and_verify(out / f"{cam_id}.mov", out / "anonymized" / f"{cam_id}.mov")
     ref = cameras[0]
     (out / "sync.json").write_text(json.dumps({
         "type": "caltennis.sync", "schema_version": 1, "reference": ref,

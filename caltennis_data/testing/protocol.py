@@ -161,12 +161,11 @@ def write_tool_outputs(recording: Pathlike, cameras: Sequence[str] = ("X1", "X2"
     """Add what the other tools would have written for a test recording made by :func:`write_recording`.
 
     ``calib/<camera>.json`` at the layout poses (:func:`write_layout_calibration`), a ``sync.json``
-    resolving every camera, and for each camera an "anonymized" copy (test videos have no faces)
-    with a passing verification record in the privacy gate's format.
+    resolving every camera, and for each camera its anonymized video and passing verification
+    record, made by the real ``deface`` and ``deface --verify``
+    (:func:`caltennis_data.testing.dataset.anonymize_and_verify`).
     """
-    import shutil
-
-    from caltennis_data.testing.dataset import write_verify_record
+    from caltennis_data.testing.dataset import anonymize_and_verify
 
     root = Path(recording)
     for cid in cameras:
@@ -178,6 +177,5 @@ def write_tool_outputs(recording: Pathlike, cameras: Sequence[str] = ("X1", "X2"
     (root / "sync.json").write_text(json.dumps(sync))
     (root / "anonymized").mkdir(exist_ok=True)
     for c in cameras:
-        shutil.copy(root / f"{c}.mov", root / "anonymized" / f"{c}.mov")
-        write_verify_record(root / "anonymized" / f"{c}.verify.json", root / "anonymized" / f"{c}.mov")
+        anonymize_and_verify(root / f"{c}.mov", root / "anonymized" / f"{c}.mov")
     return root

@@ -55,14 +55,18 @@ def _anonymized_video(ctx: CheckContext, camera: str, original_suffix: str) -> P
 
 @register("privacy")
 def check_anonymized(ctx: CheckContext) -> Iterator[Finding]:
-    """Each camera has an anonymized video with a passing verification record that matches its bytes.
+    """Each camera has an anonymized video with a passing verification record that proves it.
 
     The record is the privacy tool's ``anonymized/<camera>.verify.json`` (type
-    ``caltennis.deface_verification``: ``passed`` and the ``anonymized_sha256`` of the video it
-    verified, as :func:`caltennis_data.privacy.gate.require_verified` reads it). A missing one is
-    a warning for a fresh recording and an error when checking for packing.
+    ``caltennis.deface_verification``). Beyond ``passed``, it must match the anonymized video's
+    bytes (else ``PRIVACY_VERIFY_STALE``) and be a proof for it as the privacy gate checks it
+    (:func:`caltennis_data.privacy.proof.record_problems`: this camera, the mask log beside
+    the video, settings at least the protocol's; the original's hash is the pack gate's; else
+    ``PRIVACY_VERIFY_INVALID``). A missing one is a warning for a fresh recording and an error
+    when checking for packing.
     """
     verify_mod, _ = optional_module("caltennis_data.privacy.verify")
+    proof_mod, _ = optional_module("caltennis_data.privacy.proof")
     for e in sorted(ctx.videos.values(), key=lambda v: v.camera):
         rel = f"anonymized/{e.camera}.verify.json"
         path = ctx.recording / rel
@@ -97,7 +101,21 @@ def check_anonymized(ctx: CheckContext) -> Iterator[Finding]:
         if video is None:
             yield make_finding("PRIVACY_VERIFY_INVALID", f"{rel} passed but there is no anonymized/{e.camera}.mov "
                                "it could belong to", camera=e.camera, file=rel)
-        elif digest and verify_mod is not None and verify_mod.sha256_file(video) != digest:
+            continue
+        if verify_mod is None or proof_mod is None:
+            continue
+        now = verify_mod.sha256_file(video)
+        if digest != now:
             yield make_finding("PRIVACY_VERIFY_STALE", f"anonymized/{video.name} changed after it was verified "
                                f"(sha256 differs from the record's {str(digest)[:12]}...)", camera=e.camera,
                                file=f"anonymized/{video.name}")
+            continue
+        log = video.with_name(video.stem + ".masks.jsonl")
+        # the original's hash is compared by the pack gate (caltennis_data.privacy.gate), which
+        # reads every original anyway; here an edited original is reported by the video checks
+        problems = proof_mod.record_problems(
+            record, video_sha256=now, camera_id=e.camera,
+            mask_log_sha256=verify_mod.sha256_file(log) if log.is_file() else "missing")
+        if problems:
+            yield make_finding("PRIVACY_VERIFY_INVALID", f"{rel} does not prove anonymized/{video.name} verified: "
+                               + "; ".join(problems), camera=e.camera, file=rel)
