@@ -62,7 +62,8 @@ privacy:
   verification:
     max_threshold: 0.2          # CenterFace score threshold of the sensitive pass, at most
     min_scale: 3.0              # whole frame upsampled at least 3x (finds 10 px faces)
-    max_frame_step: 30          # faces searched on every 30th frame at least (0.5 s at 60 fps)
+    max_frame_step: 60          # faces searched on every 60th frame at least (1 s at 60 fps), half a step
+                                # off the anonymizer's full passes (docs/privacy.md)
     min_cover_fraction: 0.8     # a face is masked when >= 80 % of its box is inside the masks
     model_sha256: "09189deaaf8646c5c51a68447e3c744ea1e211798155d4728c20507b9f5aefbc"  # CenterFace (deface 1.5.0)
 

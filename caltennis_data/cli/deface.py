@@ -30,7 +30,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--detect-every", type=int, default=None,
                    help="run CenterFace on every N-th frame, interpolating masks in between (default 3)")
     p.add_argument("--step", type=int, default=None,
-                   help="--verify: detect faces on every N-th frame (default the protocol's 30, the most pack/push accept)")
+                   help="--verify: detect faces on every N-th frame (default the protocol's 60, the most pack/push accept)")
     p.add_argument("--scale", type=float, default=None,
                    help="--verify: upsampling of the sensitive pass (default the protocol's 3, the least pack/push accept)")
     p.add_argument("--mask-log", default=None, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")

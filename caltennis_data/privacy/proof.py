@@ -34,7 +34,7 @@ from caltennis_data.errors import FormatError
 from caltennis_data.privacy.centerface import CENTERFACE_SHA256
 
 __all__ = ["VERIFY_RECORD_TYPE", "RECORD_SCHEMA_VERSION", "VerificationMinimum", "verification_minimum",
-           "settings_problems", "record_problems"]
+           "settings_problems", "record_problems", "search_offset", "searched_frames"]
 
 VERIFY_RECORD_TYPE = "caltennis.deface_verification"
 #: Schema 2 = the proof record (schema 1 bound only the anonymized file's hash).
@@ -89,6 +89,30 @@ def verification_minimum(protocol=None) -> VerificationMinimum:
             and 0 < out.min_cover_fraction <= 1):
         raise FormatError(f"{p.source}: privacy.verification values out of range: {out.to_dict()}")
     return out
+
+
+def search_offset(frame_step: int, n_frames: int) -> int:
+    """First frame the sensitive pass searches; then every ``frame_step``-th.
+
+    Half a step plus one (``(step // 2 + 1) % step``): with the anonymizer's defaults (full pass
+    every 60 frames, CenterFace every 3rd frame) these are frames *between* its full passes
+    and not CenterFace frames, where its masks come from tracking and interpolation: the frames
+    it is weakest on. At most ``n_frames // 2``, so a short video is still searched.
+
+    >>> search_offset(60, 600), search_offset(30, 600), search_offset(1, 10), search_offset(60, 18)
+    (31, 16, 0, 9)
+    """
+    return min((frame_step // 2 + 1) % frame_step, n_frames // 2)
+
+
+def searched_frames(frame_step: int, n_frames: int) -> int:
+    """How many frames the sensitive pass searches in a video of ``n_frames`` frames.
+
+    >>> searched_frames(60, 600), searched_frames(3, 18), searched_frames(60, 18)
+    (10, 6, 1)
+    """
+    off = search_offset(frame_step, n_frames)
+    return max(0, -(-(n_frames - off) // frame_step))
 
 
 def _num(settings: Mapping[str, Any], key: str) -> float | None:
@@ -185,8 +209,8 @@ def record_problems(record: Any, *, video_sha256: str, camera_id: str, original_
         out.append("verification settings weaker than the protocol's: " + "; ".join(weak))
     counts, settings = record["counts"], record["settings"]
     frames, searched, step = counts.get("frames"), counts.get("frames_checked_for_faces"), _num(settings, "frame_step")
-    if not (isinstance(frames, int) and frames > 0 and isinstance(searched, int) and step
-            and searched >= math.ceil(frames / step)):
+    if not (isinstance(frames, int) and frames > 0 and isinstance(searched, int) and step and step == int(step)
+            and searched >= searched_frames(int(step), frames)):
         out.append(f"the record's counts (frames {frames!r}, searched {searched!r}) do not show a search of every "
                    f"frame_step-th frame")
     return out

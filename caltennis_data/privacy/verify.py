@@ -7,7 +7,9 @@ Checks (codes as in ``caltennis check``; errors fail the verification, warnings 
                                       sensitive setting (whole frame upsampled ``scale`` = 3x,
                                       threshold 0.2) that is not covered (>= 80 % of its box)
                                       by the logged masks of that frame; on every
-                                      ``frame_step``-th frame (default 30, the protocol's)
+                                      ``frame_step``-th frame (default 60, the protocol's),
+                                      starting half a step in (between the anonymizer's
+                                      full passes, :func:`~caltennis_data.privacy.proof.search_offset`)
 ``SETTINGS_BELOW_PROTOCOL`` error     threshold, scale, frame step, cover fraction or model
                                       weaker than ``protocol.yaml`` ``privacy.verification``
                                       (a weakened verification never passes)
@@ -65,8 +67,8 @@ from caltennis_data.errors import UsageError
 from caltennis_data.privacy.fill import (MASK_ERODE_PX, MIN_ORIGINAL_SHARPNESS, RESIDUAL_FLOOR, SHARPNESS_FACTOR,
                                          is_obscured, mask_sharpness)
 from caltennis_data.privacy.masks import mask_log_path, rasterize_masks, read_mask_log
-from caltennis_data.privacy.proof import (RECORD_SCHEMA_VERSION, VERIFY_RECORD_TYPE, settings_problems,
-                                          verification_minimum)
+from caltennis_data.privacy.proof import (RECORD_SCHEMA_VERSION, VERIFY_RECORD_TYPE, search_offset,
+                                          settings_problems, verification_minimum)
 
 __all__ = ["Finding", "VerifyResult", "verify_anonymization", "verify_recording", "verify_record_path", "sha256_file",
            "VERIFY_RECORD_TYPE", "COVER_FRACTION", "PSNR_MIN_DB", "tile_grid", "TILE_MAX_PX", "TILE_OVERLAP_PX",
@@ -280,7 +282,7 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         scale: Upsampling of the whole frame for the sensitive pass (default: the protocol's
             ``min_scale``, 3x: finds 10 px faces).
         frame_step: Run the face detection on every ``frame_step``-th frame (default: the
-            protocol's ``max_frame_step``, 30; PTS, masks' sharpness and PSNR are checked on every
+            protocol's ``max_frame_step``, 60: once a second at 60 fps; PTS, masks' sharpness and PSNR are checked on every
             frame). Settings weaker than the protocol's give a ``SETTINGS_BELOW_PROTOCOL`` error.
         camera_id: The camera verified (default: the original's file stem, ``<camera>.mov``).
         max_thumbnails: Stop writing thumbnails after this many.
@@ -336,6 +338,7 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         findings.append(Finding("AUDIO_MISMATCH", "error", f"audio duration {db} s vs original {da} s "
                                 "(None = no audio stream)"))
     model = CenterFace(model_path, backend=backend, num_threads=num_threads)
+    offset = search_offset(frame_step, pa.frame_count or 0)
     psnrs: list[float] = []
     ratios: list[float] = []
     bar = None
@@ -378,7 +381,7 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
                                         i, ta, m.box, ratio,
                                         thumb(fb.to_ndarray(format="rgb24"), m.box,
                                               f"mask_f{i:06d}_{counts['masks_not_obscured']}.png")))
-        if i % frame_step == 0:
+        if i % frame_step == offset:
             t0 = time.perf_counter()
             counts["frames_checked_for_faces"] += 1
             rgb_a = fa.to_ndarray(format="rgb24")
@@ -421,7 +424,8 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         i = int(np.argmin([p if np.isfinite(p) else 1e9 for p in psnrs]))
         findings.append(Finding("PSNR_LOW", "warning", f"PSNR outside the masks {min(finite):.1f} dB < "
                                 f"{PSNR_MIN_DB} dB", frame=i, value=min(finite)))
-    settings = {"threshold": threshold, "scale": scale, "frame_step": frame_step, "cover_fraction": COVER_FRACTION,
+    settings = {"threshold": threshold, "scale": scale, "frame_step": frame_step, "frame_offset": offset,
+                "cover_fraction": COVER_FRACTION,
                 "tile_max_px": TILE_MAX_PX, "tile_overlap_px": TILE_OVERLAP_PX, "coarse_scale": COARSE_SCALE,
                 "mode": mode, "sharpness_factor": factor, "residual_floor": floor,
                 "mask_erode_px": MASK_ERODE_PX, "output_pass": "crops around masks", "model_sha256": model.model_sha256,
