@@ -454,17 +454,20 @@ def _json_default(o):
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
 
-def tile_grid(width: int, height: int, scale: float, *, max_px: int = TILE_MAX_PX,
-              overlap: int = TILE_OVERLAP_PX) -> list[tuple[int, int, int, int]]:
+def tile_grid(width: int, height: int, scale: float, *, max_px: int | None = None,
+              overlap: int | None = None) -> list[tuple[int, int, int, int]]:
     """Equal-sized tiles ``(x, y, w, h)`` covering a ``width`` x ``height`` image whose upsampled
     size (``w * h * scale**2``) is at most ``max_px``, neighbours overlapping by >= ``overlap``
-    pixels; the grid with the fewest total pixels. One tile when the whole image fits.
+    pixels (defaults :data:`TILE_MAX_PX`, :data:`TILE_OVERLAP_PX`); the grid with the fewest
+    total pixels. One tile when the whole image fits.
 
     >>> tile_grid(320, 180, 3.0)
     [(0, 0, 320, 180)]
     >>> g = tile_grid(1920, 1080, 3.0); len(g), g[0][2:], g[-1][:2]
     (8, (552, 588), (1368, 492))
     """
+    max_px = TILE_MAX_PX if max_px is None else max_px
+    overlap = TILE_OVERLAP_PX if overlap is None else overlap
     if width * height * scale * scale <= max_px:
         return [(0, 0, width, height)]
     best = None
