@@ -230,8 +230,9 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         deface_recording(rec, anon, workers=2)
         # Verification checks every logged mask on every frame (obscured, PSNR outside, PTS, audio)
         # and re-detects faces at the most sensitive setting (3x upsampled full frames) on every
-        # 120th frame (every 2 s) of the original: a spot check of what the schedule may have missed.
-        checks = verify_recording(rec, anon, frame_step=120, workers=2, num_threads=1)
+        # 60th frame (every second) of the original, the protocol's settings (weaker ones never
+        # pass the pack gate): a spot check of what the schedule may have missed.
+        checks = verify_recording(rec, anon, workers=2, num_threads=1)
         lines = []
         for c in checks:
             k = c.counts

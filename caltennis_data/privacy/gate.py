@@ -166,7 +166,7 @@ def require_same_bytes(copy, verified: VerificationRecord) -> str:
     """
     digest = sha256_file(copy)
     if digest != verified.sha256:
-        raise PrivacyError(f"{copy}: the packed copy's sha256 {digest[:12]}... differs from the {verified.sha256[:12]}... "
-                           f"the privacy gate checked in {verified.video}: the source changed while it was copied; "
+        raise PrivacyError(f"{copy}: the packed copy's sha256 {digest[:12]}... differs from the "
+                           f"{verified.sha256[:12]}... the privacy gate checked in {verified.video}: the source changed while it was copied; "
                            "pack again")
     return digest

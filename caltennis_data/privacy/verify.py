@@ -31,9 +31,10 @@ frames, both videos streamed frame by frame); the sensitive pass on the original
 most ``TILE_MAX_PX`` upsampled pixels (one 18.7 MP forward pass held ~4 GB of activations; the
 tiles keep a worker under 2 GB, ``benchmarks/results/privacy.md``). Tiles overlap by
 ``TILE_OVERLAP_PX``, so a face up to that size lies whole inside one tile; larger faces are
-found by a coarse pass over the whole frame at ``COARSE_SCALE``. The output pass (``OUTPUT_FACE_OUTSIDE_MASK``) runs on the same sampled frames
-but only on crops around the masks, at the same scale: outside the masks the output equals the
-original up to the re-encode (PSNR checked on every frame), so any face there is already a
+found by a coarse pass over the whole frame at ``COARSE_SCALE``. The output pass
+(``OUTPUT_FACE_OUTSIDE_MASK``) runs on the same sampled frames but only on crops around
+the masks, at the same scale: outside the masks the output equals the original up to the
+re-encode (PSNR checked on every frame), so any face there is already a
 ``FACES_UNMASKED`` error of the original pass; near the masks is where a fill could create or
 leave something face-like.
 
@@ -44,8 +45,8 @@ The record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verificati
 see :mod:`caltennis_data.privacy.proof`) binds the camera id, the sha256 of the original, of the
 anonymized video and of the mask log, the detector settings, the tool and protocol versions,
 and holds ``passed``, counts and findings; :func:`caltennis_data.privacy.gate.require_verified`
-checks it. Thumbnails (crops of the
-*anonymized* output, never of the original) go to ``<anonymized stem>.verify/``.
+checks it. Thumbnails (crops of the *anonymized* output, never of the original) go to
+``<anonymized stem>.verify/``.
 """
 
 from __future__ import annotations
@@ -282,8 +283,8 @@ def verify_anonymization(original, anonymized, mask_log=None, *, threshold: floa
         scale: Upsampling of the whole frame for the sensitive pass (default: the protocol's
             ``min_scale``, 3x: finds 10 px faces).
         frame_step: Run the face detection on every ``frame_step``-th frame (default: the
-            protocol's ``max_frame_step``, 60: once a second at 60 fps; PTS, masks' sharpness and PSNR are checked on every
-            frame). Settings weaker than the protocol's give a ``SETTINGS_BELOW_PROTOCOL`` error.
+            protocol's ``max_frame_step``, 60: once a second at 60 fps; PTS, masks' sharpness
+            and PSNR are checked on every frame). Settings weaker than the protocol's give a ``SETTINGS_BELOW_PROTOCOL`` error.
         camera_id: The camera verified (default: the original's file stem, ``<camera>.mov``).
         max_thumbnails: Stop writing thumbnails after this many.
         write_record: Write ``<anonymized stem>.verify.json``.
