@@ -183,7 +183,7 @@ def fidelity(tmp: Path) -> dict:
         t0 = time.perf_counter()
         r = deface_video(src, dst, mode=mode)
         enc = time.perf_counter() - t0
-        v = verify_anonymization(src, dst, frame_step=6, scale=2.0)
+        v = verify_anonymization(src, dst, frame_step=6)
         a, b = probe_video(src), probe_video(dst)
         xa, _, sa = read_audio(src)
         xb, _, sb = read_audio(dst)

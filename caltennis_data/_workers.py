@@ -49,8 +49,8 @@ def _worker_init(parent_pid: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="caltennis-parent-watch", daemon=True).start()
 
 
-def _kill_workers(pool: ProcessPoolExecutor) -> None:
-    for proc in list(getattr(pool, "_processes", {}).values()):
+def _kill_workers(procs) -> None:
+    for proc in procs:
         pid = getattr(proc, "pid", None)
         if not pid:
             continue
@@ -76,8 +76,9 @@ def worker_pool(max_workers: int, *, start_method: str = "spawn") -> Iterator[Pr
     try:
         yield pool
     except BaseException:
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # gone after shutdown
         pool.shutdown(wait=False, cancel_futures=True)
-        _kill_workers(pool)
+        _kill_workers(procs)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)

@@ -359,3 +359,22 @@ def _iou(a, b) -> float:
     x1, y1, x2, y2 = max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])
     inter = max(0.0, x2 - x1) * max(0.0, y2 - y1)
     return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def test_interrupting_the_parent_ends_its_workers_at_once():
+    from caltennis_data._workers import worker_pool
+
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        with worker_pool(2) as pool:
+            pool.submit(time.sleep, 60)
+            while not pool._processes:
+                time.sleep(0.05)
+            time.sleep(1.0)
+            pids = list(pool._processes)
+            raise KeyboardInterrupt  # Ctrl-C in the parent: no waiting for the 60-s job
+    assert time.monotonic() - t0 < 20
+    deadline = time.monotonic() + 5.0
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in pids)
