@@ -368,8 +368,12 @@ def main(argv=None) -> int:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text)
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        old = out.read_text() if out.is_file() else ""
+        if "<!-- bench_verify: begin -->" in old:  # keep bench_verify.py's section of the same file
+            text = text.rstrip("\n") + "\n\n" + old[old.index("<!-- bench_verify: begin -->"):]
+        out.write_text(text)
         print("wrote", args.out)
     return 0
 
