@@ -32,6 +32,7 @@ from typing import Any, Mapping
 
 from caltennis_data.errors import FormatError
 from caltennis_data.privacy.centerface import CENTERFACE_SHA256
+from caltennis_data.protocol.spec import load_protocol
 
 __all__ = ["VERIFY_RECORD_TYPE", "RECORD_SCHEMA_VERSION", "VerificationMinimum", "verification_minimum",
            "settings_problems", "record_problems", "search_offset", "searched_frames"]
@@ -74,8 +75,6 @@ def verification_minimum(protocol=None) -> VerificationMinimum:
     Raises:
         FormatError: When the section is missing or a value is not a number in range.
     """
-    from caltennis_data.protocol.spec import load_protocol
-
     p = protocol if protocol is not None else load_protocol()
     try:
         v = p["privacy"]["verification"]
