@@ -95,6 +95,14 @@ def _read_record(rec: Path, video: Path) -> tuple[str, dict | None]:
     return "", data
 
 
+def _sha256(path: Path, what: str) -> str:
+    try:
+        return sha256_file(path)
+    except OSError as exc:
+        raise PrivacyError(f"cannot read {what} {path} to hash it ({exc.strerror or exc}); fix its permissions "
+                           "or path") from exc
+
+
 def require_verified(video_path, *, camera_id: str | None = None, original=None, original_sha256: str | None = None,
                      mask_log=None, mask_log_sha256: str | None = None, record_path=None,
                      allow_unverified: bool = False) -> VerificationRecord:
@@ -124,9 +132,9 @@ def require_verified(video_path, *, camera_id: str | None = None, original=None,
         raise PrivacyError(f"video {video} does not exist; nothing to verify")
     camera_id = video.stem if camera_id is None else camera_id
     rec = Path(record_path) if record_path is not None else verify_record_path(video)
-    digest = sha256_file(video)
+    digest = _sha256(video, "video")
     log_file = Path(mask_log) if mask_log is not None else mask_log_path(video)
-    log_sha = sha256_file(log_file) if log_file.is_file() else mask_log_sha256
+    log_sha = _sha256(log_file, "mask log") if log_file.is_file() else mask_log_sha256
     reason, data = _read_record(rec, video)
     if data is not None and original is not None and not Path(original).is_file():
         reason, data = (f"the recording has no original {original} to check the record against (every camera "
@@ -134,7 +142,7 @@ def require_verified(video_path, *, camera_id: str | None = None, original=None,
     elif data is not None and mask_log is not None and log_sha is None:
         reason, data = f"the mask log {log_file} is missing: the record's mask-log hash cannot be checked", None
     elif data is not None and original is not None:
-        original_sha256 = sha256_file(original)
+        original_sha256 = _sha256(Path(original), "original video")
     if data is not None:
         problems = record_problems(data, video_sha256=digest, camera_id=camera_id, original_sha256=original_sha256,
                                    mask_log_sha256=log_sha)
@@ -164,7 +172,7 @@ def require_same_bytes(copy, verified: VerificationRecord) -> str:
         PrivacyError: When the copy's bytes differ from what the gate checked (the source changed
             during the copy, or the copy is corrupt).
     """
-    digest = sha256_file(copy)
+    digest = _sha256(Path(copy), "packed copy")
     if digest != verified.sha256:
         raise PrivacyError(f"{copy}: the packed copy's sha256 {digest[:12]}... differs from the "
                            f"{verified.sha256[:12]}... the privacy gate checked in {verified.video}: the source changed while it was copied; "
