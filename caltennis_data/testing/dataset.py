@@ -4,8 +4,8 @@
 video per camera (each frame carries its index, see :mod:`caltennis_data.media.framecode`),
 ``session.json``, ``calib/<camera>.json``, ``sync.json`` with the given offsets, and optionally
 ``anonymized/``: each video run through the real ``deface`` and ``deface --verify``
-(:func:`anonymize_and_verify`), so its record is a real proof the privacy gate accepts. The returned :class:`RecordingTruth`
-holds the PTS written and the true cameras and offsets, so tests can check the dataset against
+(:func:`anonymize_and_verify`), so its record is a real proof the privacy gate accepts. The
+returned :class:`RecordingTruth` holds the PTS written and the true cameras and offsets, so tests can check the dataset against
 values that did not go through the code under test.
 """
 
