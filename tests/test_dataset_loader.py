@@ -11,12 +11,12 @@ import pytest
 import torch
 
 from caltennis_data.dataset import layout
-from caltennis_data.dataset.iterable import IterableClipDataset, shard_indices
+from caltennis_data.dataset.iterable import IterableClipDataset, rank_indices, worker_share
 from caltennis_data.dataset.pack import pack_recording
 from caltennis_data.dataset.torch_dataset import MultiViewClipDataset, collate_clips
 from caltennis_data.errors import DatasetError
 from caltennis_data.media.framecode import read_frame_code
-from caltennis_data.testing.dataset import make_recording
+from caltennis_data.testing.dataset import make_recording, reference_selection
 
 SID = "2026-03-14_test-court_A"
 # W_02 drops slots 5, 6 (a 100 ms gap) and 30; E_03 slows to 24 fps from frame 40.
@@ -33,19 +33,6 @@ def packed(tmp_path_factory):
     return root, truth
 
 
-def expected_selection(truth_times: np.ndarray, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Brute-force rule, written independently of the library: nearest frame (earlier on ties),
-    valid within half the median frame interval."""
-    tol = 0.5 * np.median(np.diff(truth_times)) + 1e-6
-    idx, ok = [], []
-    for q in query:
-        d = np.abs(truth_times - q)
-        i = int(np.flatnonzero(d == d.min())[0])
-        idx.append(i if d[i] <= tol else -1)
-        ok.append(bool(d[i] <= tol))
-    return np.array(idx), np.array(ok)
-
-
 def check_item(item, truth, *, resized: bool = False):
     V, T = item["valid"].shape
     q = item["query_times"].numpy()
@@ -55,7 +42,7 @@ def check_item(item, truth, *, resized: bool = False):
             assert (item["frames"][v] == 0).all()
             continue
         t_true = truth.session_times(cam)
-        exp_idx, exp_ok = expected_selection(t_true, q)
+        exp_idx, exp_ok = reference_selection(t_true, q)
         np.testing.assert_array_equal(item["frame_indices"][v].numpy(), exp_idx, err_msg=cam)
         np.testing.assert_array_equal(item["valid"][v].numpy(), exp_ok, err_msg=cam)
         ts = item["timestamps"][v].numpy()
@@ -193,13 +180,18 @@ def test_distributed_sampler_one_per_rank(packed):
     assert len({len(r) for r in per_rank}) == 1
 
 
-def test_shard_indices_partition():
-    for n, world, workers in [(10, 3, 2), (7, 2, 1), (1, 4, 2)]:
-        parts = [shard_indices(n, rank=r, world_size=world, worker=w, num_workers=workers, shuffle=True, seed=3)
-                 for r in range(world) for w in range(workers)]
-        flat = np.concatenate(parts)
-        assert sorted(flat.tolist()) == list(range(n))
-        assert max(map(len, parts)) - min(map(len, parts)) <= 1
+@pytest.mark.parametrize("n, world, workers", [(18, 2, 2), (10, 3, 2), (7, 2, 1), (1, 4, 2), (9, 3, 4)])
+def test_rank_indices_equal_per_rank_and_identical_worker_shares(n, world, workers):
+    per_rank = [rank_indices(n, rank=r, world_size=world, shuffle=True, seed=3) for r in range(world)]
+    # every rank the same count, ceil(n / world); every clip somewhere; padding repeats < world clips
+    assert {len(p) for p in per_rank} == {-(-n // world)}
+    flat = np.concatenate(per_rank).tolist()
+    assert set(flat) == set(range(n)) and len(flat) - n < world
+    # within a rank the workers' shares have the same sizes on every rank (equal steps per rank)
+    shares = [[len(worker_share(p, worker=w, num_workers=workers)) for w in range(workers)] for p in per_rank]
+    assert all(s == shares[0] for s in shares) and sum(shares[0]) == len(per_rank[0])
+    cut = [rank_indices(n, rank=r, world_size=world, drop_last=True) for r in range(world)]
+    assert {len(p) for p in cut} == {n // world} and len(set(np.concatenate(cut).tolist())) == n // world * world
 
 
 def test_iterable_over_ranks_and_over_a_datasets_stream(packed, tmp_path):
@@ -211,15 +203,16 @@ def test_iterable_over_ranks_and_over_a_datasets_stream(packed, tmp_path):
     kw = dict(num_frames=4, target_fps=30.0, min_views=1)
     all_clips = {(c["session_id"], round(c["start_time_s"], 9)) for c in
                  __import__("caltennis_data").DatasetRoot(root).clips()}
+    own = {(sid, round(t, 9)) for sid, t in MultiViewClipDataset(root, **kw).start_times()}
     seen = []
     for rank in range(2):
         it = IterableClipDataset(root, rank=rank, world_size=2, shuffle=True, seed=1, **kw)
         items = list(it)
-        assert len(items) == len(it)
+        assert len(items) == len(it) == -(-len(own) // 2)
         for item in items:
             check_item(item, truth)
             seen.append((item["session_id"], round(float(item["query_times"][0]), 9)))
-    assert sorted(seen) == sorted(all_clips)
+    assert set(seen) == own and len(seen) - len(own) <= 1
     stream = load_dataset(root, "clips", split="train", streaming=True)
     got = []
     for rank in range(2):

@@ -19,7 +19,7 @@ from caltennis_data.dataset.push import push_dataset
 from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.errors import DatasetError, PrivacyError, ProtocolError
 from caltennis_data.geometry import load_camera
-from caltennis_data.testing.dataset import make_recording
+from caltennis_data.testing.dataset import make_recording, reference_selection
 
 SID = "2026-03-14_test-court_A"
 VFR = {"W_02": {"drop": [5, 6, 30]}, "E_03": {"slow_from": 40, "slow_fps": 24.0}}
@@ -68,31 +68,22 @@ def test_pack_layout_pts_and_calibration_equal_what_was_packed(packed, recording
     assert rec["overrides"] == ["protocol_errors"] and rec["protocol_check"] == "failed"
 
 
-def test_clips_cover_only_cameras_with_frames_in_the_window(packed, recording):
+def test_clips_list_the_covering_cameras_and_the_frames_the_rule_shows(packed, recording):
     root, _ = packed
     clips = DatasetRoot(root).clips()
+    # the session's own rate is 30 fps (drops and E_03's slow-down leave its median interval)
     assert clips and all(c["end_time_s"] - c["start_time_s"] == pytest.approx(1.0) for c in clips)
     for c in clips:
-        for cam, i0, n in zip(c["camera_ids"], c["start_frames"], c["num_frames"]):
+        q = c["start_time_s"] + np.arange(30) / 30.0
+        for cam in recording.cameras:
             t = recording.session_times(cam)
-            inside = np.flatnonzero((t >= c["start_time_s"]) & (t < c["end_time_s"]))
-            assert i0 == inside[0] and n == len(inside)
-            assert t[0] <= c["start_time_s"] + 0.5 / 30 + 1e-9 and t[-1] + 1 / 30 >= c["end_time_s"] - 1e-6
-        missing = set(recording.cameras) - set(c["camera_ids"])
-        for cam in missing:  # a camera left out really does not cover the window
-            t = recording.session_times(cam)
-            dt = float(np.median(np.diff(t)))
-            assert t[0] > c["start_time_s"] + 0.5 * dt or t[-1] + dt < c["end_time_s"]
-
-
-def test_compute_clips_grid_closed_form():
-    t = {"A": np.arange(0, 100) / 10.0, "B": 2.0 + np.arange(0, 50) / 10.0}  # A: 0..9.9 s, B: 2..6.9 s
-    clips = compute_clips("S", "train", t, {"A": "a", "B": "b"}, clip_seconds=2.0, stride_seconds=1.0)
-    assert [c["start_time_s"] for c in clips] == pytest.approx(list(range(0, 9)))
-    # B's last frame at 6.9 s is shown until 7.0 s, so B covers [2, 4) .. [5, 7)
-    assert [c["camera_ids"] for c in clips][:7] == [["A"], ["A"]] + [["A", "B"]] * 4 + [["A"]]
-    assert clips[2]["start_frames"] == [20, 0] and clips[2]["num_frames"] == [20, 20]
-    assert len(compute_clips("S", "train", t, {"A": "a", "B": "b"}, clip_seconds=2.0, min_cameras=2)) == 2
+            h = 0.5 * float(np.median(np.diff(t)))
+            covers = t[0] - h <= q[0] + 1e-9 and q[-1] + 1e-9 < t[-1] + h
+            assert (cam in c["camera_ids"]) == covers, (c["clip_id"], cam)
+            if covers:
+                idx, ok = reference_selection(t, q)
+                k = c["camera_ids"].index(cam)
+                assert c["start_frames"][k] == idx[ok][0] and c["num_frames"][k] == idx[ok][-1] - idx[ok][0] + 1
 
 
 def test_repack_replaces_never_duplicates(packed, tmp_path, recording):

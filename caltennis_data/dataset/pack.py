@@ -35,6 +35,7 @@ import numpy as np
 from caltennis_data import _version
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
+from caltennis_data.dataset.clip_plan import ClipPlan, ClipSettings, nominal_fps
 from caltennis_data.dataset.features import rows_to_table
 from caltennis_data.dataset.reader import check_pts
 from caltennis_data._json import read_json_object
@@ -201,52 +202,30 @@ def _probe(path: Path, what: str) -> dict[str, Any]:
 
 # -- clips -------------------------------------------------------------------------------------
 def compute_clips(session_id: str, split: str, times: Mapping[str, np.ndarray], video_paths: Mapping[str, str], *,
-                  clip_seconds: float, stride_seconds: float | None = None, min_cameras: int = 1) -> list[dict[str, Any]]:
-    """Synchronized windows on the session clock and the cameras covering each completely.
+                  clip_seconds: float, stride_seconds: float | None = None, min_cameras: int = 1,
+                  fps: float | None = None) -> list[dict[str, Any]]:
+    """The ``clips`` table of a session: the clips of its :class:`~caltennis_data.dataset.clip_plan.ClipPlan`.
 
-    Windows ``[t0 + k * stride, t0 + k * stride + clip_seconds)`` start at the earliest frame
-    of any camera. A camera covers a window when its first frame is at most half a frame after
-    the start and its last frame's display interval reaches the end.
+    The same clips, and the same frames, as ``MultiViewClipDataset(root, clip_seconds=clip_seconds,
+    target_fps=fps, stride_s=stride_seconds, min_views=min_cameras)`` (rule: ``docs/dataset.md``).
 
     Args:
-        times: camera id -> (N,) session-clock time of each frame.
+        times: camera id -> (N,) session-clock time of each frame (NaN when unsynchronized).
         video_paths: camera id -> relative video path.
-        clip_seconds: Window length, s (> 0).
-        stride_seconds: Step between window starts, s (default ``clip_seconds``).
-        min_cameras: Keep windows covered by at least this many cameras.
+        clip_seconds: Clip length, s (> 0): ``round(clip_seconds * fps)`` query times.
+        stride_seconds: Step between clip starts, s (default ``clip_seconds``).
+        min_cameras: Keep clips covered by at least this many cameras.
+        fps: Rate of the query times (default: :func:`~caltennis_data.dataset.clip_plan.nominal_fps`).
+
+    Raises:
+        ValueError: Non-positive ``clip_seconds``/``stride_seconds``.
+        DatasetError: The session would get more clips than
+            :data:`~caltennis_data.dataset.clip_plan.MAX_CLIPS`.
     """
-    if not clip_seconds > 0:
-        raise ValueError(f"clip_seconds must be positive, got {clip_seconds}")
+    fps = nominal_fps(times.values()) if fps is None else fps
     stride = clip_seconds if stride_seconds is None else stride_seconds
-    if not stride > 0:
-        raise ValueError(f"stride_seconds must be positive, got {stride}")
-    spans = {}
-    for cam, t in times.items():
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-        spans[cam] = (float(t[0]), float(t[-1]) + dt, dt)
-    t0 = min(s[0] for s in spans.values())
-    t1 = max(s[1] for s in spans.values())
-    clips = []
-    k = 0
-    while True:
-        start = t0 + k * stride
-        end = start + clip_seconds
-        if end > t1 + 1e-9:
-            break
-        cams = [c for c, (a, b, dt) in spans.items() if a <= start + 0.5 * dt + 1e-9 and b >= end - 1e-9]
-        if len(cams) >= min_cameras:
-            starts, counts = [], []
-            for c in cams:
-                t = times[c]
-                i0, i1 = np.searchsorted(t, [start, end], side="left")
-                starts.append(int(i0))
-                counts.append(int(i1 - i0))
-            clips.append({"clip_id": f"{session_id}/{len(clips):05d}", "session_id": session_id, "split": split,
-                          "start_time_s": float(start), "end_time_s": float(end), "camera_ids": cams,
-                          "num_cameras": len(cams), "video_paths": [video_paths[c] for c in cams],
-                          "start_frames": starts, "num_frames": counts})
-        k += 1
-    return clips
+    settings = ClipSettings.from_seconds(clip_seconds, fps, stride_s=stride, min_views=min_cameras)
+    return ClipPlan.build(session_id, times, settings).table_rows(split, video_paths)
 
 
 # -- the pack ----------------------------------------------------------------------------------
@@ -413,8 +392,9 @@ def pack_recording(
             })
         clips = compute_clips(sid, split, times, vpaths, clip_seconds=clip_seconds, stride_seconds=clip_stride_s,
                               min_cameras=min_cameras)
-        start = min(float(t[0]) for t in times.values())
-        end = max(float(t[-1]) for t in times.values())
+        placed = [t for t in times.values() if np.isfinite(t[0])]  # unsynchronized cameras have no session time
+        start = min(float(t[0]) for t in placed) if placed else float("nan")
+        end = max(float(t[-1]) for t in placed) if placed else float("nan")
         session_row = {
             "session_id": sid, "split": split, "date": str(notes.get("date", "")),
             "location": str(notes.get("location", "")), "surface": str(notes.get("surface", "")),

@@ -1,7 +1,7 @@
 """``MultiViewClipDataset``: synchronized multi-view clips on the session clock, as torch tensors.
 
 Each item is one clip: ``T`` query times ``start + j / target_fps`` on the session clock, and
-for each of ``V`` views the frame that shows each time (rule: :mod:`caltennis_data.dataset.sampling`).
+for each of ``V`` views the frame that shows each time (rule: :mod:`caltennis_data.dataset.clip_plan`).
 
 Item (a dict; shapes for ``V`` views and ``T`` frames, ``H x W`` the decode size):
 
@@ -44,7 +44,7 @@ import torch
 from torch.utils.data import Dataset, get_worker_info
 
 from caltennis_data.dataset.reader import DatasetRoot, SessionView
-from caltennis_data.dataset.sampling import ClipIndex, clip_starts, default_tolerance, nearest_frames, query_times
+from caltennis_data.dataset.clip_plan import ClipIndex, ClipPlan, ClipSettings, nominal_fps
 from caltennis_data.errors import DatasetError, UsageError
 from caltennis_data.geometry.camera import stack_cameras
 from caltennis_data.units import Pathlike
@@ -124,19 +124,26 @@ class MultiViewClipDataset(Dataset):
         source: A dataset root folder, a Hub repo id, or a :class:`DatasetRoot`.
         num_frames: Frames per clip ``T`` (at ``target_fps``). Give this or ``clip_seconds``.
         clip_seconds: Clip length in seconds (``T = round(clip_seconds * target_fps)``).
-        target_fps: Rate of the query times, Hz. Default: the median frame rate of all videos.
+        target_fps: Rate of the query times, Hz. Default: the median over all videos of their own
+            rate (``1 / median frame interval``, :func:`~caltennis_data.dataset.clip_plan.nominal_fps`),
+            the rate ``caltennis pack`` lays the ``clips`` table at.
         stride_s: Step between clip starts, s (default: the clip length, i.e. non-overlapping).
         cameras: Cameras to return, in this order (default: each session's own cameras). A
             requested camera a session lacks is padded (``view_present = False``, all invalid).
-        min_views: Keep clips whose window is fully covered by at least this many of the views.
-        split: ``"train"``, ``"validation"``, ``"test"`` or ``None`` (all).
+        min_views: Keep clips covered by at least this many of the views (a view covers a clip
+            when its first and last query times fall within the video, see
+            :mod:`~caltennis_data.dataset.clip_plan`); the other views are padded where they
+            have no frame, possibly for the whole clip (``valid`` says which slots are real).
+        split: ``"train"`` (default), ``"validation"``, ``"test"``, or ``None`` for every split
+            (a training loader never sees test sessions unless asked to).
         sessions: Restrict to these session ids.
         clips: Use these precomputed clip rows instead of a grid (e.g. the ``clips`` config
             loaded with ``datasets``, filtered); each needs ``session_id`` and ``start_time_s``.
         size: ``(width, height)`` to resize every view to at decode (needed when views differ).
+            Default ``None``: native size, so a 4-view 2-s item at 1080p and 30 Hz is 1.5 GB.
         channels_first: Return frames as [V, T, 3, H, W].
         backend: Decoder backend of :class:`caltennis_data.media.VideoReader` (default: its default).
-        tolerance_s: Largest accepted gap between a query time and the frame shown, s.
+        tolerance_s: Half-width of the time a frame is shown (``t - h <= q < t + h``), s.
             Default: half of each view's median frame interval.
         max_open_videos: Readers kept open per worker process (LRU).
         decode_threads: Threads decoding views in parallel (default: number of views, at most 8).
@@ -155,7 +162,7 @@ class MultiViewClipDataset(Dataset):
         stride_s: float | None = None,
         cameras: Sequence[str] | None = None,
         min_views: int = 1,
-        split: str | None = None,
+        split: str | None = "train",
         sessions: Sequence[str] | None = None,
         clips: Iterable[Mapping[str, Any]] | None = None,
         size: tuple[int, int] | None = None,
@@ -193,19 +200,20 @@ class MultiViewClipDataset(Dataset):
             raise DatasetError(f"{self.root.root}: no sessions (split={split!r})")
         self._sessions: dict[str, SessionView] = {s.session_id: s for s in views}
         if target_fps is None:
-            target_fps = float(np.median([v["fps"] for s in views for v in s.videos.values()]))
+            target_fps = nominal_fps(s.session_times(c) for s in views for c in s.camera_ids)
         if not target_fps > 0:
             raise ValueError(f"target_fps must be positive, got {target_fps}")
         self.target_fps = float(target_fps)
-        self.num_frames = int(num_frames) if num_frames is not None else int(round(clip_seconds * self.target_fps))
-        if self.num_frames < 1:
-            raise ValueError(f"a clip needs at least one frame, got {self.num_frames}")
-        self.duration_s = (self.num_frames - 1) / self.target_fps  # first to last query time
-        self.stride_s = float(stride_s) if stride_s is not None else self.num_frames / self.target_fps
-        if not self.stride_s > 0:
-            raise ValueError(f"stride_s must be positive, got {stride_s}")
-        self._times: dict[tuple[str, str], np.ndarray] = {}
-        self._tol: dict[tuple[str, str], float] = {}
+        if num_frames is None:
+            self.settings = ClipSettings.from_seconds(clip_seconds, self.target_fps, stride_s=stride_s,
+                                                      min_views=min_views, tolerance_s=tolerance_s)
+        else:
+            self.settings = ClipSettings(num_frames, self.target_fps, stride_s=stride_s, min_views=min_views,
+                                         tolerance_s=tolerance_s)
+        self.num_frames = self.settings.num_frames
+        self.duration_s = self.settings.span_s  # first to last query time
+        self.stride_s = self.settings.step_s
+        self._plans: dict[str, ClipPlan] = {}
         self._starts: dict[str, np.ndarray] = {}
         if clips is not None:
             by_session: dict[str, list[float]] = {}
@@ -216,13 +224,7 @@ class MultiViewClipDataset(Dataset):
                 by_session.setdefault(sid, []).append(float(row["start_time_s"]))
             self._starts = {sid: np.asarray(v) for sid, v in by_session.items()}
         else:
-            for sid, s in self._sessions.items():
-                spans = []
-                for cam in self._views_of(s):
-                    if cam in s.videos:
-                        t, tol = self._view_times(s, cam)
-                        spans.append((t[0] - tol, t[-1] + tol))
-                self._starts[sid] = clip_starts(spans, self.duration_s, self.stride_s, min_views)
+            self._starts = {sid: self.plan(sid).starts for sid in self._sessions}
         keys = tuple(k for k in self._sessions if len(self._starts.get(k, ())) > 0)
         self.index = ClipIndex(keys, tuple(len(self._starts[k]) for k in keys))
         if len(self.index) == 0:
@@ -237,16 +239,21 @@ class MultiViewClipDataset(Dataset):
     def _views_of(self, s: SessionView) -> tuple[str, ...]:
         return self.cameras if self.cameras is not None else s.camera_ids
 
-    def _view_times(self, s: SessionView, cam: str) -> tuple[np.ndarray, float]:
-        key = (s.session_id, cam)
-        if key not in self._times:
-            t = s.session_times(cam)
-            self._times[key] = t
-            self._tol[key] = self.tolerance_s if self.tolerance_s is not None else default_tolerance(t)
-        return self._times[key], self._tol[key]
+    def plan(self, session_id: str) -> ClipPlan:
+        """The :class:`~caltennis_data.dataset.clip_plan.ClipPlan` of a session with this dataset's
+        settings and cameras (metadata only; built on first use)."""
+        if session_id not in self._plans:
+            s = self._sessions[session_id]
+            times = {cam: s.session_times(cam) for cam in self._views_of(s) if cam in s.videos}
+            self._plans[session_id] = ClipPlan.build(session_id, times, self.settings)
+        return self._plans[session_id]
 
     def __len__(self) -> int:
         return len(self.index)
+
+    def start_times(self) -> list[tuple[str, float]]:
+        """``(session_id, start_time_s)`` of every clip, in index order."""
+        return [(sid, float(t)) for sid in self.index.keys for t in self._starts[sid]]
 
     def clip_info(self, index: int) -> dict[str, Any]:
         """Metadata of clip ``index`` without decoding: session, query times, frame selection."""
@@ -259,7 +266,8 @@ class MultiViewClipDataset(Dataset):
         if sid not in self._sessions:
             raise DatasetError(f"session {sid!r} is not in this dataset (split={self.split!r})")
         s = self._sessions[sid]
-        q = query_times(start_time_s, self.num_frames, self.target_fps)
+        sel = self.plan(sid).select(start_time_s)
+        row = {cam: v for v, cam in enumerate(sel.camera_ids)}
         cams = self._views_of(s)
         V, T = len(cams), self.num_frames
         fi = np.full((V, T), -1, np.int64)
@@ -267,14 +275,12 @@ class MultiViewClipDataset(Dataset):
         ts = np.full((V, T), np.nan)
         present = np.zeros(V, bool)
         for v, cam in enumerate(cams):
-            if cam not in s.videos:
-                continue
-            present[v] = True
-            t, tol = self._view_times(s, cam)
-            fi[v], valid[v] = nearest_frames(t, q, tol)
-            ts[v, valid[v]] = t[fi[v, valid[v]]]
+            if cam in row:
+                present[v] = True
+                fi[v], valid[v], ts[v] = sel.frame_indices[row[cam]], sel.valid[row[cam]], sel.timestamps[row[cam]]
         return {"session_id": sid, "clip_index": int(clip_index), "camera_ids": list(cams),
-                "query_times": q, "frame_indices": fi, "valid": valid, "timestamps": ts, "view_present": present}
+                "query_times": sel.query_times, "frame_indices": fi, "valid": valid, "timestamps": ts,
+                "view_present": present}
 
     def _calibration(self, s: SessionView, cams: Sequence[str], present: np.ndarray) -> dict[str, np.ndarray]:
         got = [s.cameras[c] for c, p in zip(cams, present) if p]

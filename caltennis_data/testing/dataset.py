@@ -22,7 +22,7 @@ from caltennis_data.geometry import Camera, save_camera
 from caltennis_data.testing.calibration import camera_for
 from caltennis_data.testing.videos import make_test_video, vfr_pts
 
-__all__ = ["RecordingTruth", "make_recording", "write_verify_record"]
+__all__ = ["RecordingTruth", "make_recording", "write_verify_record", "reference_selection"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,29 @@ class RecordingTruth:
 
     def session_times(self, camera_id: str) -> np.ndarray:
         return np.asarray(self.pts_s[camera_id]) + self.offsets_s[camera_id]
+
+
+def reference_selection(times: np.ndarray, query: np.ndarray, half_interval_s: float | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The frame-selection rule of ``docs/dataset.md``, brute force and written apart from the
+    library's (:mod:`caltennis_data.dataset.clip_plan`), for tests to compare against.
+
+    Among the frames within ``h`` (default: half the median frame interval) of the query,
+    ``t - h <= q < t + h`` compared at ``q + 1 ns``, the nearest, the later one on a tie; none
+    means padding. Returns ``(frame_indices, valid)``, -1 where padded.
+    """
+    t_all = [float(x) for x in np.asarray(times)]
+    h = 0.5 * float(np.median(np.diff(t_all))) if half_interval_s is None else float(half_interval_s)
+    idx = []
+    for q in np.asarray(query, dtype=float).tolist():
+        best = -1
+        for i, t in enumerate(t_all):
+            d = q + 1e-9 - t
+            if -h <= d < h and (best < 0 or abs(d) <= abs(q + 1e-9 - t_all[best])):
+                best = i
+        idx.append(best)
+    idx_arr = np.array(idx, dtype=np.int64)
+    return idx_arr, idx_arr >= 0
 
 
 def write_verify_record(path: Path, video: Path, passed: bool = True) -> Path:
