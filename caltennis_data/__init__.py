@@ -3,7 +3,7 @@
 Import direction (a module imports only from layers to its left, never the reverse, so no
 function-local imports are needed to dodge cycles):
 
-    errors, units, _optional
+    errors, units, clock, _optional   (exceptions; unit aliases; the session clock)
       <- geometry, media              (court/camera model; probing, decoding, writing video)
       <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)
       <- synth                        (synthetic sessions, truth, synthetic model outputs)
@@ -52,6 +52,7 @@ _ERRORS = ("CaltennisError", "UsageError", "FormatError", "PredictionError", "Da
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.
 _EXPORTS: dict[str, tuple[str, ...]] = {
+    "caltennis_data.clock": ("SessionClock",),
     "caltennis_data.geometry": ("COURT", "ITF", "STANDARD_KEYPOINTS", "Camera", "CourtLine", "CourtModel",
                                 "IntrinsicsPrior", "focal_px_from_35mm", "intrinsics_prior", "load_camera",
                                 "save_camera"),
@@ -72,6 +73,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.predictions.directory": ("load_prediction_dir",),
     "caltennis_data.predictions.adapters": ("from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo"),
     "caltennis_data.dataset": ("load_dataset", "pack_recording", "push_dataset", "DatasetRoot"),
+    "caltennis_data.dataset.clip_plan": ("ClipPlan", "ClipSettings"),
     "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "collate_clips"),
     "caltennis_data.dataset.iterable": ("IterableClipDataset",),
     "caltennis_data.evaluation": ("evaluate", "evaluate_session", "EvaluationResult"),

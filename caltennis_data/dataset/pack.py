@@ -39,6 +39,7 @@ from caltennis_data.dataset.clip_plan import ClipPlan, ClipSettings, nominal_fps
 from caltennis_data.dataset.features import rows_to_table
 from caltennis_data.dataset.reader import check_pts
 from caltennis_data._json import read_json_object
+from caltennis_data.clock import SessionClock
 from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.units import Pathlike
@@ -49,7 +50,6 @@ log = logging.getLogger(__name__)
 
 VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".mkv")
 SESSION_NOTES_TYPE = "caltennis.session_notes"
-SYNC_TYPE = "caltennis.sync"
 PACK_RECORD_TYPE = "caltennis.pack_record"
 
 
@@ -112,45 +112,34 @@ def _find_video(folder: Path, camera: str) -> Path | None:
 
 
 def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> dict[str, dict[str, Any]]:
-    """Per-camera sync entries; a single-camera session needs no sync file."""
+    """Per-camera sync entries, parsed by :func:`caltennis_data.sync.result.load_sync` (the one
+    ``sync.json`` parser, with its bounds); a single-camera session needs no sync file."""
     if path is None or not path.is_file():
         if len(cameras) == 1:
-            return {cameras[0]: {"offset_s": 0.0, "drift_ppm": 0.0, "confidence": float("nan"), "method": "",
+            return {cameras[0]: {"clock": SessionClock(0.0), "confidence": float("nan"), "method": "",
                                  "synchronized": False}}
         raise DatasetError(f"session {session_id}: sync file {path} not found; run `caltennis sync RECORDING` "
                            "or pass --sync FILE (docs/formats.md, sync.json)")
-    data = read_json_object(path, f"session {session_id} sync file", error=DatasetError)
-    if data.get("type", SYNC_TYPE) != SYNC_TYPE:
-        raise DatasetError(f"{path}: 'type' is {data.get('type')!r}, expected {SYNC_TYPE!r}")
-    entries = data.get("cameras")
-    if not isinstance(entries, dict):
-        raise DatasetError(f"{path}: 'cameras' must map camera id -> offset entry")
+    from caltennis_data.sync.result import load_sync  # here: the sync package is heavy to import
+
+    try:
+        result = load_sync(path)
+    except FormatError as exc:
+        raise DatasetError(f"session {session_id}: {exc}") from exc
     out = {}
     for cam in cameras:
-        e = entries.get(cam)
-        if not isinstance(e, dict) or "offset_s" not in e:
+        e = result.cameras.get(cam)
+        if e is None:
             raise DatasetError(f"{path}: camera {cam} of session {session_id} has no offset_s; "
-                               f"re-run `caltennis sync` (file has {sorted(entries)})")
-        if e["offset_s"] is None and e.get("synchronized") is False:
+                               f"re-run `caltennis sync` (file has {sorted(result.cameras)})")
+        if not e.synchronized:
             # `caltennis sync` marks a camera it could not place in time (offset null) instead of
             # guessing. It is packed with a NaN offset: no synchronized clip or evaluation uses it.
             log.warning("session %s camera %s is NOT synchronized (%s): its video is packed, but it appears in no "
                         "synchronized clip and the evaluation excludes it; re-run `caltennis sync` to fix",
-                        session_id, cam, e.get("reason", "no reason given"))
-            out[cam] = {"offset_s": float("nan"), "drift_ppm": 0.0, "confidence": 0.0,
-                        "method": str(e.get("method") or ""), "synchronized": False}
-            continue
-        try:
-            off = float(e["offset_s"])
-            drift = float(e.get("drift_ppm") or 0.0)
-        except (TypeError, ValueError) as exc:
-            raise DatasetError(f"{path}: camera {cam} offset_s/drift_ppm not numbers ({exc})") from exc
-        if not np.isfinite(off) or not np.isfinite(drift):
-            raise DatasetError(f"{path}: camera {cam} offset_s={off} drift_ppm={drift} must be finite")
-        conf = e.get("confidence")
-        out[cam] = {"offset_s": off, "drift_ppm": drift,
-                    "confidence": float(conf) if conf is not None else float("nan"),
-                    "method": str(e.get("method") or ""), "synchronized": bool(e.get("synchronized", True))}
+                        session_id, cam, e.reason or "no reason given")
+        out[cam] = {"clock": e.clock, "confidence": e.confidence if e.synchronized else 0.0,
+                    "method": e.method, "synchronized": e.synchronized}
     return out
 
 
@@ -376,7 +365,7 @@ def pack_recording(
                 vdst.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(src["verify"], vdst)
             s = sync[cam]
-            times[cam] = pts + s["offset_s"] + s["drift_ppm"] * 1e-6 * pts
+            times[cam] = s["clock"].session_time(pts)
             vpaths[cam] = rel_video
             rmse = camera.extra.get("rmse_px")
             video_rows.append({
@@ -384,7 +373,7 @@ def pack_recording(
                 "pts_path": layout.pts_path(sid, cam), "calib_path": rel_calib, "verify_path": rel_verify,
                 "codec": probe["codec"], "width": probe["width"], "height": probe["height"], "fps": probe["fps"],
                 "num_frames": len(pts), "start_pts_s": float(pts[0]), "end_pts_s": float(pts[-1]),
-                "offset_s": s["offset_s"], "drift_ppm": s["drift_ppm"], "sync_confidence": s["confidence"],
+                "offset_s": s["clock"].offset_s, "drift_ppm": s["clock"].drift_ppm, "sync_confidence": s["confidence"],
                 "sync_method": s["method"], "synchronized": s["synchronized"], "calibrated": True,
                 "K": camera.K.tolist(), "dist": list(camera.dist), "R_w2c": camera.R_w2c.tolist(),
                 "t_w2c": camera.t_w2c.tolist(), "reprojection_rmse_px": float(rmse) if rmse is not None else float("nan"),

@@ -9,6 +9,7 @@ cameras, per-frame PTS, clock offsets and video files::
     s.cameras["W_01"]                 # caltennis_data.geometry.Camera (K, dist, R_w2c, t_w2c, size)
     s.pts_s("W_01")                   # (N,) float64 camera-clock PTS, strictly increasing
     s.offset_s("W_01")                # session_time = pts + offset_s (+ drift_ppm * 1e-6 * pts)
+    s.clock("W_01")                   # its caltennis_data.clock.SessionClock
     s.session_times("W_01")           # (N,) float64 session-clock time of every frame
     s.video_path("W_01")              # absolute Path of the video, checked to be inside the root
 
@@ -27,6 +28,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from caltennis_data.clock import SessionClock
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.features import column_names
 from caltennis_data.errors import DatasetError
@@ -166,10 +168,20 @@ class SessionView:
     def drift_ppm(self, camera_id: str) -> float:
         return float(self._video(camera_id)["drift_ppm"] or 0.0)
 
+    def clock(self, camera_id: str) -> SessionClock:
+        """The camera's :class:`~caltennis_data.clock.SessionClock` (offset and drift as packed).
+
+        Raises:
+            DatasetError: Offset or drift past the bounds of :mod:`caltennis_data.clock`.
+        """
+        try:
+            return SessionClock(self.offset_s(camera_id), self.drift_ppm(camera_id))
+        except ValueError as exc:
+            raise DatasetError(f"{self._what(camera_id)}: videos table {exc}; re-pack the session") from exc
+
     def session_times(self, camera_id: str) -> np.ndarray:
         """(N,) float64 session-clock time of each frame of the camera."""
-        pts = self.pts_s(camera_id)
-        return pts + self.offset_s(camera_id) + self.drift_ppm(camera_id) * 1e-6 * pts
+        return self.clock(camera_id).session_time(self.pts_s(camera_id))
 
     def camera(self, camera_id: str) -> Camera:
         """The camera's calibration as packed (from its ``videos`` row)."""

@@ -1,6 +1,12 @@
 """The ``sync.json`` record: per-camera clock offsets (and drift) of one recording.
 
-``session_time = camera_pts + offset_s + drift_ppm * 1e-6 * camera_pts``.
+``session_time = camera_pts + offset_s + drift_ppm * 1e-6 * camera_pts``
+(:class:`caltennis_data.clock.SessionClock`, the one place that formula lives).
+
+This is the one parser of ``sync.json``: the packer, the evaluation and the checker read the
+file through :func:`load_sync`. Every value is bounded (``|offset_s| <= 1 day``,
+``|drift_ppm| <= 1000``, finite; :mod:`caltennis_data.clock`): a file past the bounds raises
+:class:`~caltennis_data.errors.FormatError` naming the file and the camera.
 
 Offsets are defined up to one common constant; the constant chosen here is **the reference
 camera's offset is 0** (so session time is the reference camera's PTS). Only offset differences
@@ -23,10 +29,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
-
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data._json import jsonable
+from caltennis_data.clock import SessionClock, clock_problem
 from caltennis_data.errors import FormatError, SyncError
 from caltennis_data.units import Pathlike
 
@@ -70,8 +75,14 @@ class CameraSync:
             raise ValueError(f"a synchronized camera needs a finite offset_s, got {self.offset_s}")
         if not (0.0 <= self.confidence <= 1.0) and math.isfinite(self.confidence):
             raise ValueError(f"confidence must be in [0, 1], got {self.confidence}")
-        if not math.isfinite(self.drift_ppm):
-            raise ValueError(f"drift_ppm must be finite, got {self.drift_ppm}")
+        problem = clock_problem(self.offset_s, self.drift_ppm)
+        if problem is not None:
+            raise ValueError(problem)
+
+    @property
+    def clock(self) -> SessionClock:
+        """The camera's :class:`~caltennis_data.clock.SessionClock` (NaN offset when unsynchronized)."""
+        return SessionClock(self.offset_s if self.synchronized else math.nan, self.drift_ppm)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (NaN offset -> null)."""
@@ -97,8 +108,10 @@ class CameraSync:
         off = d["offset_s"]
         try:
             off = float("nan") if off is None else float(off)
-            return cls(offset_s=off, drift_ppm=float(d.get("drift_ppm", 0.0)),
-                       confidence=float(d.get("confidence", 1.0)), method=str(d.get("method", "unknown")),
+            drift = d.get("drift_ppm")
+            conf = d.get("confidence")
+            return cls(offset_s=off, drift_ppm=0.0 if drift is None else float(drift),
+                       confidence=math.nan if conf is None else float(conf), method=str(d.get("method") or "unknown"),
                        synchronized=bool(d.get("synchronized", math.isfinite(off))),
                        reason=str(d.get("reason", "")), n_samples=int(d.get("n_samples", 0)),
                        warnings=tuple(d.get("warnings", ())))
@@ -151,21 +164,18 @@ class SyncResult:
             raise SyncError(f"camera {camera} is not synchronized: {s.reason or 'no reason recorded'}")
         return s.offset_s
 
+    def clock(self, camera: str) -> SessionClock:
+        """The :class:`~caltennis_data.clock.SessionClock` of a synchronized camera; SyncError otherwise."""
+        self.offset(camera)  # raises, saying why, for an unsynchronized camera
+        return self._get(camera).clock
+
     def session_time(self, camera: str, pts_s):
-        """Session time of camera PTS (scalar or array): ``pts + offset_s + drift_ppm*1e-6*pts``."""
-        s = self._get(camera)
-        off = self.offset(camera)
-        p = np.asarray(pts_s, float)
-        out = p + off + s.drift_ppm * 1e-6 * p
-        return float(out) if out.ndim == 0 else out
+        """Session time of camera PTS (scalar or array), :meth:`SessionClock.session_time`."""
+        return self.clock(camera).session_time(pts_s)
 
     def camera_pts(self, camera: str, session_time_s):
         """Inverse of :meth:`session_time`."""
-        s = self._get(camera)
-        off = self.offset(camera)
-        t = np.asarray(session_time_s, float)
-        out = (t - off) / (1.0 + s.drift_ppm * 1e-6)
-        return float(out) if out.ndim == 0 else out
+        return self.clock(camera).camera_pts(session_time_s)
 
     def relative_offsets(self) -> dict[str, float]:
         """Offsets of synchronized cameras relative to the reference (the meaningful quantities)."""
@@ -227,9 +237,11 @@ def load_sync(path: Pathlike) -> SyncResult:
     if not p.is_file():
         raise FormatError(f"{p}: no such sync file; run `caltennis sync RECORDING` first")
     try:
-        d = json.loads(p.read_text())
+        d = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise FormatError(f"{p}: not valid JSON ({exc})") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{p}: cannot be read as UTF-8 text ({exc}); check the file and its permissions") from exc
     return SyncResult.from_dict(d, source=str(p))
 
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from caltennis_data.clock import SessionClock
+
 __all__ = ["SPEED_OF_SOUND", "AUDIO_RATE", "hit_arrival_pts", "synthesize_audio"]
 
 SPEED_OF_SOUND = 343.0  # m/s at ~20 C
@@ -29,7 +31,7 @@ def hit_arrival_pts(hit_time_s: float, hit_pos: np.ndarray, mic_pos: np.ndarray,
                     drift_ppm: float = 0.0) -> tuple[float, float]:
     """(camera-clock PTS of the sound's arrival, acoustic delay in seconds)."""
     delay = float(np.linalg.norm(np.asarray(hit_pos, float) - np.asarray(mic_pos, float)) / SPEED_OF_SOUND)
-    return (hit_time_s + delay - offset_s) / (1 + drift_ppm * 1e-6), delay
+    return SessionClock(offset_s, drift_ppm).camera_pts(hit_time_s + delay), delay
 
 
 def synthesize_audio(duration_s: float, onsets_pts: list[float], distances_m: list[float],

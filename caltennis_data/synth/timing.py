@@ -2,7 +2,7 @@
 
 The model (the same as ``docs/formats.md``):
 
-* Session time ``0`` is a wall-clock instant :attr:`SessionClock.epoch_utc` (seconds since
+* Session time ``0`` is a wall-clock instant :attr:`SessionEpoch.epoch_utc` (seconds since
   1970, with a fractional part).
 * Camera ``c`` starts recording at session time ``offset_s`` (drawn uniformly in [-1, 1] s), its
   first frame has PTS ``0`` and ``session_time = pts * (1 + drift_ppm * 1e-6) + offset_s``.
@@ -23,13 +23,15 @@ from datetime import datetime, timedelta, timezone
 
 import numpy as np
 
-__all__ = ["SessionClock", "CameraTiming", "camera_timing", "session_clock", "APPLE_TIMESCALE"]
+from caltennis_data.clock import SessionClock
+
+__all__ = ["SessionEpoch", "CameraTiming", "camera_timing", "session_clock", "APPLE_TIMESCALE"]
 
 APPLE_TIMESCALE = 600  # ticks per second of iPhone video tracks
 
 
 @dataclass(frozen=True)
-class SessionClock:
+class SessionEpoch:
     """Wall-clock anchor of session time 0.
 
     Attributes:
@@ -46,10 +48,10 @@ class SessionClock:
         return datetime.fromtimestamp(self.epoch_utc, tz).strftime("%Y-%m-%d")
 
 
-def session_clock(rng: np.random.Generator) -> SessionClock:
+def session_clock(rng: np.random.Generator) -> SessionEpoch:
     """A session starting on an afternoon in 2026 (local time UTC-8), at a random sub-second."""
     base = datetime(2026, 3, 14, 22, 0, 0, tzinfo=timezone.utc).timestamp()
-    return SessionClock(epoch_utc=base + float(rng.integers(0, 86400 * 30)) + float(rng.uniform(0, 3600)))
+    return SessionEpoch(epoch_utc=base + float(rng.integers(0, 86400 * 30)) + float(rng.uniform(0, 3600)))
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,7 @@ class CameraTiming:
     @property
     def session_time_s(self) -> np.ndarray:
         """(N,) session time of each frame."""
-        return self.pts_s * (1 + self.drift_ppm * 1e-6) + self.offset_s
+        return SessionClock(self.offset_s, self.drift_ppm).session_time(self.pts_s)
 
     @property
     def creationdate(self) -> str:
@@ -93,7 +95,7 @@ class CameraTiming:
         return datetime.fromtimestamp(self.creation_s, timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.000000Z")
 
 
-def camera_timing(camera_id: str, clock: SessionClock, seconds: float, fps: float, rng: np.random.Generator,
+def camera_timing(camera_id: str, clock: SessionEpoch, seconds: float, fps: float, rng: np.random.Generator,
                   vfr: bool = False, drift_ppm: float = 0.0, offset_s: float | None = None) -> CameraTiming:
     """Draw one camera's offset and build its frame timestamps.
 

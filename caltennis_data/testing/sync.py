@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from caltennis_data.clock import SessionClock
+
 from caltennis_data.predictions.interpolate import PoseTrack
 
 __all__ = ["player_motion", "camera_pts", "sample_track", "hit_audio", "SPEED_OF_SOUND", "SyntheticHits",
@@ -77,7 +79,7 @@ def sample_track(motion, pts: np.ndarray, offset_s: float, *, drift_ppm: float =
         for g0, g1 in gaps:
             keep &= ~((pts >= g0) & (pts < g1))
         pts = pts[keep]
-    s = pts + offset_s + drift_ppm * 1e-6 * pts
+    s = SessionClock(offset_s, drift_ppm).session_time(pts)
     j = motion(s)
     if bias_m is not None:
         j = j + np.asarray(bias_m, float)
@@ -123,7 +125,7 @@ def hit_audio(hits: SyntheticHits, mic_position: np.ndarray, offset_s: float, du
     tt = audio_start_s + np.arange(n) / rate
     for T, p in zip(hits.times_s, hits.positions):
         arr = T + np.linalg.norm(p - np.asarray(mic_position, float)) / SPEED_OF_SOUND
-        c = (arr - offset_s) / (1 + drift_ppm * 1e-6)
+        c = SessionClock(offset_s, drift_ppm).camera_pts(arr)
         i0 = int(np.floor((c - audio_start_s) * rate))
         if i0 < 0 or i0 >= n - 1:
             continue
