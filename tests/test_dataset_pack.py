@@ -148,7 +148,7 @@ def test_datasets_load_dataset_without_script_and_features_from_the_spec(packed,
 
 
 def test_generator_based_builder(packed, tmp_path, recording):
-    from caltennis_data.dataset.loading_script import CalTennisBuilder
+    from loading_script import CalTennisBuilder
 
     root, _ = packed
     b = CalTennisBuilder(config_name="videos", data_dir=str(root), cache_dir=str(tmp_path / "cache"))

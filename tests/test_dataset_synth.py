@@ -81,7 +81,7 @@ def test_all_entry_points_agree(synth, tmp_path):
     import datasets
 
     import caltennis_data
-    from caltennis_data.dataset.loading_script import CalTennisBuilder
+    from loading_script import CalTennisBuilder
 
     res, root, *_ = synth
     a = datasets.load_dataset(str(root), "clips", split="train", cache_dir=str(tmp_path / "a"))

@@ -8,7 +8,8 @@
 - :mod:`.hf`: :func:`load_dataset` over Hugging Face ``datasets``.
 - :mod:`.torch_dataset` / :mod:`.iterable`: synchronized multi-view clips as torch datasets
   (import torch; not imported here).
-- :mod:`.loading_script`: a ``datasets.GeneratorBasedBuilder`` for the same configs.
+- the top-level package ``loading_script`` (beside ``caltennis_data/``): the card template and a
+  ``datasets.GeneratorBasedBuilder`` for the same configs.
 """
 
 from caltennis_data.dataset.hf import load_dataset

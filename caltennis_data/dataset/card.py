@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import yaml
+from loading_script import CARD_TEMPLATE
 
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data.dataset import layout
@@ -23,7 +24,7 @@ from caltennis_data.units import Pathlike
 
 __all__ = ["TEMPLATE_PATH", "card_yaml", "render_card", "write_card", "read_card_yaml", "validate_card"]
 
-TEMPLATE_PATH = Path(__file__).with_name("loading_script") / "card_template.md"
+TEMPLATE_PATH = CARD_TEMPLATE  # loading_script/card_template.md, beside caltennis_data/
 
 
 def card_yaml(splits_by_config: Mapping[str, Sequence[str]], *, info: Mapping[str, Any] | None = None) -> dict[str, Any]:

@@ -11,7 +11,7 @@ Which entry point to use:
   tensors for training (a map-style ``torch.utils.data.Dataset``).
 * :class:`caltennis_data.dataset.iterable.IterableClipDataset`: the same clips as a stream over
   shards, for ``streaming=True`` / multi-node training (``split_dataset_by_node``).
-* :class:`caltennis_data.dataset.loading_script.CalTennisBuilder`: the same configs through a
+* ``loading_script.CalTennisBuilder`` (the top-level ``loading_script`` package): the same configs through a
   ``datasets.GeneratorBasedBuilder`` (``download_and_prepare()``, ``as_dataset()``), for
   ``datasets`` versions or tools that want a builder object.
 * :class:`caltennis_data.DatasetRoot`: plain Python access to a local root (PTS arrays, cameras,

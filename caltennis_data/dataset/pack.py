@@ -202,7 +202,7 @@ def compute_clips(session_id: str, split: str, times: Mapping[str, np.ndarray], 
         times: camera id -> (N,) session-clock time of each frame (NaN when unsynchronized).
         video_paths: camera id -> relative video path.
         clip_seconds: Clip length, s (> 0): ``round(clip_seconds * fps)`` query times.
-        stride_seconds: Step between clip starts, s (default ``clip_seconds``).
+        stride_seconds: Step between clip starts, s (default: back to back, ``T / fps``).
         min_cameras: Keep clips covered by at least this many cameras.
         fps: Rate of the query times (default: :func:`~caltennis_data.dataset.clip_plan.nominal_fps`).
 
@@ -212,8 +212,7 @@ def compute_clips(session_id: str, split: str, times: Mapping[str, np.ndarray], 
             :data:`~caltennis_data.dataset.clip_plan.MAX_CLIPS`.
     """
     fps = nominal_fps(times.values()) if fps is None else fps
-    stride = clip_seconds if stride_seconds is None else stride_seconds
-    settings = ClipSettings.from_seconds(clip_seconds, fps, stride_s=stride, min_views=min_cameras)
+    settings = ClipSettings.from_seconds(clip_seconds, fps, stride_s=stride_seconds, min_views=min_cameras)
     return ClipPlan.build(session_id, times, settings).table_rows(split, video_paths)
 
 

@@ -4,12 +4,12 @@ For tools that want a builder object, and for any ``datasets`` version (scripts 
 ``load_dataset(path)`` were removed in ``datasets`` 4.0, but builder classes imported from a
 package still work)::
 
-    from caltennis_data.dataset.loading_script import CalTennisBuilder
+    from loading_script import CalTennisBuilder
     b = CalTennisBuilder(config_name="clips", data_dir="data/caltennis", cache_dir="/tmp/hf")
     b.download_and_prepare()
     clips = b.as_dataset(split="train")
 
-This file lives in the package, never at a dataset root: a ``<root name>.py`` there makes
+This file lives in the repository's ``loading_script/`` (installed as a package), never at a dataset root: a ``<root name>.py`` there makes
 ``datasets.load_dataset(root)`` refuse the folder. Rows and features are the same as those of
 ``datasets.load_dataset(root, name)`` (both come from :mod:`caltennis_data.dataset.features`).
 """
