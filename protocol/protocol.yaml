@@ -37,7 +37,7 @@ camera:
   focal_length_35mm_mm: 24.0    # the main (1x) camera of iPhone 14 Pro and newer Pro models
   # 35 mm-equivalent focal lengths accepted as "the main 1x camera": 24 mm (14 Pro and later Pro),
   # 26 mm (marketed, older/non-Pro models) and 27-28 mm as some of them tag it (see
-  # ../shared/reference/calibration_and_sync.md 3.1). Outside -> METADATA_FOCAL_LENGTH_UNEXPECTED
+  # docs/references.md, iPhone video metadata). Outside -> METADATA_FOCAL_LENGTH_UNEXPECTED
   # (0.5x ultra-wide ~13-14 mm, 2x/3x/5x telephoto >= 48 mm).
   focal_length_35mm_range_mm: [22.0, 30.0]
   creation_time_spread_max_s: 120.0

@@ -1,4 +1,4 @@
-"""Adapters: native outputs (key names/shapes per ../shared/reference/pose_metrics.md §5) to our format."""
+"""Adapters: native outputs (key names/shapes per docs/references.md, Body models and pose formats) to our format."""
 
 from __future__ import annotations
 

@@ -104,7 +104,7 @@ def creation_priors(videos: dict[str, Path]) -> dict[str, float]:
 
     iPhones stamp the creation date to the second (``com.apple.quicktime.creationdate``, else the
     ``mvhd`` creation time), so the true pair offset lies within +-1 s of the difference of these
-    priors (``../shared/reference/calibration_and_sync.md`` 4.3). Cameras without a date get none;
+    priors (``docs/references.md``, iPhone video metadata). Cameras without a date get none;
     when fewer than two have one, the result is empty (search around 0).
     """
     from datetime import datetime
