@@ -30,13 +30,21 @@ def main() -> None:
     clips = caltennis_data.load_dataset(root, "clips", split="train")   # same rows, checks the format version
     print(sessions)
     print(videos.select_columns(["session_id", "camera_id", "fps", "num_frames", "offset_s"]).to_pandas())
-    four_view = clips.filter(lambda c: c["num_cameras"] >= 3)
-    print(f"{len(four_view)} of {len(clips)} clips are seen by >= 3 cameras")
+    # keep the clips every camera of their session sees (a 2-camera session has 2-camera clips)
+    n_cams = dict(zip(sessions["session_id"], sessions["num_cameras"]))
+    all_views = clips.filter(lambda c: c["num_cameras"] == n_cams[c["session_id"]])
+    print(f"{len(all_views)} of {len(clips)} clips are seen by every camera of their session")
+    if len(all_views) == 0:
+        print("no clip is seen by every camera; using all clips")
+        all_views = clips
     stream = caltennis_data.load_dataset(root, "clips", split="train", streaming=True)
     print("first streamed clip:", next(iter(stream))["clip_id"])
-    ds = caltennis_data.MultiViewClipDataset(root, clip_seconds=2.0, target_fps=15.0, clips=four_view)
+    # the clips' own length (the sessions table records what `caltennis pack` laid them with)
+    clip_seconds = float(sessions[0]["clip_seconds"])
+    ds = caltennis_data.MultiViewClipDataset(root, clip_seconds=clip_seconds, target_fps=15.0, clips=all_views)
     item = ds[0]
-    print("frames", tuple(item["frames"].shape), "valid", item["valid"].float().mean().item())
+    print("cameras", item["camera_ids"], "frames", tuple(item["frames"].shape),
+          "valid", item["valid"].float().mean().item())
 
 
 if __name__ == "__main__":
