@@ -1,17 +1,24 @@
 """caltennis-data: the toolkit behind the CalTennis multi-view tennis benchmark.
 
-Import direction (a module imports only from layers to its left, never the reverse, so no
-function-local imports are needed to dodge cycles):
+Import direction (the bottom layer first; a module imports only from the rows above its own,
+never the reverse, so no function-local imports are needed to dodge cycles):
 
-    errors, units, clock, _optional   (exceptions; unit aliases; the session clock)
-      <- geometry, media              (court/camera model; probing, decoding, writing video)
+    errors, units, _version           (exceptions; unit aliases; the version)
+      <- clock, _optional, _atomic, _json   (the session clock; optional imports, safe writes, JSON)
+      <- geometry                     (court and camera model)
+      <- media                        (probing, decoding, writing video)
       <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)
       <- synth                        (synthetic sessions, truth, synthetic model outputs)
       <- calibration, sync, privacy   (the contributor's tools)
-      <- dataset                      (layout, pack/push, load_dataset, torch loaders)
+      <- dataset                      (layout, clip plan, pack/push, load_dataset, torch loaders)
       <- evaluation                   (metrics, scoring)
       <- stats                        (dataset statistics, failure analysis)
-      <- demo, cli                    (thin layers over all of the above)
+      <- demo, testing                (the whole chain on a synthetic session; test factories)
+      <- cli                          (a thin layer over all of the above)
+
+Packages on one row do not import each other. Beside the package, the top-level package
+``loading_script`` holds the dataset card template (data, read by ``dataset``) and a
+``datasets`` builder (above ``dataset``). ``tests/test_package_layers.py`` checks all of this.
 
 The names exported here are the public API. Deliberately internal: anything under a module or
 package whose name starts with ``_``, the CLI modules, and helpers not listed in ``__all__``.

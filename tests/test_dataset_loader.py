@@ -13,6 +13,7 @@ import torch
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.iterable import IterableClipDataset, rank_indices, worker_share
 from caltennis_data.dataset.pack import pack_recording
+from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.dataset.torch_dataset import MultiViewClipDataset, collate_clips
 from caltennis_data.errors import DatasetError
 from caltennis_data.media.framecode import read_frame_code
@@ -202,7 +203,7 @@ def test_iterable_over_ranks_and_over_a_datasets_stream(packed, tmp_path):
     root, truth = packed
     kw = dict(num_frames=4, target_fps=30.0, min_views=1)
     all_clips = {(c["session_id"], round(c["start_time_s"], 9)) for c in
-                 __import__("caltennis_data").DatasetRoot(root).clips()}
+                 DatasetRoot(root).clips()}
     own = {(sid, round(t, 9)) for sid, t in MultiViewClipDataset(root, **kw).start_times()}
     seen = []
     for rank in range(2):
