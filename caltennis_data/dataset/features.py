@@ -81,13 +81,13 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _C("clip_id", "str", "<session_id>/<index>"),
         _C("session_id", "str", "session id"),
         _C("split", "str", "split of the session"),
-        _C("start_time_s", "f64", "clip start on the session clock, s (inclusive)"),
-        _C("end_time_s", "f64", "clip end on the session clock, s (exclusive)"),
-        _C("camera_ids", "list[str]", "cameras whose video covers the whole window"),
+        _C("start_time_s", "f64", "the clip's first query time on the session clock, s"),
+        _C("end_time_s", "f64", "start_time_s + T / fps, s (exclusive; T query times at the videos' own fps)"),
+        _C("camera_ids", "list[str]", "cameras covering the clip (their video serves its first and last times)"),
         _C("num_cameras", "i32", "len(camera_ids)"),
         _C("video_paths", "list[str]", "their video files, relative to the root"),
-        _C("start_frames", "list[i64]", "per camera: index of the first frame in the window"),
-        _C("num_frames", "list[i64]", "per camera: frames whose session time is in the window"),
+        _C("start_frames", "list[i64]", "per camera: the frame shown at the first query time (docs/dataset.md)"),
+        _C("num_frames", "list[i64]", "per camera: frames from start_frames to the one shown at the last query time"),
     ),
 }
 
