@@ -192,3 +192,21 @@ def test_torch_distributed_gloo_two_ranks_do_not_hang(packed, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = sorted(proc.stdout.split("\n")[:-1])
     assert len(lines) == 2 and lines[0].split()[1:] == lines[1].split()[1:]
+
+
+def test_a_packed_offset_past_the_bounds_is_refused(packed, tmp_path):
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    from caltennis_data.dataset import layout
+    from caltennis_data.dataset.features import rows_to_table
+
+    root = tmp_path / "root"
+    shutil.copytree(packed[0], root)
+    path = root / layout.meta_path(SID, "videos", "train")
+    rows = pq.read_table(path).to_pylist()
+    rows[1]["offset_s"] = 1e12  # a hostile or corrupt videos table: W_02 "a million days" away
+    pq.write_table(rows_to_table("videos", rows), path)
+    with pytest.raises(DatasetError, match=r"session .* camera W_02: videos table offset_s=1e\+12 s is outside"):
+        MultiViewClipDataset(root, target_fps=FPS, **KW)
