@@ -79,8 +79,8 @@ class ClipSettings:
             raise ValueError(f"stride_s must be positive and finite, got {self.stride_s}")
         if self.min_views < 1:
             raise ValueError(f"min_views must be >= 1, got {self.min_views}")
-        if self.tolerance_s is not None and not (math.isfinite(self.tolerance_s) and self.tolerance_s >= 0):
-            raise ValueError(f"tolerance_s must be >= 0 and finite, got {self.tolerance_s}")
+        if self.tolerance_s is not None and not (math.isfinite(self.tolerance_s) and self.tolerance_s > 0):
+            raise ValueError(f"tolerance_s must be positive and finite, got {self.tolerance_s}")
         if self.max_clips < 1:
             raise ValueError(f"max_clips must be >= 1, got {self.max_clips}")
         object.__setattr__(self, "num_frames", int(self.num_frames))
@@ -93,7 +93,10 @@ class ClipSettings:
             raise ValueError(f"clip_seconds must be positive and finite, got {clip_seconds}")
         if not (math.isfinite(fps) and 0 < fps <= 1000):
             raise ValueError(f"fps must be in (0, 1000] Hz, got {fps}")
-        return cls(num_frames=max(1, int(round(clip_seconds * fps))), fps=fps, **kwargs)
+        n = int(round(clip_seconds * fps))
+        if n < 1:
+            raise ValueError(f"a clip of {clip_seconds} s at {fps:g} Hz has no frame; use a longer clip")
+        return cls(num_frames=n, fps=fps, **kwargs)
 
     @property
     def step_s(self) -> float:
