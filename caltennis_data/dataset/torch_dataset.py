@@ -201,8 +201,8 @@ class MultiViewClipDataset(Dataset):
         self._sessions: dict[str, SessionView] = {s.session_id: s for s in views}
         if target_fps is None:
             target_fps = nominal_fps(s.session_times(c) for s in views for c in s.camera_ids)
-        if not target_fps > 0:
-            raise ValueError(f"target_fps must be positive, got {target_fps}")
+        if not 0 < target_fps <= 1000:  # also False for NaN
+            raise ValueError(f"target_fps must be in (0, 1000] Hz, got {target_fps}")
         self.target_fps = float(target_fps)
         if num_frames is None:
             self.settings = ClipSettings.from_seconds(clip_seconds, self.target_fps, stride_s=stride_s,
