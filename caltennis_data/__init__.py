@@ -1,17 +1,24 @@
 """caltennis-data: the toolkit behind the CalTennis multi-view tennis benchmark.
 
-Import direction (a module imports only from layers to its left, never the reverse, so no
-function-local imports are needed to dodge cycles):
+Import direction (the bottom layer first; a module imports only from the rows above its own,
+never the reverse, so no function-local imports are needed to dodge cycles):
 
-    errors, units, _optional
-      <- geometry, media              (court/camera model; probing, decoding, writing video)
+    errors, units, _version           (exceptions; unit aliases; the version)
+      <- clock, _optional, _atomic, _json   (the session clock; optional imports, safe writes, JSON)
+      <- geometry                     (court and camera model)
+      <- media                        (probing, decoding, writing video)
       <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)
       <- synth                        (synthetic sessions, truth, synthetic model outputs)
       <- calibration, sync, privacy   (the contributor's tools)
-      <- dataset                      (layout, pack/push, load_dataset, torch loaders)
+      <- dataset                      (layout, clip plan, pack/push, load_dataset, torch loaders)
       <- evaluation                   (metrics, scoring)
       <- stats                        (dataset statistics, failure analysis)
-      <- demo, cli                    (thin layers over all of the above)
+      <- demo, testing                (the whole chain on a synthetic session; test factories)
+      <- cli                          (a thin layer over all of the above)
+
+Packages on one row do not import each other. Beside the package, the top-level package
+``loading_script`` holds the dataset card template (data, read by ``dataset``) and a
+``datasets`` builder (above ``dataset``). ``tests/test_package_layers.py`` checks all of this.
 
 The names exported here are the public API. Deliberately internal: anything under a module or
 package whose name starts with ``_``, the CLI modules, and helpers not listed in ``__all__``.
@@ -52,6 +59,7 @@ _ERRORS = ("CaltennisError", "UsageError", "FormatError", "PredictionError", "Da
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.
 _EXPORTS: dict[str, tuple[str, ...]] = {
+    "caltennis_data.clock": ("SessionClock",),
     "caltennis_data.geometry": ("COURT", "ITF", "STANDARD_KEYPOINTS", "Camera", "CourtLine", "CourtModel",
                                 "IntrinsicsPrior", "focal_px_from_35mm", "intrinsics_prior", "load_camera",
                                 "save_camera"),
@@ -73,6 +81,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.predictions.directory": ("load_prediction_dir",),
     "caltennis_data.predictions.adapters": ("from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo"),
     "caltennis_data.dataset": ("load_dataset", "pack_recording", "push_dataset", "DatasetRoot"),
+    "caltennis_data.dataset.clip_plan": ("ClipPlan", "ClipSettings"),
     "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "collate_clips"),
     "caltennis_data.dataset.iterable": ("IterableClipDataset",),
     "caltennis_data.evaluation": ("evaluate", "evaluate_session", "EvaluationResult"),

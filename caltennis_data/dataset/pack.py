@@ -35,9 +35,11 @@ import numpy as np
 from caltennis_data import _version
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
+from caltennis_data.dataset.clip_plan import ClipPlan, ClipSettings, nominal_fps
 from caltennis_data.dataset.features import rows_to_table
 from caltennis_data.dataset.reader import check_pts
 from caltennis_data._json import read_json_object
+from caltennis_data.clock import SessionClock
 from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.units import Pathlike
@@ -48,7 +50,6 @@ log = logging.getLogger(__name__)
 
 VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".mkv")
 SESSION_NOTES_TYPE = "caltennis.session_notes"
-SYNC_TYPE = "caltennis.sync"
 PACK_RECORD_TYPE = "caltennis.pack_record"
 
 
@@ -111,45 +112,34 @@ def _find_video(folder: Path, camera: str) -> Path | None:
 
 
 def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> dict[str, dict[str, Any]]:
-    """Per-camera sync entries; a single-camera session needs no sync file."""
+    """Per-camera sync entries, parsed by :func:`caltennis_data.sync.result.load_sync` (the one
+    ``sync.json`` parser, with its bounds); a single-camera session needs no sync file."""
     if path is None or not path.is_file():
         if len(cameras) == 1:
-            return {cameras[0]: {"offset_s": 0.0, "drift_ppm": 0.0, "confidence": float("nan"), "method": "",
+            return {cameras[0]: {"clock": SessionClock(0.0), "confidence": float("nan"), "method": "",
                                  "synchronized": False}}
         raise DatasetError(f"session {session_id}: sync file {path} not found; run `caltennis sync RECORDING` "
                            "or pass --sync FILE (docs/formats.md, sync.json)")
-    data = read_json_object(path, f"session {session_id} sync file", error=DatasetError)
-    if data.get("type", SYNC_TYPE) != SYNC_TYPE:
-        raise DatasetError(f"{path}: 'type' is {data.get('type')!r}, expected {SYNC_TYPE!r}")
-    entries = data.get("cameras")
-    if not isinstance(entries, dict):
-        raise DatasetError(f"{path}: 'cameras' must map camera id -> offset entry")
+    from caltennis_data.sync.result import load_sync  # here: the sync package is heavy to import
+
+    try:
+        result = load_sync(path)
+    except FormatError as exc:
+        raise DatasetError(f"session {session_id}: {exc}") from exc
     out = {}
     for cam in cameras:
-        e = entries.get(cam)
-        if not isinstance(e, dict) or "offset_s" not in e:
+        e = result.cameras.get(cam)
+        if e is None:
             raise DatasetError(f"{path}: camera {cam} of session {session_id} has no offset_s; "
-                               f"re-run `caltennis sync` (file has {sorted(entries)})")
-        if e["offset_s"] is None and e.get("synchronized") is False:
+                               f"re-run `caltennis sync` (file has {sorted(result.cameras)})")
+        if not e.synchronized:
             # `caltennis sync` marks a camera it could not place in time (offset null) instead of
             # guessing. It is packed with a NaN offset: no synchronized clip or evaluation uses it.
             log.warning("session %s camera %s is NOT synchronized (%s): its video is packed, but it appears in no "
                         "synchronized clip and the evaluation excludes it; re-run `caltennis sync` to fix",
-                        session_id, cam, e.get("reason", "no reason given"))
-            out[cam] = {"offset_s": float("nan"), "drift_ppm": 0.0, "confidence": 0.0,
-                        "method": str(e.get("method") or ""), "synchronized": False}
-            continue
-        try:
-            off = float(e["offset_s"])
-            drift = float(e.get("drift_ppm") or 0.0)
-        except (TypeError, ValueError) as exc:
-            raise DatasetError(f"{path}: camera {cam} offset_s/drift_ppm not numbers ({exc})") from exc
-        if not np.isfinite(off) or not np.isfinite(drift):
-            raise DatasetError(f"{path}: camera {cam} offset_s={off} drift_ppm={drift} must be finite")
-        conf = e.get("confidence")
-        out[cam] = {"offset_s": off, "drift_ppm": drift,
-                    "confidence": float(conf) if conf is not None else float("nan"),
-                    "method": str(e.get("method") or ""), "synchronized": bool(e.get("synchronized", True))}
+                        session_id, cam, e.reason or "no reason given")
+        out[cam] = {"clock": e.clock, "confidence": e.confidence if e.synchronized else 0.0,
+                    "method": e.method, "synchronized": e.synchronized}
     return out
 
 
@@ -205,52 +195,29 @@ def _probe(path: Path, what: str) -> dict[str, Any]:
 
 # -- clips -------------------------------------------------------------------------------------
 def compute_clips(session_id: str, split: str, times: Mapping[str, np.ndarray], video_paths: Mapping[str, str], *,
-                  clip_seconds: float, stride_seconds: float | None = None, min_cameras: int = 1) -> list[dict[str, Any]]:
-    """Synchronized windows on the session clock and the cameras covering each completely.
+                  clip_seconds: float, stride_seconds: float | None = None, min_cameras: int = 1,
+                  fps: float | None = None) -> list[dict[str, Any]]:
+    """The ``clips`` table of a session: the clips of its :class:`~caltennis_data.dataset.clip_plan.ClipPlan`.
 
-    Windows ``[t0 + k * stride, t0 + k * stride + clip_seconds)`` start at the earliest frame
-    of any camera. A camera covers a window when its first frame is at most half a frame after
-    the start and its last frame's display interval reaches the end.
+    The same clips, and the same frames, as ``MultiViewClipDataset(root, clip_seconds=clip_seconds,
+    target_fps=fps, stride_s=stride_seconds, min_views=min_cameras)`` (rule: ``docs/dataset.md``).
 
     Args:
-        times: camera id -> (N,) session-clock time of each frame.
+        times: camera id -> (N,) session-clock time of each frame (NaN when unsynchronized).
         video_paths: camera id -> relative video path.
-        clip_seconds: Window length, s (> 0).
-        stride_seconds: Step between window starts, s (default ``clip_seconds``).
-        min_cameras: Keep windows covered by at least this many cameras.
+        clip_seconds: Clip length, s (> 0): ``round(clip_seconds * fps)`` query times.
+        stride_seconds: Step between clip starts, s (default: back to back, ``T / fps``).
+        min_cameras: Keep clips covered by at least this many cameras.
+        fps: Rate of the query times (default: :func:`~caltennis_data.dataset.clip_plan.nominal_fps`).
+
+    Raises:
+        ValueError: Non-positive ``clip_seconds``/``stride_seconds``.
+        DatasetError: The session would get more clips than
+            :data:`~caltennis_data.dataset.clip_plan.MAX_CLIPS`.
     """
-    if not clip_seconds > 0:
-        raise ValueError(f"clip_seconds must be positive, got {clip_seconds}")
-    stride = clip_seconds if stride_seconds is None else stride_seconds
-    if not stride > 0:
-        raise ValueError(f"stride_seconds must be positive, got {stride}")
-    spans = {}
-    for cam, t in times.items():
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-        spans[cam] = (float(t[0]), float(t[-1]) + dt, dt)
-    t0 = min(s[0] for s in spans.values())
-    t1 = max(s[1] for s in spans.values())
-    clips = []
-    k = 0
-    while True:
-        start = t0 + k * stride
-        end = start + clip_seconds
-        if end > t1 + 1e-9:
-            break
-        cams = [c for c, (a, b, dt) in spans.items() if a <= start + 0.5 * dt + 1e-9 and b >= end - 1e-9]
-        if len(cams) >= min_cameras:
-            starts, counts = [], []
-            for c in cams:
-                t = times[c]
-                i0, i1 = np.searchsorted(t, [start, end], side="left")
-                starts.append(int(i0))
-                counts.append(int(i1 - i0))
-            clips.append({"clip_id": f"{session_id}/{len(clips):05d}", "session_id": session_id, "split": split,
-                          "start_time_s": float(start), "end_time_s": float(end), "camera_ids": cams,
-                          "num_cameras": len(cams), "video_paths": [video_paths[c] for c in cams],
-                          "start_frames": starts, "num_frames": counts})
-        k += 1
-    return clips
+    fps = nominal_fps(times.values()) if fps is None else fps
+    settings = ClipSettings.from_seconds(clip_seconds, fps, stride_s=stride_seconds, min_views=min_cameras)
+    return ClipPlan.build(session_id, times, settings).table_rows(split, video_paths)
 
 
 # -- the pack ----------------------------------------------------------------------------------
@@ -405,7 +372,7 @@ def pack_recording(
                 vdst.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(src["verify"], vdst)
             s = sync[cam]
-            times[cam] = pts + s["offset_s"] + s["drift_ppm"] * 1e-6 * pts
+            times[cam] = s["clock"].session_time(pts)
             vpaths[cam] = rel_video
             rmse = camera.extra.get("rmse_px")
             video_rows.append({
@@ -413,7 +380,7 @@ def pack_recording(
                 "pts_path": layout.pts_path(sid, cam), "calib_path": rel_calib, "verify_path": rel_verify,
                 "codec": probe["codec"], "width": probe["width"], "height": probe["height"], "fps": probe["fps"],
                 "num_frames": len(pts), "start_pts_s": float(pts[0]), "end_pts_s": float(pts[-1]),
-                "offset_s": s["offset_s"], "drift_ppm": s["drift_ppm"], "sync_confidence": s["confidence"],
+                "offset_s": s["clock"].offset_s, "drift_ppm": s["clock"].drift_ppm, "sync_confidence": s["confidence"],
                 "sync_method": s["method"], "synchronized": s["synchronized"], "calibrated": True,
                 "K": camera.K.tolist(), "dist": list(camera.dist), "R_w2c": camera.R_w2c.tolist(),
                 "t_w2c": camera.t_w2c.tolist(), "reprojection_rmse_px": float(rmse) if rmse is not None else float("nan"),
@@ -421,8 +388,9 @@ def pack_recording(
             })
         clips = compute_clips(sid, split, times, vpaths, clip_seconds=clip_seconds, stride_seconds=clip_stride_s,
                               min_cameras=min_cameras)
-        start = min(float(t[0]) for t in times.values())
-        end = max(float(t[-1]) for t in times.values())
+        placed = [t for t in times.values() if np.isfinite(t[0])]  # unsynchronized cameras have no session time
+        start = min(float(t[0]) for t in placed) if placed else float("nan")
+        end = max(float(t[-1]) for t in placed) if placed else float("nan")
         session_row = {
             "session_id": sid, "split": split, "date": str(notes.get("date", "")),
             "location": str(notes.get("location", "")), "surface": str(notes.get("surface", "")),
