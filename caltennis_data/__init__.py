@@ -29,6 +29,7 @@ from typing import Any
 
 from caltennis_data._version import __version__
 from caltennis_data.errors import (
+    BusyError,
     CalibrationError,
     CaltennisError,
     DatasetError,
@@ -47,7 +48,7 @@ from caltennis_data.errors import (
 
 _ERRORS = ("CaltennisError", "UsageError", "FormatError", "PredictionError", "DatasetError", "MediaError",
            "ProbeError", "DecodeError", "FrameTimestampError", "CalibrationError", "SyncError", "PrivacyError",
-           "ProtocolError", "MissingDependencyError")
+           "ProtocolError", "MissingDependencyError", "BusyError")
 
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.

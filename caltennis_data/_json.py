@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["jsonable", "read_json_object"]
+__all__ = ["jsonable", "read_json_object", "read_text_file"]
 
 
 def jsonable(obj: Any) -> Any:
@@ -48,11 +48,28 @@ def read_json_object(path: str | os.PathLike, what: str, *, error: type[Exceptio
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise error(f"{path}: {what} not found") from None
+        data = json.loads(read_text_file(path, what, error=error))
     except json.JSONDecodeError as exc:
         raise error(f"{path}: {what} is not valid JSON ({exc}){hint}") from exc
     if not isinstance(data, dict):
         raise error(f"{path}: {what} must hold a JSON object, got {type(data).__name__}")
     return data
+
+
+def read_text_file(path: str | os.PathLike, what: str, *, error: type[Exception] = ValueError) -> str:
+    """The UTF-8 text of ``path``; a missing, unreadable, non-file or non-UTF-8 file raises ``error``
+    naming the file and what it is."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise error(f"{path}: {what} is a folder, expected a file") from None
+    except PermissionError:
+        raise error(f"{path}: {what} cannot be read (permission denied); fix its permissions") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: {what} is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                    "save it as UTF-8") from None
+    except OSError as exc:
+        raise error(f"{path}: {what} cannot be read ({exc.strerror or exc})") from None

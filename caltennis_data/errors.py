@@ -16,11 +16,12 @@ wrong, the value found, and what to do about it, and name the file, camera or fi
     ├── SyncError             cameras could not be synchronized (says why)
     ├── PrivacyError          a video without a passing face-anonymization verification
     ├── ProtocolError         a recording that breaks the capture protocol in a blocking way
-    └── MissingDependencyError  an optional package that is not installed
+    ├── MissingDependencyError  an optional package that is not installed
+    └── BusyError             another caltennis process holds the lock of the same root or output
 
 Each class carries the CLI exit code it maps to (:attr:`CaltennisError.exit_code`, see
 :mod:`caltennis_data.cli.main`): data problems exit 1, usage problems exit 2, and what stopped a
-command from finishing (a missing dependency) exits 3.
+command from finishing (a missing dependency, a lock another process held too long) exits 3.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ __all__ = [
     "PrivacyError",
     "ProtocolError",
     "MissingDependencyError",
+    "BusyError",
 ]
 
 
@@ -105,5 +107,12 @@ class ProtocolError(CaltennisError):
 
 class MissingDependencyError(CaltennisError, ImportError):
     """An optional package needed for the requested step is not installed (CLI exit code 3)."""
+
+    exit_code = 3
+
+
+class BusyError(CaltennisError):
+    """Another caltennis process is writing the same dataset root or output and did not finish in
+    time (CLI exit code 3: the command could not run; nothing was written)."""
 
     exit_code = 3

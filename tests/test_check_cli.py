@@ -108,9 +108,7 @@ def test_usage_errors_exit_2(rec, capsys, tmp_path):
     assert run(capsys, root, "--config", bad)[0] == 2
     assert run(capsys, root, "--config", tmp_path / "missing.yaml")[0] == 2
     assert run(capsys, root, "--protocol", tmp_path / "missing.yaml")[0] == 2
-    with pytest.raises(SystemExit) as exc:
-        main(["check", str(root), "--format", "xml"])
-    assert exc.value.code == 2
+    assert main(["check", str(root), "--format", "xml"]) == 2  # argparse's own usage error, returned
 
 
 def test_overrides_ignore_and_reclassify(rec, tmp_path):

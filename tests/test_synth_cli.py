@@ -24,9 +24,7 @@ def test_synth_cli_writes_recording_and_default_truth(tmp_path, capsys):
 
 
 def test_synth_cli_usage_errors_exit_2(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exc:  # argparse rejects the value itself
-        main(["synth", str(tmp_path / "r"), "--size", "big"])
-    assert exc.value.code == 2
+    assert main(["synth", str(tmp_path / "r"), "--size", "big"]) == 2  # argparse rejects the value itself
     assert main(["synth", str(tmp_path / "r"), "--size", "641x360"]) == 2
     assert "size must be even" in capsys.readouterr().err
 

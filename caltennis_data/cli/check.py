@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from caltennis_data.cli import _args
+
 __all__ = ["add_parser"]
 
 
@@ -23,13 +25,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("recording", metavar="RECORDING", help="the recording folder")
     p.add_argument("--format", choices=("text", "json"), default="text", help="stdout format (default: text)")
     p.add_argument("--json", dest="format", action="store_const", const="json", help="same as --format json")
-    p.add_argument("-o", "--output", metavar="REPORT", help="also write the JSON report to this file")
+    p.add_argument("-o", "--output", metavar="REPORT", type=_args.output_file, help="also write the JSON report to this file")
     p.add_argument("--config", metavar="OVERRIDES", help="YAML/JSON file reclassifying or ignoring codes by code "
                    "and location glob (docs/checker.md)")
     p.add_argument("--strict", action="store_true", help="warnings fail the check too (exit 1)")
     p.add_argument("--quick", action="store_true", help="skip checks that decode whole videos, calibrate or synchronize")
     p.add_argument("--for-packing", action="store_true", help="missing anonymization verification is an error")
-    p.add_argument("--html", metavar="FILE", help="also write an HTML report (overlays, placement, thumbnails)")
+    p.add_argument("--html", metavar="FILE", type=_args.output_file, help="also write an HTML report (overlays, placement, thumbnails)")
     p.add_argument("--protocol", metavar="PROTOCOL_YAML", help="check against another protocol file "
                    "(default: the shipped protocol/protocol.yaml)")
     p.add_argument("--show-ignored", action="store_true", help="list ignored findings in the text summary")

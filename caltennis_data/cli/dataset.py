@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from caltennis_data.cli import _args
+
 __all__ = ["add_parser"]
 
 
@@ -15,15 +17,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "and sync into DATASET_ROOT, precompute synchronized clips and regenerate the dataset card. "
         "Re-packing a session replaces it. Refuses recordings that fail the protocol checks or the privacy "
         "gate unless explicitly overridden.")
-    p.add_argument("recording", metavar="RECORDING", help="recording folder (session.json, <camera>.mov, ...)")
-    p.add_argument("root", metavar="DATASET_ROOT", help="dataset root folder (created if missing)")
-    p.add_argument("--calib", metavar="DIR", help="calibration folder (default RECORDING/calib)")
-    p.add_argument("--sync", metavar="FILE", help="sync.json to use (default RECORDING/sync.json)")
-    p.add_argument("--anonymized", metavar="DIR", help="anonymized videos + verify records (default RECORDING/anonymized)")
+    p.add_argument("recording", metavar="RECORDING", type=_args.existing_dir, help="recording folder (session.json, <camera>.mov, ...)")
+    p.add_argument("root", metavar="DATASET_ROOT", type=_args.output_dir,
+                   help="dataset root folder (created if missing; an existing folder must be a dataset root or empty)")
+    p.add_argument("--calib", metavar="DIR", type=_args.existing_dir, help="calibration folder (default RECORDING/calib)")
+    p.add_argument("--sync", metavar="FILE", type=_args.existing_file, help="sync.json to use (default RECORDING/sync.json)")
+    p.add_argument("--anonymized", metavar="DIR", type=_args.existing_dir, help="anonymized videos + verify records (default RECORDING/anonymized)")
     p.add_argument("--allow-unverified-faces", action="store_true",
                    help="pack videos without a passing face verification (recorded; push will refuse them)")
     p.add_argument("--allow-protocol-errors", action="store_true", help="pack despite protocol-checker errors (recorded)")
-    p.add_argument("--clip-seconds", type=float, default=2.0, help="length of precomputed clips, s (default 2)")
+    p.add_argument("--clip-seconds", type=_args.clip_seconds, default=2.0,
+                   help="length of precomputed clips, s, within (0, 3600] (default 2)")
     p.add_argument("--split", choices=("train", "validation", "test"), help="override the split of session.json")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run_pack)
@@ -32,7 +36,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "push", help="publish a dataset root to the Hugging Face Hub",
         description="Validate the card and privacy verification of every video, then upload DATASET_ROOT "
         "to the Hub dataset repo REPO_ID (resumable). --dry-run only lists the files.")
-    q.add_argument("root", metavar="DATASET_ROOT")
+    q.add_argument("root", metavar="DATASET_ROOT", type=_args.existing_dir)
     q.add_argument("repo_id", metavar="REPO_ID", help="Hub dataset repo, e.g. user/caltennis")
     q.add_argument("--dry-run", action="store_true", help="validate and list what would be uploaded; no network")
     q.add_argument("--public", action="store_true", help="create the repo public (default private)")

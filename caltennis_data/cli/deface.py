@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from caltennis_data.cli import _args
+
 from caltennis_data.cli.main import EXIT_FINDINGS, EXIT_OK, print_json
 
 
@@ -16,20 +18,20 @@ def add_parser(subparsers) -> None:
         "caltennis deface --verify ORIGINAL ANONYMIZED (files, or the two folders): exit 0 when every face of the original is inside "
         "a logged mask and every mask is obscured, 1 otherwise (printing what and where); writes "
         "<anonymized stem>.verify.json.")
-    p.add_argument("input", metavar="INPUT", help="video file or recording folder (ORIGINAL with --verify)")
+    p.add_argument("input", metavar="INPUT", type=_args.existing_path, help="video file or recording folder (ORIGINAL with --verify)")
     p.add_argument("output", metavar="OUTPUT", help="output video or folder (ANONYMIZED with --verify)")
     p.add_argument("--verify", action="store_true", help="verify OUTPUT against the original INPUT instead")
-    p.add_argument("--threshold", type=float, default=None,
+    p.add_argument("--threshold", type=_args.float_in(0.0, 1.0, high_open=True), default=None,
                    help="CenterFace threshold (default 0.15 to anonymize, 0.2 for the --verify pass)")
     p.add_argument("--mode", choices=("blur", "solid", "pixelate"), default="blur", help="fill mode (default blur)")
-    p.add_argument("--workers", type=int, default=2, help="videos processed (or verified) in parallel for a folder (default 2)")
-    p.add_argument("--crf", type=int, default=None, help="x264 CRF of the output (default 16)")
-    p.add_argument("--full-every", type=int, default=None, help="full-frame pass every N frames (default 60)")
-    p.add_argument("--detect-every", type=int, default=None,
+    p.add_argument("--workers", type=_args.positive_int, default=2, help="videos processed (or verified) in parallel for a folder (default 2)")
+    p.add_argument("--crf", type=_args.int_in(0, 51), default=None, help="x264 CRF of the output (default 16)")
+    p.add_argument("--full-every", type=_args.positive_int, default=None, help="full-frame pass every N frames (default 60)")
+    p.add_argument("--detect-every", type=_args.positive_int, default=None,
                    help="run CenterFace on every N-th frame, interpolating masks in between (default 3)")
-    p.add_argument("--step", type=int, default=1, help="--verify: detect faces on every N-th frame (default 1)")
-    p.add_argument("--scale", type=float, default=3.0, help="--verify: upsampling of the sensitive pass (default 3)")
-    p.add_argument("--mask-log", default=None, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")
+    p.add_argument("--step", type=_args.positive_int, default=1, help="--verify: detect faces on every N-th frame (default 1)")
+    p.add_argument("--scale", type=_args.float_in(0.0, 8.0), default=3.0, help="--verify: upsampling of the sensitive pass (default 3)")
+    p.add_argument("--mask-log", default=None, type=_args.existing_file, help="--verify: mask log (default <ANONYMIZED stem>.masks.jsonl)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run)
 
@@ -63,6 +65,7 @@ def _run(args: argparse.Namespace) -> int:
                       f"min {c['psnr_outside_masks_min_db']} dB; record {r.record_path}")
         return EXIT_OK if all(r.passed for r in results) else EXIT_FINDINGS
 
+    from caltennis_data._lock import exclusive_lock, lock_path_for
     from caltennis_data.privacy.detect import DetectorSettings
     from caltennis_data.privacy.video import ENCODE_CRF, deface_recording, deface_video
 
@@ -74,14 +77,15 @@ def _run(args: argparse.Namespace) -> int:
     det = DetectorSettings(threshold=threshold, **sched)
     masks = MaskSettings(dilate_frames=max(MaskSettings().dilate_frames, 2 * det.detect_every))
     kw = dict(threshold=threshold, mode=args.mode, detector=det, masks=masks, crf=args.crf or ENCODE_CRF)
-    if src.is_dir():
-        results = deface_recording(src, dst, workers=args.workers, **kw)
-    elif src.is_file():
-        if dst.is_dir():
-            dst = dst / src.name
-        results = [deface_video(src, dst, progress=sys.stderr.isatty(), **kw)]
-    else:
-        raise UsageError(f"INPUT {src} does not exist")
+    if src.is_file() and dst.is_dir():
+        dst = dst / src.name
+    folder = dst if src.is_dir() else dst.parent
+    # one writer per output folder: a second run waits, so a video and its mask log come from one run
+    with exclusive_lock(lock_path_for(folder), f"deface output {folder}"):
+        if src.is_dir():
+            results = deface_recording(src, dst, workers=args.workers, **kw)
+        else:
+            results = [deface_video(src, dst, progress=sys.stderr.isatty(), **kw)]
     if args.json:
         print_json([r.to_dict() for r in results])
     else:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def _size(text: str) -> tuple[int, int]:
     try:
@@ -17,12 +19,12 @@ def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="run the whole chain on a synthetic session",
                        description="Synthesize a session, probe, calibrate, synchronize, anonymize, check, pack, "
                        "load, evaluate two synthetic models and analyse them. Outputs stay in --out.")
-    p.add_argument("--out", help="output folder (default: a new temporary folder, printed)")
+    p.add_argument("--out", type=_args.output_dir, help="output folder (default: a new temporary folder, printed)")
     p.add_argument("--cameras", type=int, choices=(2, 4, 6), default=4)
-    p.add_argument("--seconds", type=float, default=10.0, help="session length (the protocol asks for >= 10 s)")
-    p.add_argument("--players", type=int, default=2)
+    p.add_argument("--seconds", type=_args.seconds, default=10.0, help="session length (the protocol asks for >= 10 s)")
+    p.add_argument("--players", type=int, choices=(1, 2, 3, 4), default=2)
     p.add_argument("--size", type=_size, default=(1920, 1080), help="video size WxH (default 1920x1080)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_args.non_negative_int, default=0)
     p.add_argument("--json", action="store_true", help="print the step report as JSON at the end")
     p.set_defaults(handler=_run)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from caltennis_data.cli import _args
+
 ADAPTER_FORMATS = ("caltennis", "wham", "gvhmr", "tram", "prompthmr", "genmo")
 
 
@@ -12,19 +14,19 @@ def add_parser(sub) -> None:
         "them in time with the sync offsets, match persons across views, and compute translation, pose, MPJPE, "
         "PA-MPJPE, PVE, foot velocity/height, stability and shape disagreement for every overlapping camera "
         "pair. Writes OUT/summary.json, OUT/per_frame.parquet, OUT/table.txt, OUT/matches.json and OUT/plots/.")
-    p.add_argument("dataset_root", metavar="DATASET_ROOT", help="a packed dataset root (caltennis pack)")
-    p.add_argument("--predictions", action="append", required=True, metavar="DIR",
+    p.add_argument("dataset_root", metavar="DATASET_ROOT", type=_args.existing_dir, help="a packed dataset root (caltennis pack)")
+    p.add_argument("--predictions", action="append", required=True, metavar="DIR", type=_args.existing_dir,
                    help="prediction folder (docs/evaluation.md); repeat for several models side by side")
     p.add_argument("--model-format", default="caltennis", choices=ADAPTER_FORMATS,
                    help="native output format of the folders (converted with the adapters; default: ours)")
-    p.add_argument("--body-model", metavar="PATH", help="SMPL/SMPL-X model folder for adapters of parameter-only "
+    p.add_argument("--body-model", metavar="PATH", type=_args.existing_path, help="SMPL/SMPL-X model folder for adapters of parameter-only "
                    "outputs (needs the 'smpl' extra); never shipped")
-    p.add_argument("--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--out", required=True, metavar="OUT", type=_args.output_dir, help="output folder")
     p.add_argument("--sync-source", default="dataset", metavar="dataset|SYNC_JSON",
                    help="clock offsets: 'dataset' (packed with the sessions, default) or a sync.json file "
                    "(one-session datasets)")
     p.add_argument("--sessions", nargs="*", metavar="SESSION_ID", help="only these sessions")
-    p.add_argument("--fps", type=float, help="evaluation grid rate in Hz (default: the videos' true rate)")
+    p.add_argument("--fps", type=_args.fps, help="evaluation grid rate in Hz, within (0, 1000] (default: the videos' true rate)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.set_defaults(handler=_run)
@@ -39,11 +41,9 @@ def _run(args) -> int:
     from caltennis_data.evaluation.pipeline import offsets_override_from_sync
     from caltennis_data.predictions.adapters import convert_folder
 
-    for d in args.predictions:
-        if not Path(d).is_dir():
-            raise UsageError(f"--predictions {d}: folder not found")
-    if not Path(args.dataset_root).is_dir():
-        raise UsageError(f"DATASET_ROOT {args.dataset_root}: folder not found")
+    _args.check_distinct(args.predictions, "--predictions")
+    if args.sync_source != "dataset" and not Path(args.sync_source).is_file():
+        raise UsageError(f"--sync-source {args.sync_source}: no such file (give 'dataset' or a sync.json)")
     pred_sets = [convert_folder(d, args.model_format, body_model=args.body_model) for d in args.predictions]
     override = None
     if args.sync_source != "dataset":

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def add_parser(subparsers) -> None:
     """Register ``caltennis intrinsics``."""
@@ -20,8 +22,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("video", metavar="VIDEO", help="the checkerboard video")
     p.add_argument("--board", required=True, metavar="COLSxROWS",
                    help="inner corners of the board, e.g. 9x6 for a board of 10x7 squares")
-    p.add_argument("--square", required=True, type=float, metavar="M", help="side of one printed square, metres")
-    p.add_argument("--out", metavar="FILE", help="output JSON (default VIDEO's folder/<stem>.intrinsics.json)")
+    p.add_argument("--square", required=True, type=_args.float_in(0.0, 1.0, unit=" m"), metavar="M", help="side of one printed square, metres")
+    p.add_argument("--out", metavar="FILE", type=_args.output_file, help="output JSON (default VIDEO's folder/<stem>.intrinsics.json)")
     p.add_argument("--frames", type=int, default=120, metavar="N",
                    help="frames spread over the video searched for the board (default 120)")
     p.add_argument("--max-views", type=int, default=40, metavar="N",

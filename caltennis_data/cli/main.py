@@ -102,6 +102,17 @@ def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argpa
     except KeyboardInterrupt:
         print(f"caltennis {args.command}: interrupted; partial outputs were not kept", file=sys.stderr)
         return EXIT_FAILED
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        # a path that is missing, of the wrong kind or not accessible: the input, not the program
+        logging.getLogger("caltennis_data").debug("file error", exc_info=True)
+        print(f"caltennis {args.command}: usage error: {exc.filename or ''}: {exc.strerror or exc}; "
+              "check the path and its permissions", file=sys.stderr)
+        return EXIT_USAGE
+    except UnicodeDecodeError as exc:
+        logging.getLogger("caltennis_data").debug("encoding error", exc_info=True)
+        print(f"caltennis {args.command}: error: an input file is not UTF-8 text ({exc.reason} at byte "
+              f"{exc.start}); re-run with -vv to see which", file=sys.stderr)
+        return EXIT_FINDINGS
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         logging.getLogger("caltennis_data").debug("unexpected error", exc_info=True)
         print(f"caltennis {args.command}: could not run: {type(exc).__name__}: {exc} "
@@ -114,7 +125,10 @@ def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argpa
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``caltennis`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)  # every argument is checked here, before any work (cli._args)
+    except SystemExit as exc:  # usage error (2), or --help/--version (0): returned, not raised
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "command", None):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def add_parser(subparsers) -> None:
     """Register ``caltennis probe``."""
@@ -13,9 +15,9 @@ def add_parser(subparsers) -> None:
         "duration, frame count, average and nominal frame rate (from the per-frame PTS, never the "
         "container's 'tbr' guess), variable frame rate and dropped frames, audio, and the iPhone "
         "metadata (creation date with its timezone, make/model/software, 35 mm-equivalent focal length, "
-        "lens model). Missing, empty, truncated or non-video files exit 1 with the reason.",
+        "lens model). Missing paths exit 2; empty, truncated or non-video files exit 1 with the reason.",
     )
-    p.add_argument("videos", nargs="+", metavar="VIDEO", help="video file(s)")
+    p.add_argument("videos", nargs="+", metavar="VIDEO", type=_args.existing_file, help="video file(s)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (a list of them for several videos)")
     p.add_argument("--pts", action="store_true", help="include every frame's PTS (seconds) in the JSON")

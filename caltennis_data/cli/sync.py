@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def add_parser(subparsers) -> None:
     """Register ``caltennis sync``."""
@@ -14,15 +16,15 @@ def add_parser(subparsers) -> None:
         "or from the cross-view agreement of lifted poses, and write sync.json plus a plot of the "
         "objective curves. Cameras that cannot be synchronized are marked synchronized: false.",
     )
-    p.add_argument("recording", help="recording folder (videos, calib/, session.json)")
+    p.add_argument("recording", type=_args.existing_dir, help="recording folder (videos, calib/, session.json)")
     p.add_argument("--source", choices=("audio", "poses", "consensus"), default="audio",
                    help="audio (default, model independent), poses (one model's predictions; biased in "
                    "favour of that model), consensus (several models' predictions pooled)")
-    p.add_argument("--predictions", nargs="+", default=[], metavar="DIR",
+    p.add_argument("--predictions", nargs="+", default=[], metavar="DIR", type=_args.existing_dir,
                    help="prediction folder(s) for --source poses/consensus")
-    p.add_argument("--out", default=None, help="output file (default RECORDING/sync.json)")
+    p.add_argument("--out", default=None, type=_args.output_file, help="output file (default RECORDING/sync.json)")
     p.add_argument("--reference", default=None, help="reference camera (offset 0)")
-    p.add_argument("--range-ms", type=float, nargs=2, default=(-1000.0, 1000.0), metavar=("LOW", "HIGH"),
+    p.add_argument("--range-ms", type=_args.float_in(-86400e3, 86400e3, low_open=False, unit=" ms"), nargs=2, default=(-1000.0, 1000.0), metavar=("LOW", "HIGH"),
                    help="candidate offset range in ms (default -1000 1000)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the objective curves")
     p.add_argument("--json", action="store_true", help="print the sync record as JSON")
@@ -36,6 +38,10 @@ def _run(args: argparse.Namespace) -> int:
     from caltennis_data.sync import sync_recording
 
     lo, hi = args.range_ms
+    if not lo < hi:
+        from caltennis_data.errors import UsageError
+
+        raise UsageError(f"--range-ms {lo:g} {hi:g}: LOW must be below HIGH")
     result = sync_recording(args.recording, source=args.source, predictions=args.predictions, out=args.out,
                             reference=args.reference, search_s=(lo / 1000.0, hi / 1000.0),
                             plot=not args.no_plot)

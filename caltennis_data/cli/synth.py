@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def _size(text: str) -> tuple[int, int]:
     try:
@@ -22,20 +24,21 @@ def add_parser(subparsers) -> None:
         "offsets, 3D joints, foot contacts, body shapes, face boxes, ball hits) to a separate folder, by "
         "default OUT_DIR-truth. Deterministic for a seed.",
     )
-    p.add_argument("out_dir", metavar="OUT_DIR", help="recording folder to write")
+    p.add_argument("out_dir", metavar="OUT_DIR", type=_args.output_dir, help="recording folder to write")
     p.add_argument("--cameras", type=int, choices=(2, 4, 6), default=4, help="protocol layout (default 4)")
-    p.add_argument("--seconds", type=float, default=10.0, help="length of each video (default 10)")
+    p.add_argument("--seconds", type=_args.seconds, default=10.0, help="length of each video (default 10)")
     p.add_argument("--players", type=int, choices=(1, 2, 3, 4), default=2, help="players (default 2)")
     p.add_argument("--surface", choices=("hard", "clay", "grass"), default="hard")
     p.add_argument("--size", type=_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
-    p.add_argument("--fps", type=float, default=60.0, help="nominal frame rate (default 60)")
+    p.add_argument("--fps", type=_args.fps, default=60.0, help="nominal frame rate (default 60)")
     p.add_argument("--codec", choices=("h264", "hevc"), default="h264")
     p.add_argument("--vfr", action="store_true", help="variable frame rate with dropped frames")
-    p.add_argument("--drift-ppm", type=float, default=0.0, help="clock drift scale in ppm (default 0)")
+    p.add_argument("--drift-ppm", type=_args.float_in(-1000.0, 1000.0, low_open=False, unit=" ppm"), default=0.0, help="clock drift scale in ppm (default 0)")
     p.add_argument("--frame-code", action="store_true", help="draw each frame's index in its corner")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--truth", metavar="TRUTH_DIR", default=None, help="truth folder (default OUT_DIR-truth)")
-    p.add_argument("--workers", type=int, default=1, help="cameras rendered in parallel processes (default 1)")
+    p.add_argument("--seed", type=_args.non_negative_int, default=0)
+    p.add_argument("--truth", metavar="TRUTH_DIR", default=None, type=_args.output_dir,
+                   help="truth folder (default OUT_DIR-truth)")
+    p.add_argument("--workers", type=_args.positive_int, default=1, help="cameras rendered in parallel processes (default 1)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run_synth)
 
@@ -46,12 +49,12 @@ def add_parser(subparsers) -> None:
         "(depth error growing with distance and drifting, jitter, hand/foot errors, per-view shape bias, "
         "floating feet, ID switches, track breaks, missing frames), 'depth_heavy' and 'no_depth'.",
     )
-    q.add_argument("recording", metavar="RECORDING", help="the synthetic recording folder")
-    q.add_argument("--truth", metavar="TRUTH_DIR", default=None, help="truth folder (default RECORDING-truth)")
+    q.add_argument("recording", metavar="RECORDING", type=_args.existing_dir, help="the synthetic recording folder")
+    q.add_argument("--truth", metavar="TRUTH_DIR", default=None, type=_args.existing_dir, help="truth folder (default RECORDING-truth)")
     q.add_argument("--model", default="synthetic", help="model name written in the files")
     q.add_argument("--profile", default="realistic", help="error profile (see --help text)")
-    q.add_argument("--out", metavar="PRED_DIR", required=True, help="prediction folder to write")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", metavar="PRED_DIR", required=True, type=_args.output_dir, help="prediction folder to write")
+    q.add_argument("--seed", type=_args.non_negative_int, default=0)
     q.add_argument("--json", action="store_true", help="print the written files as JSON")
     q.set_defaults(handler=_run_predictions)
 

@@ -16,6 +16,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from caltennis_data._atomic import write_text_atomic
+from caltennis_data._json import read_text_file
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.features import TABLES
 from caltennis_data.errors import DatasetError
@@ -97,7 +98,7 @@ def read_card_yaml(root: Pathlike) -> dict[str, Any]:
     path = Path(root) / layout.CARD_PATH
     if not path.is_file():
         raise DatasetError(f"{path}: dataset card not found; re-run `caltennis pack` to regenerate it")
-    text = path.read_text()
+    text = read_text_file(path, "dataset card", error=DatasetError)
     if not text.startswith("---\n") or "\n---" not in text[4:]:
         raise DatasetError(f"{path}: no YAML header ('---' block) with configs; re-run `caltennis pack`")
     try:

@@ -21,7 +21,8 @@ A dataset root is a plain folder (or a Hugging Face dataset repo with the same f
 
 Everything a session needs lives in its own folder, so packing a session is one directory rename
 (atomic) and the Parquet globs of the card never list a half-written session. Temporary work
-happens under ``ROOT/.staging/`` (hidden: no config glob matches it).
+happens under ``ROOT/.staging/`` (hidden: no config glob matches it); writers hold the lock file
+``.<root name>.lock`` beside the root (outside it, so it is never published).
 
 Paths stored in metadata are POSIX, relative to the root, and must resolve inside it:
 :func:`resolve_inside` rejects absolute paths, ``..`` components and symlinks that lead out.
@@ -36,6 +37,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from caltennis_data._atomic import write_text_atomic
+from caltennis_data._json import read_text_file
 from caltennis_data.errors import DatasetError
 from caltennis_data.units import Pathlike
 
@@ -181,7 +183,7 @@ def read_info(root: Pathlike) -> dict[str, Any]:
         raise DatasetError(f"{path}: not found; {root} is not a CalTennis dataset root "
                            "(create one with `caltennis pack RECORDING DATASET_ROOT`)")
     try:
-        info = json.loads(path.read_text())
+        info = json.loads(read_text_file(path, "dataset info", error=DatasetError))
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{path}: not valid JSON ({exc})") from exc
     if not isinstance(info, dict) or info.get("type") != INFO_TYPE:

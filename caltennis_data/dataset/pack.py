@@ -11,16 +11,21 @@ What a pack does, for a recording folder (``docs/formats.md``):
    one video per camera (the anonymized one when present), writes its per-frame PTS as
    Parquet, the calibration JSON per camera, ``sync.json``, ``session.json``, the precomputed
    clips and the three metadata tables.
-3. Swaps it in with renames (an existing session of the same id is replaced, never duplicated),
-   then regenerates ``meta/info.json`` and the card. An interrupted pack leaves the root valid:
-   either the old session or the new one is in ``sessions/`` (during the sub-millisecond swap,
-   neither), and stale ``.staging`` folders are ignored by every reader and removed next time.
+3. Swaps it in with renames, holding the root's lock file (``.<root name>.lock`` beside the
+   root; a second writer waits): the old copy of the session (if any) is renamed aside into ``.staging/``, the
+   new one renamed in, the old one deleted last; then ``meta/info.json`` and the card are
+   regenerated from every session, still under the lock, so they never miss a concurrent pack.
+   A crash at any point leaves the root recoverable: the next pack (or :func:`rebuild_card`)
+   first puts an aside copy back when its session is missing, and deletes it when the new one
+   is in place. Stale ``.staging`` folders are ignored by every reader and removed next time.
+
+A root is a folder with a valid ``meta/info.json``, or an empty (or absent) folder; pack refuses
+any other folder, so it never overwrites a ``README.md`` or ``meta/`` that is not its own.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import logging
 import os
 import shutil
@@ -33,23 +38,30 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from caltennis_data import _version
+from caltennis_data._lock import exclusive_lock, lock_path_for
+from caltennis_data._paths import VIDEO_SUFFIXES
+from caltennis_data.bounds import check_clip_seconds
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
 from caltennis_data.dataset.features import rows_to_table
 from caltennis_data.dataset.reader import check_pts
 from caltennis_data._json import read_json_object
-from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError
+from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError, UsageError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.units import Pathlike
 
-__all__ = ["PackResult", "pack_recording", "compute_clips", "rebuild_card", "VIDEO_SUFFIXES"]
+__all__ = ["PackResult", "pack_recording", "compute_clips", "rebuild_card", "check_root", "recover_root",
+           "VIDEO_SUFFIXES"]
 
 log = logging.getLogger(__name__)
 
-VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".mkv")
 SESSION_NOTES_TYPE = "caltennis.session_notes"
 SYNC_TYPE = "caltennis.sync"
 PACK_RECORD_TYPE = "caltennis.pack_record"
+#: Marks a session copy renamed aside during the swap (``~`` is not allowed in ids).
+_ASIDE = "~old~"
+#: Entries a root may hold before its first ``meta/info.json`` (a first pack that was interrupted).
+_PRE_INFO_ENTRIES = {layout.STAGING_DIR, layout.SESSIONS_DIR}
 
 
 @dataclass(frozen=True)
@@ -303,6 +315,12 @@ def pack_recording(
     say = progress or (lambda msg: log.info(msg))
     if not recording.is_dir():
         raise DatasetError(f"recording {recording} is not a folder")
+    clip_seconds = check_clip_seconds(clip_seconds, "clip_seconds")
+    if clip_stride_s is not None:
+        clip_stride_s = check_clip_seconds(clip_stride_s, "clip_stride_s")
+    if int(min_cameras) != min_cameras or min_cameras < 1:
+        raise UsageError(f"min_cameras must be an integer >= 1, got {min_cameras!r}")
+    check_root(root)
     notes = _read_session_notes(recording)
     sid, cameras = notes["session_id"], notes["cameras"]
     split = split or notes["split"]
@@ -356,6 +374,10 @@ def pack_recording(
             camera = load_camera(calib_file)
         except FormatError as exc:
             raise DatasetError(f"{what}: {exc}") from exc
+        if camera.camera_id != cam:
+            raise DatasetError(f"{what}: calibration {calib_file} says camera_id {camera.camera_id!r}; a camera's "
+                               f"calibration is <camera>.json with camera_id {cam!r} (a file copied from another "
+                               "camera?); re-run `caltennis calibrate`")
         sources[cam] = {"video": video, "verify": verify if ok and verify.is_file() else None,
                         "camera": camera, "calib_file": calib_file, "verified": ok, "why": why,
                         "privacy": privacy_record}
@@ -367,7 +389,7 @@ def pack_recording(
     stage = staging_root / f"{sid}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
     sdir_rel = layout.session_dir(sid)
     try:
-        stage.mkdir()
+        stage.mkdir(parents=True)  # parents: a concurrent card rebuild may have removed an empty .staging
         video_rows, times, vpaths = [], {}, {}
         for cam in cameras:
             src = sources[cam]
@@ -388,8 +410,7 @@ def pack_recording(
                            stage / Path(layout.pts_path(sid, cam)).relative_to(sdir_rel))
             rel_calib = layout.calib_path(sid, cam)
             calib_out = stage / Path(rel_calib).relative_to(sdir_rel)
-            calib_out.parent.mkdir(parents=True, exist_ok=True)
-            calib_out.write_text(json.dumps(camera.to_dict(), indent=2) + "\n")
+            layout.write_json_atomic(calib_out, camera.to_dict())  # strict JSON: no NaN is ever written
             rel_verify = ""
             if src["verify"] is not None:
                 rel_verify = layout.verify_path(sid, cam)
@@ -446,30 +467,102 @@ def pack_recording(
             "warnings": warn_msgs,
         })
         final = root / sdir_rel
-        final.parent.mkdir(parents=True, exist_ok=True)
-        replaced = final.exists()
-        old = staging_root / f"{sid}.old.{uuid.uuid4().hex[:8]}"
-        if replaced:
-            os.replace(final, old)
-        os.replace(stage, final)
-        if replaced:
-            shutil.rmtree(old, ignore_errors=True)
+        with _root_lock(root):
+            check_root(root)
+            recover_root(root)
+            replaced = _swap_in(stage, final, staging_root / f"{sid}{_ASIDE}{uuid.uuid4().hex[:8]}")
+            _rebuild_card(root)
     finally:
         if stage.exists():
             shutil.rmtree(stage, ignore_errors=True)
-    rebuild_card(root)
     say(f"session {sid}: packed {len(cameras)} cameras, {len(clips)} clips into {final}")
     return PackResult(sid, final, tuple(cameras), len(clips), replaced, tuple(overrides), tuple(warn_msgs))
+
+
+def check_root(root: Pathlike) -> None:
+    """Refuse a ``root`` that is neither absent, empty, nor a CalTennis dataset root.
+
+    Raises:
+        UsageError: ``root`` is a file, or a non-empty folder without ``meta/info.json`` holding
+            anything but what a pack writes first (``sessions/``, ``.staging/``).
+        DatasetError: Its ``meta/info.json`` is not a CalTennis dataset info (or another version).
+    """
+    root = Path(root)
+    if not root.exists():
+        return
+    if not root.is_dir():
+        raise UsageError(f"dataset root {root} is a file; give a folder (new, empty or a dataset root)")
+    if (root / layout.INFO_PATH).exists():
+        layout.read_info(root)
+        return
+    foreign = sorted(p.name for p in root.iterdir() if p.name not in _PRE_INFO_ENTRIES)
+    if foreign:
+        raise UsageError(f"{root} is not empty and not a CalTennis dataset root (no {layout.INFO_PATH}; it holds "
+                         f"{foreign[:5]}{' ...' if len(foreign) > 5 else ''}); packing would overwrite its files. "
+                         "Give a new or empty folder, or an existing dataset root")
+
+
+def _root_lock(root: Path):
+    """The root's writer lock (beside the root, on its real path, so every name of it shares one)."""
+    return exclusive_lock(lock_path_for(root.resolve()), f"dataset root {root}")
+
+
+def _swap_in(stage: Path, final: Path, aside: Path) -> bool:
+    """Put ``stage`` at ``final``: the old copy renamed to ``aside``, the new one renamed in, the old
+    one deleted last. Returns whether an old copy was replaced. Call with the root's lock held;
+    a crash between the steps is undone by :func:`recover_root`."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    replaced = final.exists()
+    if replaced:
+        os.replace(final, aside)
+    os.replace(stage, final)
+    if replaced:
+        shutil.rmtree(aside)
+    return replaced
+
+
+def recover_root(root: Pathlike) -> list[str]:
+    """Finish or undo a session swap that a crash interrupted; returns what was done.
+
+    A copy renamed aside (``.staging/<session>~old~*``) is put back when ``sessions/<session>`` is
+    missing (the crash came before the new copy was renamed in) and deleted otherwise. Call with
+    the root's lock held.
+    """
+    root = Path(root)
+    staging = root / layout.STAGING_DIR
+    done: list[str] = []
+    if not staging.is_dir():
+        return done
+    for aside in sorted(staging.glob(f"*{_ASIDE}*")):
+        sid = aside.name.split(_ASIDE)[0]
+        final = root / layout.session_dir(sid)
+        if final.exists():
+            shutil.rmtree(aside)
+            done.append(f"removed the replaced copy of session {sid}")
+        else:
+            final.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(aside, final)
+            done.append(f"restored session {sid} (a pack was interrupted while replacing it)")
+            log.warning("%s: restored session %s, which an interrupted pack had moved aside", root, sid)
+    return done
 
 
 def rebuild_card(root: Pathlike) -> Path:
     """Regenerate ``meta/info.json`` and ``README.md`` from the sessions in the root.
 
-    Also removes ``.staging`` leftovers of interrupted packs of other processes that are gone.
+    Holds the root's lock, first recovers an interrupted session swap (:func:`recover_root`), and
+    removes ``.staging`` leftovers of interrupted packs of other processes that are gone.
     """
+    root = Path(root)
+    check_root(root)
+    with _root_lock(root):
+        recover_root(root)
+        return _rebuild_card(root)
+
+
+def _rebuild_card(root: Path) -> Path:
     import pyarrow.parquet as pq
 
-    root = Path(root)
     splits: dict[str, set[str]] = {c: set() for c in layout.CONFIGS}
     counts: dict[str, dict[str, float]] = {}
     overrides: set[str] = set()
@@ -508,9 +601,11 @@ def _cleanup_staging(root: Path) -> None:
     if not staging.is_dir():
         return
     for p in staging.iterdir():
+        if _ASIDE in p.name:
+            continue  # recover_root's: put back or deleted there, never here
         parts = p.name.split(".")
         pid = int(parts[-2]) if len(parts) >= 3 and parts[-2].isdigit() else None
-        if ".old." in p.name or (pid is not None and pid != os.getpid() and not _alive(pid)):
+        if pid is not None and pid != os.getpid() and not _alive(pid):
             shutil.rmtree(p, ignore_errors=True)
     try:
         staging.rmdir()  # only when empty

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from caltennis_data.bounds import check_grid_frames
 from caltennis_data.errors import PredictionError
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.format import Predictions
@@ -110,14 +111,14 @@ def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_pp
         PredictionError: frame indices beyond the video, or no PTS available.
     """
     src = pred.source
+    if video_pts_s is not None and pred.frame_index.size and pred.frame_index.max() >= np.size(video_pts_s):
+        raise PredictionError(f"{src}: frame_index up to {pred.frame_index.max()} but video {pred.camera_id} "
+                              f"has {np.size(video_pts_s)} frames (indices 0..{np.size(video_pts_s) - 1}); "
+                              "predictions for another video or a different frame numbering?")
     if pred.pts_s is not None:
         pts = np.asarray(pred.pts_s, float)
     elif video_pts_s is not None:
-        vp = np.asarray(video_pts_s, float)
-        if pred.frame_index.size and pred.frame_index.max() >= vp.size:
-            raise PredictionError(f"{src}: frame_index up to {pred.frame_index.max()} but video {pred.camera_id} "
-                                  f"has {vp.size} frames; are these predictions for another video?")
-        pts = vp[pred.frame_index]
+        pts = np.asarray(video_pts_s, float)[pred.frame_index]
     else:
         raise PredictionError(f"{src}: no 'pts_s' in the predictions and no frame table for camera "
                               f"{pred.camera_id}; add pts_s or evaluate against the dataset")
@@ -154,5 +155,5 @@ def session_grid(views: list[ViewTracks], fps: float) -> np.ndarray:
         raise ValueError(f"fps must be positive, got {fps}")
     t0 = min(v.span_s[0] for v in views)
     t1 = max(v.span_s[1] for v in views)
-    n = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
+    n = check_grid_frames(t1 - t0, fps, f"cameras {sorted(v.camera_id for v in views)}", error=PredictionError)
     return t0 + np.arange(n) / fps

@@ -18,6 +18,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from caltennis_data.bounds import check_fps
 from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
@@ -112,7 +113,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         for c, p in sorted(preds.items())
     }
     rates = [v.fps for v in views.values() if np.isfinite(v.fps)]
-    grid_fps = float(fps) if fps is not None else (float(np.median(rates)) if rates else float("nan"))
+    grid_fps = check_fps(fps, "fps") if fps is not None else (float(np.median(rates)) if rates else float("nan"))
     if not grid_fps > 0:
         raise PredictionError(f"session {sid}: cannot determine the frame rate (too few frames); pass fps=")
     times = session_grid(list(views.values()), grid_fps)
@@ -238,8 +239,28 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
     from caltennis_data.dataset.reader import DatasetRoot  # imports the dataset package (heavy: datasets)
 
     root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
+    if kw.get("fps") is not None:
+        check_fps(kw["fps"], "fps")
+    if sessions is not None:
+        missing = sorted(set(sessions) - set(root.session_ids))
+        if missing:
+            raise UsageError(f"sessions {missing} are not in {root.root} (it has {list(root.session_ids)})")
+    prediction_sets = _as_prediction_sets(predictions)
+    seen: dict[tuple[str, str, str], str] = {}
+    for pset in prediction_sets:
+        for (sid, cam), p in pset.items():
+            if (p.model, sid, cam) in seen:
+                raise UsageError(f"model {p.model!r} has two prediction files for session {sid} camera {cam} "
+                                 f"({seen[p.model, sid, cam]} and {p.source}): the same folder given twice? "
+                                 "Each would be counted twice")
+            seen[p.model, sid, cam] = p.source
+    if sessions is not None:
+        covered = {sid for pset in prediction_sets for sid, _ in pset}
+        if not set(sessions) & covered:
+            raise PredictionError(f"no predictions for sessions {sorted(sessions)} (predictions cover "
+                                  f"{sorted(covered)}); nothing to score")
     result = EvaluationResult(params={"dataset_root": str(root.root)})
-    for pset in _as_prediction_sets(predictions):
+    for pset in prediction_sets:
         by_session: dict[str, dict[str, Predictions]] = {}
         for (sid, cam), p in pset.items():
             by_session.setdefault(sid, {})[cam] = p

@@ -99,6 +99,8 @@ class Camera:
         dist = tuple(float(d) for d in np.ravel(self.dist))
         if len(dist) not in (0, 4, 5, 8):
             raise ValueError(f"dist must have 0, 4, 5 or 8 OpenCV coefficients, got {len(dist)}")
+        if not all(np.isfinite(dist)):
+            raise ValueError(f"dist must be finite, got {list(dist)}")
         for name, value in (("K", K), ("R_w2c", R), ("t_w2c", t)):
             value.setflags(write=False)
             object.__setattr__(self, name, value)

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data._atomic import temporary_sibling
+from caltennis_data._paths import refuse_output_on_inputs
 from caltennis_data.errors import MediaError, UsageError
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, fill_yuv420
@@ -156,8 +157,7 @@ def deface_video(input_path, output_path, *, threshold: float = 0.15, mode: str 
         raise UsageError(f"input video {src} does not exist")
     if dst.suffix.lower() not in VIDEO_SUFFIXES:
         raise UsageError(f"output {dst} must end in one of {VIDEO_SUFFIXES}")
-    if dst.exists() and dst.resolve() == src.resolve():
-        raise UsageError(f"output {dst} is the input video: originals are never overwritten; choose another path")
+    refuse_output_on_inputs(dst, [src], what="output")  # same file, inside/over an input, a recording's video
     det_settings = DetectorSettings.from_dict({**(detector or DetectorSettings()).to_dict(), "threshold": threshold})
     mask_settings = masks or MaskSettings()
     if mask_settings.dilate_frames < det_settings.detect_every:
@@ -340,6 +340,7 @@ def deface_recording(recording_dir, out_dir=None, *, workers: int = 2, progress:
                     and not p.name.startswith("."))
     if not videos:
         raise UsageError(f"no videos ({', '.join(VIDEO_SUFFIXES)}) in {rec}")
+    refuse_output_on_inputs(out, videos, what="output folder", output_is_folder=True)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(v), str(out / v.name), kwargs) for v in videos]
     results: dict[str, DefaceResult] = {}
