@@ -24,8 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from caltennis_data.dataset import layout
+from caltennis_data.dataset.card import read_card_yaml
 from caltennis_data.dataset.features import hf_features
-from caltennis_data.errors import DatasetError
+from caltennis_data.errors import CaltennisError, DatasetError
 from caltennis_data.units import Pathlike
 
 __all__ = ["load_dataset", "resolve_root"]
@@ -80,7 +81,29 @@ def load_dataset(path_or_repo_id: Pathlike, name: str = "clips", split: str | No
         have = info.get("splits", {}).get(config, [])
         if split is not None and split.split("[")[0] not in have:
             raise DatasetError(f"{p}: config {name!r} has no split {split!r} (has {have})")
+        read_card_yaml(p)  # a broken card is named here, not as a raw YAML error from datasets
         target = str(p.resolve())
     source = "clips" if name == "default" else name
-    return datasets.load_dataset(target, name, split=split, streaming=streaming, features=hf_features(source),
-                                 **kwargs)
+    try:
+        return datasets.load_dataset(target, name, split=split, streaming=streaming, features=hf_features(source),
+                                     **kwargs)
+    except (CaltennisError, KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:  # noqa: BLE001 - whatever datasets/pyarrow/YAML raised, name the file
+        culprit = _unreadable_table(p, source) if p.exists() else None
+        where = f"{culprit}: unreadable Parquet table" if culprit else f"{target}: config {name!r}"
+        raise DatasetError(f"{where} ({type(exc).__name__}: {exc}); re-pack the session or re-download the "
+                           "dataset") from exc
+
+
+def _unreadable_table(root: Path, config: str) -> Path | None:
+    """The first metadata table of ``config`` in ``root`` that pyarrow cannot read, if any."""
+    import pyarrow.parquet as pq
+
+    for split in layout.SPLITS:
+        for path in sorted(root.glob(layout.meta_glob(config, split))):
+            try:
+                pq.read_table(path)
+            except Exception:  # noqa: BLE001 - any failure makes it the culprit
+                return path
+    return None

@@ -483,9 +483,9 @@ def check_root(root: Pathlike) -> None:
     """Refuse a ``root`` that is neither absent, empty, nor a CalTennis dataset root.
 
     Raises:
-        UsageError: ``root`` is a file, or a non-empty folder without ``meta/info.json`` holding
-            anything but what a pack writes first (``sessions/``, ``.staging/``).
-        DatasetError: Its ``meta/info.json`` is not a CalTennis dataset info (or another version).
+        UsageError: ``root`` is a file, a folder whose ``meta/info.json`` is not a CalTennis dataset
+            info of this format version, or a non-empty folder without one holding anything but
+            what a pack writes first (``sessions/``, ``.staging/``).
     """
     root = Path(root)
     if not root.exists():
@@ -493,7 +493,11 @@ def check_root(root: Pathlike) -> None:
     if not root.is_dir():
         raise UsageError(f"dataset root {root} is a file; give a folder (new, empty or a dataset root)")
     if (root / layout.INFO_PATH).exists():
-        layout.read_info(root)
+        try:
+            layout.read_info(root)
+        except DatasetError as exc:
+            raise UsageError(f"{root} is not a CalTennis dataset root this version can write to ({exc}); packing "
+                             "would overwrite its README.md and meta/. Give a new or empty folder") from None
         return
     foreign = sorted(p.name for p in root.iterdir() if p.name not in _PRE_INFO_ENTRIES)
     if foreign:
