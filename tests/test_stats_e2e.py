@@ -79,7 +79,7 @@ def test_dataset_stats_on_the_packed_session(analysed):
 
 
 def test_analyze_bad_inputs(tmp_path, analysed):
-    from caltennis_data.errors import UsageError
+    from caltennis_data.errors import FormatError, UsageError
 
     with pytest.raises(UsageError, match="no per_frame.parquet"):
         analyze_evaluations([tmp_path])
@@ -87,7 +87,7 @@ def test_analyze_bad_inputs(tmp_path, analysed):
     with pytest.raises(UsageError, match="more than one evaluation folder"):
         analyze_evaluations([base / "eval", base / "eval"])
     (tmp_path / "per_frame.parquet").write_bytes(b"not parquet")
-    with pytest.raises(UsageError, match="cannot be read as Parquet"):
+    with pytest.raises(FormatError, match="cannot be read as Parquet"):  # a damaged input: a data finding (exit 1)
         analyze_evaluations([tmp_path])
 
 

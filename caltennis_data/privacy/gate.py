@@ -77,7 +77,7 @@ def _check(video: Path, digest: str) -> tuple[str, dict | None]:
                 "first"), None
     try:
         data = json.loads(rec.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: invalid JSON or not UTF-8
         return f"verification record {rec} is unreadable ({exc}); re-run the verification", None
     if data.get("type") != VERIFY_RECORD_TYPE:
         return f"{rec} is not a verification record (type {data.get('type')!r})", data

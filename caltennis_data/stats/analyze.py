@@ -30,7 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from caltennis_data._atomic import write_text_atomic
-from caltennis_data.errors import UsageError
+from caltennis_data.errors import FormatError, UsageError
 from caltennis_data.stats.failure import FailureAnalysis, analyze_failures
 from caltennis_data.stats.scene_features import SCENE_FEATURES, video_scene_features
 from caltennis_data.units import Pathlike
@@ -92,7 +92,7 @@ def load_per_frame(eval_dir: Pathlike) -> tuple[dict[str, np.ndarray], dict[str,
     try:
         table = pq.read_table(pf)
     except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for damaged files
-        raise UsageError(f"{pf}: cannot be read as Parquet ({exc}); re-run `caltennis evaluate`") from exc
+        raise FormatError(f"{pf}: cannot be read as Parquet ({exc}); re-run `caltennis evaluate`") from exc
     summary = json.loads(sj.read_text()) if sj.is_file() else {}
     return {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}, summary
 
