@@ -12,13 +12,17 @@ from typing import Any
 
 from caltennis_data.errors import DatasetError, UsageError
 
-__all__ = ["FPS_MAX_HZ", "CLIP_SECONDS_MAX", "GRID_FRAMES_MAX", "check_fps", "check_clip_seconds",
-           "check_grid_frames"]
+__all__ = ["FPS_MAX_HZ", "CLIP_SECONDS_MAX", "GRID_FRAMES_MAX", "OFFSET_MAX_S", "DRIFT_MAX_PPM", "check_fps",
+           "check_clip_seconds", "check_grid_frames"]
 
 #: Frame and evaluation-grid rates are in (0, FPS_MAX_HZ] Hz (the protocol records 60 Hz).
 FPS_MAX_HZ = 1000.0
 #: Precomputed clip windows are in (0, CLIP_SECONDS_MAX] s.
 CLIP_SECONDS_MAX = 3600.0
+#: A camera clock offset in sync.json is within +-OFFSET_MAX_S (1 day).
+OFFSET_MAX_S = 86400.0
+#: A camera clock drift in sync.json is within +-DRIFT_MAX_PPM (phones drift a few ppm).
+DRIFT_MAX_PPM = 1000.0
 #: At most this many evaluation-grid frames per session: 24 h at 60 Hz (one time value is 8 bytes,
 #: each view's lifted joints about 0.5 kB per grid frame).
 GRID_FRAMES_MAX = 24 * 3600 * 60

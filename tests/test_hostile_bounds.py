@@ -141,3 +141,16 @@ def test_calibration_for_another_camera_is_refused(scored, tmp_path, capsys):
     code = main(["pack", str(rec), str(tmp_path / "root"), "--allow-protocol-errors", "--clip-seconds", "0.5"])
     assert code == 1
     assert "W_02.json says camera_id 'W_01'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("field,value", [("offset_s", 1e9), ("offset_s", 1e300), ("drift_ppm", 1e9)])
+def test_pack_refuses_sync_offsets_and_drift_out_of_bounds_quickly(scored, tmp_path, field, value):
+    t, truth, _ = scored
+    rec = tmp_path / "rec"
+    shutil.copytree(truth.recording, rec)
+    sync = json.loads((rec / "sync.json").read_text())
+    sync["cameras"]["W_02"][field] = value
+    (rec / "sync.json").write_text(json.dumps(sync))
+    res = run_cli(["pack", rec, tmp_path / "root", "--allow-protocol-errors", "--clip-seconds", "0.5"])
+    assert res.returncode == 1 and "sync.json: camera W_02" in res.stderr and "Bounds" in res.stderr, res.stderr
+    assert not (tmp_path / "root" / "sessions").exists()

@@ -234,3 +234,12 @@ def test_lock_times_out_with_busy_error_and_is_released_on_exit(tmp_path):
     holder.wait(10)
     with exclusive_lock(lock, "thing", timeout_s=5):
         pass
+
+
+def test_synth_refuses_to_write_over_a_real_recording(recordings, tmp_path, capsys):
+    rec = tmp_path / "rec"
+    shutil.copytree(recordings[0], rec)
+    before = _tree(rec)
+    assert main(["synth", str(rec), "--cameras", "2", "--seconds", "0.5", "--size", "160x90"]) == 2
+    assert "did not write" in capsys.readouterr().err
+    assert _tree(rec) == before

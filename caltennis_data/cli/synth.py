@@ -60,8 +60,20 @@ def add_parser(subparsers) -> None:
 
 
 def _run_synth(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from caltennis_data._paths import VIDEO_SUFFIXES
     from caltennis_data.cli.main import EXIT_OK, print_json
+    from caltennis_data.errors import UsageError
     from caltennis_data.synth import synthesize_session
+    from caltennis_data.synth.truth import default_truth_dir
+
+    out = Path(args.out_dir)
+    truth = Path(args.truth) if args.truth else default_truth_dir(out)
+    if out.is_dir() and any(p.suffix.lower() in VIDEO_SUFFIXES for p in out.iterdir()) \
+            and not (truth / "truth.json").is_file():
+        raise UsageError(f"OUT_DIR {out} holds videos that `caltennis synth` did not write (no {truth / 'truth.json'}); "
+                         "synth would overwrite them: give a new folder")
 
     res = synthesize_session(args.out_dir, cameras=args.cameras, seconds=args.seconds, players=args.players,
                              surface=args.surface, size=args.size, fps=args.fps, codec=args.codec, vfr=args.vfr,

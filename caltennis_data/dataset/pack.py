@@ -40,7 +40,7 @@ import numpy as np
 from caltennis_data import _version
 from caltennis_data._lock import exclusive_lock, lock_path_for
 from caltennis_data._paths import VIDEO_SUFFIXES
-from caltennis_data.bounds import check_clip_seconds
+from caltennis_data.bounds import DRIFT_MAX_PPM, OFFSET_MAX_S, check_clip_seconds
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
 from caltennis_data.dataset.features import rows_to_table
@@ -156,8 +156,10 @@ def _read_sync(path: Path | None, cameras: Sequence[str], session_id: str) -> di
             drift = float(e.get("drift_ppm") or 0.0)
         except (TypeError, ValueError) as exc:
             raise DatasetError(f"{path}: camera {cam} offset_s/drift_ppm not numbers ({exc})") from exc
-        if not np.isfinite(off) or not np.isfinite(drift):
-            raise DatasetError(f"{path}: camera {cam} offset_s={off} drift_ppm={drift} must be finite")
+        if not abs(off) <= OFFSET_MAX_S or not abs(drift) <= DRIFT_MAX_PPM:  # also NaN
+            raise DatasetError(f"{path}: camera {cam} offset_s={off} drift_ppm={drift} must be finite, |offset_s| <= "
+                               f"{OFFSET_MAX_S:g} s and |drift_ppm| <= {DRIFT_MAX_PPM:g} (docs/formats.md, Bounds); "
+                               "re-run `caltennis sync`")
         conf = e.get("confidence")
         out[cam] = {"offset_s": off, "drift_ppm": drift,
                     "confidence": float(conf) if conf is not None else float("nan"),
