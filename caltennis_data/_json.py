@@ -10,6 +10,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from caltennis_data.errors import UsageError
+
 __all__ = ["jsonable", "read_json_object", "read_text_file"]
 
 
@@ -57,8 +59,8 @@ def read_json_object(path: str | os.PathLike, what: str, *, error: type[Exceptio
 
 
 def read_text_file(path: str | os.PathLike, what: str, *, error: type[Exception] = ValueError) -> str:
-    """The UTF-8 text of ``path``; a missing, unreadable, non-file or non-UTF-8 file raises ``error``
-    naming the file and what it is."""
+    """The UTF-8 text of ``path``; a missing, non-file or non-UTF-8 file raises ``error`` naming the
+    file and what it is, one that may not be read raises :class:`~caltennis_data.errors.UsageError`."""
     path = Path(path)
     try:
         return path.read_text(encoding="utf-8")
@@ -66,8 +68,8 @@ def read_text_file(path: str | os.PathLike, what: str, *, error: type[Exception]
         raise error(f"{path}: {what} not found") from None
     except IsADirectoryError:
         raise error(f"{path}: {what} is a folder, expected a file") from None
-    except PermissionError:
-        raise error(f"{path}: {what} cannot be read (permission denied); fix its permissions") from None
+    except PermissionError:  # access, not content: a usage error (exit 2) like every permission problem
+        raise UsageError(f"{path}: {what} cannot be read (permission denied); fix its permissions") from None
     except UnicodeDecodeError as exc:
         raise error(f"{path}: {what} is not UTF-8 text ({exc.reason} at byte {exc.start}); "
                     "save it as UTF-8") from None

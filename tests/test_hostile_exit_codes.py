@@ -119,7 +119,7 @@ def test_exit_code_policy(world, bad_notes, capsys, command, kind, expected, arg
 # -- the specific findings ---------------------------------------------------------------------
 @pytest.mark.parametrize("target", ["session.json", "sync.json", "calib/X1.json", "anonymized/X1.verify.json"])
 @pytest.mark.parametrize("damage", ["encoding", "folder", "permission"])
-def test_unreadable_json_inside_a_recording_is_a_data_finding_naming_the_file(world, tmp_path, capsys, monkeypatch,
+def test_unreadable_json_inside_a_recording_names_the_file(world, tmp_path, capsys, monkeypatch,
                                                                               target, damage):
     rec = tmp_path / "rec"
     shutil.copytree(world / "rec", rec)
@@ -139,7 +139,11 @@ def test_unreadable_json_inside_a_recording_is_a_data_finding_naming_the_file(wo
 
         monkeypatch.setattr(pathlib.Path, "read_text", denied)
     code, err = _run(capsys, ["pack", rec, tmp_path / "root", "--allow-protocol-errors", "--clip-seconds", "0.5"])
-    if damage == "folder" and target != "session.json":
+    if damage == "permission" and target.endswith("verify.json"):
+        assert code == 1 and "X1.verify.json" in err, err  # the privacy gate refuses an unreadable record
+    elif damage == "permission":
+        assert code == 2 and target.split("/")[-1] in err and "permission denied" in err, err  # access: usage
+    elif damage == "folder" and target != "session.json":
         assert code == 1  # a folder where a file belongs reads as that file missing: a finding too
     else:
         assert code == 1 and target.split("/")[-1] in err, err
@@ -203,3 +207,21 @@ def test_load_dataset_raises_the_projects_error_naming_the_file(world, tmp_path)
     table.write_bytes(b"PAR1 garbage")
     with pytest.raises(DatasetError, match=f"{table.name}: unreadable Parquet"):
         caltennis_data.load_dataset(root, "videos", cache_dir=str(tmp_path / "cache"))
+
+
+def test_a_video_that_may_not_be_read_while_hashing_is_a_usage_error_naming_it(world, tmp_path, capsys, monkeypatch):
+    import builtins
+
+    rec = tmp_path / "rec"
+    shutil.copytree(world / "rec", rec)
+    video = rec / "anonymized" / "X2.mov"
+    real_open = builtins.open
+
+    def denied(file, *a, **k):  # the suite may run as root, where chmod does not deny reading
+        if str(file) == str(video):
+            raise PermissionError(13, "Permission denied", str(file))
+        return real_open(file, *a, **k)
+
+    monkeypatch.setattr(builtins, "open", denied)
+    code, err = _run(capsys, ["pack", rec, tmp_path / "root", "--allow-protocol-errors", "--clip-seconds", "0.5"])
+    assert code == 2 and str(video) in err and "Permission denied" in err, err
