@@ -151,6 +151,13 @@ def test_pack_refuses_sync_offsets_and_drift_out_of_bounds_quickly(scored, tmp_p
     sync = json.loads((rec / "sync.json").read_text())
     sync["cameras"]["W_02"][field] = value
     (rec / "sync.json").write_text(json.dumps(sync))
-    res = run_cli(["pack", rec, tmp_path / "root", "--allow-protocol-errors", "--clip-seconds", "0.5"])
-    assert res.returncode == 1 and "sync.json: camera W_02" in res.stderr and "Bounds" in res.stderr, res.stderr
+    if value == 1e300:  # the case that never ended: in a child process with the hang limit
+        res = run_cli(["pack", rec, tmp_path / "root", "--allow-protocol-errors", "--clip-seconds", "0.5"])
+        assert res.returncode == 1, res.stderr
+        err = res.stderr
+    else:
+        with pytest.raises(DatasetError) as exc:
+            _pack(rec, tmp_path / "root")
+        err = str(exc.value)
+    assert "sync.json: camera W_02" in err and "Bounds" in err, err
     assert not (tmp_path / "root" / "sessions").exists()

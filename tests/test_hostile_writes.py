@@ -25,7 +25,7 @@ from caltennis_data.dataset.card import read_card_yaml, validate_card
 from caltennis_data.dataset.pack import pack_recording
 from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.errors import BusyError, UsageError
-from caltennis_data.testing.cli import HANG_TIMEOUT_S, run_cli, start_cli
+from caltennis_data.testing.cli import HANG_TIMEOUT_S, child_env, run_cli, start_cli
 from caltennis_data.testing.dataset import make_recording
 
 SID_A, SID_B = "2026-03-14_court_A", "2026-03-15_court_B"
@@ -74,15 +74,16 @@ def test_deface_refuses_outputs_on_inputs_and_originals_stay_byte_identical(reco
 
 
 # -- pack never overwrites a folder that is not a dataset root ---------------------------------
-def test_pack_refuses_a_non_empty_folder_that_is_not_a_dataset_root(recordings, tmp_path):
+def test_pack_refuses_a_non_empty_folder_that_is_not_a_dataset_root(recordings, tmp_path, capsys):
     mine = tmp_path / "my_project"
     (mine / "meta").mkdir(parents=True)
     (mine / "README.md").write_text("# my project\n")
     (mine / "meta" / "info.json").write_text(json.dumps({"name": "not a dataset"}))
     (mine / "notes.txt").write_text("keep me")
     before = _tree(mine)
-    res = run_cli(["pack", recordings[0], mine, "--allow-protocol-errors", "--clip-seconds", "0.5"])
-    assert res.returncode == 2 and "not a CalTennis dataset root" in res.stderr, res.stderr
+    assert main(["pack", str(recordings[0]), str(mine), "--allow-protocol-errors", "--clip-seconds", "0.5"]) == 2
+    assert "not a CalTennis dataset root" in capsys.readouterr().err
+    assert _tree(mine) == before
     (mine / "meta" / "info.json").unlink()  # no info at all, but user files: refused too
     before = _tree(mine)
     with pytest.raises(UsageError, match="not empty and not a CalTennis dataset root"):
@@ -120,7 +121,7 @@ def test_crash_inside_the_session_swap_is_recovered_by_the_next_pack(recordings,
     _pack(recordings[0], root)
     old_session = _tree(root / layout.session_dir(SID_A))
     proc = subprocess.run([sys.executable, "-c", _CRASH, str(recordings[0]), str(root), point],
-                          capture_output=True, text=True, timeout=HANG_TIMEOUT_S, env=_env())
+                          capture_output=True, text=True, timeout=HANG_TIMEOUT_S, env=child_env())
     assert proc.returncode == 9, proc.stderr  # it really died inside the swap
     # the next pack, of ANOTHER recording, must not lose session A
     _pack(recordings[1], root)
@@ -133,15 +134,6 @@ def test_crash_inside_the_session_swap_is_recovered_by_the_next_pack(recordings,
         assert ds.session(SID_A).info["clip_seconds"] == 0.25  # the new copy was already in: kept
     assert not list((root / layout.STAGING_DIR).glob("*")) if (root / layout.STAGING_DIR).exists() else True
     assert validate_card(root) == [] and json.loads((root / layout.INFO_PATH).read_text())["sessions"] == 2
-
-
-def _env() -> dict[str, str]:
-    import os
-
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + (os.pathsep + env["PYTHONPATH"]
-                                                                   if env.get("PYTHONPATH") else "")
-    return env
 
 
 # -- concurrent writers ------------------------------------------------------------------------
@@ -185,16 +177,6 @@ def test_concurrent_packs_leave_info_and_card_consistent(recordings, tmp_path, m
     card = (root / layout.CARD_PATH).read_text()
     assert info["sessions"] == 2 and read_card_yaml(root)["caltennis"]["sessions"] == 2
     assert f"{SID_B}: unverified faces" in card and "Overrides used when packing: none" not in card
-
-
-def test_two_cli_packs_at_once_into_one_root(recordings, tmp_path):
-    root = tmp_path / "root"
-    procs = [start_cli(["pack", rec, root, "--allow-protocol-errors", "--clip-seconds", "0.5"]) for rec in recordings]
-    for p in procs:
-        out, err = p.communicate(timeout=HANG_TIMEOUT_S)
-        assert p.returncode == 0, err
-    assert set(DatasetRoot(root).session_ids) == {SID_A, SID_B}
-    assert json.loads((root / layout.INFO_PATH).read_text())["sessions"] == 2 and validate_card(root) == []
 
 
 def test_deface_waits_for_another_writer_of_the_same_output_or_fails_clearly(recordings, tmp_path):

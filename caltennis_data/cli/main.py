@@ -10,9 +10,11 @@ Exit codes (the same for every command):
  0    success
  1    the data has errors or findings (invalid recording, failed calibration, a face outside
       the masks, ...); the command ran to the end and reported them
- 2    usage error: bad arguments, a missing input path, an invalid config file
+ 2    usage error: bad arguments, a missing input path or one that may not be read, an output
+      that would land on an input, an invalid config file; checked before any work starts
  3    the command could not run to completion (an unexpected error, a missing dependency,
-      interrupted); its outputs, if any, are not to be trusted
+      interrupted, another process holding the same output's lock too long); its outputs, if
+      any, are not to be trusted
 ====  =====================================================================================
 """
 
