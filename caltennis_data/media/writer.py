@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._atomic import temporary_sibling
+from caltennis_data._paths import refuse_output_on_inputs
 from caltennis_data.errors import DecodeError, MediaError, ProbeError
 from caltennis_data.media.atoms import inject_metadata
 from caltennis_data.media.timebase import nominal_frame_rate, seconds_to_ticks
@@ -52,10 +54,6 @@ def _container_format(path: Path, container_format: str | None) -> str:
     if suffix in (".mp4", ".m4v"):
         return "mp4"
     raise ValueError(f"cannot infer the container from {path.name!r}: use a .mov or .mp4 name, or pass container_format")
-
-
-def _temp_path(path: Path) -> Path:
-    return path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
 
 
 def _utc_iso(dt: datetime) -> str:
@@ -102,6 +100,7 @@ def write_video(
     bframes: int | None = None,
     bitrate: int | None = None,
     threads: int = 0,
+    inputs: Iterable[Pathlike] = (),
 ) -> Path:
     """Encode RGB frames with exact per-frame presentation times into a .mov/.mp4 file.
 
@@ -130,17 +129,23 @@ def write_video(
         bframes: Number of B-frames (encoder default when ``None``).
         bitrate: Target bit rate in bit/s instead of CRF (used by the decode benchmark).
         threads: Encoder threads (0 = automatic).
+        inputs: Files the frames come from (e.g. a video being re-encoded): the output may not
+            be one of them, lie inside one, or be a video of their recording folder.
 
     Returns:
         The final path.
 
     Raises:
         ValueError: On inconsistent arguments (PTS not increasing, odd sizes, wrong dtype, ...).
+        UsageError: The output would land on one of ``inputs`` (checked before encoding).
         MediaError: When the encoder fails.
     """
     import av
 
     path = Path(path)
+    inputs = list(inputs)
+    if inputs:
+        refuse_output_on_inputs(path, inputs, what="video output")
     fmt = _container_format(path, container_format)
     if codec not in CODECS:
         raise ValueError(f"codec must be one of {sorted(CODECS)}, got {codec!r}")
@@ -163,7 +168,7 @@ def write_video(
     if audio is not None and audio_start_s < 0:
         raise ValueError(f"audio_start_s must be >= 0, got {audio_start_s}")
     encoder, tag = CODECS[codec]
-    tmp = _temp_path(path)
+    tmp = temporary_sibling(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     movie_ts = time_base.denominator
     if audio is not None:
