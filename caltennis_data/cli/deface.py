@@ -6,7 +6,6 @@ import argparse
 import sys
 
 from caltennis_data.cli import _args
-
 from caltennis_data.cli.main import EXIT_FINDINGS, EXIT_OK, print_json
 
 

@@ -523,7 +523,7 @@ def _swap_in(stage: Path, final: Path, aside: Path) -> bool:
         os.replace(final, aside)
     os.replace(stage, final)
     if replaced:
-        shutil.rmtree(aside)
+        shutil.rmtree(aside, ignore_errors=True)  # what is left is removed by the next recover_root
     return replaced
 
 
