@@ -32,6 +32,8 @@ def world(tmp_path_factory):
         warnings.simplefilter("ignore")
         pack_recording(rec, t / "root", allow_protocol_errors=True, clip_seconds=0.5)
     (t / "fake.mov").write_text("not a video")
+    (t / "fake_rec").mkdir()
+    (t / "fake_rec" / "X1.mov").write_text("not a video")
     (t / "a_file").write_text("x")
     (t / "preds").mkdir()
     (t / "preds" / "X1.npz").write_bytes(b"not an npz archive")
@@ -73,7 +75,8 @@ CASES: dict[str, tuple[list | None, list, list | None]] = {
     "intrinsics": (["intrinsics", NOPE + ".mov", "--board", "9x6", "--square", "0.02"],
                    ["intrinsics", "{t}/fake.mov", "--board", "9x6", "--square", "-1"],
                    ["intrinsics", "{t}/fake.mov", "--board", "9x6", "--square", "0.02"]),
-    "calibrate": (["calibrate", NOPE], ["calibrate", "{t}/rec", "--frames", "x"], None),
+    "calibrate": (["calibrate", NOPE], ["calibrate", "{t}/rec", "--frames", "x"],
+                  ["calibrate", "{t}/fake_rec", "--no-pictures"]),
     "sync": (["sync", NOPE], ["sync", "{t}/rec", "--range-ms", "5", "-5"], ["sync", "{t}/bad_notes"]),
     "deface": (["deface", NOPE + ".mov", "{t}/o.mov"], ["deface", "{t}/rec", "{t}/anon", "--workers", "0"],
                ["deface", "{t}/fake.mov", "{t}/anon/o.mov"]),
@@ -165,11 +168,14 @@ def test_clip_seconds_zero_is_refused_before_anything_is_copied(world, tmp_path,
     ["synth-predictions", "{t}/rec", "--out", "{t}/a_file"],
     ["pack", "{t}/rec", "{t}/a_file"],
     ["check", "{t}/rec", "--output", "{t}/rec"],
+    ["deface", "{t}/rec", "{t}/a_file"],
+    ["deface", "{t}/rec/X1.mov", "{t}/a_file/X1.mov"],
+    ["sync", "{t}/rec", "--out", "{t}/a_file/sync.json"],
 ])
 def test_out_pointing_at_the_wrong_kind_of_path_is_a_usage_error(world, capsys, args):
     before = (world / "a_file").read_text()
     code, err = _run(capsys, [a.format(t=world) for a in args])
-    assert code == 2 and ("existing file" in err or "existing folder" in err), err
+    assert code == 2 and ("existing file" in err or "existing folder" in err or "is a file" in err), err
     assert (world / "a_file").read_text() == before
 
 

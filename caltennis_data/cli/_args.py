@@ -15,7 +15,8 @@ from caltennis_data.bounds import check_clip_seconds, check_fps
 from caltennis_data.errors import UsageError
 
 __all__ = ["fps", "clip_seconds", "seconds", "non_negative_int", "positive_int", "int_in", "float_in",
-           "existing_dir", "existing_file", "existing_path", "output_dir", "output_file", "check_distinct"]
+           "existing_dir", "existing_file", "existing_path", "output_dir", "output_file", "check_output_dir",
+           "check_output_file", "check_distinct"]
 
 
 def _typed(convert: Callable[[str], object], name: str) -> Callable[[str], object]:
@@ -86,7 +87,7 @@ existing_file = _path("file", Path.is_file)
 existing_path = _path("file or folder", lambda p: True)
 
 
-def _output(kind: str, bad: Callable[[Path], bool]) -> Callable[[str], object]:
+def _output(kind: str, bad: Callable[[Path], bool]) -> Callable[[str], str]:
     def convert(text: str) -> str:
         p = Path(text)
         if bad(p):
@@ -99,13 +100,17 @@ def _output(kind: str, bad: Callable[[Path], bool]) -> Callable[[str], object]:
                 break
         return text
 
-    return _typed(convert, f"output {kind}")
+    return convert
 
 
+#: Raise UsageError unless the path can be written as a folder (absent or a folder, under folders)
+#: or as a file (absent or a file, under folders); for outputs whose kind depends on other arguments.
+check_output_dir = _output("folder", lambda p: p.exists() and not p.is_dir())
+check_output_file = _output("file", lambda p: p.is_dir())
 #: A folder to write (absent or an existing folder, never an existing file).
-output_dir = _output("folder", lambda p: p.exists() and not p.is_dir())
+output_dir = _typed(check_output_dir, "output folder")
 #: A file to write (absent or an existing file, never a folder).
-output_file = _output("file", lambda p: p.is_dir())
+output_file = _typed(check_output_file, "output file")
 
 
 def check_distinct(paths: list[str], option: str) -> None:

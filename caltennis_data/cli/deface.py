@@ -78,6 +78,7 @@ def _run(args: argparse.Namespace) -> int:
     kw = dict(threshold=threshold, mode=args.mode, detector=det, masks=masks, crf=args.crf or ENCODE_CRF)
     if src.is_file() and dst.is_dir():
         dst = dst / src.name
+    (_args.check_output_dir if src.is_dir() else _args.check_output_file)(str(dst))
     folder = dst if src.is_dir() else dst.parent
     # one writer per output folder: a second run waits, so a video and its mask log come from one run
     with exclusive_lock(lock_path_for(folder), f"deface output {folder}"):

@@ -104,7 +104,7 @@ def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argpa
     except KeyboardInterrupt:
         print(f"caltennis {args.command}: interrupted; partial outputs were not kept", file=sys.stderr)
         return EXIT_FAILED
-    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+    except (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         # a path that is missing, of the wrong kind or not accessible: the input, not the program
         logging.getLogger("caltennis_data").debug("file error", exc_info=True)
         print(f"caltennis {args.command}: usage error: {exc.filename or ''}: {exc.strerror or exc}; "
