@@ -231,3 +231,22 @@ def test_a_video_that_may_not_be_read_while_hashing_is_a_usage_error_naming_it(w
     monkeypatch.setattr(builtins, "open", denied)
     code, err = _run(capsys, ["pack", rec, tmp_path / "root", "--allow-protocol-errors", "--clip-seconds", "0.5"])
     assert code == 2 and str(video) in err and "Permission denied" in err, err
+
+
+def test_a_non_utf8_model_json_is_a_finding_naming_it(world, tmp_path, capsys):
+    preds = tmp_path / "preds"
+    preds.mkdir()
+    (preds / "model.json").write_bytes(b"\xff\xfe{}")
+    code, err = _run(capsys, ["evaluate", world / "root", "--predictions", preds, "--out", tmp_path / "out"])
+    assert code == 1 and str(preds / "model.json") in err and "not UTF-8" in err, err
+
+
+def test_pack_refuses_a_root_whose_card_is_a_folder_before_swapping_anything(world, tmp_path, capsys):
+    root = tmp_path / "root"
+    shutil.copytree(world / "root", root)
+    (root / "README.md").unlink()
+    (root / "README.md").mkdir()
+    sessions = sorted(p.name for p in (root / "sessions").iterdir())
+    code, err = _run(capsys, ["pack", world / "rec", root, "--allow-protocol-errors", "--clip-seconds", "0.5"])
+    assert code == 2 and "README.md is a folder" in err, err
+    assert sorted(p.name for p in (root / "sessions").iterdir()) == sessions and not (root / ".staging").exists()

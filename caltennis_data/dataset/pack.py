@@ -494,6 +494,10 @@ def check_root(root: Pathlike) -> None:
         return
     if not root.is_dir():
         raise UsageError(f"dataset root {root} is a file; give a folder (new, empty or a dataset root)")
+    for own in (layout.CARD_PATH, layout.INFO_PATH):
+        if (root / own).exists() and not (root / own).is_file():
+            raise UsageError(f"{root / own} is a folder where a dataset root has its {own} file; {root} is not a "
+                             "dataset root pack can write to")
     if (root / layout.INFO_PATH).exists():
         try:
             layout.read_info(root)

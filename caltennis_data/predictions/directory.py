@@ -13,10 +13,10 @@ every file must carry that model name.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
+from caltennis_data._json import read_json_object
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.format import PREDICTION_SUFFIXES, Predictions, load_predictions
 from caltennis_data.units import Pathlike
@@ -31,13 +31,7 @@ def read_model_json(folder: Pathlike) -> dict[str, Any]:
     path = Path(folder) / MODEL_JSON
     if not path.is_file():
         return {}
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise PredictionError(f"{path}: not valid JSON ({exc})") from exc
-    if not isinstance(data, dict):
-        raise PredictionError(f"{path}: must be a JSON object like {{\"model\": \"WHAM\"}}")
-    return data
+    return read_json_object(path, "model.json (a JSON object like {\"model\": \"WHAM\"})", error=PredictionError)
 
 
 def load_prediction_dir(folder: Pathlike, *, nonfinite: str = "mask") -> dict[tuple[str, str], Predictions]:
