@@ -161,3 +161,17 @@ def test_pack_refuses_sync_offsets_and_drift_out_of_bounds_quickly(scored, tmp_p
         err = str(exc.value)
     assert "sync.json: camera W_02" in err and "Bounds" in err, err
     assert not (tmp_path / "root" / "sessions").exists()
+
+
+@pytest.mark.parametrize("args,flag", [
+    (["sync", "{t}/rec", "--range-ms", "-86400000", "86400000"], "--range-ms"),  # did not end within 60 s
+    (["synth", "{t}/s", "--size", "100000x100000"], "--size"),  # a 30 GB frame
+    (["stats", "{t}/root", "--k", "0"], "--k"),
+    (["synth", "{t}/s", "--fps", "0"], "--fps"),
+    (["synth", "{t}/s", "--drift-ppm", "1e9"], "--drift-ppm"),
+])
+def test_flags_out_of_bounds_are_refused_when_parsed(scored, capsys, args, flag):
+    t, truth, _ = scored
+    code = main([a.format(t=t) for a in args])
+    assert code == 2 and f"argument {flag}" in capsys.readouterr().err
+    assert not (t / "s").exists()

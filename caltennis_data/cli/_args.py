@@ -14,7 +14,7 @@ from typing import Callable
 from caltennis_data.bounds import check_clip_seconds, check_fps
 from caltennis_data.errors import UsageError
 
-__all__ = ["fps", "clip_seconds", "seconds", "non_negative_int", "positive_int", "int_in", "float_in",
+__all__ = ["fps", "clip_seconds", "seconds", "frame_size", "non_negative_int", "positive_int", "int_in", "float_in",
            "existing_dir", "existing_file", "existing_path", "output_dir", "output_file", "check_output_dir",
            "check_output_file", "check_distinct"]
 
@@ -67,6 +67,24 @@ clip_seconds = _typed(lambda t: check_clip_seconds(float(t), "the clip length"),
 seconds = float_in(0.0, 86400.0, unit=" s")
 non_negative_int = int_in(0)
 positive_int = int_in(1)
+
+
+#: Largest side of a frame size given on the command line (8K), pixels.
+FRAME_SIDE_MAX = 7680
+
+
+def _frame_size(text: str) -> tuple[int, int]:
+    parts = str(text).lower().split("x")
+    if len(parts) != 2:
+        raise UsageError(f"size must look like 1920x1080, got {text!r}")
+    w, h = int(parts[0]), int(parts[1])
+    if not (16 <= w <= FRAME_SIDE_MAX and 16 <= h <= FRAME_SIDE_MAX):
+        raise UsageError(f"size must be WIDTHxHEIGHT with each side within [16, {FRAME_SIDE_MAX}], got {text!r}")
+    return w, h
+
+
+#: A frame size ``WIDTHxHEIGHT`` in pixels, each side within [16, 7680].
+frame_size = _typed(_frame_size, "size")
 
 
 def _path(kind: str, test: Callable[[Path], bool]) -> Callable[[str], object]:

@@ -2,17 +2,7 @@
 
 from __future__ import annotations
 
-import argparse
-
 from caltennis_data.cli import _args
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-        return w, h
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must look like 1920x1080, got {text!r}") from None
 
 
 def add_parser(sub) -> None:
@@ -23,7 +13,7 @@ def add_parser(sub) -> None:
     p.add_argument("--cameras", type=int, choices=(2, 4, 6), default=4)
     p.add_argument("--seconds", type=_args.seconds, default=10.0, help="session length (the protocol asks for >= 10 s)")
     p.add_argument("--players", type=int, choices=(1, 2, 3, 4), default=2)
-    p.add_argument("--size", type=_size, default=(1920, 1080), help="video size WxH (default 1920x1080)")
+    p.add_argument("--size", type=_args.frame_size, default=(1920, 1080), help="video size WxH (default 1920x1080)")
     p.add_argument("--seed", type=_args.non_negative_int, default=0)
     p.add_argument("--json", action="store_true", help="print the step report as JSON at the end")
     p.set_defaults(handler=_run)

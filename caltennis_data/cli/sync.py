@@ -24,8 +24,8 @@ def add_parser(subparsers) -> None:
                    help="prediction folder(s) for --source poses/consensus")
     p.add_argument("--out", default=None, type=_args.output_file, help="output file (default RECORDING/sync.json)")
     p.add_argument("--reference", default=None, help="reference camera (offset 0)")
-    p.add_argument("--range-ms", type=_args.float_in(-86400e3, 86400e3, low_open=False, unit=" ms"), nargs=2, default=(-1000.0, 1000.0), metavar=("LOW", "HIGH"),
-                   help="candidate offset range in ms (default -1000 1000)")
+    p.add_argument("--range-ms", type=_args.float_in(-60e3, 60e3, low_open=False, unit=" ms"), nargs=2, default=(-1000.0, 1000.0), metavar=("LOW", "HIGH"),
+                   help="candidate offset range in ms around the creation-date prior, within +-60000 (default -1000 1000)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the objective curves")
     p.add_argument("--json", action="store_true", help="print the sync record as JSON")
     p.set_defaults(handler=_run)

@@ -7,14 +7,6 @@ import argparse
 from caltennis_data.cli import _args
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = text.lower().split("x")
-        return int(w), int(h)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must look like 1920x1080, got {text!r}") from None
-
-
 def add_parser(subparsers) -> None:
     """Register ``caltennis synth`` and ``caltennis synth-predictions``."""
     p = subparsers.add_parser(
@@ -29,7 +21,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seconds", type=_args.seconds, default=10.0, help="length of each video (default 10)")
     p.add_argument("--players", type=int, choices=(1, 2, 3, 4), default=2, help="players (default 2)")
     p.add_argument("--surface", choices=("hard", "clay", "grass"), default="hard")
-    p.add_argument("--size", type=_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
+    p.add_argument("--size", type=_args.frame_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
     p.add_argument("--fps", type=_args.fps, default=60.0, help="nominal frame rate (default 60)")
     p.add_argument("--codec", choices=("h264", "hevc"), default="h264")
     p.add_argument("--vfr", action="store_true", help="variable frame rate with dropped frames")
