@@ -3,7 +3,7 @@
 Import direction (a module imports only from layers to its left, never the reverse, so no
 function-local imports are needed to dodge cycles):
 
-    errors, units, _optional
+    errors, units, bounds, _optional
       <- geometry, media              (court/camera model; probing, decoding, writing video)
       <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)
       <- synth                        (synthetic sessions, truth, synthetic model outputs)
@@ -53,6 +53,7 @@ _ERRORS = ("CaltennisError", "UsageError", "FormatError", "PredictionError", "Da
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.
 _EXPORTS: dict[str, tuple[str, ...]] = {
+    "caltennis_data.bounds": ("FPS_MAX_HZ", "CLIP_SECONDS_MAX", "GRID_FRAMES_MAX", "OFFSET_MAX_S", "DRIFT_MAX_PPM"),
     "caltennis_data.geometry": ("COURT", "ITF", "STANDARD_KEYPOINTS", "Camera", "CourtLine", "CourtModel",
                                 "IntrinsicsPrior", "focal_px_from_35mm", "intrinsics_prior", "load_camera",
                                 "save_camera"),
