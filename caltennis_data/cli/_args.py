@@ -1,7 +1,9 @@
 """Argument types of the ``caltennis`` commands: every flag is checked when it is parsed.
 
-Each function is an ``argparse`` ``type=``: a bad value is a usage error (exit 2) reported by
-the parser before the command does any work. Missing input paths are usage errors too.
+Each name is an ``argparse`` ``type=``: a bad value is a usage error (exit 2) reported by the
+parser before the command does any work. Missing input paths are usage errors too. The
+``check_*`` functions raise :class:`UsageError` themselves, for outputs whose kind depends on
+other arguments (``caltennis deface``) and for checks across arguments.
 """
 
 from __future__ import annotations
@@ -52,8 +54,8 @@ def int_in(low: int, high: int | None = None) -> Callable[[str], object]:
     def convert(text: str) -> int:
         x = int(text)
         if x < low or (high is not None and x > high):
-            raise UsageError(f"must be an integer {'within [%d, %d]' % (low, high) if high is not None else f'>= {low}'}, "
-                             f"got {text!r}")
+            bound = f"within [{low}, {high}]" if high is not None else f">= {low}"
+            raise UsageError(f"must be an integer {bound}, got {text!r}")
         return x
 
     return _typed(convert, "integer")
