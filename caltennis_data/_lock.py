@@ -22,7 +22,7 @@ from typing import Iterator
 from caltennis_data.errors import BusyError
 from caltennis_data.units import Pathlike
 
-__all__ = ["exclusive_lock", "lock_path_for", "LOCK_TIMEOUT_S"]
+__all__ = ["exclusive_lock", "output_lock", "lock_path_for", "LOCK_TIMEOUT_S"]
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +78,12 @@ def exclusive_lock(lock_file: Pathlike, what: str, *, timeout_s: float | None = 
         yield path
     finally:
         os.close(fd)  # releases the flock
+
+
+def output_lock(target: Pathlike, what: str):
+    """:func:`exclusive_lock` on ``target``'s lock file (:func:`lock_path_for`, on its real path):
+    one writer of an output file or folder at a time."""
+    return exclusive_lock(lock_path_for(Path(target).resolve()), f"{what} {target}")
 
 
 def _holder(path: Path) -> str:

@@ -243,3 +243,14 @@ def test_write_video_refuses_to_encode_over_the_video_it_reads(recordings, tmp_p
         write_video(rec / "X3.mov", frames, [0.0, 0.1, 0.2], inputs=[rec / "anonymized" / "X1.mov"])
     assert _tree(rec) == before
     assert write_video(tmp_path / "ok.mov", frames, [0.0, 0.1, 0.2], inputs=[rec / "X1.mov"]).is_file()
+
+
+def test_evaluate_to_an_output_another_run_is_writing_fails_clearly(tmp_path):
+    from caltennis_data._lock import output_lock
+
+    out = tmp_path / "out"
+    with output_lock(out, "test holder"):
+        res = run_cli(["evaluate", tmp_path, "--predictions", tmp_path, "--out", out],
+                      env={"CALTENNIS_LOCK_TIMEOUT_S": "0.5"})
+    assert res.returncode == 3 and "evaluate output" in res.stderr and "locked" in res.stderr, res.stderr
+    assert not out.exists()

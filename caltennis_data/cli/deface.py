@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from caltennis_data._lock import output_lock
 from caltennis_data.cli import _args
 from caltennis_data.cli.main import EXIT_FINDINGS, EXIT_OK, print_json
 
@@ -64,7 +65,6 @@ def _run(args: argparse.Namespace) -> int:
                       f"min {c['psnr_outside_masks_min_db']} dB; record {r.record_path}")
         return EXIT_OK if all(r.passed for r in results) else EXIT_FINDINGS
 
-    from caltennis_data._lock import exclusive_lock, lock_path_for
     from caltennis_data.privacy.detect import DetectorSettings
     from caltennis_data.privacy.video import ENCODE_CRF, deface_recording, deface_video
 
@@ -81,7 +81,7 @@ def _run(args: argparse.Namespace) -> int:
     (_args.check_output_dir if src.is_dir() else _args.check_output_file)(str(dst))
     folder = dst if src.is_dir() else dst.parent
     # one writer per output folder: a second run waits, so a video and its mask log come from one run
-    with exclusive_lock(lock_path_for(folder), f"deface output {folder}"):
+    with output_lock(folder, "deface output"):
         if src.is_dir():
             results = deface_recording(src, dst, workers=args.workers, **kw)
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from caltennis_data._lock import output_lock
 from caltennis_data.cli import _args
 
 ADAPTER_FORMATS = ("caltennis", "wham", "gvhmr", "tram", "prompthmr", "genmo")
@@ -44,12 +45,13 @@ def _run(args) -> int:
     _args.check_distinct(args.predictions, "--predictions")
     if args.sync_source != "dataset" and not Path(args.sync_source).is_file():
         raise UsageError(f"--sync-source {args.sync_source}: no such file (give 'dataset' or a sync.json)")
-    pred_sets = [convert_folder(d, args.model_format, body_model=args.body_model) for d in args.predictions]
-    override = None
-    if args.sync_source != "dataset":
-        override = offsets_override_from_sync(args.sync_source)
-    result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override)
-    paths = write_report(result, args.out, plots=not args.no_plots)
+    with output_lock(args.out, "evaluate output"):  # a concurrent run to the same OUT waits: no mixed reports
+        pred_sets = [convert_folder(d, args.model_format, body_model=args.body_model) for d in args.predictions]
+        override = None
+        if args.sync_source != "dataset":
+            override = offsets_override_from_sync(args.sync_source)
+        result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override)
+        paths = write_report(result, args.out, plots=not args.no_plots)
     if args.json:
         print_json(result.summary())
     else:

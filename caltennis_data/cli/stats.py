@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from caltennis_data._lock import output_lock
 from caltennis_data.cli import _args
 
 
@@ -33,9 +34,10 @@ def _run_stats(args) -> int:
     from caltennis_data.cli.main import print_json
     from caltennis_data.stats import dataset_stats, save_dataset_stats
 
-    stats = dataset_stats(args.dataset_root, predictions=args.poses, k=args.k)
     out = Path(args.out) if args.out else Path(args.dataset_root).resolve().parent / "stats"
-    paths = save_dataset_stats(stats, out)
+    with output_lock(out, "stats output"):
+        stats = dataset_stats(args.dataset_root, predictions=args.poses, k=args.k)
+        paths = save_dataset_stats(stats, out)
     if args.json:
         print_json(stats.to_dict())
     else:
@@ -51,7 +53,8 @@ def _run_analyze(args) -> int:
     from caltennis_data.stats import analyze_evaluations
 
     out = Path(args.out) if args.out else Path(args.eval_dirs[0]) / "analysis"
-    res = analyze_evaluations([Path(d) for d in args.eval_dirs], out_dir=out, dataset=args.dataset)
+    with output_lock(out, "analysis output"):
+        res = analyze_evaluations([Path(d) for d in args.eval_dirs], out_dir=out, dataset=args.dataset)
     if args.json:
         print_json(res.to_dict())
     else:
