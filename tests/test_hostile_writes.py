@@ -132,7 +132,7 @@ def test_crash_inside_the_session_swap_is_recovered_by_the_next_pack(recordings,
         assert got == old_session  # the aside copy was put back, byte for byte
     else:
         assert ds.session(SID_A).info["clip_seconds"] == 0.25  # the new copy was already in: kept
-    assert not list((root / layout.STAGING_DIR).glob("*")) if (root / layout.STAGING_DIR).exists() else True
+    assert not list(root.glob(f"{layout.STAGING_DIR}/*"))  # no aside copy or half-built session left
     assert validate_card(root) == [] and json.loads((root / layout.INFO_PATH).read_text())["sessions"] == 2
 
 
