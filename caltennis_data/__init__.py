@@ -4,6 +4,7 @@ Import direction (the bottom layer first; a module imports only from the rows ab
 never the reverse, so no function-local imports are needed to dodge cycles):
 
     errors, units, _version           (exceptions; unit aliases; the version)
+      <- bounds                       (bounds on numbers read from files and flags)
       <- clock, _optional, _atomic, _json   (the session clock; optional imports, safe writes, JSON)
       <- geometry                     (court and camera model)
       <- media                        (probing, decoding, writing video)
@@ -36,6 +37,7 @@ from typing import Any
 
 from caltennis_data._version import __version__
 from caltennis_data.errors import (
+    BusyError,
     CalibrationError,
     CaltennisError,
     DatasetError,
@@ -54,12 +56,13 @@ from caltennis_data.errors import (
 
 _ERRORS = ("CaltennisError", "UsageError", "FormatError", "PredictionError", "DatasetError", "MediaError",
            "ProbeError", "DecodeError", "FrameTimestampError", "CalibrationError", "SyncError", "PrivacyError",
-           "ProtocolError", "MissingDependencyError")
+           "ProtocolError", "MissingDependencyError", "BusyError")
 
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.clock": ("SessionClock",),
+    "caltennis_data.bounds": ("FPS_MAX_HZ", "CLIP_SECONDS_MAX", "GRID_FRAMES_MAX", "OFFSET_MAX_S", "DRIFT_MAX_PPM"),
     "caltennis_data.geometry": ("COURT", "ITF", "STANDARD_KEYPOINTS", "Camera", "CourtLine", "CourtModel",
                                 "IntrinsicsPrior", "focal_px_from_35mm", "intrinsics_prior", "load_camera",
                                 "save_camera"),

@@ -29,12 +29,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from caltennis_data.bounds import DRIFT_MAX_PPM, OFFSET_MAX_S
+
 __all__ = ["SessionClock", "MAX_ABS_OFFSET_S", "MAX_ABS_DRIFT_PPM", "clock_problem"]
 
 #: Largest accepted ``|offset_s|``, seconds (one day).
-MAX_ABS_OFFSET_S = 86_400.0
+MAX_ABS_OFFSET_S = OFFSET_MAX_S
 #: Largest accepted ``|drift_ppm|``, parts per million.
-MAX_ABS_DRIFT_PPM = 1_000.0
+MAX_ABS_DRIFT_PPM = DRIFT_MAX_PPM
 
 
 def clock_problem(offset_s: float, drift_ppm: float, *, allow_unsynchronized: bool = True) -> str | None:

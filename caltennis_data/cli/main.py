@@ -10,9 +10,11 @@ Exit codes (the same for every command):
  0    success
  1    the data has errors or findings (invalid recording, failed calibration, a face outside
       the masks, ...); the command ran to the end and reported them
- 2    usage error: bad arguments, a missing input path, an invalid config file
+ 2    usage error: bad arguments, a missing input path or one that may not be read, an output
+      that would land on an input, an invalid config file; checked before any work starts
  3    the command could not run to completion (an unexpected error, a missing dependency,
-      interrupted); its outputs, if any, are not to be trusted
+      interrupted, another process holding the same output's lock too long); its outputs, if
+      any, are not to be trusted
 ====  =====================================================================================
 """
 
@@ -102,6 +104,17 @@ def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argpa
     except KeyboardInterrupt:
         print(f"caltennis {args.command}: interrupted; partial outputs were not kept", file=sys.stderr)
         return EXIT_FAILED
+    except (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        # a path that is missing, of the wrong kind or not accessible: the input, not the program
+        logging.getLogger("caltennis_data").debug("file error", exc_info=True)
+        print(f"caltennis {args.command}: usage error: {exc.filename or ''}: {exc.strerror or exc}; "
+              "check the path and its permissions", file=sys.stderr)
+        return EXIT_USAGE
+    except UnicodeDecodeError as exc:
+        logging.getLogger("caltennis_data").debug("encoding error", exc_info=True)
+        print(f"caltennis {args.command}: error: an input file is not UTF-8 text ({exc.reason} at byte "
+              f"{exc.start}); re-run with -vv to see which", file=sys.stderr)
+        return EXIT_FINDINGS
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         logging.getLogger("caltennis_data").debug("unexpected error", exc_info=True)
         print(f"caltennis {args.command}: could not run: {type(exc).__name__}: {exc} "
@@ -114,7 +127,10 @@ def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argpa
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``caltennis`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)  # every argument is checked here, before any work (cli._args)
+    except SystemExit as exc:  # usage error (2), or --help/--version (0): returned, not raised
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "command", None):

@@ -88,7 +88,7 @@ def _read_record(rec: Path, video: Path) -> tuple[str, dict | None]:
         return (f"no verification record {rec.name}: run `caltennis deface --verify ORIGINAL {video}` first"), None
     try:
         data = json.loads(rec.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: invalid JSON or not UTF-8
         return f"verification record {rec} is unreadable ({exc}); re-run the verification", None
     if not isinstance(data, dict):
         return f"verification record {rec} is not a JSON object; re-run the verification", None
