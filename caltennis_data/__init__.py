@@ -5,7 +5,7 @@ never the reverse, so no function-local imports are needed to dodge cycles):
 
     errors, units, _version           (exceptions; unit aliases; the version)
       <- bounds                       (bounds on numbers read from files and flags)
-      <- clock, _optional, _atomic, _json   (the session clock; optional imports, safe writes, JSON)
+      <- clock, _optional, _atomic, _json, _lock, _paths, _workers   (clock; helpers: imports, writes, locks, pools)
       <- geometry                     (court and camera model)
       <- media                        (probing, decoding, writing video)
       <- protocol, predictions        (capture protocol and layouts; prediction format, pose tracks)

@@ -27,7 +27,7 @@ import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from caltennis_data.errors import PrivacyError
+from caltennis_data.errors import PrivacyError, UsageError
 from caltennis_data.privacy.masks import mask_log_path
 from caltennis_data.privacy.proof import record_problems
 from caltennis_data.privacy.verify import sha256_file, verify_record_path
@@ -98,6 +98,8 @@ def _read_record(rec: Path, video: Path) -> tuple[str, dict | None]:
 def _sha256(path: Path, what: str) -> str:
     try:
         return sha256_file(path)
+    except PermissionError as exc:  # access, not content: a usage error (exit 2), as everywhere
+        raise UsageError(f"cannot read {what} {path} to hash it ({exc.strerror or "Permission denied"}); fix its permissions") from exc
     except OSError as exc:
         raise PrivacyError(f"cannot read {what} {path} to hash it ({exc.strerror or exc}); fix its permissions "
                            "or path") from exc

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from caltennis_data._atomic import write_text_atomic
-from caltennis_data._json import jsonable
+from caltennis_data._json import jsonable, read_json_object
 from caltennis_data.clock import SessionClock, clock_problem
 from caltennis_data.errors import FormatError, SyncError
 from caltennis_data.units import Pathlike
@@ -77,7 +77,7 @@ class CameraSync:
             raise ValueError(f"confidence must be in [0, 1], got {self.confidence}")
         problem = clock_problem(self.offset_s, self.drift_ppm)
         if problem is not None:
-            raise ValueError(problem)
+            raise ValueError(f"{problem} (docs/formats.md, Bounds); re-run `caltennis sync`")
 
     @property
     def clock(self) -> SessionClock:
@@ -236,12 +236,7 @@ def load_sync(path: Pathlike) -> SyncResult:
         p = p / "sync.json"
     if not p.is_file():
         raise FormatError(f"{p}: no such sync file; run `caltennis sync RECORDING` first")
-    try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise FormatError(f"{p}: not valid JSON ({exc})") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FormatError(f"{p}: cannot be read as UTF-8 text ({exc}); check the file and its permissions") from exc
+    d = read_json_object(p, "sync file", error=FormatError, hint="re-run `caltennis sync`")
     return SyncResult.from_dict(d, source=str(p))
 
 
