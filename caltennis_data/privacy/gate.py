@@ -99,7 +99,8 @@ def _sha256(path: Path, what: str) -> str:
     try:
         return sha256_file(path)
     except PermissionError as exc:  # access, not content: a usage error (exit 2), as everywhere
-        raise UsageError(f"cannot read {what} {path} to hash it ({exc.strerror or "Permission denied"}); fix its permissions") from exc
+        reason = exc.strerror or "Permission denied"
+        raise UsageError(f"cannot read {what} {path} to hash it ({reason}); fix its permissions") from exc
     except OSError as exc:
         raise PrivacyError(f"cannot read {what} {path} to hash it ({exc.strerror or exc}); fix its permissions "
                            "or path") from exc
