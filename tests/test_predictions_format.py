@@ -42,7 +42,7 @@ def test_roundtrip_all_fields(tmp_path, suffix):
 
 
 def test_joint_sets():
-    assert {k: v.n_joints for k, v in JOINT_SETS.items()} == {"smpl24": 24, "smplx22": 22, "smplx55": 55}
+    assert {k: v.n_joints for k, v in JOINT_SETS.items()} == {"smpl24": 24, "smplx22": 22, "smplx55": 55, "body22": 22}
     for js in JOINT_SETS.values():
         assert all(p < i for i, p in enumerate(js.parents) if p >= 0)  # parents come first
         w = com_weights(js)

@@ -19,7 +19,7 @@ from caltennis_data.errors import PredictionError
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.format import Predictions
 from caltennis_data.predictions.interpolate import PoseTrack
-from caltennis_data.predictions.lift import lift_points
+from caltennis_data.predictions.lift import lift_predictions
 
 __all__ = ["ViewTracks", "prepare_view", "frame_rate_from_pts", "session_grid"]
 
@@ -91,7 +91,7 @@ def _identity_jumps(times: np.ndarray, pelvis_cam: np.ndarray, max_speed: float)
 
 def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_ppm: float = 0.0,
                  video_pts_s: np.ndarray | None = None, gap_frames: float = 2.5,
-                 max_lateral_speed_mps: float = MAX_LATERAL_SPEED_MPS) -> ViewTracks:
+                 max_lateral_speed_mps: float = MAX_LATERAL_SPEED_MPS, lift: str = "reexpress") -> ViewTracks:
     """Lift one camera's predictions to the court frame and session time.
 
     Args:
@@ -105,6 +105,9 @@ def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_pp
             dropped frame; longer gaps stay missing).
         max_lateral_speed_mps: Split a track where its pelvis jumps across the viewing ray
             faster than this (an id switch inside the track; :data:`MAX_LATERAL_SPEED_MPS`).
+        lift: ``"reexpress"`` (default): the prediction is first re-expressed from the model's
+            assumed intrinsics to the calibrated camera's (:mod:`caltennis_data.predictions.lift`);
+            ``"literal"``: the calibration is applied to the camera-frame output as it is.
 
     Raises:
         PredictionError: frame indices beyond the video, or no PTS available.
@@ -127,14 +130,14 @@ def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_pp
     fps = frame_rate_from_pts(ref) if np.unique(ref).size >= 2 else float("nan")
     span = (float(to_session(ref.min())), float(to_session(ref.max())))
     max_gap = gap_frames / fps if np.isfinite(fps) else 1.0
-    joints = lift_points(pred.joints_cam, camera)
-    verts = None if pred.vertices is None else lift_points(pred.vertices, camera)
+    lifted = lift_predictions(pred, camera, lift)
+    joints, verts, joints_cam = lifted["joints"], lifted["vertices"], lifted["joints_cam"]
     tracks, vtracks, betas = {}, ({} if verts is not None else None), ({} if pred.betas is not None else None)
     n_jumps = 0
     for tid in pred.track_ids:
         rows = np.flatnonzero(pred.track_id == tid)
         rows = rows[np.argsort(times[rows], kind="stable")]
-        seg = _identity_jumps(times[rows], np.asarray(pred.joints_cam[rows, 0], float), max_lateral_speed_mps)
+        seg = _identity_jumps(times[rows], np.asarray(joints_cam[rows, 0], float), max_lateral_speed_mps)
         n_jumps += int(seg[-1]) if len(seg) else 0
         conf = None if pred.joint_conf is None else pred.joint_conf[rows]
         tracks[int(tid)] = PoseTrack(times[rows], joints[rows], conf, segments=seg)
@@ -145,7 +148,8 @@ def prepare_view(pred: Predictions, camera: Camera, offset_s: float, *, drift_pp
             betas[int(tid)] = (times[rows][o], np.asarray(pred.betas[rows][o], float))
     return ViewTracks(pred.camera_id, camera, tracks, vtracks, betas, span, fps, max_gap,
                       n_rows=len(pred), n_masked_nonfinite=int(pred.info.get("n_masked_nonfinite", 0)),
-                      info={"identity_jumps_split": n_jumps})
+                      info={"identity_jumps_split": n_jumps, "lift": lift,
+                            "model_intrinsics": pred.model_intrinsics})
 
 
 def session_grid(views: list[ViewTracks], fps: float) -> np.ndarray:

@@ -69,7 +69,8 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                      params: MetricParams = MetricParams(), consensus: ConsensusParams = ConsensusParams(),
                      association: AssociationParams = AssociationParams(),
                      pairs: Sequence[tuple[str, str]] | None = None,
-                     chunk_frames: int = 20000, workers: int = 2) -> EvaluationResult:
+                     chunk_frames: int = 20000, workers: int = 2, lift: str = "reexpress",
+                     joints: str = "body22") -> EvaluationResult:
     """Score one model on one session from explicit inputs.
 
     Args:
@@ -84,6 +85,11 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         params, consensus, association: Documented parameters (defaults in each class).
         pairs: Camera pairs to score; default every pair of cameras with predictions.
         chunk_frames, workers: Streaming chunk size and threads.
+        lift: ``"reexpress"`` (each prediction re-expressed from the model's assumed intrinsics to
+            the calibrated camera's first; default) or ``"literal"`` (the paper's lift as is).
+        joints: ``"body22"`` (default): every model scored on the 22 body joints SMPL and SMPL-X
+            share, so tables compare like with like; ``"native"``: the files' own joint set
+            (reduced to body22 only when the views mix sets).
 
     Returns:
         An :class:`EvaluationResult` for this model and session.
@@ -98,17 +104,18 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         raise PredictionError(f"session {sid}: no camera with predictions is synchronized ({unsynced}); "
                               "run `caltennis sync` first")
     preds = {c: (p if p.info.get("validated") else validate(p)) for c, p in predictions_by_camera.items()}
+    if joints not in ("body22", "native"):
+        raise UsageError(f"joints must be 'body22' or 'native', got {joints!r}")
     joint_sets = {p.joint_set for p in preds.values()}
-    if len(joint_sets) > 1:  # compare on the 22 body joints every set shares
-        preds = {c: replace(p, joint_set="smplx22", joints_cam=p.joints_cam[:, :22],
-                            joint_conf=None if p.joint_conf is None else p.joint_conf[:, :22], vertices=None)
+    if joints == "body22" or len(joint_sets) > 1:  # the 22 body joints every set shares
+        preds = {c: p.to_body22() if len(joint_sets) == 1 else replace(p.to_body22(), vertices=None)
                  for c, p in preds.items()}
     js = get_joint_set(next(iter(preds.values())).joint_set)
     pts_by_camera = pts_by_camera or {}
     drift_ppm = drift_ppm or {}
     views: dict[str, ViewTracks] = {
         c: prepare_view(p, cameras[c], float(offsets_s[c]), drift_ppm=float(drift_ppm.get(c, 0.0)),
-                        video_pts_s=pts_by_camera.get(c))
+                        video_pts_s=pts_by_camera.get(c), lift=lift)
         for c, p in sorted(preds.items())
     }
     rates = [v.fps for v in views.values() if np.isfinite(v.fps)]
@@ -126,7 +133,8 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                          "single_view": [c for c in cams if c not in partnered],
                          "unsynchronized": unsynced,
                          "identity_jumps_split": {c: v.info.get("identity_jumps_split", 0) for c, v in views.items()},
-                         "cameras": cams, "joint_set": js.name})
+                         "cameras": cams, "joint_set": js.name, "lift": lift,
+                         "model_intrinsics": {c: v.info.get("model_intrinsics") for c, v in views.items()}})
     for ca, cb in todo:
         if ca not in views or cb not in views:
             raise UsageError(f"pair ({ca}, {cb}) asked for, but predictions exist only for {cams}")

@@ -9,7 +9,14 @@ vertices and per-joint confidence. Files are ``.npz`` (arrays plus 0-d string me
 Validation rules (:func:`validate`), each raising :class:`~caltennis_data.errors.PredictionError`
 naming the file and field:
 
-* ``format`` must be ``"caltennis.predictions/1"``; ``units`` must be ``"m"``;
+* ``format`` must be ``"caltennis.predictions/2"`` (files of version 1, which predate the model
+  camera fields, are read as ``model_intrinsics="calibrated"``); ``units`` must be ``"m"``;
+* ``model_intrinsics`` -- the camera the model assumed -- is ``"calibrated"`` (the model was given
+  the recording's calibrated intrinsics), a rule of
+  :data:`~caltennis_data.predictions.model_camera.INTRINSICS_RULES` (``"diagonal"``,
+  ``"max_side"``: focal from the image size, principal point at the centre), or ``"explicit"``
+  with ``model_K`` (3x3, our pixel convention) and ``model_image_size`` (width, height of the
+  image the model saw);
 * ``joint_set`` must be a known name and ``joints_cam`` must have its joint count;
 * at least one row (empty files are an error: delete the file for a video with no detections);
 * per track, ``frame_index`` strictly increasing; no duplicate (frame, track) rows; ``pts_s``
@@ -33,6 +40,7 @@ import numpy as np
 from caltennis_data._atomic import atomic_path
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.joints import JOINT_SETS, get_joint_set
+from caltennis_data.predictions.model_camera import MODEL_INTRINSICS
 from caltennis_data.units import Pathlike
 
 __all__ = [
@@ -44,9 +52,16 @@ __all__ = [
     "PREDICTION_SUFFIXES",
 ]
 
-FORMAT = "caltennis.predictions/1"
+FORMAT = "caltennis.predictions/2"
+#: older versions still read (version 1 has no model-camera fields)
+READABLE_FORMATS = ("caltennis.predictions/1", FORMAT)
 PREDICTION_SUFFIXES = (".npz", ".parquet")
-_META_KEYS = ("format", "model", "model_version", "session_id", "camera_id", "joint_set", "units")
+_META_KEYS = ("format", "model", "model_version", "session_id", "camera_id", "joint_set", "units",
+              "model_intrinsics", "intrinsics_source")
+_STR_FIELDS = ("model", "model_version", "session_id", "camera_id", "joint_set", "model_intrinsics",
+               "intrinsics_source")
+#: bounds on the model-camera numbers read from a file
+_MAX_FOCAL_PX, _IMAGE_SIDE_RANGE = 1e6, (16, 100_000)
 #: optional per-row arrays and their trailing shape rank (for Parquet flattening)
 _OPTIONAL_ARRAYS = ("pts_s", "joint_conf", "transl", "global_orient", "body_pose", "betas", "vertices")
 _ARRAY_KEYS = ("frame_index", "track_id", "joints_cam") + _OPTIONAL_ARRAYS
@@ -74,6 +89,10 @@ class Predictions:
         body_pose: (N, 63 | 69) axis-angle, or None.
         betas: (N, B) shape coefficients, or None.
         vertices: (N, V, 3) mesh vertices (camera frame, metres), or None.
+        model_intrinsics: The camera the model assumed (module docstring); default "calibrated".
+        model_K: (3, 3) the model's intrinsics when ``model_intrinsics == "explicit"``.
+        model_image_size: (width, height) of the image the model saw, with ``model_K``.
+        intrinsics_source: Where the intrinsics came from (e.g. ``"hmr4d_results.pt:K_fullimg"``).
         info: Provenance and validation notes (source path, masked counts); not written to files.
     """
 
@@ -92,11 +111,15 @@ class Predictions:
     body_pose: np.ndarray | None = None
     betas: np.ndarray | None = None
     vertices: np.ndarray | None = None
+    model_intrinsics: str = "calibrated"
+    model_K: np.ndarray | None = None
+    model_image_size: tuple[int, int] | None = None
+    intrinsics_source: str = ""
     info: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         src = self.info.get("source", "<predictions>")
-        for name in ("model", "model_version", "session_id", "camera_id", "joint_set"):
+        for name in _STR_FIELDS:
             value = getattr(self, name)
             if not isinstance(value, str):
                 raise PredictionError(f"{src}: field {name!r} must be a string, got {type(value).__name__}")
@@ -138,6 +161,34 @@ class Predictions:
             if name in ("body_pose", "betas") and arr.ndim != 2:
                 raise PredictionError(f"{src}: {name} must have shape (N, K), got {arr.shape}")
             object.__setattr__(self, name, arr)
+        self._check_model_camera(src)
+
+    def _check_model_camera(self, src: str) -> None:
+        if self.model_intrinsics not in MODEL_INTRINSICS:
+            raise PredictionError(f"{src}: field 'model_intrinsics' is {self.model_intrinsics!r}; use one of "
+                                  f"{list(MODEL_INTRINSICS)}")
+        explicit = self.model_intrinsics == "explicit"
+        if explicit != (self.model_K is not None) or explicit != (self.model_image_size is not None):
+            raise PredictionError(f"{src}: fields 'model_K' and 'model_image_size' are given exactly when "
+                                  f"model_intrinsics is 'explicit' (it is {self.model_intrinsics!r})")
+        if not explicit:
+            return
+        try:
+            K = np.asarray(self.model_K, dtype=np.float64).reshape(3, 3)
+            size = tuple(int(v) for v in np.asarray(self.model_image_size).reshape(2))
+        except (TypeError, ValueError):
+            raise PredictionError(f"{src}: 'model_K' must be 3x3 numbers and 'model_image_size' (width, height)"
+                                  ) from None
+        if (not np.all(np.isfinite(K)) or not (0 < K[0, 0] < _MAX_FOCAL_PX and 0 < K[1, 1] < _MAX_FOCAL_PX)
+                or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0):
+            raise PredictionError(f"{src}: field 'model_K' is not a pinhole intrinsic matrix with focal lengths in "
+                                  f"(0, {_MAX_FOCAL_PX:g}) px: {K.tolist()}")
+        lo, hi = _IMAGE_SIDE_RANGE
+        if not all(lo <= v <= hi for v in size):
+            raise PredictionError(f"{src}: field 'model_image_size' {size} outside [{lo}, {hi}] px")
+        K.setflags(write=False)
+        object.__setattr__(self, "model_K", K)
+        object.__setattr__(self, "model_image_size", size)
 
     # -- convenience ------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -166,6 +217,16 @@ class Predictions:
             kw[name] = None if value is None else value[rows]
         return replace(self, **kw)
 
+    def to_body22(self) -> "Predictions":
+        """The record on the ``body22`` joint set: joints 0-21, which SMPL and SMPL-X share by name and
+        order (pelvis, hips, spine, knees, ankles, feet, neck, collars, head, shoulders, elbows, wrists).
+        Vertices are kept (they are compared only between views of one model)."""
+        if self.joint_set == "body22":
+            return self
+        idx = list(get_joint_set(self.joint_set).body22)
+        return replace(self, joint_set="body22", joints_cam=self.joints_cam[:, idx],
+                       joint_conf=None if self.joint_conf is None else self.joint_conf[:, idx])
+
     def track(self, track_id: int) -> "Predictions":
         """Rows of one track, ordered by frame index."""
         rows = np.flatnonzero(self.track_id == track_id)
@@ -179,11 +240,17 @@ class Predictions:
         """The scalar fields written to files."""
         return {"format": FORMAT, "model": self.model, "model_version": self.model_version,
                 "session_id": self.session_id, "camera_id": self.camera_id, "joint_set": self.joint_set,
-                "units": "m"}
+                "units": "m", "model_intrinsics": self.model_intrinsics, "intrinsics_source": self.intrinsics_source}
+
+    def camera_arrays(self) -> dict[str, np.ndarray]:
+        """``model_K`` and ``model_image_size`` as arrays, when explicit (written to files)."""
+        if self.model_K is None:
+            return {}
+        return {"model_K": np.asarray(self.model_K), "model_image_size": np.asarray(self.model_image_size, np.int64)}
 
     def to_dict(self) -> dict[str, Any]:
         """Metadata plus arrays (numpy) of the present fields, with ``"type"``."""
-        d: dict[str, Any] = {"type": "caltennis.predictions", **self.metadata()}
+        d: dict[str, Any] = {"type": "caltennis.predictions", **self.metadata(), **self.camera_arrays()}
         for name in _ARRAY_KEYS:
             value = getattr(self, name)
             if value is not None:
@@ -194,8 +261,9 @@ class Predictions:
     def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> "Predictions":
         """Build from a mapping as written by :meth:`to_dict` (or read from a file)."""
         fmt = str(d.get("format", FORMAT))
-        if fmt != FORMAT:
-            raise PredictionError(f"{source}: field 'format' is {fmt!r}, expected {FORMAT!r}")
+        if fmt not in READABLE_FORMATS:
+            raise PredictionError(f"{source}: field 'format' is {fmt!r}; this version reads {list(READABLE_FORMATS)} "
+                                  "(a newer file? upgrade caltennis-data)")
         units = str(d.get("units", "m"))
         if units != "m":
             raise PredictionError(f"{source}: field 'units' is {units!r}; predictions must be in metres "
@@ -206,10 +274,9 @@ class Predictions:
             raise PredictionError(f"{source}: missing required field(s) {missing}; see docs/formats.md "
                                   "'Predictions' for the format")
         known = {f.name for f in fields(cls)}
-        kw = {k: (str(d[k]) if k in ("model", "model_version", "session_id", "camera_id", "joint_set") else d[k])
-              for k in known if k in d and k != "info"}
+        kw = {k: (str(d[k]) if k in _STR_FIELDS else d[k]) for k in known if k in d and k != "info"}
         kw.setdefault("model_version", "")
-        return cls(**kw, info={"source": source})
+        return cls(**kw, info={"source": source, "format": fmt})
 
 
 # -- validation -------------------------------------------------------------------------------------
@@ -340,6 +407,7 @@ def save_predictions(pred: Predictions, path: Pathlike, *, check: bool = True) -
     with atomic_path(path) as tmp:
         if path.suffix == ".npz":
             arrays = {k: np.asarray(v) for k, v in pred.metadata().items()}
+            arrays.update(pred.camera_arrays())
             arrays.update({k: getattr(pred, k) for k in _ARRAY_KEYS if getattr(pred, k) is not None})
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **arrays)
@@ -365,7 +433,8 @@ def _write_parquet(pred: Predictions, path: Path) -> None:
             shapes[name] = tail
             flat = np.ascontiguousarray(value).reshape(len(value), -1)
             cols[name] = pa.FixedSizeListArray.from_arrays(pa.array(flat.reshape(-1)), flat.shape[1])
-    meta = {**pred.metadata(), "shapes": json.dumps(shapes)}
+    meta = {**pred.metadata(), "shapes": json.dumps(shapes),
+            **{k: json.dumps(v.tolist()) for k, v in pred.camera_arrays().items()}}
     table = pa.table(cols).replace_schema_metadata({k.encode(): str(v).encode() for k, v in meta.items()})
     pq.write_table(table, path)
 
@@ -377,6 +446,9 @@ def _read_parquet(path: Path) -> dict[str, Any]:
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
     shapes = json.loads(meta.pop("shapes", "{}"))
     d: dict[str, Any] = dict(meta)
+    for key in ("model_K", "model_image_size"):
+        if key in d:
+            d[key] = np.asarray(json.loads(d[key]))
     for name in table.column_names:
         col = table.column(name).combine_chunks()
         if name in shapes:

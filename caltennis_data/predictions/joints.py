@@ -1,7 +1,11 @@
-"""Named joint sets (SMPL 24, SMPL-X body 22, SMPL-X 55), their index groups and a joint CoM model.
+"""Named joint sets (SMPL 24, SMPL-X body 22, SMPL-X 55, the shared body 22), index groups, a joint CoM model.
 
 Joint orders restate the public SMPL / SMPL-X conventions (``smplx/joint_names.py`` order;
-left before right in each pair). The index groups used by the metrics are named here once:
+left before right in each pair). SMPL and SMPL-X share their first 22 joints by name and order;
+``body22`` is that common set, the one the evaluation scores every model on (like for like; the
+positions a body model's regressor gives differ between SMPL and SMPL-X by a few centimetres, so
+models are still compared through their own cross-view consistency, never joint by joint). The
+index groups used by the metrics are named here once:
 
 * ``pelvis`` 0, ``hips`` (1, 2), ``shoulders`` (16, 17),
 * ``feet`` (7, 8, 10, 11): left/right ankle, left/right toe base (``*_foot`` in SMPL naming),
@@ -10,8 +14,8 @@ left before right in each pair). The index groups used by the metrics are named 
 Centre of mass (CoM) from joints uses the segment table of de Leva (1996), "Adjustments to
 Zatsiorsky-Seluyanov's segment inertia parameters", J. Biomech. 29(9):1223-1230, Table 4
 (mass fraction of body mass; CoM position as a fraction of segment length from the proximal
-end). We use the mean of the male and female columns ("neutral"), as in
-``../shared/reference/pose_metrics.md`` §3; the mapping of segments to joints is our own choice
+end). We use the mean of the male and female columns ("neutral"); the mapping of segments to
+joints is our own choice
 and documented in :data:`DE_LEVA_SEGMENTS`. Because every segment CoM is an affine combination of
 joints, the whole-body CoM is ``joints @ com_weights(joint_set)``: one dot product per frame.
 """
@@ -67,7 +71,7 @@ class JointSet:
     """A named joint order.
 
     Attributes:
-        name: ``"smpl24"``, ``"smplx22"`` or ``"smplx55"``.
+        name: ``"smpl24"``, ``"smplx22"``, ``"smplx55"`` or ``"body22"``.
         names: Joint names in order.
         parents: Parent index of each joint (-1 for the root).
         hand_tips: (left, right) index of the joint that ends the hand segment, or None when the
@@ -137,6 +141,8 @@ JOINT_SETS: dict[str, JointSet] = {
     "smplx22": JointSet("smplx22", SMPL24_NAMES[:22], SMPL24_PARENTS[:22], hand_tips=None),
     # Hand segment of SMPL-X ends at the middle-finger base (left_middle1, right_middle1) ~ MET3.
     "smplx55": JointSet("smplx55", SMPLX55_NAMES, _smplx55_parents(), hand_tips=(28, 43)),
+    # The 22 joints every set above shares (same names, order and parents): the evaluation's set.
+    "body22": JointSet("body22", SMPL24_NAMES[:22], SMPL24_PARENTS[:22], hand_tips=None),
 }
 
 

@@ -6,7 +6,11 @@ sub-folder per camera video::
 
     NATIVE_DIR/model.json                         optional {"model_version": ...}
     NATIVE_DIR/<session_id>/<camera_id>/wham_output.pkl | hmr4d_results.pt | results.pkl |
-                                        genmo_results.pt | hps/hps_track_*.npy
+                                        smpl_params.pt | hps/hps_track_*.npy + camera.npy
+
+Every native file is read as data, never as code (:mod:`caltennis_data.predictions.safe_load`),
+and every adapter records the intrinsics the model assumed (read from the file, or the model's
+documented rule; :mod:`caltennis_data.predictions.model_camera`), which the evaluation undoes.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ __all__ = ["from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo
 ADAPTERS = {
     "wham": (from_wham, "wham_output.pkl"),
     "gvhmr": (from_gvhmr, "hmr4d_results.pt"),
-    "genmo": (from_genmo, "genmo_results.pt"),
+    "genmo": (from_genmo, "smpl_params.pt"),
     "prompthmr": (from_prompthmr, "results.pkl"),
     "tram": (from_tram, None),
 }

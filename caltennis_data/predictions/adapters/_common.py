@@ -8,7 +8,6 @@ adapter uses joints present in the native output, and otherwise says exactly tha
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -18,38 +17,49 @@ from caltennis_data._optional import require_package
 from caltennis_data.errors import PredictionError
 from caltennis_data.geometry import matrix_to_axis_angle
 from caltennis_data.predictions.format import Predictions, validate
+from caltennis_data.predictions.model_camera import MODEL_RULES, native_K_to_ours
+from caltennis_data.predictions.safe_load import load_npy_object, load_pickle, load_torch
 
-__all__ = ["load_pickle", "load_torch", "params_to_joints", "build_predictions", "need_joints_message"]
+__all__ = ["load_pickle", "load_torch", "load_npy_object", "params_to_joints", "build_predictions",
+           "need_joints_message", "explicit_camera", "camera_from_focal", "rule_camera"]
 
 
-def load_pickle(path: Path) -> Any:
-    """A (joblib) pickle written by a model's demo script. Only open files you produced yourself:
-    unpickling runs code."""
+def explicit_camera(K_native: np.ndarray, source: str, *, image_size: tuple[int, int] | None = None
+                    ) -> dict[str, Any]:
+    """Prediction fields for intrinsics read from a native file (``K`` in the model's pixel convention).
+
+    The image size the model saw is ``image_size`` when given, else twice the principal point (every
+    model puts it at the image centre); a principal point far from any centre needs ``image_size``.
+    """
+    K = np.asarray(K_native, dtype=np.float64)
+    if K.ndim == 3:  # per frame (GVHMR/GENMO K_fullimg): one camera per video expected
+        if len(K) == 0:
+            raise PredictionError(f"{source}: empty intrinsics array")
+        if np.max(np.abs(K - K[:1])) > 1e-6 * max(1.0, float(np.abs(K[0]).max())):
+            raise PredictionError(f"{source}: the intrinsics change between frames; one camera per video is "
+                                  "supported (a zooming video cannot be lifted with one calibration)")
+        K = K[0]
+    K = native_K_to_ours(K.reshape(3, 3))
+    size = image_size if image_size is not None else (int(round(2 * (K[0, 2] + 0.5))), int(round(2 * (K[1, 2] + 0.5))))
+    return {"model_intrinsics": "explicit", "model_K": K, "model_image_size": tuple(size), "intrinsics_source": source}
+
+
+def camera_from_focal(focal: Any, center: Any, source: str, *, image_size: tuple[int, int] | None = None
+                      ) -> dict[str, Any]:
+    """Prediction fields for TRAM/PromptHMR's ``img_focal`` (scalar) and ``img_center`` (cx, cy)."""
     try:
-        import joblib  # WHAM writes with joblib.dump (possibly compressed)
-
-        return joblib.load(path)
-    except ImportError:
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
-
-
-def load_torch(path: Path) -> Any:
-    """A ``torch.save`` file (GVHMR/GENMO results), tensors converted to numpy."""
-    import torch
-
-    obj = torch.load(path, map_location="cpu", weights_only=False)
-    return _to_numpy(obj)
+        f = float(np.asarray(focal, dtype=np.float64).reshape(-1)[0])
+        cx, cy = (float(v) for v in np.asarray(center, dtype=np.float64).reshape(2))
+    except (TypeError, ValueError, IndexError):
+        raise PredictionError(f"{source}: img_focal must be a number and img_center two numbers, got "
+                              f"{focal!r}, {center!r}") from None
+    return explicit_camera(np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]]), source, image_size=image_size)
 
 
-def _to_numpy(obj: Any) -> Any:
-    if hasattr(obj, "detach"):
-        return obj.detach().cpu().numpy()
-    if isinstance(obj, dict):
-        return {k: _to_numpy(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return type(obj)(_to_numpy(v) for v in obj)
-    return obj
+def rule_camera(model: str, source: str) -> dict[str, Any]:
+    """Prediction fields for a file without intrinsics: the model's documented rule (MODEL_RULES)."""
+    return {"model_intrinsics": MODEL_RULES[model], "intrinsics_source": f"{source}: no intrinsics in the file; "
+            f"{model}'s demo rule '{MODEL_RULES[model]}'"}
 
 
 def need_joints_message(source: str, model: str) -> str:
@@ -91,8 +101,10 @@ def rotmats_to_axis_angle(rotmat: np.ndarray) -> np.ndarray:
 
 
 def build_predictions(*, model: str, model_version: str, session_id: str, camera_id: str, joint_set: str,
-                      tracks: list[dict[str, np.ndarray]], source: str) -> Predictions:
-    """Stack per-track dicts (``frame_index``, ``joints_cam``, optional params) into one validated record."""
+                      tracks: list[dict[str, np.ndarray]], source: str, camera: dict[str, Any]) -> Predictions:
+    """Stack per-track dicts (``frame_index``, ``joints_cam``, optional params) into one validated record.
+
+    ``camera`` holds the model-camera fields (:func:`explicit_camera`, :func:`rule_camera`)."""
     if not tracks:
         raise PredictionError(f"{source}: no tracks in the {model} output")
     keys = ("transl", "global_orient", "body_pose", "betas", "vertices", "joint_conf")
@@ -111,5 +123,5 @@ def build_predictions(*, model: str, model_version: str, session_id: str, camera
     order = np.lexsort((arrays["track_id"], arrays["frame_index"]))
     arrays = {k: v[order] for k, v in arrays.items()}
     pred = Predictions(model=model, model_version=model_version, session_id=session_id, camera_id=camera_id,
-                       joint_set=joint_set, info={"source": source, "adapter": model}, **arrays)
+                       joint_set=joint_set, info={"source": source, "adapter": model}, **camera, **arrays)
     return validate(pred)

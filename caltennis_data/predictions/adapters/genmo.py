@@ -1,9 +1,11 @@
-"""GENMO to our format.
+"""GENMO (NVlabs ``scripts/demo/demo_smpl.py`` -> ``smpl_params.pt``) to our format.
 
-GENMO (NVlabs) is built on the GVHMR code base and saves the same kind of result dictionary
-(``torch.save``) with ``smpl_params_incam`` (SMPL-X, camera frame). Its exact demo file name and
-keys are not pinned in ``../shared/reference/`` ("GENMO" has no row in §5), so this adapter
-accepts that GVHMR-style dictionary and says so when the keys differ.
+``torch.save`` of a dict (read with ``torch.load(weights_only=True)``): ``body_params_incam``
+{``global_orient`` (L, 3), ``body_pose`` (L, 63), ``betas`` (L, 10), ``transl`` (L, 3)}, SMPL-X
+parameters in the **camera** frame (used), ``body_params_global`` (not used) and ``K_fullimg``
+(L, 3, 3), the intrinsics GENMO assumed (its ``estimate_K``: ``f = max(w, h)``, principal point
+``(w / 2, h / 2)``). Frame ``i`` is video frame ``i``. Earlier GENMO releases wrote GVHMR's keys
+(``smpl_params_incam``); those files are read too.
 """
 
 from __future__ import annotations
@@ -17,12 +19,14 @@ from caltennis_data.units import Pathlike
 
 __all__ = ["from_genmo", "NATIVE_FILE"]
 
-NATIVE_FILE = "genmo_results.pt"
+NATIVE_FILE = "smpl_params.pt"
 
 
 def from_genmo(path: Pathlike, session_id: str, camera_id: str, *, body_model: Pathlike | None = None,
-               model_version: str = "", data: dict | None = None) -> Predictions:
-    """Convert one video's GENMO result dictionary (GVHMR-style ``smpl_params_incam``)."""
+               model_version: str = "", data: dict | None = None,
+               image_size: tuple[int, int] | None = None) -> Predictions:
+    """Convert one video's GENMO ``smpl_params.pt`` (or its loaded ``data``)."""
     d = load_torch(Path(path)) if data is None else data
+    key = "smpl_params_incam" if isinstance(d, dict) and "smpl_params_incam" in d else "body_params_incam"
     return from_incam_params(d, str(path), "GENMO", session_id, camera_id, body_model=body_model,
-                             model_version=model_version)
+                             model_version=model_version, params_key=key, image_size=image_size)

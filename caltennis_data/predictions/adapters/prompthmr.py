@@ -1,10 +1,15 @@
 """PromptHMR (``pipeline/pipeline.py`` -> ``results.pkl``) to our format.
 
-``results["people"][track_id]["smplx_cam"]`` holds SMPL-X in the **camera** frame: ``rotmat``
-(T, 55, 3, 3), ``shape`` (T, B), ``trans`` (T, 3); the person's video frames are in ``frames``
-(or ``frame_ids``). ``smplx_world`` / ``camera_world`` (gravity-aligned, floor y = 0, arbitrary
-heading) are not used. Joints: SMPL-X 22 body joints from the user's SMPL-X model
-(``body_model``), or a ``joints_cam`` / ``joints`` (T, 22|55, 3) entry in ``smplx_cam``.
+``joblib.dump`` of a dict (read with the restricted unpickler of
+:mod:`caltennis_data.predictions.safe_load`). ``results["people"][track_id]["smplx_cam"]`` holds
+SMPL-X in the **camera** frame: ``rotmat`` (T, 55, 3, 3), ``pose`` (T, 75) axis-angle, ``shape``
+(T, B), ``trans`` (T, 3), ``contact``, ``static_conf_logits``; the person's 0-based video frames
+are in ``people[tid]["frames"]``. ``results["camera"]`` holds ``img_focal`` and ``img_center``
+(the intrinsics PromptHMR used: ``pipeline/tools.py::est_camera`` gives ``max(w, h)`` and the image
+centre, or the SLAM calibration), read as the prediction's ``model_K``. ``smplx_world`` /
+``camera_world`` (gravity-aligned, arbitrary heading) are not used. Joints: SMPL-X 22 body joints
+from the user's SMPL-X model (``body_model``), or a ``joints_cam`` / ``joints`` (T, 22|55, 3)
+entry in ``smplx_cam``.
 """
 
 from __future__ import annotations
@@ -16,10 +21,12 @@ import numpy as np
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.adapters._common import (
     build_predictions,
+    camera_from_focal,
     load_pickle,
     need_joints_message,
     params_to_joints,
     rotmats_to_axis_angle,
+    rule_camera,
 )
 from caltennis_data.predictions.format import Predictions
 from caltennis_data.units import Pathlike
@@ -30,13 +37,20 @@ NATIVE_FILE = "results.pkl"
 
 
 def from_prompthmr(path: Pathlike, session_id: str, camera_id: str, *, body_model: Pathlike | None = None,
-                   model_version: str = "", data: dict | None = None) -> Predictions:
+                   model_version: str = "", data: dict | None = None,
+                   image_size: tuple[int, int] | None = None) -> Predictions:
     """Convert one video's ``results.pkl`` (or its loaded ``data``) to :class:`Predictions`."""
     src = str(path)
     d = load_pickle(Path(path)) if data is None else data
     people = d.get("people") if isinstance(d, dict) else None
     if not people:
         raise PredictionError(f"{src}: no 'people' in PromptHMR results")
+    cam_d = d.get("camera") or {}
+    if "img_focal" in cam_d and "img_center" in cam_d:
+        model_camera = camera_from_focal(cam_d["img_focal"], cam_d["img_center"],
+                                         f"{Path(src).name}:camera.img_focal,img_center", image_size=image_size)
+    else:
+        model_camera = rule_camera("PromptHMR", Path(src).name)
     tracks, joint_set = [], None
     for tid, person in sorted(people.items(), key=lambda kv: str(kv[0])):
         cam = person.get("smplx_cam")
@@ -65,4 +79,5 @@ def from_prompthmr(path: Pathlike, session_id: str, camera_id: str, *, body_mode
                        "frame_index": np.asarray(frames).reshape(-1), "joints_cam": joints,
                        "global_orient": aa[:, :3], "body_pose": aa[:, 3:66], "betas": betas, "transl": tr})
     return build_predictions(model="PromptHMR", model_version=model_version, session_id=session_id,
-                             camera_id=camera_id, joint_set=joint_set or "smplx22", tracks=tracks, source=src)
+                             camera_id=camera_id, joint_set=joint_set or "smplx22", tracks=tracks, source=src,
+                             camera=model_camera)
