@@ -44,7 +44,11 @@ def add_parser(subparsers) -> None:
         description="Write per-camera prediction files (PRED_DIR/<session_id>/<camera_id>.npz, joints in "
         "each camera's frame) whose errors follow a profile: 'perfect' (the truth), 'realistic' "
         "(depth error growing with distance and drifting, jitter, hand/foot errors, per-view shape bias, "
-        "floating feet, ID switches, track breaks, missing frames), 'depth_heavy' and 'no_depth'.",
+        "floating feet, ID switches, track breaks, missing frames), 'depth_heavy' and 'no_depth'. "
+        "With --as wham|gvhmr|tram|prompthmr|genmo the files are written in that model's native layout "
+        "(PRED_DIR/<session_id>/<camera_id>/<its files>, read back with `caltennis evaluate --model-format`), "
+        "predicted under that model's own camera assumption (WHAM/GVHMR: focal = image diagonal; "
+        "TRAM/PromptHMR/GENMO: focal = the longer side).",
     )
     q.add_argument("recording", metavar="RECORDING", help="the synthetic recording folder")
     q.add_argument("--truth", metavar="TRUTH_DIR", default=None, help="truth folder (default RECORDING-truth)")
@@ -52,6 +56,11 @@ def add_parser(subparsers) -> None:
     q.add_argument("--profile", default="realistic", help="error profile (see --help text)")
     q.add_argument("--out", metavar="PRED_DIR", required=True, help="prediction folder to write")
     q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--as", dest="as_format", default="ours", choices=("ours", "wham", "gvhmr", "tram", "prompthmr",
+                                                                      "genmo"),
+                   help="file layout: ours (default) or a model's native output layout")
+    q.add_argument("--model-camera", choices=("true", "diagonal", "max_side"), default=None,
+                   help="with --as ours: the intrinsics the synthetic model assumed (default true)")
     q.add_argument("--json", action="store_true", help="print the written files as JSON")
     q.set_defaults(handler=_run_predictions)
 
@@ -81,7 +90,7 @@ def _run_predictions(args: argparse.Namespace) -> int:
 
     truth = args.truth or default_truth_dir(args.recording)
     written = synthesize_predictions(args.recording, truth, args.out, model=args.model, profile=args.profile,
-                                     seed=args.seed)
+                                     seed=args.seed, as_format=args.as_format, model_camera=args.model_camera)
     if args.json:
         print_json({"type": "caltennis.synth_predictions_result", "files": {k: str(v) for k, v in written.items()}})
     else:

@@ -43,6 +43,17 @@ Profiles (:data:`PREDICTION_PROFILES`):
   error grows strongly with distance (for the failure analysis).
 * ``no_depth`` -- as realistic with every depth term 0 (pose, shape, float, ID errors only).
 * ``jitter_only`` -- only per-frame jitter (for smoothness metrics).
+
+The model's camera. A real monocular model predicts under the intrinsics it assumes, not the
+recording's. ``model_camera`` chooses what the synthetic model assumed: ``"true"`` (the true
+camera's intrinsics, recorded explicitly in the file), or a rule of
+:data:`~caltennis_data.predictions.model_camera.INTRINSICS_RULES` (``"diagonal"``: WHAM, GVHMR;
+``"max_side"``: TRAM, PromptHMR, GENMO). Its output (errors included) is then re-expressed from
+the true camera to the assumed intrinsics with
+:func:`~caltennis_data.predictions.model_camera.reexpress` -- same pixels, depth scaled by the focal
+ratio, metric size kept -- which is how a perfect model that believes another focal length would
+place the body. ``as_format`` writes the files in a model's native layout
+(:mod:`caltennis_data.synth.native`) under that model's own rule.
 """
 
 from __future__ import annotations
@@ -55,12 +66,21 @@ from typing import Mapping
 import numpy as np
 
 from caltennis_data.errors import FormatError, UsageError
+from caltennis_data.geometry import Camera
 from caltennis_data.predictions import Predictions, save_predictions
+from caltennis_data.predictions.model_camera import INTRINSICS_RULES, reexpress, rule_K
+from caltennis_data.synth.native import NATIVE_FORMATS, native_camera, native_view, write_native
 from caltennis_data.synth.skeleton import J
 from caltennis_data.synth.truth import Truth, write_json
 from caltennis_data.units import Pathlike
 
-__all__ = ["PredictionProfile", "PREDICTION_PROFILES", "synthesize_predictions", "predictions_for_camera"]
+__all__ = ["PredictionProfile", "PREDICTION_PROFILES", "synthesize_predictions", "predictions_for_camera",
+           "MODEL_CAMERAS", "OUTPUT_FORMATS"]
+
+#: what a synthetic model may assume about its camera (module docstring)
+MODEL_CAMERAS = ("true",) + tuple(INTRINSICS_RULES)
+#: ``as_format`` values: ours or a model's native layout
+OUTPUT_FORMATS = ("ours",) + tuple(NATIVE_FORMATS)
 
 
 @dataclass(frozen=True)
@@ -127,10 +147,28 @@ def _ar1(n: int, dt: np.ndarray, tau: float, sigma: float, rng: np.random.Genera
     return out
 
 
+def _model_camera_fields(cam: Camera, model_camera: str | dict) -> dict:
+    if isinstance(model_camera, dict):
+        return model_camera
+    if model_camera == "true":
+        return {"model_intrinsics": "explicit", "model_K": np.array(cam.K), "model_image_size": cam.image_size}
+    if model_camera not in INTRINSICS_RULES:
+        raise UsageError(f"unknown model camera {model_camera!r}; choose one of {list(MODEL_CAMERAS)}")
+    return {"model_intrinsics": model_camera, "model_K": None, "model_image_size": None}
+
+
 def predictions_for_camera(truth: Truth, camera_id: str, profile: PredictionProfile, model: str,
-                           seed: int) -> Predictions:
-    """The synthetic model's outputs for one camera (a :class:`~caltennis_data.predictions.Predictions`)."""
+                           seed: int, model_camera: str | dict = "true") -> Predictions:
+    """The synthetic model's outputs for one camera (a :class:`~caltennis_data.predictions.Predictions`).
+
+    ``model_camera``: ``"true"``, a rule name, or the model-camera fields of
+    :func:`caltennis_data.synth.native.native_camera` (module docstring).
+    """
     cam = truth.camera(camera_id)
+    mc = _model_camera_fields(cam, model_camera)
+    K_model = (mc["model_K"] if mc["model_intrinsics"] == "explicit"
+               else rule_K(mc["model_intrinsics"], cam.width, cam.height))
+    assumed = None if (mc["model_intrinsics"] == "explicit" and np.array_equal(K_model, cam.K)) else K_model
     fr = truth.frames(camera_id)
     st, pts, fidx = fr["session_time_s"], fr["pts_s"], fr["frame_index"]
     world = truth.joints_at(st)  # (P, N, 24, 3)
@@ -190,6 +228,9 @@ def predictions_for_camera(truth: Truth, camera_id: str, profile: PredictionProf
             out[:, _FEET] += 0.8 * ext[:, 4:]
         if profile.jitter_m:
             out = out + rng.normal(0, profile.jitter_m, out.shape)
+        if assumed is not None:  # the same image seen through the intrinsics the model assumes
+            hips = out[:, [J["left_hip"], J["right_hip"]]].mean(axis=1)
+            out = reexpress(out, hips, cam, assumed)
         conf = np.ones((N, 24))
         if profile.extremity_m or profile.depth_bias_rel or profile.depth_drift_rel:
             conf[:, _HANDS] = 0.6
@@ -217,11 +258,14 @@ def predictions_for_camera(truth: Truth, camera_id: str, profile: PredictionProf
         camera_id=camera_id, joint_set="smpl24", frame_index=f[order], track_id=t[order],
         joints_cam=np.concatenate(rows_j)[order], pts_s=np.array([pts_by_frame[i] for i in f[order]], float),
         joint_conf=np.concatenate(rows_c)[order], betas=np.concatenate(rows_b)[order],
+        intrinsics_source=f"synthetic model assuming the {model_camera if isinstance(model_camera, str) else 'native'} "
+                          "camera", **mc,
     )
 
 
 def synthesize_predictions(recording: Pathlike, truth_dir: Pathlike, out_dir: Pathlike, model: str = "synthetic",
-                           profile: str | PredictionProfile = "realistic", seed: int = 0) -> dict[str, Path]:
+                           profile: str | PredictionProfile = "realistic", seed: int = 0, *,
+                           as_format: str = "ours", model_camera: str | None = None) -> dict[str, Path]:
     """Write synthetic predictions for every camera of a synthetic recording.
 
     Args:
@@ -229,13 +273,23 @@ def synthesize_predictions(recording: Pathlike, truth_dir: Pathlike, out_dir: Pa
         truth_dir: Its truth sidecar.
         out_dir: Prediction folder; files go to ``out_dir/<session_id>/<camera_id>.npz`` and
             ``out_dir/model.json`` names the model.
-        model: Model name stored in the files.
+        model: Model name stored in the files (ours; a native layout names its own model).
         profile: A name in :data:`PREDICTION_PROFILES` or a :class:`PredictionProfile`.
         seed: Seed of the errors.
+        as_format: ``"ours"`` (``out_dir/<session_id>/<camera_id>.npz``) or a native layout of
+            :data:`~caltennis_data.synth.native.NATIVE_FORMATS`
+            (``out_dir/<session_id>/<camera_id>/<the model's files>``, for ``--model-format``).
+        model_camera: What the model assumed (:data:`MODEL_CAMERAS`); default ``"true"`` for
+            ours, and the model's own rule for a native layout (which is the only choice there).
 
     Returns:
-        camera id -> written file.
+        camera id -> written file (the first file of a native layout's camera folder).
     """
+    if as_format not in OUTPUT_FORMATS:
+        raise UsageError(f"unknown output format {as_format!r}; choose one of {list(OUTPUT_FORMATS)}")
+    if as_format != "ours" and model_camera not in (None, "native"):
+        raise UsageError(f"--as {as_format} writes predictions under that model's own camera rule; "
+                         "--model-camera applies to --as ours only")
     if isinstance(profile, str):
         if profile not in PREDICTION_PROFILES:
             raise UsageError(f"unknown prediction profile {profile!r}; choose one of {sorted(PREDICTION_PROFILES)}")
@@ -254,8 +308,17 @@ def synthesize_predictions(recording: Pathlike, truth_dir: Pathlike, out_dir: Pa
     out = Path(out_dir)
     written = {}
     for cid in truth.camera_ids:
-        pred = predictions_for_camera(truth, cid, prof, model, seed)
-        written[cid] = save_predictions(pred, out / truth.session_id / f"{cid}.npz")
-    write_json(out / "model.json", {"model": model, "model_version": f"synthetic/{prof.name}/seed{seed}",
-                                    "profile": prof.to_dict(), "joint_set": "smpl24"})
+        if as_format == "ours":
+            pred = predictions_for_camera(truth, cid, prof, model, seed, model_camera or "true")
+            written[cid] = save_predictions(pred, out / truth.session_id / f"{cid}.npz")
+            continue
+        cam = truth.camera(cid)
+        native_model = NATIVE_FORMATS[as_format][0]
+        pred = predictions_for_camera(truth, cid, prof, native_model, seed, native_camera(as_format, *cam.image_size))
+        view = native_view(pred, as_format, n_frames=len(truth.frames(cid)["frame_index"]))
+        written[cid] = write_native(view, as_format, out / truth.session_id / cid)[0]
+    name = model if as_format == "ours" else NATIVE_FORMATS[as_format][0]
+    write_json(out / "model.json", {"model": name, "model_version": f"synthetic/{prof.name}/seed{seed}",
+                                    "profile": prof.to_dict(), "joint_set": "smpl24", "format": as_format,
+                                    "model_camera": model_camera or ("true" if as_format == "ours" else "native")})
     return written
