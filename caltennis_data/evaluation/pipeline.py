@@ -124,7 +124,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         raise PredictionError(f"session {sid}: cannot determine the frame rate (too few frames); pass fps=")
     times = session_grid(list(views.values()), grid_fps)
     result = EvaluationResult(params={"metrics": params.to_dict(), "consensus": vars(consensus),
-                                      "association": vars(association)})
+                                      "association": vars(association), "joint_set": js.name, "lift": lift})
     cams = sorted(views)
     todo = list(pairs) if pairs is not None else list(combinations(cams, 2))
     partnered = {c for p in todo for c in p}

@@ -75,6 +75,13 @@ class _RestrictedUnpickler(pickle._Unpickler):  # the Python implementation: its
         self._fh, self._source, self._remaining = fh, source, remaining
 
     def find_class(self, module: str, name: str) -> Any:
+        if self.proto < 3:  # Python 2 names (protocol 0-2 pickles), mapped as pickle itself does
+            import _compat_pickle
+
+            if (module, name) in _compat_pickle.NAME_MAPPING:
+                module, name = _compat_pickle.NAME_MAPPING[(module, name)]
+            elif module in _compat_pickle.IMPORT_MAPPING:
+                module = _compat_pickle.IMPORT_MAPPING[module]
         if module == "builtins" and name in _BUILTINS:
             return getattr(__import__("builtins"), name)
         if module == "_codecs" and name == "encode":  # how protocol 2 spells bytes
