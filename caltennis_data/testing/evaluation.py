@@ -136,9 +136,11 @@ def consistency_vs_truth(result, views: dict, truth_at, fps: float) -> dict[str,
     metric: ``consistency`` (mean cross-view value), ``true_a`` / ``true_b`` (mean error of each
     view against the truth on the same frames, same definition), ``half_consistency``,
     ``bound_holds`` (half the mean disagreement <= mean true error), ``frames_bound_holds``
-    (fraction of frames where it holds frame by frame) and ``n_frames``.
+    (fraction of frames where it holds frame by frame) and ``n_frames``. Views and truth are cut
+    to the joint set the result was scored on (its first joints: body22 is joints 0-21).
     """
     from caltennis_data.evaluation import metrics as M
+    from caltennis_data.predictions.joints import get_joint_set
 
     fns = {
         "translation_m": M.translation_error,
@@ -149,13 +151,14 @@ def consistency_vs_truth(result, views: dict, truth_at, fps: float) -> dict[str,
         "foot_height_m": M.foot_height_disagreement,
     }
     acc = {k: ([], [], []) for k in fns}
+    n_joints = len(get_joint_set(result.notes[0]["joint_set"]).names) if result.notes else None  # body22: 0..21
     for chunk in result.chunks:
         ca, cb = str(chunk["camera_a"][0]), str(chunk["camera_b"][0])
         t = chunk["time_s"]
         va, vb = views[ca], views[cb]
-        ja = va.tracks[int(chunk["track_a"][0])].at(t, max_gap_s=va.max_gap_s)[0]
-        jb = vb.tracks[int(chunk["track_b"][0])].at(t, max_gap_s=vb.max_gap_s)[0]
-        tj = truth_at(t)
+        ja = va.tracks[int(chunk["track_a"][0])].at(t, max_gap_s=va.max_gap_s)[0][:, :n_joints]
+        jb = vb.tracks[int(chunk["track_b"][0])].at(t, max_gap_s=vb.max_gap_s)[0][:, :n_joints]
+        tj = truth_at(t)[:, :, :n_joints]
         d = np.linalg.norm(tj[:, :, 0, :2] - ja[None, :, 0, :2], axis=-1)
         who = np.argmin(np.where(np.isfinite(d), d, np.inf), axis=0)
         truth = tj[who, np.arange(len(t))]
