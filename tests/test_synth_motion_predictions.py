@@ -157,3 +157,46 @@ def test_profiles_cli_and_bad_input(small_recording, small_predictions, tmp_path
     code = main(["synth-predictions", str(rec), "--truth", str(truth_dir), "--profile", "depth_heavy",
                  "--out", str(tmp_path / "cli"), "--json"])
     assert code == 0 and len(load_prediction_dir(tmp_path / "cli")) == len(truth.camera_ids)
+
+
+def test_a_model_assuming_another_focal_length_keeps_the_pixels_and_scales_depth(small_recording):
+    from caltennis_data.predictions.model_camera import rule_K
+
+    _, truth_dir = small_recording
+    truth = load_truth(truth_dir)
+    cid = truth.camera_ids[1]
+    cam, fr = truth.camera(cid), truth.frames(cid)
+    pred = predictions_for_camera(truth, cid, PREDICTION_PROFILES["perfect"], "t", 0, "diagonal")
+    assert pred.model_intrinsics == "diagonal" and pred.model_K is None
+    K_m = rule_K("diagonal", cam.width, cam.height)
+    world = truth.joints_at(fr["session_time_s"])
+    rows = pred.track_id == 0
+    true_hips = world[0][:, [J["left_hip"], J["right_hip"]]].mean(axis=1)
+    hips = pred.joints_cam[rows][:, [J["left_hip"], J["right_hip"]]].mean(axis=1)
+    # the model sees the true pixels (through its own K) ...
+    np.testing.assert_allclose((hips @ K_m.T)[:, :2] / hips[:, 2:3], cam.project(true_hips), atol=1e-6)
+    # ... and puts the body farther by f_model / f_true, at its true size
+    np.testing.assert_allclose(hips[:, 2] / cam.world_to_camera(true_hips)[:, 2], K_m[0, 0] / cam.focal_px, rtol=1e-9)
+    bones = lambda j: np.linalg.norm(j[:, 1:] - j[:, list(PARENTS[1:])], axis=-1)  # noqa: E731
+    np.testing.assert_allclose(bones(pred.joints_cam[rows]), bones(world[0]), atol=1e-9)
+    # the default: the true intrinsics, recorded explicitly
+    default = predictions_for_camera(truth, cid, PREDICTION_PROFILES["perfect"], "t", 0)
+    assert default.model_intrinsics == "explicit" and np.array_equal(default.model_K, cam.K)
+
+
+def test_cli_writes_native_layouts(small_recording, tmp_path):
+    from caltennis_data.cli.main import main
+    from caltennis_data.predictions.adapters import convert_folder
+
+    rec, truth_dir = small_recording
+    truth = load_truth(truth_dir)
+    code = main(["synth-predictions", str(rec), "--truth", str(truth_dir), "--profile", "perfect", "--as", "tram",
+                 "--out", str(tmp_path / "tram")])
+    assert code == 0
+    for cid in truth.camera_ids:
+        assert (tmp_path / "tram" / truth.session_id / cid / "camera.npy").is_file()
+        assert (tmp_path / "tram" / truth.session_id / cid / "hps" / "hps_track_0.npy").is_file()
+    got = convert_folder(tmp_path / "tram", "tram")
+    assert {p.model for p in got.values()} == {"TRAM"} and len(got) == len(truth.camera_ids)
+    assert main(["synth-predictions", str(rec), "--truth", str(truth_dir), "--as", "wham", "--model-camera",
+                 "diagonal", "--out", str(tmp_path / "x")]) == 2
