@@ -71,6 +71,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.predictions": ("Predictions", "save_predictions", "load_predictions"),
     "caltennis_data.predictions.directory": ("load_prediction_dir",),
     "caltennis_data.predictions.adapters": ("from_wham", "from_gvhmr", "from_tram", "from_prompthmr", "from_genmo"),
+    "caltennis_data.predictions.model_camera": ("reexpress", "rule_K", "MODEL_RULES"),
     "caltennis_data.dataset": ("load_dataset", "pack_recording", "push_dataset", "DatasetRoot"),
     "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "collate_clips"),
     "caltennis_data.dataset.iterable": ("IterableClipDataset",),
