@@ -20,9 +20,9 @@ def add_parser(sub) -> None:
     p.add_argument("--body-model", metavar="PATH", help="SMPL/SMPL-X model folder for adapters of parameter-only "
                    "outputs (needs the 'smpl' extra); never shipped")
     p.add_argument("--out", required=True, metavar="OUT", help="output folder")
-    p.add_argument("--sync-source", default="dataset", metavar="dataset|SYNC_JSON",
-                   help="clock offsets: 'dataset' (packed with the sessions, default) or a sync.json file "
-                   "(one-session datasets)")
+    p.add_argument("--sync-source", default="dataset", metavar="dataset|poses|SYNC_JSON",
+                   help="clock offsets: 'dataset' (packed with the sessions, default), 'poses' (every session "
+                   "synchronized from each model's own predictions) or a sync.json file (one-session datasets)")
     p.add_argument("--sessions", nargs="*", metavar="SESSION_ID", help="only these sessions")
     p.add_argument("--fps", type=float, help="evaluation grid rate in Hz (default: the videos' true rate)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -46,9 +46,10 @@ def _run(args) -> int:
         raise UsageError(f"DATASET_ROOT {args.dataset_root}: folder not found")
     pred_sets = [convert_folder(d, args.model_format, body_model=args.body_model) for d in args.predictions]
     override = None
-    if args.sync_source != "dataset":
+    if args.sync_source not in ("dataset", "poses"):
         override = offsets_override_from_sync(args.sync_source)
-    result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override)
+    result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override,
+                      sync="poses" if args.sync_source == "poses" else "dataset")
     paths = write_report(result, args.out, plots=not args.no_plots)
     if args.json:
         print_json(result.summary())

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from caltennis_data.errors import PredictionError, UsageError
+from caltennis_data.errors import PredictionError, SyncError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
 from caltennis_data.evaluation.consensus import ConsensusParams
@@ -224,7 +224,7 @@ def offsets_override_from_sync(path: Pathlike) -> dict[str, tuple[float, float]]
 
 def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] | None = None,
              offsets_override: Mapping[str, tuple[float, float]] | None = None, out_dir: Pathlike | None = None,
-             **kw: Any) -> EvaluationResult:
+             sync: str = "dataset", **kw: Any) -> EvaluationResult:
     """Score one or more models on a packed dataset root.
 
     Args:
@@ -235,6 +235,9 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
         sessions: Only these sessions (default: every session that has predictions).
         offsets_override: camera id -> (offset_s, drift_ppm) replacing the dataset's offsets
             (e.g. from a sync.json of :func:`offsets_override_from_sync`).
+        sync: ``"dataset"`` (the dataset's offsets, or ``offsets_override``) or ``"poses"``: every
+            session synchronized from each model's own predictions
+            (:mod:`caltennis_data.evaluation.pose_sync`; the offsets used are in the notes).
         out_dir: When given, the report is written there
             (:func:`caltennis_data.evaluation.report.write_report`).
         **kw: Passed to :func:`evaluate_session` (``params``, ``consensus``, ``association``,
@@ -245,6 +248,8 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
     """
     from caltennis_data.dataset.reader import DatasetRoot  # imports the dataset package (heavy: datasets)
 
+    if sync not in ("dataset", "poses"):
+        raise UsageError(f"sync must be 'dataset' or 'poses', got {sync!r}")
     root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
     result = EvaluationResult(params={"dataset_root": str(root.root)})
     for pset in _as_prediction_sets(predictions):
@@ -268,9 +273,24 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
                 for c in cams:
                     off, dr = offsets_override.get(c, (float("nan"), 0.0))
                     offsets[c], drift[c] = float(off), float(dr)
-            result = result.merged(evaluate_session(
-                preds, cams, offsets, {c: s.pts_s(c) for c in preds if c in cams},
-                drift_ppm=drift, session_id=sid, **kw))
+            pts = {c: s.pts_s(c) for c in preds if c in cams}
+            sync_note = None
+            if sync == "poses":
+                from caltennis_data.evaluation.pose_sync import sync_from_predictions
+
+                try:
+                    sr = sync_from_predictions(preds, cams, pts, priors_s=offsets, lift=kw.get("lift", "reexpress"))
+                except SyncError as exc:
+                    raise PredictionError(f"session {sid}: cannot synchronize from the predictions of "
+                                          f"{sorted({p.model for p in preds.values()})}: {exc}") from exc
+                offsets = {c: (cs.offset_s if cs.synchronized else float("nan")) for c, cs in sr.cameras.items()}
+                drift = {c: cs.drift_ppm for c, cs in sr.cameras.items()}
+                sync_note = {"source": "poses", "reference": sr.reference, "offsets_s": offsets,
+                             "unsynchronized": {c: cs.reason for c, cs in sr.cameras.items() if not cs.synchronized}}
+            session_result = evaluate_session(preds, cams, offsets, pts, drift_ppm=drift, session_id=sid, **kw)
+            if sync_note is not None:
+                session_result.notes[-1]["sync"] = sync_note
+            result = result.merged(session_result)
     if out_dir is not None:
         write_report(result, out_dir)
     return result

@@ -265,6 +265,7 @@ def pose_tracks_from_predictions(path: Pathlike, camera: Camera, *, video: Path 
     Times are the ``pts_s`` column, or the video's per-frame PTS looked up by ``frame_index``.
     """
     from caltennis_data.predictions import load_predictions
+    from caltennis_data.predictions.lift import lift_predictions
 
     pred = load_predictions(path)
     if pred.pts_s is not None:
@@ -277,8 +278,8 @@ def pose_tracks_from_predictions(path: Pathlike, camera: Camera, *, video: Path 
         if fi.size and fi.max() >= vpts.size:
             raise SyncError(f"{path}: frame_index {int(fi.max())} beyond the video's {vpts.size} frames ({video})")
         pts = vpts[fi]
-    j = np.asarray(pred.joints_cam, float)[:, list(joints)]
-    world = camera.camera_to_world(j.reshape(-1, 3)).reshape(j.shape)
+    # re-expressed from the model's assumed intrinsics to the calibrated camera, then lifted
+    world = lift_predictions(pred, camera)["joints"][:, list(joints)]
     conf = None if pred.joint_conf is None else np.asarray(pred.joint_conf, float)[:, list(joints)]
     tracks = []
     tid = np.asarray(pred.track_id)
