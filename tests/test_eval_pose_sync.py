@@ -53,3 +53,11 @@ def test_evaluate_synchronizes_each_model_from_its_predictions(tmp_path):
     assert summ["translation_mm"]["n_frames"] > 30 and summ["translation_mm"]["median"] < 5.0
     with pytest.raises(UsageError, match="sync must be"):
         evaluate(root, d, sync="audio")
+    from caltennis_data.cli.main import main
+
+    for lift in ("reexpress", "literal"):
+        out = tmp_path / f"out-{lift}"
+        assert main(["evaluate", str(root), "--predictions", str(d), "--out", str(out), "--sync-source", "poses",
+                     "--lift", lift, "--no-plots", "--json"]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["params"]["lift"] == lift and summary["params"]["joint_set"] == "body22"

@@ -24,6 +24,9 @@ def add_parser(sub) -> None:
                    help="clock offsets: 'dataset' (packed with the sessions, default), 'poses' (every session "
                    "synchronized from each model's own predictions) or a sync.json file (one-session datasets)")
     p.add_argument("--sessions", nargs="*", metavar="SESSION_ID", help="only these sessions")
+    p.add_argument("--lift", choices=("reexpress", "literal"), default="reexpress",
+                   help="re-express each prediction from the model's assumed camera to the calibrated one before "
+                   "lifting (default), or lift the camera-frame output as predicted (the paper's literal lift)")
     p.add_argument("--fps", type=float, help="evaluation grid rate in Hz (default: the videos' true rate)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
@@ -49,7 +52,7 @@ def _run(args) -> int:
     if args.sync_source not in ("dataset", "poses"):
         override = offsets_override_from_sync(args.sync_source)
     result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override,
-                      sync="poses" if args.sync_source == "poses" else "dataset")
+                      sync="poses" if args.sync_source == "poses" else "dataset", lift=args.lift)
     paths = write_report(result, args.out, plots=not args.no_plots)
     if args.json:
         print_json(result.summary())

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from caltennis_data.errors import PredictionError, SyncError, UsageError
+from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
 from caltennis_data.evaluation.consensus import ConsensusParams
@@ -275,18 +275,11 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
                     offsets[c], drift[c] = float(off), float(dr)
             pts = {c: s.pts_s(c) for c in preds if c in cams}
             sync_note = None
-            if sync == "poses":
-                from caltennis_data.evaluation.pose_sync import sync_from_predictions
+            if sync == "poses":  # imports the sync package: only when asked for
+                from caltennis_data.evaluation.pose_sync import session_offsets_from_poses
 
-                try:
-                    sr = sync_from_predictions(preds, cams, pts, priors_s=offsets, lift=kw.get("lift", "reexpress"))
-                except SyncError as exc:
-                    raise PredictionError(f"session {sid}: cannot synchronize from the predictions of "
-                                          f"{sorted({p.model for p in preds.values()})}: {exc}") from exc
-                offsets = {c: (cs.offset_s if cs.synchronized else float("nan")) for c, cs in sr.cameras.items()}
-                drift = {c: cs.drift_ppm for c, cs in sr.cameras.items()}
-                sync_note = {"source": "poses", "reference": sr.reference, "offsets_s": offsets,
-                             "unsynchronized": {c: cs.reason for c, cs in sr.cameras.items() if not cs.synchronized}}
+                offsets, drift, sync_note = session_offsets_from_poses(preds, cams, pts, offsets, sid,
+                                                                       lift=kw.get("lift", "reexpress"))
             session_result = evaluate_session(preds, cams, offsets, pts, drift_ppm=drift, session_id=sid, **kw)
             if sync_note is not None:
                 session_result.notes[-1]["sync"] = sync_note

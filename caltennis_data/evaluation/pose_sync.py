@@ -15,6 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
+from caltennis_data.errors import PredictionError, SyncError
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.format import Predictions
 from caltennis_data.predictions.lift import lift_predictions
@@ -22,7 +23,7 @@ from caltennis_data.sync import STABLE_JOINTS, PoseTrack
 from caltennis_data.sync.pipeline import sync_from_tracks
 from caltennis_data.sync.result import SyncResult
 
-__all__ = ["pose_tracks", "sync_from_predictions"]
+__all__ = ["pose_tracks", "sync_from_predictions", "session_offsets_from_poses"]
 
 
 def pose_tracks(pred: Predictions, camera: Camera, pts_s: np.ndarray, *, lift: str = "reexpress") -> list[PoseTrack]:
@@ -58,3 +59,26 @@ def sync_from_predictions(preds: Mapping[str, Predictions], cameras: Mapping[str
     priors = None if priors_s is None else {c: float(v) for c, v in priors_s.items() if np.isfinite(v)}
     result, _pairs = sync_from_tracks(tracks, cameras=cams, priors_s=priors or None)
     return result
+
+
+def session_offsets_from_poses(preds: Mapping[str, Predictions], cameras: Mapping[str, Camera],
+                               pts_by_camera: Mapping[str, np.ndarray], priors_s: Mapping[str, float],
+                               session_id: str, *, lift: str = "reexpress") -> tuple[dict, dict, dict]:
+    """``(offsets_s, drift_ppm, note)`` of one session from one model's predictions, for the evaluation.
+
+    Unsynchronized cameras get a NaN offset; ``note`` records the offsets, the reference and why
+    cameras could not be synchronized.
+
+    Raises:
+        PredictionError: No camera has usable tracks (naming the session and model).
+    """
+    try:
+        sr = sync_from_predictions(preds, cameras, pts_by_camera, priors_s=priors_s, lift=lift)
+    except SyncError as exc:
+        raise PredictionError(f"session {session_id}: cannot synchronize from the predictions of "
+                              f"{sorted({p.model for p in preds.values()})}: {exc}") from exc
+    offsets = {c: (cs.offset_s if cs.synchronized else float("nan")) for c, cs in sr.cameras.items()}
+    drift = {c: cs.drift_ppm for c, cs in sr.cameras.items()}
+    note = {"source": "poses", "reference": sr.reference, "offsets_s": offsets,
+            "unsynchronized": {c: cs.reason for c, cs in sr.cameras.items() if not cs.synchronized}}
+    return offsets, drift, note

@@ -181,7 +181,7 @@ class _ZlibReader(io.RawIOBase):
     """A streaming reader of a raw zlib stream (joblib's default compressor)."""
 
     def __init__(self, fh: BinaryIO):
-        self._fh, self._z, self._buf = fh, zlib.decompressobj(), b""
+        self._fh, self._z, self._buf = fh, zlib.decompressobj(), bytearray()
 
     def readable(self) -> bool:
         return True
@@ -194,7 +194,7 @@ class _ZlibReader(io.RawIOBase):
             self._buf += self._z.decompress(chunk)
         n = min(len(b), len(self._buf))
         b[:n] = self._buf[:n]
-        self._buf = self._buf[n:]
+        del self._buf[:n]
         return n
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.errors import UsageError
+from caltennis_data.predictions.lift import lift_predictions
 from caltennis_data.stats.articulation import ROM_SOURCE, articulation
 from caltennis_data.stats.pose_space import pose_space_metrics
 from caltennis_data.units import Pathlike
@@ -98,7 +99,7 @@ def lifted_poses(root: DatasetRoot, predictions: Mapping[tuple[str, str], Any]) 
         if sid not in root.session_ids:
             raise UsageError(f"predictions for session {sid!r}, which is not in {root.root} (has {list(root.session_ids)})")
         camera = root.session(sid).camera(cam)
-        world = camera.camera_to_world(np.asarray(pred.joints_cam, float))
+        world = lift_predictions(pred, camera)["joints"]  # through the model's camera (re-expressed)
         out[(sid, cam)] = {"joints": world, "track_id": np.asarray(pred.track_id),
                            "distance": np.linalg.norm(world[:, 0] - camera.centre, axis=-1)}
     return out
