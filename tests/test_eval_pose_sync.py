@@ -7,15 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from caltennis_data.dataset import DatasetRoot, pack_recording
 from caltennis_data.errors import UsageError
 from caltennis_data.evaluation import evaluate
 from caltennis_data.evaluation.pose_sync import sync_from_predictions
 from caltennis_data.predictions import save_predictions
 from caltennis_data.synth import PREDICTION_PROFILES, load_truth
 from caltennis_data.synth.predictions import predictions_for_camera
-from caltennis_data.testing.dataset import make_recording
-from caltennis_data.testing.evaluation import eval_session_for, noisy_predictions
+from caltennis_data.testing.evaluation import noisy_predictions, packed_eval_session
 
 
 def test_offsets_from_a_models_own_predictions_under_its_camera(small_recording):
@@ -32,14 +30,7 @@ def test_offsets_from_a_models_own_predictions_under_its_camera(small_recording)
 
 
 def test_evaluate_synchronizes_each_model_from_its_predictions(tmp_path):
-    truth = make_recording(tmp_path / "rec", cameras=("W_01", "W_02"), n_frames=90, fps=60.0, size=(96, 64),
-                           offsets_s={"W_01": 0.0, "W_02": 0.137})
-    with pytest.warns(UserWarning, match="PROTOCOL ERRORS"):  # tiny test videos break the capture protocol
-        pack_recording(truth.recording, tmp_path / "root", allow_protocol_errors=True)
-    root = DatasetRoot(tmp_path / "root")
-    s = root.session(truth.session_id)
-    sess = eval_session_for(s.cameras, {c: s.offset_s(c) for c in s.camera_ids}, {c: s.pts_s(c) for c in s.camera_ids},
-                            session_id=truth.session_id, seed=1)
+    root, s, sess = packed_eval_session(tmp_path)
     d = tmp_path / "pred"
     for cam, p in noisy_predictions(sess, "perfect", model="A", seed=2).items():
         save_predictions(p, d / p.session_id / f"{cam}.npz")

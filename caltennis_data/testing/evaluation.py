@@ -26,7 +26,7 @@ from caltennis_data.synth.scene import layout_cameras
 from caltennis_data.synth.skeleton import random_body_shape
 
 __all__ = ["EvalSession", "make_eval_session", "eval_session_for", "noisy_predictions", "consistency_vs_truth",
-           "truth_comparison"]
+           "truth_comparison", "packed_eval_session"]
 
 
 @dataclass
@@ -187,3 +187,28 @@ def truth_comparison(result, sess: EvalSession, preds: dict[str, Predictions], f
     views = {c: prepare_view(p, sess.cameras[c], sess.offsets_s[c], video_pts_s=sess.pts[c]) for c, p in preds.items()}
     truth_at = lambda t: np.stack([sess.truth_at(t, p) for p in range(sess.truth_joints.shape[0])])  # noqa: E731
     return consistency_vs_truth(result, views, truth_at, fps)
+
+
+def packed_eval_session(tmp, *, cameras=("W_01", "W_02"), offsets_s=None, seed: int = 1):
+    """A tiny packed dataset root (90 frames, 96x64) and an :class:`EvalSession` on its cameras and clocks.
+
+    Returns ``(root, session, eval_session)``: the :class:`~caltennis_data.dataset.DatasetRoot`,
+    its one session and the synthetic players for :func:`noisy_predictions`.
+    """
+    import warnings
+    from pathlib import Path
+
+    from caltennis_data.dataset import DatasetRoot, pack_recording
+    from caltennis_data.testing.dataset import make_recording
+
+    tmp = Path(tmp)
+    offsets_s = offsets_s or {"W_01": 0.0, "W_02": 0.137}
+    truth = make_recording(tmp / "rec", cameras=tuple(cameras), n_frames=90, fps=60.0, size=(96, 64), offsets_s=offsets_s)
+    with warnings.catch_warnings():  # tiny test videos break the capture protocol (warned, allowed here)
+        warnings.simplefilter("ignore", UserWarning)
+        pack_recording(truth.recording, tmp / "root", allow_protocol_errors=True)
+    root = DatasetRoot(tmp / "root")
+    s = root.session(truth.session_id)
+    sess = eval_session_for(s.cameras, {c: s.offset_s(c) for c in s.camera_ids}, {c: s.pts_s(c) for c in s.camera_ids},
+                            session_id=truth.session_id, seed=seed)
+    return root, s, sess
