@@ -1,4 +1,5 @@
-"""Prediction files (evaluation input): the format, joint sets, folders, adapters, lifting.
+"""Prediction files (evaluation input): the format, joint sets, folders, adapters, the model's camera,
+safe loading of native files, lifting.
 
 See ``docs/formats.md`` ("Predictions") and :mod:`caltennis_data.predictions.format`.
 """
