@@ -132,4 +132,4 @@ def reexpress(points: np.ndarray, anchor: np.ndarray, camera_from: Camera | np.n
     a_new = ray / ray[:, 2:3] * (a[:, 2:3] * f_dst / f_src)
     R = rotation_between(a / np.linalg.norm(a, axis=1, keepdims=True),
                          a_new / np.linalg.norm(a_new, axis=1, keepdims=True))
-    return a_new[:, None, :] + np.einsum("nij,npj->npi", R, pts - a[:, None, :])
+    return a_new[:, None, :] + np.matmul(pts - a[:, None, :], np.transpose(R, (0, 2, 1)))  # R x per row
