@@ -23,10 +23,13 @@ def add_parser(sub) -> None:
     p.add_argument("--body-model", metavar="PATH", type=_args.existing_path, help="SMPL/SMPL-X model folder for adapters of parameter-only "
                    "outputs (needs the 'smpl' extra); never shipped")
     p.add_argument("--out", required=True, metavar="OUT", type=_args.output_dir, help="output folder")
-    p.add_argument("--sync-source", default="dataset", metavar="dataset|SYNC_JSON",
-                   help="clock offsets: 'dataset' (packed with the sessions, default) or a sync.json file "
-                   "(one-session datasets)")
+    p.add_argument("--sync-source", default="dataset", metavar="dataset|poses|SYNC_JSON",
+                   help="clock offsets: 'dataset' (packed with the sessions, default), 'poses' (every session "
+                   "synchronized from each model's own predictions) or a sync.json file (one-session datasets)")
     p.add_argument("--sessions", nargs="*", metavar="SESSION_ID", help="only these sessions")
+    p.add_argument("--lift", choices=("reexpress", "literal"), default="reexpress",
+                   help="re-express each prediction from the model's assumed camera to the calibrated one before "
+                   "lifting (default), or lift the camera-frame output as predicted (the paper's literal lift)")
     p.add_argument("--fps", type=_args.fps, help="evaluation grid rate in Hz, within (0, 1000] (default: the videos' true rate)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
@@ -43,14 +46,15 @@ def _run(args) -> int:
     from caltennis_data.predictions.adapters import convert_folder
 
     _args.check_distinct(args.predictions, "--predictions")
-    if args.sync_source != "dataset" and not Path(args.sync_source).is_file():
-        raise UsageError(f"--sync-source {args.sync_source}: no such file (give 'dataset' or a sync.json)")
+    if args.sync_source not in ("dataset", "poses") and not Path(args.sync_source).is_file():
+        raise UsageError(f"--sync-source {args.sync_source}: no such file (give 'dataset', 'poses' or a sync.json)")
     with output_lock(args.out, "evaluate output"):  # a concurrent run to the same OUT waits: no mixed reports
         pred_sets = [convert_folder(d, args.model_format, body_model=args.body_model) for d in args.predictions]
         override = None
-        if args.sync_source != "dataset":
+        if args.sync_source not in ("dataset", "poses"):
             override = offsets_override_from_sync(args.sync_source)
-        result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override)
+        result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override,
+                          sync="poses" if args.sync_source == "poses" else "dataset", lift=args.lift)
         paths = write_report(result, args.out, plots=not args.no_plots)
     if args.json:
         print_json(result.summary())

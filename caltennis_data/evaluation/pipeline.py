@@ -70,7 +70,8 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                      params: MetricParams = MetricParams(), consensus: ConsensusParams = ConsensusParams(),
                      association: AssociationParams = AssociationParams(),
                      pairs: Sequence[tuple[str, str]] | None = None,
-                     chunk_frames: int = 20000, workers: int = 2) -> EvaluationResult:
+                     chunk_frames: int = 20000, workers: int = 2, lift: str = "reexpress",
+                     joints: str = "body22") -> EvaluationResult:
     """Score one model on one session from explicit inputs.
 
     Args:
@@ -85,6 +86,11 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         params, consensus, association: Documented parameters (defaults in each class).
         pairs: Camera pairs to score; default every pair of cameras with predictions.
         chunk_frames, workers: Streaming chunk size and threads.
+        lift: ``"reexpress"`` (each prediction re-expressed from the model's assumed intrinsics to
+            the calibrated camera's first; default) or ``"literal"`` (the paper's lift as is).
+        joints: ``"body22"`` (default): every model scored on the 22 body joints SMPL and SMPL-X
+            share, so tables compare like with like; ``"native"``: the files' own joint set
+            (reduced to body22 only when the views mix sets).
 
     Returns:
         An :class:`EvaluationResult` for this model and session.
@@ -99,17 +105,18 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         raise PredictionError(f"session {sid}: no camera with predictions is synchronized ({unsynced}); "
                               "run `caltennis sync` first")
     preds = {c: (p if p.info.get("validated") else validate(p)) for c, p in predictions_by_camera.items()}
+    if joints not in ("body22", "native"):
+        raise UsageError(f"joints must be 'body22' or 'native', got {joints!r}")
     joint_sets = {p.joint_set for p in preds.values()}
-    if len(joint_sets) > 1:  # compare on the 22 body joints every set shares
-        preds = {c: replace(p, joint_set="smplx22", joints_cam=p.joints_cam[:, :22],
-                            joint_conf=None if p.joint_conf is None else p.joint_conf[:, :22], vertices=None)
+    if joints == "body22" or len(joint_sets) > 1:  # the 22 body joints every set shares
+        preds = {c: p.to_body22() if len(joint_sets) == 1 else replace(p.to_body22(), vertices=None)
                  for c, p in preds.items()}
     js = get_joint_set(next(iter(preds.values())).joint_set)
     pts_by_camera = pts_by_camera or {}
     drift_ppm = drift_ppm or {}
     views: dict[str, ViewTracks] = {
         c: prepare_view(p, cameras[c], float(offsets_s[c]), drift_ppm=float(drift_ppm.get(c, 0.0)),
-                        video_pts_s=pts_by_camera.get(c))
+                        video_pts_s=pts_by_camera.get(c), lift=lift)
         for c, p in sorted(preds.items())
     }
     rates = [v.fps for v in views.values() if np.isfinite(v.fps)]
@@ -118,7 +125,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         raise PredictionError(f"session {sid}: cannot determine the frame rate (too few frames); pass fps=")
     times = session_grid(list(views.values()), grid_fps)
     result = EvaluationResult(params={"metrics": params.to_dict(), "consensus": vars(consensus),
-                                      "association": vars(association)})
+                                      "association": vars(association), "joint_set": js.name, "lift": lift})
     cams = sorted(views)
     todo = list(pairs) if pairs is not None else list(combinations(cams, 2))
     partnered = {c for p in todo for c in p}
@@ -127,7 +134,8 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                          "single_view": [c for c in cams if c not in partnered],
                          "unsynchronized": unsynced,
                          "identity_jumps_split": {c: v.info.get("identity_jumps_split", 0) for c, v in views.items()},
-                         "cameras": cams, "joint_set": js.name})
+                         "cameras": cams, "joint_set": js.name, "lift": lift,
+                         "model_intrinsics": {c: v.info.get("model_intrinsics") for c, v in views.items()}})
     for ca, cb in todo:
         if ca not in views or cb not in views:
             raise UsageError(f"pair ({ca}, {cb}) asked for, but predictions exist only for {cams}")
@@ -217,7 +225,7 @@ def offsets_override_from_sync(path: Pathlike) -> dict[str, tuple[float, float]]
 
 def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] | None = None,
              offsets_override: Mapping[str, tuple[float, float]] | None = None, out_dir: Pathlike | None = None,
-             **kw: Any) -> EvaluationResult:
+             sync: str = "dataset", **kw: Any) -> EvaluationResult:
     """Score one or more models on a packed dataset root.
 
     Args:
@@ -228,6 +236,9 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
         sessions: Only these sessions (default: every session that has predictions).
         offsets_override: camera id -> (offset_s, drift_ppm) replacing the dataset's offsets
             (e.g. from a sync.json of :func:`offsets_override_from_sync`).
+        sync: ``"dataset"`` (the dataset's offsets, or ``offsets_override``) or ``"poses"``: every
+            session synchronized from each model's own predictions
+            (:mod:`caltennis_data.evaluation.pose_sync`; the offsets used are in the notes).
         out_dir: When given, the report is written there
             (:func:`caltennis_data.evaluation.report.write_report`).
         **kw: Passed to :func:`evaluate_session` (``params``, ``consensus``, ``association``,
@@ -238,6 +249,8 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
     """
     from caltennis_data.dataset.reader import DatasetRoot  # imports the dataset package (heavy: datasets)
 
+    if sync not in ("dataset", "poses"):
+        raise UsageError(f"sync must be 'dataset' or 'poses', got {sync!r}")
     root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
     if kw.get("fps") is not None:
         check_fps(kw["fps"], "fps")
@@ -281,9 +294,17 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
                 for c in cams:
                     off, dr = offsets_override.get(c, (float("nan"), 0.0))
                     offsets[c], drift[c] = float(off), float(dr)
-            result = result.merged(evaluate_session(
-                preds, cams, offsets, {c: s.pts_s(c) for c in preds if c in cams},
-                drift_ppm=drift, session_id=sid, **kw))
+            pts = {c: s.pts_s(c) for c in preds if c in cams}
+            sync_note = None
+            if sync == "poses":  # imports the sync package: only when asked for
+                from caltennis_data.evaluation.pose_sync import session_offsets_from_poses
+
+                offsets, drift, sync_note = session_offsets_from_poses(preds, cams, pts, offsets, sid,
+                                                                       lift=kw.get("lift", "reexpress"))
+            session_result = evaluate_session(preds, cams, offsets, pts, drift_ppm=drift, session_id=sid, **kw)
+            if sync_note is not None:
+                session_result.notes[-1]["sync"] = sync_note
+            result = result.merged(session_result)
     if out_dir is not None:
         write_report(result, out_dir)
     return result

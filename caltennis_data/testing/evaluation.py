@@ -26,7 +26,7 @@ from caltennis_data.synth.scene import layout_cameras
 from caltennis_data.synth.skeleton import random_body_shape
 
 __all__ = ["EvalSession", "make_eval_session", "eval_session_for", "noisy_predictions", "consistency_vs_truth",
-           "truth_comparison"]
+           "truth_comparison", "packed_eval_session"]
 
 
 @dataclass
@@ -136,9 +136,11 @@ def consistency_vs_truth(result, views: dict, truth_at, fps: float) -> dict[str,
     metric: ``consistency`` (mean cross-view value), ``true_a`` / ``true_b`` (mean error of each
     view against the truth on the same frames, same definition), ``half_consistency``,
     ``bound_holds`` (half the mean disagreement <= mean true error), ``frames_bound_holds``
-    (fraction of frames where it holds frame by frame) and ``n_frames``.
+    (fraction of frames where it holds frame by frame) and ``n_frames``. Views and truth are cut
+    to the joint set the result was scored on (its first joints: body22 is joints 0-21).
     """
     from caltennis_data.evaluation import metrics as M
+    from caltennis_data.predictions.joints import get_joint_set
 
     fns = {
         "translation_m": M.translation_error,
@@ -149,13 +151,14 @@ def consistency_vs_truth(result, views: dict, truth_at, fps: float) -> dict[str,
         "foot_height_m": M.foot_height_disagreement,
     }
     acc = {k: ([], [], []) for k in fns}
+    n_joints = len(get_joint_set(result.notes[0]["joint_set"]).names) if result.notes else None  # body22: 0..21
     for chunk in result.chunks:
         ca, cb = str(chunk["camera_a"][0]), str(chunk["camera_b"][0])
         t = chunk["time_s"]
         va, vb = views[ca], views[cb]
-        ja = va.tracks[int(chunk["track_a"][0])].at(t, max_gap_s=va.max_gap_s)[0]
-        jb = vb.tracks[int(chunk["track_b"][0])].at(t, max_gap_s=vb.max_gap_s)[0]
-        tj = truth_at(t)
+        ja = va.tracks[int(chunk["track_a"][0])].at(t, max_gap_s=va.max_gap_s)[0][:, :n_joints]
+        jb = vb.tracks[int(chunk["track_b"][0])].at(t, max_gap_s=vb.max_gap_s)[0][:, :n_joints]
+        tj = truth_at(t)[:, :, :n_joints]
         d = np.linalg.norm(tj[:, :, 0, :2] - ja[None, :, 0, :2], axis=-1)
         who = np.argmin(np.where(np.isfinite(d), d, np.inf), axis=0)
         truth = tj[who, np.arange(len(t))]
@@ -184,3 +187,28 @@ def truth_comparison(result, sess: EvalSession, preds: dict[str, Predictions], f
     views = {c: prepare_view(p, sess.cameras[c], sess.offsets_s[c], video_pts_s=sess.pts[c]) for c, p in preds.items()}
     truth_at = lambda t: np.stack([sess.truth_at(t, p) for p in range(sess.truth_joints.shape[0])])  # noqa: E731
     return consistency_vs_truth(result, views, truth_at, fps)
+
+
+def packed_eval_session(tmp, *, cameras=("W_01", "W_02"), offsets_s=None, seed: int = 1):
+    """A tiny packed dataset root (90 frames, 96x64) and an :class:`EvalSession` on its cameras and clocks.
+
+    Returns ``(root, session, eval_session)``: the :class:`~caltennis_data.dataset.DatasetRoot`,
+    its one session and the synthetic players for :func:`noisy_predictions`.
+    """
+    import warnings
+    from pathlib import Path
+
+    from caltennis_data.dataset import DatasetRoot, pack_recording
+    from caltennis_data.testing.dataset import make_recording
+
+    tmp = Path(tmp)
+    offsets_s = offsets_s or {"W_01": 0.0, "W_02": 0.137}
+    truth = make_recording(tmp / "rec", cameras=tuple(cameras), n_frames=90, fps=60.0, size=(96, 64), offsets_s=offsets_s)
+    with warnings.catch_warnings():  # tiny test videos break the capture protocol (warned, allowed here)
+        warnings.simplefilter("ignore", UserWarning)
+        pack_recording(truth.recording, tmp / "root", allow_protocol_errors=True)
+    root = DatasetRoot(tmp / "root")
+    s = root.session(truth.session_id)
+    sess = eval_session_for(s.cameras, {c: s.offset_s(c) for c in s.camera_ids}, {c: s.pts_s(c) for c in s.camera_ids},
+                            session_id=truth.session_id, seed=seed)
+    return root, s, sess
