@@ -17,9 +17,11 @@ import caltennis_data
 PKG = Path(caltennis_data.__file__).resolve().parent
 REPO = PKG.parent
 
-#: Imports by string that are allowed: the lazy public API, the CLI command table, and the
-#: optional-dependency helper (third-party packages only).
-STRING_IMPORTS_ALLOWED = {"caltennis_data/__init__.py", "caltennis_data/cli/main.py", "caltennis_data/_optional.py"}
+#: Imports by string that are allowed: the lazy public API, the CLI command table, the
+#: optional-dependency helper (third-party packages only), and the restricted unpickler, which
+#: resolves the few numpy/torch globals of its fixed allow-list (numpy.core vs numpy._core differ by version).
+STRING_IMPORTS_ALLOWED = {"caltennis_data/__init__.py", "caltennis_data/cli/main.py", "caltennis_data/_optional.py",
+                          "caltennis_data/predictions/safe_load.py"}
 #: Known violations of the rules above, each to be removed by the rewrite that owns it; the test
 #: fails on any other, and on an entry here that is no longer needed.
 KNOWN = {
