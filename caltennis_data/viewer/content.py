@@ -1,0 +1,216 @@
+"""The payloads of the page's data files (:mod:`caltennis_data.viewer.export` writes them).
+
+Each function turns library records into plain JSON-able dicts; nothing here touches the page.
+Units as everywhere: metres, seconds, the court frame; pose joints travel as int16 millimetres
+(the court fits in +-32.7 m).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+from caltennis_data.errors import PredictionError, UsageError
+from caltennis_data.geometry import COURT, Camera
+from caltennis_data.predictions.format import Predictions
+from caltennis_data.predictions.joints import get_joint_set
+from caltennis_data.predictions.lift import lift_predictions
+from caltennis_data.viewer.export import pack_array
+from caltennis_data.viewer.session import ViewerSession, ViewSource
+
+__all__ = ["VIEW_COLOURS", "session_payload", "court_payload", "pose_chunks", "pelvis_tracks",
+           "TIMELINE_METRICS", "timeline_payloads", "consensus_tracks"]
+
+#: One colour per view, in camera order (also used on the court diagram).
+VIEW_COLOURS = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#bfef45")
+
+#: Per-frame columns of ``per_frame.parquet`` offered on the timeline: column -> (label, unit, factor).
+TIMELINE_METRICS: dict[str, tuple[str, str, float]] = {
+    "translation_m": ("Translation", "mm", 1000.0), "pose_m": ("Pose", "mm", 1000.0),
+    "mpjpe_m": ("MPJPE", "mm", 1000.0), "pa_mpjpe_m": ("PA-MPJPE", "mm", 1000.0), "pve_m": ("PVE", "mm", 1000.0),
+    "foot_vel_mps": ("Foot-Vel", "m/s", 1.0), "foot_height_m": ("Foot-Height", "mm", 1000.0),
+    "stability_m": ("Stability", "mm", 1000.0), "stability_xcom_m": ("Stability (XcoM)", "mm", 1000.0),
+    "contact_disagreement": ("Contact disagreement", "", 1.0),
+    "consensus_dev_a_m": ("Consensus deviation (view a)", "mm", 1000.0),
+    "consensus_dev_b_m": ("Consensus deviation (view b)", "mm", 1000.0),
+}
+
+_MM_MAX = 32767
+
+
+def _camera_payload(cam: Camera | None) -> dict[str, Any] | None:
+    if cam is None:
+        return None
+    axis = cam.optical_axis
+    return {"K": cam.K.tolist(), "dist": list(cam.dist), "R_w2c": cam.R_w2c.tolist(), "t_w2c": cam.t_w2c.tolist(),
+            "centre": cam.centre.tolist(), "heading": [float(axis[0]), float(axis[1])],
+            "footprint": np.round(cam.ground_footprint(max_range=40.0, samples_per_edge=8), 3).tolist(),
+            "rmse_px": cam.extra.get("rmse_px"), "method": cam.extra.get("method")}
+
+
+def _view_payload(v: ViewSource, index: int, video_url: str) -> dict[str, Any]:
+    t = v.session_times()
+    return {"id": v.camera_id, "colour": VIEW_COLOURS[index % len(VIEW_COLOURS)], "video": video_url,
+            "width": v.width, "height": v.height, "n_frames": int(len(v.pts_s)), "pts": pack_array(v.pts_s, "f64"),
+            "offset_s": v.offset_s if v.synchronized else None, "drift_ppm": v.drift_ppm,
+            "synchronized": v.synchronized, "tolerance_s": v.tolerance_s,
+            "span": [float(t[0]), float(t[-1])] if v.synchronized else None,
+            "camera": _camera_payload(v.camera)}
+
+
+def court_payload() -> dict[str, Any]:
+    """Court lines as 3D polylines (sampled every 0.25 m, so distortion bends them), net and keypoints."""
+    lines = [{"name": ln.name, "points": np.round(ln.sample(0.25), 4).tolist()} for ln in COURT.lines]
+    lines.append({"name": "net", "points": np.round(COURT.net_polyline(41), 4).tolist()})
+    return {"lines": lines, "keypoints": {n: COURT.keypoint(n).tolist() for n in COURT.keypoint_names},
+            "half_length_m": float(COURT.y_baseline), "half_width_m": float(COURT.x_doubles)}
+
+
+def session_payload(session: ViewerSession, video_urls: Mapping[str, str], *, models: list[dict[str, Any]],
+                    evaluation: dict[str, Any] | None, version: str) -> dict[str, Any]:
+    """The ``session.js`` payload: everything the page needs before any chunk."""
+    views = [_view_payload(v, i, video_urls[v.camera_id]) for i, v in enumerate(session.views)]
+    spans = [v["span"] for v in views if v["span"]]
+    rates = [1.0 / float(np.median(np.diff(v.pts_s))) for v in session.views if len(v.pts_s) > 1]
+    return {"type": "caltennis.viewer_session", "schema_version": 1, "generator": f"caltennis-data {version}",
+            "session_id": session.session_id, "source": str(session.source), "kind": session.kind,
+            "notes": list(session.notes), "views": views,
+            "span": [min(s[0] for s in spans), max(s[1] for s in spans)] if spans else [0.0, 0.0],
+            "step_s": 1.0 / float(np.median(rates)) if rates else 1.0 / 60.0,
+            "court": court_payload(), "models": models, "evaluation": evaluation}
+
+
+def _lifted_mm(pred: Predictions, camera: Camera) -> np.ndarray:
+    joints = lift_predictions(pred, camera)["joints"]
+    mm = np.round(joints * 1000.0)
+    bad = ~np.isfinite(mm) | (np.abs(mm) > _MM_MAX)
+    if bad.any():
+        raise PredictionError(f"{pred.source}: lifted joints of camera {pred.camera_id} reach "
+                              f"{np.nanmax(np.abs(joints)):.1f} m from the court centre; beyond what the viewer "
+                              "draws (+-32 m): is the calibration or the prediction's unit wrong?")
+    return mm.astype(np.int16)
+
+
+def pose_chunks(pred: Predictions, camera: Camera, chunk_frames: int) -> Iterator[tuple[int, dict[str, Any]]]:
+    """``(chunk index, payload)`` for one model and view: lifted joints of the rows in each frame chunk."""
+    mm = _lifted_mm(pred, camera)
+    frames = np.asarray(pred.frame_index, np.int64)
+    order = np.lexsort((np.asarray(pred.track_id), frames))
+    frames, tracks, mm = frames[order], np.asarray(pred.track_id, np.int64)[order], mm[order]
+    chunk_of = frames // chunk_frames
+    for c in np.unique(chunk_of):
+        sel = chunk_of == c
+        yield int(c), {"frames": pack_array(frames[sel], "i32"), "tracks": pack_array(tracks[sel], "i32"),
+                       "joints_mm": pack_array(mm[sel], "i16"), "n_joints": int(mm.shape[1])}
+
+
+def pelvis_tracks(pred: Predictions, camera: Camera, view: ViewSource, rate_hz: float = 10.0) -> dict[str, Any]:
+    """Per track: session time and lifted pelvis X, Y (cm rounding) at about ``rate_hz``."""
+    js = get_joint_set(pred.joint_set)
+    pelvis = lift_predictions(pred, camera)["joints"][:, js.pelvis]
+    frames = np.asarray(pred.frame_index, np.int64)
+    if frames.max(initial=-1) >= len(view.pts_s):
+        raise PredictionError(f"{pred.source}: frame_index {int(frames.max())} beyond the {len(view.pts_s)} frames "
+                              f"of camera {view.camera_id}'s video")
+    times = view.session_times()[frames]
+    out = {}
+    for tid in np.unique(pred.track_id):
+        sel = np.flatnonzero(np.asarray(pred.track_id) == tid)
+        sel = sel[np.argsort(times[sel])]
+        keep = _decimate(times[sel], rate_hz)
+        s = sel[keep]
+        out[str(int(tid))] = {"t": np.round(times[s], 4).tolist(), "x": np.round(pelvis[s, 0], 2).tolist(),
+                              "y": np.round(pelvis[s, 1], 2).tolist()}
+    return out
+
+
+def _decimate(times: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Indices keeping at most one sample per ``1 / rate_hz`` bin (the first of each bin)."""
+    if len(times) == 0:
+        return np.zeros(0, np.int64)
+    bins = np.floor((times - times[0]) * rate_hz).astype(np.int64)
+    return np.flatnonzero(np.r_[True, np.diff(bins) != 0])
+
+
+def _read_per_frame(eval_dir: Path):
+    import pyarrow.parquet as pq
+
+    path = eval_dir / "per_frame.parquet"
+    if not path.is_file():
+        raise UsageError(f"{eval_dir}: no per_frame.parquet; is this an output folder of `caltennis evaluate --out`?")
+    return pq.read_table(path)
+
+
+def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The evaluation summary for ``session.js`` and ``{metric: timeline payload}``.
+
+    The timeline of a model is, per grid frame (``time_s``), the mean over its camera pairs and
+    persons (pyarrow ``group_by``); the worst list holds the ``n_worst`` largest single rows.
+    """
+    import pyarrow.compute as pc
+
+    table = _read_per_frame(eval_dir)
+    if "session_id" not in table.column_names or "time_s" not in table.column_names:
+        raise UsageError(f"{eval_dir}/per_frame.parquet lacks session_id/time_s columns; re-run `caltennis evaluate`")
+    table = table.filter(pc.equal(table["session_id"], session_id))
+    if table.num_rows == 0:
+        raise UsageError(f"{eval_dir}/per_frame.parquet has no rows of session {session_id!r}; "
+                         "was it evaluated on this session?")
+    models = [str(m) for m in pc.unique(table["model"]).to_pylist()]
+    metrics = [m for m in TIMELINE_METRICS if m in table.column_names]
+    payloads: dict[str, Any] = {}
+    available = []
+    for metric in metrics:
+        label, unit, factor = TIMELINE_METRICS[metric]
+        per_model, worst = {}, []
+        for model in models:
+            t = table.filter(pc.equal(table["model"], model)).select(["time_s", "pair", "person", metric])
+            t = t.filter(pc.is_finite(t[metric]))
+            if t.num_rows == 0:
+                continue
+            g = t.group_by("time_s").aggregate([(metric, "mean")]).sort_by("time_s")
+            per_model[model] = {"t": pack_array(g["time_s"].to_numpy(), "f64"),
+                                "v": pack_array(g[f"{metric}_mean"].to_numpy() * factor, "f32")}
+            idx = pc.select_k_unstable(t, n_worst, [(metric, "descending")])
+            for row in t.take(idx).to_pylist():
+                worst.append({"model": model, "time_s": row["time_s"], "pair": row["pair"], "person": row["person"],
+                              "value": row[metric] * factor})
+        if not per_model:
+            continue
+        worst.sort(key=lambda r: -r["value"])
+        payloads[metric] = {"metric": metric, "label": label, "unit": unit, "models": per_model,
+                            "worst": worst[:n_worst]}
+        available.append({"metric": metric, "label": label, "unit": unit})
+    summary = {"models": models, "metrics": available, "source": str(eval_dir),
+               "default": "translation_m" if "translation_m" in payloads else (available[0]["metric"] if available else None)}
+    return summary, payloads
+
+
+def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 10.0) -> dict[str, Any]:
+    """Per model and matched person (one camera pair): the evaluation's consensus pelvis on the court.
+
+    ``per_frame.parquet`` holds, for every scored row, the pelvis of the pair's MLE consensus
+    (``court_x_m``, ``court_y_m``); these are drawn on the court diagram.
+    """
+    import pyarrow.compute as pc
+
+    table = _read_per_frame(eval_dir)
+    if not {"court_x_m", "court_y_m"} <= set(table.column_names):
+        return {}
+    table = table.filter(pc.equal(table["session_id"], session_id)).select(
+        ["model", "person", "time_s", "court_x_m", "court_y_m"])
+    out: dict[str, Any] = {}
+    cols = {n: table[n].to_numpy(zero_copy_only=False) for n in table.column_names}
+    for model in np.unique(cols["model"].astype(str)):
+        msel = cols["model"].astype(str) == model
+        for person in np.unique(cols["person"][msel].astype(str)):
+            sel = np.flatnonzero(msel & (cols["person"].astype(str) == person))
+            sel = sel[np.argsort(cols["time_s"][sel])]
+            sel = sel[np.isfinite(cols["court_x_m"][sel]) & np.isfinite(cols["court_y_m"][sel])]
+            s = sel[_decimate(cols["time_s"][sel], rate_hz)]
+            out.setdefault(str(model), {})[str(person)] = {
+                "t": np.round(cols["time_s"][s], 4).tolist(), "x": np.round(cols["court_x_m"][s], 2).tolist(),
+                "y": np.round(cols["court_y_m"][s], 2).tolist()}
+    return out
