@@ -11,6 +11,7 @@ function-local imports are needed to dodge cycles):
       <- dataset                      (layout, pack/push, load_dataset, torch loaders)
       <- evaluation                   (metrics, scoring)
       <- stats                        (dataset statistics, failure analysis)
+      <- viewer                       (the browser page of a session)
       <- demo, cli                    (thin layers over all of the above)
 
 The names exported here are the public API. Deliberately internal: anything under a module or
@@ -78,6 +79,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.evaluation.runner": ("run_model",),
     "caltennis_data.stats": ("dataset_stats", "save_dataset_stats", "DatasetStats", "analyze_evaluations",
                              "AnalysisResult", "pose_space_metrics"),
+    "caltennis_data.viewer": ("build_viewer", "ViewerBuild", "serve_viewer", "ViewerServer"),
     "caltennis_data.demo": ("run_demo", "DemoReport"),
 }
 

@@ -48,6 +48,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "caltennis_data.cli.evaluate",
     "stats": "caltennis_data.cli.stats",
     "analyze": "caltennis_data.cli.stats",
+    "view": "caltennis_data.cli.view",
 }
 
 

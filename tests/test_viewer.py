@@ -1,0 +1,212 @@
+"""The session viewer without a browser: what it reads, the data it writes, its server and its CLI.
+
+Checked against values that do not go through the viewer: the PTS, offsets and cameras a test
+recording was written with (caltennis_data.testing.dataset), joints lifted with
+``Camera.camera_to_world``, and a per-frame table aggregated here with plain NumPy loops.
+"""
+
+from __future__ import annotations
+
+import http.client
+import json
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+import numpy as np
+import pytest
+
+from caltennis_data.cli.main import main
+from caltennis_data.errors import UsageError
+from caltennis_data.predictions.format import Predictions, save_predictions
+from caltennis_data.testing.dataset import make_recording
+from caltennis_data.viewer import build_viewer, load_viewer_session, serve_viewer
+from caltennis_data.viewer.export import pack_array
+
+
+def _read_script(path: Path):
+    text = path.read_text()
+    head, sep, body = text.partition(",")
+    assert head.startswith("CTV.put(") and text.rstrip().endswith(");")
+    return json.loads(head[len("CTV.put("):]), json.loads(body.rstrip()[:-2])
+
+
+def _unpack(text: str) -> np.ndarray:
+    import base64
+
+    kind, data = text.split(":", 1)
+    return np.frombuffer(base64.b64decode(data), {"f64": "<f8", "f32": "<f4", "i16": "<i2", "i32": "<i4"}[kind])
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp("viewer-unit") / "rec"
+    return make_recording(out, cameras=("W_01", "W_02", "E_03"), n_frames=(40, 36, 44), fps=30.0,
+                          vfr={"W_02": {"drop": [5, 6, 20]}})
+
+
+def test_recording_and_its_dataset_root_read_alike(recording, tmp_path):
+    from caltennis_data.dataset import pack_recording
+
+    rec = load_viewer_session(recording.recording)
+    pack_recording(recording.recording, tmp_path / "root", allow_protocol_errors=True)
+    ds = load_viewer_session(tmp_path / "root")
+    assert rec.kind == "recording" and ds.kind == "dataset" and rec.session_id == ds.session_id == recording.session_id
+    for a, b in zip(rec.views, ds.views):
+        cam = a.camera_id
+        assert a.camera_id == b.camera_id
+        np.testing.assert_array_equal(a.pts_s, recording.pts_s[cam])
+        np.testing.assert_array_equal(b.pts_s, recording.pts_s[cam])
+        assert a.offset_s == pytest.approx(recording.offsets_s[cam], abs=1e-12) == b.offset_s
+        np.testing.assert_allclose(a.session_times(), recording.session_times(cam), atol=1e-12)
+        np.testing.assert_allclose(a.camera.K, recording.cameras[cam].K)
+        np.testing.assert_allclose(b.camera.R_w2c, recording.cameras[cam].R_w2c)
+        assert a.tolerance_s == pytest.approx(0.5 / 30.0, rel=1e-3)
+    with pytest.raises(UsageError, match="not 'other'"):
+        load_viewer_session(recording.recording, "other")
+    with pytest.raises(UsageError, match="no such"):
+        load_viewer_session(tmp_path / "missing")
+
+
+def _predictions(recording, folder: Path) -> dict[str, np.ndarray]:
+    """Two tracks on every frame of W_01, joints 8-15 m in front of the camera; returns court-frame truth."""
+    cam = recording.cameras["W_01"]
+    n = len(recording.pts_s["W_01"])
+    rng = np.random.default_rng(3)
+    frames = np.repeat(np.arange(n), 2)
+    tracks = np.tile([0, 7], n)
+    joints_cam = rng.normal(0, 0.3, (2 * n, 24, 3)) + np.array([0.0, 0.5, 12.0])
+    pred = Predictions("ToyHMR", "1", recording.session_id, "W_01", "smpl24", frames, tracks, joints_cam)
+    save_predictions(pred, folder / recording.session_id / "W_01.npz")
+    return {"frames": frames, "tracks": tracks, "court": cam.camera_to_world(joints_cam)}
+
+
+def test_build_writes_the_session_the_poses_and_relative_video_links(recording, tmp_path):
+    truth = _predictions(recording, tmp_path / "pred")
+    out = tmp_path / "site" / "viewer"
+    build = build_viewer(recording.recording, out, predictions=[tmp_path / "pred"], chunk_frames=16)
+    assert build.index == out / "index.html" and build.index.is_file() and (out / "static" / "viewer.js").is_file()
+    assert (out / "static" / "vendor" / "uPlot.LICENSE").is_file()
+    key, s = _read_script(out / "data" / "session.js")
+    assert key == "session" and s["session_id"] == recording.session_id
+    for v in s["views"]:
+        cam = v["id"]
+        assert (out / unquote(v["video"])).resolve() == (recording.recording / f"{cam}.mov").resolve()
+        np.testing.assert_array_equal(_unpack(v["pts"]), recording.pts_s[cam])
+        assert v["offset_s"] == pytest.approx(recording.offsets_s[cam], abs=1e-12)
+        np.testing.assert_allclose(v["camera"]["centre"], recording.cameras[cam].centre, atol=1e-9)
+    # pose chunks: frames [16c, 16c + 16) of W_01, lifted to the court, int16 millimetres
+    model = s["models"][0]
+    assert model["name"] == "ToyHMR" and model["views"]["W_01"]["chunks"] == [0, 1, 2]
+    got_f, got_t, got_j = [], [], []
+    for c in model["views"]["W_01"]["chunks"]:
+        key, ch = _read_script(out / "data" / "poses" / "m0" / "W_01" / f"{c}.js")
+        f = _unpack(ch["frames"])
+        assert key == f"poses/m0/W_01/{c}" and (f // 16 == c).all()
+        got_f.append(f), got_t.append(_unpack(ch["tracks"])), got_j.append(_unpack(ch["joints_mm"]))
+    order = np.lexsort((truth["tracks"], truth["frames"]))
+    np.testing.assert_array_equal(np.concatenate(got_f), truth["frames"][order])
+    np.testing.assert_array_equal(np.concatenate(got_t), truth["tracks"][order])
+    mm = np.concatenate(got_j).reshape(-1, 24, 3) / 1000.0
+    assert np.abs(mm - truth["court"][order]).max() <= 0.0005 + 1e-9
+    # the court diagram's pelvis tracks: one per track, on session time
+    _, tracks = _read_script(out / "data" / "tracks.js")
+    assert set(tracks["models"]["m0"]["W_01"]) == {"0", "7"}
+    first = tracks["models"]["m0"]["W_01"]["0"]
+    assert first["t"][0] == pytest.approx(recording.session_times("W_01")[0], abs=1e-4)
+    assert first["x"][0] == pytest.approx(truth["court"][0, 0, 0], abs=0.006)
+    # a rebuild replaces the previous viewer; a folder that is not a viewer is refused
+    build_viewer(recording.recording, out)
+    assert _read_script(out / "data" / "session.js")[1]["models"] == []
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(UsageError, match="not a viewer folder"):
+        build_viewer(recording.recording, other)
+    with pytest.raises(UsageError, match="would hold the inputs"):
+        build_viewer(recording.recording, recording.recording)
+    assert (other / "notes.txt").read_text() == "mine"
+
+
+def _get(url: str, path: str, headers=None):
+    parts = urlsplit(url)
+    conn = http.client.HTTPConnection(parts.hostname, parts.port, timeout=10)
+    conn.request("GET", path, headers=headers or {})
+    r = conn.getresponse()
+    body = r.read()
+    conn.close()
+    return r.status, dict(r.getheaders()), body
+
+
+def test_server_answers_byte_ranges_and_only_for_the_viewer(recording, tmp_path):
+    out = tmp_path / "viewer"
+    build_viewer(recording.recording, out)
+    video = recording.recording / "W_01.mov"
+    data = video.read_bytes()
+    with serve_viewer(out, port=0) as server:
+        assert server.url.startswith("http://127.0.0.1:") and server.url.endswith("/viewer/index.html")
+        base = urlsplit(server.url).path.rsplit("/", 1)[0]
+        status, _, body = _get(server.url, base + "/index.html")
+        assert status == 200 and b"CalTennis session viewer" in body
+        _, s = _read_script(out / "data" / "session.js")
+        vpath = urlsplit(server.url.rsplit("/", 1)[0] + "/" + s["views"][0]["video"]).path
+        status, head, body = _get(server.url, vpath, {"Range": "bytes=100-199"})
+        assert status == 206 and body == data[100:200] and head["Content-Range"] == f"bytes 100-199/{len(data)}"
+        status, _, body = _get(server.url, vpath, {"Range": "bytes=-50"})
+        assert status == 206 and body == data[-50:]
+        status, head, body = _get(server.url, vpath)
+        assert status == 200 and body == data and head["Accept-Ranges"] == "bytes"
+        assert _get(server.url, vpath, {"Range": f"bytes={len(data)}-"})[0] == 416
+        # nothing else below the common folder: not the recording's other files, no escapes
+        rec_notes = vpath.rsplit("/", 1)[0] + "/session.json"
+        assert _get(server.url, rec_notes)[0] == 404
+        assert _get(server.url, "/../../../etc/passwd")[0] == 404
+        assert _get(server.url, base + "/%2e%2e/" + Path(rec_notes).name)[0] == 404
+
+
+def test_timeline_is_the_per_frame_mean_and_lists_the_worst_rows(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from caltennis_data.viewer.content import timeline_payloads
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for model in ("A", "B"):
+        for pair in ("W_01-W_02", "W_01-E_03"):
+            for k in range(50):
+                rows.append({"model": model, "session_id": "S", "pair": pair, "person": f"{pair}:0",
+                             "time_s": 0.1 + k / 60, "translation_m": float(rng.uniform(0, 2)),
+                             "pose_m": float("nan") if k == 3 else float(rng.uniform(0, 0.3))})
+    rows.append({**rows[0], "session_id": "other", "translation_m": 99.0})
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "per_frame.parquet")
+    summary, payloads = timeline_payloads(tmp_path, "S", n_worst=5)
+    assert summary["models"] == ["A", "B"] and summary["default"] == "translation_m"
+    assert [m["metric"] for m in summary["metrics"]] == ["translation_m", "pose_m"]
+    for metric in ("translation_m", "pose_m"):
+        p = payloads[metric]
+        for model in ("A", "B"):
+            mine = [r for r in rows if r["model"] == model and r["session_id"] == "S" and np.isfinite(r[metric])]
+            times = sorted({r["time_s"] for r in mine})
+            want = [1000 * np.mean([r[metric] for r in mine if r["time_s"] == t]) for t in times]
+            np.testing.assert_array_equal(_unpack(p["models"][model]["t"]), times)
+            np.testing.assert_allclose(_unpack(p["models"][model]["v"]), want, rtol=1e-6)
+        finite = sorted((r[metric] for r in rows if r["session_id"] == "S" and np.isfinite(r[metric])), reverse=True)
+        assert [w["value"] for w in p["worst"]] == pytest.approx([1000 * v for v in finite[:5]])
+    with pytest.raises(UsageError, match="no rows of session"):
+        timeline_payloads(tmp_path, "nope")
+
+
+def test_pack_array_round_trips():
+    x = np.array([0.0, 1 / 3, -2.5e9, np.pi])
+    np.testing.assert_array_equal(_unpack(pack_array(x, "f64")), x)
+    np.testing.assert_array_equal(_unpack(pack_array(np.array([-32768, 5, 32767]), "i16")), [-32768, 5, 32767])
+
+
+def test_cli_view(recording, tmp_path, capsys):
+    out = tmp_path / "v"
+    assert main(["view", str(recording.recording), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "open file://" in text and (out / "index.html").is_file()
+    assert main(["view", str(tmp_path / "missing"), "--out", str(out)]) == 2
+    assert main(["view", str(recording.recording), "--out", str(out), "--port", "9000"]) == 2
+    assert main(["view", str(recording.recording), "--out", str(out), "--eval", str(tmp_path)]) == 2
