@@ -3,13 +3,13 @@
 Generate a synthetic recording (with its separate truth sidecar), probe it, calibrate the
 cameras from the court, synchronize them from the audio, blur and verify every face, check the
 recording against the capture protocol, pack it into a dataset root, load synchronized clips,
-score two synthetic "models" with the paper's metrics, and compute the dataset statistics and
-the failure analysis. Each step is a library call; the demo only strings them together and
-prints what came out, next to the truth where the synthetic session gives one (the truth is
-read here for display only, never by the tools).
+score two synthetic "models" with the paper's metrics, compute the dataset statistics and
+the failure analysis, and write the session viewer (a browser page). Each step is a library
+call; the demo only strings them together and prints what came out, next to the truth where
+the synthetic session gives one (the truth is read here for display only, never by the tools).
 
 Everything is left in ``out_dir``: ``recording/``, ``truth/``, ``predictions/<model>/``,
-``dataset/``, ``eval/``, ``stats/``, ``analysis/`` and the pictures.
+``dataset/``, ``eval/``, ``stats/``, ``analysis/``, ``viewer/`` and the pictures.
 """
 
 from __future__ import annotations
@@ -344,6 +344,20 @@ def run_demo(out_dir: Pathlike | None = None, *, cameras: int = 4, seconds: floa
         return res.markdown()
 
     run.step("analyze", "12. Where do the models fail?", analyze, needs=("evaluate",))
+
+    def view(st: DemoStep) -> str:
+        from caltennis_data.viewer import build_viewer
+
+        preds = [out / "predictions" / m for m in DEMO_MODELS] if "predict" in run.done else []
+        evaluated = out / "eval" if "evaluate" in run.done else None
+        b = build_viewer(out / "dataset", out / "viewer", predictions=preds, eval_dir=evaluated)
+        st.outputs["viewer"] = str(b.index)
+        again = " ".join([f"caltennis view {out / 'dataset'}", *(["--predictions", *map(str, preds)] if preds else []),
+                          *(["--eval", str(evaluated)] if evaluated else []), f"--out {out / 'viewer'} --serve"])
+        return f"   open {b.index.as_uri()} in a browser, or serve it on 127.0.0.1: {again}"
+
+    run.step("view", "13. The session in the browser: every view in sync, overlays, where the models disagree",
+             view, needs=("pack",))
 
     (out / "demo_report.json").write_text(json.dumps(report.to_dict(), indent=2))
     n_ok = sum(s.status == "ok" for s in report.steps)

@@ -30,6 +30,9 @@ import pytest
 from caltennis_data.geometry import COURT
 from caltennis_data.media.framecode import read_frame_code
 
+#: ~50-90 s on the 2-core machine (most of it generating the synthetic session), so marked slow; CI runs it.
+pytestmark = pytest.mark.slow
+
 CHROMIUM = os.environ.get("CALTENNIS_CHROMIUM", "/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]
