@@ -112,8 +112,8 @@ def test_build_writes_the_session_the_poses_and_relative_video_links(recording, 
     _, tracks = _read_script(out / "data" / "tracks.js")
     assert set(tracks["models"]["m0"]["W_01"]) == {"0", "7"}
     first = tracks["models"]["m0"]["W_01"]["0"]
-    assert first["t"][0] == pytest.approx(recording.session_times("W_01")[0], abs=1e-4)
-    assert first["x"][0] == pytest.approx(truth["court"][0, 0, 0], abs=0.006)
+    assert _unpack(first["t"])[0] == pytest.approx(recording.session_times("W_01")[0], abs=1e-5)
+    assert _unpack(first["x"])[0] == pytest.approx(truth["court"][0, 0, 0], abs=1e-5)
     # a rebuild replaces the previous viewer; a folder that is not a viewer is refused
     build_viewer(recording.recording, out)
     assert _read_script(out / "data" / "session.js")[1]["models"] == []
@@ -179,7 +179,7 @@ def test_timeline_is_the_per_frame_mean_and_lists_the_worst_rows(tmp_path):
                              "pose_m": float("nan") if k == 3 else float(rng.uniform(0, 0.3))})
     rows.append({**rows[0], "session_id": "other", "translation_m": 99.0})
     pq.write_table(pa.Table.from_pylist(rows), tmp_path / "per_frame.parquet")
-    summary, payloads = timeline_payloads(tmp_path, "S", n_worst=5)
+    summary, payloads = timeline_payloads(tmp_path, "S", n_worst=5, min_gap_s=0.0)
     assert summary["models"] == ["A", "B"] and summary["default"] == "translation_m"
     assert [m["metric"] for m in summary["metrics"]] == ["translation_m", "pose_m"]
     for metric in ("translation_m", "pose_m"):
@@ -192,6 +192,12 @@ def test_timeline_is_the_per_frame_mean_and_lists_the_worst_rows(tmp_path):
             np.testing.assert_allclose(_unpack(p["models"][model]["v"]), want, rtol=1e-6)
         finite = sorted((r[metric] for r in rows if r["session_id"] == "S" and np.isfinite(r[metric])), reverse=True)
         assert [w["value"] for w in p["worst"]] == pytest.approx([1000 * v for v in finite[:5]])
+    # with a minimum gap: the largest row first, then only rows far enough from every listed one
+    spaced = timeline_payloads(tmp_path, "S", n_worst=5, min_gap_s=0.2)[1]["translation_m"]["worst"]
+    top = max((r for r in rows if r["session_id"] == "S"), key=lambda r: r["translation_m"])
+    assert spaced[0]["value"] == pytest.approx(1000 * top["translation_m"]) and spaced[0]["time_s"] == top["time_s"]
+    times = [w["time_s"] for w in spaced]
+    assert len(times) >= 3 and min(abs(a - b) for i, a in enumerate(times) for b in times[:i]) >= 0.2
     with pytest.raises(UsageError, match="no rows of session"):
         timeline_payloads(tmp_path, "nope")
 

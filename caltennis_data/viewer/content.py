@@ -106,8 +106,12 @@ def pose_chunks(pred: Predictions, camera: Camera, chunk_frames: int) -> Iterato
                        "joints_mm": pack_array(mm[sel], "i16"), "n_joints": int(mm.shape[1])}
 
 
-def pelvis_tracks(pred: Predictions, camera: Camera, view: ViewSource, rate_hz: float = 10.0) -> dict[str, Any]:
-    """Per track: session time and lifted pelvis X, Y (cm rounding) at about ``rate_hz``."""
+def _track(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict[str, str]:
+    return {"t": pack_array(t, "f32"), "x": pack_array(x, "f32"), "y": pack_array(y, "f32")}
+
+
+def pelvis_tracks(pred: Predictions, camera: Camera, view: ViewSource, rate_hz: float = 5.0) -> dict[str, Any]:
+    """Per track: session time and lifted pelvis X, Y (float32) at about ``rate_hz``."""
     js = get_joint_set(pred.joint_set)
     pelvis = lift_predictions(pred, camera)["joints"][:, js.pelvis]
     frames = np.asarray(pred.frame_index, np.int64)
@@ -121,8 +125,7 @@ def pelvis_tracks(pred: Predictions, camera: Camera, view: ViewSource, rate_hz: 
         sel = sel[np.argsort(times[sel])]
         keep = _decimate(times[sel], rate_hz)
         s = sel[keep]
-        out[str(int(tid))] = {"t": np.round(times[s], 4).tolist(), "x": np.round(pelvis[s, 0], 2).tolist(),
-                              "y": np.round(pelvis[s, 1], 2).tolist()}
+        out[str(int(tid))] = _track(times[s], pelvis[s, 0], pelvis[s, 1])
     return out
 
 
@@ -143,11 +146,13 @@ def _read_per_frame(eval_dir: Path):
     return pq.read_table(path)
 
 
-def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20) -> tuple[dict[str, Any], dict[str, Any]]:
+def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20,
+                      min_gap_s: float = 0.25) -> tuple[dict[str, Any], dict[str, Any]]:
     """The evaluation summary for ``session.js`` and ``{metric: timeline payload}``.
 
     The timeline of a model is, per grid frame (``time_s``), the mean over its camera pairs and
-    persons (pyarrow ``group_by``); the worst list holds the ``n_worst`` largest single rows.
+    persons (pyarrow ``group_by``). The worst list holds the ``n_worst`` largest single rows, each
+    at least ``min_gap_s`` from a larger one listed (so one bad second is one entry, not twenty).
     """
     import pyarrow.compute as pc
 
@@ -173,22 +178,33 @@ def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20) -> tup
             g = t.group_by("time_s").aggregate([(metric, "mean")]).sort_by("time_s")
             per_model[model] = {"t": pack_array(g["time_s"].to_numpy(), "f64"),
                                 "v": pack_array(g[f"{metric}_mean"].to_numpy() * factor, "f32")}
-            idx = pc.select_k_unstable(t, n_worst, [(metric, "descending")])
+            idx = pc.select_k_unstable(t, min(t.num_rows, 50 * n_worst), [(metric, "descending")])
             for row in t.take(idx).to_pylist():
                 worst.append({"model": model, "time_s": row["time_s"], "pair": row["pair"], "person": row["person"],
                               "value": row[metric] * factor})
         if not per_model:
             continue
-        worst.sort(key=lambda r: -r["value"])
+        worst = _separated(sorted(worst, key=lambda r: -r["value"]), n_worst, min_gap_s)
         payloads[metric] = {"metric": metric, "label": label, "unit": unit, "models": per_model,
-                            "worst": worst[:n_worst]}
+                            "worst": worst}
         available.append({"metric": metric, "label": label, "unit": unit})
     summary = {"models": models, "metrics": available, "source": str(eval_dir),
                "default": "translation_m" if "translation_m" in payloads else (available[0]["metric"] if available else None)}
     return summary, payloads
 
 
-def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 10.0) -> dict[str, Any]:
+def _separated(rows: list[dict[str, Any]], n: int, min_gap_s: float) -> list[dict[str, Any]]:
+    """The first ``n`` of ``rows`` (largest first) each at least ``min_gap_s`` from every one kept before it."""
+    kept: list[dict[str, Any]] = []
+    for r in rows:
+        if all(abs(r["time_s"] - k["time_s"]) >= min_gap_s for k in kept):
+            kept.append(r)
+            if len(kept) == n:
+                break
+    return kept
+
+
+def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 5.0) -> dict[str, Any]:
     """Per model and matched person (one camera pair): the evaluation's consensus pelvis on the court.
 
     ``per_frame.parquet`` holds, for every scored row, the pelvis of the pair's MLE consensus
@@ -210,7 +226,6 @@ def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 10.0) -> 
             sel = sel[np.argsort(cols["time_s"][sel])]
             sel = sel[np.isfinite(cols["court_x_m"][sel]) & np.isfinite(cols["court_y_m"][sel])]
             s = sel[_decimate(cols["time_s"][sel], rate_hz)]
-            out.setdefault(str(model), {})[str(person)] = {
-                "t": np.round(cols["time_s"][s], 4).tolist(), "x": np.round(cols["court_x_m"][s], 2).tolist(),
-                "y": np.round(cols["court_y_m"][s], 2).tolist()}
+            out.setdefault(str(model), {})[str(person)] = _track(cols["time_s"][s], cols["court_x_m"][s],
+                                                                 cols["court_y_m"][s])
     return out

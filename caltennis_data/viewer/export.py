@@ -11,7 +11,7 @@ decoded without a parser. Layout of the files (all under ``DIR/data/``):
 ==========================  =========================================================================
 ``session.js``              session, views (PTS, offsets, tolerance, calibration, footprint), court,
                             models (which pose chunks exist), evaluation metrics (which files exist)
-``tracks.js``               per model, view and track: the lifted pelvis on the court (10 Hz), and
+``tracks.js``               per model, view and track: the lifted pelvis on the court (5 Hz), and
                             the evaluation's consensus pelvis; for the court diagram
 ``poses/m<k>/<cam>/<c>.js`` model ``k``'s lifted joints (court frame, int16 mm) of frames
                             ``[c * chunk, (c + 1) * chunk)`` of that camera's video

@@ -103,6 +103,7 @@ var CTV = (function () {
   }
 
   function start(session) {
+    performance.mark("ctv:session-parsed");
     S = session;
     document.getElementById("title").textContent = "CalTennis session " + S.session_id + " (" + S.kind + ")";
     var notes = document.getElementById("notes");
@@ -124,8 +125,8 @@ var CTV = (function () {
       box.appendChild(v.el);
       v.canvas.addEventListener("pointerdown", function (e) { onCalibClick(v, e); });
       waits.push(new Promise(function (res) {
-        if (v.video.readyState >= 2) return res();
-        v.video.addEventListener("loadeddata", function () { res(); }, {once: true});
+        if (v.video.readyState >= 1) return res();   /* metadata is enough to seek; the seek decodes */
+        v.video.addEventListener("loadedmetadata", function () { res(); }, {once: true});
         v.video.addEventListener("error", function () {
           v.noframe.textContent = "video not available: " + m.video;
           v.failed = true; res();
@@ -139,7 +140,11 @@ var CTV = (function () {
     var extra = [load("tracks").catch(function () { return null; })];
     if (S.evaluation && S.evaluation.default) extra.push(buildTimeline());
     state.t = S.span[0];
+    performance.mark("ctv:page-built");
+    Promise.all(waits).then(function () { performance.mark("ctv:videos-loaded"); });
+    Promise.all(extra).then(function () { performance.mark("ctv:tracks-timeline-loaded"); });
     Promise.all(waits.concat(extra)).then(function () { return seek(state.t); }).then(function () {
+      performance.mark("ctv:ready");
       window.viewerReadyMs = performance.now();
       readyResolve(true);
     });
@@ -408,9 +413,12 @@ var CTV = (function () {
       ctx.strokeStyle = m.colour; ctx.lineWidth = 3;
       ctx.beginPath(); ctx.moveTo(o[0], o[1]); ctx.lineTo(e[0], e[1]); ctx.stroke();
       ctx.fillStyle = m.colour; ctx.beginPath(); ctx.arc(o[0], o[1], 6, 0, 2 * Math.PI); ctx.fill();
-      ctx.fillStyle = "#fff"; ctx.font = "12px sans-serif"; ctx.fillText(m.id, o[0] + 8, o[1] - 8);
+      ctx.fillStyle = "#fff"; ctx.font = "12px sans-serif";
+      var right = o[0] + 8 + ctx.measureText(m.id).width < canvas.width;   /* keep the label inside */
+      ctx.textAlign = right ? "left" : "right"; ctx.fillText(m.id, o[0] + (right ? 8 : -8), o[1] - 8);
+      ctx.textAlign = "left";
     });
-    var tracks = store.tracks;
+    var tracks = decodedTracks();
     if (!tracks) return;
     var colourOf = {};
     S.views.forEach(function (m) { colourOf[m.id] = m.colour; });
@@ -442,6 +450,21 @@ var CTV = (function () {
         });
       });
     }
+  }
+
+  var tracksCache = null;
+  function decodedTracks() {   /* tracks.js, its arrays unpacked once */
+    if (tracksCache || !store.tracks) return tracksCache;
+    function dec(group) {
+      Object.keys(group).forEach(function (k) {
+        var tr = group[k];
+        if (typeof tr.t === "string") group[k] = {t: unpack(tr.t), x: unpack(tr.x), y: unpack(tr.y)};
+        else dec(tr);
+      });
+    }
+    dec(store.tracks.models); dec(store.tracks.consensus);
+    tracksCache = store.tracks;
+    return tracksCache;
   }
 
   function buildLegend() {
