@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import statistics
 import tempfile
 import time
@@ -135,11 +136,19 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--out", type=Path, default=None, help="work folder (default: a temporary one)")
     args = ap.parse_args()
+    work = args.out or Path(tempfile.mkdtemp(prefix="bench-viewer-"))
+    try:
+        run(work, args)
+    finally:
+        if args.out is None:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def run(work: Path, args: argparse.Namespace) -> None:
     from playwright.sync_api import sync_playwright
 
     from caltennis_data.viewer import build_viewer, serve_viewer
 
-    work = args.out or Path(tempfile.mkdtemp(prefix="bench-viewer-"))
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     session, preds, eval_dir, n_rows = make_session(work, args.minutes)

@@ -27,8 +27,8 @@ from caltennis_data._version import __version__
 from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.predictions.joints import get_joint_set
 from caltennis_data.units import Pathlike
-from caltennis_data.viewer.content import (consensus_tracks, pelvis_tracks, pose_chunks, session_payload,
-                                           timeline_payloads)
+from caltennis_data.viewer.content import (check_frames, consensus_tracks, pelvis_tracks, pose_chunks,
+                                           session_payload, timeline_payloads)
 from caltennis_data.viewer.export import DATA_DIR, write_data_script
 from caltennis_data.viewer.session import ViewerSession, load_viewer_session
 
@@ -112,6 +112,7 @@ def _models(session: ViewerSession, predictions: Sequence[Pathlike], work: Path,
             if view.camera is None:
                 entry.setdefault("skipped", []).append(f"{cam}: no calibration, cannot lift")
                 continue
+            check_frames(pred, view)
             chunks = []
             for c, payload in pose_chunks(pred, view.camera, chunk_frames):
                 write_data_script(work / DATA_DIR / "poses" / entry["key"] / cam / f"{c}.js",

@@ -20,7 +20,7 @@ from caltennis_data.predictions.lift import lift_predictions
 from caltennis_data.viewer.export import pack_array
 from caltennis_data.viewer.session import ViewerSession, ViewSource
 
-__all__ = ["VIEW_COLOURS", "session_payload", "court_payload", "pose_chunks", "pelvis_tracks",
+__all__ = ["VIEW_COLOURS", "session_payload", "court_payload", "check_frames", "pose_chunks", "pelvis_tracks",
            "TIMELINE_METRICS", "timeline_payloads", "consensus_tracks"]
 
 #: One colour per view, in camera order (also used on the court diagram).
@@ -93,6 +93,14 @@ def _lifted_mm(pred: Predictions, camera: Camera) -> np.ndarray:
     return mm.astype(np.int16)
 
 
+def check_frames(pred: Predictions, view: ViewSource) -> None:
+    """Raise :class:`PredictionError` unless every ``frame_index`` is a frame of the view's video."""
+    frames = np.asarray(pred.frame_index, np.int64)
+    if frames.max(initial=-1) >= len(view.pts_s):
+        raise PredictionError(f"{pred.source}: frame_index {int(frames.max())} beyond the {len(view.pts_s)} frames "
+                              f"of camera {view.camera_id}'s video; are these predictions of another video?")
+
+
 def pose_chunks(pred: Predictions, camera: Camera, chunk_frames: int) -> Iterator[tuple[int, dict[str, Any]]]:
     """``(chunk index, payload)`` for one model and view: lifted joints of the rows in each frame chunk."""
     mm = _lifted_mm(pred, camera)
@@ -115,9 +123,6 @@ def pelvis_tracks(pred: Predictions, camera: Camera, view: ViewSource, rate_hz: 
     js = get_joint_set(pred.joint_set)
     pelvis = lift_predictions(pred, camera)["joints"][:, js.pelvis]
     frames = np.asarray(pred.frame_index, np.int64)
-    if frames.max(initial=-1) >= len(view.pts_s):
-        raise PredictionError(f"{pred.source}: frame_index {int(frames.max())} beyond the {len(view.pts_s)} frames "
-                              f"of camera {view.camera_id}'s video")
     times = view.session_times()[frames]
     out = {}
     for tid in np.unique(pred.track_id):
