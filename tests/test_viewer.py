@@ -91,7 +91,8 @@ def test_build_writes_the_session_the_poses_and_relative_video_links(recording, 
     for v in s["views"]:
         cam = v["id"]
         assert (out / unquote(v["video"])).resolve() == (recording.recording / f"{cam}.mov").resolve()
-        np.testing.assert_array_equal(_unpack(v["pts"]), recording.pts_s[cam])
+        assert v["pts"]["rate"] == 600  # exact ticks of the 1/600 s time base, divided as the page does
+        np.testing.assert_array_equal(_unpack(v["pts"]["ticks"]) / 600, recording.pts_s[cam])
         assert v["offset_s"] == pytest.approx(recording.offsets_s[cam], abs=1e-12)
         np.testing.assert_allclose(v["camera"]["centre"], recording.cameras[cam].centre, atol=1e-9)
     # pose chunks: frames [16c, 16c + 16) of W_01, lifted to the court, int16 millimetres

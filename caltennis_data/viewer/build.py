@@ -27,8 +27,8 @@ from caltennis_data._version import __version__
 from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.predictions.joints import get_joint_set
 from caltennis_data.units import Pathlike
-from caltennis_data.viewer.content import (check_frames, consensus_tracks, pelvis_tracks, pose_chunks,
-                                           session_payload, timeline_payloads)
+from caltennis_data.viewer.content import (check_frames, consensus_tracks, lifted_joints, pelvis_tracks,
+                                           pose_chunks, session_payload, timeline_payloads)
 from caltennis_data.viewer.export import DATA_DIR, write_data_script
 from caltennis_data.viewer.session import ViewerSession, load_viewer_session
 
@@ -113,15 +113,16 @@ def _models(session: ViewerSession, predictions: Sequence[Pathlike], work: Path,
                 entry.setdefault("skipped", []).append(f"{cam}: no calibration, cannot lift")
                 continue
             check_frames(pred, view)
+            joints = lifted_joints(pred, view.camera)
             chunks = []
-            for c, payload in pose_chunks(pred, view.camera, chunk_frames):
+            for c, payload in pose_chunks(pred, joints, chunk_frames):
                 write_data_script(work / DATA_DIR / "poses" / entry["key"] / cam / f"{c}.js",
                                   f"poses/{entry['key']}/{cam}/{c}", payload)
                 chunks.append(c)
                 n += 1
             entry["views"][cam] = {"chunks": chunks, "n_rows": len(pred)}
             if view.synchronized:
-                tracks[entry["key"]][cam] = pelvis_tracks(pred, view.camera, view)
+                tracks[entry["key"]][cam] = pelvis_tracks(pred, joints, view)
         models.append(entry)
     return models, tracks, n
 

@@ -20,7 +20,7 @@ from caltennis_data.predictions.lift import lift_predictions
 from caltennis_data.viewer.export import pack_array
 from caltennis_data.viewer.session import ViewerSession, ViewSource
 
-__all__ = ["VIEW_COLOURS", "session_payload", "court_payload", "check_frames", "pose_chunks", "pelvis_tracks",
+__all__ = ["VIEW_COLOURS", "pts_payload", "session_payload", "court_payload", "check_frames", "lifted_joints", "pose_chunks", "pelvis_tracks",
            "TIMELINE_METRICS", "timeline_payloads", "consensus_tracks"]
 
 #: One colour per view, in camera order (also used on the court diagram).
@@ -50,10 +50,29 @@ def _camera_payload(cam: Camera | None) -> dict[str, Any] | None:
             "rmse_px": cam.extra.get("rmse_px"), "method": cam.extra.get("method")}
 
 
+#: Time bases tried for sending PTS as integer ticks (iPhones and our synthetic videos: 1/600 s).
+_TICK_RATES = (600, 1000, 6000, 30000, 60000, 90000)
+
+
+def pts_payload(pts_s: np.ndarray) -> dict[str, Any]:
+    """The PTS as the page receives them, exactly: ``{"ticks": i32, "rate": r}`` when every PTS is
+    ``ticks / rate`` to the last bit (the page computes ``ticks / rate`` in float64 too), else ``{"f64": ...}``.
+
+    >>> pts_payload(np.arange(3) / 600)["rate"]
+    600
+    """
+    pts = np.asarray(pts_s, np.float64)
+    for rate in _TICK_RATES:
+        ticks = np.round(pts * rate)
+        if np.abs(ticks).max(initial=0) < 2**31 - 1 and np.array_equal(ticks / rate, pts):
+            return {"ticks": pack_array(ticks, "i32"), "rate": rate}
+    return {"f64": pack_array(pts, "f64")}
+
+
 def _view_payload(v: ViewSource, index: int, video_url: str) -> dict[str, Any]:
     t = v.session_times()
     return {"id": v.camera_id, "colour": VIEW_COLOURS[index % len(VIEW_COLOURS)], "video": video_url,
-            "width": v.width, "height": v.height, "n_frames": int(len(v.pts_s)), "pts": pack_array(v.pts_s, "f64"),
+            "width": v.width, "height": v.height, "n_frames": int(len(v.pts_s)), "pts": pts_payload(v.pts_s),
             "offset_s": v.offset_s if v.synchronized else None, "drift_ppm": v.drift_ppm,
             "synchronized": v.synchronized, "tolerance_s": v.tolerance_s,
             "span": [float(t[0]), float(t[-1])] if v.synchronized else None,
@@ -82,8 +101,12 @@ def session_payload(session: ViewerSession, video_urls: Mapping[str, str], *, mo
             "court": court_payload(), "models": models, "evaluation": evaluation}
 
 
-def _lifted_mm(pred: Predictions, camera: Camera) -> np.ndarray:
-    joints = lift_predictions(pred, camera)["joints"]
+def lifted_joints(pred: Predictions, camera: Camera) -> np.ndarray:
+    """(N, J, 3) court-frame joints of a prediction record (``lift_predictions``), metres."""
+    return lift_predictions(pred, camera)["joints"]
+
+
+def _lifted_mm(pred: Predictions, joints: np.ndarray) -> np.ndarray:
     mm = np.round(joints * 1000.0)
     bad = ~np.isfinite(mm) | (np.abs(mm) > _MM_MAX)
     if bad.any():
@@ -101,9 +124,10 @@ def check_frames(pred: Predictions, view: ViewSource) -> None:
                               f"of camera {view.camera_id}'s video; are these predictions of another video?")
 
 
-def pose_chunks(pred: Predictions, camera: Camera, chunk_frames: int) -> Iterator[tuple[int, dict[str, Any]]]:
-    """``(chunk index, payload)`` for one model and view: lifted joints of the rows in each frame chunk."""
-    mm = _lifted_mm(pred, camera)
+def pose_chunks(pred: Predictions, joints: np.ndarray, chunk_frames: int) -> Iterator[tuple[int, dict[str, Any]]]:
+    """``(chunk index, payload)`` for one model and view: its lifted ``joints`` (N, J, 3) of the rows
+    in each chunk of ``chunk_frames`` frames, as int16 millimetres."""
+    mm = _lifted_mm(pred, joints)
     frames = np.asarray(pred.frame_index, np.int64)
     order = np.lexsort((np.asarray(pred.track_id), frames))
     frames, tracks, mm = frames[order], np.asarray(pred.track_id, np.int64)[order], mm[order]
@@ -118,10 +142,9 @@ def _track(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict[str, str]:
     return {"t": pack_array(t, "f32"), "x": pack_array(x, "f32"), "y": pack_array(y, "f32")}
 
 
-def pelvis_tracks(pred: Predictions, camera: Camera, view: ViewSource, rate_hz: float = 5.0) -> dict[str, Any]:
+def pelvis_tracks(pred: Predictions, joints: np.ndarray, view: ViewSource, rate_hz: float = 5.0) -> dict[str, Any]:
     """Per track: session time and lifted pelvis X, Y (float32) at about ``rate_hz``."""
-    js = get_joint_set(pred.joint_set)
-    pelvis = lift_predictions(pred, camera)["joints"][:, js.pelvis]
+    pelvis = joints[:, get_joint_set(pred.joint_set).pelvis]
     frames = np.asarray(pred.frame_index, np.int64)
     times = view.session_times()[frames]
     out = {}
@@ -142,13 +165,27 @@ def _decimate(times: np.ndarray, rate_hz: float) -> np.ndarray:
     return np.flatnonzero(np.r_[True, np.diff(bins) != 0])
 
 
-def _read_per_frame(eval_dir: Path):
+def _read_per_frame(eval_dir: Path, session_id: str, columns: list[str]) -> dict[str, np.ndarray]:
+    """The ``per_frame.parquet`` columns (those present of ``columns``) of one session, as arrays."""
+    import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
     path = eval_dir / "per_frame.parquet"
     if not path.is_file():
         raise UsageError(f"{eval_dir}: no per_frame.parquet; is this an output folder of `caltennis evaluate --out`?")
-    return pq.read_table(path)
+    names = pq.read_schema(path).names
+    if "session_id" not in names or "time_s" not in names or "model" not in names:
+        raise UsageError(f"{path} lacks model/session_id/time_s columns; re-run `caltennis evaluate`")
+    table = pq.read_table(path, columns=[c for c in dict.fromkeys(["model", "session_id", "time_s", *columns])
+                                         if c in names])
+    table = table.filter(pc.equal(table["session_id"], session_id))
+    if table.num_rows == 0:
+        raise UsageError(f"{path} has no rows of session {session_id!r}; was it evaluated on this session?")
+    out = {}
+    for c in table.column_names:
+        col = table[c].to_numpy(zero_copy_only=False)
+        out[c] = col.astype(str) if col.dtype == object else np.asarray(col, np.float64)
+    return out
 
 
 def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20,
@@ -156,42 +193,40 @@ def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20,
     """The evaluation summary for ``session.js`` and ``{metric: timeline payload}``.
 
     The timeline of a model is, per grid frame (``time_s``), the mean over its camera pairs and
-    persons (pyarrow ``group_by``). The worst list holds the ``n_worst`` largest single rows, each
-    at least ``min_gap_s`` from a larger one listed (so one bad second is one entry, not twenty).
+    persons. The worst list holds the ``n_worst`` largest single rows, each at least ``min_gap_s``
+    from a larger one listed (so one bad second is one entry, not twenty).
     """
-    import pyarrow.compute as pc
-
-    table = _read_per_frame(eval_dir)
-    if "session_id" not in table.column_names or "time_s" not in table.column_names:
-        raise UsageError(f"{eval_dir}/per_frame.parquet lacks session_id/time_s columns; re-run `caltennis evaluate`")
-    table = table.filter(pc.equal(table["session_id"], session_id))
-    if table.num_rows == 0:
-        raise UsageError(f"{eval_dir}/per_frame.parquet has no rows of session {session_id!r}; "
-                         "was it evaluated on this session?")
-    models = [str(m) for m in pc.unique(table["model"]).to_pylist()]
-    metrics = [m for m in TIMELINE_METRICS if m in table.column_names]
+    cols = _read_per_frame(eval_dir, session_id, ["pair", "person", *TIMELINE_METRICS])
+    models = list(dict.fromkeys(cols["model"]))
+    metrics = [m for m in TIMELINE_METRICS if m in cols]
+    groups = {}
+    for model in models:
+        rows = np.flatnonzero(cols["model"] == model)
+        times, inverse = np.unique(cols["time_s"][rows], return_inverse=True)
+        groups[model] = (rows, times, inverse)
     payloads: dict[str, Any] = {}
     available = []
     for metric in metrics:
         label, unit, factor = TIMELINE_METRICS[metric]
         per_model, worst = {}, []
-        for model in models:
-            t = table.filter(pc.equal(table["model"], model)).select(["time_s", "pair", "person", metric])
-            t = t.filter(pc.is_finite(t[metric]))
-            if t.num_rows == 0:
+        for model, (rows, times, inverse) in groups.items():
+            values = cols[metric][rows]
+            ok = np.isfinite(values)
+            if not ok.any():
                 continue
-            g = t.group_by("time_s").aggregate([(metric, "mean")]).sort_by("time_s")
-            per_model[model] = {"t": pack_array(g["time_s"].to_numpy(), "f64"),
-                                "v": pack_array(g[f"{metric}_mean"].to_numpy() * factor, "f32")}
-            idx = pc.select_k_unstable(t, min(t.num_rows, 50 * n_worst), [(metric, "descending")])
-            for row in t.take(idx).to_pylist():
-                worst.append({"model": model, "time_s": row["time_s"], "pair": row["pair"], "person": row["person"],
-                              "value": row[metric] * factor})
+            count = np.bincount(inverse[ok], minlength=len(times))
+            total = np.bincount(inverse[ok], weights=values[ok], minlength=len(times))
+            has = count > 0
+            per_model[model] = {"t": pack_array(times[has], "f64"), "v": pack_array(total[has] / count[has] * factor,
+                                                                                    "f32")}
+            finite = rows[ok]
+            top = finite[np.argsort(-cols[metric][finite], kind="stable")[:50 * n_worst]]
+            worst += [{"model": model, "time_s": float(cols["time_s"][r]), "pair": str(cols["pair"][r]),
+                       "person": str(cols["person"][r]), "value": float(cols[metric][r] * factor)} for r in top]
         if not per_model:
             continue
         worst = _separated(sorted(worst, key=lambda r: -r["value"]), n_worst, min_gap_s)
-        payloads[metric] = {"metric": metric, "label": label, "unit": unit, "models": per_model,
-                            "worst": worst}
+        payloads[metric] = {"metric": metric, "label": label, "unit": unit, "models": per_model, "worst": worst}
         available.append({"metric": metric, "label": label, "unit": unit})
     summary = {"models": models, "metrics": available, "source": str(eval_dir),
                "default": "translation_m" if "translation_m" in payloads else (available[0]["metric"] if available else None)}
@@ -215,21 +250,17 @@ def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 5.0) -> d
     ``per_frame.parquet`` holds, for every scored row, the pelvis of the pair's MLE consensus
     (``court_x_m``, ``court_y_m``); these are drawn on the court diagram.
     """
-    import pyarrow.compute as pc
-
-    table = _read_per_frame(eval_dir)
-    if not {"court_x_m", "court_y_m"} <= set(table.column_names):
+    cols = _read_per_frame(eval_dir, session_id, ["person", "court_x_m", "court_y_m"])
+    if not {"person", "court_x_m", "court_y_m"} <= set(cols):
         return {}
-    table = table.filter(pc.equal(table["session_id"], session_id)).select(
-        ["model", "person", "time_s", "court_x_m", "court_y_m"])
     out: dict[str, Any] = {}
-    cols = {n: table[n].to_numpy(zero_copy_only=False) for n in table.column_names}
-    for model in np.unique(cols["model"].astype(str)):
-        msel = cols["model"].astype(str) == model
-        for person in np.unique(cols["person"][msel].astype(str)):
-            sel = np.flatnonzero(msel & (cols["person"].astype(str) == person))
-            sel = sel[np.argsort(cols["time_s"][sel])]
-            sel = sel[np.isfinite(cols["court_x_m"][sel]) & np.isfinite(cols["court_y_m"][sel])]
+    ok = np.isfinite(cols["court_x_m"]) & np.isfinite(cols["court_y_m"])
+    for model in dict.fromkeys(cols["model"]):
+        rows = np.flatnonzero(ok & (cols["model"] == model))
+        persons, inverse = np.unique(cols["person"][rows], return_inverse=True)
+        for k, person in enumerate(persons):
+            sel = rows[inverse == k]
+            sel = sel[np.argsort(cols["time_s"][sel], kind="stable")]
             s = sel[_decimate(cols["time_s"][sel], rate_hz)]
             out.setdefault(str(model), {})[str(person)] = _track(cols["time_s"][s], cols["court_x_m"][s],
                                                                  cols["court_y_m"][s])

@@ -9,7 +9,8 @@ Numbers arrays travel as base64 of little-endian typed arrays (``"f64:..."``, ``
 decoded without a parser. Layout of the files (all under ``DIR/data/``):
 
 ==========================  =========================================================================
-``session.js``              session, views (PTS, offsets, tolerance, calibration, footprint), court,
+``session.js``              session, views (PTS as exact ticks or float64, offsets, tolerance,
+                            calibration, footprint), court,
                             models (which pose chunks exist), evaluation metrics (which files exist)
 ``tracks.js``               per model, view and track: the lifted pelvis on the court (5 Hz), and
                             the evaluation's consensus pelvis; for the court diagram

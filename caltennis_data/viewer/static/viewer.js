@@ -42,6 +42,14 @@ var CTV = (function () {
     return new T(bytes.buffer);
   }
 
+  /* PTS: exact integer ticks / rate (the same float64 division as NumPy's), or plain float64 */
+  function decodePts(p) {
+    if (p.f64) return unpack(p.f64);
+    var ticks = unpack(p.ticks), out = new Float64Array(ticks.length);
+    for (var i = 0; i < ticks.length; i++) out[i] = ticks[i] / p.rate;
+    return out;
+  }
+
   /* ---- time: which frame a view shows at session time q (caltennis_data.dataset.sampling) --- */
   function sessionTimes(pts, offset, drift) {
     var out = new Float64Array(pts.length), k = drift * 1e-6;
@@ -111,7 +119,7 @@ var CTV = (function () {
     var box = document.getElementById("views");
     var waits = [];
     S.views.forEach(function (m) {
-      var v = {meta: m, pts: unpack(m.pts), frame: -2};
+      var v = {meta: m, pts: decodePts(m.pts), frame: -2};
       v.times = m.synchronized ? sessionTimes(v.pts, m.offset_s, m.drift_ppm) : null;
       v.el = el("div", {"class": "view", "data-camera": m.id});
       v.el.style.aspectRatio = m.width + " / " + m.height;
@@ -137,16 +145,22 @@ var CTV = (function () {
     buildLayers();
     buildControls();
     buildCalib();
-    var extra = [load("tracks").catch(function () { return null; })];
+    var extra = [];
     if (S.evaluation && S.evaluation.default) extra.push(buildTimeline());
     state.t = S.span[0];
     performance.mark("ctv:page-built");
     Promise.all(waits).then(function () { performance.mark("ctv:videos-loaded"); });
-    Promise.all(extra).then(function () { performance.mark("ctv:tracks-timeline-loaded"); });
+    Promise.all(extra).then(function () { performance.mark("ctv:timeline-loaded"); });
     Promise.all(waits.concat(extra)).then(function () { return seek(state.t); }).then(function () {
       performance.mark("ctv:ready");
       window.viewerReadyMs = performance.now();
       readyResolve(true);
+      /* the court diagram's tracks come after the views and the timeline are up */
+      return load("tracks").catch(function () { return null; });
+    }).then(function () {
+      drawCourt();
+      performance.mark("ctv:tracks-loaded");
+      window.viewerTracksMs = performance.now();
     });
     drawCourt();
   }
