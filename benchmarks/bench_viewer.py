@@ -15,6 +15,8 @@ Measured, in one run, in headless Chromium (Debian's, through Playwright), serve
   tracks load right after (``viewerTracksMs``, reported too);
 * **baseline**: the same page loading *all* its data at open (every pose chunk and every timeline
   metric, what one unchunked file would hold): ready + the time to load the rest;
+* **floor**: the same page for a 2-second session, opened alternately with the long one (same
+  load): what opening any session costs on this machine; the difference is the cost of length;
 * the build time (``build_viewer``) and the data sizes.
 
 Run: ``PYTHONPATH=. python benchmarks/bench_viewer.py [--minutes 10] [--runs 3] [--out DIR]``.
@@ -162,13 +164,23 @@ def run(work: Path, args: argparse.Namespace) -> None:
     sizes = {"session.js": (data / "session.js").stat().st_size, "tracks.js": (data / "tracks.js").stat().st_size,
              "default timeline": (data / "timeline" / "translation_m.js").stat().st_size}
     total = sum(p.stat().st_size for p in data.rglob("*.js"))
-    with serve_viewer(build.out_dir, port=0) as server, sync_playwright() as p:
+    # the floor: the same page for a 2-second session, opened alternately with the long one, so both
+    # see the same machine load; the difference is what the session's length costs
+    short, short_preds, short_eval, _ = make_session(work / "short", 2 / 60)
+    short_build = build_viewer(short, work / "short" / "viewer", predictions=list(short_preds.values()),
+                               eval_dir=short_eval)
+    with serve_viewer(build.out_dir, port=0) as server, serve_viewer(short_build.out_dir, port=0) as short_server, \
+            sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        runs = [open_page(browser, server.url, eager=True) for _ in range(args.runs)]
+        runs, floor = [], []
+        for _ in range(args.runs):
+            runs.append(open_page(browser, server.url, eager=True))
+            floor.append(open_page(browser, short_server.url, eager=False))
         browser.close()
     ready = statistics.median(r["ready_ms"] for r in runs) / 1000
     eager = statistics.median(r["eager_ms"] for r in runs) / 1000
     tracks = statistics.median(r["tracks_ms"] for r in runs) / 1000
+    short_ready = statistics.median(r["ready_ms"] for r in floor) / 1000
     load1 = os.getloadavg()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average "
           f"{load0[0]:.1f} before / {load1[0]:.1f} after")
@@ -178,6 +190,8 @@ def run(work: Path, args: argparse.Namespace) -> None:
           f"in {build.n_files} files")
     each = ", ".join(f"{r['ready_ms'] / 1000:.2f}" for r in runs)
     print(f"target (chunked, lazy): opens in {ready:.2f} s (median of {args.runs}; runs {each} s)  [goal <= 3 s]")
+    print(f"floor: the same page for a 2-s session, opened alternately: {short_ready:.2f} s (median); the 10-min "
+          f"session's length adds {ready - short_ready:+.2f} s")
     print(f"court-diagram tracks drawn (after the page is ready): {tracks:.2f} s")
     print(f"baseline (every data file loaded at open): {eager:.2f} s; ratio baseline / target {eager / ready:.1f}x")
     print(f"marks of the last run (ms): {runs[-1]['marks']}")
