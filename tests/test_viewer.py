@@ -201,6 +201,13 @@ def test_timeline_is_the_per_frame_mean_and_lists_the_worst_rows(tmp_path):
     assert len(times) >= 3 and min(abs(a - b) for i, a in enumerate(times) for b in times[:i]) >= 0.2
     with pytest.raises(UsageError, match="no rows of session"):
         timeline_payloads(tmp_path, "nope")
+    # a long timeline keeps the worst frame of each run of frames, at its own time
+    few = timeline_payloads(tmp_path, "S", max_points=10)[1]["translation_m"]["models"]["A"]
+    full = payloads["translation_m"]["models"]["A"]
+    t_all, v_all = _unpack(full["t"]), _unpack(full["v"])
+    t_few, v_few = _unpack(few["t"]), _unpack(few["v"])
+    assert len(t_few) == 10 and set(t_few) <= set(t_all)
+    np.testing.assert_array_equal(v_few, [v_all[i:i + 5].max() for i in range(0, 50, 5)])
 
 
 def test_pack_array_round_trips():

@@ -1,13 +1,13 @@
-"""A small synthetic session ready for the viewer, with its truth: for the viewer tests and benchmark.
+"""A small synthetic session ready for the viewer, with its truth: for the viewer tests.
 
 :func:`viewer_session` copies a cached frame-coded synthetic recording
 (:func:`caltennis_data.testing.sessions.small_session`: VFR with dropped frames, clock drift,
 the frame index drawn in every frame's corner) and adds what the contributor's tools would have
 written -- ``calib/<camera>.json`` and ``sync.json`` -- **from the truth**, so the viewer is
 tested against known cameras and clocks, not against our calibration or sync. It packs it into a
-dataset root (the loaders' view of the same session) and scores two synthetic models on it (:func:`caltennis_data.evaluation.evaluate_session`, written with
+dataset root (the loaders' view of the same session) and scores two synthetic models on it
+(:func:`caltennis_data.evaluation.evaluate_session`, written with
 :func:`caltennis_data.evaluation.report.write_report`).
-
 """
 
 from __future__ import annotations
@@ -108,5 +108,5 @@ def viewer_session(work: Path, *, cache: Path | None = None, cameras: int = 4, s
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the overrides warn loudly, as they should; expected here
         pack_recording(rec, work / "dataset", allow_protocol_errors=True, allow_unverified_faces=True)
-    return ViewerFixture(rec, truth, preds, work / "eval", work / "dataset", cams, {c: s["offset_s"] for c, s in sync.items()},
-                         {c: s["drift_ppm"] for c, s in sync.items()}, sid)
+    return ViewerFixture(rec, truth, preds, work / "eval", work / "dataset", cams,
+                         {c: s["offset_s"] for c, s in sync.items()}, {c: s["drift_ppm"] for c, s in sync.items()}, sid)

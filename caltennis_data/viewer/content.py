@@ -20,8 +20,9 @@ from caltennis_data.predictions.lift import lift_predictions
 from caltennis_data.viewer.export import pack_array
 from caltennis_data.viewer.session import ViewerSession, ViewSource
 
-__all__ = ["VIEW_COLOURS", "pts_payload", "session_payload", "court_payload", "check_frames", "lifted_joints", "pose_chunks", "pelvis_tracks",
-           "TIMELINE_METRICS", "timeline_payloads", "consensus_tracks"]
+__all__ = ["VIEW_COLOURS", "pts_payload", "session_payload", "court_payload", "check_frames", "lifted_joints",
+           "pose_chunks", "pelvis_tracks", "TIMELINE_METRICS", "peak_envelope", "timeline_payloads",
+           "consensus_tracks"]
 
 #: One colour per view, in camera order (also used on the court diagram).
 VIEW_COLOURS = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#bfef45")
@@ -188,13 +189,31 @@ def _read_per_frame(eval_dir: Path, session_id: str, columns: list[str]) -> dict
     return out
 
 
-def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20,
-                      min_gap_s: float = 0.25) -> tuple[dict[str, Any], dict[str, Any]]:
+def peak_envelope(times: np.ndarray, values: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``max_points`` samples: the largest value of each run of ``ceil(N / max_points)``
+    consecutive samples, at its own time (so the peaks stay, and a click lands on a real frame).
+
+    >>> peak_envelope(np.arange(6.0), np.array([1, 5, 2, 2, 9, 0.0]), 3)
+    (array([1., 2., 4.]), array([5., 2., 9.]))
+    """
+    n = len(values)
+    if n <= max_points:
+        return times, values
+    k = -(-n // max_points)
+    padded = np.full(k * -(-n // k), -np.inf)
+    padded[:n] = values
+    pick = np.argmax(padded.reshape(-1, k), axis=1) + np.arange(0, len(padded), k)
+    return times[pick], values[pick]
+
+
+def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20, min_gap_s: float = 0.25,
+                      max_points: int = 4000) -> tuple[dict[str, Any], dict[str, Any]]:
     """The evaluation summary for ``session.js`` and ``{metric: timeline payload}``.
 
     The timeline of a model is, per grid frame (``time_s``), the mean over its camera pairs and
-    persons. The worst list holds the ``n_worst`` largest single rows, each at least ``min_gap_s``
-    from a larger one listed (so one bad second is one entry, not twenty).
+    persons; beyond ``max_points`` frames its :func:`peak_envelope` (a 10-minute session at 60 Hz
+    keeps the worst frame of every 9). The worst list holds the ``n_worst`` largest single rows,
+    each at least ``min_gap_s`` from a larger one listed (so one bad second is one entry, not twenty).
     """
     cols = _read_per_frame(eval_dir, session_id, ["pair", "person", *TIMELINE_METRICS])
     models = list(dict.fromkeys(cols["model"]))
@@ -217,8 +236,8 @@ def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20,
             count = np.bincount(inverse[ok], minlength=len(times))
             total = np.bincount(inverse[ok], weights=values[ok], minlength=len(times))
             has = count > 0
-            per_model[model] = {"t": pack_array(times[has], "f64"), "v": pack_array(total[has] / count[has] * factor,
-                                                                                    "f32")}
+            t_plot, v_plot = peak_envelope(times[has], total[has] / count[has] * factor, max_points)
+            per_model[model] = {"t": pack_array(t_plot, "f64"), "v": pack_array(v_plot, "f32")}
             finite = rows[ok]
             top = finite[np.argsort(-cols[metric][finite], kind="stable")[:50 * n_worst]]
             worst += [{"model": model, "time_s": float(cols["time_s"][r]), "pair": str(cols["pair"][r]),
@@ -228,8 +247,8 @@ def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20,
         worst = _separated(sorted(worst, key=lambda r: -r["value"]), n_worst, min_gap_s)
         payloads[metric] = {"metric": metric, "label": label, "unit": unit, "models": per_model, "worst": worst}
         available.append({"metric": metric, "label": label, "unit": unit})
-    summary = {"models": models, "metrics": available, "source": str(eval_dir),
-               "default": "translation_m" if "translation_m" in payloads else (available[0]["metric"] if available else None)}
+    default = "translation_m" if "translation_m" in payloads else (available[0]["metric"] if available else None)
+    summary = {"models": models, "metrics": available, "source": str(eval_dir), "default": default}
     return summary, payloads
 
 
