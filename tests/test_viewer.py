@@ -126,6 +126,17 @@ def test_build_writes_the_session_the_poses_and_relative_video_links(recording, 
     with pytest.raises(UsageError, match="would hold the inputs"):
         build_viewer(recording.recording, recording.recording)
     assert (other / "notes.txt").read_text() == "mine"
+    # a view without calibration shows its video, but its poses cannot be lifted: said, not drawn
+    import shutil
+
+    bare = tmp_path / "bare"
+    shutil.copytree(recording.recording, bare)
+    (bare / "calib" / "W_01.json").unlink()
+    b = build_viewer(bare, tmp_path / "bare-viewer", predictions=[tmp_path / "pred"])
+    assert any("W_01" in n and "no calibration" in n for n in b.notes)
+    s_bare = _read_script(tmp_path / "bare-viewer" / "data" / "session.js")[1]
+    assert s_bare["views"][0]["camera"] is None and s_bare["models"][0]["views"] == {}
+    assert any("no calibration" in n for n in s_bare["notes"])
 
 
 def _get(url: str, path: str, headers=None):

@@ -86,8 +86,9 @@ def _check_out_dir(out: Path, session: ViewerSession) -> None:
                              "folder (a previous viewer folder is replaced)")
 
 
-def _models(session: ViewerSession, predictions: Sequence[Pathlike], work: Path, chunk_frames: int) -> tuple[
-        list[dict[str, Any]], dict[str, Any], int]:
+def _models(session: ViewerSession, predictions: Sequence[Pathlike], work: Path, chunk_frames: int,
+            notes: list[str]) -> tuple[list[dict[str, Any]], dict[str, Any], int]:
+    """Write every model's pose chunks; returns the models' entries, their pelvis tracks and the file count."""
     from caltennis_data.predictions.directory import load_prediction_dir
 
     models, tracks, n = [], {}, 0
@@ -110,7 +111,7 @@ def _models(session: ViewerSession, predictions: Sequence[Pathlike], work: Path,
         for cam, pred in sorted(mine.items()):
             view = session.view(cam)
             if view.camera is None:
-                entry.setdefault("skipped", []).append(f"{cam}: no calibration, cannot lift")
+                notes.append(f"model {name}, camera {cam}: no calibration, so its poses cannot be lifted or drawn")
                 continue
             check_frames(pred, view)
             joints = lifted_joints(pred, view.camera)
@@ -163,7 +164,8 @@ def build_viewer(source: Pathlike | ViewerSession, out_dir: Pathlike, *, session
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.building-", dir=out.parent))
     os.chmod(work, 0o755)  # mkdtemp makes it private; the viewer folder is an ordinary one
     try:
-        models, tracks, n = _models(session, predictions, work, chunk_frames)
+        notes = list(session.notes)
+        models, tracks, n = _models(session, predictions, work, chunk_frames, notes)
         evaluation, consensus = None, {}
         if eval_dir is not None:
             evaluation, timelines = timeline_payloads(Path(eval_dir), session.session_id)
@@ -173,14 +175,15 @@ def build_viewer(source: Pathlike | ViewerSession, out_dir: Pathlike, *, session
             consensus = consensus_tracks(Path(eval_dir), session.session_id)
         urls = {v.camera_id: _video_url(v.video, out) for v in session.views}
         write_data_script(work / DATA_DIR / "session.js", "session",
-                          session_payload(session, urls, models=models, evaluation=evaluation, version=__version__))
+                          session_payload(session, urls, models=models, evaluation=evaluation, version=__version__,
+                                          notes=notes))
         write_data_script(work / DATA_DIR / "tracks.js", "tracks", {"models": tracks, "consensus": consensus})
         n += 2
         shutil.copytree(_STATIC, work / "static", ignore=shutil.ignore_patterns("index.html", "__pycache__"))
         shutil.copyfile(_STATIC / "index.html", work / "index.html")
         build = ViewerBuild(out, out / "index.html", session.session_id, {v.camera_id: v.video for v in session.views},
                             [m["name"] for m in models], Path(eval_dir).resolve() if eval_dir is not None else None,
-                            n, list(session.notes))
+                            n, notes)
         (work / "viewer.json").write_text(json.dumps(build.to_dict(), indent=2) + "\n")
         _swap_in(work, out)
     except BaseException:

@@ -89,14 +89,14 @@ def court_payload() -> dict[str, Any]:
 
 
 def session_payload(session: ViewerSession, video_urls: Mapping[str, str], *, models: list[dict[str, Any]],
-                    evaluation: dict[str, Any] | None, version: str) -> dict[str, Any]:
+                    evaluation: dict[str, Any] | None, version: str, notes: list[str]) -> dict[str, Any]:
     """The ``session.js`` payload: everything the page needs before any chunk."""
     views = [_view_payload(v, i, video_urls[v.camera_id]) for i, v in enumerate(session.views)]
     spans = [v["span"] for v in views if v["span"]]
     rates = [1.0 / float(np.median(np.diff(v.pts_s))) for v in session.views if len(v.pts_s) > 1]
     return {"type": "caltennis.viewer_session", "schema_version": 1, "generator": f"caltennis-data {version}",
             "session_id": session.session_id, "source": str(session.source), "kind": session.kind,
-            "notes": list(session.notes), "views": views,
+            "notes": list(notes), "views": views,
             "span": [min(s[0] for s in spans), max(s[1] for s in spans)] if spans else [0.0, 0.0],
             "step_s": 1.0 / float(np.median(rates)) if rates else 1.0 / 60.0,
             "court": court_payload(), "models": models, "evaluation": evaluation}

@@ -144,6 +144,7 @@ var CTV = (function () {
     });
     buildLayers();
     buildControls();
+    buildLegend();
     buildCalib();
     var extra = [];
     if (S.evaluation && S.evaluation.default) extra.push(buildTimeline());
@@ -545,7 +546,6 @@ var CTV = (function () {
 
   /* ---- calibration clicks ------------------------------------------------------------------------- */
   function buildCalib() {
-    buildLegend();
     var camSel = document.getElementById("calib-camera"), kpSel = document.getElementById("calib-keypoint");
     S.views.forEach(function (m) { camSel.appendChild(el("option", {value: m.id}, m.id)); });
     Object.keys(S.court.keypoints).forEach(function (n) { kpSel.appendChild(el("option", {value: n}, n)); });
