@@ -212,6 +212,11 @@ def test_timeline_is_the_per_frame_mean_and_lists_the_worst_rows(tmp_path):
     assert len(times) >= 3 and min(abs(a - b) for i, a in enumerate(times) for b in times[:i]) >= 0.2
     with pytest.raises(UsageError, match="no rows of session"):
         timeline_payloads(tmp_path, "nope")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    pq.write_table(pa.Table.from_pylist(rows).slice(0, 0), empty / "per_frame.parquet")
+    summary_empty, none = timeline_payloads(empty, "S")
+    assert none == {} and summary_empty["metrics"] == [] and "scored no frame" in summary_empty["note"]
     # a long timeline keeps the worst frame of each run of frames, at its own time
     few = timeline_payloads(tmp_path, "S", max_points=10)[1]["translation_m"]["models"]["A"]
     full = payloads["translation_m"]["models"]["A"]

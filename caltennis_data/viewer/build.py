@@ -169,6 +169,8 @@ def build_viewer(source: Pathlike | ViewerSession, out_dir: Pathlike, *, session
         evaluation, consensus = None, {}
         if eval_dir is not None:
             evaluation, timelines = timeline_payloads(Path(eval_dir), session.session_id)
+            if evaluation.get("note"):
+                notes.append(evaluation["note"])
             for metric, payload in timelines.items():
                 write_data_script(work / DATA_DIR / "timeline" / f"{metric}.js", f"timeline/{metric}", payload)
                 n += 1

@@ -166,8 +166,9 @@ def _decimate(times: np.ndarray, rate_hz: float) -> np.ndarray:
     return np.flatnonzero(np.r_[True, np.diff(bins) != 0])
 
 
-def _read_per_frame(eval_dir: Path, session_id: str, columns: list[str]) -> dict[str, np.ndarray]:
-    """The ``per_frame.parquet`` columns (those present of ``columns``) of one session, as arrays."""
+def _read_per_frame(eval_dir: Path, session_id: str, columns: list[str]) -> dict[str, np.ndarray] | None:
+    """The ``per_frame.parquet`` columns (those present of ``columns``) of one session, as arrays;
+    None when the evaluation scored no frame at all."""
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
@@ -179,6 +180,8 @@ def _read_per_frame(eval_dir: Path, session_id: str, columns: list[str]) -> dict
         raise UsageError(f"{path} lacks model/session_id/time_s columns; re-run `caltennis evaluate`")
     table = pq.read_table(path, columns=[c for c in dict.fromkeys(["model", "session_id", "time_s", *columns])
                                          if c in names])
+    if table.num_rows == 0:
+        return None  # an evaluation that scored no frame at all (e.g. no view pair overlapped)
     table = table.filter(pc.equal(table["session_id"], session_id))
     if table.num_rows == 0:
         raise UsageError(f"{path} has no rows of session {session_id!r}; was it evaluated on this session?")
@@ -216,6 +219,9 @@ def timeline_payloads(eval_dir: Path, session_id: str, n_worst: int = 20, min_ga
     each at least ``min_gap_s`` from a larger one listed (so one bad second is one entry, not twenty).
     """
     cols = _read_per_frame(eval_dir, session_id, ["pair", "person", *TIMELINE_METRICS])
+    if cols is None:
+        return {"models": [], "metrics": [], "source": str(eval_dir), "default": None,
+                "note": f"{eval_dir}: the evaluation scored no frame (per_frame.parquet is empty)"}, {}
     models = list(dict.fromkeys(cols["model"]))
     metrics = [m for m in TIMELINE_METRICS if m in cols]
     groups = {}
@@ -270,7 +276,7 @@ def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 5.0) -> d
     (``court_x_m``, ``court_y_m``); these are drawn on the court diagram.
     """
     cols = _read_per_frame(eval_dir, session_id, ["person", "court_x_m", "court_y_m"])
-    if not {"person", "court_x_m", "court_y_m"} <= set(cols):
+    if cols is None or not {"person", "court_x_m", "court_y_m"} <= set(cols):
         return {}
     out: dict[str, Any] = {}
     ok = np.isfinite(cols["court_x_m"]) & np.isfinite(cols["court_y_m"])

@@ -148,6 +148,11 @@ var CTV = (function () {
     buildCalib();
     var extra = [];
     if (S.evaluation && S.evaluation.default) extra.push(buildTimeline());
+    else {
+      document.getElementById("metric").hidden = true;
+      document.getElementById("timeline").textContent = S.evaluation ? "The evaluation scored no frame." :
+        "No evaluation given (caltennis view ... --eval EVAL_DIR).";
+    }
     state.t = S.span[0];
     performance.mark("ctv:page-built");
     Promise.all(waits).then(function () { performance.mark("ctv:videos-loaded"); });
