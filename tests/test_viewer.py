@@ -240,3 +240,21 @@ def test_cli_view(recording, tmp_path, capsys):
     assert main(["view", str(tmp_path / "missing"), "--out", str(out)]) == 2
     assert main(["view", str(recording.recording), "--out", str(out), "--port", "9000"]) == 2
     assert main(["view", str(recording.recording), "--out", str(out), "--eval", str(tmp_path)]) == 2
+
+
+def test_cli_view_serve_until_interrupted(recording, tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "caltennis_data", "view", str(recording.recording), "--out",
+                             str(tmp_path / "v"), "--serve", "--port", "0"], stdout=subprocess.PIPE, text=True)
+    try:
+        lines = [proc.stdout.readline() for _ in range(2)]
+        url = next(w for line in lines for w in line.split() if w.startswith("http://127.0.0.1:"))
+        status, _, body = _get(url, urlsplit(url).path)
+        assert status == 200 and b"viewer.js" in body
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and "stopped" in out
