@@ -22,16 +22,22 @@ def ref_dist(p, q):
     return math.sqrt(sum((float(a) - float(b)) ** 2 for a, b in zip(p, q)))
 
 
-def ref_translation(ja, jb):
-    return np.array([ref_dist(ja[n, 0], jb[n, 0]) for n in range(len(ja))])
+def ref_pelvis(j, n, joints=(1, 2)):
+    """The pelvis as the reference code takes it: mean of the listed joints (left/right hip)."""
+    return sum(j[n, k] for k in joints) / len(joints)
 
 
-def ref_pose(ja, jb):
+def ref_translation(ja, jb, joints=(1, 2)):
+    return np.array([ref_dist(ref_pelvis(ja, n, joints), ref_pelvis(jb, n, joints)) for n in range(len(ja))])
+
+
+def ref_pose(ja, jb, joints=(1, 2)):
     out = []
     for n in range(len(ja)):
         s = 0.0
+        pa, pb = ref_pelvis(ja, n, joints), ref_pelvis(jb, n, joints)
         for k in range(ja.shape[1]):
-            s += ref_dist(ja[n, k] - ja[n, 0], jb[n, k] - jb[n, 0])
+            s += ref_dist(ja[n, k] - pa, jb[n, k] - pb)
         out.append(s / ja.shape[1])
     return np.array(out)
 
@@ -195,8 +201,12 @@ def test_position_metrics_match_reference(seed):
     ja, jb = random_pose_pair(seed=seed)
     assert_close(M.translation_error(ja, jb), ref_translation(ja, jb))
     assert_close(M.pose_error(ja, jb), ref_pose(ja, jb))
+    assert_close(M.translation_error(ja, jb, (0,)), ref_translation(ja, jb, (0,)))
+    assert_close(M.pose_error(ja, jb, (0,)), ref_pose(ja, jb, (0,)))
     assert_close(M.mpjpe(ja, jb), ref_mpjpe(ja, jb))
-    assert_close(M.pa_mpjpe(ja, jb), ref_pa(ja, jb))
+    assert_close(M.pa_mpjpe(ja, jb, direction="a_to_b"), ref_pa(ja, jb))
+    assert_close(M.pa_mpjpe(ja, jb, direction="b_to_a"), ref_pa(jb, ja))
+    assert_close(M.pa_mpjpe(ja, jb), 0.5 * (ref_pa(ja, jb) + ref_pa(jb, ja)))
     assert_close(M.foot_velocity_disagreement(ja, jb, 60.0), ref_foot_vel(ja, jb, 60.0))
     assert_close(M.foot_height_disagreement(ja, jb), ref_foot_height(ja, jb))
 
@@ -281,7 +291,8 @@ def test_pa_mpjpe_similarity_invariance_and_reflection():
     s = rng.uniform(0.3, 3.0, size=10)
     t = rng.normal(scale=5, size=(10, 1, 3))
     moved = s[:, None, None] * np.einsum("nij,nkj->nki", R, ja) + t
-    np.testing.assert_allclose(M.pa_mpjpe(moved, jb), M.pa_mpjpe(ja, jb), rtol=1e-9)
+    np.testing.assert_allclose(M.pa_mpjpe(moved, jb, direction="a_to_b"), M.pa_mpjpe(ja, jb, direction="a_to_b"),
+                               rtol=1e-9)
     # a similarity copy of the same pose has PA-MPJPE 0 ...
     assert np.max(M.pa_mpjpe(moved, ja)) < 1e-12
     # ... but its mirror image does not: no reflection allowed
@@ -373,3 +384,103 @@ def test_metric_params_validation_and_roundtrip():
     assert M.MetricParams.from_dict(p.to_dict()) == p
     with pytest.raises(ValueError, match="same shape"):
         M.mpjpe(np.zeros((3, 24, 3)), np.zeros((3, 22, 3)))
+
+
+# ---------------------------------------------------------------- settled definitions (issue 22)
+def test_pa_mpjpe_symmetric_in_the_pair():
+    ja, jb = random_pose_pair(n=30, seed=13, feet_low=False)
+    jb = 1.3 * jb  # different scales make the two directions differ clearly
+    ab, ba = M.pa_mpjpe(ja, jb, direction="a_to_b"), M.pa_mpjpe(ja, jb, direction="b_to_a")
+    assert np.min(np.abs(ab - ba)) > 1e-4  # one direction alone depends on the order ...
+    np.testing.assert_allclose(M.pa_mpjpe(jb, ja), M.pa_mpjpe(ja, jb), rtol=1e-12)  # ... the mean does not
+    cols_ab = pair_metrics(ja, jb, 60.0, "smpl24")
+    cols_ba = pair_metrics(jb, ja, 60.0, "smpl24")
+    for k in ("pa_mpjpe_m", "translation_m", "pose_m", "mpjpe_m", "contact_disagreement", "stability_m"):
+        np.testing.assert_allclose(cols_ba[k], cols_ab[k], rtol=1e-12, atol=0, err_msg=k)
+
+
+def test_pelvis_is_the_hip_mean_by_name_joint0_as_option():
+    ja, jb = random_pose_pair(n=12, seed=14)
+    hips = pair_metrics(ja, jb, 60.0, "smpl24")
+    assert_close(hips["translation_m"], ref_translation(ja, jb, (1, 2)))
+    assert_close(hips["pose_m"], ref_pose(ja, jb, (1, 2)))
+    j0 = pair_metrics(ja, jb, 60.0, "smpl24", params=M.MetricParams(pelvis="joint0"))
+    assert_close(j0["translation_m"], ref_translation(ja, jb, (0,)))
+    assert np.max(np.abs(j0["translation_m"] - hips["translation_m"])) > 1e-3  # they really differ
+    # looked up by name: a joint set in another order finds its own hips
+    order = list(range(24))[::-1]
+    names = tuple(JS.names[i] for i in order)
+    parents = tuple(-1 for _ in order)
+    from caltennis_data.predictions.joints import JointSet
+
+    rev = JointSet("reversed", names, parents, hand_tips=None)
+    assert M.pelvis_joints("hips", rev) == (names.index("left_hip"), names.index("right_hip")) == (22, 21)
+    assert M.pelvis_joints("joint0", rev) == (0,)
+    with pytest.raises(ValueError, match="out of range"):
+        M.pelvis_joints((30,), "smpl24")
+    with pytest.raises(ValueError, match="pelvis"):
+        M.MetricParams(pelvis="centroid")
+    p = M.MetricParams(pelvis="joint0")
+    assert M.MetricParams.from_dict(p.to_dict()) == p
+
+
+def test_hull_distance_point_beyond_collinear_support():
+    ones = np.ones((1, 3), bool)
+    d = M.hull_distance(np.array([[0.5, 0.0]]), np.array([[[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]]]), ones)
+    np.testing.assert_allclose(d, [0.3], rtol=1e-12)
+    # on the segment itself: inside (0); off the line: distance to the nearest end
+    d = M.hull_distance(np.array([[0.15, 0.0], [-0.3, 0.4]]), np.array([[[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]]] * 2),
+                        np.ones((2, 3), bool))
+    np.testing.assert_allclose(d, [0.0, 0.5], atol=1e-15)
+    # random exactly collinear sets (4 points on a line, on a dyadic grid so that the brute force's
+    # orientation tests are exact too), points on and off the line, vs brute force
+    rng = np.random.default_rng(15)
+    n = 200
+    origin = rng.integers(-8, 8, size=(n, 1, 2)) / 8.0
+    direction = rng.integers(-3, 4, size=(n, 1, 2)) / 8.0
+    direction[np.all(direction == 0, axis=-1)] = [0.125, 0.0]
+    pts = origin + rng.integers(-4, 5, size=(n, 4, 1)) * direction
+    on_line = origin[:, 0] + rng.integers(-12, 13, size=(n, 1)) * direction[:, 0]
+    p = np.where(rng.uniform(size=(n, 1)) < 0.5, on_line, on_line + rng.integers(-2, 3, size=(n, 2)) / 16.0)
+    got = M.hull_distance(p, pts, np.ones((n, 4), bool))
+    assert_close(got, [ref_hull_distance(p[i], pts[i]) for i in range(n)])
+    assert (got > 0.1).sum() > 50  # many points really lie beyond their set
+
+
+def ref_contact(ja, jb, fps, params):
+    """Per frame: over the foot joints present (finite, with finite speed) in both views, the
+    fraction whose grounded state differs; NaN where none is present."""
+    thr = [params.ankle_height_m, params.ankle_height_m, params.toe_height_m, params.toe_height_m]
+    out = np.full(len(ja), np.nan)
+    for n in range(1, len(ja) - 1):
+        diff = []
+        for i, k in enumerate(FEET):
+            states = []
+            for j in (ja, jb):
+                v = ref_vel(j[:, k], n, fps)
+                if not (np.all(np.isfinite(j[n, k])) and np.all(np.isfinite(v))):
+                    break
+                states.append(j[n, k, 2] <= thr[i] and np.linalg.norm(v) < params.contact_speed_mps)
+            if len(states) == 2:
+                diff.append(states[0] != states[1])
+        if diff:
+            out[n] = np.mean(diff)
+    return out
+
+
+def test_contact_disagreement_excludes_missing_foot_joints():
+    court = M.MetricParams(contact_floor="court")
+    ja, _ = random_pose_pair(n=40, seed=16)
+    jb = ja.copy()
+    jb[10:20, FEET[0]] = np.nan  # view b lost its left ankle for 10 frames
+    got = M.contact_disagreement(ja, jb, 60.0, params=court)
+    # identical views: every foot joint present in both agrees, so 0 (not 1/4 for the lost ankle)
+    assert np.all(got[1:-1] == 0.0), got
+    jb[25, FEET] = np.nan  # every foot joint missing: no answer, not "all disagree"
+    got = M.contact_disagreement(ja, jb, 60.0, params=court)
+    assert np.isnan(got[25]) and np.isnan(got[0]) and np.isnan(got[-1])
+    # a real disagreement next to a missing joint, against the reference
+    jb[:, FEET[3], 2] += 0.3  # b's right toe floats: never grounded in b
+    got = M.contact_disagreement(ja, jb, 60.0, params=court)
+    assert_close(got, ref_contact(ja, jb, 60.0, court))
+    assert np.nanmax(got) > 0

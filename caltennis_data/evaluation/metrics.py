@@ -5,13 +5,16 @@ court frame (metres, Z up, ground at Z = 0) and aligned onto the same session ti
 shape (N, J, 3) (N frames on a uniform grid at ``fps``), and returns one value per frame (N,),
 in SI units (metres, m/s). NaN inputs give NaN outputs for the affected frames (the pipeline
 counts them); nothing is silently dropped here. Definitions follow the paper's Section
-"Evaluation Metrics" (``../shared/paper/caltennis.tex``) and ``../shared/reference/pose_metrics.md``:
+"Evaluation Metrics" (CalTennis paper, Eqs. E_trans, E_pose, E_skate, E_height, E_stab), with the
+choices the paper leaves open settled as in ``docs/evaluation.md``:
 
-* :func:`translation_error` ``||p_a - p_b||`` of the pelvis (joint 0 by default);
-* :func:`pose_error` mean over joints of ``||(J_a - p_a) - (J_b - p_b)||`` (pelvis-relative);
+* :func:`translation_error` ``||p_a - p_b||`` of the pelvis, by default the mean of the two hip
+  joints (as the WHAM and GVHMR evaluation code align by ``pelvis_idxs = [1, 2]``);
+* :func:`pose_error` mean over joints of ``||(J_a - p_a) - (J_b - p_b)||`` (pelvis-relative; what
+  the reference code calls "MPJPE"); :func:`pose_error_per_joint` the same before the mean;
 * :func:`mpjpe` mean over joints of ``||J_a - J_b||`` in the court frame (no alignment);
-* :func:`pa_mpjpe` MPJPE after the similarity Procrustes (Umeyama, with scale, reflection-safe)
-  that best maps ``a`` onto ``b``;
+* :func:`pa_mpjpe` MPJPE after the similarity Procrustes (Umeyama, with scale, reflection-safe),
+  **symmetric**: the mean of the error aligning ``a`` onto ``b`` and ``b`` onto ``a``;
 * :func:`pve` like :func:`pose_error` over mesh vertices, offset by the *joint* pelvis;
 * :func:`foot_velocity_disagreement` mean over foot joints of ``||v_a - v_b||`` (m/s), with
   central-difference velocities at the true frame rate;
@@ -19,6 +22,8 @@ counts them); nothing is silently dropped here. Definitions follow the paper's S
 * :func:`stability_distance` per view, the distance of the CoM ground projection (or of the
   extrapolated CoM, Hof et al. 2005) to the convex hull of the grounded foot joints, 0 inside;
   :func:`stability_disagreement` the cross-view absolute difference;
+* :func:`contact_disagreement` fraction of the foot joints, present in both views, whose grounded
+  state differs;
 * :func:`shape_consistency` betas distance (within one model), limb-length and joint-height
   differences.
 
@@ -39,9 +44,12 @@ from caltennis_data.predictions.joints import JointSet, com_weights, get_joint_s
 __all__ = [
     "MetricParams",
     "GRAVITY_MPS2",
+    "PELVIS_CHOICES",
+    "pelvis_joints",
     "pelvis_position",
     "translation_error",
     "pose_error",
+    "pose_error_per_joint",
     "mpjpe",
     "similarity_procrustes",
     "pa_mpjpe",
@@ -55,6 +63,8 @@ __all__ = [
     "centre_of_mass",
     "stability_distance",
     "stability_disagreement",
+    "contact_defined",
+    "contact_fraction",
     "contact_disagreement",
     "limb_lengths",
     "joint_height",
@@ -70,9 +80,10 @@ class MetricParams:
     """Documented parameters of the metric suite (all SI).
 
     Attributes:
-        pelvis: Joints whose mean is the pelvis for translation/pose error. Default ``(0,)``
-            (the pelvis joint, as the paper's translation ``tau``; WHAM-style ``(1, 2)`` hip mean
-            is the alternative).
+        pelvis: What the pelvis ``p`` of translation/pose error is: ``"hips"`` (default) the mean
+            of the joints named ``left_hip`` and ``right_hip`` in the joint set, as the WHAM and
+            GVHMR evaluation code (``pelvis_idxs = [1, 2]``); ``"joint0"`` the first joint (the
+            SMPL pelvis joint); or a tuple of joint indices whose mean is the pelvis.
         toe_height_m: A toe joint (10/11) is grounded when at most this high (HuMoR uses 0.04,
             EDGE-derived skating 0.05). Default 0.05.
         ankle_height_m: An ankle joint (7/8) is grounded when at most this high (HuMoR/EDGE 0.08;
@@ -98,7 +109,7 @@ class MetricParams:
         floor_window_s: Window of the per-view floor estimate (s).
     """
 
-    pelvis: tuple[int, ...] = (0,)
+    pelvis: str | tuple[int, ...] = "hips"
     toe_height_m: float = 0.05
     ankle_height_m: float = 0.10
     contact_speed_mps: float | None = 1.0
@@ -119,19 +130,65 @@ class MetricParams:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.xcom_leg_length_m is not None and not self.xcom_leg_length_m > 0:
             raise ValueError(f"xcom_leg_length_m must be positive or None, got {self.xcom_leg_length_m}")
-        object.__setattr__(self, "pelvis", tuple(int(i) for i in self.pelvis))
+        if isinstance(self.pelvis, str):
+            if self.pelvis not in PELVIS_CHOICES:
+                raise ValueError(f"pelvis must be one of {PELVIS_CHOICES} or joint indices, got {self.pelvis!r}")
+        else:
+            idx = tuple(int(i) for i in self.pelvis)
+            if not idx or min(idx) < 0:
+                raise ValueError(f"pelvis joint indices must be non-negative and not empty, got {self.pelvis!r}")
+            object.__setattr__(self, "pelvis", idx)
+
+    def pelvis_joints(self, joint_set: str | JointSet) -> tuple[int, ...]:
+        """The joint indices averaged into the pelvis, for ``joint_set``."""
+        return pelvis_joints(self.pelvis, joint_set)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form with ``"type"``."""
-        return {"type": "caltennis.metric_params", **asdict(self), "pelvis": list(self.pelvis)}
+        pel = self.pelvis if isinstance(self.pelvis, str) else list(self.pelvis)
+        return {"type": "caltennis.metric_params", **asdict(self), "pelvis": pel}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MetricParams":
         """Inverse of :meth:`to_dict`."""
         kw = {k: v for k, v in d.items() if k != "type"}
-        if "pelvis" in kw:
+        if "pelvis" in kw and not isinstance(kw["pelvis"], str):
             kw["pelvis"] = tuple(kw["pelvis"])
         return cls(**kw)
+
+
+#: Named pelvis definitions of :class:`MetricParams`.
+PELVIS_CHOICES = ("hips", "joint0")
+
+
+def pelvis_joints(pelvis: str | Sequence[int], joint_set: str | JointSet = "smpl24") -> tuple[int, ...]:
+    """Joint indices whose mean is the pelvis: ``"hips"`` = the joints named left/right hip.
+
+    Args:
+        pelvis: ``"hips"``, ``"joint0"`` or explicit indices.
+        joint_set: The joint set (names are looked up in it).
+
+    Raises:
+        ValueError: The joint set has no hip joints, or an index is out of range.
+    """
+    js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
+    if isinstance(pelvis, str):
+        if pelvis == "joint0":
+            return (0,)
+        if pelvis != "hips":
+            raise ValueError(f"pelvis must be one of {PELVIS_CHOICES} or joint indices, got {pelvis!r}")
+        missing = [n for n in ("left_hip", "right_hip") if n not in js.names]
+        if missing:
+            raise ValueError(f"joint set {js.name!r} has no joint named {missing}; pass pelvis indices")
+        return (js.names.index("left_hip"), js.names.index("right_hip"))
+    idx = tuple(int(i) for i in pelvis)
+    if not idx or min(idx) < 0 or max(idx) >= js.n_joints:
+        raise ValueError(f"pelvis joints {idx} out of range for {js.name!r} ({js.n_joints} joints)")
+    return idx
+
+
+#: The default pelvis of the free functions (hip mean of the SMPL order, shared by every set here).
+_HIPS = pelvis_joints("hips", "smpl24")
 
 
 def _f64(x: np.ndarray) -> np.ndarray:
@@ -155,19 +212,19 @@ def _norm(x: np.ndarray) -> np.ndarray:
 
 
 # -- position metrics -------------------------------------------------------------------------------
-def pelvis_position(joints: np.ndarray, pelvis: Sequence[int] = (0,)) -> np.ndarray:
-    """Mean of the ``pelvis`` joints: (N, J, 3) -> (N, 3)."""
+def pelvis_position(joints: np.ndarray, pelvis: Sequence[int] = _HIPS) -> np.ndarray:
+    """Mean of the ``pelvis`` joints: (N, J, 3) -> (N, 3) (default the hip mean)."""
     j = _f64(joints)
     idx = list(pelvis)
     return j[:, idx[0]] if len(idx) == 1 else _joint_mean(j[:, idx])
 
 
-def translation_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = (0,)) -> np.ndarray:
+def translation_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = _HIPS) -> np.ndarray:
     """Per-frame pelvis distance ``||p_a - p_b||`` (m), symmetric in a and b.
 
     Args:
         ja, jb: (N, J, 3) court-frame joints of views a and b.
-        pelvis: Joints averaged into the pelvis.
+        pelvis: Joints averaged into the pelvis (default the hips, :func:`pelvis_joints`).
 
     Returns:
         (N,) metres.
@@ -176,12 +233,20 @@ def translation_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = (0
     return _norm(pelvis_position(ja, pelvis) - pelvis_position(jb, pelvis))
 
 
-def pose_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = (0,)) -> np.ndarray:
-    """Per-frame mean joint distance after removing each view's pelvis (m): (N,)."""
+def pose_error_per_joint(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = _HIPS) -> np.ndarray:
+    """Per-frame, per-joint ``||(J_a - p_a) - (J_b - p_b)||`` (m): (N, J)."""
     ja, jb = _check_pair(ja, jb)
     d = ja - jb
     d -= pelvis_position(d, pelvis).copy()[:, None, :]  # p_a - p_b is the pelvis of the difference
-    return _norm(d).mean(axis=1)
+    return _norm(d)
+
+
+def pose_error(ja: np.ndarray, jb: np.ndarray, pelvis: Sequence[int] = _HIPS) -> np.ndarray:
+    """Per-frame mean joint distance after removing each view's pelvis (m): (N,).
+
+    This is what the WHAM/GVHMR evaluation code calls "MPJPE" (pelvis-aligned).
+    """
+    return pose_error_per_joint(ja, jb, pelvis).mean(axis=1)
 
 
 def mpjpe(ja: np.ndarray, jb: np.ndarray) -> np.ndarray:
@@ -214,9 +279,10 @@ def _procrustes_centered(src: np.ndarray, dst: np.ndarray):
     var_s = (xs * xs).reshape(len(xs), -1).sum(axis=1)
     cov = xs.transpose(0, 2, 1) @ xd  # K = X_s^T X_d = sum_k x_k y_k^T, (N, 3, 3)
     R = _rotation_svd(cov)
+    trace = _sum9(R * cov.transpose(0, 2, 1))  # tr(R K)
     with np.errstate(invalid="ignore", divide="ignore"):
-        scale = _sum9(R * cov.transpose(0, 2, 1)) / var_s  # tr(R K) / ||X_s||^2
-    return scale, R, mu_s, mu_d, xs, xd
+        scale = trace / var_s  # tr(R K) / ||X_s||^2
+    return scale, R, mu_s, mu_d, xs, xd, trace
 
 
 def similarity_procrustes(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -234,22 +300,47 @@ def similarity_procrustes(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray,
         scale (N,), R (N, 3, 3), t (N, 3), such that ``aligned = s * src @ R^T + t``.
     """
     src, dst = _f64(src), _f64(dst)
-    scale, R, mu_s, mu_d, _, _ = _procrustes_centered(src, dst)
+    scale, R, mu_s, mu_d, _, _, _ = _procrustes_centered(src, dst)
     t = mu_d - scale[:, None] * (R @ mu_s[:, :, None])[:, :, 0]
     return scale, R, t
 
 
-def pa_mpjpe(ja: np.ndarray, jb: np.ndarray) -> np.ndarray:
-    """Per-frame MPJPE after aligning view a onto view b with :func:`similarity_procrustes` (m).
+def pa_mpjpe(ja: np.ndarray, jb: np.ndarray, *, direction: str = "both") -> np.ndarray:
+    """Per-frame MPJPE after the best similarity alignment (m), symmetric by default.
 
-    Invariant to any similarity transform (rotation, translation, positive scale) of view a.
+    The Procrustes error is not symmetric: aligning ``a`` onto ``b`` measures residuals at the
+    scale of ``b``, aligning ``b`` onto ``a`` at the scale of ``a``. With ``direction="both"``
+    (default) the result is the mean of the two, so it does not depend on which camera of a pair
+    comes first. One SVD serves both directions: the cross-covariance of ``b -> a`` is the
+    transpose of that of ``a -> b``, so its rotation is ``R^T`` and its scale ``tr(R K) / ||X_b||^2``.
+
+    Args:
+        ja, jb: (N, J, 3).
+        direction: ``"both"`` (mean), ``"a_to_b"`` (align a onto b, the reference code's
+            prediction-onto-target form) or ``"b_to_a"``.
+
+    Invariant to any similarity transform (rotation, translation, positive scale) of view a
+    (``"a_to_b"``) and, for ``"both"``, symmetric in a and b.
     """
+    if direction not in ("both", "a_to_b", "b_to_a"):
+        raise ValueError(f"direction must be 'both', 'a_to_b' or 'b_to_a', got {direction!r}")
     ja, jb = _check_pair(ja, jb)
-    scale, R, _, _, xs, xd = _procrustes_centered(ja, jb)
-    # aligned - dst = s R (x - mu_x) + mu_y - y = s R x_c - y_c (centred coordinates)
-    resid = xs @ (R.transpose(0, 2, 1) * scale[:, None, None])
-    resid -= xd
-    return _norm(resid).mean(axis=1)
+    scale, R, _, _, xs, xd, trace = _procrustes_centered(ja, jb)
+    out = None
+    if direction in ("both", "a_to_b"):
+        # aligned - dst = s R (x - mu_x) + mu_y - y = s R x_c - y_c (centred coordinates)
+        resid = xs @ (R.transpose(0, 2, 1) * scale[:, None, None])
+        resid -= xd
+        out = _norm(resid).mean(axis=1)
+    if direction in ("both", "b_to_a"):
+        var_b = (xd * xd).reshape(len(xd), -1).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale_ba = trace / var_b  # tr(R^T K^T) = tr(R K), over ||X_b||^2
+        resid = xd @ (R * scale_ba[:, None, None])  # s' R^T y_c, row form
+        resid -= xs
+        back = _norm(resid).mean(axis=1)
+        out = back if out is None else 0.5 * (out + back)
+    return out
 
 
 def pve(va: np.ndarray, vb: np.ndarray, pelvis_a: np.ndarray, pelvis_b: np.ndarray) -> np.ndarray:
@@ -380,8 +471,9 @@ def hull_distance(point: np.ndarray, pts: np.ndarray, mask: np.ndarray) -> np.nd
 
     Exact and vectorized for small K: the hull's boundary is a union of segments between pairs
     of the points, so the distance from outside is the minimum over all pair segments (a single
-    point is a degenerate segment); a point is inside iff it lies in a triangle of three of the
-    points (Caratheodory's theorem in 2D).
+    point is a degenerate segment); a point is inside iff it lies in a non-degenerate triangle of
+    three of the points (Caratheodory's theorem in 2D). Collinear triples span no area and are
+    skipped: for them the sign test would call every point of their line "inside".
 
     Args:
         point: (N, 2).
@@ -393,6 +485,10 @@ def hull_distance(point: np.ndarray, pts: np.ndarray, mask: np.ndarray) -> np.nd
     """
     p, q, m = _f64(point), _f64(pts), np.asarray(mask, bool)
     n, k = m.shape
+    # area below which a triangle counts as a line: relative to the extent of the problem
+    spread = np.abs(q - p[:, None])
+    extent = np.where(m[..., None] & np.isfinite(spread), spread, 0.0).reshape(n, -1).max(axis=1, initial=0.0)
+    tiny = 1e-12 * extent * extent
     best = np.full(n, np.inf)
     for i in range(k):
         d = _norm(p - q[:, i])
@@ -404,6 +500,7 @@ def hull_distance(point: np.ndarray, pts: np.ndarray, mask: np.ndarray) -> np.nd
         a, b, c = q[:, i], q[:, j], q[:, l]
         d1, d2, d3 = _cross2(b - a, p - a), _cross2(c - b, p - b), _cross2(a - c, p - c)
         inside = ((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))
+        inside &= np.abs(_cross2(b - a, c - a)) > tiny
         best = np.where(m[:, i] & m[:, j] & m[:, l] & inside, 0.0, best)
     return np.where(m.any(axis=1), best, np.nan)
 
@@ -470,9 +567,41 @@ def stability_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set
                   - stability_distance(jb, fps, joint_set, params, xcom=xcom))
 
 
+def contact_defined(foot_joints: np.ndarray, fps: float, speed_thr_mps: float | None,
+                    floor_z: np.ndarray | None = None) -> np.ndarray:
+    """Where :func:`grounded_mask` has an answer: (N, K) bool.
+
+    A foot joint's contact state is defined where its position is finite and, with a speed test,
+    where its central-difference speed is too (not at the first/last frame, not next to a missing
+    sample), and where the floor it is measured from (``floor_z``, optional) is known. Elsewhere
+    the joint is *missing*, not "not grounded".
+    """
+    fj = _f64(foot_joints)
+    ok = np.isfinite(fj).all(axis=-1)
+    if floor_z is not None:
+        ok &= np.isfinite(np.asarray(floor_z, float))[:, None]
+    if speed_thr_mps is not None:
+        ok &= np.isfinite(central_velocity(fj, fps)).all(axis=-1)
+    return ok
+
+
+def contact_fraction(ga: np.ndarray, gb: np.ndarray, defined: np.ndarray) -> np.ndarray:
+    """Fraction of the foot joints defined in both views whose grounded states differ: (N,).
+
+    NaN where no foot joint is defined in both views.
+    """
+    n_def = defined.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n_def > 0, ((ga != gb) & defined).sum(axis=1) / np.maximum(n_def, 1), np.nan)
+
+
 def contact_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | JointSet = "smpl24",
                          params: MetricParams = MetricParams()) -> np.ndarray:
-    """Fraction of the 4 foot joints whose grounded state differs between the views, per frame."""
+    """Fraction of the foot joints whose grounded state differs between the views, per frame.
+
+    Only foot joints present in both views count (:func:`contact_defined`): a joint missing in a
+    view is excluded, never taken as "not grounded". NaN where no foot joint counts.
+    """
     js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
     ja, jb = _check_pair(ja, jb)
     feet, thr = _foot_setup(js, params)
@@ -480,9 +609,9 @@ def contact_disagreement(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: 
     fb = estimate_floor(jb[:, feet, 2], fps, params.floor_window_s) if params.contact_floor == "view" else None
     ga = grounded_mask(ja[:, feet], fps, thr, params.contact_speed_mps, fa)
     gb = grounded_mask(jb[:, feet], fps, thr, params.contact_speed_mps, fb)
-    out = (ga != gb).mean(axis=1)
-    undefined = np.isnan(central_velocity(ja[:, feet[0]] + jb[:, feet[0]], fps)[:, 0])
-    return np.where(undefined, np.nan, out)
+    defined = contact_defined(ja[:, feet], fps, params.contact_speed_mps, fa)
+    defined &= contact_defined(jb[:, feet], fps, params.contact_speed_mps, fb)
+    return contact_fraction(ga, gb, defined)
 
 
 # -- shape ------------------------------------------------------------------------------------------

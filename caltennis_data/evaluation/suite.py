@@ -21,7 +21,7 @@ from caltennis_data.evaluation.scene import pose_scene_features
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.joints import JointSet, com_weights, get_joint_set
 
-__all__ = ["METRIC_COLUMNS", "SCENE_COLUMNS", "pair_metrics", "stream_pair_metrics"]
+__all__ = ["METRIC_COLUMNS", "SCENE_COLUMNS", "PER_JOINT_KEY", "pair_metrics", "stream_pair_metrics"]
 
 #: per-frame metric columns (SI units: metres, m/s; contact_disagreement is a fraction)
 METRIC_COLUMNS = (
@@ -29,6 +29,8 @@ METRIC_COLUMNS = (
     "stability_m", "stability_xcom_m", "stability_a_m", "stability_b_m", "contact_disagreement",
     "limb_length_m", "height_m", "betas_l2", "consensus_dev_a_m", "consensus_dev_b_m",
 )
+#: key of the (N, J) per-joint pose error (m) in :func:`pair_metrics`' output (``per_joint.parquet``)
+PER_JOINT_KEY = "pose_per_joint_m"
 #: per-frame scene descriptors (for failure analysis)
 SCENE_COLUMNS = (
     "court_x_m", "court_y_m", "depth_a_m", "depth_b_m", "cam_dist_a_m", "cam_dist_b_m",
@@ -73,16 +75,18 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
             streaming a long run in chunks, computed once over the whole run).
 
     Returns:
-        Column name -> (N,) float64 array (names in :data:`METRIC_COLUMNS`, :data:`SCENE_COLUMNS`).
+        Column name -> (N,) float64 array (names in :data:`METRIC_COLUMNS`, :data:`SCENE_COLUMNS`),
+        and :data:`PER_JOINT_KEY` -> (N, J) per-joint pose error (pelvis-relative, m).
     """
     js = joint_set if isinstance(joint_set, JointSet) else get_joint_set(joint_set)
     ja, jb = M._check_pair(ja, jb)
     n = ja.shape[0]
     nan = np.full(n, np.nan)
-    pel = list(params.pelvis)
+    pel = list(params.pelvis_joints(js))
+    per_joint = M.pose_error_per_joint(ja, jb, pel)
     out: dict[str, np.ndarray] = {
         "translation_m": M.translation_error(ja, jb, pel),
-        "pose_m": M.pose_error(ja, jb, pel),
+        "pose_m": per_joint.mean(axis=1),
         "mpjpe_m": M.mpjpe(ja, jb),
         "pa_mpjpe_m": M.pa_mpjpe(ja, jb),
     }
@@ -111,9 +115,9 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
     out["stability_a_m"], out["stability_b_m"] = sa, sb
     out["stability_xcom_m"] = np.abs(M.stability_distance(ja, fps, js, params, xcom=True, grounded=ga, com=com_a)
                                      - M.stability_distance(jb, fps, js, params, xcom=True, grounded=gb, com=com_b))
-    edge = np.zeros(n, bool)
-    edge[[0, -1] if n else []] = True
-    out["contact_disagreement"] = np.where(edge, np.nan, (ga != gb).mean(axis=1))
+    defined = M.contact_defined(ja[:, feet], fps, params.contact_speed_mps, floor_a)
+    defined &= M.contact_defined(jb[:, feet], fps, params.contact_speed_mps, floor_b)
+    out["contact_disagreement"] = M.contact_fraction(ga, gb, defined)
     shape = M.shape_consistency(ja, jb, js, betas_a, betas_b)
     out["limb_length_m"], out["height_m"], out["betas_l2"] = shape["limb_length_m"], shape["height_m"], shape["betas_l2"]
     if cam_a is not None and cam_b is not None:
@@ -134,6 +138,7 @@ def pair_metrics(ja: np.ndarray, jb: np.ndarray, fps: float, joint_set: str | Jo
     else:
         for c in ("consensus_dev_a_m", "consensus_dev_b_m") + SCENE_COLUMNS:
             out[c] = nan
+    out[PER_JOINT_KEY] = per_joint
     return out
 
 
