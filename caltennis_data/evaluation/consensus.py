@@ -13,18 +13,23 @@ fixed set of valid views P is a fixed linear map of the inputs: one 3x3 matrix p
 valid-view subset, precomputed, which makes the consensus as cheap as a weighted mean. With
 ``axis="ray"`` ``d_c`` is the direction from the camera centre to each measured joint (exact for
 off-axis players; one 3x3 solve per joint).
+
+:func:`session_consensus` builds the session-wide N-view track: per grid frame, the views whose
+person tracks are linked by the pairwise associations form one person, and all of them (not only
+two) are fused into one consensus, with each view's deviation from it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from caltennis_data.geometry import Camera
 
-__all__ = ["ConsensusParams", "depth_precision", "consensus_pose", "view_deviation"]
+__all__ = ["ConsensusParams", "depth_precision", "consensus_pose", "view_deviation", "link_components",
+           "session_consensus"]
 
 
 @dataclass(frozen=True)
@@ -141,3 +146,91 @@ def view_deviation(view_joints: np.ndarray, consensus: np.ndarray, camera: Camer
         A = depth_precision(axis, params)
         out["mahalanobis"] = np.sqrt(np.einsum("nji,ik,njk->nj", dev, A, dev)).mean(axis=1)
     return out
+
+
+def link_components(links: Sequence[tuple[str, int, str, int, np.ndarray]], n_frames: int
+                    ) -> Iterator[tuple[tuple[tuple[str, int], ...], np.ndarray]]:
+    """Group (camera, track) nodes into persons per frame from pairwise matches.
+
+    Args:
+        links: ``(camera_a, track_a, camera_b, track_b, frames)``: the two tracks were matched
+            on these grid frames (int indices into ``0..n_frames-1``).
+        n_frames: Grid length.
+
+    Yields:
+        ``(members, frames)``: ``members`` the sorted (camera, track) nodes of one connected
+        component of the match graph on ``frames`` (ascending grid indices). A component with
+        two tracks of one camera (the links contradict each other) is yielded too, so the caller
+        can count it; every frame of every link is in exactly one yielded component.
+    """
+    if not links:
+        return
+    active = np.zeros((n_frames, len(links)), bool)
+    for r, (_, _, _, _, idx) in enumerate(links):
+        active[np.asarray(idx, np.int64), r] = True
+    used = np.flatnonzero(active.any(axis=1))
+    if used.size == 0:
+        return
+    sigs, inverse = np.unique(np.packbits(active[used], axis=1), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    for s in range(len(sigs)):
+        frames = used[inverse == s]
+        on = np.flatnonzero(active[frames[0]])
+        parent: dict[tuple[str, int], tuple[str, int]] = {}
+
+        def find(x: tuple[str, int]) -> tuple[str, int]:
+            parent.setdefault(x, x)
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        for r in on:
+            ca, ta, cb, tb, _ = links[r]
+            ra, rb = find((ca, int(ta))), find((cb, int(tb)))
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+        groups: dict[tuple[str, int], list[tuple[str, int]]] = {}
+        for node in list(parent):
+            groups.setdefault(find(node), []).append(node)
+        for members in groups.values():
+            yield tuple(sorted(members)), frames
+
+
+def session_consensus(views: dict[str, Any], times: np.ndarray,
+                      links: Sequence[tuple[str, int, str, int, np.ndarray]],
+                      params: ConsensusParams = ConsensusParams(), *, chunk_frames: int = 20000
+                      ) -> Iterator[dict[str, Any]]:
+    """The N-view MLE consensus of every person seen by two or more linked views, per frame.
+
+    Args:
+        views: camera id -> lifted view (``.tracks[track].at(t, max_gap_s=...)``, ``.camera``,
+            ``.max_gap_s``; :class:`caltennis_data.evaluation.align.ViewTracks`).
+        times: (G,) the session grid (s).
+        links: Pairwise matches ``(camera_a, track_a, camera_b, track_b, grid frames)``.
+        params: Noise model of :func:`consensus_pose`.
+        chunk_frames: Frames fused per yielded block (bounds memory).
+
+    Yields:
+        One dict per block: ``person`` (``"CAM:track|CAM:track|..."``, the linked tracks),
+        ``cameras`` and ``tracks`` (the members), ``frame`` (k,) grid indices, ``time_s`` (k,),
+        ``joints`` (k, J, 3) the consensus (court frame, m), ``deviation`` camera ->
+        :func:`view_deviation` of that view (mean, depth, Mahalanobis), or, for a component
+        whose links put two tracks of one camera together, only ``person``, ``frame`` and
+        ``conflict=True`` (not fused).
+    """
+    for members, frames in link_components(links, len(times)):
+        cams = [c for c, _ in members]
+        person = "|".join(f"{c}:{t}" for c, t in members)
+        if len(set(cams)) < len(cams):
+            yield {"person": person, "frame": frames, "conflict": True}
+            continue
+        for lo in range(0, len(frames), chunk_frames):
+            f = frames[lo: lo + chunk_frames]
+            t = times[f]
+            joints = [views[c].tracks[tid].at(t, max_gap_s=views[c].max_gap_s)[0] for c, tid in members]
+            cameras = [views[c].camera for c in cams]
+            cons = consensus_pose(joints, cameras, params)
+            yield {"person": person, "cameras": cams, "tracks": [tid for _, tid in members], "frame": f,
+                   "time_s": t, "joints": cons, "conflict": False,
+                   "deviation": {c: view_deviation(j, cons, cam, params) for c, j, cam in zip(cams, joints, cameras)}}

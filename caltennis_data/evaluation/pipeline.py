@@ -21,10 +21,10 @@ import numpy as np
 from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
-from caltennis_data.evaluation.consensus import ConsensusParams
+from caltennis_data.evaluation.consensus import ConsensusParams, session_consensus
 from caltennis_data.evaluation.metrics import MetricParams, estimate_floor
 from caltennis_data.evaluation.report import write_report
-from caltennis_data.evaluation.result import EvaluationResult
+from caltennis_data.evaluation.result import JOINT_NAMES_KEY, EvaluationResult
 from caltennis_data.evaluation.suite import stream_pair_metrics
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.directory import load_prediction_dir
@@ -69,7 +69,8 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                      params: MetricParams = MetricParams(), consensus: ConsensusParams = ConsensusParams(),
                      association: AssociationParams = AssociationParams(),
                      pairs: Sequence[tuple[str, str]] | None = None,
-                     chunk_frames: int = 20000, workers: int = 2) -> EvaluationResult:
+                     chunk_frames: int = 20000, workers: int = 2,
+                     nview_consensus: bool = True) -> EvaluationResult:
     """Score one model on one session from explicit inputs.
 
     Args:
@@ -84,6 +85,9 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         params, consensus, association: Documented parameters (defaults in each class).
         pairs: Camera pairs to score; default every pair of cameras with predictions.
         chunk_frames, workers: Streaming chunk size and threads.
+        nview_consensus: Also fuse, per frame, every view linked to a person by the pairwise
+            matches into one N-view consensus (:func:`~caltennis_data.evaluation.consensus.session_consensus`)
+            and score each view's deviation from it (``consensus.parquet``).
 
     Returns:
         An :class:`EvaluationResult` for this model and session.
@@ -121,6 +125,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
     cams = sorted(views)
     todo = list(pairs) if pairs is not None else list(combinations(cams, 2))
     partnered = {c for p in todo for c in p}
+    links: list[tuple[str, int, str, int, np.ndarray]] = []
     result.notes.append({"model": model, "model_version": version, "session_id": sid, "fps": grid_fps,
                          "n_masked_nonfinite": int(sum(v.n_masked_nonfinite for v in views.values())),
                          "single_view": [c for c in cams if c not in partnered],
@@ -137,11 +142,15 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         for m in assoc.matched_tracks:
             result.matches.append({"model": model, "session_id": sid, "camera_a": ca, "camera_b": cb, **m})
         for ta, tb, idx in assoc.runs:
+            links.append((ca, ta, cb, tb, idx))
             # split the matched frames into contiguous grid segments (velocities need neighbours)
             breaks = np.flatnonzero(np.diff(idx) > 1) + 1
             for seg in np.split(idx, breaks):
                 _score_segment(result, seg, times, va, vb, ta, tb, model, sid, js, grid_fps,
                                params, consensus, chunk_frames, workers)
+    if nview_consensus:
+        for block in session_consensus(views, times, links, consensus, chunk_frames=chunk_frames):
+            result.add_consensus(block, model=model, session_id=sid, joint_names=js.names)
     return result
 
 
@@ -184,6 +193,7 @@ def _score_segment(result: EvaluationResult, seg: np.ndarray, times: np.ndarray,
                  "time_s": t_seg[start:stop], "frame": seg[start:stop].astype(np.int64),
                  "track_a": np.full(n, ta, np.int64), "track_b": np.full(n, tb, np.int64)}
         chunk.update(cols)
+        chunk[JOINT_NAMES_KEY] = js.names  # names of the per-joint columns (per_joint.parquet)
         result.chunks.append(chunk)
 
 

@@ -4,10 +4,15 @@
 ``OUT/per_frame.parquet`` one row per (model, session, camera pair, person, frame) with every metric
                           and the scene quantities (pelvis court X/Y, depth and distance per camera,
                           projected bbox height)
+``OUT/per_joint.parquet`` the same rows, with each joint's pelvis-relative cross-view error
+``OUT/consensus.parquet`` the session-wide N-view consensus track (every linked view fused)
+``OUT/consensus_views.parquet`` each view's deviation from that consensus
 ``OUT/table.txt``         the paper's table (mean (median))
 ``OUT/matches.json``      which tracks were matched across views, and exclusions per pair
 ``OUT/plots/*.png``       median pose vs translation error with IQR bars across models; per-metric
-                          bars; error histograms; error over time per session
+                          bars; error histograms; error over time per session; per-joint error
+                          correlation (upper vs lower body); accuracy vs runtime / parameter count
+                          (when the result has :func:`~caltennis_data.evaluation.run_model` timings)
 """
 
 from __future__ import annotations
@@ -21,7 +26,55 @@ from caltennis_data._atomic import atomic_path, write_text_atomic
 from caltennis_data.evaluation.result import SHAPE_METRICS, SUMMARY_METRICS, EvaluationResult
 from caltennis_data.units import Pathlike
 
-__all__ = ["write_report", "plot_report"]
+__all__ = ["write_report", "plot_report", "BODY_GROUPS", "body_group", "joint_error_correlation",
+           "plot_joint_correlation", "plot_accuracy_vs_cost"]
+
+#: Body regions of the joint-error correlation figure, by joint name (the paper's "Joint Error
+#: Correlations": upper body, pelvis/hips, lower body); joints of no region (fingers, face) are left out.
+BODY_GROUPS: dict[str, tuple[str, ...]] = {
+    "upper": ("spine1", "spine2", "spine3", "neck", "left_collar", "right_collar", "head", "left_shoulder",
+              "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hand",
+              "right_hand", "jaw", "left_eye_smplhf", "right_eye_smplhf"),
+    "pelvis": ("pelvis", "left_hip", "right_hip"),
+    "lower": ("left_knee", "right_knee", "left_ankle", "right_ankle", "left_foot", "right_foot"),
+}
+
+
+def body_group(name: str) -> str | None:
+    """The :data:`BODY_GROUPS` region of a joint name, or None."""
+    for g, names in BODY_GROUPS.items():
+        if name in names:
+            return g
+    return None
+
+
+def joint_error_correlation(result: EvaluationResult, model: str | None = None
+                            ) -> tuple[list[str], list[str], np.ndarray, int]:
+    """Pearson correlation between the per-joint error series of one model (over its scored rows).
+
+    Args:
+        result: An evaluation result (per-joint errors of every row).
+        model: The model (default: the first).
+
+    Returns:
+        (joint names ordered upper / pelvis / lower, their groups, (J, J) correlation matrix,
+        rows used). Rows with any NaN among these joints are left out; a joint whose error is
+        constant over the rows has NaN correlations.
+    """
+    model = model if model is not None else (result.models[0] if result.models else None)
+    sel = result.column("model").astype(str) == model if result.chunks else None
+    names, errs = result.per_joint_errors(sel)
+    keep = [i for g in BODY_GROUPS for i, n in enumerate(names) if body_group(n) == g]
+    errs = errs[:, keep]
+    ok = np.isfinite(errs).all(axis=1)
+    x = errs[ok]
+    if len(x) < 3:
+        return [names[i] for i in keep], [body_group(names[i]) for i in keep], np.full((len(keep),) * 2, np.nan), int(len(x))
+    x = x - x.mean(axis=0)
+    sd = np.sqrt((x * x).sum(axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = (x.T @ x) / np.outer(sd, sd)
+    return [names[i] for i in keep], [body_group(names[i]) for i in keep], corr, int(len(x))
 
 
 def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = True) -> dict[str, Path]:
@@ -31,14 +84,17 @@ def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = T
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"summary": out / "summary.json", "per_frame": out / "per_frame.parquet", "table": out / "table.txt",
-             "matches": out / "matches.json"}
+             "matches": out / "matches.json", "per_joint": out / "per_joint.parquet",
+             "consensus": out / "consensus.parquet", "consensus_views": out / "consensus_views.parquet"}
     summary = result.summary()
     write_text_atomic(paths["summary"], json.dumps(summary, indent=2) + "\n")
     write_text_atomic(paths["table"], result.table() + "\n")
     write_text_atomic(paths["matches"], json.dumps({"matches": result.matches, "exclusions": result.exclusions,
                                                      "notes": result.notes}, indent=2, default=float) + "\n")
-    with atomic_path(paths["per_frame"]) as tmp:
-        pq.write_table(result.to_arrow(), tmp)
+    for key, table in (("per_frame", result.to_arrow), ("per_joint", result.per_joint_arrow),
+                       ("consensus", result.consensus_arrow), ("consensus_views", result.consensus_views_arrow)):
+        with atomic_path(paths[key]) as tmp:
+            pq.write_table(table(), tmp)
     if plots:
         paths.update(plot_report(result, out / "plots", summary=summary))
     return paths
@@ -149,7 +205,100 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
         axes[0].set_title(f"session {sid}: error over time (every pair and person)")
         fig.tight_layout()
         paths[f"over_time_{sid}"] = _save(fig, d / f"over_time_{sid}.png")
+
+    # 5. per-joint error correlation (paper Fig. "Joint Error Correlations")
+    paths["joint_correlation"] = plot_joint_correlation(result, d / "joint_correlation.png")
+    # 6. accuracy vs runtime / parameter count (paper appendix "Model performance trade-offs")
+    if result.params.get("timing"):
+        paths["accuracy_vs_cost"] = plot_accuracy_vs_cost(summary, result.params["timing"], d / "accuracy_vs_cost.png")
     return paths
+
+
+def _group_boxes(ax, groups: list[str]) -> None:
+    colors = {"upper": "tab:blue", "pelvis": "tab:orange", "lower": "tab:green"}
+    start = 0
+    for i in range(1, len(groups) + 1):
+        if i == len(groups) or groups[i] != groups[start]:
+            ax.add_patch(_rect(start - 0.5, i - start, colors[groups[start]]))
+            start = i
+
+
+def _rect(lo: float, size: int, color: str):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((lo, lo), size, size, fill=False, lw=2, ec=color)
+
+
+def plot_joint_correlation(result: EvaluationResult, path: Pathlike) -> Path:
+    """One heat map per model of the per-joint error correlations, upper body (blue box), pelvis
+    and hips (orange) and lower body (green); the title gives the mean correlation within the
+    upper body, within the lower body and between them."""
+    import matplotlib.pyplot as plt
+
+    models = result.models or ["-"]
+    fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models), 4.8), squeeze=False)
+    for ax, m in zip(axes[0], models):
+        names, groups, corr, n = joint_error_correlation(result, m)
+        if n < 3 or not names:
+            ax.text(0.5, 0.5, "too few scored frames", ha="center", va="center", transform=ax.transAxes)
+            ax.set_axis_off()
+            continue
+        im = ax.imshow(corr, vmin=-1, vmax=1, cmap="RdBu_r")
+        ax.set_xticks(range(len(names)), names, rotation=90, fontsize=6)
+        ax.set_yticks(range(len(names)), names, fontsize=6)
+        _group_boxes(ax, groups)
+        g = np.array(groups)
+        up, lo = g == "upper", g == "lower"
+        off = ~np.eye(len(g), dtype=bool)
+        within_up = np.nanmean(corr[np.ix_(up, up)][off[np.ix_(up, up)]]) if up.sum() > 1 else np.nan
+        within_lo = np.nanmean(corr[np.ix_(lo, lo)][off[np.ix_(lo, lo)]]) if lo.sum() > 1 else np.nan
+        between = np.nanmean(corr[np.ix_(up, lo)]) if up.any() and lo.any() else np.nan
+        ax.set_title(f"{m} ({n} frames)\nmean r: upper {within_up:.2f}, lower {within_lo:.2f}, "
+                     f"upper-lower {between:.2f}", fontsize=8)
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.suptitle("Pearson correlation of per-joint pose errors (pelvis-relative, cross-view)", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_accuracy_vs_cost(summary: dict, timing: dict, path: Pathlike) -> Path:
+    """Per model: mean MPJPE (top) and mean translation error (bottom) against inference time per
+    frame (left) and parameter count (right), from the :func:`~caltennis_data.evaluation.run_model`
+    timings (paper appendix, "Model Performance Trade-Offs")."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5), squeeze=False)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    have_params = False
+    for i, (m, t) in enumerate(timing.items()):
+        e = summary["models"].get(m)
+        if not e:
+            continue
+        for row, key in enumerate(("mpjpe_mm", "translation_mm")):
+            st = e.get(key)
+            if not st or not st["n_frames"]:
+                continue
+            for col, x in enumerate((t.get("ms_per_frame"), t.get("n_parameters"))):
+                if not x:
+                    continue
+                have_params |= col == 1
+                ax = axes[row, col]
+                ax.plot(x, st["mean"], "o", color=colors[i % len(colors)], ms=8)
+                ax.annotate(m, (x, st["mean"]), fontsize=8, xytext=(5, 5), textcoords="offset points")
+    for row, label in enumerate(("MPJPE", "translation")):
+        axes[row, 0].set_ylabel(f"mean cross-view {label} (mm)")
+        for ax in axes[row]:
+            ax.set_xscale("log")
+            ax.margins(0.25)
+    axes[1, 0].set_xlabel("inference time (ms per frame, as run by run_model)")
+    axes[1, 1].set_xlabel("parameter count")
+    if not have_params:
+        for ax in axes[:, 1]:
+            ax.text(0.5, 0.5, "no parameter counts\n(run_model(..., n_parameters=...))", ha="center",
+                    va="center", transform=ax.transAxes, color="0.4")
+    fig.suptitle("accuracy vs cost")
+    fig.tight_layout()
+    return _save(fig, Path(path))
 
 
 def _save(fig, path: Path) -> Path:

@@ -1,7 +1,8 @@
 """The result of an evaluation: per-frame score chunks, exclusions, matches, and its summaries.
 
-``EvaluationResult.summary()`` is the ``summary.json`` object, ``table()`` the paper's table and
-``to_arrow()`` the ``per_frame.parquet`` table (schema in ``docs/evaluation.md``).
+``EvaluationResult.summary()`` is the ``summary.json`` object, ``table()`` the paper's table,
+``to_arrow()`` the ``per_frame.parquet`` table and ``per_joint_arrow()`` the ``per_joint.parquet``
+table (schemas in ``docs/evaluation.md``).
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from caltennis_data.evaluation.suite import METRIC_COLUMNS, SCENE_COLUMNS
+from caltennis_data.evaluation.suite import METRIC_COLUMNS, PER_JOINT_KEY, SCENE_COLUMNS
 
-__all__ = ["EvaluationResult", "SUMMARY_METRICS", "SHAPE_METRICS", "STRING_COLUMNS", "INT_COLUMNS"]
+__all__ = ["EvaluationResult", "SUMMARY_METRICS", "SHAPE_METRICS", "STRING_COLUMNS", "INT_COLUMNS",
+           "JOINT_NAMES_KEY", "PER_JOINT_KEY_COLUMNS"]
 
 #: summary key -> (per-frame column, factor to the summary unit)
 SUMMARY_METRICS: dict[str, tuple[str, float]] = {
@@ -36,6 +38,10 @@ SHAPE_METRICS: dict[str, tuple[str, float]] = {
 }
 STRING_COLUMNS = ("model", "session_id", "camera_a", "camera_b", "pair", "person")
 INT_COLUMNS = ("frame", "track_a", "track_b")
+#: chunk key holding the joint names of the chunk's per-joint errors
+JOINT_NAMES_KEY = "joint_names"
+#: row keys of ``per_joint.parquet`` (the same rows as ``per_frame.parquet``, in the same order)
+PER_JOINT_KEY_COLUMNS = ("model", "session_id", "pair", "person", "time_s", "frame")
 
 
 def _stats(values: np.ndarray) -> dict[str, float | int | None]:
@@ -48,6 +54,14 @@ def _stats(values: np.ndarray) -> dict[str, float | int | None]:
             "n_frames": int(v.size)}
 
 
+def _merge_params(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """Both parameter dicts; the per-model ``timing`` entries of both are kept."""
+    out = {**a, **b}
+    if "timing" in a or "timing" in b:
+        out["timing"] = {**a.get("timing", {}), **b.get("timing", {})}
+    return out
+
+
 @dataclass
 class EvaluationResult:
     """Per-frame scores of one or more models, with what was excluded and why.
@@ -58,6 +72,7 @@ class EvaluationResult:
         matches: One row per matched (model, session, pair, track_a, track_b).
         notes: Per (model, session): masked non-finite rows, cameras without partner views, fps.
         params: The parameters used (metrics, consensus, association).
+        consensus: Blocks of the session-wide N-view consensus track (:meth:`add_consensus`).
     """
 
     chunks: list[dict[str, np.ndarray]] = field(default_factory=list)
@@ -65,6 +80,7 @@ class EvaluationResult:
     matches: list[dict[str, Any]] = field(default_factory=list)
     notes: list[dict[str, Any]] = field(default_factory=list)
     params: dict[str, Any] = field(default_factory=dict)
+    consensus: list[dict[str, Any]] = field(default_factory=list)
 
     # -- access ---------------------------------------------------------------------------------
     @property
@@ -95,7 +111,13 @@ class EvaluationResult:
         """Both results together (e.g. several models or sessions)."""
         return EvaluationResult(self.chunks + other.chunks, self.exclusions + other.exclusions,
                                 self.matches + other.matches, self.notes + other.notes,
-                                {**self.params, **other.params})
+                                _merge_params(self.params, other.params), self.consensus + other.consensus)
+
+    def add_consensus(self, block: dict[str, Any], *, model: str, session_id: str,
+                      joint_names: tuple[str, ...]) -> None:
+        """Record one block of :func:`~caltennis_data.evaluation.consensus.session_consensus`."""
+        self.consensus.append({**block, "model": model, "session_id": session_id,
+                               "joint_names": tuple(joint_names)})
 
     # -- summaries ------------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
@@ -126,11 +148,90 @@ class EvaluationResult:
                                                                  if n["model"] == m))
             entry["excluded"]["single_view_cameras"] = sorted({f"{n['session_id']}/{c}" for n in self.notes
                                                                if n["model"] == m for c in n.get("single_view", [])})
+            entry["nview_consensus"] = self._nview_summary(m)
             entry["n_rows"] = int(sel.sum())
             entry["sessions"] = sorted({e["session_id"] for e in ex})
             models[m] = entry
         return {"type": "caltennis.evaluation_summary", "schema_version": 1, "models": models,
                 "params": self.params}
+
+    def _nview_summary(self, model: str) -> dict[str, Any]:
+        blocks = [b for b in self.consensus if b["model"] == model]
+        fused = [b for b in blocks if not b["conflict"]]
+        dev = [b["deviation"][c]["mean_m"] for b in fused for c in b["cameras"]]
+        by_cam: dict[str, list[np.ndarray]] = {}
+        for b in fused:
+            for c in b["cameras"]:
+                by_cam.setdefault(f"{b['session_id']}/{c}", []).append(b["deviation"][c]["mean_m"])
+        views = [len(b["cameras"]) for b in fused for _ in b["frame"]]
+        return {
+            "dev_mm": _stats(np.concatenate(dev) * 1000.0 if dev else np.zeros(0)),
+            "by_camera_dev_mm": {k: _stats(np.concatenate(v) * 1000.0) for k, v in sorted(by_cam.items())},
+            "person_frames": len(views),
+            "mean_views": float(np.mean(views)) if views else None,
+            "max_views": int(max(views)) if views else 0,
+            "conflict_person_frames": int(sum(len(b["frame"]) for b in blocks if b["conflict"])),
+        }
+
+    def consensus_arrow(self):
+        """The ``consensus.parquet`` table: one row per (model, session, person, grid frame) fused
+        from two or more views: ``person`` (the linked ``CAM:track`` members), ``n_views``,
+        ``cameras`` (comma-separated), ``time_s``, ``frame``, ``joint_names`` and ``joints``
+        (the consensus joints flattened ``[x0, y0, z0, x1, ...]``, court frame, m)."""
+        import pyarrow as pa
+
+        fused = [b for b in self.consensus if not b["conflict"]]
+        tables = []
+        for b in fused:
+            k, jn = len(b["frame"]), list(b["joint_names"])
+            flat = np.ascontiguousarray(b["joints"], dtype=np.float64).reshape(k, -1)
+            tables.append(pa.table({
+                "model": pa.array([b["model"]] * k, pa.string()),
+                "session_id": pa.array([b["session_id"]] * k, pa.string()),
+                "person": pa.array([b["person"]] * k, pa.string()),
+                "n_views": pa.array(np.full(k, len(b["cameras"]), np.int64)),
+                "cameras": pa.array([",".join(b["cameras"])] * k, pa.string()),
+                "time_s": pa.array(np.asarray(b["time_s"], np.float64)),
+                "frame": pa.array(np.asarray(b["frame"], np.int64)),
+                "joint_names": pa.array([",".join(jn)] * k, pa.string()),
+                "joints": pa.ListArray.from_arrays(pa.array(np.arange(k + 1, dtype=np.int32) * flat.shape[1]),
+                                                   pa.array(flat.reshape(-1))),
+            }))
+        if not tables:
+            return pa.table({"model": pa.array([], pa.string()), "session_id": pa.array([], pa.string()),
+                             "person": pa.array([], pa.string()), "n_views": pa.array([], pa.int64()),
+                             "cameras": pa.array([], pa.string()), "time_s": pa.array([], pa.float64()),
+                             "frame": pa.array([], pa.int64()), "joint_names": pa.array([], pa.string()),
+                             "joints": pa.array([], pa.list_(pa.float64()))})
+        return pa.concat_tables(tables)
+
+    def consensus_views_arrow(self):
+        """The ``consensus_views.parquet`` table: one row per (model, session, person, frame, view):
+        ``camera``, ``track``, ``n_views`` and the view's deviation from the N-view consensus:
+        ``dev_m`` (mean joint distance), ``depth_dev_m`` (mean |deviation . optical axis|),
+        ``mahalanobis`` (mean, under the consensus noise model)."""
+        import pyarrow as pa
+
+        cols: dict[str, list] = {k: [] for k in ("model", "session_id", "person", "camera", "track", "n_views",
+                                                  "time_s", "frame", "dev_m", "depth_dev_m", "mahalanobis")}
+        for b in self.consensus:
+            if b["conflict"]:
+                continue
+            k = len(b["frame"])
+            for c, tid in zip(b["cameras"], b["tracks"]):
+                d = b["deviation"][c]
+                for key, v in (("model", [b["model"]] * k), ("session_id", [b["session_id"]] * k),
+                               ("person", [b["person"]] * k), ("camera", [c] * k),
+                               ("track", np.full(k, tid, np.int64)), ("n_views", np.full(k, len(b["cameras"]), np.int64)),
+                               ("time_s", b["time_s"]), ("frame", b["frame"]), ("dev_m", d["mean_m"]),
+                               ("depth_dev_m", d["depth_m"]), ("mahalanobis", d["mahalanobis"])):
+                    cols[key].append(np.asarray(v))
+        types = {"track": pa.int64(), "n_views": pa.int64(), "frame": pa.int64()}
+        out = {}
+        for key, parts in cols.items():
+            typ = pa.string() if key in ("model", "session_id", "person", "camera") else types.get(key, pa.float64())
+            out[key] = pa.array(np.concatenate(parts) if parts else [], type=typ)
+        return pa.table(out)
 
     def table(self) -> str:
         """The paper's table as text: per model, mean (median) of each metric."""
@@ -170,4 +271,43 @@ class EvaluationResult:
             tables.append(pa.table(cols))
         return pa.concat_tables(tables)
 
+    def per_joint_names(self) -> list[str]:
+        """Joint names over all chunks, in first-seen order (columns of :meth:`per_joint_arrow`)."""
+        names: list[str] = []
+        for c in self.chunks:
+            for n in c.get(JOINT_NAMES_KEY, ()):
+                if n not in names:
+                    names.append(n)
+        return names
 
+    def per_joint_errors(self, select: np.ndarray | None = None) -> tuple[list[str], np.ndarray]:
+        """The per-joint pose errors of every row: (joint names, (rows, J) metres, NaN where a
+        row's joint set lacks the joint); ``select`` is an optional boolean row mask."""
+        names = self.per_joint_names()
+        col = {n: i for i, n in enumerate(names)}
+        parts = []
+        for c in self.chunks:
+            block = np.full((len(c["frame"]), len(names)), np.nan)
+            if PER_JOINT_KEY in c:
+                block[:, [col[n] for n in c[JOINT_NAMES_KEY]]] = c[PER_JOINT_KEY]
+            parts.append(block)
+        out = np.concatenate(parts) if parts else np.zeros((0, len(names)))
+        return names, (out if select is None else out[select])
+
+    def per_joint_arrow(self):
+        """The ``per_joint.parquet`` table: per row of ``per_frame.parquet`` (same order) the row
+        keys and one column ``<joint name>_m`` per joint: the joint's pelvis-relative cross-view
+        distance ``||(J_a - p_a) - (J_b - p_b)||`` (m), whose mean over joints is ``pose_m``."""
+        import pyarrow as pa
+
+        names, errs = self.per_joint_errors()
+        cols: dict[str, Any] = {}
+        for k in PER_JOINT_KEY_COLUMNS:
+            if k in STRING_COLUMNS:
+                cols[k] = pa.array(self.column(k).astype(str) if self.chunks else [], type=pa.string())
+            else:
+                cols[k] = pa.array(self.column(k) if self.chunks else [],
+                                   type=pa.int64() if k in INT_COLUMNS else pa.float64())
+        for i, n in enumerate(names):
+            cols[f"{n}_m"] = pa.array(errs[:, i], type=pa.float64())
+        return pa.table(cols)

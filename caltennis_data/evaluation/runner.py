@@ -16,6 +16,8 @@ own camera may ignore it). It returns one of
 
 Outputs are cached as ``CACHE/<model>/<session_id>/<camera_id>.npz`` with the per-view
 inference time in ``CACHE/<model>/model.json``; re-running skips cached views (``overwrite=False``).
+The timings and the model's parameter count (given, or counted from a ``parameters()`` method as
+torch modules have) go into ``result.params["timing"]``, which the report plots against accuracy.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from caltennis_data.geometry import Camera
 from caltennis_data.predictions.format import Predictions, load_predictions, save_predictions
 from caltennis_data.units import Pathlike
 
-__all__ = ["run_model", "as_predictions"]
+__all__ = ["run_model", "as_predictions", "count_parameters"]
 
 
 def as_predictions(out: Any, *, model: str, session_id: str, camera_id: str, n_frames: int | None = None,
@@ -75,7 +77,7 @@ def run_model(model: Callable[[Any, Camera], Any], dataset_or_root: Any, *, cach
               model_name: str | None = None, model_version: str = "", sessions: Sequence[str] | None = None,
               cameras: Sequence[str] | None = None, inputs: str = "path", frame_size: tuple[int, int] | None = None,
               overwrite: bool = False, progress: bool = True, score: bool = True,
-              **evaluate_kw: Any) -> EvaluationResult | Path:
+              n_parameters: int | None = None, **evaluate_kw: Any) -> EvaluationResult | Path:
     """Run ``model`` over every view of the selected sessions, cache the outputs, then score them.
 
     Args:
@@ -90,6 +92,8 @@ def run_model(model: Callable[[Any, Camera], Any], dataset_or_root: Any, *, cach
         overwrite: Re-run views that are cached.
         progress: A tqdm bar on stderr.
         score: Evaluate after running (else return the prediction folder).
+        n_parameters: The model's parameter count, for the accuracy vs size plot (default: counted
+            from ``model.parameters()`` when the callable has it, else unknown).
         **evaluate_kw: Passed to :func:`~caltennis_data.evaluation.evaluate`.
 
     Returns:
@@ -109,6 +113,9 @@ def run_model(model: Callable[[Any, Camera], Any], dataset_or_root: Any, *, cach
     meta_path = folder / "model.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     meta.update({"model": name, "model_version": model_version})
+    counted = n_parameters if n_parameters is not None else count_parameters(model)
+    if counted is not None:
+        meta["n_parameters"] = int(counted)
     timing = meta.setdefault("timing", {})
     todo = [(s, c) for s in root.sessions() if sessions is None or s.session_id in sessions
             for c in s.camera_ids if cameras is None or c in cameras]
@@ -145,5 +152,18 @@ def run_model(model: Callable[[Any, Camera], Any], dataset_or_root: Any, *, cach
     result = evaluate(root, folder, sessions=sessions, **evaluate_kw)
     total_s = sum(t["seconds"] for t in timing.values())
     total_f = sum(t["frames"] for t in timing.values())
-    result.params["timing"] = {name: {"views": timing, "ms_per_frame": 1000.0 * total_s / max(total_f, 1)}}
+    result.params["timing"] = {name: {"views": timing, "ms_per_frame": 1000.0 * total_s / max(total_f, 1),
+                                      "n_parameters": meta.get("n_parameters")}}
     return result
+
+
+def count_parameters(model: Any) -> int | None:
+    """Number of parameters of a model with a ``parameters()`` method yielding arrays/tensors
+    (``numel()`` or ``size``), e.g. a ``torch.nn.Module``; None when it has none."""
+    params = getattr(model, "parameters", None)
+    if not callable(params):
+        return None
+    try:
+        return int(sum(int(p.numel()) if hasattr(p, "numel") else int(np.size(p)) for p in params()))
+    except TypeError:
+        return None
