@@ -68,23 +68,28 @@ def loop_suite(ja, jb, fps, cam_a, cam_b):
     out = []
     for n in range(1, len(ja) - 1):
         a, b = ja[n], jb[n]
-        row = {"translation": np.linalg.norm(a[0] - b[0]),
-               "pose": np.mean(np.linalg.norm((a - a[0]) - (b - b[0]), axis=1)),
+        pa_, pb_ = (a[1] + a[2]) / 2, (b[1] + b[2]) / 2  # pelvis = hip mean
+        row = {"translation": np.linalg.norm(pa_ - pb_),
+               "pose": np.mean(np.linalg.norm((a - pa_) - (b - pb_), axis=1)),
                "mpjpe": np.mean(np.linalg.norm(a - b, axis=1))}
         xa, xb = a - a.mean(0), b - b.mean(0)
         U, s, Vt = np.linalg.svd(xa.T @ xb)
         d = np.sign(np.linalg.det(Vt.T @ U.T))
         Z = np.diag([1, 1, d])
         R = Vt.T @ Z @ U.T
-        sc = np.trace(R @ (xa.T @ xb)) / np.sum(xa**2)
-        row["pa"] = np.mean(np.linalg.norm(sc * xa @ R.T - xb, axis=1))
+        tr = np.trace(R @ (xa.T @ xb))
+        # symmetric PA-MPJPE: a onto b with (R, tr / |xa|^2), b onto a with (R^T, tr / |xb|^2)
+        ab = np.mean(np.linalg.norm(tr / np.sum(xa**2) * xa @ R.T - xb, axis=1))
+        ba = np.mean(np.linalg.norm(tr / np.sum(xb**2) * xb @ R - xa, axis=1))
+        row["pa"] = 0.5 * (ab + ba)
         va = (ja[n + 1, feet] - ja[n - 1, feet]) * fps / 2
         vb = (jb[n + 1, feet] - jb[n - 1, feet]) * fps / 2
         row["foot_vel"] = np.mean(np.linalg.norm(va - vb, axis=1))
         row["foot_h"] = np.mean(np.abs(a[feet, 2] - b[feet, 2]))
-        stab = []
+        stab, grounded = [], []
         for j, v, fl in ((ja, va, floors[0]), (jb, vb, floors[1])):
             g = (j[n, feet, 2] - fl[n] <= thr) & (np.linalg.norm(v, axis=1) < params.contact_speed_mps)
+            grounded.append(g)
             com = w @ j[n]
             comv = (w @ j[n + 1] - w @ j[n - 1]) * fps / 2
             leg = np.mean([np.linalg.norm(j[n, 1 + s] - j[n, 4 + s]) + np.linalg.norm(j[n, 4 + s] - j[n, 7 + s])
@@ -115,6 +120,7 @@ def loop_suite(ja, jb, fps, cam_a, cam_b):
                 res.append(dist)
             stab.append(res)
         row["stab"] = abs(stab[0][0] - stab[1][0])
+        row["contact"] = np.mean(grounded[0] != grounded[1])  # every foot joint present here
         row["xstab"] = abs(stab[0][1] - stab[1][1])
         la = [np.linalg.norm(a[p] - a[q]) for p, q in js.limb_pairs().values()]
         lb = [np.linalg.norm(b[p] - b[q]) for p, q in js.limb_pairs().values()]
@@ -130,9 +136,10 @@ def loop_suite(ja, jb, fps, cam_a, cam_b):
         row["cons_a"] = np.mean(np.linalg.norm(a - cons, axis=1))
         row["cons_b"] = np.mean(np.linalg.norm(b - cons, axis=1))
         for tag, c, j in (("a", cam_a, a), ("b", cam_b, b)):
-            pc = c.R_w2c @ j[0] + c.t_w2c
+            pel = (j[1] + j[2]) / 2
+            pc = c.R_w2c @ pel + c.t_w2c
             row[f"depth_{tag}"] = pc[2]
-            row[f"dist_{tag}"] = np.linalg.norm(j[0] - c.centre)
+            row[f"dist_{tag}"] = np.linalg.norm(pel - c.centre)
             uv = c.project(j)
             row[f"bbox_{tag}"] = uv[:, 1].max() - uv[:, 1].min()
         out.append(row)
@@ -217,6 +224,9 @@ def main(argv=None) -> int:
         "stability": float(np.nanmax(np.abs(np.nan_to_num(vec["stability_m"][1:-1], nan=-1)
                                             - np.nan_to_num([r["stab"] for r in rows], nan=-1)))),
         "consensus_dev": float(np.nanmax(np.abs(vec["consensus_dev_a_m"][1:-1] - [r["cons_a"] for r in rows]))),
+        "pose": float(np.nanmax(np.abs(vec["pose_m"][1:-1] - [r["pose"] for r in rows]))),
+        "contact": float(np.nanmax(np.abs(vec["contact_disagreement"][1:-1] - [r["contact"] for r in rows]))),
+        "depth": float(np.nanmax(np.abs(vec["depth_a_m"][1:-1] - [r["depth_a"] for r in rows]))),
     }
     pipe = time_pipeline(args.pipeline_frames, cam_a, cam_b, args.chunk, args.workers) if args.pipeline_frames else None
     loop_per_frame = loop_s / nb

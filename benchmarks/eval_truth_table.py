@@ -5,6 +5,10 @@ scores the predictions with the truth's cameras and offsets, then prints, per me
 cross-view disagreement, half of it, and the mean true error of the two views on the same frames
 (the lower bound: half the disagreement <= mean true error). Writes a Markdown table and a figure.
 
+It also measures what the settled definitions change (docs/evaluation.md, "Definitions
+settled"): per scored row, the translation with the hip-mean pelvis against joint 0, and the
+one-way PA-MPJPE in the two directions of each pair (which the symmetric mean removes).
+
     python benchmarks/eval_truth_table.py [--out benchmarks/results]
 """
 
@@ -17,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data.evaluation import evaluate_session
+from caltennis_data.evaluation import metrics as M
 from caltennis_data.evaluation.align import prepare_view
 from caltennis_data.predictions import load_prediction_dir
 from caltennis_data.synth import load_truth
@@ -38,7 +43,28 @@ def run(profile: str, rec: Path, truth_dir: Path) -> dict:
     views = {c: prepare_view(p, cams[c], offsets[c], drift_ppm=drift[c], video_pts_s=pts[c]) for c, p in preds.items()}
     cmp = consistency_vs_truth(r, views, truth.joints_at, fps=60.0)
     summ = r.summary()["models"]["synthetic"]
-    return {"comparison": cmp, "excluded": summ["excluded"], "stability_mm": summ["stability_mm"]}
+    return {"comparison": cmp, "excluded": summ["excluded"], "stability_mm": summ["stability_mm"],
+            "definitions": definition_effects(r, views)}
+
+
+def definition_effects(result, views) -> dict:
+    """Hip-mean vs joint-0 translation and the two one-way PA-MPJPEs, on the scored rows."""
+    d_tr, pa_ab, pa_ba = [], [], []
+    for c in result.chunks:
+        ca, cb = str(c["camera_a"][0]), str(c["camera_b"][0])
+        for ta, tb in {(int(a), int(b)) for a, b in zip(c["track_a"], c["track_b"])}:
+            sel = (c["track_a"] == ta) & (c["track_b"] == tb)
+            t = c["time_s"][sel]
+            ja = views[ca].tracks[ta].at(t, max_gap_s=views[ca].max_gap_s)[0]
+            jb = views[cb].tracks[tb].at(t, max_gap_s=views[cb].max_gap_s)[0]
+            d_tr.append(np.abs(M.translation_error(ja, jb, (1, 2)) - M.translation_error(ja, jb, (0,))))
+            pa_ab.append(M.pa_mpjpe(ja, jb, direction="a_to_b"))
+            pa_ba.append(M.pa_mpjpe(ja, jb, direction="b_to_a"))
+    d_tr, pa_ab, pa_ba = (np.concatenate(x) if x else np.zeros(0) for x in (d_tr, pa_ab, pa_ba))
+    return {"rows": int(d_tr.size),
+            "translation_hips_vs_joint0_mm": {"mean": float(np.mean(d_tr) * 1e3), "max": float(np.max(d_tr) * 1e3)},
+            "pa_mpjpe_a_to_b_mm": float(np.mean(pa_ab) * 1e3), "pa_mpjpe_b_to_a_mm": float(np.mean(pa_ba) * 1e3),
+            "pa_mpjpe_one_way_max_row_diff_mm": float(np.max(np.abs(pa_ab - pa_ba)) * 1e3)}
 
 
 def main(argv=None) -> int:
@@ -58,6 +84,15 @@ def main(argv=None) -> int:
             lines.append(f"| {prof} | {k.rsplit('_', 1)[0]} ({unit}) | {v['consistency'] * f:.2f} | "
                          f"{v['half_consistency'] * f:.2f} | {true * f:.2f} | {100 * v['frames_bound_holds']:.1f} % | "
                          f"{v['n_frames']} |")
+    lines += ["", "What the settled definitions change (per scored row):", "",
+              "| profile | rows | translation: hip mean vs joint 0, mean / max diff (mm) | "
+              "PA-MPJPE a onto b / b onto a, mean (mm) | one-way max row diff (mm) |",
+              "|---|---|---|---|---|"]
+    for prof, res in results.items():
+        d = res["definitions"]
+        lines.append(f"| {prof} | {d['rows']} | {d['translation_hips_vs_joint0_mm']['mean']:.2f} / "
+                     f"{d['translation_hips_vs_joint0_mm']['max']:.2f} | {d['pa_mpjpe_a_to_b_mm']:.2f} / "
+                     f"{d['pa_mpjpe_b_to_a_mm']:.2f} | {d['pa_mpjpe_one_way_max_row_diff_mm']:.2f} |")
     table = "\n".join(lines)
     print(table)
     out = Path(args.out)

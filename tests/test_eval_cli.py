@@ -151,6 +151,9 @@ def test_evaluate_named_folders_and_out_dir(packed, tmp_path):
     assert res.models == ["first", "second"]
     summary = json.loads((tmp_path / "ev" / "summary.json").read_text())
     assert set(summary["models"]) == {"first", "second"}
+    # the dataset has its videos: the cross-view figures are drawn on their frames, one per model and pair
+    figs = sorted(p.name for p in (tmp_path / "ev" / "plots").glob("cross_view_*.png"))
+    assert figs == [f"cross_view_{m}_{sess.session_id}_W_01-W_02.png" for m in ("first", "second")]
 
 
 def test_run_model_frames_input_and_bad_output(packed, tmp_path):

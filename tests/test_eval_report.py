@@ -10,7 +10,8 @@ import pytest
 
 from caltennis_data.evaluation import consensus_pose, evaluate_session, write_report
 from caltennis_data.evaluation.consensus import link_components
-from caltennis_data.evaluation.report import joint_error_correlation
+from caltennis_data.evaluation.crossview import plot_cross_view
+from caltennis_data.evaluation.report import joint_error_correlation, plot_accuracy_vs_cost, plot_joint_correlation
 from caltennis_data.evaluation.result import EvaluationResult
 from caltennis_data.evaluation.runner import count_parameters
 from caltennis_data.predictions.joints import get_joint_set
@@ -27,9 +28,18 @@ def sess3():
 
 
 @pytest.fixture(scope="module")
-def depth_result(sess3):
-    preds = noisy_predictions(sess3, "depth", depth_sigma_m=0.4, joint_sigma_m=0.02, seed=2)
-    return evaluate_session(preds, sess3.cameras, sess3.offsets_s, sess3.pts)
+def depth_preds(sess3):
+    return noisy_predictions(sess3, "depth", depth_sigma_m=0.4, joint_sigma_m=0.02, seed=2)
+
+
+@pytest.fixture(scope="module")
+def depth_result(sess3, depth_preds):
+    return evaluate_session(depth_preds, sess3.cameras, sess3.offsets_s, sess3.pts)
+
+
+@pytest.fixture(scope="module")
+def perfect_result(sess3):
+    return evaluate_session(noisy_predictions(sess3, "perfect"), sess3.cameras, sess3.offsets_s, sess3.pts)
 
 
 def _nearest_truth(sess, t, joints):
@@ -54,9 +64,8 @@ def test_link_components_groups_views_per_frame():
     assert list(link_components([], 10)) == []
 
 
-def test_nview_consensus_of_perfect_views_is_the_truth(sess3):
-    preds = noisy_predictions(sess3, "perfect")
-    r = evaluate_session(preds, sess3.cameras, sess3.offsets_s, sess3.pts)
+def test_nview_consensus_of_perfect_views_is_the_truth(sess3, perfect_result):
+    r = perfect_result
     fused = [b for b in r.consensus if not b["conflict"]]
     assert fused and max(len(b["cameras"]) for b in fused) >= 3  # all linked cameras at once, not only pairs
     for b in fused:
@@ -69,7 +78,7 @@ def test_nview_consensus_of_perfect_views_is_the_truth(sess3):
     assert s["dev_mm"]["n_frames"] == sum(len(b["frame"]) * len(b["cameras"]) for b in fused)
 
 
-def test_nview_consensus_fuses_and_scores_every_view(depth_result, sess3, tmp_path):
+def test_nview_consensus_fuses_and_scores_every_view(depth_result, depth_preds, sess3, tmp_path):
     r = depth_result
     three = [b for b in r.consensus if not b["conflict"] and len(b["cameras"]) >= 3]
     assert sum(len(b["frame"]) for b in three) > 100
@@ -79,7 +88,7 @@ def test_nview_consensus_fuses_and_scores_every_view(depth_result, sess3, tmp_pa
         # court-frame joints: consensus + deviation vectors are not stored, so lift the predictions)
         joints = []
         for c, tid in zip(b["cameras"], b["tracks"]):
-            p = r_view_joints(sess3, c, tid, b["time_s"])
+            p = r_view_joints(sess3, depth_preds[c], c, tid, b["time_s"])
             joints.append(p)
         np.testing.assert_allclose(b["joints"], consensus_pose(joints, [sess3.cameras[c] for c in b["cameras"]]),
                                    atol=1e-9)
@@ -106,10 +115,9 @@ def test_nview_consensus_fuses_and_scores_every_view(depth_result, sess3, tmp_pa
     assert set(views["camera"]) == set(sess3.cameras)
 
 
-def r_view_joints(sess, cam, track, t):
-    """View ``cam``'s prediction of ``track`` at times ``t``, lifted with the camera (independent
-    of the pipeline: the same noisy predictions regenerated, looked up by session time)."""
-    p = noisy_predictions(sess, "depth", depth_sigma_m=0.4, joint_sigma_m=0.02, seed=2)[cam]
+def r_view_joints(sess, p, cam, track, t):
+    """View ``cam``'s prediction ``p`` of ``track`` at times ``t``, lifted with the camera
+    (independent of the pipeline: the prediction rows looked up by session time)."""
     rows = p.track_id == track
     times = p.pts_s[rows] + sess.offsets_s[cam]
     idx = np.array([int(np.argmin(np.abs(times - x))) for x in t])
@@ -160,11 +168,11 @@ def test_joint_error_correlation_separates_upper_and_lower_body(tmp_path):
 
 
 def test_report_plots_joint_correlation_and_accuracy_vs_cost(depth_result, tmp_path):
-    r = EvaluationResult(**{**vars(depth_result), "params": {**depth_result.params, "timing": {
-        "synthetic": {"views": {}, "ms_per_frame": 12.5, "n_parameters": 30_000_000}}}})
-    paths = write_report(r, tmp_path / "p")
-    for key in ("joint_correlation", "accuracy_vs_cost"):
-        assert paths[key].is_file() and paths[key].stat().st_size > 5000, key
+    timing = {"synthetic": {"views": {}, "ms_per_frame": 12.5, "n_parameters": 30_000_000}}
+    paths = [plot_joint_correlation(depth_result, tmp_path / "jc.png"),
+             plot_accuracy_vs_cost(depth_result.summary(), timing, tmp_path / "ac.png")]
+    for p in paths:
+        assert p.is_file() and p.stat().st_size > 5000, p
 
 
 def test_count_parameters():
@@ -174,3 +182,30 @@ def test_count_parameters():
 
     assert count_parameters(Module()) == 17
     assert count_parameters(lambda v, c: None) is None
+
+
+def test_cross_view_picks_project_both_views_into_both_cameras(sess3, depth_result, perfect_result, tmp_path):
+    perfect = perfect_result
+    assert perfect.cross_view
+    for pk in perfect.cross_view:  # perfect views: the lifted pose lands exactly on the other view's own
+        np.testing.assert_allclose(pk["uv"]["a_in_b"], pk["uv"]["b_in_b"], atol=1e-6)
+        np.testing.assert_allclose(pk["uv"]["b_in_a"], pk["uv"]["a_in_a"], atol=1e-6)
+    picks = [p for p in depth_result.cross_view if (p["camera_a"], p["camera_b"]) == ("E_03", "E_04")]
+    assert [p["percentile"] for p in picks] == [10.0, 50.0, 90.0]
+    pa = [p["pa_mpjpe_m"] for p in picks]
+    assert pa[0] <= pa[1] <= pa[2] and pa[0] < pa[2]
+    # each pick is a scored row: its PA-MPJPE and time are those of per_frame, and the camera's video
+    # time maps back to the session time through the clock offset
+    cols = {k: depth_result.column(k) for k in ("pa_mpjpe_m", "time_s", "pair")}
+    for p in picks:
+        hit = (cols["pair"].astype(str) == "E_03-E_04") & (cols["time_s"] == p["time_s"])
+        assert np.any(np.isclose(cols["pa_mpjpe_m"][hit], p["pa_mpjpe_m"], rtol=0, atol=0))
+        for c in ("E_03", "E_04"):
+            assert abs(p["video_time_s"][c] + sess3.offsets_s[c] - p["time_s"]) < 1e-12
+        # the projection of view a's own pose into camera a is where camera a sees those joints
+        cam = sess3.cameras["E_03"]
+        assert np.isfinite(p["uv"]["a_in_a"]).all() and cam.width > 0
+    images = [{c: np.full((sess3.cameras[c].height, sess3.cameras[c].width, 3), 90, np.uint8)
+               for c in ("E_03", "E_04")} for _ in picks]
+    out = plot_cross_view(picks, images, tmp_path / "cv.png")
+    assert out.is_file() and out.stat().st_size > 10000

@@ -485,10 +485,6 @@ def hull_distance(point: np.ndarray, pts: np.ndarray, mask: np.ndarray) -> np.nd
     """
     p, q, m = _f64(point), _f64(pts), np.asarray(mask, bool)
     n, k = m.shape
-    # area below which a triangle counts as a line: relative to the extent of the problem
-    spread = np.abs(q - p[:, None])
-    extent = np.where(m[..., None] & np.isfinite(spread), spread, 0.0).reshape(n, -1).max(axis=1, initial=0.0)
-    tiny = 1e-12 * extent * extent
     best = np.full(n, np.inf)
     for i in range(k):
         d = _norm(p - q[:, i])
@@ -500,7 +496,10 @@ def hull_distance(point: np.ndarray, pts: np.ndarray, mask: np.ndarray) -> np.nd
         a, b, c = q[:, i], q[:, j], q[:, l]
         d1, d2, d3 = _cross2(b - a, p - a), _cross2(c - b, p - b), _cross2(a - c, p - c)
         inside = ((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))
-        inside &= np.abs(_cross2(b - a, c - a)) > tiny
+        # a triangle whose area is negligible against its edges is a line: never "inside"
+        ab, ac = b - a, c - a
+        scale = np.maximum(ab[..., 0] ** 2 + ab[..., 1] ** 2, ac[..., 0] ** 2 + ac[..., 1] ** 2)
+        inside &= np.abs(_cross2(ab, ac)) > 1e-12 * scale
         best = np.where(m[:, i] & m[:, j] & m[:, l] & inside, 0.0, best)
     return np.where(m.any(axis=1), best, np.nan)
 
@@ -577,11 +576,16 @@ def contact_defined(foot_joints: np.ndarray, fps: float, speed_thr_mps: float | 
     the joint is *missing*, not "not grounded".
     """
     fj = _f64(foot_joints)
-    ok = np.isfinite(fj).all(axis=-1)
+    finite = np.isfinite(fj).all(axis=-1)
+    ok = finite.copy()
     if floor_z is not None:
         ok &= np.isfinite(np.asarray(floor_z, float))[:, None]
-    if speed_thr_mps is not None:
-        ok &= np.isfinite(central_velocity(fj, fps)).all(axis=-1)
+    if speed_thr_mps is not None:  # the central difference needs both neighbours
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, got {fps}")
+        if len(ok):
+            ok[0] = ok[-1] = False
+        ok[1:-1] &= finite[:-2] & finite[2:]
     return ok
 
 

@@ -18,10 +18,11 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from caltennis_data.errors import PredictionError, UsageError
+from caltennis_data.errors import DatasetError, PredictionError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
 from caltennis_data.evaluation.consensus import ConsensusParams, session_consensus
+from caltennis_data.evaluation.crossview import cross_view_picks
 from caltennis_data.evaluation.metrics import MetricParams, estimate_floor
 from caltennis_data.evaluation.report import write_report
 from caltennis_data.evaluation.result import JOINT_NAMES_KEY, EvaluationResult
@@ -151,6 +152,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
     if nview_consensus:
         for block in session_consensus(views, times, links, consensus, chunk_frames=chunk_frames):
             result.add_consensus(block, model=model, session_id=sid, joint_names=js.names)
+    result.cross_view.extend(cross_view_picks(result.chunks, views, offsets_s, drift_ppm, parents=js.parents))
     return result
 
 
@@ -274,5 +276,13 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
                 preds, cams, offsets, {c: s.pts_s(c) for c in preds if c in cams},
                 drift_ppm=drift, session_id=sid, **kw))
     if out_dir is not None:
-        write_report(result, out_dir)
+        videos = {}
+        for sid in {p["session_id"] for p in result.cross_view}:
+            s = root.session(sid)
+            for c in s.camera_ids:
+                try:
+                    videos[(sid, c)] = s.video_path(c)
+                except DatasetError:  # a dataset without (some) videos: no cross-view figure for them
+                    continue
+        write_report(result, out_dir, videos=videos)
     return result

@@ -12,13 +12,15 @@
 ``OUT/plots/*.png``       median pose vs translation error with IQR bars across models; per-metric
                           bars; error histograms; error over time per session; per-joint error
                           correlation (upper vs lower body); accuracy vs runtime / parameter count
-                          (when the result has :func:`~caltennis_data.evaluation.run_model` timings)
+                          (when the result has :func:`~caltennis_data.evaluation.run_model` timings);
+                          cross-view projections on the video frames (when videos are given)
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
@@ -77,8 +79,13 @@ def joint_error_correlation(result: EvaluationResult, model: str | None = None
     return [names[i] for i in keep], [body_group(names[i]) for i in keep], corr, int(len(x))
 
 
-def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = True) -> dict[str, Path]:
-    """Write every output of ``result`` into ``out_dir`` (created); returns name -> path."""
+def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = True,
+                 videos: Mapping[tuple[str, str], Pathlike] | None = None) -> dict[str, Path]:
+    """Write every output of ``result`` into ``out_dir`` (created); returns name -> path.
+
+    ``videos`` ((session id, camera id) -> video path) adds the cross-view figures
+    (``plots/cross_view_<model>_<session>_<a>-<b>.png``) for the pairs whose videos are given.
+    """
     import pyarrow.parquet as pq
 
     out = Path(out_dir)
@@ -97,6 +104,10 @@ def write_report(result: EvaluationResult, out_dir: Pathlike, *, plots: bool = T
             pq.write_table(table(), tmp)
     if plots:
         paths.update(plot_report(result, out / "plots", summary=summary))
+        if videos and result.cross_view:
+            from caltennis_data.evaluation.crossview import write_cross_view_figures
+
+            paths.update(write_cross_view_figures(result.cross_view, videos, out / "plots"))
     return paths
 
 

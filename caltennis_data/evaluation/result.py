@@ -73,6 +73,8 @@ class EvaluationResult:
         notes: Per (model, session): masked non-finite rows, cameras without partner views, fps.
         params: The parameters used (metrics, consensus, association).
         consensus: Blocks of the session-wide N-view consensus track (:meth:`add_consensus`).
+        cross_view: Frames picked for the cross-view figure
+            (:func:`~caltennis_data.evaluation.crossview.cross_view_picks`).
     """
 
     chunks: list[dict[str, np.ndarray]] = field(default_factory=list)
@@ -81,6 +83,7 @@ class EvaluationResult:
     notes: list[dict[str, Any]] = field(default_factory=list)
     params: dict[str, Any] = field(default_factory=dict)
     consensus: list[dict[str, Any]] = field(default_factory=list)
+    cross_view: list[dict[str, Any]] = field(default_factory=list)
 
     # -- access ---------------------------------------------------------------------------------
     @property
@@ -111,7 +114,8 @@ class EvaluationResult:
         """Both results together (e.g. several models or sessions)."""
         return EvaluationResult(self.chunks + other.chunks, self.exclusions + other.exclusions,
                                 self.matches + other.matches, self.notes + other.notes,
-                                _merge_params(self.params, other.params), self.consensus + other.consensus)
+                                _merge_params(self.params, other.params), self.consensus + other.consensus,
+                                self.cross_view + other.cross_view)
 
     def add_consensus(self, block: dict[str, Any], *, model: str, session_id: str,
                       joint_names: tuple[str, ...]) -> None:
