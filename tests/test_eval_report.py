@@ -209,3 +209,11 @@ def test_cross_view_picks_project_both_views_into_both_cameras(sess3, depth_resu
                for c in ("E_03", "E_04")} for _ in picks]
     out = plot_cross_view(picks, images, tmp_path / "cv.png")
     assert out.is_file() and out.stat().st_size > 10000
+
+
+def test_translation_mpjpe_pose_triangle_inequality_on_every_row(depth_result):
+    # J_a - J_b = (p_a - p_b) + ((J_a - p_a) - (J_b - p_b)) for every joint: |MPJPE - Trans| <= Pose
+    # (the check the paper's Table 2 fails in 4 of 5 rows, docs/evaluation.md)
+    tr, mp, po = (depth_result.column(k) for k in ("translation_m", "mpjpe_m", "pose_m"))
+    assert len(tr) > 500 and np.median(tr) > 3 * np.median(po)  # depth errors dominate, as in real models
+    assert np.all(np.abs(mp - tr) <= po + 1e-12)
