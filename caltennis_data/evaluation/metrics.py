@@ -326,18 +326,20 @@ def pa_mpjpe(ja: np.ndarray, jb: np.ndarray, *, direction: str = "both") -> np.n
         raise ValueError(f"direction must be 'both', 'a_to_b' or 'b_to_a', got {direction!r}")
     ja, jb = _check_pair(ja, jb)
     scale, R, _, _, xs, xd, trace = _procrustes_centered(ja, jb)
+    # centred coordinates: aligned - dst = s R x_c - y_c; the other way s' R^T y_c - x_c, whose norm
+    # is that of s' y_c - R x_c (R is orthogonal): both need only u = R x_c
+    u = xs @ R.transpose(0, 2, 1)
     out = None
     if direction in ("both", "a_to_b"):
-        # aligned - dst = s R (x - mu_x) + mu_y - y = s R x_c - y_c (centred coordinates)
-        resid = xs @ (R.transpose(0, 2, 1) * scale[:, None, None])
+        resid = u * scale[:, None, None]
         resid -= xd
         out = _norm(resid).mean(axis=1)
     if direction in ("both", "b_to_a"):
         var_b = (xd * xd).reshape(len(xd), -1).sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             scale_ba = trace / var_b  # tr(R^T K^T) = tr(R K), over ||X_b||^2
-        resid = xd @ (R * scale_ba[:, None, None])  # s' R^T y_c, row form
-        resid -= xs
+        resid = xd * scale_ba[:, None, None]
+        resid -= u
         back = _norm(resid).mean(axis=1)
         out = back if out is None else 0.5 * (out + back)
     return out
