@@ -72,9 +72,12 @@ def test_cli_two_models(packed, capsys):
                 "pose_m", "foot_vel_mps", "depth_a_m", "depth_b_m", "cam_dist_a_m", "bbox_h_a_px", "court_x_m"):
         assert col in table.column_names, col
     assert table.num_rows == models["ModelA"]["n_rows"] + models["ModelB"]["n_rows"]
-    for png in ("pose_vs_translation", "metric_bars", "histograms"):
+    for png in ("pose_vs_translation", "metric_bars", "histograms", "joint_correlation"):
         assert (out / "plots" / f"{png}.png").stat().st_size > 1000
     assert list((out / "plots").glob("over_time_*.png"))
+    assert len(list((out / "plots").glob("cross_view_*.png"))) == 2  # one per model: the CLI finds the videos
+    for name in ("per_joint", "consensus", "consensus_views"):
+        assert pq.read_table(out / f"{name}.parquet").num_rows > 0, name
 
 
 def test_cli_bad_inputs(packed, tmp_path, capsys):

@@ -484,3 +484,17 @@ def test_contact_disagreement_excludes_missing_foot_joints():
     got = M.contact_disagreement(ja, jb, 60.0, params=court)
     assert_close(got, ref_contact(ja, jb, 60.0, court))
     assert np.nanmax(got) > 0
+
+
+def test_scene_features_fast_path_equals_nan_aware_path():
+    from caltennis_data.evaluation.scene import pose_scene_features
+    from caltennis_data.geometry import Camera
+
+    cam = Camera.from_look_at([-9, -6, 1.6], [0, 8, 1], focal_px=1400.0, camera_id="A")
+    ja, _ = random_pose_pair(n=50, seed=17)
+    fast = pose_scene_features(ja, cam)  # every joint in front of the camera: plain reductions
+    behind = ja[:1].copy()
+    behind[0, 3] = cam.centre - 2.0 * cam.optical_axis  # one joint behind the camera: NaN pixels
+    slow = pose_scene_features(np.concatenate([ja, behind]), cam)  # the NaN-aware path for every frame
+    for k, v in fast.items():
+        np.testing.assert_allclose(v, slow[k][:50], rtol=1e-12, atol=1e-12, err_msg=k)

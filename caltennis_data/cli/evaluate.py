@@ -36,7 +36,7 @@ def _run(args) -> int:
     from caltennis_data.cli.main import print_json
     from caltennis_data.errors import UsageError
     from caltennis_data.evaluation import evaluate, write_report
-    from caltennis_data.evaluation.pipeline import offsets_override_from_sync
+    from caltennis_data.evaluation.pipeline import offsets_override_from_sync, report_videos
     from caltennis_data.predictions.adapters import convert_folder
 
     for d in args.predictions:
@@ -49,7 +49,7 @@ def _run(args) -> int:
     if args.sync_source != "dataset":
         override = offsets_override_from_sync(args.sync_source)
     result = evaluate(args.dataset_root, pred_sets, sessions=args.sessions, fps=args.fps, offsets_override=override)
-    paths = write_report(result, args.out, plots=not args.no_plots)
+    paths = write_report(result, args.out, plots=not args.no_plots, videos=report_videos(args.dataset_root, result))
     if args.json:
         print_json(result.summary())
     else:

@@ -33,7 +33,7 @@ from caltennis_data.predictions.format import Predictions, validate
 from caltennis_data.predictions.joints import get_joint_set
 from caltennis_data.units import Pathlike
 
-__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "offsets_override_from_sync"]
+__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "offsets_override_from_sync", "report_videos"]
 
 def _check_inputs(predictions_by_camera: Mapping[str, Predictions], cameras: Mapping[str, Camera],
                   offsets_s: Mapping[str, Any], session_id: str | None) -> tuple[str, str, str]:
@@ -276,13 +276,22 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
                 preds, cams, offsets, {c: s.pts_s(c) for c in preds if c in cams},
                 drift_ppm=drift, session_id=sid, **kw))
     if out_dir is not None:
-        videos = {}
-        for sid in {p["session_id"] for p in result.cross_view}:
-            s = root.session(sid)
-            for c in s.camera_ids:
-                try:
-                    videos[(sid, c)] = s.video_path(c)
-                except DatasetError:  # a dataset without (some) videos: no cross-view figure for them
-                    continue
-        write_report(result, out_dir, videos=videos)
+        write_report(result, out_dir, videos=report_videos(root, result))
     return result
+
+
+def report_videos(dataset_or_root: Any, result: EvaluationResult) -> dict[tuple[str, str], Path]:
+    """(session id, camera id) -> video path of the sessions in ``result.cross_view`` whose videos
+    the dataset root has (for :func:`write_report`'s cross-view figures); missing videos are left out."""
+    from caltennis_data.dataset.reader import DatasetRoot
+
+    root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
+    videos: dict[tuple[str, str], Path] = {}
+    for sid in sorted({p["session_id"] for p in result.cross_view}):
+        s = root.session(sid)
+        for c in s.camera_ids:
+            try:
+                videos[(sid, c)] = s.video_path(c)
+            except DatasetError:  # a dataset without (some) videos: no cross-view figure for them
+                continue
+    return videos

@@ -29,8 +29,18 @@ def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, n
         raise ValueError(f"joints_world must have shape (N, J >= 22, 3) in SMPL/SMPL-X body order, got {j.shape}")
     uv, z = camera.project(j, return_depth=True)
     f = camera.focal_px
-    lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
-    centroid = np.nanmean(uv, axis=1, keepdims=True)
+    if np.isfinite(uv).all():  # every joint in front of the camera (the usual case): plain reductions
+        rows = np.ascontiguousarray(uv[..., 1])  # reducing a contiguous (N, J) is much faster than axis 1 of (N, J, 2)
+        lo_v, hi_v = rows.min(axis=1), rows.max(axis=1)
+        w = np.full(j.shape[1], 1.0 / j.shape[1])
+        centroid = np.matmul(w, uv)[:, None, :]
+        depth = z @ w
+        spread = np.sqrt(((uv - centroid) ** 2).sum(-1) @ w)
+    else:
+        lo_v, hi_v = np.nanmin(uv[..., 1], axis=1), np.nanmax(uv[..., 1], axis=1)
+        centroid = np.nanmean(uv, axis=1, keepdims=True)
+        depth = np.nanmean(z, axis=1)
+        spread = np.sqrt(np.nanmean(((uv - centroid) ** 2).sum(-1), axis=1))
     ratios = []
     for a, b in _LIMBS:
         length = np.linalg.norm(j[:, b] - j[:, a], axis=-1)
@@ -40,10 +50,10 @@ def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, n
             ratios.append(proj * zmid / (f * length))
     feet = j[:, [7, 8, 10, 11], 2].min(axis=1)
     return {
-        "depth": np.nanmean(z, axis=1),
+        "depth": depth,
         "cam_distance": np.linalg.norm(j.mean(axis=1) - camera.centre, axis=-1),
-        "scale": (hi[:, 1] - lo[:, 1]) / f,
+        "scale": (hi_v - lo_v) / f,
         "height": j[:, 15, 2] - feet,
-        "joint_spread": np.sqrt(np.nanmean(((uv - centroid) ** 2).sum(-1), axis=1)),
+        "joint_spread": spread,
         "foreshortening": np.nanvar(np.stack(ratios, axis=1), axis=1),
     }
