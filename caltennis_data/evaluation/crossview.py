@@ -13,11 +13,13 @@ figure per pair. The picks are small (a few frames per pair) and live in
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from caltennis_data.errors import MediaError
 from caltennis_data.units import Pathlike
 
 __all__ = ["cross_view_picks", "plot_cross_view", "write_cross_view_figures"]
@@ -179,13 +181,17 @@ def write_cross_view_figures(picks: Sequence[dict[str, Any]], videos: Mapping[tu
         if any(v is None or not Path(v).is_file() for v in paths.values()):
             continue
         images: list[dict[str, np.ndarray]] = [{} for _ in group]
-        for c, v in paths.items():
-            with VideoReader(v) as reader:
-                # the grid instant lies between two frames: the nearest is at most half a frame away
-                idx = reader.nearest_indices([p["video_time_s"][c] for p in group], tolerance_s=0.05)
-                frames = reader.get_frames(idx)
-            for k in range(len(group)):
-                images[k][c] = frames[k]
+        try:
+            for c, v in paths.items():
+                with VideoReader(v) as reader:
+                    # the grid instant lies between two frames: the nearest is at most half a frame away
+                    idx = reader.nearest_indices([p["video_time_s"][c] for p in group], tolerance_s=0.05)
+                    frames = reader.get_frames(idx)
+                for k in range(len(group)):
+                    images[k][c] = frames[k]
+        except MediaError as e:  # a figure is not worth failing the evaluation for: say so, skip it
+            warnings.warn(f"cross-view figure {model} {sid} {ca}-{cb} skipped: {e}", stacklevel=2)
+            continue
         name = f"cross_view_{model}_{sid}_{ca}-{cb}"
         out[name] = plot_cross_view(group, images, Path(out_dir) / f"{name}.png")
     return out
