@@ -167,13 +167,15 @@ class EvaluationResult:
         for b in fused:
             for c in b["cameras"]:
                 by_cam.setdefault(f"{b['session_id']}/{c}", []).append(b["deviation"][c]["mean_m"])
-        views = [len(b["cameras"]) for b in fused for _ in b["frame"]]
+        n_frames = np.array([len(b["frame"]) for b in fused], np.int64)
+        n_views = np.array([len(b["cameras"]) for b in fused], np.int64)
+        total = int(n_frames.sum())
         return {
             "dev_mm": _stats(np.concatenate(dev) * 1000.0 if dev else np.zeros(0)),
             "by_camera_dev_mm": {k: _stats(np.concatenate(v) * 1000.0) for k, v in sorted(by_cam.items())},
-            "person_frames": len(views),
-            "mean_views": float(np.mean(views)) if views else None,
-            "max_views": int(max(views)) if views else 0,
+            "person_frames": total,
+            "mean_views": float((n_frames * n_views).sum() / total) if total else None,
+            "max_views": int(n_views[n_frames > 0].max()) if total else 0,
             "conflict_person_frames": int(sum(len(b["frame"]) for b in blocks if b["conflict"])),
         }
 
