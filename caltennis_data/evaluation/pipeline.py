@@ -19,13 +19,14 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from caltennis_data.bounds import check_fps
-from caltennis_data.errors import PredictionError, UsageError
+from caltennis_data.errors import DatasetError, PredictionError, UsageError
 from caltennis_data.evaluation.align import ViewTracks, prepare_view, session_grid
 from caltennis_data.evaluation.association import AssociationParams, associate
-from caltennis_data.evaluation.consensus import ConsensusParams
+from caltennis_data.evaluation.consensus import ConsensusParams, session_consensus
+from caltennis_data.evaluation.crossview import cross_view_picks
 from caltennis_data.evaluation.metrics import MetricParams, estimate_floor
 from caltennis_data.evaluation.report import write_report
-from caltennis_data.evaluation.result import EvaluationResult
+from caltennis_data.evaluation.result import JOINT_NAMES_KEY, EvaluationResult
 from caltennis_data.evaluation.suite import stream_pair_metrics
 from caltennis_data.geometry import Camera
 from caltennis_data.predictions.directory import load_prediction_dir
@@ -33,7 +34,7 @@ from caltennis_data.predictions.format import Predictions, validate
 from caltennis_data.predictions.joints import get_joint_set
 from caltennis_data.units import Pathlike
 
-__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "offsets_override_from_sync"]
+__all__ = ["EvaluationResult", "evaluate_session", "evaluate", "offsets_override_from_sync", "report_videos"]
 
 def _check_inputs(predictions_by_camera: Mapping[str, Predictions], cameras: Mapping[str, Camera],
                   offsets_s: Mapping[str, Any], session_id: str | None) -> tuple[str, str, str]:
@@ -71,7 +72,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
                      association: AssociationParams = AssociationParams(),
                      pairs: Sequence[tuple[str, str]] | None = None,
                      chunk_frames: int = 20000, workers: int = 2, lift: str = "reexpress",
-                     joints: str = "body22") -> EvaluationResult:
+                     joints: str = "body22", nview_consensus: bool = True) -> EvaluationResult:
     """Score one model on one session from explicit inputs.
 
     Args:
@@ -91,6 +92,9 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         joints: ``"body22"`` (default): every model scored on the 22 body joints SMPL and SMPL-X
             share, so tables compare like with like; ``"native"``: the files' own joint set
             (reduced to body22 only when the views mix sets).
+        nview_consensus: Also fuse, per frame, every view linked to a person by the pairwise
+            matches into one N-view consensus (:func:`~caltennis_data.evaluation.consensus.session_consensus`)
+            and score each view's deviation from it (``consensus.parquet``).
 
     Returns:
         An :class:`EvaluationResult` for this model and session.
@@ -129,6 +133,7 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
     cams = sorted(views)
     todo = list(pairs) if pairs is not None else list(combinations(cams, 2))
     partnered = {c for p in todo for c in p}
+    links: list[tuple[str, int, str, int, np.ndarray]] = []
     result.notes.append({"model": model, "model_version": version, "session_id": sid, "fps": grid_fps,
                          "n_masked_nonfinite": int(sum(v.n_masked_nonfinite for v in views.values())),
                          "single_view": [c for c in cams if c not in partnered],
@@ -146,11 +151,16 @@ def evaluate_session(predictions_by_camera: Mapping[str, Predictions], cameras: 
         for m in assoc.matched_tracks:
             result.matches.append({"model": model, "session_id": sid, "camera_a": ca, "camera_b": cb, **m})
         for ta, tb, idx in assoc.runs:
+            links.append((ca, ta, cb, tb, idx))
             # split the matched frames into contiguous grid segments (velocities need neighbours)
             breaks = np.flatnonzero(np.diff(idx) > 1) + 1
             for seg in np.split(idx, breaks):
                 _score_segment(result, seg, times, va, vb, ta, tb, model, sid, js, grid_fps,
                                params, consensus, chunk_frames, workers)
+    if nview_consensus:
+        for block in session_consensus(views, times, links, consensus, chunk_frames=chunk_frames):
+            result.add_consensus(block, model=model, session_id=sid, joint_names=js.names)
+    result.cross_view.extend(cross_view_picks(result.chunks, views, offsets_s, drift_ppm, parents=js.parents))
     return result
 
 
@@ -193,6 +203,7 @@ def _score_segment(result: EvaluationResult, seg: np.ndarray, times: np.ndarray,
                  "time_s": t_seg[start:stop], "frame": seg[start:stop].astype(np.int64),
                  "track_a": np.full(n, ta, np.int64), "track_b": np.full(n, tb, np.int64)}
         chunk.update(cols)
+        chunk[JOINT_NAMES_KEY] = js.names  # names of the per-joint columns (per_joint.parquet)
         result.chunks.append(chunk)
 
 
@@ -306,5 +317,22 @@ def evaluate(dataset_or_root: Any, predictions: Any, *, sessions: Sequence[str] 
                 session_result.notes[-1]["sync"] = sync_note
             result = result.merged(session_result)
     if out_dir is not None:
-        write_report(result, out_dir)
+        write_report(result, out_dir, videos=report_videos(root, result))
     return result
+
+
+def report_videos(dataset_or_root: Any, result: EvaluationResult) -> dict[tuple[str, str], Path]:
+    """(session id, camera id) -> video path of the sessions in ``result.cross_view`` whose videos
+    the dataset root has (for :func:`write_report`'s cross-view figures); missing videos are left out."""
+    from caltennis_data.dataset.reader import DatasetRoot
+
+    root = dataset_or_root if isinstance(dataset_or_root, DatasetRoot) else DatasetRoot(dataset_or_root)
+    videos: dict[tuple[str, str], Path] = {}
+    for sid in sorted({p["session_id"] for p in result.cross_view}):
+        s = root.session(sid)
+        for c in s.camera_ids:
+            try:
+                videos[(sid, c)] = s.video_path(c)
+            except DatasetError:  # a dataset without (some) videos: no cross-view figure for them
+                continue
+    return videos
