@@ -34,12 +34,13 @@ def depth_preds(sess3):
 
 @pytest.fixture(scope="module")
 def depth_result(sess3, depth_preds):
-    return evaluate_session(depth_preds, sess3.cameras, sess3.offsets_s, sess3.pts)
+    return evaluate_session(depth_preds, sess3.cameras, sess3.offsets_s, sess3.pts, joints="native")
 
 
 @pytest.fixture(scope="module")
 def perfect_result(sess3):
-    return evaluate_session(noisy_predictions(sess3, "perfect"), sess3.cameras, sess3.offsets_s, sess3.pts)
+    return evaluate_session(noisy_predictions(sess3, "perfect"), sess3.cameras, sess3.offsets_s, sess3.pts,
+                            joints="native")
 
 
 def _nearest_truth(sess, t, joints):

@@ -88,6 +88,8 @@ CASES: dict[str, tuple[list | None, list, list | None]] = {
                  ["evaluate", "{t}/root", "--predictions", "{t}/preds", "--out", "{t}/e", "--fps", "1e7"],
                  ["evaluate", "{t}/root", "--predictions", "{t}/preds", "--out", "{t}/e"]),
     "stats": (["stats", NOPE], ["stats", "{t}/root", "--k", "0"], ["stats", "{t}/notroot"]),
+    "view": (["view", NOPE, "--out", "{t}/v"], ["view", "{t}/root", "--out", "{t}/v", "--serve", "--port", "70000"],
+             ["view", "{t}/bad_notes", "--out", "{t}/v"]),
     "analyze": (["analyze", NOPE], ["analyze", "{t}/eval", "--out", "{t}/a_file"], ["analyze", "{t}/eval"]),
 }
 

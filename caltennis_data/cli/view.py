@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def add_parser(subparsers) -> None:
     """Register ``caltennis view``."""
@@ -16,14 +18,14 @@ def add_parser(subparsers) -> None:
         "and a calibration-click mode that saves the points file `caltennis calibrate --manual` reads. Videos "
         "are linked relatively, never copied or modified. Open DIR/index.html, or use --serve.",
     )
-    p.add_argument("source", metavar="ROOT_OR_RECORDING", help="a dataset root or a recording folder")
+    p.add_argument("source", metavar="ROOT_OR_RECORDING", type=_args.existing_dir, help="a dataset root or a recording folder")
     p.add_argument("--session", metavar="ID", help="the session of a dataset root with several")
     p.add_argument("--predictions", nargs="+", default=[], metavar="DIR",
                    help="prediction folders (one model each) whose poses to show")
     p.add_argument("--eval", metavar="EVAL_DIR", help="an output folder of `caltennis evaluate` (per_frame.parquet)")
-    p.add_argument("--out", required=True, metavar="DIR", help="the viewer folder to write (a previous one is replaced)")
+    p.add_argument("--out", required=True, metavar="DIR", type=_args.output_dir, help="the viewer folder to write (a previous one is replaced)")
     p.add_argument("--serve", action="store_true", help="then serve it on http://127.0.0.1 until Ctrl-C")
-    p.add_argument("--port", type=int, default=8765, help="port of --serve (default 8765; 0 = any free port)")
+    p.add_argument("--port", type=_args.int_in(0, 65535), default=8765, help="port of --serve (default 8765; 0 = any free port)")
     p.set_defaults(handler=_run)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from caltennis_data.clock import SessionClock
 from caltennis_data.dataset.clip_plan import ViewTimes
-from caltennis_data.errors import CaltennisError, UsageError
+from caltennis_data.errors import CaltennisError, FormatError, UsageError
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.units import Pathlike
 
@@ -119,7 +119,7 @@ def _from_recording(rec: Path, session_id: str | None) -> ViewerSession:
     notes_path = rec / "session.json"
     sid = rec.name
     if notes_path.is_file():
-        sid = str(read_json_object(notes_path, "session notes", error=UsageError).get("session_id") or sid)
+        sid = str(read_json_object(notes_path, "session notes", error=FormatError).get("session_id") or sid)
     if session_id is not None and session_id != sid:
         raise UsageError(f"{rec}: the recording is session {sid!r}, not {session_id!r}")
     notes: list[str] = []
