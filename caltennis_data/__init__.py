@@ -62,7 +62,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                              "PredictionProfile", "contact_sheet", "load_truth", "Truth"),
     "caltennis_data.protocol": ("load_protocol", "Protocol", "Layout", "CameraPlacement", "check_recording",
                                 "CheckReport", "Finding", "FINDING_CODES", "CheckConfig", "load_check_config"),
-    "caltennis_data.calibration": ("calibrate_camera", "calibrate_recording", "CalibrationResult",
+    "caltennis_data.calibration": ("calibrate_camera", "calibrate_recording", "calibrate_view", "CalibrationResult",
                                    "calibrate_intrinsics", "IntrinsicsCalibration", "load_intrinsics"),
     "caltennis_data.sync": ("CameraSync", "PairEstimate", "PoseTrack", "SyncResult", "load_sync",
                             "pose_pair_offset", "save_sync", "solve_offsets", "sync_recording", "validate_sync"),

@@ -19,6 +19,7 @@ from caltennis_data.calibration.pipeline import (
     calibrate_image,
     calibrate_recording,
 )
+from caltennis_data.calibration.view import calibrate_view
 
-__all__ = ["CalibrationResult", "calibrate_camera", "calibrate_image", "calibrate_recording", "calibrate_manual",
+__all__ = ["CalibrationResult", "calibrate_camera", "calibrate_image", "calibrate_recording", "calibrate_view", "calibrate_manual",
            "load_manual_points", "IntrinsicsCalibration", "calibrate_intrinsics", "load_intrinsics"]

@@ -1,0 +1,194 @@
+"""Benchmark: automatic court calibration on real pictures, judged by hand-marked keypoints.
+
+The set is a folder with ``manifest.json`` (one item per picture: ``image``, ``width``,
+``height``, ``view_type``, ``keypoints_px`` in the court model's names, ``reference_camera`` with
+a hand-fitted ``f35_mm``). The pictures are third-party: they are read from the folder given,
+never copied into the repository; the overlays go to ``--overlays`` (a folder outside it).
+
+Every item is calibrated twice:
+
+* **no prior**: the focal length unknown (``calibrate_view`` without ``f35_mm``);
+* **wrong prior**: a focal prior 35 % off the hand fit's (x 1.35 on even items, x 0.65 on odd
+  ones, so both directions are covered).
+
+Verdict (the set's README): project the hand keypoints that lie inside the image with the returned
+camera, under the identity and under the court's 180-degree turn (the hand marks do not settle
+which end is which), and take the smaller RMS pixel error: **correct** <= 0.6 % of the image
+diagonal, **wrong** > 1 %, in between **imprecise**. A loud failure (CalibrationError) is
+**failed**. A wrong success is the worst outcome; they are listed one by one.
+
+Usage::
+
+    python benchmarks/bench_calibration_real.py --set DIR [--overlays DIR] [--only ID,ID]
+        [--out benchmarks/results/calibration_real.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CORRECT_FRAC, WRONG_FRAC = 0.006, 0.010
+WRONG_PRIOR_FACTORS = (1.35, 0.65)
+
+
+def _read_rgb(path: Path) -> np.ndarray:
+    import cv2
+
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise SystemExit(f"{path}: not a readable image")
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def keypoint_rms(camera, keypoints: dict, width: int, height: int) -> tuple[float, int]:
+    """RMS pixel error of the hand keypoints inside the image, the better of identity and the 180-degree turn."""
+    from caltennis_data.calibration.match import ROT_Z_180
+    from caltennis_data.geometry.court import COURT
+
+    names = [n for n, (u, v) in keypoints.items() if n in COURT.keypoint_names and 0 <= u < width and 0 <= v < height]
+    if not names:
+        return float("nan"), 0
+    X = COURT.keypoints(names)
+    obs = np.array([keypoints[n] for n in names], float)
+    best = np.inf
+    for T in (np.eye(3), ROT_Z_180):
+        uv = camera.project(X @ T.T)
+        ok = camera.sees(X @ T.T)
+        err = np.where(ok[:, None], uv - obs, 1e6)
+        best = min(best, float(np.sqrt(np.mean((err ** 2).sum(1)))))
+    return best, len(names)
+
+
+def verdict(rms: float, diag: float) -> str:
+    if not np.isfinite(rms):
+        return "unjudged"
+    if rms <= CORRECT_FRAC * diag:
+        return "correct"
+    return "wrong" if rms > WRONG_FRAC * diag else "imprecise"
+
+
+def calibrate_item(image: np.ndarray, f35: float | None, item_id: str):
+    """(result or None, error message or None, seconds)."""
+    from caltennis_data.calibration import calibrate_view
+    from caltennis_data.errors import CalibrationError
+
+    t0 = time.perf_counter()
+    try:
+        res = calibrate_view(image, f35_mm=f35, camera_id=item_id)
+        return res, None, time.perf_counter() - t0
+    except CalibrationError as exc:
+        return None, str(exc), time.perf_counter() - t0
+
+
+def run(set_dir: Path, overlays: Path | None, only: set[str] | None) -> list[dict]:
+    from caltennis_data.calibration.report import overlay_image
+    from caltennis_data.calibration.report import _write_png  # noqa: PLC2701 - the same PNG writer
+
+    manifest = json.loads((set_dir / "manifest.json").read_text())
+    rows = []
+    for i, item in enumerate(manifest["items"]):
+        if only and item["id"] not in only:
+            continue
+        img = _read_rgb(set_dir / item["image"])
+        H, W = img.shape[:2]
+        diag = float(np.hypot(W, H))
+        f_ref = float(item["reference_camera"]["f35_mm"])
+        for cond, f35 in (("no_prior", None), ("wrong_prior", f_ref * WRONG_PRIOR_FACTORS[i % 2])):
+            res, err, secs = calibrate_item(img, f35, item["id"])
+            row = {"id": item["id"], "view_type": item["view_type"], "condition": cond, "f35_given": f35,
+                   "f35_ref": f_ref, "size": f"{W}x{H}", "seconds": secs, "error": err}
+            if res is not None:
+                rms, n = keypoint_rms(res.camera, item["keypoints_px"], W, H)
+                f35_est = res.camera.focal_px * 43.2666 / diag
+                row.update(rms_px=rms, rms_frac=rms / diag, n_kp=n, verdict=verdict(rms, diag),
+                           confidence=res.confidence, f35_est=f35_est, rmse_px=res.rmse_px,
+                           height_m=res.height_m, warnings=list(getattr(res, "warnings", ())))
+                if overlays is not None:
+                    overlays.mkdir(parents=True, exist_ok=True)
+                    _write_png(overlays / f"{item['id']}__{cond}.png", overlay_image(res, img))
+            else:
+                row.update(verdict="failed")
+            rows.append(row)
+            print(f"{item['id']:14s} {cond:11s} {row['verdict']:9s} "
+                  + (f"rms {row['rms_frac'] * 100:.2f}% diag conf {row['confidence']:.2f} f35 {row['f35_est']:.1f} "
+                     f"(ref {f_ref:.1f})" if res is not None else (err or "")[:150])
+                  + f"  {secs:.1f}s", flush=True)
+    return rows
+
+
+def summarise(rows: list[dict]) -> str:
+    out = []
+    for cond in ("no_prior", "wrong_prior"):
+        sel = [r for r in rows if r["condition"] == cond]
+        counts = {v: sum(r["verdict"] == v for r in sel) for v in ("correct", "imprecise", "wrong", "failed")}
+        out.append(f"\n### {cond.replace('_', ' ')}\n")
+        out.append(f"{counts['correct']} correct, {counts['imprecise']} imprecise, **{counts['wrong']} wrong**, "
+                   f"{counts['failed']} failed, of {len(sel)}.\n")
+        out.append("| view type | items | correct | imprecise | wrong | failed |\n|---|---|---|---|---|---|")
+        for vt in sorted({r["view_type"] for r in sel}):
+            s = [r for r in sel if r["view_type"] == vt]
+            out.append(f"| {vt} | {len(s)} | " + " | ".join(str(sum(r["verdict"] == v for r in s))
+                                                     for v in ("correct", "imprecise", "wrong", "failed")) + " |")
+        good = [r for r in sel if r["verdict"] == "correct"]
+        if good:
+            out.append(f"\nKeypoint error of the correct ones: median {100 * np.median([r['rms_frac'] for r in good]):.3f} % "
+                       f"of the diagonal (max {100 * max(r['rms_frac'] for r in good):.3f} %).")
+        for v in ("correct", "wrong", "imprecise"):
+            c = sorted(r["confidence"] for r in sel if r["verdict"] == v)
+            if c:
+                out.append(f"Confidence of the {v} ones: " + ", ".join(f"{x:.2f}" for x in c) + ".")
+        wrong = [r for r in sel if r["verdict"] == "wrong"]
+        out.append("\nWrong successes: " + ("none." if not wrong else "; ".join(
+            f"{r['id']} (RMS {100 * r['rms_frac']:.1f} % of the diagonal, confidence {r['confidence']:.2f}, "
+            f"f35 {r['f35_est']:.0f} mm vs {r['f35_ref']:.0f})" for r in wrong) + "."))
+        secs = [r["seconds"] for r in sel]
+        out.append(f"\nWall time per item: median {np.median(secs):.1f} s, max {max(secs):.1f} s.")
+    out.append("\n### Per item\n")
+    out.append("| item | size | view type | condition | f35 given / ref | verdict | RMS % diag | f35 est | confidence "
+               "| s | reason (failures) |\n|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        given = "-" if r["f35_given"] is None else f"{r['f35_given']:.1f}"
+        if r["verdict"] == "failed":
+            reason = (r["error"] or "").split(": ", 1)[-1][:140].replace("|", "/")
+            out.append(f"| {r['id']} | {r['size']} | {r['view_type']} | {r['condition']} | {given} / {r['f35_ref']:.1f} "
+                       f"| failed | | | | {r['seconds']:.1f} | {reason} |")
+        else:
+            out.append(f"| {r['id']} | {r['size']} | {r['view_type']} | {r['condition']} | {given} / {r['f35_ref']:.1f} "
+                       f"| {r['verdict']} | {100 * r['rms_frac']:.2f} | {r['f35_est']:.1f} | {r['confidence']:.2f} "
+                       f"| {r['seconds']:.1f} | |")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--set", required=True, type=Path, help="folder with manifest.json and the pictures")
+    ap.add_argument("--overlays", type=Path, help="write an overlay PNG per item and condition here (outside the repo)")
+    ap.add_argument("--only", help="comma-separated item ids")
+    ap.add_argument("--out", type=Path, help="markdown file for the results")
+    ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    args = ap.parse_args(argv)
+    t0 = time.time()
+    rows = run(args.set, args.overlays, set(args.only.split(",")) if args.only else None)
+    text = (f"## Real-court calibration benchmark\n\nMachine: {platform.machine()} {platform.processor() or ''}, "
+            f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, python {sys.version.split()[0]}; "
+            f"{len(rows)} runs in {time.time() - t0:.0f} s. Verdict: RMS of the hand keypoints inside the image "
+            f"(best of identity / 180-degree turn), correct <= {100 * CORRECT_FRAC:g} % of the diagonal, "
+            f"wrong > {100 * WRONG_FRAC:g} %.\n" + summarise(rows))
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,89 @@
+"""Calibrate one view: a still picture or a video of a tennis court, of any resolution.
+
+``calibrate_view`` is the entry point for a single picture or clip outside a CalTennis recording:
+no protocol placement, and the focal length unknown unless given.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from caltennis_data.calibration.background import median_background, read_spread_frames
+from caltennis_data.calibration.pipeline import CalibrationResult, calibrate_image
+from caltennis_data.errors import CalibrationError, UsageError
+from caltennis_data.geometry.intrinsics import intrinsics_prior
+from caltennis_data.units import Pathlike
+
+__all__ = ["calibrate_view", "read_view"]
+
+_VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".avi", ".mkv", ".webm")
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+#: Largest image side accepted (pixels): a bound on what a file can make us allocate.
+MAX_SIDE_PX = 8192
+
+
+def read_view(path: Pathlike, frames: int = 9) -> tuple[np.ndarray, tuple[float, ...]]:
+    """The RGB image (H, W, 3) uint8 of a still, or the median background of a video, and the PTS used.
+
+    Raises:
+        UsageError: The file does not exist or is of an unknown kind.
+        CalibrationError: It cannot be read.
+    """
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"{p}: file not found")
+    suffix = p.suffix.lower()
+    if suffix in _VIDEO_SUFFIXES:
+        imgs, pts = read_spread_frames(p, frames)
+        img = median_background(imgs)
+        used = tuple(pts)
+    elif suffix in _IMAGE_SUFFIXES:
+        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise CalibrationError(f"{p}: not a readable image")
+        img, used = np.ascontiguousarray(bgr[..., ::-1]), ()
+    else:
+        raise UsageError(f"{p}: unknown file kind {p.suffix!r}; give a still ({', '.join(_IMAGE_SUFFIXES)}) "
+                         f"or a video ({', '.join(_VIDEO_SUFFIXES)})")
+    H, W = img.shape[:2]
+    if max(H, W) > MAX_SIDE_PX or min(H, W) < 64:
+        raise CalibrationError(f"{p}: image size {W}x{H} is outside 64..{MAX_SIDE_PX} px per side")
+    return img, used
+
+
+def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None, camera_id: str | None = None,
+                   frames: int = 9) -> CalibrationResult:
+    """Calibrate the camera of one still or video from the court lines.
+
+    Args:
+        source: A path (still or video), or an RGB image (H, W, 3) uint8.
+        f35_mm: The 35 mm-equivalent focal length if known; None: unknown.
+        camera_id: The camera's id (default: the file stem, or "view").
+        frames: Frames spread over a video for the median background.
+
+    Raises:
+        CalibrationError: When the court cannot be calibrated reliably (the message says why).
+        UsageError: A missing file or a bad argument.
+    """
+    t0 = time.perf_counter()
+    if isinstance(source, np.ndarray):
+        img, used = source, ()
+        cid = camera_id or "view"
+    else:
+        img, used = read_view(source, frames)
+        cid = camera_id or Path(source).stem
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise UsageError(f"camera {cid}: the image must be (H, W, 3) uint8 RGB, got {img.shape} {img.dtype}")
+    if f35_mm is not None and not (5.0 <= float(f35_mm) <= 800.0):
+        raise UsageError(f"camera {cid}: f35_mm must be 5..800 mm, got {f35_mm}")
+    H, W = img.shape[:2]
+    prior = intrinsics_prior(W, H, f35_mm, None)
+    res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used)
+    from dataclasses import replace
+
+    return replace(res, runtime_s=time.perf_counter() - t0)
