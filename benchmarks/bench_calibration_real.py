@@ -110,7 +110,8 @@ def run(set_dir: Path, overlays: Path | None, only: set[str] | None) -> list[dic
                 f35_est = res.camera.focal_px * 43.2666 / diag
                 row.update(rms_px=rms, rms_frac=rms / diag, n_kp=n, verdict=verdict(rms, diag),
                            confidence=res.confidence, f35_est=f35_est, rmse_px=res.rmse_px,
-                           height_m=res.height_m, warnings=list(getattr(res, "warnings", ())))
+                           height_m=res.height_m, warnings=list(res.warnings), unexplained=res.unexplained_frac,
+                           worst_line=min(res.line_support.values(), default=float("nan")))
                 if overlays is not None:
                     overlays.mkdir(parents=True, exist_ok=True)
                     _write_png(overlays / f"{item['id']}__{cond}.png", overlay_image(res, img))
@@ -119,7 +120,7 @@ def run(set_dir: Path, overlays: Path | None, only: set[str] | None) -> list[dic
             rows.append(row)
             print(f"{item['id']:14s} {cond:11s} {row['verdict']:9s} "
                   + (f"rms {row['rms_frac'] * 100:.2f}% diag conf {row['confidence']:.2f} f35 {row['f35_est']:.1f} "
-                     f"(ref {f_ref:.1f})" if res is not None else (err or "")[:150])
+                     f"(ref {f_ref:.1f}) unexpl {row['unexplained']:.2f} worst {row['worst_line']:.2f}" if res is not None else (err or "")[:150])
                   + f"  {secs:.1f}s", flush=True)
     return rows
 

@@ -1,5 +1,5 @@
 """Calibration priors and gates against known cameras: the principal point, the protocol's tripod
-height and placement (a mislabelled court must be refused, not written)."""
+height and placement (findings in the result, not refusals)."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ import pytest
 from caltennis_data.calibration import calibrate_image
 from caltennis_data.calibration.background import median_background
 from caltennis_data.calibration.lines import detect_lines
-from caltennis_data.calibration.pipeline import _check_protocol_placement
+from caltennis_data.calibration.pipeline import placement_findings
 from caltennis_data.calibration.solve import refine_camera
 from caltennis_data.errors import CalibrationError
 from caltennis_data.geometry.intrinsics import intrinsics_prior
@@ -69,27 +69,28 @@ def test_height_prior_pulls_the_height():
     assert pulled.camera.centre[2] > free.camera.centre[2] + 0.3  # a strong prior wins over the lines
 
 
-def test_camera_off_the_protocol_tripod_height_is_refused():
+def test_camera_off_the_protocol_tripod_height_or_place_is_a_finding():
     spec = load_protocol()["camera"]
     h0 = float(spec["tripod_height_m"])
     pl = load_protocol().placement("S_06")
     ok = camera_for("S_06", W, H)
-    _check_protocol_placement("camera S_06", ok, pl)  # at the protocol placement: accepted
+    assert placement_findings("camera S_06", ok, pl) == []  # at the protocol placement: nothing to say
     high = ok.with_pose(ok.R_w2c, -ok.R_w2c @ (ok.centre + np.array([0, 0, 1.0])))
-    with pytest.raises(CalibrationError, match=f"{h0 + 1.0:.2f} m above the court.*tripod"):
-        _check_protocol_placement("camera S_06", high, pl)
+    (msg,) = placement_findings("camera S_06", high, pl)
+    assert f"{h0 + 1.0:.2f} m above the court" in msg and "tripod" in msg
     far = ok.with_pose(ok.R_w2c, -ok.R_w2c @ (ok.centre + np.array([5.0, 0, 0])))
-    with pytest.raises(CalibrationError, match="5.0 m from its protocol placement"):
-        _check_protocol_placement("camera S_06", far, pl)
+    (msg,) = placement_findings("camera S_06", far, pl)
+    assert "5.0 m from its protocol placement" in msg
 
 
-def test_a_camera_on_a_3_m_stand_fails_loudly_instead_of_a_wrong_calibration():
-    # The protocol asks for 1.65 m; a camera at 3.2 m is calibrated correctly or refused by name.
+def test_a_camera_on_a_3_m_stand_is_calibrated_with_a_height_warning():
+    # The protocol asks for 1.65 m; a camera at 3.2 m that fits the court is kept, with a finding.
     cam = camera_for("S_06", W, H, seed=2)
     c = cam.centre + np.array([0, 0, 1.55])
     cam = cam.with_pose(cam.R_w2c, -cam.R_w2c @ c)
-    with pytest.raises(CalibrationError, match="camera S_06"):
-        calibrate_image(render_court(cam, seed=2), camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
+    res = calibrate_image(render_court(cam, seed=2), camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.15, res.camera.centre - cam.centre
+    assert any("above the court" in w for w in res.warnings), res.warnings
 
 
 def test_keypoint_span_counts_court_lines_each_way():

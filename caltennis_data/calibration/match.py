@@ -36,7 +36,7 @@ from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
 __all__ = ["Hypothesis", "line_families", "search_hypotheses", "model_line_samples", "score_cameras",
-           "resolve_end_for_end", "ROT_Z_180"]
+           "resolve_end_for_end", "ROT_Z_180", "twin_keypoint_names", "rename_for_twin"]
 
 #: The court's symmetry: a half turn about the Z axis.
 ROT_Z_180 = np.diag([-1.0, -1.0, 1.0])
@@ -283,7 +283,8 @@ def _homographies(img_corners: np.ndarray, model_corners: np.ndarray) -> np.ndar
         return (B[:, None] @ A_inv[None]).reshape(-1, 3, 3)
 
 
-def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bounds: tuple[float, float]):
+def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bounds: tuple[float, float],
+               max_height_m: float = 15.0):
     """Cameras from ground homographies in prior-normalized coordinates.
 
     Each test runs only on the homographies that passed the cheaper ones before it (focal length,
@@ -344,7 +345,7 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bo
         R[k] = U @ Vt
         t[k] = tk
         C[k] = -np.einsum("nji,nj->ni", R[k], tk)
-        ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < 15.0) & (np.hypot(C[k, 0], C[k, 1]) < 80)
+        ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < max_height_m) & (np.hypot(C[k, 0], C[k, 1]) < 80)
     return ok, ratio, R, t, C
 
 
@@ -445,7 +446,8 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     Hn[~fin] = np.eye(3)
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
-    ok, ratio, R, t, C = _decompose(Hn, mids, idx, focal_bounds)
+    ok, ratio, R, t, C = _decompose(Hn, mids, idx, focal_bounds,
+                                    max(15.0, height_range[1]) if height_range is not None else 15.0)
     ok &= fin
     if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
@@ -576,3 +578,28 @@ def resolve_end_for_end(camera: Camera, expected_position: np.ndarray | None) ->
         return camera, False
     R = camera.R_w2c @ ROT_Z_180
     return camera.with_pose(R, camera.t_w2c), True
+
+
+def twin_keypoint_names(court: CourtModel = COURT) -> dict[str, str]:
+    """Keypoint name -> the name of the keypoint the court's 180-degree turn takes it to.
+
+    When :func:`resolve_end_for_end` picks the twin camera, an observed keypoint labelled ``n``
+    (model point X) is, for the twin, the image of ``ROT_Z_180 @ X``: its name must change with
+    the camera (``far_baseline_x_left_doubles`` -> ``near_baseline_x_right_doubles``, ...).
+    """
+    names = list(court.keypoint_names)
+    X = court.keypoints(names)
+    turned = X @ ROT_Z_180.T
+    out = {}
+    for n, t in zip(names, turned):
+        d = np.linalg.norm(X - t, axis=1)
+        k = int(np.argmin(d))
+        if d[k] < 1e-6:
+            out[n] = names[k]
+    return out
+
+
+def rename_for_twin(keypoints, court: CourtModel = COURT) -> dict:
+    """``keypoints`` (name -> value) renamed for the 180-degree twin camera (see :func:`twin_keypoint_names`)."""
+    table = twin_keypoint_names(court)
+    return {table.get(k, k): v for k, v in keypoints.items()}

@@ -18,8 +18,9 @@ import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
 from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
-from caltennis_data.calibration.match import ROT_Z_180, resolve_end_for_end, search_hypotheses
+from caltennis_data.calibration.match import ROT_Z_180, rename_for_twin, resolve_end_for_end, search_hypotheses
 from caltennis_data.calibration.solve import SolveResult, refine_camera
+from caltennis_data.calibration.verify import labelling_confidence, verify_labelling
 from caltennis_data.errors import CalibrationError, UsageError
 from caltennis_data.geometry.camera import Camera, save_camera
 from caltennis_data.geometry.court import COURT, CourtModel
@@ -54,8 +55,12 @@ class CalibrationResult:
         frames_used: PTS (seconds) of the frames the background was made from.
         end_for_end_flipped: The 180-degree twin was chosen (see docs/calibration.md).
         placement_distance_m: Horizontal distance from the protocol's placement (None if unknown).
-        keypoints: Observed keypoints, name -> (x, y) pixel.
+        keypoints: Observed keypoints, name -> (x, y) pixel, named in the returned camera's court
+            frame (after the 180-degree convention).
         runtime_s: Wall time of the calibration.
+        warnings: Findings that did not stop the calibration (e.g. a camera away from its protocol
+            placement or height, a given focal length the court disagrees with).
+        line_support: Model line -> share of its visible length with line evidence (the lines in view).
     """
 
     camera_id: str
@@ -73,6 +78,9 @@ class CalibrationResult:
     placement_distance_m: float | None = None
     keypoints: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     runtime_s: float = 0.0
+    warnings: tuple[str, ...] = ()
+    line_support: Mapping[str, float] = field(default_factory=dict)
+    unexplained_frac: float = 0.0
 
     @property
     def position(self) -> np.ndarray:
@@ -100,6 +108,7 @@ class CalibrationResult:
             "focal_px": self.camera.focal_px, "dist": list(self.camera.dist),
             "end_for_end_flipped": self.end_for_end_flipped, "placement_distance_m": self.placement_distance_m,
             "keypoints": {k: list(v) for k, v in self.keypoints.items()}, "runtime_s": self.runtime_s,
+            "warnings": list(self.warnings), "line_support": dict(self.line_support),
         }
 
     def save(self, path: Pathlike) -> Path:
@@ -118,6 +127,13 @@ def confidence_score(coverage: float, rmse_px: float, height: int, margin: float
     r = rmse_px * 1080.0 / height if np.isfinite(rmse_px) else 10.0
     c = coverage * np.exp(-0.5 * (r / 1.5) ** 2) * (1 - np.exp(-max(margin, 0.0) / 0.05))
     return float(np.clip(c * min(1.0, n_points / max(1, min_points)), 0.0, 1.0))
+
+
+#: Largest share of the long detected lines inside the projected court that may lie along no
+#: model line (other sports' lines, shadows): more is a wrong labelling (the net tape taken for a
+#: service line leaves the real service lines unexplained). Set on the real-court dev set (correct
+#: fits 0-0.19, the one wrong fit seen 0.30), see docs/calibration.md.
+MAX_UNEXPLAINED = 0.25
 
 
 #: Competitors within this relative score of the winner after the quick refinement are refined
@@ -178,24 +194,38 @@ def _height_range(placement) -> tuple[float, float] | None:
 #: A refined protocol camera must stand within this many times the protocol's tolerances of its
 #: placement (height: tripod height; position: horizontal distance). A mislabelled court gives a
 #: camera at the wrong height or place: refused, not written (see docs/calibration.md).
-PLACEMENT_GATE_FACTOR = 2.0
+PLACEMENT_GATE_FACTOR = 2.0  # (a finding, see placement_findings)
 
 
-def _check_protocol_placement(who: str, cam: Camera, placement) -> None:
-    """Raise when the refined camera breaks the protocol's placement (height, position) badly."""
+def placement_findings(who: str, cam: Camera, placement) -> list[str]:
+    """Warnings when the refined camera is away from the protocol's placement (height, position).
+
+    Findings, not refusals: a real tripod may be lower or further than the protocol says, and a
+    camera that fits the court is kept (the per-line verification refuses mislabelled courts).
+    """
     h0, h_tol, p_tol = _tripod_spec()
+    out = []
     h = float(cam.centre[2])
     if abs(h - h0) > PLACEMENT_GATE_FACTOR * h_tol:
-        raise CalibrationError(
-            f"{who}: the best court fit puts the camera {h:.2f} m above the court, but the protocol's tripod is "
-            f"{h0:g} +- {h_tol:g} m; refusing it (the court lines are likely mislabelled). Check the tripod "
-            "height, or calibrate manually with --manual")
+        out.append(f"{who}: the camera stands {h:.2f} m above the court; the protocol's tripod is {h0:g} +- {h_tol:g} m")
     d = float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2], float))))
     if d > PLACEMENT_GATE_FACTOR * p_tol:
-        raise CalibrationError(
-            f"{who}: the best court fit puts the camera {d:.1f} m from its protocol placement (tolerance "
-            f"{p_tol:g} m); refusing it (the court lines are likely mislabelled, or the camera id is wrong). "
-            "Check the camera id, or calibrate manually with --manual")
+        out.append(f"{who}: the camera stands {d:.1f} m from its protocol placement (tolerance {p_tol:g} m); "
+                   "check the camera id")
+    return out
+
+
+def _describe(r: SolveResult) -> str:
+    """A labelling in words: where it puts the camera, its focal length and the lines it sees."""
+    c = r.camera.centre
+    lines = ", ".join(n for n in r.lines_used if "mark" not in n)
+    return f"camera at ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) m, f {r.camera.focal_px:.0f} px, lines [{lines}]"
+
+
+def _rmse_term(rmse_px: float, height: int) -> float:
+    """The keypoint RMSE part of the confidence: ``exp(-0.5 (r / 1.5)^2)``, r the RMSE per 1080 lines (at least itself)."""
+    r = rmse_px / max(1.0, height / 1080.0) if np.isfinite(rmse_px) else 10.0
+    return float(np.exp(-0.5 * (r / 1.5) ** 2))
 
 
 #: Passes of the edge refinement (measure where the camera predicts, refine, measure again...),
@@ -267,13 +297,32 @@ def _placement(camera_id: str):
         return None
 
 
+def _search_windows(ev: LineEvidence, K0: np.ndarray, windows, **kw) -> list:
+    """Hypotheses pooled over focal windows (``(lo, hi)`` x the focal length of ``K0``), best first."""
+    hyps, error = [], None
+    for lo, hi in windows:
+        mid = float(np.sqrt(lo * hi))
+        Kw = K0.copy()
+        Kw[0, 0] *= mid
+        Kw[1, 1] *= mid
+        try:
+            hyps += search_hypotheses(ev, Kw, focal_bounds=(lo / mid, hi / mid), **kw)
+        except CalibrationError as exc:
+            error = error or exc
+    if not hyps:
+        raise error
+    return sorted(hyps, key=lambda h: -h.score)
+
+
 def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior, court: CourtModel = COURT,
                     fit_k1: bool = False, focal_bounds: tuple[float, float] = (0.8, 1.2), n_candidates: int = 12, n_distinct: int = 4,
                     frames_used: Iterable[float] = (), evidence: LineEvidence | None = None,
                     min_confidence: float = 0.4, placement_radius_m: float | None = 8.0,
                     principal_point: str | None = None, height_prior_sigma_m: float | None = None,
                     height_prior_weight: float = 1.0, protocol_start: bool = True,
-                    through_net: bool = True, edge_refinement: bool = True) -> CalibrationResult:
+                    through_net: bool = True, edge_refinement: bool = True,
+                    height_range_m: tuple[float, float] | None = None,
+                    focal_windows: tuple[tuple[float, float], ...] | None = None) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
     Args:
@@ -302,6 +351,13 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         through_net: When ``evidence`` is not given: detect the lines also where they are seen
             through the net mesh (``detect_lines(mesh_close_px="auto")``), and if that calibration
             fails, retry once with the plain detection; False: the plain detection only.
+        focal_windows: Search the hypotheses in each of these focal ranges (f / prior focal
+            length) with the prior's focal length moved to the window's centre, and pool them
+            (default: one window, ``focal_bounds``). The two line families are told apart by the
+            orthogonality of their directions through the focal length, so a long lens needs a
+            window near its own focal length (an unknown focal length: several windows).
+        height_range_m: Camera heights (metres) a hypothesis may have when the camera id has no
+            protocol placement (default 0.3-15 m).
         edge_refinement: End with the refinement against the sub-pixel line centres and net top
             (:mod:`~caltennis_data.calibration.subpixel`) measured where the camera predicts them.
 
@@ -318,7 +374,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                   min_confidence=min_confidence, placement_radius_m=placement_radius_m,
                   principal_point=principal_point, height_prior_sigma_m=height_prior_sigma_m,
                   height_prior_weight=height_prior_weight, protocol_start=protocol_start, through_net=False,
-                  edge_refinement=edge_refinement)
+                  edge_refinement=edge_refinement, height_range_m=height_range_m, focal_windows=focal_windows)
         meshed, plain_detection = detect_lines_through_net(image)
         try:
             return calibrate_image(image, evidence=meshed, **kw)
@@ -350,11 +406,11 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     # The protocol id says roughly where the camera stands: labelings that put it somewhere else
     # entirely (e.g. the court squeezed into the net mesh) are not candidates.
     near = (placement.position, placement_radius_m) if placement is not None and placement_radius_m else None
-    heights = _height_range(placement)
+    heights = _height_range(placement) if placement is not None else height_range_m
     search_error: CalibrationError | None = None
     try:
-        hyps = search_hypotheses(ev, K0, court=court, focal_bounds=focal_bounds, top_k=n_candidates,
-                                 camera_id=camera_id, near=near, height_range=heights)
+        hyps = _search_windows(ev, K0, focal_windows or (focal_bounds,), court=court, top_k=n_candidates,
+                               camera_id=camera_id, near=near, height_range=heights)
     except CalibrationError as exc:
         if placement is None or not protocol_start:
             raise
@@ -444,12 +500,16 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                   r.explained, r.focal_prior_ratio, np.round(r.camera.centre, 2).tolist())
     who = f"camera {camera_id}"
     max_rmse = float(load_protocol()["calibration"].get("rmse_px_max", 2.0))
+    # Scaled to the image for large images; on small ones line positions are no finer than a pixel.
+    allowed_rmse = max_rmse * max(1.0, H / 1080.0)
     min_kp = int(load_protocol()["calibration"].get("min_keypoints", 6))
 
-    def gates(final: SolveResult) -> tuple[Camera, bool, float]:
+    warnings: list[str] = []
+    runner_up = _describe(max(others, key=lambda r: r.score)) if others else "none"
+
+    def gates(final: SolveResult):
         """The quality gates (each failure says why): (camera after the 180-degree convention, flipped, confidence)."""
         cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
-        rmse_1080 = final.rmse_px * 1080.0 / H
         try:
             if final.at_focal_bound:
                 raise CalibrationError(
@@ -467,26 +527,40 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                     f"({', '.join(sorted(span_x)) or 'none'}) and {len(span_y)} along ({', '.join(sorted(span_y)) or 'none'}); "
                     "need intersections on two lines each way (e.g. the baseline and the service line, and two sidelines), "
                     "else the fit is not determined; aim the camera at the half-court or calibrate manually with --manual")
-            if not np.isfinite(rmse_1080) or rmse_1080 > max_rmse:
+            if not np.isfinite(final.rmse_px) or final.rmse_px > allowed_rmse:
                 raise CalibrationError(
-                    f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px ({rmse_1080:.2f} px at "
-                    f"1080p) > {max_rmse} px allowed by the protocol; the court lines may be hidden or the lens distorted")
+                    f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px > {allowed_rmse:.2f} px "
+                    f"allowed ({max_rmse} px per 1080 lines, never less than {max_rmse} px); the court lines may be hidden "
+                    "or the lens distorted")
             if final.coverage < 0.5:
                 raise CalibrationError(
                     f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
                     "in view (need 50%); the lines may be mismatched")
+            check = verify_labelling(final.camera, ev, court)
+            if check.missing:
+                found = ", ".join(f"{c.name} {100 * c.support:.0f}%" for c in check.lines if c.name in check.missing)
+                raise CalibrationError(
+                    f"{who}: the best court fit predicts court line(s) in view that the image does not show ({found} of "
+                    "their length has line evidence); the labelling is wrong or the lines are hidden. Make more of the "
+                    "court visible, give the focal length, or calibrate manually with --manual")
+            if check.unexplained_frac > MAX_UNEXPLAINED:
+                segs = "; ".join(f"({a[0]:.0f}, {a[1]:.0f})-({b[0]:.0f}, {b[1]:.0f})" for a, b in check.unexplained[:3])
+                raise CalibrationError(
+                    f"{who}: the best court fit leaves {100 * check.unexplained_frac:.0f}% of the long straight lines inside "
+                    f"the court unexplained (image segments {segs}); the labelling is likely wrong (e.g. the net tape "
+                    "or a kerb taken for a court line). Make more of the court visible, or calibrate manually with --manual")
             if margin < 0.02:
                 raise CalibrationError(
                     f"{who}: two different court labelings explain the lines equally well (score margin "
-                    f"{100 * margin:.1f}%); more of the court must be in view, or calibrate manually with --manual")
+                    f"{100 * margin:.1f}%): {_describe(final)} vs {runner_up}; more of the court must be in view, "
+                    "or calibrate manually with --manual")
             if placement is not None and placement_radius_m and not _near_placement(cam, placement.position,
                                                                                      placement_radius_m):
                 raise CalibrationError(
                     f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
                     f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)")
-            if placement is not None:
-                _check_protocol_placement(who, cam, placement)
-            conf = confidence_score(final.coverage, final.rmse_px, H, margin, final.n_points, min_kp)
+            warnings[:] = placement_findings(who, cam, placement) if placement is not None else []
+            conf = labelling_confidence(check, final.coverage, margin) * _rmse_term(final.rmse_px, H)
             if conf < min_confidence:
                 raise CalibrationError(
                     f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
@@ -498,15 +572,16 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
             # The line hypotheses had already failed: say why first, then what the protocol start gave.
             detail = str(gate_exc).removeprefix(f"{who}: ")
             raise CalibrationError(f"{search_error} (refining from the protocol placement instead: {detail})") from gate_exc
-        return cam, flipped, conf
+        return cam, flipped, conf, check
 
     # The gates apply to the line-pixel fit (the edge refinement must not rescue a fit they refuse:
     # a 45 %-off focal prior's wrong fit crept over the coverage gate once refined on edges) and
     # again to the edge-refined camera.
-    cam, flipped, conf = gates(final)
+    cam, flipped, conf, check = gates(final)
     if edge_refinement:
         final = _refine_on_edges(image, ev, final, K0, fine, bands((3.0,)))
-        cam, flipped, conf = gates(final)
+        cam, flipped, conf, check = gates(final)
+    keypoints = rename_for_twin(final.keypoints, court) if flipped else dict(final.keypoints)
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
     frames = tuple(float(t) for t in frames_used)
     cam = cam.with_extra(
@@ -518,7 +593,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         camera_id=camera_id, camera=cam, rmse_px=final.rmse_px, line_rmse_px=final.line_rmse_px,
         n_points=final.n_points, n_lines=final.n_lines, focal_prior_ratio=final.focal_prior_ratio, confidence=conf,
         method="court_lines", intrinsics=prior, frames_used=frames, end_for_end_flipped=flipped,
-        placement_distance_m=dist_m, keypoints=final.keypoints, runtime_s=time.perf_counter() - t0)
+        placement_distance_m=dist_m, keypoints=keypoints, runtime_s=time.perf_counter() - t0,
+        warnings=tuple(warnings), line_support={c.name: round(c.support, 3) for c in check.lines if c.visible_px > 0},
+        unexplained_frac=check.unexplained_frac)
 
 
 def _video_prior(video_path: Path, width: int, height: int, focal_length_35mm: float | str | None,

@@ -7,6 +7,7 @@ no protocol placement, and the focal length unknown unless given.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import numpy as np
 from caltennis_data.calibration.background import median_background, read_spread_frames
 from caltennis_data.calibration.pipeline import CalibrationResult, calibrate_image
 from caltennis_data.errors import CalibrationError, UsageError
-from caltennis_data.geometry.intrinsics import intrinsics_prior
+from caltennis_data.geometry.intrinsics import FULL_FRAME_DIAGONAL_MM, intrinsics_prior
 from caltennis_data.units import Pathlike
 
 __all__ = ["calibrate_view", "read_view"]
@@ -23,6 +24,17 @@ _VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v", ".avi", ".mkv", ".webm")
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 #: Largest image side accepted (pixels): a bound on what a file can make us allocate.
 MAX_SIDE_PX = 8192
+#: The 35 mm-equivalent focal lengths searched (mm): ultra-wide phone lens to a long broadcast zoom.
+F35_RANGE_MM = (12.0, 160.0)
+#: The refined focal length may end up to this factor beyond the searched range before it counts
+#: as hitting its bound (a camera at the range's end must not be refused for it).
+REFINE_SLACK = 1.25
+#: The range is searched in this many focal windows (see ``calibrate_image(focal_windows=...)``).
+N_FOCAL_WINDOWS = 5
+#: Highest camera (metres) a hypothesis may have: broadcast positions, not aerial views.
+MAX_HEIGHT_M = 40.0
+#: A given focal length further than this (relative) from the court's fit is reported as a warning.
+FOCAL_DISAGREEMENT = 0.25
 
 
 def read_view(path: Pathlike, frames: int = 9) -> tuple[np.ndarray, tuple[float, ...]]:
@@ -82,8 +94,21 @@ def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None
     if f35_mm is not None and not (5.0 <= float(f35_mm) <= 800.0):
         raise UsageError(f"camera {cid}: f35_mm must be 5..800 mm, got {f35_mm}")
     H, W = img.shape[:2]
-    prior = intrinsics_prior(W, H, f35_mm, None)
-    res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used)
-    from dataclasses import replace
-
-    return replace(res, runtime_s=time.perf_counter() - t0)
+    # The focal length is searched over the whole range whether or not one is given: a wrong
+    # prior's window must not decide the labelling. A given one that the court contradicts is a warning.
+    lo, hi = F35_RANGE_MM
+    f_mid = float(np.sqrt(lo * hi))
+    prior = intrinsics_prior(W, H, f_mid, None)
+    edges = np.geomspace(lo, hi, N_FOCAL_WINDOWS + 1) / f_mid
+    windows = tuple((float(a) * 0.95, float(b) * 1.05) for a, b in zip(edges[:-1], edges[1:]))
+    res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used, focal_bounds=(lo / f_mid / REFINE_SLACK, hi / f_mid * REFINE_SLACK),
+                          height_range_m=(0.3, MAX_HEIGHT_M), focal_windows=windows, n_distinct=6)
+    warnings = list(res.warnings)
+    f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
+    if f35_mm is not None:
+        prior = intrinsics_prior(W, H, float(f35_mm), None)
+        if abs(f35_fit / float(f35_mm) - 1) > FOCAL_DISAGREEMENT:
+            warnings.append(f"camera {cid}: the court fits a {f35_fit:.1f} mm (35 mm equivalent) focal length, not the "
+                            f"{float(f35_mm):g} mm given; check the focal length or zoom")
+    return replace(res, runtime_s=time.perf_counter() - t0, warnings=tuple(warnings), intrinsics=prior,
+                   focal_prior_ratio=res.camera.focal_px / prior.focal_px)

@@ -1,0 +1,201 @@
+"""A labelling must prove itself: what a calibrated camera predicts, checked line by line.
+
+The hypothesis score (:func:`~caltennis_data.calibration.solve.coverage`) is a sum over the whole
+court: a wrong labelling that puts most model lines on image lines (the service lines taken for
+the baselines, a kerb taken for a sideline, the net tape for the service line) can score nearly as
+well as the right one and still fit its four lines to a fraction of a pixel. What it cannot do is
+explain every line it predicts. So each refined camera is checked model line by model line:
+
+* **every long model line in view has evidence**: the share of its projected length (in the
+  image, in front of the camera, not seen through the net) within reach of line pixels. A
+  predicted line with (almost) none is a line that is not there: the labelling is refused,
+  naming the line. The reach grows with the line's projected painted width, so wide near lines
+  count as found where their pixels are;
+* the worst such share and the overall coverage make up the **evidence** part of the confidence
+  (:func:`labelling_confidence`), with the margin to the best different labelling.
+
+The spacing ratios along a sideline (baseline, service line, net, service line, baseline) are
+what the per-line check tests: a labelling with the wrong ratios puts one of those lines where
+no line is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from caltennis_data.calibration.lines import LineEvidence
+from caltennis_data.geometry.camera import Camera
+from caltennis_data.geometry.court import COURT, CourtModel
+
+__all__ = ["LineCheck", "Verification", "verify_labelling", "labelling_confidence", "MIN_LINE_SUPPORT"]
+
+#: A model line whose visible part is at least this share of the image diagonal must have evidence.
+MIN_VISIBLE_FRAC = 0.05
+#: ... on at least this share of its visible length, else the labelling is refused.
+MIN_LINE_SUPPORT = 0.2
+#: Model lines shorter than this (metres: the centre marks) are not checked one by one.
+MIN_MODEL_LENGTH_M = 1.0
+
+
+@dataclass(frozen=True)
+class LineCheck:
+    """One model line as the camera sees it.
+
+    Attributes:
+        name: The court line.
+        visible_px: Length of its projection in view (pixels; not through the net).
+        support: Share of that length within reach of line pixels, in [0, 1].
+    """
+
+    name: str
+    visible_px: float
+    support: float
+
+
+@dataclass(frozen=True)
+class Verification:
+    """The per-line check of one camera (see the module docstring).
+
+    Attributes:
+        lines: Every model line checked.
+        missing: The long visible lines with (almost) no evidence.
+        unexplained: Ends (pixels) of the long detected image lines that lie inside the projected
+            court but along no model line and not on the net.
+        unexplained_frac: Their total length over the total length of the long detected lines
+            inside the court.
+        worst_support: The smallest support over the long visible lines (1 if there are none).
+        n_checked: How many long lines are in view.
+    """
+
+    lines: tuple[LineCheck, ...]
+    missing: tuple[str, ...]
+    worst_support: float
+    n_checked: int
+    unexplained: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()
+    unexplained_frac: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return not self.missing
+
+
+def _reach_px(camera: Camera, pts: np.ndarray, width_m: float, base_px: float) -> np.ndarray:
+    """(N,) how far from a projected sample line pixels count: the base band plus half the painted width there."""
+    pc = pts @ camera.R_w2c.T + camera.t_w2c
+    z = np.maximum(pc[:, 2], 1e-6)
+    return base_px + 0.5 * width_m * camera.focal_px / z
+
+
+def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT,
+                     spacing_m: float = 0.05, radius_px: float | None = None) -> Verification:
+    """Check that every long model line the camera puts in view has line pixels along it."""
+    from caltennis_data.calibration.solve import behind_net
+
+    W, H = evidence.width, evidence.height
+    base = radius_px if radius_px is not None else max(2.0, W / 480)
+    dist = evidence.distance_map()
+    diag = float(np.hypot(W, H))
+    checks, missing = [], []
+    worst, n = 1.0, 0
+    for ln in court.lines:
+        if ln.length < MIN_MODEL_LENGTH_M:
+            continue
+        pts = ln.sample(spacing_m)
+        uv = camera.project(pts)
+        ok = camera.sees(pts) & ~behind_net(camera.centre, pts, court) & np.all(np.isfinite(uv), axis=1)
+        ok &= (uv[:, 0] >= 1) & (uv[:, 0] < W - 1) & (uv[:, 1] >= 1) & (uv[:, 1] < H - 1)
+        if ok.sum() < 2:
+            checks.append(LineCheck(ln.name, 0.0, 0.0))
+            continue
+        # Pixel length carried by each visible sample (half its distance to each neighbour).
+        step = np.zeros(len(pts))
+        seg = np.linalg.norm(np.diff(uv, axis=0), axis=1)
+        both = ok[:-1] & ok[1:]
+        seg = np.where(both & np.isfinite(seg), seg, 0.0)
+        step[:-1] += seg / 2
+        step[1:] += seg / 2
+        visible = float(step.sum())
+        ui = np.clip(np.round(uv[ok, 0]).astype(int), 0, W - 1)
+        vi = np.clip(np.round(uv[ok, 1]).astype(int), 0, H - 1)
+        hit = dist[vi, ui] <= _reach_px(camera, pts[ok], ln.width, base)
+        support = float((step[ok] * hit).sum() / visible) if visible > 0 else 0.0
+        checks.append(LineCheck(ln.name, visible, support))
+        if visible >= MIN_VISIBLE_FRAC * diag:
+            n += 1
+            worst = min(worst, support)
+            if support < MIN_LINE_SUPPORT:
+                missing.append(ln.name)
+    unexplained, frac = _unexplained_lines(camera, evidence, court, base)
+    return Verification(tuple(checks), tuple(missing), worst, n, unexplained, frac)
+
+
+#: A detected line at least this share of the image diagonal long, lying inside the projected
+#: court (the doubles area and a margin of UNEXPLAINED_MARGIN_M), must lie along a model line or on the net.
+UNEXPLAINED_MIN_FRAC = 0.05
+UNEXPLAINED_MARGIN_M = 0.5
+
+
+def _unexplained_lines(camera: Camera, evidence: LineEvidence, court: CourtModel, base_px: float):
+    """Long detected lines inside the projected court that no model line (or the net) explains."""
+    import cv2
+
+    W, H = evidence.width, evidence.height
+    diag = float(np.hypot(W, H))
+    explained = np.zeros((H, W), np.uint8)
+    for ln in court.lines:
+        pts = ln.sample(0.1)
+        ok = camera.sees(pts)
+        if ok.sum() < 2:
+            continue
+        uv = camera.project(pts[ok])
+        good = np.all(np.isfinite(uv), axis=1) & (np.abs(uv) < 4 * diag).all(axis=1)
+        reach = _reach_px(camera, pts[ok][good], ln.width, base_px)
+        th = int(np.clip(2 * np.median(reach) + 2 * base_px, 3, 0.05 * diag)) if good.any() else 3
+        cv2.polylines(explained, [np.round(uv[good]).astype(np.int32)], False, 1, th)
+    # The net (posts, band, tape, mesh): everything between the ground under it and its top.
+    top = court.net_polyline()
+    foot = top * np.array([1.0, 1.0, 0.0])
+    quad = np.concatenate([top, foot[::-1]])
+    if camera.sees(quad).all():
+        cv2.fillPoly(explained, [np.round(camera.project(quad)).astype(np.int32)], 1)
+    m = UNEXPLAINED_MARGIN_M
+    xd, yb = court.x_doubles + m, court.y_baseline + m
+    corners = np.array([[-xd, -yb, 0], [xd, -yb, 0], [xd, yb, 0], [-xd, yb, 0]], float)
+    edge = np.concatenate([a + (b - a) * np.linspace(0, 1, 60)[:, None]
+                           for a, b in zip(corners, np.roll(corners, -1, axis=0))])
+    inside = np.zeros((H, W), np.uint8)
+    ok = camera.sees(edge)
+    if ok.sum() >= 3:
+        uv = camera.project(edge[ok])
+        good = np.all(np.isfinite(uv), axis=1) & (np.abs(uv) < 4 * diag).all(axis=1)
+        if good.sum() >= 3:
+            cv2.fillPoly(inside, [np.round(uv[good]).astype(np.int32)], 1)
+    out, total, bad = [], 0.0, 0.0
+    for il in evidence.lines:
+        if il.length < UNEXPLAINED_MIN_FRAC * diag:
+            continue
+        s = np.linspace(0, 1, 24)[:, None]
+        q = il.p0[None] + (il.p1 - il.p0)[None] * s
+        ui = np.clip(np.round(q[:, 0]).astype(int), 0, W - 1)
+        vi = np.clip(np.round(q[:, 1]).astype(int), 0, H - 1)
+        if inside[vi, ui].mean() < 0.5:
+            continue
+        total += il.length
+        if explained[vi, ui].mean() < 0.3:
+            bad += il.length
+            out.append((tuple(map(float, il.p0)), tuple(map(float, il.p1))))
+    return tuple(out), (bad / total if total > 0 else 0.0)
+
+
+def labelling_confidence(verification: Verification, coverage: float, margin: float) -> float:
+    """Confidence in [0, 1]: evidence of the worst visible line and overall, times the margin term.
+
+    ``min(1, worst / 0.6) * min(1, coverage / 0.7) * (1 - exp(-margin / 0.05)) * min(1, n_checked / 4)``.
+    """
+    w = min(1.0, verification.worst_support / 0.6)
+    c = min(1.0, max(coverage, 0.0) / 0.7)
+    m = 1 - np.exp(-max(margin, 0.0) / 0.05)
+    k = min(1.0, verification.n_checked / 4)
+    return float(np.clip(w * c * m * k, 0.0, 1.0))
