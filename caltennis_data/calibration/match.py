@@ -36,7 +36,8 @@ from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
 __all__ = ["Hypothesis", "line_families", "search_hypotheses", "model_line_samples", "score_cameras",
-           "resolve_end_for_end", "ROT_Z_180", "twin_keypoint_names", "rename_for_twin"]
+           "resolve_end_for_end", "ROT_Z_180", "twin_keypoint_names", "rename_for_twin",
+           "twin_line_name"]
 
 #: The court's symmetry: a half turn about the Z axis.
 ROT_Z_180 = np.diag([-1.0, -1.0, 1.0])
@@ -463,7 +464,7 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
-            f"focal-length bounds {focal_bounds} of the prior"
+            f"focal-length bounds ({focal_bounds[0]:.2f}, {focal_bounds[1]:.2f}) x the prior"
             + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
             + (f" at a height of {height_range[0]:g}-{height_range[1]:g} m" if height_range is not None else "")
             + "; the lines found may not be court lines, or the camera id is wrong")
@@ -603,3 +604,12 @@ def rename_for_twin(keypoints, court: CourtModel = COURT) -> dict:
     """``keypoints`` (name -> value) renamed for the 180-degree twin camera (see :func:`twin_keypoint_names`)."""
     table = twin_keypoint_names(court)
     return {table.get(k, k): v for k, v in keypoints.items()}
+
+
+_TWIN_WORDS = {"far": "near", "near": "far", "left": "right", "right": "left"}
+
+
+def twin_line_name(name: str) -> str:
+    """A court line's name after the 180-degree turn (``far_baseline`` -> ``near_baseline``,
+    ``left_doubles_sideline`` -> ``right_doubles_sideline``; the centre service line stays)."""
+    return "_".join(_TWIN_WORDS.get(w, w) for w in name.split("_"))

@@ -18,7 +18,8 @@ import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
 from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
-from caltennis_data.calibration.match import ROT_Z_180, rename_for_twin, resolve_end_for_end, search_hypotheses
+from caltennis_data.calibration.match import (ROT_Z_180, rename_for_twin, resolve_end_for_end, search_hypotheses,
+                                              twin_line_name)
 from caltennis_data.calibration.solve import SolveResult, refine_camera
 from caltennis_data.calibration.verify import labelling_confidence, verify_labelling
 from caltennis_data.errors import CalibrationError, UsageError
@@ -594,7 +595,9 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         n_points=final.n_points, n_lines=final.n_lines, focal_prior_ratio=final.focal_prior_ratio, confidence=conf,
         method="court_lines", intrinsics=prior, frames_used=frames, end_for_end_flipped=flipped,
         placement_distance_m=dist_m, keypoints=keypoints, runtime_s=time.perf_counter() - t0,
-        warnings=tuple(warnings), line_support={c.name: round(c.support, 3) for c in check.lines if c.visible_px > 0},
+        warnings=tuple(warnings),
+        line_support={(twin_line_name(c.name) if flipped else c.name): round(c.support, 3)
+                      for c in check.lines if c.visible_px > 0},
         unexplained_frac=check.unexplained_frac)
 
 

@@ -88,15 +88,42 @@ def _reach_px(camera: Camera, pts: np.ndarray, width_m: float, base_px: float) -
     return base_px + 0.5 * width_m * camera.focal_px / z
 
 
+def _line_masks(camera: Camera, court: CourtModel, W: int, H: int, base_px: float) -> dict[str, np.ndarray]:
+    """Model line name -> (H, W) uint8 mask of its projection, as thick as its reach (see :func:`_reach_px`)."""
+    import cv2
+
+    diag = float(np.hypot(W, H))
+    out = {}
+    for ln in court.lines:
+        m = np.zeros((H, W), np.uint8)
+        pts = ln.sample(0.1)
+        ok = camera.sees(pts)
+        if ok.sum() >= 2:
+            uv = camera.project(pts[ok])
+            good = np.all(np.isfinite(uv), axis=1) & (np.abs(uv) < 4 * diag).all(axis=1)
+            if good.sum() >= 2:
+                reach = _reach_px(camera, pts[ok][good], ln.width, base_px)
+                th = int(np.clip(2 * np.median(reach), 3, 0.05 * diag))
+                cv2.polylines(m, [np.round(uv[good]).astype(np.int32)], False, 1, th)
+        out[ln.name] = m
+    return out
+
+
 def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT,
                      spacing_m: float = 0.05, radius_px: float | None = None) -> Verification:
-    """Check that every long model line the camera puts in view has line pixels along it."""
+    """Check that every long model line the camera puts in view has line pixels along it.
+
+    Where another model line crosses it (within that line's reach), a sample proves nothing (the
+    crossing line's pixels are there either way): such samples are left out of the line's support.
+    """
     from caltennis_data.calibration.solve import behind_net
 
     W, H = evidence.width, evidence.height
     base = radius_px if radius_px is not None else max(2.0, W / 480)
     dist = evidence.distance_map()
     diag = float(np.hypot(W, H))
+    masks = _line_masks(camera, court, W, H, base)
+    count = sum(m.astype(np.int16) for m in masks.values())
     checks, missing = [], []
     worst, n = 1.0, 0
     for ln in court.lines:
@@ -106,6 +133,9 @@ def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel =
         uv = camera.project(pts)
         ok = camera.sees(pts) & ~behind_net(camera.centre, pts, court) & np.all(np.isfinite(uv), axis=1)
         ok &= (uv[:, 0] >= 1) & (uv[:, 0] < W - 1) & (uv[:, 1] >= 1) & (uv[:, 1] < H - 1)
+        ui = np.clip(np.round(np.nan_to_num(uv[:, 0])).astype(int), 0, W - 1)
+        vi = np.clip(np.round(np.nan_to_num(uv[:, 1])).astype(int), 0, H - 1)
+        crossed = (count[vi, ui] - masks[ln.name][vi, ui]) > 0
         if ok.sum() < 2:
             checks.append(LineCheck(ln.name, 0.0, 0.0))
             continue
@@ -116,18 +146,17 @@ def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel =
         seg = np.where(both & np.isfinite(seg), seg, 0.0)
         step[:-1] += seg / 2
         step[1:] += seg / 2
-        visible = float(step.sum())
-        ui = np.clip(np.round(uv[ok, 0]).astype(int), 0, W - 1)
-        vi = np.clip(np.round(uv[ok, 1]).astype(int), 0, H - 1)
-        hit = dist[vi, ui] <= _reach_px(camera, pts[ok], ln.width, base)
-        support = float((step[ok] * hit).sum() / visible) if visible > 0 else 0.0
+        own = ok & ~crossed
+        visible = float(step[own].sum())
+        hit = dist[vi, ui] <= _reach_px(camera, pts, ln.width, base)
+        support = float((step[own] * hit[own]).sum() / visible) if visible > 0 else 0.0
         checks.append(LineCheck(ln.name, visible, support))
         if visible >= MIN_VISIBLE_FRAC * diag:
             n += 1
             worst = min(worst, support)
             if support < MIN_LINE_SUPPORT:
                 missing.append(ln.name)
-    unexplained, frac = _unexplained_lines(camera, evidence, court, base)
+    unexplained, frac = _unexplained_lines(camera, evidence, court, masks)
     return Verification(tuple(checks), tuple(missing), worst, n, unexplained, frac)
 
 
@@ -137,23 +166,13 @@ UNEXPLAINED_MIN_FRAC = 0.05
 UNEXPLAINED_MARGIN_M = 0.5
 
 
-def _unexplained_lines(camera: Camera, evidence: LineEvidence, court: CourtModel, base_px: float):
+def _unexplained_lines(camera: Camera, evidence: LineEvidence, court: CourtModel, masks: dict):
     """Long detected lines inside the projected court that no model line (or the net) explains."""
     import cv2
 
     W, H = evidence.width, evidence.height
     diag = float(np.hypot(W, H))
-    explained = np.zeros((H, W), np.uint8)
-    for ln in court.lines:
-        pts = ln.sample(0.1)
-        ok = camera.sees(pts)
-        if ok.sum() < 2:
-            continue
-        uv = camera.project(pts[ok])
-        good = np.all(np.isfinite(uv), axis=1) & (np.abs(uv) < 4 * diag).all(axis=1)
-        reach = _reach_px(camera, pts[ok][good], ln.width, base_px)
-        th = int(np.clip(2 * np.median(reach) + 2 * base_px, 3, 0.05 * diag)) if good.any() else 3
-        cv2.polylines(explained, [np.round(uv[good]).astype(np.int32)], False, 1, th)
+    explained = (sum(m.astype(np.int16) for m in masks.values()) > 0).astype(np.uint8)
     # The net (posts, band, tape, mesh): everything between the ground under it and its top.
     top = court.net_polyline()
     foot = top * np.array([1.0, 1.0, 0.0])

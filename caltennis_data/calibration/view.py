@@ -105,10 +105,14 @@ def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None
                           height_range_m=(0.3, MAX_HEIGHT_M), focal_windows=windows, n_distinct=6)
     warnings = list(res.warnings)
     f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
-    if f35_mm is not None:
-        prior = intrinsics_prior(W, H, float(f35_mm), None)
+    if f35_mm is None:
+        prior = replace(prior, source="court", detail=f"estimated from the court over {lo:g}-{hi:g} mm")
+    else:
+        prior = replace(intrinsics_prior(W, H, float(f35_mm), None), source="given")
         if abs(f35_fit / float(f35_mm) - 1) > FOCAL_DISAGREEMENT:
             warnings.append(f"camera {cid}: the court fits a {f35_fit:.1f} mm (35 mm equivalent) focal length, not the "
                             f"{float(f35_mm):g} mm given; check the focal length or zoom")
-    return replace(res, runtime_s=time.perf_counter() - t0, warnings=tuple(warnings), intrinsics=prior,
-                   focal_prior_ratio=res.camera.focal_px / prior.focal_px)
+    ratio = res.camera.focal_px / prior.focal_px
+    cam = res.camera.with_extra(intrinsics_source=prior.source, focal_prior_ratio=round(ratio, 5))
+    return replace(res, camera=cam, runtime_s=time.perf_counter() - t0, warnings=tuple(warnings), intrinsics=prior,
+                   focal_prior_ratio=ratio)

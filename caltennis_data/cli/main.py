@@ -41,6 +41,7 @@ COMMANDS: dict[str, str] = {
     "check": "caltennis_data.cli.check",
     "intrinsics": "caltennis_data.cli.intrinsics",
     "calibrate": "caltennis_data.cli.calibrate",
+    "calibrate-view": "caltennis_data.cli.calibrate_view",
     "sync": "caltennis_data.cli.sync",
     "deface": "caltennis_data.cli.deface",
     "pack": "caltennis_data.cli.dataset",

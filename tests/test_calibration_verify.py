@@ -1,0 +1,146 @@
+"""The labelling must prove itself (calibration.verify) and calibrate_view's unknown focal length,
+on synthetic pictures with a known camera: decoys beside the court, the net tape, wide near
+lines, and the names of the keypoints when the 180-degree twin is chosen."""
+
+import numpy as np
+import pytest
+
+from caltennis_data.calibration import calibrate_image, calibrate_view
+from caltennis_data.calibration.lines import detect_lines
+from caltennis_data.calibration.match import ROT_Z_180, rename_for_twin, twin_keypoint_names, twin_line_name
+from caltennis_data.calibration.verify import MIN_LINE_SUPPORT, verify_labelling
+from caltennis_data.errors import CalibrationError
+from caltennis_data.geometry.camera import Camera
+from caltennis_data.geometry.court import COURT
+from caltennis_data.geometry.intrinsics import focal_px_from_35mm, intrinsics_prior
+from caltennis_data.testing.calibration import camera_for, render_court
+from caltennis_data.testing.court_decoys import broadcast_camera, draw_ground_strip
+
+W, H = 960, 540
+
+
+def _shifted(cam: Camera, dx: float, dy: float) -> Camera:
+    """The same camera moved by (dx, dy) metres: its court lands a line spacing away from the real one."""
+    c = cam.centre + np.array([dx, dy, 0.0])
+    return cam.with_pose(cam.R_w2c, -cam.R_w2c @ c)
+
+
+def _f35(cam: Camera) -> float:
+    return cam.focal_px / focal_px_from_35mm(1.0, cam.width, cam.height)
+
+
+@pytest.fixture(scope="module")
+def broadcast_view():
+    cam = broadcast_camera(40.0, W, H)
+    return cam, render_court(cam, surface="hard", seed=3)
+
+
+def test_twin_keypoint_names_follow_the_half_turn():
+    table = twin_keypoint_names()
+    assert table["far_baseline_x_left_doubles"] == "near_baseline_x_right_doubles"
+    assert table["far_t"] == "near_t" and table["net_post_left_top"] == "net_post_right_top"
+    for a, b in table.items():  # an involution that maps each point onto its turned position
+        assert table[b] == a
+        np.testing.assert_allclose(ROT_Z_180 @ COURT.keypoint(a), COURT.keypoint(b), atol=1e-9)
+    assert rename_for_twin({"far_t": (1.0, 2.0)}) == {"near_t": (1.0, 2.0)}
+
+
+def test_keypoints_are_named_in_the_returned_cameras_frame_when_the_twin_is_chosen():
+    # W_01 and E_04 stand at each other's 180-degree turn: the same picture calibrated under the
+    # two ids gives the camera and its twin, so one of the two runs flips the solver's camera.
+    # Each returned keypoint name must be the model point that the returned camera projects onto
+    # that pixel (before the fix the flipped run kept the pre-flip names).
+    cam = camera_for("W_01", W, H, seed=1)
+    img = render_court(cam, seed=5)
+    ev = detect_lines(img)
+    prior = intrinsics_prior(W, H, 24.0)
+    runs = [calibrate_image(img, camera_id=cid, prior=prior, evidence=ev) for cid in ("W_01", "E_04")]
+    assert [r.end_for_end_flipped for r in runs].count(True) == 1
+    for res in runs:
+        assert len(res.keypoints) >= 4
+        for name, uv in res.keypoints.items():
+            proj = res.camera.project(COURT.keypoint(name)[None])[0]
+            assert np.linalg.norm(proj - np.asarray(uv)) < 2.0, (res.camera_id, name, proj, uv)
+        for line in res.line_support:  # the line names are in the returned camera's frame too
+            assert res.camera.sees(COURT.line(line).sample(0.5)).any(), (res.camera_id, line)
+    assert np.linalg.norm(runs[1].camera.centre - ROT_Z_180 @ runs[0].camera.centre) < 0.05
+    assert runs[1].line_support == {twin_line_name(k): v for k, v in runs[0].line_support.items()}
+
+
+def test_verification_accepts_the_true_camera_and_refuses_a_court_one_line_spacing_off(broadcast_view):
+    cam, img = broadcast_view
+    ev = detect_lines(img)
+    good = verify_labelling(cam, ev)
+    assert good.ok and good.n_checked >= 6 and good.worst_support > 0.6, good
+    assert good.unexplained_frac < 0.05
+    # Moved by the service-line-to-baseline spacing along Y: the baselines land on the service
+    # lines (evidence), but the service lines and the net land where nothing is painted.
+    off = verify_labelling(_shifted(cam, 0.0, COURT.y_baseline - COURT.y_service), ev)
+    assert not off.ok and "far_service_line" in off.missing or "near_service_line" in off.missing, off
+    # Moved by the doubles alley: the doubles sidelines land on the singles sidelines, the singles
+    # sidelines on nothing.
+    alley = verify_labelling(_shifted(cam, COURT.x_doubles - COURT.x_singles, 0.0), ev)
+    assert not alley.ok, alley
+    assert {"left_singles_sideline", "right_singles_sideline"} & set(alley.missing)
+    assert all(c.support < MIN_LINE_SUPPORT for c in alley.lines if c.name in alley.missing)
+
+
+def test_a_kerb_beside_the_court_is_not_taken_for_a_sideline(broadcast_view):
+    cam, img = broadcast_view
+    # A wide white kerb 1.4 m outside the right doubles sideline, along the whole court.
+    x = COURT.x_doubles + 1.4
+    decoy = draw_ground_strip(img, cam, (x, -14.0), (x, 14.0), 0.15)
+    res = calibrate_view(decoy, camera_id="kerb")
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.3, res.camera.centre - cam.centre
+    assert abs(_f35(res.camera) / 40.0 - 1) < 0.02
+    # The camera that takes the kerb for the doubles sideline is refused by the verification.
+    wrong = verify_labelling(_shifted(cam, -1.4, 0.0), detect_lines(decoy))
+    assert not wrong.ok
+
+
+def test_the_net_tape_is_not_taken_for_a_service_line():
+    # A long-lens broadcast view (the real-court case it was seen on): the tape runs just below the
+    # far service line. The camera that puts the far service line on the tape is refused.
+    cam = broadcast_camera(95.0, W, H)
+    img = render_court(cam, surface="hard", seed=8)
+    ev = detect_lines(img)
+    true_tape_v = cam.project(np.array([[0.0, 0.0, 0.914]]))[0, 1]
+    true_service_v = cam.project(np.array([[0.0, COURT.y_service, 0.0]]))[0, 1]
+    assert 0 < true_service_v < true_tape_v  # the service line above the tape in the image
+    res = calibrate_view(img, camera_id="tape")
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.5, res.camera.centre - cam.centre
+    assert abs(_f35(res.camera) / 95.0 - 1) < 0.02
+
+
+@pytest.mark.parametrize("f35, distance_m", [(13.0, 16.0), (28.0, None), (100.0, None)])
+def test_unknown_focal_length_is_found_from_the_court(f35, distance_m):
+    # 13 mm: an ultra-wide phone lens 4 m behind the baseline at 4.5 m; 100 mm: a broadcast zoom 57 m away.
+    cam = broadcast_camera(f35, W, H, distance_m=distance_m, height_m=None if distance_m is None else 4.5)
+    res = calibrate_view(render_court(cam, surface="clay", seed=int(f35)), camera_id=f"f{f35:g}")
+    assert abs(_f35(res.camera) / f35 - 1) < 0.02, _f35(res.camera)
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.02 * np.linalg.norm(cam.centre)
+    assert res.intrinsics.source == "court"
+
+
+def test_a_wrong_focal_prior_does_not_decide_the_camera():
+    cam = broadcast_camera(40.0, W, H)
+    img = render_court(cam, surface="grass", seed=2)
+    res = calibrate_view(img, f35_mm=40.0 * 1.35, camera_id="wrongf")
+    assert abs(_f35(res.camera) / 40.0 - 1) < 0.02
+    assert any("not the 54 mm given" in w for w in res.warnings), res.warnings
+
+
+def test_wide_near_lines_of_a_phone_close_to_the_baseline():
+    # A phone 1.5 m behind the near baseline at 1.2 m: the near lines are ~20 px wide at 960 px.
+    cam = Camera.from_look_at((1.0, -COURT.y_baseline - 1.5, 1.2), (0.0, 0.0, 0.0), focal_px_from_35mm(24.0, W, H),
+                              W, H, camera_id="near")
+    z = (COURT.line("near_baseline").start @ cam.R_w2c.T + cam.t_w2c)[2]
+    assert 0.05 * cam.focal_px / (cam.centre[2] ** 2 + 1.5 ** 2) ** 0.5 > 10  # wide in the image indeed
+    img = render_court(cam, surface="hard", seed=4)
+    check = verify_labelling(cam, detect_lines(img))
+    assert "near_baseline" not in check.missing and check.ok, check
+    try:
+        res = calibrate_view(img, f35_mm=24.0, camera_id="near")
+    except CalibrationError:
+        return  # loud: acceptable
+    assert np.linalg.norm(res.camera.centre - cam.centre) < 0.15, (res.camera.centre, cam.centre, z)
