@@ -9,7 +9,10 @@ Every item is calibrated twice:
 
 * **no prior**: the focal length unknown (``calibrate_view`` without ``f35_mm``);
 * **wrong prior**: a focal prior 35 % off the hand fit's (x 1.35 on even items, x 0.65 on odd
-  ones, so both directions are covered).
+  ones, so both directions are covered);
+* optionally (``--conditions``) **wrong prior, window**: the same prior through the recording
+  path, ``calibrate_image`` with its +-20 % focal window (``caltennis calibrate`` with a wrong
+  focal-length tag).
 
 Verdict (the set's README): project the hand keypoints that lie inside the image with the returned
 camera, under the identity and under the court's 180-degree turn (the hand marks do not settle
@@ -75,20 +78,32 @@ def verdict(rms: float, diag: float) -> str:
     return "wrong" if rms > WRONG_FRAC * diag else "imprecise"
 
 
-def calibrate_item(image: np.ndarray, f35: float | None, item_id: str):
-    """(result or None, error message or None, seconds)."""
-    from caltennis_data.calibration import calibrate_view
+def calibrate_item(image: np.ndarray, f35: float | None, item_id: str, window: bool = False):
+    """(result or None, error message or None, wall seconds, CPU seconds of this process).
+
+    ``window``: the recording path instead (``calibrate_image`` with the prior's +-20 % focal
+    window, what ``caltennis calibrate`` does with a video's focal-length tag).
+    """
+    from caltennis_data.calibration import calibrate_image, calibrate_view
     from caltennis_data.errors import CalibrationError
+    from caltennis_data.geometry.intrinsics import intrinsics_prior
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
-        res = calibrate_view(image, f35_mm=f35, camera_id=item_id)
-        return res, None, time.perf_counter() - t0
+        if window:
+            H, W = image.shape[:2]
+            res = calibrate_image(image, camera_id=item_id, prior=intrinsics_prior(W, H, f35))
+        else:
+            res = calibrate_view(image, f35_mm=f35, camera_id=item_id)
+        return res, None, time.perf_counter() - t0, time.process_time() - c0
     except CalibrationError as exc:
-        return None, str(exc), time.perf_counter() - t0
+        return None, str(exc), time.perf_counter() - t0, time.process_time() - c0
 
 
-def run(set_dir: Path, overlays: Path | None, only: set[str] | None) -> list[dict]:
+CONDITIONS = ("no_prior", "wrong_prior", "wrong_prior_window")
+
+
+def run(set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=CONDITIONS[:2]) -> list[dict]:
     from caltennis_data.calibration.report import overlay_image
     from caltennis_data.calibration.report import _write_png  # noqa: PLC2701 - the same PNG writer
 
@@ -101,10 +116,13 @@ def run(set_dir: Path, overlays: Path | None, only: set[str] | None) -> list[dic
         H, W = img.shape[:2]
         diag = float(np.hypot(W, H))
         f_ref = float(item["reference_camera"]["f35_mm"])
-        for cond, f35 in (("no_prior", None), ("wrong_prior", f_ref * WRONG_PRIOR_FACTORS[i % 2])):
-            res, err, secs = calibrate_item(img, f35, item["id"])
+        wrong = f_ref * WRONG_PRIOR_FACTORS[i % 2]
+        for cond, f35 in (("no_prior", None), ("wrong_prior", wrong), ("wrong_prior_window", wrong)):
+            if cond not in conditions:
+                continue
+            res, err, secs, cpu = calibrate_item(img, f35, item["id"], window=cond == "wrong_prior_window")
             row = {"id": item["id"], "view_type": item["view_type"], "condition": cond, "f35_given": f35,
-                   "f35_ref": f_ref, "size": f"{W}x{H}", "seconds": secs, "error": err}
+                   "f35_ref": f_ref, "size": f"{W}x{H}", "seconds": secs, "cpu_s": cpu, "error": err}
             if res is not None:
                 rms, n = keypoint_rms(res.camera, item["keypoints_px"], W, H)
                 f35_est = res.camera.focal_px * 43.2666 / diag
@@ -127,8 +145,10 @@ def run(set_dir: Path, overlays: Path | None, only: set[str] | None) -> list[dic
 
 def summarise(rows: list[dict]) -> str:
     out = []
-    for cond in ("no_prior", "wrong_prior"):
+    for cond in CONDITIONS:
         sel = [r for r in rows if r["condition"] == cond]
+        if not sel:
+            continue
         counts = {v: sum(r["verdict"] == v for r in sel) for v in ("correct", "imprecise", "wrong", "failed")}
         out.append(f"\n### {cond.replace('_', ' ')}\n")
         out.append(f"{counts['correct']} correct, {counts['imprecise']} imprecise, **{counts['wrong']} wrong**, "
@@ -151,7 +171,11 @@ def summarise(rows: list[dict]) -> str:
             f"{r['id']} (RMS {100 * r['rms_frac']:.1f} % of the diagonal, confidence {r['confidence']:.2f}, "
             f"f35 {r['f35_est']:.0f} mm vs {r['f35_ref']:.0f})" for r in wrong) + "."))
         secs = [r["seconds"] for r in sel]
-        out.append(f"\nWall time per item: median {np.median(secs):.1f} s, max {max(secs):.1f} s.")
+        cpu = [r["cpu_s"] for r in sel]
+        big = [r["cpu_s"] for r in sel if r["size"] == "1920x1080"]
+        out.append(f"\nWall time per item: median {np.median(secs):.1f} s, max {max(secs):.1f} s; CPU time of this "
+                   f"process median {np.median(cpu):.1f} s, max {max(cpu):.1f} s"
+                   + (f"; at 1920x1080 median {np.median(big):.1f} s, max {max(big):.1f} s" if big else "") + ".")
     out.append("\n### Per item\n")
     out.append("| item | size | view type | condition | f35 given / ref | verdict | RMS % diag | f35 est | confidence "
                "| s | reason (failures) |\n|---|---|---|---|---|---|---|---|---|---|---|")
@@ -175,9 +199,14 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="comma-separated item ids")
     ap.add_argument("--out", type=Path, help="markdown file for the results")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    ap.add_argument("--conditions", default=",".join(CONDITIONS[:2]),
+                    help=f"comma-separated, of {', '.join(CONDITIONS)} (default: the first two)")
     args = ap.parse_args(argv)
     t0 = time.time()
-    rows = run(args.set, args.overlays, set(args.only.split(",")) if args.only else None)
+    conds = tuple(c for c in args.conditions.split(",") if c)
+    if not set(conds) <= set(CONDITIONS):
+        ap.error(f"--conditions: unknown {sorted(set(conds) - set(CONDITIONS))}")
+    rows = run(args.set, args.overlays, set(args.only.split(",")) if args.only else None, conds)
     text = (f"## Real-court calibration benchmark\n\nMachine: {platform.machine()} {platform.processor() or ''}, "
             f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, python {sys.version.split()[0]}; "
             f"{len(rows)} runs in {time.time() - t0:.0f} s. Verdict: RMS of the hand keypoints inside the image "

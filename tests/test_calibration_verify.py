@@ -144,3 +144,38 @@ def test_wide_near_lines_of_a_phone_close_to_the_baseline():
     except CalibrationError:
         return  # loud: acceptable
     assert np.linalg.norm(res.camera.centre - cam.centre) < 0.15, (res.camera.centre, cam.centre, z)
+
+
+def _png(path, rgb):
+    import cv2
+
+    assert cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1]))
+    return path
+
+
+def test_calibrate_view_cli_prints_the_calibration_json_and_writes_the_overlay(tmp_path, capsys, broadcast_view):
+    import json
+
+    from caltennis_data.cli.main import main
+    from caltennis_data.geometry.camera import Camera as Cam
+
+    cam, img = broadcast_view
+    src = _png(tmp_path / "court.png", img)
+    out = tmp_path / "overlay.png"
+    assert main(["calibrate-view", str(src), "--json", "--overlay", str(out), "--id", "B1"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    got = Cam.from_dict(data)
+    assert {"K", "R_w2c", "t_w2c", "width", "height", "rmse_px", "confidence"} <= set(data)
+    assert np.linalg.norm(got.centre - cam.centre) < 0.3 and data["intrinsics_source"] == "court"
+    assert out.is_file() and out.stat().st_size > 1000
+
+
+def test_calibrate_view_cli_exit_codes(tmp_path, capsys):
+    from caltennis_data.cli.main import main
+
+    assert main(["calibrate-view", str(tmp_path / "missing.png")]) == 2
+    blank = _png(tmp_path / "blank.png", np.full((300, 500, 3), 90, np.uint8))
+    assert main(["calibrate-view", str(blank)]) == 1  # no court: a loud failure with the reason
+    assert "blank" in capsys.readouterr().err
+    assert main(["calibrate-view", str(blank), "--f35", "2"]) == 2
+    assert main(["calibrate-view", str(blank), "--overlay", str(blank)]) == 2  # the overlay would land on the input

@@ -43,6 +43,8 @@ __all__ = ["Hypothesis", "line_families", "search_hypotheses", "model_line_sampl
 ROT_Z_180 = np.diag([-1.0, -1.0, 1.0])
 
 _SCALE = 10.0  # metres per unit in the DLT (conditioning)
+#: Above this many hypotheses, they are ranked on a coarse score first (see search_hypotheses).
+PREFILTER_ABOVE = 1200
 
 
 @dataclass(frozen=True)
@@ -475,7 +477,14 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     Hs = Kf @ np.concatenate([R[sel][:, :, :2], t[sel][:, :, None]], axis=2)
     radius = support_radius_px if support_radius_px is not None else max(2.0, W / 480)
     support = evidence.support_map(radius)
-    scores = score_cameras(Hs, support, model_line_samples(court))
+    samples = model_line_samples(court)
+    if len(sel) > PREFILTER_ABOVE:
+        # Many hypotheses (a wide focal window): a coarse score on every fourth sample first, the
+        # full score only for the best PREFILTER_ABOVE of them (the winner ranks far above that on both).
+        coarse = score_cameras(Hs, support, samples[::4])
+        keep = np.sort(np.argpartition(-coarse, PREFILTER_ABOVE)[:PREFILTER_ABOVE])
+        sel, Kf, Hs = sel[keep], Kf[keep], Hs[keep]
+    scores = score_cameras(Hs, support, samples)
     order = np.argsort(-scores)
     out: list[Hypothesis] = []
     seen: list[np.ndarray] = []

@@ -29,7 +29,7 @@ from caltennis_data.geometry.intrinsics import IntrinsicsPrior, intrinsics_prior
 from caltennis_data.protocol import load_protocol
 from caltennis_data.units import Pathlike
 
-__all__ = ["CalibrationResult", "calibrate_image", "calibrate_camera", "calibrate_recording", "confidence_score",
+__all__ = ["CalibrationResult", "calibrate_image", "calibrate_camera", "calibrate_recording", "placement_findings",
            "CALIBRATION_RESULT_TYPE"]
 
 log = logging.getLogger(__name__)
@@ -50,7 +50,7 @@ class CalibrationResult:
         n_points: Keypoints used.
         n_lines: Court lines with evidence.
         focal_prior_ratio: Refined focal length / prior.
-        confidence: In [0, 1] (see :func:`confidence_score`).
+        confidence: In [0, 1] (see :func:`~caltennis_data.calibration.verify.labelling_confidence`).
         method: ``"court_lines"`` or ``"manual"``.
         intrinsics: The intrinsics prior used (and its source).
         frames_used: PTS (seconds) of the frames the background was made from.
@@ -115,19 +115,6 @@ class CalibrationResult:
     def save(self, path: Pathlike) -> Path:
         """Write the calibration JSON (``caltennis_data.geometry.camera`` schema) atomically."""
         return save_camera(self.camera, path)
-
-
-def confidence_score(coverage: float, rmse_px: float, height: int, margin: float, n_points: int,
-                     min_points: int = 6) -> float:
-    """Confidence in [0, 1] of an automatic calibration.
-
-    ``coverage * exp(-0.5 (rmse_1080 / 1.5)^2) * (1 - exp(-margin / 0.05)) * min(1, n_points / min_points)``,
-    where ``rmse_1080`` is the RMSE scaled to a 1080-line image and ``margin`` the relative score gap
-    to the best *different* solution (1 when there is none).
-    """
-    r = rmse_px * 1080.0 / height if np.isfinite(rmse_px) else 10.0
-    c = coverage * np.exp(-0.5 * (r / 1.5) ** 2) * (1 - np.exp(-max(margin, 0.0) / 0.05))
-    return float(np.clip(c * min(1.0, n_points / max(1, min_points)), 0.0, 1.0))
 
 
 #: Largest share of the long detected lines inside the projected court that may lie along no
@@ -337,7 +324,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
         n_distinct: Distinct ones among them refined before choosing.
         frames_used: PTS of the frames behind ``image`` (recorded in the result).
         evidence: Pre-computed line evidence of ``image`` (else detected here).
-        min_confidence: Refuse results below this confidence (see :func:`confidence_score`).
+        min_confidence: Refuse results below this confidence (see :func:`~caltennis_data.calibration.verify.labelling_confidence`).
         placement_radius_m: For a protocol camera id, only consider cameras within this distance
             (horizontally) of the protocol placement (or of its 180-degree twin); None: no limit.
         principal_point: Which principal-point coordinates the final refinement estimates (with a
@@ -503,7 +490,6 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     max_rmse = float(load_protocol()["calibration"].get("rmse_px_max", 2.0))
     # Scaled to the image for large images; on small ones line positions are no finer than a pixel.
     allowed_rmse = max_rmse * max(1.0, H / 1080.0)
-    min_kp = int(load_protocol()["calibration"].get("min_keypoints", 6))
 
     warnings: list[str] = []
     runner_up = _describe(max(others, key=lambda r: r.score)) if others else "none"

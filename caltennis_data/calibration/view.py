@@ -69,7 +69,7 @@ def read_view(path: Pathlike, frames: int = 9) -> tuple[np.ndarray, tuple[float,
 
 
 def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None, camera_id: str | None = None,
-                   frames: int = 9) -> CalibrationResult:
+                   frames: int = 9, frames_used: tuple[float, ...] = ()) -> CalibrationResult:
     """Calibrate the camera of one still or video from the court lines.
 
     Args:
@@ -77,6 +77,7 @@ def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None
         f35_mm: The 35 mm-equivalent focal length if known; None: unknown.
         camera_id: The camera's id (default: the file stem, or "view").
         frames: Frames spread over a video for the median background.
+        frames_used: With an image: the PTS (seconds) of the frames it was made from (see :func:`read_view`).
 
     Raises:
         CalibrationError: When the court cannot be calibrated reliably (the message says why).
@@ -84,7 +85,7 @@ def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None
     """
     t0 = time.perf_counter()
     if isinstance(source, np.ndarray):
-        img, used = source, ()
+        img, used = source, tuple(frames_used)
         cid = camera_id or "view"
     else:
         img, used = read_view(source, frames)

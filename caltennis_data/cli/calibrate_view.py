@@ -48,7 +48,7 @@ def _run(args: argparse.Namespace) -> int:
         if out.exists() and out.resolve() == src.resolve():
             raise UsageError(f"--overlay {out}: refusing to overwrite the input")
     image, frames_used = read_view(src, args.frames)
-    res = calibrate_view(image, f35_mm=args.f35, camera_id=args.id or src.stem)
+    res = calibrate_view(image, f35_mm=args.f35, camera_id=args.id or src.stem, frames_used=frames_used)
     import sys
 
     for w in res.warnings:
