@@ -194,7 +194,9 @@ def summarise(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--set", required=True, type=Path, help="folder with manifest.json and the pictures")
+    ap.add_argument("--set", type=Path, help="folder with manifest.json and the pictures")
+    ap.add_argument("--from-json", type=Path, nargs="+", metavar="ROWS.json",
+                    help="summarise the rows of earlier runs (--json) instead of running, e.g. two halves of the set")
     ap.add_argument("--overlays", type=Path, help="write an overlay PNG per item and condition here (outside the repo)")
     ap.add_argument("--only", help="comma-separated item ids")
     ap.add_argument("--out", type=Path, help="markdown file for the results")
@@ -202,6 +204,15 @@ def main(argv=None) -> int:
     ap.add_argument("--conditions", default=",".join(CONDITIONS[:2]),
                     help=f"comma-separated, of {', '.join(CONDITIONS)} (default: the first two)")
     args = ap.parse_args(argv)
+    if args.from_json:
+        rows = [r for f in args.from_json for r in json.loads(f.read_text())]
+        text = "## Real-court calibration benchmark\n\nRows of " + ", ".join(f.name for f in args.from_json) + ".\n" + summarise(rows)
+        print(text)
+        if args.out:
+            args.out.write_text(text + "\n")
+        return 0
+    if args.set is None:
+        ap.error("--set DIR is required (or --from-json)")
     t0 = time.time()
     conds = tuple(c for c in args.conditions.split(",") if c)
     if not set(conds) <= set(CONDITIONS):
