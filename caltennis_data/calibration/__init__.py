@@ -3,9 +3,11 @@
 Stages, one module each: :mod:`~.background` (median of frames spread over the video),
 :mod:`~.lines` (white-line pixels and straight lines), :mod:`~.match` (which image line is which
 court line: hypothesis search, mirror and 180-degree ambiguities), :mod:`~.solve` (PnP / joint
-refinement of pose and focal length against all line evidence), :mod:`~.pipeline` (per camera and
-per recording, quality gates, outputs), :mod:`~.manual` (clicked keypoints), :mod:`~.report`
-(overlay and court diagram PNGs). See docs/calibration.md.
+refinement of pose and focal length against all line evidence), :mod:`~.verify` (a labelling must
+prove itself: every predicted line has evidence, the lines inside the court are explained),
+:mod:`~.pipeline` (per camera and per recording, quality gates, outputs), :mod:`~.view` (one still
+or clip, focal length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and
+court diagram PNGs). See docs/calibration.md.
 
 Apart from the court: :mod:`~.checkerboard` measures a phone's intrinsics (the principal point the
 court cannot measure) from a checkerboard video, once per phone. See docs/intrinsics.md.
