@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LineEvidence", "ImageLine", "whiteness", "line_response", "detect_lines", "detect_lines_through_net"]
+__all__ = ["LineEvidence", "ImageLine", "whiteness", "smoothed_whiteness", "line_response", "detect_lines",
+           "detect_lines_through_net"]
 
 
 @dataclass(frozen=True)
@@ -115,7 +116,7 @@ def _odd(x: float) -> int:
     return k if k % 2 else k + 1
 
 
-def _smoothed_whiteness(image: np.ndarray) -> np.ndarray:
+def smoothed_whiteness(image: np.ndarray) -> np.ndarray:
     """:func:`whiteness` after a 3x3 Gaussian (sigma 0.7): what the top-hats are taken of."""
     import cv2
 
@@ -133,7 +134,7 @@ def _top_hat(w: np.ndarray, kernel_px: int | None) -> tuple[np.ndarray, np.ndarr
 
 def line_response(image: np.ndarray, kernel_px: int | None = None) -> np.ndarray:
     """White top-hat of the whiteness image (H, W) float32: bright structures thinner than ``kernel_px``."""
-    return _top_hat(_smoothed_whiteness(image), kernel_px)[0]
+    return _top_hat(smoothed_whiteness(image), kernel_px)[0]
 
 
 def _local_threshold(resp: np.ndarray, min_level: float, factor: float) -> np.ndarray:
@@ -205,7 +206,7 @@ def _detection(image: np.ndarray, *, min_level: float = 6.0, kernel_px: int | No
     import cv2
 
     H, W = image.shape[:2]
-    w0 = _smoothed_whiteness(image)
+    w0 = smoothed_whiteness(image)
     resp, opened = _top_hat(w0, kernel_px)
     thr_map = _local_threshold(resp, min_level, noise_factor)
     thr = float(np.median(thr_map))

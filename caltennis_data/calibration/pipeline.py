@@ -524,7 +524,7 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
                 raise CalibrationError(
                     f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
                     "in view (need 50%); the lines may be mismatched")
-            check = verify_labelling(final.camera, ev, court)
+            check = verify_labelling(final.camera, ev, court, image=image)
             if check.missing:
                 found = ", ".join(f"{c.name} {100 * c.support:.0f}%" for c in check.lines if c.name in check.missing)
                 raise CalibrationError(

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from caltennis_data.calibration.lines import LineEvidence
+from caltennis_data.calibration.lines import LineEvidence, smoothed_whiteness
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
@@ -109,12 +109,42 @@ def _line_masks(camera: Camera, court: CourtModel, W: int, H: int, base_px: floa
     return out
 
 
+def _ridge_hits(white: np.ndarray, uv: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """(N,) bool: the image is a bright ridge across the projected line at each sample ``uv`` (N, 2).
+
+    The brightest whiteness within ``reach`` of the line beats both sides (at 2-3 reaches) by
+    RIDGE_MIN_GREY: a painted line that the line-pixel mask lost (blurred, faint, wide).
+    """
+    H, W = white.shape
+    d = np.gradient(uv, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+
+    def at(offset):
+        q = uv + n * offset[:, None]
+        ui = np.clip(np.round(q[:, 0]).astype(int), 0, W - 1)
+        vi = np.clip(np.round(q[:, 1]).astype(int), 0, H - 1)
+        return white[vi, ui]
+
+    r = np.maximum(reach, 1.0)
+    on = np.max([at(r * k) for k in (-1.0, -0.5, 0.0, 0.5, 1.0)], axis=0)
+    left = np.mean([at(-r * k - 2) for k in (2.0, 3.0)], axis=0)
+    right = np.mean([at(r * k + 2) for k in (2.0, 3.0)], axis=0)
+    return on - np.maximum(left, right) > RIDGE_MIN_GREY
+
+
+#: Grey levels (whiteness) by which a line must stand out of both its sides (see _ridge_hits).
+RIDGE_MIN_GREY = 6.0
+
+
 def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel = COURT,
-                     spacing_m: float = 0.05, radius_px: float | None = None) -> Verification:
+                     spacing_m: float = 0.05, radius_px: float | None = None,
+                     image: np.ndarray | None = None) -> Verification:
     """Check that every long model line the camera puts in view has line pixels along it.
 
     Where another model line crosses it (within that line's reach), a sample proves nothing (the
     crossing line's pixels are there either way): such samples are left out of the line's support.
+    Given the ``image``, a line with too little mask support gets a second look in the image
+    itself (:func:`_ridge_hits`): its support is the better of the two.
     """
     from caltennis_data.calibration.solve import behind_net
 
@@ -126,6 +156,7 @@ def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel =
     count = sum(m.astype(np.int16) for m in masks.values())
     checks, missing = [], []
     worst, n = 1.0, 0
+    white = None
     for ln in court.lines:
         if ln.length < MIN_MODEL_LENGTH_M:
             continue
@@ -148,8 +179,15 @@ def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel =
         step[1:] += seg / 2
         own = ok & ~crossed
         visible = float(step[own].sum())
-        hit = dist[vi, ui] <= _reach_px(camera, pts, ln.width, base)
+        reach = _reach_px(camera, pts, ln.width, base)
+        hit = dist[vi, ui] <= reach
         support = float((step[own] * hit[own]).sum() / visible) if visible > 0 else 0.0
+        if image is not None and support < MIN_LINE_SUPPORT and visible > 0:
+            if white is None:
+                white = smoothed_whiteness(image)
+            ridge = np.zeros(len(pts), bool)
+            ridge[own] = _ridge_hits(white, uv[own], reach[own])
+            support = max(support, float((step[own] * ridge[own]).sum() / visible))
         checks.append(LineCheck(ln.name, visible, support))
         if visible >= MIN_VISIBLE_FRAC * diag:
             n += 1
