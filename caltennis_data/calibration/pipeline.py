@@ -180,10 +180,10 @@ def _height_range(placement) -> tuple[float, float] | None:
     return (max(0.3, h0 - tol - HYPOTHESIS_HEIGHT_SLACK_M), h0 + tol + HYPOTHESIS_HEIGHT_SLACK_M)
 
 
-#: A refined protocol camera must stand within this many times the protocol's tolerances of its
-#: placement (height: tripod height; position: horizontal distance). A mislabelled court gives a
-#: camera at the wrong height or place: refused, not written (see docs/calibration.md).
-PLACEMENT_GATE_FACTOR = 2.0  # (a finding, see placement_findings)
+#: A refined protocol camera further than this many times the protocol's tolerances from its
+#: placement (height: tripod height; position: horizontal distance) gets a warning
+#: (:func:`placement_findings`); it is not refused (see docs/calibration.md).
+PLACEMENT_GATE_FACTOR = 2.0
 
 
 def placement_findings(who: str, cam: Camera, placement) -> list[str]:
@@ -496,7 +496,8 @@ def calibrate_image(image: np.ndarray, *, camera_id: str, prior: IntrinsicsPrior
     runner_up = _describe(max(others, key=lambda r: r.score)) if others else "none"
 
     def gates(final: SolveResult):
-        """The quality gates (each failure says why): (camera after the 180-degree convention, flipped, confidence)."""
+        """The quality gates (each failure says why): (camera after the 180-degree convention, flipped,
+        confidence, the per-line verification)."""
         cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
         try:
             if final.at_focal_bound:
