@@ -199,9 +199,13 @@ def verify_labelling(camera: Camera, evidence: LineEvidence, court: CourtModel =
 
 
 #: A detected line at least this share of the image diagonal long, lying inside the projected
-#: court (the doubles area and a margin of UNEXPLAINED_MARGIN_M), must lie along a model line or on the net.
+#: court (the doubles area, UNEXPLAINED_MARGIN_M beside the sidelines and UNEXPLAINED_RUNOFF_M
+#: behind the baselines, but no nearer than 1 m to the camera), must lie along a model line or on
+#: the net. The run-off behind a baseline has no paint: a long line there that the camera leaves
+#: unexplained is a real baseline that a wrong labelling moved (the service line taken for it).
 UNEXPLAINED_MIN_FRAC = 0.05
 UNEXPLAINED_MARGIN_M = 0.5
+UNEXPLAINED_RUNOFF_M = 3.5
 
 
 def _unexplained_lines(camera: Camera, evidence: LineEvidence, court: CourtModel, masks: dict):
@@ -217,9 +221,14 @@ def _unexplained_lines(camera: Camera, evidence: LineEvidence, court: CourtModel
     quad = np.concatenate([top, foot[::-1]])
     if camera.sees(quad).all():
         cv2.fillPoly(explained, [np.round(camera.project(quad)).astype(np.int32)], 1)
-    m = UNEXPLAINED_MARGIN_M
-    xd, yb = court.x_doubles + m, court.y_baseline + m
-    corners = np.array([[-xd, -yb, 0], [xd, -yb, 0], [xd, yb, 0], [-xd, yb, 0]], float)
+    xd = court.x_doubles + UNEXPLAINED_MARGIN_M
+    cy = float(camera.centre[1])
+    ends = []
+    for sign in (-1.0, 1.0):  # the run-off behind each baseline, stopping 1 m short of the camera
+        room = sign * cy - court.y_baseline - 1.0 if sign * cy > court.y_baseline else np.inf
+        ends.append(sign * (court.y_baseline + float(np.clip(room, UNEXPLAINED_MARGIN_M, UNEXPLAINED_RUNOFF_M))))
+    y0, y1 = ends
+    corners = np.array([[-xd, y0, 0], [xd, y0, 0], [xd, y1, 0], [-xd, y1, 0]], float)
     edge = np.concatenate([a + (b - a) * np.linspace(0, 1, 60)[:, None]
                            for a, b in zip(corners, np.roll(corners, -1, axis=0))])
     inside = np.zeros((H, W), np.uint8)
