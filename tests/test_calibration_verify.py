@@ -76,7 +76,9 @@ def test_verification_accepts_the_true_camera_and_refuses_a_court_one_line_spaci
     # Moved by the service-line-to-baseline spacing along Y: the baselines land on the service
     # lines (evidence), but the service lines and the net land where nothing is painted.
     off = verify_labelling(_shifted(cam, 0.0, COURT.y_baseline - COURT.y_service), ev)
-    assert not off.ok and "far_service_line" in off.missing or "near_service_line" in off.missing, off
+    assert not off.ok and ("far_service_line" in off.missing or "near_service_line" in off.missing), off
+    # ... and the real lines it moved off its model lines lie inside its court, unexplained.
+    assert len(off.unexplained) >= 2 and off.unexplained_frac > good.unexplained_frac + 0.2, off
     # Moved by the doubles alley: the doubles sidelines land on the singles sidelines, the singles
     # sidelines on nothing.
     alley = verify_labelling(_shifted(cam, COURT.x_doubles - COURT.x_singles, 0.0), ev)
