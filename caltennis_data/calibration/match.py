@@ -298,6 +298,7 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bo
         mids: (M, 3) normalized image points on the observed segments (for the in-front sign).
         mid_index: (N, k) the points of ``mids`` that homography n must see in front.
         focal_bounds: Allowed range of f / f0.
+        max_height_m: Highest camera centre above the court (metres).
 
     Returns:
         (ok (N,), ratio (N,) f / f0, R (N, 3, 3), t (N, 3), C (N, 3)); R, t and C only where ok.
@@ -348,7 +349,8 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bo
         R[k] = U @ Vt
         t[k] = tk
         C[k] = -np.einsum("nji,nj->ni", R[k], tk)
-        ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < max_height_m) & (np.hypot(C[k, 0], C[k, 1]) < 80)
+        ok[k] &= ((np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < max_height_m)
+                  & (np.hypot(C[k, 0], C[k, 1]) < 80))
     return ok, ratio, R, t, C
 
 

@@ -3,8 +3,8 @@
 Per camera: frames spread over the video -> median background (players vanish) -> line pixels and
 lines -> hypothesis search -> refinement of the best hypotheses -> the 180-degree convention ->
 quality gates, including the per-line verification of :mod:`~caltennis_data.calibration.verify`.
-The protocol's placement and height are warnings in the result, not refusals. Failure is loud: :class:`~caltennis_data.errors.CalibrationError` says why, and no
-file is written for that camera.
+The protocol's placement and height are warnings in the result, not refusals. Failure is loud:
+:class:`~caltennis_data.errors.CalibrationError` says why, and no file is written for that camera.
 """
 
 from __future__ import annotations

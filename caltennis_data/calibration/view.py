@@ -102,7 +102,8 @@ def calibrate_view(source: Pathlike | np.ndarray, *, f35_mm: float | None = None
     prior = intrinsics_prior(W, H, f_mid, None)
     edges = np.geomspace(lo, hi, N_FOCAL_WINDOWS + 1) / f_mid
     windows = tuple((float(a) * 0.95, float(b) * 1.05) for a, b in zip(edges[:-1], edges[1:]))
-    res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used, focal_bounds=(lo / f_mid / REFINE_SLACK, hi / f_mid * REFINE_SLACK),
+    bounds = (lo / f_mid / REFINE_SLACK, hi / f_mid * REFINE_SLACK)
+    res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used, focal_bounds=bounds,
                           height_range_m=(0.3, MAX_HEIGHT_M), focal_windows=windows, n_distinct=6)
     warnings = list(res.warnings)
     f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
