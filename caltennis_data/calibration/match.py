@@ -36,12 +36,15 @@ from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
 __all__ = ["Hypothesis", "line_families", "search_hypotheses", "model_line_samples", "score_cameras",
-           "resolve_end_for_end", "ROT_Z_180"]
+           "resolve_end_for_end", "ROT_Z_180", "twin_keypoint_names", "rename_for_twin",
+           "twin_line_name"]
 
 #: The court's symmetry: a half turn about the Z axis.
 ROT_Z_180 = np.diag([-1.0, -1.0, 1.0])
 
 _SCALE = 10.0  # metres per unit in the DLT (conditioning)
+#: Above this many hypotheses, they are ranked on a coarse score first (see search_hypotheses).
+PREFILTER_ABOVE = 1200
 
 
 @dataclass(frozen=True)
@@ -283,7 +286,8 @@ def _homographies(img_corners: np.ndarray, model_corners: np.ndarray) -> np.ndar
         return (B[:, None] @ A_inv[None]).reshape(-1, 3, 3)
 
 
-def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bounds: tuple[float, float]):
+def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bounds: tuple[float, float],
+               max_height_m: float = 15.0):
     """Cameras from ground homographies in prior-normalized coordinates.
 
     Each test runs only on the homographies that passed the cheaper ones before it (focal length,
@@ -294,6 +298,7 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bo
         mids: (M, 3) normalized image points on the observed segments (for the in-front sign).
         mid_index: (N, k) the points of ``mids`` that homography n must see in front.
         focal_bounds: Allowed range of f / f0.
+        max_height_m: Highest camera centre above the court (metres).
 
     Returns:
         (ok (N,), ratio (N,) f / f0, R (N, 3, 3), t (N, 3), C (N, 3)); R, t and C only where ok.
@@ -344,7 +349,8 @@ def _decompose(Hn: np.ndarray, mids: np.ndarray, mid_index: np.ndarray, focal_bo
         R[k] = U @ Vt
         t[k] = tk
         C[k] = -np.einsum("nji,nj->ni", R[k], tk)
-        ok[k] &= (np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < 15.0) & (np.hypot(C[k, 0], C[k, 1]) < 80)
+        ok[k] &= ((np.linalg.det(R[k]) > 0) & (C[k, 2] > 0.3) & (C[k, 2] < max_height_m)
+                  & (np.hypot(C[k, 0], C[k, 1]) < 80))
     return ok, ratio, R, t, C
 
 
@@ -445,7 +451,8 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     Hn[~fin] = np.eye(3)
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
     mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
-    ok, ratio, R, t, C = _decompose(Hn, mids, idx, focal_bounds)
+    ok, ratio, R, t, C = _decompose(Hn, mids, idx, focal_bounds,
+                                    max(15.0, height_range[1]) if height_range is not None else 15.0)
     ok &= fin
     if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
@@ -461,7 +468,7 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     if not ok.any():
         raise CalibrationError(
             f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
-            f"focal-length bounds {focal_bounds} of the prior"
+            f"focal-length bounds ({focal_bounds[0]:.2f}, {focal_bounds[1]:.2f}) x the prior"
             + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
             + (f" at a height of {height_range[0]:g}-{height_range[1]:g} m" if height_range is not None else "")
             + "; the lines found may not be court lines, or the camera id is wrong")
@@ -472,7 +479,14 @@ def search_hypotheses(evidence: LineEvidence, K0: np.ndarray, *, court: CourtMod
     Hs = Kf @ np.concatenate([R[sel][:, :, :2], t[sel][:, :, None]], axis=2)
     radius = support_radius_px if support_radius_px is not None else max(2.0, W / 480)
     support = evidence.support_map(radius)
-    scores = score_cameras(Hs, support, model_line_samples(court))
+    samples = model_line_samples(court)
+    if len(sel) > PREFILTER_ABOVE:
+        # Many hypotheses (a wide focal window): a coarse score on every fourth sample first, the
+        # full score only for the best PREFILTER_ABOVE of them (the winner ranks far above that on both).
+        coarse = score_cameras(Hs, support, samples[::4])
+        keep = np.sort(np.argpartition(-coarse, PREFILTER_ABOVE)[:PREFILTER_ABOVE])
+        sel, Kf, Hs = sel[keep], Kf[keep], Hs[keep]
+    scores = score_cameras(Hs, support, samples)
     order = np.argsort(-scores)
     out: list[Hypothesis] = []
     seen: list[np.ndarray] = []
@@ -576,3 +590,37 @@ def resolve_end_for_end(camera: Camera, expected_position: np.ndarray | None) ->
         return camera, False
     R = camera.R_w2c @ ROT_Z_180
     return camera.with_pose(R, camera.t_w2c), True
+
+
+def twin_keypoint_names(court: CourtModel = COURT) -> dict[str, str]:
+    """Keypoint name -> the name of the keypoint the court's 180-degree turn takes it to.
+
+    When :func:`resolve_end_for_end` picks the twin camera, an observed keypoint labelled ``n``
+    (model point X) is, for the twin, the image of ``ROT_Z_180 @ X``: its name must change with
+    the camera (``far_baseline_x_left_doubles`` -> ``near_baseline_x_right_doubles``, ...).
+    """
+    names = list(court.keypoint_names)
+    X = court.keypoints(names)
+    turned = X @ ROT_Z_180.T
+    out = {}
+    for n, t in zip(names, turned):
+        d = np.linalg.norm(X - t, axis=1)
+        k = int(np.argmin(d))
+        if d[k] < 1e-6:
+            out[n] = names[k]
+    return out
+
+
+def rename_for_twin(keypoints, court: CourtModel = COURT) -> dict:
+    """``keypoints`` (name -> value) renamed for the 180-degree twin camera (see :func:`twin_keypoint_names`)."""
+    table = twin_keypoint_names(court)
+    return {table.get(k, k): v for k, v in keypoints.items()}
+
+
+_TWIN_WORDS = {"far": "near", "near": "far", "left": "right", "right": "left"}
+
+
+def twin_line_name(name: str) -> str:
+    """A court line's name after the 180-degree turn (``far_baseline`` -> ``near_baseline``,
+    ``left_doubles_sideline`` -> ``right_doubles_sideline``; the centre service line stays)."""
+    return "_".join(_TWIN_WORDS.get(w, w) for w in name.split("_"))
