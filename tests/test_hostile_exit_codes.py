@@ -77,6 +77,8 @@ CASES: dict[str, tuple[list | None, list, list | None]] = {
                    ["intrinsics", "{t}/fake.mov", "--board", "9x6", "--square", "0.02"]),
     "calibrate": (["calibrate", NOPE], ["calibrate", "{t}/rec", "--frames", "x"],
                   ["calibrate", "{t}/fake_rec", "--no-pictures"]),
+    "calibrate-view": (["calibrate-view", NOPE + ".png"], ["calibrate-view", "{t}/fake.mov", "--f35", "-3"],
+                       ["calibrate-view", "{t}/fake.mov"]),
     "sync": (["sync", NOPE], ["sync", "{t}/rec", "--range-ms", "5", "-5"], ["sync", "{t}/bad_notes"]),
     "deface": (["deface", NOPE + ".mov", "{t}/o.mov"], ["deface", "{t}/rec", "{t}/anon", "--workers", "0"],
                ["deface", "{t}/fake.mov", "{t}/anon/o.mov"]),

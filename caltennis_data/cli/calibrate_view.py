@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def add_parser(subparsers) -> None:
     """Register ``caltennis calibrate-view``."""
@@ -16,13 +18,13 @@ def add_parser(subparsers) -> None:
         "left unexplained, two labellings equally good) is refused with the reason: exit code 1. Nothing is "
         "written unless --overlay is given; the input is never modified.",
     )
-    p.add_argument("path", metavar="PATH", help="a still (PNG, JPEG, ...) or a video (MP4, MOV, ...)")
-    p.add_argument("--f35", type=float, metavar="MM", help="35 mm-equivalent focal length, if known")
+    p.add_argument("path", metavar="PATH", type=_args.existing_file, help="a still (PNG, JPEG, ...) or a video (MP4, MOV, ...)")
+    p.add_argument("--f35", type=_args.float_in(1.0, 1000.0, unit=" mm"), metavar="MM", help="35 mm-equivalent focal length, if known")
     p.add_argument("--id", metavar="ID", help="camera id (default: the file stem)")
-    p.add_argument("--frames", type=int, default=9, metavar="N",
+    p.add_argument("--frames", type=_args.int_in(1, 999), default=9, metavar="N",
                    help="frames spread over a video for the median background (default 9)")
     p.add_argument("--json", action="store_true", help="print the calibration JSON (keys of calib/<camera>.json)")
-    p.add_argument("--overlay", metavar="OUT.png", help="write the court model drawn over the picture here")
+    p.add_argument("--overlay", metavar="OUT.png", type=_args.output_file, help="write the court model drawn over the picture here")
     p.set_defaults(handler=_run)
 
 
