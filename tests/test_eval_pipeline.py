@@ -40,6 +40,10 @@ def test_perfect_predictions_score_zero(sess2):
     summ = r.summary()["models"]["synthetic"]
     assert summ["translation_mm"]["mean"] < 1e-3 and summ["pve_mm"] is None
     assert summ["excluded"]["unmatched_person"] == 0
+    # the table says which joints were compared and how the outputs were lifted
+    assert r.table().splitlines()[-1] == "joints: body22; lift: reexpress"
+    native = evaluate_session(preds, s.cameras, s.offsets_s, s.pts, joints="native", lift="literal")
+    assert native.table().splitlines()[-1] == f"joints: {next(iter(preds.values())).joint_set}; lift: literal"
 
 
 def test_perfect_predictions_random_frame_phase_small(sess2):

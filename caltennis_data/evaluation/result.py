@@ -258,6 +258,10 @@ class EvaluationResult:
                     row += f"{fmt.format(st['mean'], st['median']):>16}"
             lines.append(row)
         lines.append("mean (median) over scored frames, camera pairs and persons")
+        joint_sets = sorted({str(n["joint_set"]) for n in self.notes if n.get("joint_set")})
+        lifts = sorted({str(n["lift"]) for n in self.notes if n.get("lift")})
+        if joint_sets:  # which joints were compared, and how outputs were lifted (docs/evaluation.md)
+            lines.append(f"joints: {', '.join(joint_sets)}" + (f"; lift: {', '.join(lifts)}" if lifts else ""))
         return "\n".join(lines)
 
     def to_arrow(self):
