@@ -258,3 +258,46 @@ def test_cli_view_serve_until_interrupted(recording, tmp_path):
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0 and "stopped" in out
+
+
+def test_nview_consensus_pelvis_is_the_hip_mean_of_the_evaluations_consensus(tmp_path):
+    """The court diagram's N-view track: the mean of left/right hip of each fused frame of the
+    evaluation's own ``consensus.parquet`` (written here by the evaluation's writer), per person."""
+    import pyarrow.parquet as pq
+
+    from caltennis_data.errors import FormatError
+    from caltennis_data.evaluation.result import EvaluationResult
+    from caltennis_data.predictions.joints import get_joint_set
+    from caltennis_data.viewer.content import nview_consensus_tracks
+
+    names = get_joint_set("smpl24").names
+    rng = np.random.default_rng(3)
+    result = EvaluationResult()
+    joints = {}
+    for sid, person, n in (("S", "W_01:0+W_02:1+E_03:0", 30), ("S", "W_01:1+E_03:2", 20), ("other", "W_01:0+W_02:0", 5)):
+        j = rng.normal(size=(n, len(names), 3))
+        joints[(sid, person)] = j
+        block = {"person": person, "cameras": person.split("+"), "tracks": [0] * len(person.split("+")),
+                 "frame": np.arange(n), "time_s": 0.5 + np.arange(n) / 60, "joints": j, "conflict": False}
+        result.add_consensus(block, model="M", session_id=sid, joint_names=names)
+    result.add_consensus({"person": "W_02:5", "frame": np.arange(4), "conflict": True}, model="M", session_id="S",
+                         joint_names=names)  # linked two tracks of one camera: not fused, not drawn
+    pq.write_table(result.consensus_arrow(), tmp_path / "consensus.parquet")
+
+    tracks = nview_consensus_tracks(tmp_path, "S", rate_hz=1000.0)  # keep every frame
+    assert set(tracks) == {"M"} and set(tracks["M"]) == {"W_01:0+W_02:1+E_03:0", "W_01:1+E_03:2"}
+    lh, rh = names.index("left_hip"), names.index("right_hip")
+    for person, tr in tracks["M"].items():
+        j = joints[("S", person)]
+        np.testing.assert_allclose(_unpack(tr["t"]), 0.5 + np.arange(len(j)) / 60, rtol=1e-6)
+        np.testing.assert_allclose(_unpack(tr["x"]), 0.5 * (j[:, lh, 0] + j[:, rh, 0]), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(_unpack(tr["y"]), 0.5 * (j[:, lh, 1] + j[:, rh, 1]), rtol=1e-5, atol=1e-6)
+    slow = nview_consensus_tracks(tmp_path, "S", rate_hz=5.0)["M"]["W_01:0+W_02:1+E_03:0"]
+    assert len(_unpack(slow["t"])) == 3  # 30 frames over 0.5 s at <= 5 per second
+    assert nview_consensus_tracks(tmp_path / "nothing-here", "S") == {}
+    bad = EvaluationResult()
+    bad.add_consensus({**block, "joints": np.zeros((5, 3, 3))}, model="M", session_id="S",
+                      joint_names=("pelvis", "neck", "head"))
+    pq.write_table(bad.consensus_arrow(), tmp_path / "consensus.parquet")
+    with pytest.raises(FormatError, match="left_hip"):
+        nview_consensus_tracks(tmp_path, "S")

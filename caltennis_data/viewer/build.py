@@ -27,8 +27,8 @@ from caltennis_data._version import __version__
 from caltennis_data.errors import PredictionError, UsageError
 from caltennis_data.predictions.joints import get_joint_set
 from caltennis_data.units import Pathlike
-from caltennis_data.viewer.content import (check_frames, consensus_tracks, lifted_joints, pelvis_tracks,
-                                           pose_chunks, session_payload, timeline_payloads)
+from caltennis_data.viewer.content import (check_frames, consensus_tracks, lifted_joints, nview_consensus_tracks,
+                                           pelvis_tracks, pose_chunks, session_payload, timeline_payloads)
 from caltennis_data.viewer.export import DATA_DIR, write_data_script
 from caltennis_data.viewer.session import ViewerSession, load_viewer_session
 
@@ -166,7 +166,7 @@ def build_viewer(source: Pathlike | ViewerSession, out_dir: Pathlike, *, session
     try:
         notes = list(session.notes)
         models, tracks, n = _models(session, predictions, work, chunk_frames, notes)
-        evaluation, consensus = None, {}
+        evaluation, consensus, nview = None, {}, {}
         if eval_dir is not None:
             evaluation, timelines = timeline_payloads(Path(eval_dir), session.session_id)
             if evaluation.get("note"):
@@ -175,11 +175,13 @@ def build_viewer(source: Pathlike | ViewerSession, out_dir: Pathlike, *, session
                 write_data_script(work / DATA_DIR / "timeline" / f"{metric}.js", f"timeline/{metric}", payload)
                 n += 1
             consensus = consensus_tracks(Path(eval_dir), session.session_id)
+            nview = nview_consensus_tracks(Path(eval_dir), session.session_id)
         urls = {v.camera_id: _video_url(v.video, out) for v in session.views}
         write_data_script(work / DATA_DIR / "session.js", "session",
                           session_payload(session, urls, models=models, evaluation=evaluation, version=__version__,
                                           notes=notes))
-        write_data_script(work / DATA_DIR / "tracks.js", "tracks", {"models": tracks, "consensus": consensus})
+        write_data_script(work / DATA_DIR / "tracks.js", "tracks",
+                          {"models": tracks, "consensus": consensus, "nview": nview})
         n += 2
         shutil.copytree(_STATIC, work / "static", ignore=shutil.ignore_patterns("index.html", "__pycache__"))
         shutil.copyfile(_STATIC / "index.html", work / "index.html")

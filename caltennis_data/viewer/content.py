@@ -12,7 +12,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from caltennis_data.errors import PredictionError, UsageError
+from caltennis_data.errors import FormatError, PredictionError, UsageError
 from caltennis_data.geometry import COURT, Camera
 from caltennis_data.predictions.format import Predictions
 from caltennis_data.predictions.joints import get_joint_set
@@ -22,7 +22,7 @@ from caltennis_data.viewer.session import ViewerSession, ViewSource
 
 __all__ = ["VIEW_COLOURS", "pts_payload", "session_payload", "court_payload", "check_frames", "lifted_joints",
            "pose_chunks", "pelvis_tracks", "TIMELINE_METRICS", "peak_envelope", "timeline_payloads",
-           "consensus_tracks"]
+           "consensus_tracks", "nview_consensus_tracks"]
 
 #: One colour per view, in camera order (also used on the court diagram).
 VIEW_COLOURS = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#bfef45")
@@ -289,4 +289,55 @@ def consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 5.0) -> d
             s = sel[_decimate(cols["time_s"][sel], rate_hz)]
             out.setdefault(str(model), {})[str(person)] = _track(cols["time_s"][s], cols["court_x_m"][s],
                                                                  cols["court_y_m"][s])
+    return out
+
+
+def nview_consensus_tracks(eval_dir: Path, session_id: str, rate_hz: float = 5.0) -> dict[str, Any]:
+    """Per model and person: the evaluation's session-wide N-view consensus pelvis on the court.
+
+    ``consensus.parquet`` (written by ``caltennis evaluate``) holds, per grid frame, the MLE
+    consensus of every view linked to one person; the pelvis drawn is the mean of its
+    ``left_hip`` and ``right_hip`` joints, the evaluation's pelvis (``docs/evaluation.md``).
+    Returns ``{}`` when the folder has no such file (an evaluation made before it existed).
+    """
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    path = Path(eval_dir) / "consensus.parquet"
+    if not path.is_file():
+        return {}
+    table = pq.read_table(path, columns=["model", "session_id", "person", "time_s", "joint_names", "joints"])
+    table = table.filter(pc.equal(table["session_id"], session_id))
+    out: dict[str, Any] = {}
+    if table.num_rows == 0:
+        return out
+    models = table["model"].to_numpy(zero_copy_only=False).astype(str)
+    persons = table["person"].to_numpy(zero_copy_only=False).astype(str)
+    names = table["joint_names"].to_numpy(zero_copy_only=False).astype(str)
+    times = np.asarray(table["time_s"].to_numpy(), np.float64)
+    flat = table["joints"].combine_chunks()
+    lengths = np.diff(np.asarray(flat.offsets))
+    values = np.asarray(flat.values.to_numpy(), np.float64)
+    starts = np.asarray(flat.offsets)[:-1]
+    xy = np.full((len(times), 2), np.nan)
+    for jn in np.unique(names):
+        order = jn.split(",")
+        if "left_hip" not in order or "right_hip" not in order:
+            raise FormatError(f"{path}: the consensus joints ({jn}) have no left_hip/right_hip; "
+                              "re-run `caltennis evaluate`")
+        rows = np.flatnonzero(names == jn)
+        if np.any(lengths[rows] != 3 * len(order)):
+            raise FormatError(f"{path}: consensus rows whose joint values do not match their {len(order)} joint "
+                              "names; re-run `caltennis evaluate`")
+        hip = [starts[rows, None] + 3 * order.index(h) + np.arange(2) for h in ("left_hip", "right_hip")]
+        xy[rows] = 0.5 * (values[hip[0]] + values[hip[1]])
+    ok = np.isfinite(xy).all(axis=1)
+    for model in dict.fromkeys(models):
+        rows = np.flatnonzero(ok & (models == model))
+        uniq, inverse = np.unique(persons[rows], return_inverse=True)
+        for k, person in enumerate(uniq):
+            sel = rows[inverse == k]
+            sel = sel[np.argsort(times[sel], kind="stable")]
+            keep = sel[_decimate(times[sel], rate_hz)]
+            out.setdefault(str(model), {})[str(person)] = _track(times[keep], xy[keep, 0], xy[keep, 1])
     return out

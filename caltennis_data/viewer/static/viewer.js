@@ -188,7 +188,8 @@ var CTV = (function () {
       add("cross:" + m.key, m.name + ": other views' poses projected here", k === 0);
     });
     add("tracks", "court: lifted tracks", true);
-    add("consensus", "court: evaluation consensus", true);
+    add("consensus", "court: evaluation consensus (camera pairs)", true);
+    add("nview", "court: N-view consensus (all cameras)", true);
   }
 
   /* ---- transport ------------------------------------------------------------------------------ */
@@ -472,6 +473,24 @@ var CTV = (function () {
         });
       });
     }
+    drawNviewConsensus(ctx, T, tracks);
+  }
+
+  /* the evaluation's session-wide N-view consensus (consensus.parquet): a thick dark line, a diamond now */
+  function drawNviewConsensus(ctx, T, tracks) {
+    if (!state.layers.nview || !tracks.nview) return;
+    Object.keys(tracks.nview).forEach(function (model) {
+      var persons = tracks.nview[model];
+      Object.keys(persons).forEach(function (person) {
+        var tr = persons[person], n = upTo(tr, state.t);
+        if (n === 0) return;
+        ctx.strokeStyle = "rgba(20,20,20,0.85)"; ctx.lineWidth = 2.5; polyline(ctx, T, tr, n); ctx.lineWidth = 1;
+        var p = T(tr.x[n - 1], tr.y[n - 1]), r = 5;
+        ctx.fillStyle = "#ffd400"; ctx.strokeStyle = "#000"; ctx.beginPath();
+        ctx.moveTo(p[0], p[1] - r); ctx.lineTo(p[0] + r, p[1]); ctx.lineTo(p[0], p[1] + r); ctx.lineTo(p[0] - r, p[1]);
+        ctx.closePath(); ctx.fill(); ctx.stroke();
+      });
+    });
   }
 
   var tracksCache = null;
@@ -484,7 +503,7 @@ var CTV = (function () {
         else dec(tr);
       });
     }
-    dec(store.tracks.models); dec(store.tracks.consensus);
+    dec(store.tracks.models); dec(store.tracks.consensus); if (store.tracks.nview) dec(store.tracks.nview);
     tracksCache = store.tracks;
     return tracksCache;
   }
@@ -497,6 +516,7 @@ var CTV = (function () {
     });
     S.models.forEach(function (model, k) { lg.appendChild(el("span", {}, (k === 0 ? "solid" : "dashed") + ": " + model.name)); });
     if (S.evaluation) lg.appendChild(el("span", {}, "\u25cb consensus pelvis of each camera pair (evaluation)"));
+    if (S.evaluation) lg.appendChild(el("span", {}, "\u25c6 N-view consensus pelvis, every linked camera fused (evaluation)"));
   }
 
   /* ---- timeline ---------------------------------------------------------------------------------- */
