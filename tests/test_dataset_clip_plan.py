@@ -182,7 +182,8 @@ def test_torch_distributed_gloo_two_ranks_do_not_hang(packed, tmp_path):
                 dist.all_reduce(torch.ones(1))
                 steps += 1
             dist.barrier()
-            print(rank, len(it), steps, flush=True)
+            with open({str(tmp_path)!r} + f"/rank{{rank}}.txt", "w") as fh:  # one file each: no interleaved output
+                fh.write(f"{{len(it)}} {{steps}}")
             dist.destroy_process_group()
 
         if __name__ == "__main__":
@@ -190,8 +191,8 @@ def test_torch_distributed_gloo_two_ranks_do_not_hang(packed, tmp_path):
     """))
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    lines = sorted(proc.stdout.split("\n")[:-1])
-    assert len(lines) == 2 and lines[0].split()[1:] == lines[1].split()[1:]
+    (len0, steps0), (len1, steps1) = ((tmp_path / f"rank{r}.txt").read_text().split() for r in (0, 1))
+    assert len0 == steps0 == len1 == steps1 and int(len0) > 0  # equal epochs, each of len() steps
 
 
 def test_a_packed_offset_past_the_bounds_is_refused(packed, tmp_path):
