@@ -156,7 +156,7 @@ def main(argv=None) -> int:
         ("worst median/mean of any metric, true cameras", worst_true, 1.0),
         ("native layout vs our format, largest difference (mm)", worst, 1e-9),
     ]
-    md = [f"# Model cameras: perfect and depth-biased models scored with calibrated cameras (issue 22)", "",
+    md = ["# Model cameras: perfect and depth-biased models scored with calibrated cameras (issue 22)", "",
           f"Machine: {machine()}.", "",
           f"Session: synthetic, 4 cameras, 1920x1080 @ 60 fps, {args.seconds:g} s, 2 players, seed 0 "
           f"(the demo's layout, shorter); calibrated from the court lines"

@@ -105,7 +105,6 @@ def test_the_net_tape_is_not_taken_for_a_service_line():
     # far service line. The camera that puts the far service line on the tape is refused.
     cam = broadcast_camera(95.0, W, H)
     img = render_court(cam, surface="hard", seed=8)
-    ev = detect_lines(img)
     true_tape_v = cam.project(np.array([[0.0, 0.0, 0.914]]))[0, 1]
     true_service_v = cam.project(np.array([[0.0, COURT.y_service, 0.0]]))[0, 1]
     assert 0 < true_service_v < true_tape_v  # the service line above the tape in the image

@@ -14,7 +14,7 @@ from caltennis_data.cli.main import main
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import read_card_yaml, validate_card
 from caltennis_data.dataset.features import arrow_schema, hf_features
-from caltennis_data.dataset.pack import compute_clips, pack_recording
+from caltennis_data.dataset.pack import pack_recording
 from caltennis_data.dataset.push import push_dataset
 from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.errors import DatasetError, PrivacyError, ProtocolError

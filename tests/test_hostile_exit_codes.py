@@ -12,7 +12,6 @@ import pathlib
 import shutil
 import signal
 import warnings
-from pathlib import Path
 
 import pytest
 

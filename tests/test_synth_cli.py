@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import cv2
-import pytest
 
 from caltennis_data.cli.main import main
 from caltennis_data.synth import contact_sheet, load_truth
