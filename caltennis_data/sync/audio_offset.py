@@ -484,8 +484,6 @@ def solve_hits(
         hit_height_m: hit height used when positions are estimated from TDOA (x, y free).
         min_hits: fewest hits a camera needs to get an offset.
     """
-    from scipy.optimize import least_squares
-
     cams = [c for c in arrivals if c != ref]
     tau = {c: np.asarray(v, float) for c, v in arrivals.items()}
     H = tau[ref].size
@@ -510,101 +508,129 @@ def solve_hits(
     # difference, bimodal between the two ends of the court; rallies alternate ends, so the
     # (outlier-trimmed) mean cancels most of it where the median would follow one end.
     robust_scale = 0.002 if method == "audio-tdoa" or hit_positions is not None else 0.1
-
-    def travel(c, p):
-        return np.zeros(H) if C is None or p is None else np.linalg.norm(p - C[c], axis=1) / SPEED_OF_SOUND
-
-    # Closed-form robust fit per camera with fixed positions: off_c = T_h + travel_ch - tau_ch,
-    # T_h = tau_ref,h + travel_ref,h (ref offset 0); drift: off_c + k_c * tau_ch.
-    def per_camera(p):
-        offs, drifts = {}, {}
-        for c in usable:
-            # per-hit pair offset: (tau_ref - tau_c) + (travel_c - travel_ref) = off_c + k_c * tau_c
-            y = (tau[ref] - tau[c]) + (travel(c, p) - travel(ref, p))
-            ok = np.isfinite(y)
-            X = np.ones((ok.sum(), 1)) if not fit_drift else np.stack([np.ones(ok.sum()), tau[c][ok] * 1e-6], 1)
-            beta, _ = _huber_fit(X, y[ok], robust_scale)
-            offs[c] = float(beta[0])
-            drifts[c] = float(beta[1]) if fit_drift else 0.0
-        return offs, drifts
-
     if method != "audio-tdoa":
-        offs, drifts = per_camera(pos)
+        offs, drifts = _per_camera_offsets(tau, ref, usable, C, pos, fit_drift, robust_scale)
     else:
-        # joint robust least squares: unknowns offsets (+ drifts), per-hit (x, y, T)
-        offs0, drifts0 = per_camera(np.tile(APPROX_HIT_POSITION, (H, 1)))
-        nc = len(usable)
-        nd = nc if fit_drift else 0
-
-        def model(params):
-            o = params[:nc]
-            k = params[nc : nc + nd] if fit_drift else np.zeros(nc)
-            hx = params[nc + nd :].reshape(H, 3)
-            p = np.column_stack([hx[:, 0], hx[:, 1], np.full(H, hit_height_m)])
-            res = []
-            for ci, c in enumerate(all_cams):
-                oc = 0.0 if ci == 0 else o[ci - 1]
-                kc = 0.0 if ci == 0 else k[ci - 1] * 1e-6
-                pred = hx[:, 2] + np.linalg.norm(p - C[c], axis=1) / SPEED_OF_SOUND
-                r = tau[c] + oc + kc * tau[c] - pred
-                res.append(np.where(np.isfinite(r), r, 0.0))
-            return np.concatenate(res)
-
-        # initial hit positions by a coarse grid search per hit (given the approximate offsets)
-        gx, gy = np.meshgrid(np.arange(-8, 8.1, 1.0), np.arange(-16, 16.1, 1.0))
-        grid = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, hit_height_m)])
-        init = np.zeros((H, 3))
-        for h in range(H):
-            s = np.array([tau[c][h] + (0.0 if c == ref else offs0[c]) for c in all_cams])
-            ok = np.isfinite(s)
-            if ok.sum() < 3:
-                init[h] = [0.0, 0.0, tau[ref][h]]
-                continue
-            pred = np.stack([np.linalg.norm(grid - C[c], axis=1) / SPEED_OF_SOUND for c in all_cams], 1)
-            T = np.median(s[None, ok] - pred[:, ok], axis=1)
-            cost = np.abs(s[None, ok] - pred[:, ok] - T[:, None]).sum(1)
-            g = int(np.argmin(cost))
-            init[h] = [grid[g, 0], grid[g, 1], T[g]]
-        x0 = np.concatenate(
-            [[offs0[c] for c in usable], [drifts0[c] for c in usable] if fit_drift else [], init.ravel()]
-        )
-        # each residual (camera c, hit h) depends on c's offset (and drift) and h's (x, y, T) only:
-        # a sparse Jacobian keeps hundreds of hits cheap
-        from scipy.sparse import lil_matrix
-
-        sparsity = lil_matrix((len(all_cams) * H, x0.size), dtype=np.int8)
-        for ci in range(len(all_cams)):
-            rows = ci * H + np.arange(H)
-            if ci > 0:
-                sparsity[rows, ci - 1] = 1
-                if fit_drift:
-                    sparsity[rows, nc + ci - 1] = 1
-            for q in range(3):
-                sparsity[rows, nc + nd + 3 * np.arange(H) + q] = 1
-        sol = least_squares(
-            model, x0, loss="soft_l1", f_scale=0.001, x_scale="jac", jac_sparsity=sparsity, method="trf"
-        )
-        o = sol.x[:nc]
-        offs = {c: float(o[i]) for i, c in enumerate(usable)}
-        drifts = {c: float(sol.x[nc + i]) if fit_drift else 0.0 for i, c in enumerate(usable)}
-        hx = sol.x[nc + nd :].reshape(H, 3)
-        pos = np.column_stack([hx[:, 0], hx[:, 1], np.full(H, hit_height_m)])
-
-    # residuals and hit times with the final offsets
-    p_used = pos
-    ses = []
-    for c in all_cams:
-        oc = 0.0 if c == ref else offs[c]
-        kc = 0.0 if c == ref else drifts[c] * 1e-6
-        ses.append(tau[c] + oc + kc * tau[c] - travel(c, p_used))
-    ses = np.stack(ses)
-    with np.errstate(all="ignore"):
-        T = np.nanmedian(ses, axis=0) if np.isfinite(ses).any() else np.full(H, np.nan)
-    residuals = {c: ses[i] - T for i, c in enumerate(all_cams)}
+        offs, drifts, pos = _tdoa_offsets(tau, ref, usable, C, fit_drift, hit_height_m, robust_scale)
+    T, residuals = _hit_times_and_residuals(tau, all_cams, offs, drifts, C, pos)
     for c in cams:
         if c not in usable:
             offs[c] = float("nan")
             drifts[c] = 0.0
             residuals[c] = np.full(H, np.nan)
     offs[ref], drifts[ref] = 0.0, 0.0
-    return HitSolution(offs, drifts, np.zeros((H, 3)) if p_used is None else p_used, T, residuals, method, n_hits)
+    return HitSolution(offs, drifts, np.zeros((H, 3)) if pos is None else pos, T, residuals, method, n_hits)
+
+
+def _travel_s(C: dict[str, np.ndarray] | None, c: str, p: np.ndarray | None, H: int) -> np.ndarray:
+    """(H,) sound travel times (s) from hit positions ``p`` to camera ``c``; 0 without positions."""
+    return np.zeros(H) if C is None or p is None else np.linalg.norm(p - C[c], axis=1) / SPEED_OF_SOUND
+
+
+def _per_camera_offsets(tau, ref, usable, C, p, fit_drift, robust_scale) -> tuple[dict, dict]:
+    """Closed-form robust fit per camera with fixed hit positions ``p``.
+
+    ``off_c = T_h + travel_ch - tau_ch`` with ``T_h = tau_ref,h + travel_ref,h`` (ref offset 0);
+    with drift ``off_c + k_c * tau_ch``. Returns (offsets, drifts) of ``usable``."""
+    H = tau[ref].size
+    offs, drifts = {}, {}
+    for c in usable:
+        # per-hit pair offset: (tau_ref - tau_c) + (travel_c - travel_ref) = off_c + k_c * tau_c
+        y = (tau[ref] - tau[c]) + (_travel_s(C, c, p, H) - _travel_s(C, ref, p, H))
+        ok = np.isfinite(y)
+        X = np.ones((ok.sum(), 1)) if not fit_drift else np.stack([np.ones(ok.sum()), tau[c][ok] * 1e-6], 1)
+        beta, _ = _huber_fit(X, y[ok], robust_scale)
+        offs[c] = float(beta[0])
+        drifts[c] = float(beta[1]) if fit_drift else 0.0
+    return offs, drifts
+
+
+def _tdoa_offsets(tau, ref, usable, C, fit_drift, hit_height_m, robust_scale) -> tuple[dict, dict, np.ndarray]:
+    """Joint robust least squares (TDOA multilateration): unknowns are the offsets (+ drifts) and
+    each hit's (x, y, T) at ``hit_height_m``. Returns (offsets, drifts, (H, 3) hit positions)."""
+    from scipy.optimize import least_squares
+
+    H = tau[ref].size
+    all_cams = [ref] + usable
+    offs0, drifts0 = _per_camera_offsets(
+        tau, ref, usable, C, np.tile(APPROX_HIT_POSITION, (H, 1)), fit_drift, robust_scale
+    )
+    nc = len(usable)
+    nd = nc if fit_drift else 0
+
+    def model(params):
+        o = params[:nc]
+        k = params[nc : nc + nd] if fit_drift else np.zeros(nc)
+        hx = params[nc + nd :].reshape(H, 3)
+        p = np.column_stack([hx[:, 0], hx[:, 1], np.full(H, hit_height_m)])
+        res = []
+        for ci, c in enumerate(all_cams):
+            oc = 0.0 if ci == 0 else o[ci - 1]
+            kc = 0.0 if ci == 0 else k[ci - 1] * 1e-6
+            pred = hx[:, 2] + np.linalg.norm(p - C[c], axis=1) / SPEED_OF_SOUND
+            r = tau[c] + oc + kc * tau[c] - pred
+            res.append(np.where(np.isfinite(r), r, 0.0))
+        return np.concatenate(res)
+
+    init = _initial_hits(tau, ref, all_cams, C, offs0, hit_height_m)
+    x0 = np.concatenate([[offs0[c] for c in usable], [drifts0[c] for c in usable] if fit_drift else [], init.ravel()])
+    sparsity = _tdoa_sparsity(len(all_cams), H, nc, fit_drift, x0.size)
+    sol = least_squares(model, x0, loss="soft_l1", f_scale=0.001, x_scale="jac", jac_sparsity=sparsity, method="trf")
+    o = sol.x[:nc]
+    offs = {c: float(o[i]) for i, c in enumerate(usable)}
+    drifts = {c: float(sol.x[nc + i]) if fit_drift else 0.0 for i, c in enumerate(usable)}
+    hx = sol.x[nc + nd :].reshape(H, 3)
+    return offs, drifts, np.column_stack([hx[:, 0], hx[:, 1], np.full(H, hit_height_m)])
+
+
+def _initial_hits(tau, ref, all_cams, C, offs0, hit_height_m) -> np.ndarray:
+    """(H, 3) initial (x, y, T) of each hit: a coarse grid search per hit, given approximate offsets."""
+    H = tau[ref].size
+    gx, gy = np.meshgrid(np.arange(-8, 8.1, 1.0), np.arange(-16, 16.1, 1.0))
+    grid = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, hit_height_m)])
+    init = np.zeros((H, 3))
+    for h in range(H):
+        s = np.array([tau[c][h] + (0.0 if c == ref else offs0[c]) for c in all_cams])
+        ok = np.isfinite(s)
+        if ok.sum() < 3:
+            init[h] = [0.0, 0.0, tau[ref][h]]
+            continue
+        pred = np.stack([np.linalg.norm(grid - C[c], axis=1) / SPEED_OF_SOUND for c in all_cams], 1)
+        T = np.median(s[None, ok] - pred[:, ok], axis=1)
+        cost = np.abs(s[None, ok] - pred[:, ok] - T[:, None]).sum(1)
+        g = int(np.argmin(cost))
+        init[h] = [grid[g, 0], grid[g, 1], T[g]]
+    return init
+
+
+def _tdoa_sparsity(n_cams: int, H: int, nc: int, fit_drift: bool, n_params: int):
+    """Jacobian sparsity of the joint solve: residual (camera c, hit h) depends on c's offset (and
+    drift) and h's (x, y, T) only, which keeps hundreds of hits cheap."""
+    from scipy.sparse import lil_matrix
+
+    nd = nc if fit_drift else 0
+    sparsity = lil_matrix((n_cams * H, n_params), dtype=np.int8)
+    for ci in range(n_cams):
+        rows = ci * H + np.arange(H)
+        if ci > 0:
+            sparsity[rows, ci - 1] = 1
+            if fit_drift:
+                sparsity[rows, nc + ci - 1] = 1
+        for q in range(3):
+            sparsity[rows, nc + nd + 3 * np.arange(H) + q] = 1
+    return sparsity
+
+
+def _hit_times_and_residuals(tau, all_cams, offs, drifts, C, pos) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(H,) hit session times (median over cameras) and camera -> (H,) residuals, with the final offsets."""
+    ref = all_cams[0]
+    H = tau[ref].size
+    ses = []
+    for c in all_cams:
+        oc = 0.0 if c == ref else offs[c]
+        kc = 0.0 if c == ref else drifts[c] * 1e-6
+        ses.append(tau[c] + oc + kc * tau[c] - _travel_s(C, c, pos, H))
+    ses = np.stack(ses)
+    with np.errstate(all="ignore"):
+        T = np.nanmedian(ses, axis=0) if np.isfinite(ses).any() else np.full(H, np.nan)
+    return T, {c: ses[i] - T for i, c in enumerate(all_cams)}

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import logging
 import sys
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -27,11 +29,11 @@ from caltennis_data.errors import CaltennisError, MediaError, SyncError, UsageEr
 from caltennis_data.geometry import Camera, load_camera
 from caltennis_data.predictions.interpolate import PoseTrack
 from caltennis_data.recording import CALIB_DIR, SYNC_FILE, VIDEO_SUFFIXES, open_recording
-from caltennis_data.sync.audio_offset import coarse_audio_offset, detect_hits, hit_arrivals, solve_hits
+from caltennis_data.sync.audio_offset import HitSolution, coarse_audio_offset, detect_hits, hit_arrivals, solve_hits
 from caltennis_data.sync.estimate import PairEstimate
 from caltennis_data.sync.pose_offset import STABLE_JOINTS, pose_pair_offset
 from caltennis_data.sync.result import CameraSync, SyncResult, save_sync
-from caltennis_data.sync.solve import fit_drift, solve_offsets, windowed_pose_offsets
+from caltennis_data.sync.solve import DriftFit, fit_drift, solve_offsets, windowed_pose_offsets
 from caltennis_data.units import Pathlike
 
 __all__ = [
@@ -123,7 +125,58 @@ def _pair_range(search_s: tuple[float, float], priors: dict[str, float] | None, 
     return (search_s[0] + shift, search_s[1] + shift)
 
 
+def _all_pairs(estimate, data: dict, cameras: Sequence[str], search_s, priors_s, **kwargs) -> list[PairEstimate]:
+    """``estimate(data[a], data[b], a=a, b=b, search_s=...)`` for every pair of ``cameras``, in order;
+    each pair's search is centred on the difference of its priors."""
+    return [
+        estimate(data[a], data[b], a=a, b=b, search_s=_pair_range(search_s, priors_s, a, b), **kwargs)
+        for i, a in enumerate(cameras)
+        for b in cameras[i + 1 :]
+    ]
+
+
 # ---------------------------------------------------------------------------------------- audio
+#: Audio: the doubt each travel-time method leaves on a synchronized camera.
+_AUDIO_METHOD_WARNINGS = {
+    "audio-uncorrected": (
+        "no calibration for every camera: no sound travel-time correction "
+        "(error up to the difference of hit-to-camera distances / 343 m/s)",
+    ),
+    "audio-approx": (
+        "fewer than 4 calibrated cameras: hit positions assumed at the court centre "
+        "(travel-time correction approximate, error of a few ms)",
+    ),
+}
+
+
+@dataclass(frozen=True)
+class _HitFit:
+    """The hit-level solve of an audio sync: what every camera's entry is judged on.
+
+    Attributes:
+        reference: the reference camera.
+        cameras: the cameras the hits were matched in (reference first, then every camera with a
+            finite coarse offset).
+        coarse: camera -> coarse offset to the reference (s), from the pair graph.
+        coarse_conf: camera -> confidence of its coarse pair with the reference.
+        hits_ref: (H,) hit times heard by the reference.
+        arrivals: camera -> (H,) arrival PTS of those hits.
+        solution: the travel-time corrected solve.
+        drift_fit: camera -> drift fit of its per-hit offsets (long recordings only).
+        max_rms: per-hit residual RMS above which a camera is not trusted (s).
+    """
+
+    reference: str
+    cameras: list[str]
+    coarse: dict[str, float]
+    coarse_conf: dict[str, float]
+    hits_ref: np.ndarray
+    arrivals: dict[str, np.ndarray]
+    solution: HitSolution
+    drift_fit: dict[str, DriftFit]
+    max_rms: float
+
+
 def sync_from_audio(
     audios: dict[str, tuple | None],
     *,
@@ -149,33 +202,65 @@ def sync_from_audio(
     """
     reasons = dict(reasons or {})
     usable = [c for c in cameras if audios.get(c) is not None]
-    pairs: list[PairEstimate] = []
-    for i, a in enumerate(usable):
-        for b in usable[i + 1 :]:
-            pairs.append(
-                coarse_audio_offset(audios[a], audios[b], a=a, b=b, search_s=_pair_range(search_s, priors_s, a, b))
-            )
+    pairs = _all_pairs(coarse_audio_offset, audios, usable, search_s, priors_s)
+    _note_silent_cameras(pairs, reasons)
+    usable = [c for c in usable if c not in reasons]
+    good_pairs = [p for p in pairs if p.a in usable and p.b in usable]
+    if reference is None or reference not in usable:
+        reference = usable[0] if usable else (cameras[0] if cameras else "")
+    if len(usable) < 2:
+        return _audio_reference_only(cameras, reference, reasons), pairs
+    fit = _fit_hits(audios, usable, good_pairs, reference, reasons, mic_positions, fit_drift_min_s)
+    cams_out: dict[str, CameraSync] = {}
+    pair_dicts: list[dict[str, Any]] = []
+    for c in cameras:
+        cams_out[c], pair = _audio_camera_sync(fit, c, audios, reasons)
+        if pair is not None:
+            pair_dicts.append(pair)
+    notes = {
+        "hits": int(fit.hits_ref.size),
+        "hit_positions": fit.solution.positions.round(3).tolist(),
+        "speed_of_sound_m_s": 343.0,
+    }
+    return SyncResult(reference, cams_out, tuple(pair_dicts), "audio", notes), pairs
+
+
+def _note_silent_cameras(pairs: list[PairEstimate], reasons: dict[str, str]) -> None:
+    """Record in ``reasons`` every camera a coarse pair found silent."""
     for p in pairs:
         for w in p.warnings:
             if "silent" in w:
                 cam = w.split(":")[0].replace("camera ", "")
                 reasons.setdefault(cam, "the audio track is silent")
-    usable = [c for c in usable if c not in reasons]
-    good_pairs = [p for p in pairs if p.a in usable and p.b in usable]
-    if reference is None or reference not in usable:
-        reference = usable[0] if usable else (cameras[0] if cameras else "")
-    cams_out: dict[str, CameraSync] = {}
-    pair_dicts: list[dict[str, Any]] = []
-    if len(usable) < 2:
-        for c in cameras:
-            cams_out[c] = CameraSync(
-                0.0 if c == reference else float("nan"),
-                confidence=0.0 if c != reference else 1.0,
-                method="audio",
-                synchronized=c == reference,
-                reason=reasons.get(c, "no other camera with usable audio"),
-            )
-        return SyncResult(reference, cams_out, (), "audio"), pairs
+
+
+def _audio_reference_only(cameras: Sequence[str], reference: str, reasons: dict[str, str]) -> SyncResult:
+    """Fewer than two cameras with usable audio: the reference alone is synchronized."""
+    cams_out = {
+        c: CameraSync(
+            0.0 if c == reference else float("nan"),
+            confidence=0.0 if c != reference else 1.0,
+            method="audio",
+            synchronized=c == reference,
+            reason=reasons.get(c, "no other camera with usable audio"),
+        )
+        for c in cameras
+    }
+    return SyncResult(reference, cams_out, (), "audio")
+
+
+def _fit_hits(
+    audios: dict[str, tuple | None],
+    usable: list[str],
+    good_pairs: list[PairEstimate],
+    reference: str,
+    reasons: dict[str, str],
+    mic_positions: dict[str, np.ndarray] | None,
+    fit_drift_min_s: float,
+) -> _HitFit:
+    """Coarse offsets from the pair graph, then the hits matched and solved (with drift when long).
+
+    Cameras the graph cannot reach get their reason in ``reasons``."""
     graph = solve_offsets(usable, good_pairs, reference, huber_s=0.03, flag_s=0.2, min_confidence=0.01)
     coarse = {c: graph.offsets_s.get(c, float("nan")) for c in usable if c != reference}
     for c in graph.unconnected:
@@ -204,82 +289,60 @@ def sync_from_audio(
         if reference in (p.a, p.b):
             coarse_conf[p.b if p.a == reference else p.a] = p.confidence
     max_rms = MAX_HIT_RMS_S if sol.method == "audio-tdoa" else MAX_HIT_RMS_APPROX_S
-    for c in cameras:
-        if c == reference:
-            cams_out[c] = CameraSync(
-                0.0, 0.0, 1.0, sol.method if len(cand) > 1 else "audio", True, n_samples=int(hits_ref.size)
-            )
-            continue
-        if c in reasons or c not in cand:
-            cams_out[c] = CameraSync(
-                float("nan"), 0.0, 0.0, "audio", False, reason=reasons.get(c, "no usable audio offset")
-            )
-            continue
-        res = sol.residuals_s[c]
-        n = int(np.isfinite(res).sum())
-        rms = float(np.sqrt(np.nanmean(res**2))) if n else float("nan")
-        off = sol.offsets_s[c]
-        drift = sol.drift_ppm.get(c, 0.0)
-        if c in drift_fit and not drift_fit[c].significant:
-            drift = 0.0
-        pair_dicts.append(
-            {
-                "a": reference,
-                "b": c,
-                "offset_s": off,
-                "residual_s": rms,
-                "method": sol.method,
-                "n_hits": n,
-                "coarse_offset_s": coarse[c],
-                "drift_ppm": drift,
-                "drift_stderr_ppm": drift_fit[c].stderr_ppm if c in drift_fit else None,
-                "hit_residuals_ms": [None if not np.isfinite(x) else round(1000 * float(x), 3) for x in res],
-                "flagged": bool(not np.isfinite(rms) or rms > max_rms),
-            }
+    return _HitFit(reference, cand, coarse, coarse_conf, hits_ref, arrivals, sol, drift_fit, max_rms)
+
+
+def _audio_camera_sync(
+    fit: _HitFit, c: str, audios: dict[str, tuple | None], reasons: dict[str, str]
+) -> tuple[CameraSync, dict[str, Any] | None]:
+    """Camera ``c``'s entry of an audio sync, and its pair summary with the reference (None for
+    the reference and for cameras whose hits were not matched)."""
+    sol, reference = fit.solution, fit.reference
+    if c == reference:
+        method = sol.method if len(fit.cameras) > 1 else "audio"
+        return CameraSync(0.0, 0.0, 1.0, method, True, n_samples=int(fit.hits_ref.size)), None
+    if c in reasons or c not in fit.cameras:
+        return CameraSync(float("nan"), 0.0, 0.0, "audio", False, reason=reasons.get(c, "no usable audio offset")), None
+    res = sol.residuals_s[c]
+    n = int(np.isfinite(res).sum())
+    rms = float(np.sqrt(np.nanmean(res**2))) if n else float("nan")
+    off = sol.offsets_s[c]
+    drift = sol.drift_ppm.get(c, 0.0)
+    if c in fit.drift_fit and not fit.drift_fit[c].significant:
+        drift = 0.0
+    pair = {
+        "a": reference,
+        "b": c,
+        "offset_s": off,
+        "residual_s": rms,
+        "method": sol.method,
+        "n_hits": n,
+        "coarse_offset_s": fit.coarse[c],
+        "drift_ppm": drift,
+        "drift_stderr_ppm": fit.drift_fit[c].stderr_ppm if c in fit.drift_fit else None,
+        "hit_residuals_ms": [None if not np.isfinite(x) else round(1000 * float(x), 3) for x in res],
+        "flagged": bool(not np.isfinite(rms) or rms > fit.max_rms),
+    }
+    n_ref, n_own = fit.hits_ref.size, int(detect_hits(*audios[c]).size)
+    need = max(MIN_HITS, int(np.ceil(MIN_HIT_FRACTION * min(n_ref, n_own))))
+    if n < need or not np.isfinite(off):
+        heard = int(np.isfinite(fit.arrivals[c]).sum())  # (n counts only hits the solve could use)
+        why = (
+            f"only {heard} of {min(n_ref, n_own)} ball hits matched with {reference} (need {need}): "
+            "no common time window, or a wrong coarse alignment"
         )
-        n_own = int(detect_hits(*audios[c]).size)
-        need = max(MIN_HITS, int(np.ceil(MIN_HIT_FRACTION * min(hits_ref.size, n_own))))
-        if n < need or not np.isfinite(off):
-            heard = int(np.isfinite(arrivals[c]).sum())  # (n counts only hits the solve could use)
-            cams_out[c] = CameraSync(
-                float("nan"),
-                0.0,
-                0.0,
-                sol.method,
-                False,
-                n_samples=n,
-                reason=f"only {heard} of {min(hits_ref.size, n_own)} ball hits matched with "
-                f"{reference} (need {need}): no common time window, or a wrong "
-                "coarse alignment",
-            )
-        elif rms > max_rms:
-            cams_out[c] = CameraSync(
-                float("nan"),
-                0.0,
-                0.0,
-                sol.method,
-                False,
-                n_samples=n,
-                reason=f"per-hit residuals too large (RMS {1000 * rms:.1f} ms > "
-                f"{1000 * max_rms:.0f} ms): the hits do not agree",
-            )
-        else:
-            conf = float(
-                np.clip(coarse_conf.get(c, 0.5), 0.3, 1.0) * np.clip(1 - rms / max_rms, 0.05, 1) * min(1.0, n / 10)
-            )
-            w = {
-                "audio-uncorrected": (
-                    "no calibration for every camera: no sound travel-time correction "
-                    "(error up to the difference of hit-to-camera distances / 343 m/s)",
-                ),
-                "audio-approx": (
-                    "fewer than 4 calibrated cameras: hit positions assumed at the court centre "
-                    "(travel-time correction approximate, error of a few ms)",
-                ),
-            }.get(sol.method, ())
-            cams_out[c] = CameraSync(off, drift, conf, sol.method, True, n_samples=n, warnings=w)
-    notes = {"hits": int(hits_ref.size), "hit_positions": sol.positions.round(3).tolist(), "speed_of_sound_m_s": 343.0}
-    return SyncResult(reference, cams_out, tuple(pair_dicts), "audio", notes), pairs
+    elif rms > fit.max_rms:
+        why = (
+            f"per-hit residuals too large (RMS {1000 * rms:.1f} ms > {1000 * fit.max_rms:.0f} ms): "
+            "the hits do not agree"
+        )
+    else:
+        conf = float(
+            np.clip(fit.coarse_conf.get(c, 0.5), 0.3, 1.0) * np.clip(1 - rms / fit.max_rms, 0.05, 1) * min(1.0, n / 10)
+        )
+        warnings = _AUDIO_METHOD_WARNINGS.get(sol.method, ())
+        return CameraSync(off, drift, conf, sol.method, True, n_samples=n, warnings=warnings), pair
+    return CameraSync(float("nan"), 0.0, 0.0, sol.method, False, n_samples=n, reason=why), pair
 
 
 # ---------------------------------------------------------------------------------------- poses
@@ -350,52 +413,17 @@ def sync_from_tracks(
     """
     reasons = dict(reasons or {})
     usable = [c for c in cameras if tracks.get(c) and c not in reasons]
-    pairs: list[PairEstimate] = []
-    for i, a in enumerate(usable):
-        for b in usable[i + 1 :]:
-            pairs.append(
-                pose_pair_offset(
-                    tracks[a], tracks[b], a=a, b=b, search_s=_pair_range(search_s, priors_s, a, b), **kwargs
-                )
-            )
+    pairs = _all_pairs(pose_pair_offset, tracks, usable, search_s, priors_s, **kwargs)
     if reference is not None and reference not in usable:
         reference = None
     if not usable:
         raise SyncError("no camera has usable pose tracks: " + "; ".join(f"{c}: {r}" for c, r in reasons.items()))
     graph = solve_offsets(usable, pairs, reference)
     reference = graph.reference
-    offsets = dict(graph.offsets_s)
-    drifts = {c: 0.0 for c in offsets}
-    spans = [t.span_s for c in usable for t in tracks[c] if len(t)]
-    duration = max(s[1] for s in spans) - min(s[0] for s in spans) if spans else 0.0
-    drift_notes = {}
-    if duration >= fit_drift_min_s:
-        for c in offsets:
-            if c == reference:
-                continue
-            tb, ds, cs = windowed_pose_offsets(
-                tracks[reference], tracks[c], offsets[c], window_s=drift_window_s, a=reference, b=c, **kwargs
-            )
-            f = fit_drift(tb, ds, cs)
-            drift_notes[c] = {
-                "windows": int(f.n),
-                "drift_ppm": f.drift_ppm,
-                "stderr_ppm": f.stderr_ppm,
-                "significant": f.significant,
-            }
-            if f.significant:
-                offsets[c], drifts[c] = f.offset_s, f.drift_ppm
-    conf = {c: 0.0 for c in usable}
-    nsamp = {c: 0 for c in usable}
-    for p in pairs:
-        if p.ok and reference in (p.a, p.b):
-            o = p.b if p.a == reference else p.a
-            conf[o], nsamp[o] = p.confidence, p.n_samples
-    for p in pairs:  # cameras only reachable through others: best pair confidence
-        if p.ok:
-            for o in (p.a, p.b):
-                if conf.get(o, 0.0) == 0.0:
-                    conf[o], nsamp[o] = p.confidence, p.n_samples
+    offsets, drifts, drift_notes = _pose_drift(
+        tracks, usable, reference, dict(graph.offsets_s), fit_drift_min_s, drift_window_s, kwargs
+    )
+    conf, nsamp = _pose_support(pairs, reference, usable)
     flagged = {c for r in graph.pairs if r.flagged for c in (r.a, r.b)}
     cams_out: dict[str, CameraSync] = {}
     for c in cameras:
@@ -405,30 +433,12 @@ def sync_from_tracks(
             warns = tuple(w for p in pairs if c in (p.a, p.b) for w in p.warnings)
             if c in flagged:
                 warns += (f"a pair involving {c} disagrees with the solved offsets by > 10 ms",)
+            confidence = float(np.clip(conf.get(c, 0.0), 0, 1))
             cams_out[c] = CameraSync(
-                offsets[c],
-                drifts[c],
-                float(np.clip(conf.get(c, 0.0), 0, 1)),
-                method,
-                True,
-                n_samples=nsamp.get(c, 0),
-                warnings=warns,
+                offsets[c], drifts[c], confidence, method, True, n_samples=nsamp.get(c, 0), warnings=warns
             )
         else:
-            why = reasons.get(c)
-            linked = sorted(
-                {o for p in pairs if p.ok and p.confidence >= 0.1 and c in (p.a, p.b) for o in (p.a, p.b) if o != c}
-            )
-            if why is None and linked:
-                why = (
-                    f"offsets found only to {', '.join(linked)}, a group with no shared person or time window "
-                    f"with the reference {reference}; its offsets relative to the reference are unknown"
-                )
-            if why is None:
-                ws = [w for p in pairs if c in (p.a, p.b) for w in p.warnings]
-                why = "no pose-based offset to any synchronized camera" + (
-                    ": " + ws[0] if ws else ": no shared confident frames"
-                )
+            why = _pose_unsynchronized_reason(c, pairs, reasons.get(c), reference)
             cams_out[c] = CameraSync(float("nan"), 0.0, 0.0, method, False, reason=why)
     pair_dicts = [
         {
@@ -443,6 +453,76 @@ def sync_from_tracks(
         for r in graph.pairs
     ]
     return SyncResult(reference, cams_out, tuple(pair_dicts), method, {"drift": drift_notes}), pairs
+
+
+def _pose_drift(
+    tracks: dict[str, list[PoseTrack]],
+    usable: list[str],
+    reference: str,
+    offsets: dict[str, float],
+    min_duration_s: float,
+    window_s: float,
+    pair_kwargs: dict[str, Any],
+) -> tuple[dict[str, float], dict[str, float], dict[str, dict[str, Any]]]:
+    """(offsets, drifts, drift notes): each camera's offset and drift refitted from windowed pair
+    offsets with the reference when the tracks span at least ``min_duration_s``."""
+    drifts = {c: 0.0 for c in offsets}
+    spans = [t.span_s for c in usable for t in tracks[c] if len(t)]
+    duration = max(s[1] for s in spans) - min(s[0] for s in spans) if spans else 0.0
+    notes: dict[str, dict[str, Any]] = {}
+    if duration < min_duration_s:
+        return offsets, drifts, notes
+    for c in offsets:
+        if c == reference:
+            continue
+        tb, ds, cs = windowed_pose_offsets(
+            tracks[reference], tracks[c], offsets[c], window_s=window_s, a=reference, b=c, **pair_kwargs
+        )
+        f = fit_drift(tb, ds, cs)
+        notes[c] = {
+            "windows": int(f.n),
+            "drift_ppm": f.drift_ppm,
+            "stderr_ppm": f.stderr_ppm,
+            "significant": f.significant,
+        }
+        if f.significant:
+            offsets[c], drifts[c] = f.offset_s, f.drift_ppm
+    return offsets, drifts, notes
+
+
+def _pose_support(
+    pairs: list[PairEstimate], reference: str, usable: list[str]
+) -> tuple[dict[str, float], dict[str, int]]:
+    """Camera -> (confidence, samples) of its pair with the reference; cameras only reachable
+    through others take their best pair's."""
+    conf = {c: 0.0 for c in usable}
+    nsamp = {c: 0 for c in usable}
+    for p in pairs:
+        if p.ok and reference in (p.a, p.b):
+            o = p.b if p.a == reference else p.a
+            conf[o], nsamp[o] = p.confidence, p.n_samples
+    for p in pairs:
+        if p.ok:
+            for o in (p.a, p.b):
+                if conf.get(o, 0.0) == 0.0:
+                    conf[o], nsamp[o] = p.confidence, p.n_samples
+    return conf, nsamp
+
+
+def _pose_unsynchronized_reason(c: str, pairs: list[PairEstimate], given: str | None, reference: str) -> str:
+    """Why camera ``c`` has no pose offset: the ``given`` reason, else what its pairs show."""
+    if given is not None:
+        return given
+    linked = sorted(
+        {o for p in pairs if p.ok and p.confidence >= 0.1 and c in (p.a, p.b) for o in (p.a, p.b) if o != c}
+    )
+    if linked:
+        return (
+            f"offsets found only to {', '.join(linked)}, a group with no shared person or time window "
+            f"with the reference {reference}; its offsets relative to the reference are unknown"
+        )
+    ws = [w for p in pairs if c in (p.a, p.b) for w in p.warnings]
+    return "no pose-based offset to any synchronized camera" + (": " + ws[0] if ws else ": no shared confident frames")
 
 
 # ---------------------------------------------------------------------------------------- entry
@@ -490,81 +570,23 @@ def sync_recording(
     cams = list(videos)
     calib = _load_calibration(root, cams)
     session_id = open_recording(root, notes="lenient").session_id
-    reasons: dict[str, str] = {}
     priors = creation_priors(videos) if use_creation_dates else {}
     from tqdm import tqdm
 
     bar = tqdm(total=len(cams) + 1, desc="sync", unit="step", file=sys.stderr, disable=not progress)
     if source == "audio":
-        audios: dict[str, tuple | None] = {}
-        for c in cams:
-            bar.set_postfix_str(f"audio {c}")
-            try:
-                audios[c] = _read_audio(videos[c])
-            except MediaError as exc:
-                audios[c] = None
-                reasons[c] = f"no usable audio track ({exc})"
-                log.warning("camera %s: %s", c, reasons[c])
-            bar.update()
-        mics = {c: calib[c].centre for c in calib} if calib else None
-        bar.set_postfix_str("solving offsets")
-        result, pairs = sync_from_audio(
-            audios,
-            cameras=cams,
-            mic_positions=mics,
-            reference=reference,
-            search_s=search_s,
-            reasons=reasons,
-            priors_s=priors,
-        )
-        result = SyncResult(
-            result.reference,
-            result.cameras,
-            result.pairs,
-            "audio",
-            {**result.notes, "calibrated": sorted(calib), "creation_priors_s": priors},
-        )
+        data, reasons = _read_audios(videos, bar)
+        solve = partial(sync_from_audio, mic_positions={c: calib[c].centre for c in calib} if calib else None)
+        notes: dict[str, Any] = {"calibrated": sorted(calib)}
     else:
-        pred_dirs = [Path(p) for p in predictions]
-        if not pred_dirs:
-            raise UsageError(f"source={source!r} needs --predictions DIR (a prediction folder per model)")
-        if source == "poses" and len(pred_dirs) != 1:
-            raise UsageError(
-                f"source='poses' takes one prediction folder, got {len(pred_dirs)}; "
-                "use source='consensus' to pool several models"
-            )
-        tracks: dict[str, list[PoseTrack]] = {c: [] for c in cams}
-        for c in cams:
-            bar.set_postfix_str(f"poses {c}")
-            bar.update()
-            if c not in calib:
-                reasons[c] = f"no calibration {root / CALIB_DIR / (c + '.json')}: poses cannot be lifted to the court"
-                continue
-            for d in pred_dirs:
-                f = _find_prediction_file(d, session_id, c)
-                if f is None:
-                    log.warning("camera %s: no prediction file in %s", c, d)
-                    continue
-                tracks[c].extend(pose_tracks_from_predictions(f, calib[c], video=videos[c]))
-            if not tracks[c] and c not in reasons:
-                reasons[c] = f"no predictions for this camera in {', '.join(map(str, pred_dirs))}"
-        bar.set_postfix_str("solving offsets")
-        result, pairs = sync_from_tracks(
-            tracks,
-            cameras=cams,
-            reference=reference,
-            search_s=search_s,
-            method=source,
-            reasons=reasons,
-            priors_s=priors,
-        )
-        result = SyncResult(
-            result.reference,
-            result.cameras,
-            result.pairs,
-            source,
-            {**result.notes, "predictions": [str(p) for p in pred_dirs], "creation_priors_s": priors},
-        )
+        pred_dirs = _prediction_dirs(source, predictions)
+        data, reasons = _read_pose_tracks(root, videos, calib, session_id, pred_dirs, bar)
+        solve = partial(sync_from_tracks, method=source)
+        notes = {"predictions": [str(p) for p in pred_dirs]}
+    bar.set_postfix_str("solving offsets")
+    result, pairs = solve(data, cameras=cams, reference=reference, search_s=search_s, reasons=reasons, priors_s=priors)
+    notes = {**result.notes, **notes, "creation_priors_s": priors}
+    result = SyncResult(result.reference, result.cameras, result.pairs, source, notes)
     bar.update()
     bar.close()
     for c in result.unsynchronized:
@@ -572,10 +594,66 @@ def sync_recording(
     out_path = Path(out) if out is not None else root / SYNC_FILE
     save_sync(result, out_path)
     if plot:
-        from caltennis_data.sync.plot import plot_curves
-
-        try:
-            plot_curves(pairs, out_path.with_name(out_path.stem + "_curves.png"), result=result)
-        except Exception as exc:  # noqa: BLE001 - a picture must not lose the sync result
-            log.warning("could not draw the sync curves: %s", exc)
+        _plot_curves(pairs, out_path.with_name(out_path.stem + "_curves.png"), result)
     return result
+
+
+def _read_audios(videos: dict[str, Path], bar) -> tuple[dict[str, tuple | None], dict[str, str]]:
+    """Camera -> decoded audio (None when unusable), and camera -> why it is unusable."""
+    audios: dict[str, tuple | None] = {}
+    reasons: dict[str, str] = {}
+    for c, video in videos.items():
+        bar.set_postfix_str(f"audio {c}")
+        try:
+            audios[c] = _read_audio(video)
+        except MediaError as exc:
+            audios[c] = None
+            reasons[c] = f"no usable audio track ({exc})"
+            log.warning("camera %s: %s", c, reasons[c])
+        bar.update()
+    return audios, reasons
+
+
+def _prediction_dirs(source: str, predictions: Sequence[Pathlike]) -> list[Path]:
+    """The prediction folders of a pose source: at least one, exactly one for ``poses``."""
+    pred_dirs = [Path(p) for p in predictions]
+    if not pred_dirs:
+        raise UsageError(f"source={source!r} needs --predictions DIR (a prediction folder per model)")
+    if source == "poses" and len(pred_dirs) != 1:
+        raise UsageError(
+            f"source='poses' takes one prediction folder, got {len(pred_dirs)}; "
+            "use source='consensus' to pool several models"
+        )
+    return pred_dirs
+
+
+def _read_pose_tracks(
+    root: Path, videos: dict[str, Path], calib: dict[str, Camera], session_id: str, pred_dirs: list[Path], bar
+) -> tuple[dict[str, list[PoseTrack]], dict[str, str]]:
+    """Camera -> court-frame tracks pooled over ``pred_dirs``, and camera -> why it has none."""
+    tracks: dict[str, list[PoseTrack]] = {c: [] for c in videos}
+    reasons: dict[str, str] = {}
+    for c, video in videos.items():
+        bar.set_postfix_str(f"poses {c}")
+        bar.update()
+        if c not in calib:
+            reasons[c] = f"no calibration {root / CALIB_DIR / (c + '.json')}: poses cannot be lifted to the court"
+            continue
+        for d in pred_dirs:
+            f = _find_prediction_file(d, session_id, c)
+            if f is None:
+                log.warning("camera %s: no prediction file in %s", c, d)
+                continue
+            tracks[c].extend(pose_tracks_from_predictions(f, calib[c], video=video))
+        if not tracks[c] and c not in reasons:
+            reasons[c] = f"no predictions for this camera in {', '.join(map(str, pred_dirs))}"
+    return tracks, reasons
+
+
+def _plot_curves(pairs: list[PairEstimate], path: Path, result: SyncResult) -> None:
+    from caltennis_data.sync.plot import plot_curves
+
+    try:
+        plot_curves(pairs, path, result=result)
+    except Exception as exc:  # noqa: BLE001 - a picture must not lose the sync result
+        log.warning("could not draw the sync curves: %s", exc)

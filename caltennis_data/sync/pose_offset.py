@@ -314,120 +314,59 @@ def pose_pair_offset(
     nonempty_a = [t for t in tracks_a if len(t) >= 2]
     nonempty_b = [t for t in tracks_b if len(t) >= 2]
     if not nonempty_a or not nonempty_b:
-        return PairEstimate(
-            a,
-            b,
-            float("nan"),
-            0.0,
-            "poses",
-            warnings=(f"no pose track with >= 2 frames in camera {a if not nonempty_a else b}",),
-        )
+        return _no_offset(a, b, f"no pose track with >= 2 frames in camera {a if not nonempty_a else b}")
     if coarse_step_s is None:
         coarse_step_s = float(np.nanmedian([t.median_dt_s() for t in nonempty_a]))
     if not coarse_step_s > 0:
         raise ValueError(f"coarse_step_s must be positive, got {coarse_step_s}")
     lags = np.arange(lo, hi + 0.5 * coarse_step_s, coarse_step_s)
     lags = lags[lags <= hi + 1e-12]
+    span = f"[{lo:+.2f}, {hi:+.2f}] s"
 
     # always associate: two views may show different people (each camera covers one half)
-    pairs = _associate(
-        nonempty_a,
-        nonempty_b,
-        lags[:: max(1, int(round(0.1 / coarse_step_s)))],
-        min_conf,
-        assoc_max_m,
-        max_gap_s,
-        min_samples,
-    )
+    assoc_lags = lags[:: max(1, int(round(0.1 / coarse_step_s)))]
+    pairs = _associate(nonempty_a, nonempty_b, assoc_lags, min_conf, assoc_max_m, max_gap_s, min_samples)
     if not pairs:
-        return PairEstimate(
-            a,
-            b,
-            float("nan"),
-            0.0,
-            "poses",
-            warnings=(
-                f"no person in camera {a} matches one in camera {b} within {assoc_max_m} m at any "
-                f"offset in [{lo:+.2f}, {hi:+.2f}] s: the views share no time window or see different people",
-            ),
+        why = (
+            f"no person in camera {a} matches one in camera {b} within {assoc_max_m} m at any "
+            f"offset in {span}: the views share no time window or see different people"
         )
-    coarse = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, coarse_max_frames, window, max_gap_s, center, mode)
-    # the coarse grid subsamples camera a; scale the sample threshold accordingly
+        return _no_offset(a, b, why)
+
+    def sampled(frames: int | None) -> _Pairs:
+        return _Pairs(nonempty_a, nonempty_b, pairs, min_conf, frames, window, max_gap_s, center, mode)
+
+    # the subsampled grids see fewer of camera a's frames; scale the sample threshold accordingly
     n_full = max(1, sum(len(nonempty_a[i]) for i, _ in pairs))
-    c_min = min(min_samples, max(10, min_samples * coarse_max_frames // n_full)) if coarse_max_frames else min_samples
-    curve = np.array([coarse.objective(float(d), c_min)[0] for d in lags])
+    curve = _curve(sampled(coarse_max_frames), lags, _scaled_min_samples(min_samples, coarse_max_frames, n_full))
     if not np.isfinite(curve).any():
-        return PairEstimate(
-            a,
-            b,
-            float("nan"),
-            0.0,
-            "poses",
-            lags_s=lags,
-            curve=curve,
-            warnings=(
-                f"cameras {a} and {b} share fewer than {min_samples} confident frames at every offset in "
-                f"[{lo:+.2f}, {hi:+.2f}] s (no common time window, or pose tracks with large gaps)",
-            ),
+        why = (
+            f"cameras {a} and {b} share fewer than {min_samples} confident frames at every offset in "
+            f"{span} (no common time window, or pose tracks with large gaps)"
         )
+        return _no_offset(a, b, why, lags, curve)
     quality = curve_quality(lags, curve, exclude_s=max(3 * coarse_step_s, 0.05), what=f"pose {a}-{b}")
     i0 = int(np.nanargmin(curve))
     d0 = float(lags[i0])
     if i0 == 0 or i0 == len(lags) - 1:
-        return PairEstimate(
-            a,
-            b,
-            float("nan"),
-            0.0,
-            "poses",
-            lags_s=lags,
-            curve=curve,
-            warnings=(
-                f"pose {a}-{b}: the best offset {1000 * d0:+.0f} ms is at the edge of the search range "
-                f"[{1000 * lo:+.0f}, {1000 * hi:+.0f}] ms: the true offset is probably outside it (widen the range)",
-            ),
+        why = (
+            f"pose {a}-{b}: the best offset {1000 * d0:+.0f} ms is at the edge of the search range "
+            f"[{1000 * lo:+.0f}, {1000 * hi:+.0f}] ms: the true offset is probably outside it (widen the range)"
         )
+        return _no_offset(a, b, why, lags, curve)
 
     # 1 ms grid over +-1.5 coarse steps on (at most) fine_max_frames frames, then every frame on
     # the +-refine_halfwidth points around its best, which the parabola is fitted to
-    mid = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, fine_max_frames, window, max_gap_s, center, mode)
-    full = _Pairs(nonempty_a, nonempty_b, pairs, min_conf, max_frames, window, max_gap_s, center, mode)
+    mid, full = sampled(fine_max_frames), sampled(max_frames)
     n_fine = int(np.ceil((0.5 * coarse_step_s + 0.003) / fine_step_s))  # the coarse best is within half a step
     fine_lags = d0 + fine_step_s * np.arange(-n_fine, n_fine + 1)
-    m_min = min(min_samples, max(10, min_samples * fine_max_frames // n_full)) if fine_max_frames else min_samples
-    fine = np.array([mid.objective(float(d), m_min)[0] for d in fine_lags])
-    if not np.isfinite(fine).any():
-        return PairEstimate(
-            a,
-            b,
-            float("nan"),
-            0.0,
-            "poses",
-            lags_s=lags,
-            curve=curve,
-            warnings=(f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset",),
-        )
-    j = int(np.nanargmin(fine))
-    hw = max(1, refine_halfwidth)
-    ref_lags = fine_lags[j] + fine_step_s * np.arange(-hw, hw + 1)
-    ref_vals = np.array([full.objective(float(d), min_samples)[0] for d in ref_lags])
-    if not np.isfinite(ref_vals).any():
-        return PairEstimate(
-            a,
-            b,
-            float("nan"),
-            0.0,
-            "poses",
-            lags_s=lags,
-            curve=curve,
-            warnings=(f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset",),
-        )
-    k = int(np.nanargmin(ref_vals))
-    if k in (0, len(ref_vals) - 1):  # the subsampled grid was off: re-centre once on all frames
-        ref_lags = ref_lags[k] + fine_step_s * np.arange(-hw, hw + 1)
-        ref_vals = np.array([full.objective(float(d), min_samples)[0] for d in ref_lags])
-        k = int(np.nanargmin(ref_vals))
-    est = _refine(ref_lags, ref_vals, k, refine_halfwidth)
+    fine = _curve(mid, fine_lags, _scaled_min_samples(min_samples, fine_max_frames, n_full))
+    est = None
+    if np.isfinite(fine).any():
+        est = _refined_minimum(full, fine_lags[int(np.nanargmin(fine))], fine_step_s, refine_halfwidth, min_samples)
+    if est is None:
+        near = f"cameras {a} and {b}: fewer than {min_samples} confident frames near the coarse offset"
+        return _no_offset(a, b, near, lags, curve)
     _, n = full.objective(est, 1)
     warnings = quality.warnings
     for w in warnings:
@@ -448,6 +387,40 @@ def pose_pair_offset(
         warnings=warnings,
         window_s=win,
     )
+
+
+def _no_offset(a: str, b: str, why: str, lags: np.ndarray | None = None, curve: np.ndarray | None = None):
+    """The :class:`PairEstimate` of a pair without an offset: NaN, confidence 0, ``why`` as its warning."""
+    curves = {} if lags is None else {"lags_s": lags, "curve": curve}
+    return PairEstimate(a, b, float("nan"), 0.0, "poses", warnings=(why,), **curves)
+
+
+def _curve(pairs: _Pairs, lags: np.ndarray, min_samples: int) -> np.ndarray:
+    """The objective at each of ``lags`` (NaN where fewer than ``min_samples`` distances)."""
+    return np.array([pairs.objective(float(d), min_samples)[0] for d in lags])
+
+
+def _scaled_min_samples(min_samples: int, max_frames: int | None, n_frames: int) -> int:
+    """``min_samples`` scaled to a grid that sees at most ``max_frames`` of ``n_frames`` frames (at least 10)."""
+    return min(min_samples, max(10, min_samples * max_frames // n_frames)) if max_frames else min_samples
+
+
+def _refined_minimum(
+    full: _Pairs, centre: float, step_s: float, refine_halfwidth: int, min_samples: int
+) -> float | None:
+    """Sub-step minimum on every frame: the +-refine_halfwidth grid points around ``centre`` (re-centred
+    once when the best is at its edge), then :func:`_refine`; None when no point has enough samples."""
+    hw = max(1, refine_halfwidth)
+    ref_lags = centre + step_s * np.arange(-hw, hw + 1)
+    ref_vals = _curve(full, ref_lags, min_samples)
+    if not np.isfinite(ref_vals).any():
+        return None
+    k = int(np.nanargmin(ref_vals))
+    if k in (0, len(ref_vals) - 1):  # the subsampled grid was off: re-centre once on all frames
+        ref_lags = ref_lags[k] + step_s * np.arange(-hw, hw + 1)
+        ref_vals = _curve(full, ref_lags, min_samples)
+        k = int(np.nanargmin(ref_vals))
+    return _refine(ref_lags, ref_vals, k, refine_halfwidth)
 
 
 def brute_force_offset(
