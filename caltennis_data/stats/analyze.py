@@ -129,6 +129,44 @@ def _group_mean(keys: np.ndarray, values: np.ndarray) -> dict[str, float]:
         return dict(zip(uniq, sums / cnt))
 
 
+#: pose-based scene feature -> (column of view a, column of view b, how a pair combines its views)
+_POSE_SCENE_COLUMNS = {
+    "depth": ("depth_a_m", "depth_b_m", "max"),
+    "cam_distance": ("cam_dist_a_m", "cam_dist_b_m", "max"),
+    "height": ("body_height_a_m", "body_height_b_m", "mean"),
+    "joint_spread": ("spread_a_px", "spread_b_px", "mean"),
+    "foreshortening": ("foreshortening_a", "foreshortening_b", "mean"),
+}
+#: the features measured in the videos of the dataset root
+_VIDEO_FEATURES = ("motion", "acceleration", "blur", "motion_blur")
+
+
+@dataclass(frozen=True)
+class _AnalysisFrames:
+    """The analysis set: each model's rows and frame keys, and the keys every model scored.
+
+    Attributes:
+        rows: model -> per-frame column -> values (one per row of that model).
+        keys: model -> frame key of each of its rows (:func:`_keys`).
+        frames: the keys every model scored, sorted.
+        per_model: model -> number of distinct frames it scored.
+    """
+
+    rows: dict[str, dict[str, np.ndarray]]
+    keys: dict[str, np.ndarray]
+    frames: np.ndarray
+    per_model: dict[str, int]
+
+    @property
+    def models(self) -> list[str]:
+        return list(self.rows)
+
+    def per_frame(self, model: str, values: np.ndarray) -> np.ndarray:
+        """``values`` (one per row of ``model``) averaged per analysis frame."""
+        g = _group_mean(self.keys[model], values)
+        return np.array([g[f] for f in self.frames])
+
+
 def analyze_evaluations(
     eval_dirs: Sequence[Pathlike],
     *,
@@ -152,6 +190,33 @@ def analyze_evaluations(
     """
     if not eval_dirs:
         raise UsageError("give at least one evaluation folder")
+    rows, root_hint = _rows_by_model(eval_dirs)
+    fr = _analysis_frames(rows)
+    notes = []
+    if len(fr.models) == 1:
+        notes.append("a single model: Jaccard, k_f and cross-model correlations are trivial")
+    feats: dict[str, np.ndarray] = {}
+    skipped: dict[str, str] = {}
+    for name, (a, b, how) in _POSE_SCENE_COLUMNS.items():
+        v = _scene_feature(fr, a, b, how)
+        if v is None:
+            skipped[name] = f"the evaluation did not record {a}/{b}"
+        else:
+            feats[name] = v
+    _add_dataset_features(
+        fr, dataset or root_hint, feats, skipped, video=video_features, max_frames=max_video_frames, progress=progress
+    )
+    ordered = {n: feats[n] for n in SCENE_FEATURES if n in feats}
+    analyses = _metric_analyses(fr, ordered, seed, notes, skipped)
+    result = AnalysisResult(analyses, fr.models, len(fr.frames), fr.per_model, skipped, notes)
+    if out_dir is not None:
+        _write(result, Path(out_dir))
+    return result
+
+
+def _rows_by_model(eval_dirs: Sequence[Pathlike]) -> tuple[dict[str, dict[str, np.ndarray]], Any]:
+    """Model -> its per-frame columns over all folders (each model in one folder only), and the
+    dataset root the first evaluation recorded."""
     rows: dict[str, dict[str, np.ndarray]] = {}
     root_hint = None
     for d in eval_dirs:
@@ -167,6 +232,11 @@ def analyze_evaluations(
             rows[m] = {k: np.asarray(v)[sel] for k, v in cols.items()}
     if not rows:
         raise UsageError(f"no scored frames in {[str(d) for d in eval_dirs]}")
+    return rows, root_hint
+
+
+def _analysis_frames(rows: dict[str, dict[str, np.ndarray]]) -> _AnalysisFrames:
+    """The frames every model scored; at least 10 of them."""
     models = list(rows)
     keys = {m: _keys(r) for m, r in rows.items()}
     shared = set(keys[models[0]])
@@ -178,104 +248,95 @@ def analyze_evaluations(
             f"only {len(shared)} frames are scored by every model ({per_model} frames each); the models "
             "must be evaluated on the same sessions and cameras"
         )
-    frames = np.array(sorted(shared))
-    notes = []
-    if len(models) == 1:
-        notes.append("a single model: Jaccard, k_f and cross-model correlations are trivial")
+    return _AnalysisFrames(rows, keys, np.array(sorted(shared)), per_model)
 
-    # Scene features shared by all models: average each scene column over models and views.
-    def scene(col_a: str, col_b: str, how: str = "mean", scale_by=None) -> np.ndarray | None:
-        if col_a not in rows[models[0]]:
-            return None
-        acc = []
-        combine = {"mean": lambda a, b: (a + b) / 2, "max": np.fmax, "min": np.fmin}[how]
-        for m in models:
-            a, b = np.asarray(rows[m][col_a], float), np.asarray(rows[m][col_b], float)
-            if scale_by is not None:
-                fa, fb = scale_by(rows[m])
-                a, b = a / fa, b / fb
-            vals = combine(a, b)
-            g = _group_mean(keys[m], vals)
-            acc.append([g[f] for f in frames])
-        return np.nanmean(np.array(acc), axis=0)
 
-    feats: dict[str, np.ndarray] = {}
-    skipped: dict[str, str] = {}
-    for name, (a, b, how) in {
-        "depth": ("depth_a_m", "depth_b_m", "max"),
-        "cam_distance": ("cam_dist_a_m", "cam_dist_b_m", "max"),
-        "height": ("body_height_a_m", "body_height_b_m", "mean"),
-        "joint_spread": ("spread_a_px", "spread_b_px", "mean"),
-        "foreshortening": ("foreshortening_a", "foreshortening_b", "mean"),
-    }.items():
-        v = scene(a, b, how)
-        if v is None:
-            skipped[name] = f"the evaluation did not record {a}/{b}"
-        else:
-            feats[name] = v
+def _scene_feature(fr: _AnalysisFrames, col_a: str, col_b: str, how: str, scale_by=None) -> np.ndarray | None:
+    """A scene feature shared by all models: the pair's two view columns combined (``how``), then
+    averaged over each frame's rows and over models; None when the evaluation lacks the columns."""
+    if col_a not in fr.rows[fr.models[0]]:
+        return None
+    combine = {"mean": lambda a, b: (a + b) / 2, "max": np.fmax, "min": np.fmin}[how]
+    acc = []
+    for m in fr.models:
+        a, b = np.asarray(fr.rows[m][col_a], float), np.asarray(fr.rows[m][col_b], float)
+        if scale_by is not None:
+            fa, fb = scale_by(fr.rows[m])
+            a, b = a / fa, b / fb
+        acc.append(fr.per_frame(m, combine(a, b)))
+    return np.nanmean(np.array(acc), axis=0)
 
+
+def _add_dataset_features(
+    fr: _AnalysisFrames,
+    root_path: Pathlike | None,
+    feats: dict[str, np.ndarray],
+    skipped: dict[str, str],
+    *,
+    video: bool,
+    max_frames: int,
+    progress: bool,
+) -> None:
+    """Add to ``feats`` the features that need the dataset root (scale; the video features when
+    ``video``), or say in ``skipped`` why they are missing."""
     root = None
     try:
-        if dataset or root_hint:
+        if root_path:
             from caltennis_data.dataset.reader import DatasetRoot
 
-            root = DatasetRoot(dataset or root_hint)
+            root = DatasetRoot(root_path)
     except Exception as exc:  # noqa: BLE001 - features are skipped with the reason, not fatal
         skipped["video features"] = f"dataset root unavailable: {exc}"
-    if root is not None:
-        focal = {}
-        for s in root.sessions():
-            for c, cam in s.cameras.items():
-                focal[(s.session_id, c)] = cam.focal_px
-
-        def f_of(r):
-            fa = np.array([focal.get((s, c), np.nan) for s, c in zip(r["session_id"], r["camera_a"])])
-            fb = np.array([focal.get((s, c), np.nan) for s, c in zip(r["session_id"], r["camera_b"])])
-            return fa, fb
-
-        v = scene("bbox_h_a_px", "bbox_h_b_px", "min", scale_by=f_of)
-        if v is not None:
-            feats["scale"] = v
-        if video_features:
-            vf, why = _video_features(root, frames, rows, keys, models, max_video_frames, progress=progress)
-            if why:
-                for n in ("motion", "acceleration", "blur", "motion_blur"):
-                    skipped[n] = why
-            feats.update(vf)
-    else:
+    if root is None:
         skipped.setdefault("scale", "needs the dataset root (focal lengths)")
-        for n in ("motion", "acceleration", "blur", "motion_blur"):
+        for n in _VIDEO_FEATURES:
             skipped.setdefault(n, "needs the dataset root (videos); give --dataset")
-    ordered = {n: feats[n] for n in SCENE_FEATURES if n in feats}
+        return
+    focal = {(s.session_id, c): cam.focal_px for s in root.sessions() for c, cam in s.cameras.items()}
 
-    parts = [f.split("|") for f in frames]
+    def f_of(r):
+        fa = np.array([focal.get((s, c), np.nan) for s, c in zip(r["session_id"], r["camera_a"])])
+        fb = np.array([focal.get((s, c), np.nan) for s, c in zip(r["session_id"], r["camera_b"])])
+        return fa, fb
+
+    v = _scene_feature(fr, "bbox_h_a_px", "bbox_h_b_px", "min", scale_by=f_of)
+    if v is not None:
+        feats["scale"] = v
+    if video:
+        vf, why = _video_features(root, fr.frames, fr.rows, fr.keys, fr.models, max_frames, progress=progress)
+        if why:
+            for n in _VIDEO_FEATURES:
+                skipped[n] = why
+        feats.update(vf)
+
+
+def _metric_analyses(
+    fr: _AnalysisFrames, features: dict[str, np.ndarray], seed: int, notes: list[str], skipped: dict[str, str]
+) -> dict[str, FailureAnalysis]:
+    """Metric -> :func:`analyze_failures` on the frames where every model's error is finite
+    (cross-validated in blocks of ``CV_BLOCK_S`` per session and pair); metrics an evaluation did
+    not record are left out, those with fewer than 10 such frames noted."""
+    parts = [f.split("|") for f in fr.frames]
     groups = np.array([f"{p[0]}|{p[1]}|{p[2]}|{int(int(p[3]) / 1000 // CV_BLOCK_S)}" for p in parts])
     analyses = {}
     for name, col in ANALYSIS_METRICS.items():
-        errs = {}
-        for m in models:
-            if col not in rows[m]:
-                break
-            g = _group_mean(keys[m], rows[m][col])
-            errs[m] = np.array([g[f] for f in frames])
-        else:
-            ok = np.all([np.isfinite(e) for e in errs.values()], axis=0)
-            if ok.sum() < 10:
-                notes.append(f"{name}: fewer than 10 frames with a finite error for every model; skipped")
-                continue
-            analyses[name] = analyze_failures(
-                {m: e[ok] for m, e in errs.items()},
-                {k: v[ok] for k, v in ordered.items()},
-                metric=name,
-                groups=groups[ok],
-                seed=seed,
-            )
-            for k, why in analyses[name].skipped_features.items():
-                skipped.setdefault(k, why)
-    result = AnalysisResult(analyses, models, len(frames), per_model, skipped, notes)
-    if out_dir is not None:
-        _write(result, Path(out_dir))
-    return result
+        if any(col not in fr.rows[m] for m in fr.models):
+            continue
+        errs = {m: fr.per_frame(m, fr.rows[m][col]) for m in fr.models}
+        ok = np.all([np.isfinite(e) for e in errs.values()], axis=0)
+        if ok.sum() < 10:
+            notes.append(f"{name}: fewer than 10 frames with a finite error for every model; skipped")
+            continue
+        analyses[name] = analyze_failures(
+            {m: e[ok] for m, e in errs.items()},
+            {k: v[ok] for k, v in features.items()},
+            metric=name,
+            groups=groups[ok],
+            seed=seed,
+        )
+        for k, why in analyses[name].skipped_features.items():
+            skipped.setdefault(k, why)
+    return analyses
 
 
 def _standing_box(camera, x: float, y: float) -> np.ndarray:
@@ -293,7 +354,7 @@ def _video_features(
     from caltennis_data.clock import frames_shown_at
     from caltennis_data.media import VideoReader
 
-    out = {n: np.full(len(frames), np.nan) for n in ("motion", "acceleration", "blur", "motion_blur")}
+    out = {n: np.full(len(frames), np.nan) for n in _VIDEO_FEATURES}
     pick = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int))
     gx = [_group_mean(keys[m], rows[m]["court_x_m"]) for m in models]
     gy = [_group_mean(keys[m], rows[m]["court_y_m"]) for m in models]
