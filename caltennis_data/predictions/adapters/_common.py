@@ -30,6 +30,9 @@ __all__ = [
     "explicit_camera",
     "camera_from_focal",
     "rule_camera",
+    "focal_camera_or_rule",
+    "rotmat_params",
+    "joints_or_params",
 ]
 
 
@@ -74,6 +77,18 @@ def rule_camera(model: str, source: str) -> dict[str, Any]:
         "model_intrinsics": MODEL_RULES[model],
         "intrinsics_source": f"{source}: no intrinsics in the file; {model}'s demo rule '{MODEL_RULES[model]}'",
     }
+
+
+def focal_camera_or_rule(
+    camera: dict[str, Any] | None, model: str, source: str, *, keys: str = "", image_size: tuple[int, int] | None = None
+) -> dict[str, Any]:
+    """Prediction fields for a native camera dict with ``img_focal`` and ``img_center`` (TRAM's
+    ``camera.npy``, PromptHMR's ``results["camera"]``; ``keys`` names where they sit in ``source``),
+    or, when there is none (``camera`` None), the model's documented rule."""
+    if camera is None:
+        return rule_camera(model, source)
+    where = f"{source}:{keys}img_focal,img_center"
+    return camera_from_focal(camera["img_focal"], camera["img_center"], where, image_size=image_size)
 
 
 def need_joints_message(source: str, model: str) -> str:
@@ -124,6 +139,40 @@ def params_to_joints(
     with torch.no_grad():
         out = m(**kw)
     return out.joints[:, :n_joints].cpu().numpy().astype(np.float64)
+
+
+def joints_or_params(
+    joints: Any,
+    params: dict[str, np.ndarray],
+    source: str,
+    model: str,
+    body_model: str | Path | None,
+    model_type: str,
+    n_joints: int,
+) -> np.ndarray:
+    """The 3D joints of a native output: its own ``joints`` when it has them (not None), else those
+    of its ``params`` (``global_orient``, ``body_pose``, ``betas``, ``transl``) with the user's body
+    model (:func:`params_to_joints`); without a body model the error says how to get one."""
+    if joints is None:
+        if body_model is None:
+            raise PredictionError(need_joints_message(source, model))
+        joints = params_to_joints(body_model, model_type, **params, n_joints=n_joints)
+    return np.asarray(joints, float)
+
+
+def rotmat_params(rotmat: Any, betas: Any, transl: Any, *, body_joints: int) -> dict[str, np.ndarray]:
+    """SMPL/SMPL-X parameters (axis-angle ``global_orient`` and ``body_pose`` of the first
+    ``body_joints`` body joints, ``betas`` (N, B), ``transl`` (N, 3)) of per-frame rotation matrices
+    (N, K, 3, 3), shape parameters and translation (TRAM, PromptHMR)."""
+    rot = np.asarray(rotmat, float)
+    n = rot.shape[0]
+    aa = rotmats_to_axis_angle(rot)
+    return {
+        "global_orient": aa[:, :3],
+        "body_pose": aa[:, 3 : 3 + 3 * body_joints],
+        "betas": np.asarray(betas, float).reshape(n, -1),
+        "transl": np.asarray(transl, float).reshape(n, 3),
+    }
 
 
 def rotmats_to_axis_angle(rotmat: np.ndarray) -> np.ndarray:

@@ -19,9 +19,8 @@ from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.adapters._common import (
     build_predictions,
     explicit_camera,
+    joints_or_params,
     load_torch,
-    need_joints_message,
-    params_to_joints,
     rule_camera,
 )
 from caltennis_data.predictions.format import Predictions
@@ -57,14 +56,8 @@ def from_incam_params(
     bp = np.asarray(p["body_pose"], float).reshape(n, -1)
     betas = np.asarray(p["betas"], float).reshape(n, -1) if "betas" in p else np.zeros((n, 10))
     tr = np.asarray(p["transl"], float).reshape(n, 3)
-    joints = d.get("joints_cam")
-    if joints is None:
-        if body_model is None:
-            raise PredictionError(need_joints_message(src, model))
-        joints = params_to_joints(
-            body_model, "smplx", global_orient=go, body_pose=bp[:, :63], betas=betas, transl=tr, n_joints=22
-        )
-    joints = np.asarray(joints, float)
+    params = {"global_orient": go, "body_pose": bp[:, :63], "betas": betas, "transl": tr}
+    joints = joints_or_params(d.get("joints_cam"), params, src, model, body_model, "smplx", 22)
     joint_set = "smplx55" if joints.shape[1] == 55 else "smplx22"
     frames = np.asarray(d.get("frame_ids", np.arange(n))).reshape(-1)
     track = {

@@ -21,12 +21,10 @@ import numpy as np
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.adapters._common import (
     build_predictions,
-    camera_from_focal,
+    focal_camera_or_rule,
+    joints_or_params,
     load_pickle,
-    need_joints_message,
-    params_to_joints,
-    rotmats_to_axis_angle,
-    rule_camera,
+    rotmat_params,
 )
 from caltennis_data.predictions.format import Predictions
 from caltennis_data.units import Pathlike
@@ -53,15 +51,10 @@ def from_prompthmr(
     if not people:
         raise PredictionError(f"{src}: no 'people' in PromptHMR results")
     cam_d = d.get("camera") or {}
-    if "img_focal" in cam_d and "img_center" in cam_d:
-        model_camera = camera_from_focal(
-            cam_d["img_focal"],
-            cam_d["img_center"],
-            f"{Path(src).name}:camera.img_focal,img_center",
-            image_size=image_size,
-        )
-    else:
-        model_camera = rule_camera("PromptHMR", Path(src).name)
+    has_camera = "img_focal" in cam_d and "img_center" in cam_d
+    model_camera = focal_camera_or_rule(
+        cam_d if has_camera else None, "PromptHMR", Path(src).name, keys="camera.", image_size=image_size
+    )
     tracks, joint_set = [], None
     for tid, person in sorted(people.items(), key=lambda kv: str(kv[0])):
         cam = person.get("smplx_cam")
@@ -70,19 +63,9 @@ def from_prompthmr(
         frames = person.get("frames", person.get("frame_ids"))
         if frames is None:
             raise PredictionError(f"{src}: person {tid} has no 'frames' / 'frame_ids'")
-        rot = np.asarray(cam["rotmat"], float)
-        n = rot.shape[0]
-        aa = rotmats_to_axis_angle(rot)
-        betas = np.asarray(cam["shape"], float).reshape(n, -1)
-        tr = np.asarray(cam["trans"], float).reshape(n, 3)
-        joints = cam.get("joints_cam", cam.get("joints"))
-        if joints is None:
-            if body_model is None:
-                raise PredictionError(need_joints_message(src, "PromptHMR"))
-            joints = params_to_joints(
-                body_model, "smplx", global_orient=aa[:, :3], body_pose=aa[:, 3:66], betas=betas, transl=tr, n_joints=22
-            )
-        joints = np.asarray(joints, float)
+        params = rotmat_params(cam["rotmat"], cam["shape"], cam["trans"], body_joints=21)
+        native = cam.get("joints_cam", cam.get("joints"))
+        joints = joints_or_params(native, params, src, "PromptHMR", body_model, "smplx", 22)
         js = "smplx55" if joints.shape[1] == 55 else "smplx22"
         if joint_set not in (None, js):
             raise PredictionError(f"{src}: persons with different joint counts")
@@ -92,10 +75,7 @@ def from_prompthmr(
                 "track_id": int(tid) if str(tid).lstrip("-").isdigit() else len(tracks),
                 "frame_index": np.asarray(frames).reshape(-1),
                 "joints_cam": joints,
-                "global_orient": aa[:, :3],
-                "body_pose": aa[:, 3:66],
-                "betas": betas,
-                "transl": tr,
+                **params,
             }
         )
     return build_predictions(

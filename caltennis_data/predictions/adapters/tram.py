@@ -21,12 +21,10 @@ import numpy as np
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.adapters._common import (
     build_predictions,
-    camera_from_focal,
+    focal_camera_or_rule,
+    joints_or_params,
     load_npy_object,
-    need_joints_message,
-    params_to_joints,
-    rotmats_to_axis_angle,
-    rule_camera,
+    rotmat_params,
 )
 from caltennis_data.predictions.format import Predictions
 from caltennis_data.units import Pathlike
@@ -68,14 +66,9 @@ def from_tram(
     if camera is None:
         cam_file = next((p / CAMERA_FILE for p in (folder, hps.parent) if (p / CAMERA_FILE).is_file()), None)
         camera = load_npy_object(cam_file) if cam_file is not None else None
-    if camera is None:
-        model_camera = rule_camera("TRAM", CAMERA_FILE)
-    elif not isinstance(camera, dict) or "img_focal" not in camera or "img_center" not in camera:
+    if camera is not None and (not isinstance(camera, dict) or "img_focal" not in camera or "img_center" not in camera):
         raise PredictionError(f"{src}: {CAMERA_FILE} lacks 'img_focal' / 'img_center' (TRAM's camera.npy keys)")
-    else:
-        model_camera = camera_from_focal(
-            camera["img_focal"], camera["img_center"], f"{CAMERA_FILE}:img_focal,img_center", image_size=image_size
-        )
+    model_camera = focal_camera_or_rule(camera, "TRAM", CAMERA_FILE, image_size=image_size)
     tracks = []
     for k, r in enumerate(data):
         if not isinstance(r, dict):
@@ -83,27 +76,15 @@ def from_tram(
         missing = [key for key in ("pred_rotmat", "pred_shape", "pred_trans", "frame") if key not in r]
         if missing:
             raise PredictionError(f"{src}: track {k} lacks {missing}")
-        rot = np.asarray(r["pred_rotmat"], float)
-        n = rot.shape[0]
-        aa = rotmats_to_axis_angle(rot)
-        betas = np.asarray(r["pred_shape"], float).reshape(n, -1)
-        tr = np.asarray(r["pred_trans"], float).reshape(n, 3)
-        joints = r.get("joints_cam", r.get("pred_joints"))
-        if joints is None:
-            if body_model is None:
-                raise PredictionError(need_joints_message(src, "TRAM"))
-            joints = params_to_joints(
-                body_model, "smpl", global_orient=aa[:, :3], body_pose=aa[:, 3:72], betas=betas, transl=tr, n_joints=24
-            )
+        params = rotmat_params(r["pred_rotmat"], r["pred_shape"], r["pred_trans"], body_joints=23)
+        native = r.get("joints_cam", r.get("pred_joints"))
+        joints = joints_or_params(native, params, src, "TRAM", body_model, "smpl", 24)
         tracks.append(
             {
                 "track_id": k,
                 "frame_index": np.asarray(r["frame"]).reshape(-1),
-                "joints_cam": np.asarray(joints, float)[:, :24],
-                "global_orient": aa[:, :3],
-                "body_pose": aa[:, 3:72],
-                "betas": betas,
-                "transl": tr,
+                "joints_cam": joints[:, :24],
+                **params,
             }
         )
     return build_predictions(

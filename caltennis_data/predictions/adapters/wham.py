@@ -23,9 +23,8 @@ import numpy as np
 from caltennis_data.errors import PredictionError
 from caltennis_data.predictions.adapters._common import (
     build_predictions,
+    joints_or_params,
     load_pickle,
-    need_joints_message,
-    params_to_joints,
     rule_camera,
 )
 from caltennis_data.predictions.format import Predictions
@@ -67,29 +66,15 @@ def from_wham(
         betas = np.asarray(r.get("betas", np.zeros(10)), float)
         betas = np.broadcast_to(betas, (n, betas.shape[-1])).copy()
         trans = np.asarray(r["trans"], float).reshape(n, 3)
-        joints = r.get("joints_cam", r.get("joints"))
-        if joints is None:
-            if body_model is None:
-                raise PredictionError(need_joints_message(src, "WHAM"))
-            joints = params_to_joints(
-                body_model,
-                "smpl",
-                global_orient=pose[:, :3],
-                body_pose=pose[:, 3:72],
-                betas=betas,
-                transl=trans,
-                n_joints=24,
-            )
+        params = {"global_orient": pose[:, :3], "body_pose": pose[:, 3:72], "betas": betas, "transl": trans}
+        joints = joints_or_params(r.get("joints_cam", r.get("joints")), params, src, "WHAM", body_model, "smpl", 24)
         verts = r.get("verts")
         tracks.append(
             {
                 "track_id": int(tid) if str(tid).lstrip("-").isdigit() else len(tracks),
                 "frame_index": frames,
-                "joints_cam": np.asarray(joints, float)[:, :24],
-                "global_orient": pose[:, :3],
-                "body_pose": pose[:, 3:72],
-                "betas": betas,
-                "transl": trans,
+                "joints_cam": joints[:, :24],
+                **params,
                 "vertices": None if verts is None else np.asarray(verts, float),
             }
         )
