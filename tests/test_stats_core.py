@@ -7,6 +7,7 @@ from caltennis_data.stats.articulation import RANGE_OF_MOTION_DEG, articulation,
 from caltennis_data.stats.failure import (
     analyze_failures,
     consensus_failure_counts,
+    cross_validated_auc,
     failure_labels,
     jaccard_matrix,
     roc_auc,
@@ -109,6 +110,20 @@ def test_analysis_recovers_a_planted_depth_driver_and_finds_none_elsewhere():
     assert all(abs(r) < 0.1 for r in fa.spearman["noise_model"].values())
     assert abs(fa.auc["noise_model"] - 0.5) < 0.08
     assert sum(fa.consensus.values()) == pytest.approx(1.0)
+
+
+def test_cross_validated_auc_does_not_depend_on_numpy_global_state():
+    # liblinear shuffles coordinates with numpy's global state unless given its own seed; the
+    # weights then moved by ~1e-5 between runs of the same inputs.
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(300, 6))
+    y = (X[:, 0] + 0.8 * rng.normal(size=300)) > 0.5
+    runs = []
+    for global_seed in (1, 2):
+        np.random.seed(global_seed)
+        runs.append(cross_validated_auc(X, y, seed=0))
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
 
 
 def test_analysis_bad_inputs_are_named():

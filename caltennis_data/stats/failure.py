@@ -108,7 +108,7 @@ def cross_validated_auc(
             continue
         mu, sd = X[tr].mean(0), X[tr].std(0)
         sd = np.where(sd > 0, sd, 1.0)
-        model = _l1_logistic(sklearn_lm, C)
+        model = _l1_logistic(sklearn_lm, C, seed)
         model.fit((X[tr] - mu) / sd, y[tr])
         oof[te] = model.decision_function((X[te] - mu) / sd)
         coefs.append(np.abs(model.coef_[0]))
@@ -116,14 +116,17 @@ def cross_validated_auc(
     return roc_auc(oof[ok], y[ok]), (np.mean(coefs, 0) if coefs else np.full(X.shape[1], np.nan))
 
 
-def _l1_logistic(sklearn_lm, C: float):
-    """An L1 logistic regression on any scikit-learn >= 1.2 (1.8 replaced ``penalty`` by ``l1_ratio``)."""
+def _l1_logistic(sklearn_lm, C: float, seed: int):
+    """An L1 logistic regression on any scikit-learn >= 1.2 (1.8 replaced ``penalty`` by ``l1_ratio``).
+
+    liblinear shuffles its coordinates; ``random_state`` makes that its own seed, not numpy's global
+    state, so the same inputs give the same coefficients on every run."""
     import sklearn
 
     major, minor = (int(p) for p in sklearn.__version__.split(".")[:2])
     if (major, minor) >= (1, 8):
-        return sklearn_lm.LogisticRegression(C=C, l1_ratio=1.0, solver="liblinear", max_iter=1000)
-    return sklearn_lm.LogisticRegression(penalty="l1", C=C, solver="liblinear", max_iter=1000)
+        return sklearn_lm.LogisticRegression(C=C, l1_ratio=1.0, solver="liblinear", max_iter=1000, random_state=seed)
+    return sklearn_lm.LogisticRegression(penalty="l1", C=C, solver="liblinear", max_iter=1000, random_state=seed)
 
 
 def jaccard_matrix(labels: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
