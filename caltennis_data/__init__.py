@@ -167,6 +167,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "require_verified",
         "DefaceResult",
         "VerifyResult",
+        "UnblurredFace",
         "VerificationRecord",
         "record_problems",
         "verification_minimum",

@@ -186,6 +186,7 @@ def test_code_table_is_documented_and_well_formed():
         assert row.reason.endswith(".") and row.suggestion
     # every code a check module emits is in the table (and every table code is emitted somewhere)
     src = "".join(p.read_text() for p in (ROOT / "caltennis_data" / "protocol").rglob("*.py") if p.name != "codes.py")
+    src += (ROOT / "caltennis_data" / "privacy" / "verify.py").read_text()  # the verification's findings
     emitted = set(re.findall(r'"([A-Z][A-Z0-9_]+)"', src)) & set(FINDING_CODES)
     assert emitted == set(FINDING_CODES)
 

@@ -137,9 +137,13 @@ def test_verify_catches_missed_face_and_unobscured_mask(case, tmp_path):
     log.write_text("\n".join(kept) + "\n")
     r = verify_anonymization(case["src"], miss, frame_step=6)
     assert not r.passed
-    unmasked = [f for f in r.findings if f.code == "FACES_UNMASKED"]
-    assert unmasked and all(abs(f.box[0] - target[0]) < 40 for f in unmasked)
-    assert all(f.thumbnail and os.path.exists(f.thumbnail) for f in unmasked[:3])
+    unmasked = [u for u in r.unblurred_faces if u.code == "FACES_UNMASKED"]
+    assert unmasked and all(abs(u.box[0] - target[0]) < 40 for u in unmasked)
+    assert all(u.thumbnail and os.path.exists(u.thumbnail) for u in unmasked[:3])
+    # one checker finding per unmasked face, at its PTS, naming its thumbnail
+    found = [f for f in r.findings if f.code == "FACES_UNMASKED"]
+    assert [(f.start_s, f.camera) for f in found] == [(u.pts, "W_01") for u in unmasked]
+    assert all(f.is_error and u.thumbnail in f.message for f, u in zip(found[:3], unmasked))
     # (b) masks logged but pixels not obscured: the original itself presented as "anonymized"
     fake = tmp_path / "fake.mov"
     shutil.copy(case["src"], fake)

@@ -22,7 +22,7 @@ from caltennis_data.privacy.gate import UnverifiedVideoWarning, VerificationReco
 from caltennis_data.privacy.masks import MaskEntry, MaskSettings, read_mask_log
 from caltennis_data.privacy.memory import DEFACE_TASK_MEMORY_BYTES, VERIFY_TASK_MEMORY_BYTES
 from caltennis_data.privacy.proof import VerificationMinimum, record_problems, verification_minimum
-from caltennis_data.privacy.verify import Finding, VerifyResult, verify_anonymization, verify_recording
+from caltennis_data.privacy.verify import UnblurredFace, VerifyResult, verify_anonymization, verify_recording
 from caltennis_data.privacy.video import DefaceResult, deface_recording, deface_video
 
 __all__ = [
@@ -32,7 +32,7 @@ __all__ = [
     "verify_anonymization",
     "verify_recording",
     "VerifyResult",
-    "Finding",
+    "UnblurredFace",
     "require_verified",
     "VerificationRecord",
     "UnverifiedVideoWarning",

@@ -5,7 +5,7 @@ Stable API (the dataset's ``pack``/``push`` call it for every video they include
     record = require_verified(video, camera_id="W_01", original=REC / "W_01.mov")   # raises PrivacyError
     record = require_verified(video, ..., allow_unverified=True)                     # one warning, never raises
 
-A video passes when ``<video stem>.verify.json`` (or ``record_path``) is a schema-2 record of
+A video passes when ``<video stem>.verify.json`` (or ``record_path``) is a schema-3 (or 2) record of
 :func:`caltennis_data.privacy.verify.verify_anonymization` and
 :func:`caltennis_data.privacy.proof.record_problems` finds nothing: it passed; it is for this
 camera; its anonymized sha256 is the sha256 of ``video`` as it is now; the video differs from

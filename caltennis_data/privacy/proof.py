@@ -1,6 +1,6 @@
 """The verification record as a proof: what it must bind, and the protocol's weakest settings.
 
-A record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``, schema 2)
+A record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``, schema 3)
 written by :func:`caltennis_data.privacy.verify.verify_anonymization` binds:
 
 * ``camera_id``: the camera it verified (the original's file stem, ``<camera>.mov``);
@@ -9,7 +9,14 @@ written by :func:`caltennis_data.privacy.verify.verify_anonymization` binds:
 * ``settings``: the detector settings of the sensitive pass (``threshold``, ``scale``,
   ``frame_step``, ``cover_fraction``, ``model_sha256``, tiling) and the mask checks;
 * ``tool_version`` and ``protocol_version``;
-* ``counts`` (frames decoded, frames searched for faces, faces found, ...) and ``findings``.
+* ``counts`` (frames decoded, frames searched for faces, faces found, ...) and ``findings``
+  (``caltennis check`` findings, :class:`~caltennis_data.protocol.findings.Finding`), located by
+  ``unblurred_faces`` (frame, box, thumbnail).
+
+Schema 2 records (written before schema 3; findings in the verification's own shape ``code,
+severity, message, frame, pts, box, value, thumbnail``, no ``unblurred_faces``) bind the same
+files and settings, so they are still read and accepted as proofs: a recording verified before
+need not be verified again. Schema 1 (the anonymized file's hash only) is refused.
 
 :func:`record_problems` lists every reason a record does not prove that a given file is a
 verified anonymization; the gate (:mod:`caltennis_data.privacy.gate`), ``push`` and the
@@ -32,11 +39,13 @@ from typing import Any, Mapping
 
 from caltennis_data.errors import FormatError
 from caltennis_data.privacy.centerface import CENTERFACE_SHA256
+from caltennis_data.protocol.codes import code_info
 from caltennis_data.protocol.spec import load_protocol
 
 __all__ = [
     "VERIFY_RECORD_TYPE",
     "RECORD_SCHEMA_VERSION",
+    "READABLE_SCHEMA_VERSIONS",
     "VerificationMinimum",
     "verification_minimum",
     "settings_problems",
@@ -46,8 +55,11 @@ __all__ = [
 ]
 
 VERIFY_RECORD_TYPE = "caltennis.deface_verification"
-#: Schema 2 = the proof record (schema 1 bound only the anonymized file's hash).
-RECORD_SCHEMA_VERSION = 2
+#: Schema 3 = findings of the checker's type; 2 = the proof record with the verification's own
+#: findings; 1 bound only the anonymized file's hash.
+RECORD_SCHEMA_VERSION = 3
+#: Schemas accepted as proofs (see the module docstring).
+READABLE_SCHEMA_VERSIONS = (2, 3)
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 
@@ -173,6 +185,24 @@ def _sha(record: Mapping[str, Any], key: str) -> str | None:
     return v if isinstance(v, str) and _SHA256.match(v) else None
 
 
+def _findings_well_formed(record: Mapping[str, Any]) -> bool:
+    """Schema 3: each finding is a checker finding of a known code at its table severity, and
+    ``unblurred_faces`` is a list. Schema 2 findings are read for their ``severity`` only."""
+    if record.get("schema_version") == 2:
+        return True
+    if not isinstance(record.get("unblurred_faces"), list):
+        return False
+    for f in record["findings"]:
+        if not isinstance(f, Mapping) or not isinstance(f.get("code"), str):
+            return False
+        try:
+            if code_info(f["code"]).severity != f.get("severity"):
+                return False
+        except KeyError:
+            return False
+    return True
+
+
 def record_problems(
     record: Any,
     *,
@@ -200,9 +230,9 @@ def record_problems(
         return ["the record is not a JSON object"]
     if record.get("type") != VERIFY_RECORD_TYPE:
         return [f"not a verification record (type {record.get('type')!r}, expected {VERIFY_RECORD_TYPE!r})"]
-    if record.get("schema_version") != RECORD_SCHEMA_VERSION:
+    if record.get("schema_version") not in READABLE_SCHEMA_VERSIONS:
         return [
-            f"schema_version {record.get('schema_version')!r} is not {RECORD_SCHEMA_VERSION}: an old or "
+            f"schema_version {record.get('schema_version')!r} is not one of {READABLE_SCHEMA_VERSIONS}: an old or "
             "hand-written record binds neither the original nor the mask log; re-run the verification"
         ]
     out = []
@@ -218,6 +248,8 @@ def record_problems(
     ):
         if not isinstance(record.get(key), kind):
             missing.append(key)
+    if "findings" not in missing and not _findings_well_formed(record):
+        missing.append("findings")
     if missing:
         return [
             f"the record lacks or has malformed {', '.join(missing)}: not a record written by "

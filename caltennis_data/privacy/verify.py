@@ -41,7 +41,7 @@ leave something face-like.
 "Zero detections on the output" cannot be the test: CenterFace fires on its own blurred
 blobs, so detections *inside* masks are counted, not flagged.
 
-The record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``, schema 2,
+The record ``<anonymized stem>.verify.json`` (type ``caltennis.deface_verification``, schema 3,
 see :mod:`caltennis_data.privacy.proof`) binds the camera id, the sha256 of the original, of the
 anonymized video and of the mask log, the detector settings, the tool and protocol versions,
 and holds ``passed``, counts and findings; :func:`caltennis_data.privacy.gate.require_verified`
@@ -55,7 +55,7 @@ import hashlib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -64,7 +64,7 @@ import numpy as np
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data._version import __version__
 from caltennis_data._workers import worker_pool
-from caltennis_data.errors import UsageError
+from caltennis_data.errors import FormatError, UsageError
 from caltennis_data.privacy.fill import (
     MASK_ERODE_PX,
     MIN_ORIGINAL_SHARPNESS,
@@ -73,18 +73,21 @@ from caltennis_data.privacy.fill import (
     is_obscured,
     mask_sharpness,
 )
-from caltennis_data.privacy.masks import mask_log_path, rasterize_masks, read_mask_log
+from caltennis_data.privacy.masks import MaskEntry, mask_log_path, rasterize_masks, read_mask_log
 from caltennis_data.privacy.proof import (
+    READABLE_SCHEMA_VERSIONS,
     RECORD_SCHEMA_VERSION,
     VERIFY_RECORD_TYPE,
+    VerificationMinimum,
     search_offset,
     settings_problems,
     verification_minimum,
 )
+from caltennis_data.protocol.findings import Finding, make_finding
 from caltennis_data.recording import ANONYMIZED_DIR
 
 __all__ = [
-    "Finding",
+    "UnblurredFace",
     "VerifyResult",
     "verify_anonymization",
     "verify_recording",
@@ -130,41 +133,53 @@ def verify_record_path(anonymized) -> Path:
 
 
 @dataclass(frozen=True)
-class Finding:
-    """One problem found: ``code``, ``severity`` (error/warning), where, and a message."""
+class UnblurredFace:
+    """A face the verification found possibly visible in the output, where to look at it.
+
+    The evidence behind one ``FACES_UNMASKED``, ``MASK_NOT_OBSCURED`` or
+    ``OUTPUT_FACE_OUTSIDE_MASK`` finding (``code``): a face of the original outside the masks, a
+    mask left sharp, or a detection on the output outside the masks.
+
+    Attributes:
+        code: The finding code it backs.
+        frame: Frame index (decode order = presentation order).
+        pts: The frame's PTS, seconds (None when the frame has none).
+        box: ``(x1, y1, x2, y2)`` pixels: the detected face, or the mask.
+        value: The detector's score, or for ``MASK_NOT_OBSCURED`` the sharpness ratio output/original.
+        thumbnail: A crop of the *anonymized* output around the box (None past ``max_thumbnails``).
+    """
 
     code: str
-    severity: str
-    message: str
-    frame: int | None = None
-    pts: float | None = None
-    box: tuple[float, ...] | None = None
-    value: float | None = None
+    frame: int
+    pts: float | None
+    box: tuple[float, ...]
+    value: float
     thumbnail: str | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        if d["box"] is not None:
-            d["box"] = [round(float(v), 2) for v in d["box"]]
+        d["box"] = [round(float(v), 2) for v in self.box]
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Finding":
+    def from_dict(cls, d: dict) -> "UnblurredFace":
         kw = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
-        if kw.get("box") is not None:
-            kw["box"] = tuple(kw["box"])
-        return cls(**kw)
+        return cls(**{**kw, "box": tuple(kw["box"])})
 
-    def __str__(self) -> str:
-        where = f" frame {self.frame} (pts {self.pts:.3f} s)" if self.frame is not None and self.pts is not None else ""
-        box = f" box {[round(float(v)) for v in self.box]}" if self.box is not None else ""
-        thumb = f" [thumbnail {self.thumbnail}]" if self.thumbnail else ""
-        return f"{self.severity.upper()} {self.code}{where}{box}: {self.message}{thumb}"
+    def where(self) -> str:
+        """``frame 31 (pts 0.517 s) box [x1, y1, x2, y2]`` (the start of its finding's message)."""
+        pts = f" (pts {self.pts:.3f} s)" if self.pts is not None else ""
+        return f"frame {self.frame}{pts} box {[round(float(v)) for v in self.box]}"
 
 
 @dataclass(frozen=True)
 class VerifyResult:
-    """The verdict of :func:`verify_anonymization` (also written as the JSON record)."""
+    """The verdict of :func:`verify_anonymization` (also written as the JSON record).
+
+    ``findings`` are the checker's :class:`~caltennis_data.protocol.findings.Finding` (codes of
+    the code table, ``caltennis check``'s privacy group); ``unblurred_faces`` locate the face
+    findings (frame, box, thumbnail).
+    """
 
     passed: bool
     original: str
@@ -182,10 +197,11 @@ class VerifyResult:
     camera_id: str = ""
     protocol_version: str = ""
     protocol_minimum: dict = field(default_factory=dict)
+    unblurred_faces: list[UnblurredFace] = field(default_factory=list)
 
     @property
     def errors(self) -> list[Finding]:
-        return [f for f in self.findings if f.severity == "error"]
+        return [f for f in self.findings if f.is_error]
 
     @property
     def warnings(self) -> list[Finding]:
@@ -194,13 +210,42 @@ class VerifyResult:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["findings"] = [f.to_dict() for f in self.findings]
+        d["unblurred_faces"] = [u.to_dict() for u in self.unblurred_faces]
         return {"type": VERIFY_RECORD_TYPE, "schema_version": RECORD_SCHEMA_VERSION, **d}
 
     @classmethod
     def from_dict(cls, d: dict) -> "VerifyResult":
+        """Read a record of schema 3, or of schema 2 (its findings converted; see docs/privacy.md).
+
+        Raises:
+            FormatError: For another type or schema version (re-run the verification).
+        """
+        if d.get("type") != VERIFY_RECORD_TYPE or d.get("schema_version") not in READABLE_SCHEMA_VERSIONS:
+            raise FormatError(
+                f"not a verification record of schema {READABLE_SCHEMA_VERSIONS} (type {d.get('type')!r}, "
+                f"schema_version {d.get('schema_version')!r}); re-run `caltennis deface --verify`"
+            )
         kw = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
-        kw["findings"] = [Finding.from_dict(f) for f in d.get("findings", [])]
+        if d["schema_version"] == 2:
+            kw["findings"], kw["unblurred_faces"] = _from_schema_2(d.get("findings", []), d.get("camera_id") or None)
+        else:
+            kw["findings"] = [Finding.from_dict(f) for f in d.get("findings", [])]
+            kw["unblurred_faces"] = [UnblurredFace.from_dict(u) for u in d.get("unblurred_faces", [])]
         return cls(**kw)
+
+
+def _from_schema_2(old: list, camera: str | None) -> tuple[list[Finding], list[UnblurredFace]]:
+    """Schema 2 findings (``code, severity, message, frame, pts, box, value, thumbnail``) as
+    protocol findings and, where they have a box, unblurred faces."""
+    findings, faces = [], []
+    for f in old:
+        pts = f.get("pts")
+        findings.append(
+            make_finding(f["code"], f["message"], camera=camera, start_s=pts, end_s=pts, measured=f.get("value"))
+        )
+        if f.get("box") is not None and f.get("frame") is not None:
+            faces.append(UnblurredFace(f["code"], f["frame"], pts, tuple(f["box"]), f.get("value"), f.get("thumbnail")))
+    return findings, faces
 
 
 def _coverage(box, mask: np.ndarray) -> float:
@@ -296,6 +341,335 @@ def _thumbnail(rgb: np.ndarray, box, folder: Path, name: str) -> str:
     return str(p)
 
 
+@dataclass(frozen=True)
+class _VerifyPlan:
+    """One verification, resolved and validated: the files, the sensitive pass, the masks and their fill."""
+
+    original: Path
+    anonymized: Path
+    mask_log: Path
+    camera_id: str
+    threshold: float
+    scale: float
+    frame_step: int
+    minimum: VerificationMinimum
+    header: dict
+    masks: dict[int, list[MaskEntry]]
+    max_thumbnails: int
+
+    @property
+    def mode(self) -> str:
+        return self.header.get("mode", "blur")
+
+    @property
+    def sharpness_factor(self) -> float:
+        return SHARPNESS_FACTOR.get(self.mode, 0.1)
+
+    @property
+    def residual_floor(self) -> float:
+        return RESIDUAL_FLOOR.get(self.mode, 20.0)
+
+    @property
+    def thumbnails(self) -> Path:
+        return self.anonymized.with_name(self.anonymized.stem + ".verify")
+
+    def finding(self, code: str, message: str, **kw) -> Finding:
+        """A finding of this verification (for its camera)."""
+        return make_finding(code, message, camera=self.camera_id, **kw)
+
+
+def _plan(original, anonymized, mask_log, *, threshold, scale, frame_step, camera_id, max_thumbnails) -> _VerifyPlan:
+    """The settings of :func:`verify_anonymization` resolved against the protocol's and checked."""
+    orig, anon = Path(original), Path(anonymized)
+    for p, what in ((orig, "original"), (anon, "anonymized")):
+        if not p.is_file():
+            raise UsageError(f"{what} video {p} does not exist")
+    minimum = verification_minimum()
+    threshold = minimum.max_threshold if threshold is None else float(threshold)
+    scale = minimum.min_scale if scale is None else float(scale)
+    frame_step = minimum.max_frame_step if frame_step is None else frame_step
+    if isinstance(frame_step, bool) or not isinstance(frame_step, int) or frame_step < 1:
+        raise UsageError(f"frame_step must be an integer >= 1, got {frame_step!r}")
+    if not (math.isfinite(threshold) and 0 < threshold < 1):
+        raise UsageError(f"threshold must be in (0, 1), got {threshold}")
+    if not (math.isfinite(scale) and 0.25 <= scale <= 8):
+        raise UsageError(f"scale must be in [0.25, 8], got {scale}")
+    log_path = Path(mask_log) if mask_log else mask_log_path(anon)
+    header, masks = read_mask_log(log_path)
+    return _VerifyPlan(
+        orig,
+        anon,
+        log_path,
+        orig.stem if camera_id is None else str(camera_id),
+        threshold,
+        scale,
+        frame_step,
+        minimum,
+        header,
+        masks,
+        max_thumbnails,
+    )
+
+
+def _file_findings(plan: _VerifyPlan, pa, pb, da: float | None, db: float | None) -> list[Finding]:
+    """``FRAMES_MISMATCH`` / ``AUDIO_MISMATCH``: probes ``pa`` (original), ``pb`` (anonymized)
+    and audio durations ``da``, ``db`` (None: no audio stream) compared."""
+    out = []
+    if (pa.width, pa.height) != (pb.width, pb.height):
+        out.append(
+            plan.finding(
+                "FRAMES_MISMATCH",
+                f"resolution {pb.width}x{pb.height} differs from the original {pa.width}x{pa.height}",
+                measured=[pb.width, pb.height],
+                expected=[pa.width, pa.height],
+            )
+        )
+    if pa.frame_count != pb.frame_count:
+        out.append(
+            plan.finding(
+                "FRAMES_MISMATCH",
+                f"{pb.frame_count} frames, original has {pa.frame_count}",
+                measured=pb.frame_count,
+                expected=pa.frame_count,
+            )
+        )
+    elif not np.array_equal(pa.pts_s, pb.pts_s):
+        i = int(np.argmax(pa.pts_s != pb.pts_s))
+        out.append(
+            plan.finding(
+                "FRAMES_MISMATCH",
+                f"PTS differ from frame {i}: {pb.pts_s[i]!r} s vs original {pa.pts_s[i]!r} s",
+                start_s=float(pa.pts_s[i]),
+                end_s=float(pa.pts_s[i]),
+                measured=float(pb.pts_s[i]),
+                expected=float(pa.pts_s[i]),
+            )
+        )
+    if pa.rotation != pb.rotation:
+        out.append(
+            plan.finding(
+                "FRAMES_MISMATCH",
+                f"rotation {pb.rotation} differs from the original {pa.rotation}",
+                measured=pb.rotation,
+                expected=pa.rotation,
+            )
+        )
+    if (da is None) != (db is None) or (da is not None and abs(da - db) > 1e-3):
+        out.append(
+            plan.finding(
+                "AUDIO_MISMATCH",
+                f"audio duration {db} s vs original {da} s (None = no audio stream)",
+                measured=db,
+                expected=da,
+            )
+        )
+    return out
+
+
+class _FrameScan:
+    """The per-frame checks of one verification (masks, PSNR, the sensitive passes) and what they found."""
+
+    def __init__(self, plan: _VerifyPlan, model, offset: int):
+        self.plan, self.model, self.offset = plan, model, offset
+        self.counts = {
+            "frames": 0,
+            "frames_checked_for_faces": 0,
+            "faces_in_original": 0,
+            "faces_unmasked": 0,
+            "masks": sum(len(v) for v in plan.masks.values()),
+            "masks_checked": 0,
+            "masks_not_obscured": 0,
+            "output_detections_inside_masks": 0,
+            "output_detections_outside_masks": 0,
+            "thumbnails": 0,
+        }
+        self.findings: list[Finding] = []
+        self.faces: list[UnblurredFace] = []
+        self.psnrs: list[float] = []
+        self.ratios: list[float] = []
+        self.seconds_detection = 0.0
+
+    def run(self, frame_count: int | None, progress: bool) -> None:
+        """Decode both videos in lockstep and check every frame pair (tqdm bar with ``progress``)."""
+        plan = self.plan
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=frame_count or None, unit="frame", desc=f"verify {plan.anonymized.name}", leave=False)
+        t_start = time.perf_counter()
+        for i, (a, b) in enumerate(zip(_frames(plan.original), _frames(plan.anonymized))):
+            self.frame(i, a, b)
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        self._summarize(time.perf_counter() - t_start)
+
+    def frame(self, i: int, a: tuple, b: tuple) -> None:
+        """Check frame ``i``: ``a``, ``b`` are ``(pts, av.VideoFrame, yuv420p)`` of original and output."""
+        (ta, fa, yuv_a), (tb, fb, yuv_b) = a, b
+        self.counts["frames"] += 1
+        if yuv_a.shape != yuv_b.shape:
+            return  # FRAMES_MISMATCH already reported (resolution)
+        ms = self.plan.masks.get(i, [])
+        boxes = [m.box for m in ms]
+        h, w = fa.height, fa.width
+        raster = rasterize_masks(boxes, h, w) if boxes else np.zeros((h, w), bool)
+        self.psnrs.append(_psnr_yuv(yuv_a, yuv_b, w, h, boxes, raster))
+        rgb_b = _lazy_rgb(fb)
+        self._check_masks(i, ta, yuv_a[:h], yuv_b[:h], ms, raster, rgb_b)
+        if i % self.plan.frame_step == self.offset:
+            t0 = time.perf_counter()
+            self.counts["frames_checked_for_faces"] += 1
+            self._search_original(i, ta, fa.to_ndarray(format="rgb24"), raster, rgb_b)
+            if boxes:
+                self._search_output(i, tb, boxes, raster, rgb_b)
+            self.seconds_detection += time.perf_counter() - t0
+
+    def _check_masks(self, i, pts, ya, yb, ms, raster, rgb_b) -> None:
+        """``MASK_NOT_OBSCURED``: every logged mask of the frame, sharpness of output vs original."""
+        plan, c = self.plan, self.counts
+        for m in ms:
+            sa = mask_sharpness(ya, m.box, plan.mode, raster)
+            if sa is None or sa < MIN_ORIGINAL_SHARPNESS:
+                continue
+            sb = mask_sharpness(yb, m.box, plan.mode, raster) or 0.0
+            c["masks_checked"] += 1
+            ratio = sb / sa
+            self.ratios.append(ratio)
+            if not is_obscured(sa, sb, plan.mode):
+                c["masks_not_obscured"] += 1
+                self._report(
+                    UnblurredFace("MASK_NOT_OBSCURED", i, pts, m.box, ratio),
+                    f"sharpness inside the mask is {sb:.1f} = {ratio:.3f} of the original {sa:.1f} (mode "
+                    f"{plan.mode!r} must reach <= {plan.sharpness_factor} of it or <= {plan.residual_floor})",
+                    rgb_b,
+                    f"mask_f{i:06d}_{c['masks_not_obscured']}.png",
+                    measured=round(ratio, 5),
+                    expected=plan.sharpness_factor,
+                )
+
+    def _search_original(self, i, pts, rgb_a, raster, rgb_b) -> None:
+        """``FACES_UNMASKED``: the sensitive pass on the original, each face's cover by the masks."""
+        c = self.counts
+        for bx, sc in zip(*_sensitive(self.model, rgb_a, self.plan.threshold, self.plan.scale)):
+            c["faces_in_original"] += 1
+            cov = _coverage(bx, raster)
+            if cov < COVER_FRACTION:
+                c["faces_unmasked"] += 1
+                self._report(
+                    UnblurredFace("FACES_UNMASKED", i, pts, tuple(bx), float(sc)),
+                    f"face (score {sc:.2f}) in the original is only {cov:.0%} inside the logged masks",
+                    rgb_b,
+                    f"unmasked_f{i:06d}_{c['faces_unmasked']}.png",
+                    measured=round(cov, 4),
+                    expected=COVER_FRACTION,
+                )
+
+    def _search_output(self, i, pts, boxes, raster, rgb_b) -> None:
+        """``OUTPUT_FACE_OUTSIDE_MASK``: the sensitive pass on the output around the masks."""
+        c = self.counts
+        for bx, sc in zip(*_sensitive_near_masks(self.model, rgb_b(), boxes, self.plan.threshold, self.plan.scale)):
+            cov = _coverage(bx, raster)
+            if cov >= COVER_FRACTION:
+                c["output_detections_inside_masks"] += 1
+                continue
+            c["output_detections_outside_masks"] += 1
+            self._report(
+                UnblurredFace("OUTPUT_FACE_OUTSIDE_MASK", i, pts, tuple(bx), float(sc)),
+                f"detection (score {sc:.2f}) on the output outside the masks: review the thumbnail",
+                rgb_b,
+                f"output_f{i:06d}_{c['output_detections_outside_masks']}.png",
+                measured=round(cov, 4),
+                expected=COVER_FRACTION,
+            )
+
+    def _report(self, face: UnblurredFace, message: str, rgb_b, thumb_name: str, **values) -> None:
+        """Record ``face`` (with a thumbnail of the output, while the budget lasts) and its finding."""
+        thumb = None
+        if self.counts["thumbnails"] < self.plan.max_thumbnails:
+            self.counts["thumbnails"] += 1
+            thumb = _thumbnail(rgb_b(), face.box, self.plan.thumbnails, thumb_name)
+        face = replace(face, thumbnail=thumb)
+        self.faces.append(face)
+        tail = f" [thumbnail {thumb}]" if thumb else ""
+        self.findings.append(
+            self.plan.finding(face.code, f"{face.where()}: {message}{tail}", start_s=face.pts, end_s=face.pts, **values)
+        )
+
+    def _summarize(self, seconds: float) -> None:
+        """Timings, PSNR and sharpness figures into the counts; ``PSNR_LOW``."""
+        c, psnrs, ratios = self.counts, self.psnrs, self.ratios
+        c["seconds"] = round(seconds, 2)
+        c["seconds_detection"] = round(self.seconds_detection, 2)
+        finite = [p for p in psnrs if np.isfinite(p)]
+        c["psnr_outside_masks_min_db"] = round(float(min(finite)), 3) if finite else None
+        c["psnr_outside_masks_mean_db"] = round(float(np.mean(finite)), 3) if finite else None
+        c["sharpness_ratio_max"] = round(float(max(ratios)), 5) if ratios else None
+        c["sharpness_ratio_median"] = round(float(np.median(ratios)), 5) if ratios else None
+        if finite and min(finite) < PSNR_MIN_DB:
+            i = int(np.argmin([p if np.isfinite(p) else 1e9 for p in psnrs]))
+            self.findings.append(
+                self.plan.finding(
+                    "PSNR_LOW",
+                    f"frame {i}: PSNR outside the masks {min(finite):.1f} dB < {PSNR_MIN_DB} dB",
+                    measured=round(float(min(finite)), 3),
+                    expected=PSNR_MIN_DB,
+                )
+            )
+
+
+def _lazy_rgb(frame):
+    """A function returning ``frame`` as RGB, converted on the first call only."""
+    held: list[np.ndarray] = []
+
+    def rgb() -> np.ndarray:
+        if not held:
+            held.append(frame.to_ndarray(format="rgb24"))
+        return held[0]
+
+    return rgb
+
+
+def _settings(plan: _VerifyPlan, offset: int, model_sha256: str) -> dict:
+    """The record's ``settings``: the sensitive pass, the mask checks, the anonymizer's settings."""
+    return {
+        "threshold": plan.threshold,
+        "scale": plan.scale,
+        "frame_step": plan.frame_step,
+        "frame_offset": offset,
+        "cover_fraction": COVER_FRACTION,
+        "tile_max_px": TILE_MAX_PX,
+        "tile_overlap_px": TILE_OVERLAP_PX,
+        "coarse_scale": COARSE_SCALE,
+        "mode": plan.mode,
+        "sharpness_factor": plan.sharpness_factor,
+        "residual_floor": plan.residual_floor,
+        "mask_erode_px": MASK_ERODE_PX,
+        "output_pass": "crops around masks",
+        "model_sha256": model_sha256,
+        "deface_settings": plan.header.get("settings", {}),
+    }
+
+
+def _settings_findings(plan: _VerifyPlan, settings: dict) -> list[Finding]:
+    """``SETTINGS_BELOW_PROTOCOL`` when ``settings`` are weaker than the protocol's."""
+    weak = settings_problems(settings, plan.minimum)
+    if not weak:
+        return []
+    return [
+        plan.finding(
+            "SETTINGS_BELOW_PROTOCOL",
+            "verification settings weaker than protocol.yaml privacy.verification: "
+            + "; ".join(weak)
+            + " (such a verification cannot pass; use the defaults)",
+            measured={k: settings[k] for k in ("threshold", "scale", "frame_step", "cover_fraction")},
+            expected=plan.minimum.to_dict(),
+        )
+    ]
+
+
 def verify_anonymization(
     original,
     anonymized,
@@ -337,236 +711,44 @@ def verify_anonymization(
     from caltennis_data.media.probe import probe_video
     from caltennis_data.privacy.centerface import CenterFace
 
-    orig, anon = Path(original), Path(anonymized)
-    for p, what in ((orig, "original"), (anon, "anonymized")):
-        if not p.is_file():
-            raise UsageError(f"{what} video {p} does not exist")
-    minimum = verification_minimum()
-    threshold = minimum.max_threshold if threshold is None else float(threshold)
-    scale = minimum.min_scale if scale is None else float(scale)
-    frame_step = minimum.max_frame_step if frame_step is None else frame_step
-    if isinstance(frame_step, bool) or not isinstance(frame_step, int) or frame_step < 1:
-        raise UsageError(f"frame_step must be an integer >= 1, got {frame_step!r}")
-    if not (math.isfinite(threshold) and 0 < threshold < 1):
-        raise UsageError(f"threshold must be in (0, 1), got {threshold}")
-    if not (math.isfinite(scale) and 0.25 <= scale <= 8):
-        raise UsageError(f"scale must be in [0.25, 8], got {scale}")
-    camera_id = orig.stem if camera_id is None else str(camera_id)
-    log_path = Path(mask_log) if mask_log else mask_log_path(anon)
-    header, masks = read_mask_log(log_path)
-    mode = header.get("mode", "blur")
-    factor = SHARPNESS_FACTOR.get(mode, 0.1)
-    floor = RESIDUAL_FLOOR.get(mode, 20.0)
-    thumbs = anon.with_name(anon.stem + ".verify")
-    findings: list[Finding] = []
-    counts = {
-        "frames": 0,
-        "frames_checked_for_faces": 0,
-        "faces_in_original": 0,
-        "faces_unmasked": 0,
-        "masks": sum(len(v) for v in masks.values()),
-        "masks_checked": 0,
-        "masks_not_obscured": 0,
-        "output_detections_inside_masks": 0,
-        "output_detections_outside_masks": 0,
-        "thumbnails": 0,
-    }
+    plan = _plan(
+        original,
+        anonymized,
+        mask_log,
+        threshold=threshold,
+        scale=scale,
+        frame_step=frame_step,
+        camera_id=camera_id,
+        max_thumbnails=max_thumbnails,
+    )
+    orig, anon = plan.original, plan.anonymized
     pa, pb = probe_video(orig), probe_video(anon)
-    if (pa.width, pa.height) != (pb.width, pb.height):
-        findings.append(
-            Finding(
-                "FRAMES_MISMATCH",
-                "error",
-                f"resolution {pb.width}x{pb.height} differs from the original {pa.width}x{pa.height}",
-            )
-        )
-    if pa.frame_count != pb.frame_count:
-        findings.append(Finding("FRAMES_MISMATCH", "error", f"{pb.frame_count} frames, original has {pa.frame_count}"))
-    elif not np.array_equal(pa.pts_s, pb.pts_s):
-        i = int(np.argmax(pa.pts_s != pb.pts_s))
-        findings.append(
-            Finding(
-                "FRAMES_MISMATCH",
-                "error",
-                f"PTS differ from frame {i}: {pb.pts_s[i]!r} s vs original {pa.pts_s[i]!r} s",
-                frame=i,
-                pts=float(pa.pts_s[i]),
-            )
-        )
-    if pa.rotation != pb.rotation:
-        findings.append(
-            Finding("FRAMES_MISMATCH", "error", f"rotation {pb.rotation} differs from the original {pa.rotation}")
-        )
-    da, db = _audio_duration(orig), _audio_duration(anon)
-    if (da is None) != (db is None) or (da is not None and abs(da - db) > 1e-3):
-        findings.append(
-            Finding("AUDIO_MISMATCH", "error", f"audio duration {db} s vs original {da} s (None = no audio stream)")
-        )
+    findings = _file_findings(plan, pa, pb, _audio_duration(orig), _audio_duration(anon))
     # every input is at most one tile of TILE_MAX_PX upsampled pixels, which bounds what the arena
     # holds (0.95 GB peak measured); without the arena the tiles cost 23 % more CPU
     # (benchmarks/results/deface_memory.md)
     model = CenterFace(model_path, backend=backend, num_threads=num_threads, arena_max_input_px=None)
-    offset = search_offset(frame_step, pa.frame_count or 0)
-    psnrs: list[float] = []
-    ratios: list[float] = []
-    bar = None
-    t_start = time.perf_counter()
-    t_detect = 0.0
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=pa.frame_count or None, unit="frame", desc=f"verify {anon.name}", leave=False)
-
-    def thumb(rgb, box, name):
-        if counts["thumbnails"] >= max_thumbnails:
-            return None
-        counts["thumbnails"] += 1
-        return _thumbnail(rgb, box, thumbs, name)
-
-    for i, ((ta, fa, yuv_a), (tb, fb, yuv_b)) in enumerate(zip(_frames(orig), _frames(anon))):
-        counts["frames"] += 1
-        ms = masks.get(i, [])
-        boxes = [m.box for m in ms]
-        if yuv_a.shape != yuv_b.shape:
-            continue  # FRAMES_MISMATCH already reported (resolution)
-        h, w = fa.height, fa.width
-        ya, yb = yuv_a[:h], yuv_b[:h]
-        raster = rasterize_masks(boxes, h, w) if boxes else np.zeros((h, w), bool)
-        psnrs.append(_psnr_yuv(yuv_a, yuv_b, w, h, boxes, raster))
-        for m in ms:
-            sa = mask_sharpness(ya, m.box, mode, raster)
-            if sa is None or sa < MIN_ORIGINAL_SHARPNESS:
-                continue
-            sb = mask_sharpness(yb, m.box, mode, raster) or 0.0
-            counts["masks_checked"] += 1
-            ratio = sb / sa
-            ratios.append(ratio)
-            if not is_obscured(sa, sb, mode):
-                counts["masks_not_obscured"] += 1
-                findings.append(
-                    Finding(
-                        "MASK_NOT_OBSCURED",
-                        "error",
-                        f"sharpness inside the mask is {sb:.1f} = {ratio:.3f} of the original "
-                        f"{sa:.1f} (mode {mode!r} must reach <= {factor} of it or <= {floor})",
-                        i,
-                        ta,
-                        m.box,
-                        ratio,
-                        thumb(
-                            fb.to_ndarray(format="rgb24"), m.box, f"mask_f{i:06d}_{counts['masks_not_obscured']}.png"
-                        ),
-                    )
-                )
-        if i % frame_step == offset:
-            t0 = time.perf_counter()
-            counts["frames_checked_for_faces"] += 1
-            rgb_a = fa.to_ndarray(format="rgb24")
-            rgb_b = None
-            for bx, sc in zip(*_sensitive(model, rgb_a, threshold, scale)):
-                counts["faces_in_original"] += 1
-                cov = _coverage(bx, raster)
-                if cov < COVER_FRACTION:
-                    counts["faces_unmasked"] += 1
-                    rgb_b = fb.to_ndarray(format="rgb24") if rgb_b is None else rgb_b
-                    findings.append(
-                        Finding(
-                            "FACES_UNMASKED",
-                            "error",
-                            f"face (score {sc:.2f}) in the original is only {cov:.0%} inside the logged masks",
-                            i,
-                            ta,
-                            tuple(bx),
-                            float(sc),
-                            thumb(rgb_b, bx, f"unmasked_f{i:06d}_{counts['faces_unmasked']}.png"),
-                        )
-                    )
-            if boxes:
-                rgb_b = fb.to_ndarray(format="rgb24") if rgb_b is None else rgb_b
-                for bx, sc in zip(*_sensitive_near_masks(model, rgb_b, boxes, threshold, scale)):
-                    if _coverage(bx, raster) >= COVER_FRACTION:
-                        counts["output_detections_inside_masks"] += 1
-                    else:
-                        counts["output_detections_outside_masks"] += 1
-                        findings.append(
-                            Finding(
-                                "OUTPUT_FACE_OUTSIDE_MASK",
-                                "warning",
-                                f"detection (score {sc:.2f}) on the output outside the masks: review the thumbnail",
-                                i,
-                                tb,
-                                tuple(bx),
-                                float(sc),
-                                thumb(rgb_b, bx, f"output_f{i:06d}_{counts['output_detections_outside_masks']}.png"),
-                            )
-                        )
-            t_detect += time.perf_counter() - t0
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    counts["seconds"] = round(time.perf_counter() - t_start, 2)
-    counts["seconds_detection"] = round(t_detect, 2)
-    finite = [p for p in psnrs if np.isfinite(p)]
-    counts["psnr_outside_masks_min_db"] = round(float(min(finite)), 3) if finite else None
-    counts["psnr_outside_masks_mean_db"] = round(float(np.mean(finite)), 3) if finite else None
-    counts["sharpness_ratio_max"] = round(float(max(ratios)), 5) if ratios else None
-    counts["sharpness_ratio_median"] = round(float(np.median(ratios)), 5) if ratios else None
-    if finite and min(finite) < PSNR_MIN_DB:
-        i = int(np.argmin([p if np.isfinite(p) else 1e9 for p in psnrs]))
-        findings.append(
-            Finding(
-                "PSNR_LOW",
-                "warning",
-                f"PSNR outside the masks {min(finite):.1f} dB < {PSNR_MIN_DB} dB",
-                frame=i,
-                value=min(finite),
-            )
-        )
-    settings = {
-        "threshold": threshold,
-        "scale": scale,
-        "frame_step": frame_step,
-        "frame_offset": offset,
-        "cover_fraction": COVER_FRACTION,
-        "tile_max_px": TILE_MAX_PX,
-        "tile_overlap_px": TILE_OVERLAP_PX,
-        "coarse_scale": COARSE_SCALE,
-        "mode": mode,
-        "sharpness_factor": factor,
-        "residual_floor": floor,
-        "mask_erode_px": MASK_ERODE_PX,
-        "output_pass": "crops around masks",
-        "model_sha256": model.model_sha256,
-        "deface_settings": header.get("settings", {}),
-    }
-    weak = settings_problems(settings, minimum)
-    if weak:
-        findings.append(
-            Finding(
-                "SETTINGS_BELOW_PROTOCOL",
-                "error",
-                "verification settings weaker than protocol.yaml privacy.verification: "
-                + "; ".join(weak)
-                + " (such a verification cannot pass; use the defaults)",
-            )
-        )
+    scan = _FrameScan(plan, model, search_offset(plan.frame_step, pa.frame_count or 0))
+    scan.run(pa.frame_count, progress)
+    settings = _settings(plan, scan.offset, model.model_sha256)
+    findings += scan.findings + _settings_findings(plan, settings)
     result = VerifyResult(
-        passed=not any(f.severity == "error" for f in findings),
+        passed=not any(f.is_error for f in findings),
         original=str(orig),
         anonymized=str(anon),
-        mask_log=str(log_path),
+        mask_log=str(plan.mask_log),
         original_sha256=sha256_file(orig),
         anonymized_sha256=sha256_file(anon),
-        mask_log_sha256=sha256_file(log_path),
+        mask_log_sha256=sha256_file(plan.mask_log),
         settings=settings,
-        counts=counts,
+        counts=scan.counts,
         findings=findings,
         record_path=str(verify_record_path(anon)) if write_record else None,
         created_utc=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        camera_id=camera_id,
-        protocol_version=minimum.protocol_version,
-        protocol_minimum=minimum.to_dict(),
+        camera_id=plan.camera_id,
+        protocol_version=plan.minimum.protocol_version,
+        protocol_minimum=plan.minimum.to_dict(),
+        unblurred_faces=scan.faces,
     )
     if write_record:
         write_text_atomic(

@@ -37,6 +37,7 @@ from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass, field
 from fractions import Fraction
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -48,6 +49,9 @@ from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, fill_yuv420
 from caltennis_data.privacy.masks import MaskLogSpool, MaskSettings, dilate_detections, mask_log_path
 from caltennis_data.recording import ANONYMIZED_DIR
+
+if TYPE_CHECKING:
+    from caltennis_data.media.probe import VideoProbe
 
 __all__ = ["DefaceResult", "deface_video", "deface_recording", "VIDEO_SUFFIXES", "ENCODE_CRF"]
 
@@ -122,6 +126,48 @@ def _container_format(path: Path) -> str:
     return "mov" if path.suffix.lower() == ".mov" else "mp4"
 
 
+@dataclass(frozen=True)
+class _DefaceJob:
+    """One anonymization, its arguments checked: input, output and its temporary, fill and settings."""
+
+    src: Path
+    dst: Path
+    tmp: Path
+    mode: str
+    crf: int
+    preset: str
+    detector: DetectorSettings
+    masks: MaskSettings
+    probe: VideoProbe
+
+
+@dataclass
+class _Tally:
+    """Frames written so far, and how many of them have masks."""
+
+    n_written: int = 0
+    n_masked: int = 0
+
+
+def _deface_settings(src: Path, dst: Path, mode: str, threshold: float, detector, masks):
+    """The detector and mask settings of a run, after refusing a bad mode, input or output."""
+    if mode not in FILL_MODES:
+        raise UsageError(f"mode must be one of {FILL_MODES}, got {mode!r}")
+    if not src.is_file():
+        raise UsageError(f"input video {src} does not exist")
+    if dst.suffix.lower() not in VIDEO_SUFFIXES:
+        raise UsageError(f"output {dst} must end in one of {VIDEO_SUFFIXES}")
+    refuse_output_on_inputs(dst, [src], what="output")  # same file, inside/over an input, a recording's video
+    det_settings = DetectorSettings.from_dict({**(detector or DetectorSettings()).to_dict(), "threshold": threshold})
+    mask_settings = masks or MaskSettings()
+    if mask_settings.dilate_frames < det_settings.detect_every:
+        raise UsageError(
+            f"masks.dilate_frames ({mask_settings.dilate_frames}) must be >= detector.detect_every "
+            f"({det_settings.detect_every}): frames between detection frames need both neighbours"
+        )
+    return det_settings, mask_settings
+
+
 def deface_video(
     input_path,
     output_path,
@@ -162,44 +208,25 @@ def deface_video(
     """
     import av
 
-    from caltennis_data.media.atoms import inject_metadata, read_quicktime_metadata
     from caltennis_data.media.probe import probe_video
     from caltennis_data.privacy.centerface import CenterFace
 
     src, dst = Path(input_path), Path(output_path)
-    if mode not in FILL_MODES:
-        raise UsageError(f"mode must be one of {FILL_MODES}, got {mode!r}")
-    if not src.is_file():
-        raise UsageError(f"input video {src} does not exist")
-    if dst.suffix.lower() not in VIDEO_SUFFIXES:
-        raise UsageError(f"output {dst} must end in one of {VIDEO_SUFFIXES}")
-    refuse_output_on_inputs(dst, [src], what="output")  # same file, inside/over an input, a recording's video
-    det_settings = DetectorSettings.from_dict({**(detector or DetectorSettings()).to_dict(), "threshold": threshold})
-    mask_settings = masks or MaskSettings()
-    if mask_settings.dilate_frames < det_settings.detect_every:
-        raise UsageError(
-            f"masks.dilate_frames ({mask_settings.dilate_frames}) must be >= detector.detect_every "
-            f"({det_settings.detect_every}): frames between detection frames need both neighbours"
-        )
+    det_settings, mask_settings = _deface_settings(src, dst, mode, threshold, detector, masks)
     probe = probe_video(src)
-    try:
-        qt = read_quicktime_metadata(src) if src.suffix.lower() in VIDEO_SUFFIXES else None
-    except Exception:  # noqa: BLE001 - not a QuickTime file: no Apple atoms to keep
-        qt = None
+    qt = _quicktime_metadata(src)
     model = CenterFace(model_path, backend=backend, num_threads=num_threads)
     detector_obj = SmallFaceDetector(det_settings, model)
     dst.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(dst)
     log_path = mask_log_path(dst)
     _remove_stale_temporaries(MaskLogSpool.spool_name(log_path))
-    tmp = temporary_sibling(dst)
+    job = _DefaceJob(src, dst, temporary_sibling(dst), mode, crf, preset, det_settings, mask_settings, probe)
     t_start = time.perf_counter()
-    n_written = n_masked = 0
-    k = mask_settings.dilate_frames
+    tally = _Tally()
     spool = MaskLogSpool(log_path)  # the masks go to disk as they are made, not held
     try:
-        inp = av.open(str(src), "r")
-        try:
+        with av.open(str(src), "r") as inp:
             vin = inp.streams.video[0]
             vin.thread_type = "AUTO"
             width, height = vin.codec_context.width, vin.codec_context.height
@@ -212,115 +239,25 @@ def deface_video(
             dets, n_det, cost_total = _detect_pass(src, detector_obj, probe.frame_count, width, height, bar)
             model_sha256 = model.model_sha256
             del detector_obj, model  # release CenterFace's sessions before encoding
-            tb = Fraction(vin.time_base.numerator, vin.time_base.denominator)
-            ains = list(inp.streams.audio)
-            movie_ts = tb.denominator
-            for a in ains:
-                if a.rate:
-                    movie_ts = math.lcm(movie_ts, int(a.rate))
-            options = {"movie_timescale": str(movie_ts)}
-            if tb.numerator == 1:
-                options["video_track_timescale"] = str(tb.denominator)
-            out = av.open(str(tmp), "w", format=_container_format(dst), options=options)
-            try:
-                for key, value in inp.metadata.items():
-                    if key not in _SKIP_CONTAINER_KEYS:
-                        out.metadata[key] = value
-                rate = Fraction(probe.nominal_fps).limit_denominator(1001) if probe.nominal_fps else Fraction(30)
-                vout = out.add_stream("libx264", rate=rate)
-                vout.width, vout.height = width, height
-                vout.pix_fmt = "yuv420p"
-                vout.codec_context.time_base = tb
-                vout.time_base = tb
-                vout.codec_tag = "avc1"
-                vout.options = {"crf": str(crf), "preset": preset}
-                cc_in = vin.codec_context
-                for attr in ("color_primaries", "color_trc", "colorspace", "color_range"):
-                    try:
-                        setattr(vout.codec_context, attr, getattr(cc_in, attr))
-                    except (AttributeError, ValueError, TypeError):
-                        pass
-                for key in ("language", "handler_name", "creation_time"):
-                    if key in vin.metadata:
-                        vout.metadata[key] = vin.metadata[key]
-                if probe.rotation:
-                    vout.set_display_rotation(float(probe.rotation))
-                amap = {a.index: out.add_stream_from_template(a) for a in ains}
-                buf: deque = deque()  # (index, pts ticks, pts seconds, yuv array)
-
-                def emit(item) -> None:
-                    nonlocal n_written, n_masked
-                    idx, pts_ticks, pts_s, yuv = item
-                    ms = dilate_detections(dets, idx, pts_s, width, height, None, mask_settings)
-                    if ms:
-                        fill_yuv420(yuv, width, height, [m.box for m in ms], mode)
-                        n_masked += 1
-                        spool.extend(ms)
-                    vf = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
-                    vf.pts = pts_ticks
-                    vf.time_base = tb
-                    for pkt in vout.encode(vf):
-                        out.mux(pkt)
-                    dets.pop(idx - k, None)
-                    n_written += 1
-
-                # pass 2: fill and encode, with the look-ahead of the single-pass order (same muxing order)
-                index = 0
-                for packet in inp.demux(vin, *ains):
-                    if packet.stream.type == "audio":
-                        if packet.dts is None:
-                            continue
-                        packet.stream = amap[packet.stream.index]
-                        out.mux(packet)
-                        continue
-                    for frame in packet.decode():
-                        frame, yuv = _yuv420(frame, width, height)
-                        pts_ticks = frame.pts if frame.pts is not None else index
-                        buf.append((index, pts_ticks, float(pts_ticks * tb), np.ascontiguousarray(yuv)))
-                        index += 1
-                        while buf and buf[0][0] <= index - 1 - k:
-                            emit(buf.popleft())
-                        if bar is not None:
-                            bar.update(1)
-                while buf:
-                    emit(buf.popleft())
-                for pkt in vout.encode():
-                    out.mux(pkt)
-                if bar is not None:
-                    bar.close()
-            finally:
-                out.close()
-        finally:
-            inp.close()
+            _encode_pass(job, inp, vin, dets, spool, tally, bar)
         if qt is not None:
-            vi = qt.video_track_index()
-            track = {"vide": dict(qt.track_keys[vi])} if vi is not None and qt.track_keys[vi] else None
-            apple = {k2: v for k2, v in qt.file_keys.items() if k2.startswith("com.apple.")}
-            inject_metadata(tmp, apple or None, track)
+            _inject_apple_metadata(job.tmp, qt)
         seconds = time.perf_counter() - t_start
-        header = {
-            "video": dst.name,
-            "original": src.name,
-            "width": width,
-            "height": height,
-            "n_frames": n_written,
-            "mode": mode,
-            "settings": {"detector": det_settings.to_dict(), "masks": mask_settings.to_dict()},
-            "model_sha256": model_sha256,
-            "crf": crf,
-        }
-        spool.finish(header)
-        os.replace(tmp, dst)
+        spool.finish(_mask_log_header(job, width, height, tally.n_written, model_sha256))
+        os.replace(job.tmp, dst)
     except (UsageError, MediaError):
-        tmp.unlink(missing_ok=True)
+        job.tmp.unlink(missing_ok=True)
         raise
     except BaseException as exc:
-        tmp.unlink(missing_ok=True)
+        job.tmp.unlink(missing_ok=True)
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
-        raise MediaError(f"{src}: anonymizing failed after {n_written} frames: {type(exc).__name__}: {exc}") from exc
+        raise MediaError(
+            f"{src}: anonymizing failed after {tally.n_written} frames: {type(exc).__name__}: {exc}"
+        ) from exc
     finally:
         spool.close()
+    n_written = tally.n_written
     if probe.frame_count and n_written != probe.frame_count:
         log.warning("%s: wrote %d frames, probe counted %d", src, n_written, probe.frame_count)
     return DefaceResult(
@@ -328,7 +265,7 @@ def deface_video(
         str(dst),
         str(log_path),
         n_written,
-        n_masked,
+        tally.n_masked,
         n_det,
         spool.n_entries,
         seconds,
@@ -337,6 +274,144 @@ def deface_video(
         {"detector": det_settings.to_dict(), "masks": mask_settings.to_dict(), "crf": crf},
         cost_total / max(n_written, 1),
     )
+
+
+def _quicktime_metadata(src: Path):
+    """The Apple atoms of ``src``, or None when it is not a QuickTime file."""
+    from caltennis_data.media.atoms import read_quicktime_metadata
+
+    try:
+        return read_quicktime_metadata(src) if src.suffix.lower() in VIDEO_SUFFIXES else None
+    except Exception:  # noqa: BLE001 - not a QuickTime file: no Apple atoms to keep
+        return None
+
+
+def _inject_apple_metadata(tmp: Path, qt) -> None:
+    """The original's ``com.apple.*`` file keys and video-track keys, into the written output."""
+    from caltennis_data.media.atoms import inject_metadata
+
+    vi = qt.video_track_index()
+    track = {"vide": dict(qt.track_keys[vi])} if vi is not None and qt.track_keys[vi] else None
+    apple = {k2: v for k2, v in qt.file_keys.items() if k2.startswith("com.apple.")}
+    inject_metadata(tmp, apple or None, track)
+
+
+def _mask_log_header(job: _DefaceJob, width: int, height: int, n_frames: int, model_sha256: str) -> dict:
+    """The first line of the mask log: the video, its size, the fill, every setting."""
+    return {
+        "video": job.dst.name,
+        "original": job.src.name,
+        "width": width,
+        "height": height,
+        "n_frames": n_frames,
+        "mode": job.mode,
+        "settings": {"detector": job.detector.to_dict(), "masks": job.masks.to_dict()},
+        "model_sha256": model_sha256,
+        "crf": job.crf,
+    }
+
+
+def _encode_pass(job: _DefaceJob, inp, vin, dets: dict[int, list], spool: MaskLogSpool, tally: _Tally, bar) -> None:
+    """Pass 2: decode again, fill each frame's masks, encode it and remux the audio packets untouched.
+
+    Frames wait in a look-ahead of ``dilate_frames`` so that a face detected at ``t+k`` is masked
+    at ``t``; the muxing order is that of one interleaved pass. ``dets`` entries are dropped once
+    no frame needs them; the masks go to ``spool``.
+    """
+    import av
+
+    width, height = vin.codec_context.width, vin.codec_context.height
+    k = job.masks.dilate_frames
+    tb = Fraction(vin.time_base.numerator, vin.time_base.denominator)
+    ains = list(inp.streams.audio)
+    out = av.open(str(job.tmp), "w", format=_container_format(job.dst), options=_mux_options(tb, ains))
+    try:
+        vout = _add_video_stream(out, inp, vin, job, tb)
+        amap = {a.index: out.add_stream_from_template(a) for a in ains}
+        buf: deque = deque()  # (index, pts ticks, pts seconds, yuv array)
+
+        def emit(item) -> None:
+            idx, pts_ticks, pts_s, yuv = item
+            ms = dilate_detections(dets, idx, pts_s, width, height, None, job.masks)
+            if ms:
+                fill_yuv420(yuv, width, height, [m.box for m in ms], job.mode)
+                tally.n_masked += 1
+                spool.extend(ms)
+            vf = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
+            vf.pts = pts_ticks
+            vf.time_base = tb
+            for pkt in vout.encode(vf):
+                out.mux(pkt)
+            dets.pop(idx - k, None)
+            tally.n_written += 1
+
+        index = 0
+        for packet in inp.demux(vin, *ains):
+            if packet.stream.type == "audio":
+                if packet.dts is None:
+                    continue
+                packet.stream = amap[packet.stream.index]
+                out.mux(packet)
+                continue
+            for frame in packet.decode():
+                frame, yuv = _yuv420(frame, width, height)
+                pts_ticks = frame.pts if frame.pts is not None else index
+                buf.append((index, pts_ticks, float(pts_ticks * tb), np.ascontiguousarray(yuv)))
+                index += 1
+                while buf and buf[0][0] <= index - 1 - k:
+                    emit(buf.popleft())
+                if bar is not None:
+                    bar.update(1)
+        while buf:
+            emit(buf.popleft())
+        for pkt in vout.encode():
+            out.mux(pkt)
+        if bar is not None:
+            bar.close()
+    finally:
+        out.close()
+
+
+def _mux_options(tb: Fraction, ains) -> dict:
+    """Container options: the movie timescale fits the video and every audio rate; the video
+    track keeps the original's timescale (so every PTS is kept exactly)."""
+    movie_ts = tb.denominator
+    for a in ains:
+        if a.rate:
+            movie_ts = math.lcm(movie_ts, int(a.rate))
+    options = {"movie_timescale": str(movie_ts)}
+    if tb.numerator == 1:
+        options["video_track_timescale"] = str(tb.denominator)
+    return options
+
+
+def _add_video_stream(out, inp, vin, job: _DefaceJob, tb: Fraction):
+    """The output's x264 stream with the input's time base, colour tags, track metadata and
+    rotation (a display matrix); the container metadata copied first."""
+    for key, value in inp.metadata.items():
+        if key not in _SKIP_CONTAINER_KEYS:
+            out.metadata[key] = value
+    probe = job.probe
+    rate = Fraction(probe.nominal_fps).limit_denominator(1001) if probe.nominal_fps else Fraction(30)
+    vout = out.add_stream("libx264", rate=rate)
+    vout.width, vout.height = vin.codec_context.width, vin.codec_context.height
+    vout.pix_fmt = "yuv420p"
+    vout.codec_context.time_base = tb
+    vout.time_base = tb
+    vout.codec_tag = "avc1"
+    vout.options = {"crf": str(job.crf), "preset": job.preset}
+    cc_in = vin.codec_context
+    for attr in ("color_primaries", "color_trc", "colorspace", "color_range"):
+        try:
+            setattr(vout.codec_context, attr, getattr(cc_in, attr))
+        except (AttributeError, ValueError, TypeError):
+            pass
+    for key in ("language", "handler_name", "creation_time"):
+        if key in vin.metadata:
+            vout.metadata[key] = vin.metadata[key]
+    if probe.rotation:
+        vout.set_display_rotation(float(probe.rotation))
+    return vout
 
 
 def _yuv420(frame, width: int, height: int):

@@ -495,6 +495,60 @@ _ROWS: tuple[CodeInfo, ...] = (
         "An anonymization verification file exists but cannot be read.",
         "Re-run `caltennis deface RECORDING RECORDING/anonymized`.",
     ),
+    # what `caltennis deface --verify` finds (the findings of a verification record)
+    CodeInfo(
+        "FACES_UNMASKED",
+        "privacy",
+        "error",
+        "A face the sensitive detection pass finds in the original lies less than the protocol's cover "
+        "fraction inside the logged masks, so the anonymized video may show it.",
+        "Re-run `caltennis deface` with a lower threshold or larger masks; review the finding's thumbnail.",
+    ),
+    CodeInfo(
+        "MASK_NOT_OBSCURED",
+        "privacy",
+        "error",
+        "A logged mask of the anonymized video is still sharp inside (Laplacian variance above its fill "
+        "mode's bound): the face under it is not hidden.",
+        "Re-run `caltennis deface` on the original; never edit or re-encode its output; review the thumbnail.",
+    ),
+    CodeInfo(
+        "SETTINGS_BELOW_PROTOCOL",
+        "privacy",
+        "error",
+        "The verification ran with settings weaker than protocol.yaml privacy.verification, so it cannot pass.",
+        "Re-run `caltennis deface --verify` with its default settings.",
+    ),
+    CodeInfo(
+        "FRAMES_MISMATCH",
+        "privacy",
+        "error",
+        "The anonymized video's resolution, rotation, frame count or PTS differ from its original's.",
+        "Anonymize the original again with `caltennis deface`; never trim or re-time its output.",
+    ),
+    CodeInfo(
+        "AUDIO_MISMATCH",
+        "privacy",
+        "error",
+        "The anonymized video has audio where the original has none (or none where it has), or of another duration.",
+        "Anonymize the original again with `caltennis deface`; never remux its output.",
+    ),
+    CodeInfo(
+        "OUTPUT_FACE_OUTSIDE_MASK",
+        "privacy",
+        "warning",
+        "The sensitive detection pass fires on the anonymized output near but outside the masks: a face "
+        "may be left visible there.",
+        "Look at the finding's thumbnail; if it shows a face, re-run `caltennis deface` with larger masks.",
+    ),
+    CodeInfo(
+        "PSNR_LOW",
+        "privacy",
+        "warning",
+        "Outside the masks the anonymized video differs from its original by more than the re-encode "
+        "should (PSNR below 40 dB on some frame).",
+        "Anonymize again with the default CRF, and check that the output was not re-encoded.",
+    ),
     # -- the checker itself -----------------------------------------------------------------------
     CodeInfo(
         "CHECK_UNAVAILABLE",

@@ -64,6 +64,11 @@ class Finding:
     def is_error(self) -> bool:
         return self.severity == "error"
 
+    def __str__(self) -> str:
+        """One line: ``ERROR CODE camera: message``."""
+        where = f" {self.camera}" if self.camera else ""
+        return f"{self.severity.upper()} {self.code}{where}: {self.message}"
+
     def with_severity(self, severity: str) -> "Finding":
         """A copy with another severity (``default_severity`` is kept)."""
         return replace(self, severity=severity)

@@ -11,6 +11,7 @@ from typing import Any, Iterator
 from caltennis_data.protocol.checks import register
 from caltennis_data.protocol.context import CheckContext
 from caltennis_data.protocol.findings import Finding, make_finding
+from caltennis_data.protocol.tools import PrivacyProof
 from caltennis_data.recording import SESSION_NOTES, open_recording
 
 __all__ = ["verification_passed"]
@@ -69,90 +70,106 @@ def check_anonymized(ctx: CheckContext) -> Iterator[Finding]:
     (:func:`caltennis_data.privacy.proof.record_problems`: this camera, the mask log beside
     the video, settings at least the protocol's; the original's hash is the pack gate's; else
     ``PRIVACY_VERIFY_INVALID``). A missing one is a warning for a fresh recording and an error
-    when checking for packing.
+    when checking for packing. A failed verification is one ``PRIVACY_VERIFY_FAILED`` naming the
+    codes of the record's errors (its findings are of this checker's code table).
     """
-    proof = ctx.tools.privacy
     for e in sorted(ctx.videos.values(), key=lambda v: v.camera):
-        rel = f"anonymized/{e.camera}.verify.json"
-        path = ctx.recording / rel
-        video = _anonymized_video(ctx, e.camera)
-        if not path.exists():
-            what = "no anonymized video" if video is None else f"anonymized/{video.name} is not verified"
-            f = make_finding(
-                "PRIVACY_NOT_VERIFIED",
-                f"{what} ({rel} missing); faces are not yet anonymized and verified",
-                camera=e.camera,
-                file=rel,
-            )
-            yield f.with_severity("error") if ctx.for_packing else f
-            ctx.note(e.camera, anonymized=False)
-            continue
-        try:
-            record = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            yield make_finding(
-                "PRIVACY_VERIFY_INVALID", f"{rel} cannot be read as JSON: {exc}", camera=e.camera, file=rel
-            )
-            continue
-        verdict = verification_passed(record)
-        kind = record.get("type") if isinstance(record, dict) else None
-        want_type = proof.record_type if proof is not None else None
-        if verdict is None or (want_type and kind not in (None, want_type)):
-            yield make_finding(
-                "PRIVACY_VERIFY_INVALID",
-                f"{rel} is not a verification record (type {kind!r}, verdict {verdict!r})",
-                camera=e.camera,
-                file=rel,
-                expected=want_type,
-            )
-            continue
-        ctx.note(e.camera, anonymized=verdict)
-        if not verdict:
-            errors = [f for f in record.get("findings", []) if isinstance(f, dict) and f.get("severity") == "error"]
-            codes = sorted({str(f.get("code")) for f in errors})
-            yield make_finding(
-                "PRIVACY_VERIFY_FAILED",
-                f"{rel}: verification failed with {len(errors)} error(s) {codes}",
-                camera=e.camera,
-                file=rel,
-                measured=codes,
-                expected=[],
-            )
-            continue
-        digest = record.get("anonymized_sha256")
-        if video is None:
-            yield make_finding(
-                "PRIVACY_VERIFY_INVALID",
-                f"{rel} passed but there is no anonymized/{e.camera}.mov it could belong to",
-                camera=e.camera,
-                file=rel,
-            )
-            continue
-        if proof is None:
-            continue  # no proof tool given: the pack gate (caltennis_data.privacy.gate) proves it
-        now = proof.sha256_file(video)
-        if digest != now:
-            yield make_finding(
-                "PRIVACY_VERIFY_STALE",
-                f"anonymized/{video.name} changed after it was verified "
-                f"(sha256 differs from the record's {str(digest)[:12]}...)",
-                camera=e.camera,
-                file=f"anonymized/{video.name}",
-            )
-            continue
-        log = video.with_name(video.stem + ".masks.jsonl")
-        # the original's hash is compared by the pack gate (caltennis_data.privacy.gate), which
-        # reads every original anyway; here an edited original is reported by the video checks
-        problems = proof.record_problems(
-            record,
-            video_sha256=now,
-            camera_id=e.camera,
-            mask_log_sha256=proof.sha256_file(log) if log.is_file() else "missing",
+        finding = _verification_finding(ctx, e.camera)
+        if finding is not None:
+            yield finding
+
+
+def _verification_finding(ctx: CheckContext, camera: str) -> Finding | None:
+    """What is wrong with the verification of ``camera``'s anonymized video (None: nothing)."""
+    proof = ctx.tools.privacy
+    rel = f"anonymized/{camera}.verify.json"
+    path = ctx.recording / rel
+    video = _anonymized_video(ctx, camera)
+    if not path.exists():
+        what = "no anonymized video" if video is None else f"anonymized/{video.name} is not verified"
+        f = make_finding(
+            "PRIVACY_NOT_VERIFIED",
+            f"{what} ({rel} missing); faces are not yet anonymized and verified",
+            camera=camera,
+            file=rel,
         )
-        if problems:
-            yield make_finding(
-                "PRIVACY_VERIFY_INVALID",
-                f"{rel} does not prove anonymized/{video.name} verified: " + "; ".join(problems),
-                camera=e.camera,
-                file=rel,
-            )
+        ctx.note(camera, anonymized=False)
+        return f.with_severity("error") if ctx.for_packing else f
+    record, unreadable = _read_verification(path, rel, camera, proof.record_type if proof is not None else None)
+    if unreadable is not None:
+        return unreadable
+    verdict = verification_passed(record)
+    ctx.note(camera, anonymized=verdict)
+    if not verdict:
+        errors = [f for f in record.get("findings", []) if isinstance(f, dict) and f.get("severity") == "error"]
+        codes = sorted({str(f.get("code")) for f in errors})
+        return make_finding(
+            "PRIVACY_VERIFY_FAILED",
+            f"{rel}: verification failed with {len(errors)} error(s) {codes}",
+            camera=camera,
+            file=rel,
+            measured=codes,
+            expected=[],
+        )
+    if video is None:
+        return make_finding(
+            "PRIVACY_VERIFY_INVALID",
+            f"{rel} passed but there is no anonymized/{camera}.mov it could belong to",
+            camera=camera,
+            file=rel,
+        )
+    if proof is None:
+        return None  # no proof tool given: the pack gate (caltennis_data.privacy.gate) proves it
+    return _proof_finding(proof, record, video, rel, camera)
+
+
+def _read_verification(path: Path, rel: str, camera: str, want_type: str | None) -> tuple[Any, Finding | None]:
+    """The parsed record with a verdict, or ``PRIVACY_VERIFY_INVALID`` when it is not one."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return None, make_finding(
+            "PRIVACY_VERIFY_INVALID", f"{rel} cannot be read as JSON: {exc}", camera=camera, file=rel
+        )
+    verdict = verification_passed(record)
+    kind = record.get("type") if isinstance(record, dict) else None
+    if verdict is None or (want_type and kind not in (None, want_type)):
+        return None, make_finding(
+            "PRIVACY_VERIFY_INVALID",
+            f"{rel} is not a verification record (type {kind!r}, verdict {verdict!r})",
+            camera=camera,
+            file=rel,
+            expected=want_type,
+        )
+    return record, None
+
+
+def _proof_finding(proof: PrivacyProof, record: dict, video: Path, rel: str, camera: str) -> Finding | None:
+    """``PRIVACY_VERIFY_STALE`` / ``PRIVACY_VERIFY_INVALID`` when a passing record does not prove ``video``."""
+    digest = record.get("anonymized_sha256")
+    now = proof.sha256_file(video)
+    if digest != now:
+        return make_finding(
+            "PRIVACY_VERIFY_STALE",
+            f"anonymized/{video.name} changed after it was verified "
+            f"(sha256 differs from the record's {str(digest)[:12]}...)",
+            camera=camera,
+            file=f"anonymized/{video.name}",
+        )
+    log = video.with_name(video.stem + ".masks.jsonl")
+    # the original's hash is compared by the pack gate (caltennis_data.privacy.gate), which
+    # reads every original anyway; here an edited original is reported by the video checks
+    problems = proof.record_problems(
+        record,
+        video_sha256=now,
+        camera_id=camera,
+        mask_log_sha256=proof.sha256_file(log) if log.is_file() else "missing",
+    )
+    if not problems:
+        return None
+    return make_finding(
+        "PRIVACY_VERIFY_INVALID",
+        f"{rel} does not prove anonymized/{video.name} verified: " + "; ".join(problems),
+        camera=camera,
+        file=rel,
+    )
