@@ -17,7 +17,8 @@ Each of the four stages (deface and verify, old and new) runs in its own fresh p
 inference thread (as a pool or Ray worker), which reports wall time, CPU time and its peak RSS
 (``ru_maxrss``). The outputs of old and new are compared byte for byte: the anonymized video,
 the mask log, and the verification record (with its paths, creation time and timings
-removed, the only fields that may differ).
+removed, the only fields that may differ, and its findings compared by content across the
+schema 2 -> 3 change, see ``_record``).
 """
 
 from __future__ import annotations
@@ -87,11 +88,19 @@ def _export(rev: str, dest: Path) -> str:
 
 
 def _record(path: Path) -> dict:
+    """The record without paths, times and schema: schema 3 (issue 21) changed the findings'
+    shape, so they are compared by code, severity and PTS, and its ``unblurred_faces`` by code,
+    frame and box (schema 2 kept those in its findings)."""
     d = json.loads(path.read_text())
     for k in _RECORD_VARIABLE:
         d.pop(k, None)
     for k in ("seconds", "seconds_detection"):
         d["counts"].pop(k, None)
+    old = d.pop("schema_version") == 2
+    found = d.pop("findings")
+    d["findings"] = [(f["code"], f["severity"], f.get("pts" if old else "start_s")) for f in found]
+    faces = [f for f in found if f.get("box") is not None] if old else d.pop("unblurred_faces", [])
+    d["faces"] = [(f["code"], f["frame"], f["box"]) for f in faces]
     return d
 
 
@@ -124,7 +133,7 @@ def main(argv=None) -> int:
 
     bound = {"deface": DEFACE_TASK_MEMORY_BYTES / 1e9, "verify": VERIFY_TASK_MEMORY_BYTES / 1e9}
     lines = [
-        "# Memory of one deface / verify task at 1080p (issue 18)",
+        f"# Memory of one deface / verify task at 1080p (base commit {commit[:10]} vs this tree)",
         "",
         f"`python benchmarks/bench_deface_memory.py --frames {args.frames}` on {platform.platform()}, "
         f"os.cpu_count()={os.cpu_count()}, Python {platform.python_version()}. One synthetic 1920x1080 @ 60 fps clip "
@@ -148,7 +157,7 @@ def main(argv=None) -> int:
         "",
         "Outputs of the two codes on the same clip: "
         + ", ".join(f"{k} {'byte-identical' if v else 'DIFFERENT'}" for k, v in same.items())
-        + " (the record without its paths, creation time and timings).",
+        + " (the record without its paths, creation time and timings; findings by content).",
     ]
     for stage in ("deface", "verify"):
         new, old = res["new", stage], res["old", stage]

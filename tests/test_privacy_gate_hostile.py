@@ -134,6 +134,30 @@ def test_hand_written_three_field_record_is_refused(rec, tmp_path):
     _refused(rec, tmp_path / "root", "lacks or has malformed original_sha256, mask_log_sha256")
 
 
+def test_a_schema_2_record_of_the_same_verification_still_packs_and_is_refused_alike(rec, tmp_path):
+    """Recordings verified before schema 3 need not be verified again: the schema 2 record (the
+    verification's own finding shape, no unblurred_faces) binds the same files and settings."""
+    from caltennis_data.privacy.gate import require_verified
+
+    data = json.loads(_record(rec).read_text())
+    assert data["schema_version"] == 3 and isinstance(data["unblurred_faces"], list)
+    old = {k: v for k, v in data.items() if k != "unblurred_faces"}
+    old["schema_version"] = 2
+    old["findings"] = [
+        {"code": f["code"], "severity": f["severity"], "message": f["message"], "pts": f["start_s"]}
+        for f in data["findings"]
+    ]
+    _record(rec).write_text(json.dumps(old))
+    video, original = rec / "anonymized" / "W_01.mov", rec / "W_01.mov"
+    assert require_verified(video, original=original).passed
+    # refused for the same reasons as a schema 3 record
+    _edit(_record(rec), passed=True, findings=[{"code": "FACES_UNMASKED", "severity": "error", "message": "x"}])
+    with pytest.raises(PrivacyError, match="says passed but lists errors"):
+        require_verified(video, original=original)
+    _edit(_record(rec), findings=old["findings"], original_sha256="0" * 64)
+    _refused(rec, tmp_path / "root", "W_01.*verified against another original")
+
+
 def test_record_copied_next_to_the_raw_original_is_refused(rec, tmp_path):
     shutil.copyfile(_record(rec), rec / "W_01.verify.json")
     shutil.copyfile(rec / "anonymized" / "W_01.masks.jsonl", rec / "W_01.masks.jsonl")

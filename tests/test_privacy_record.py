@@ -147,3 +147,31 @@ def test_verify_result_round_trip_and_schema_2_conversion():
         old["schema_version"] = schema
         with pytest.raises(FormatError, match="re-run `caltennis deface --verify`"):
             VerifyResult.from_dict(old)
+
+
+def test_file_level_findings_name_what_differs():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from caltennis_data.privacy.verify import _file_findings
+
+    plan = SimpleNamespace(finding=lambda code, message, **kw: make_finding(code, message, camera="W_01", **kw))
+    pts = np.arange(5) / 60.0
+
+    def probe(**kw):
+        return SimpleNamespace(**{"width": 320, "height": 180, "frame_count": 5, "pts_s": pts, "rotation": 0, **kw})
+
+    a = probe()
+    assert _file_findings(plan, a, probe(), 1.0, 1.0) == []
+    shifted = pts.copy()
+    shifted[3] += 0.001
+    got = _file_findings(plan, a, probe(width=318, pts_s=shifted, rotation=90), None, 1.0)
+    assert [(f.code, f.severity, f.measured, f.expected, f.start_s) for f in got] == [
+        ("FRAMES_MISMATCH", "error", [318, 180], [320, 180], None),
+        ("FRAMES_MISMATCH", "error", float(shifted[3]), float(pts[3]), float(pts[3])),
+        ("FRAMES_MISMATCH", "error", 90, 0, None),
+        ("AUDIO_MISMATCH", "error", 1.0, None, None),
+    ]
+    (f,) = _file_findings(plan, a, probe(frame_count=4), 1.0, 1.0)  # a frame count mismatch hides the PTS one
+    assert (f.measured, f.expected, f.camera) == (4, 5, "W_01")

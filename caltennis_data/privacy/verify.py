@@ -414,56 +414,49 @@ def _plan(original, anonymized, mask_log, *, threshold, scale, frame_step, camer
 def _file_findings(plan: _VerifyPlan, pa, pb, da: float | None, db: float | None) -> list[Finding]:
     """``FRAMES_MISMATCH`` / ``AUDIO_MISMATCH``: probes ``pa`` (original), ``pb`` (anonymized)
     and audio durations ``da``, ``db`` (None: no audio stream) compared."""
-    out = []
+    out: list[Finding] = []
+
+    def differ(message: str, measured, expected, code: str = "FRAMES_MISMATCH", **where) -> None:
+        out.append(plan.finding(code, message, measured=measured, expected=expected, **where))
+
     if (pa.width, pa.height) != (pb.width, pb.height):
-        out.append(
-            plan.finding(
-                "FRAMES_MISMATCH",
-                f"resolution {pb.width}x{pb.height} differs from the original {pa.width}x{pa.height}",
-                measured=[pb.width, pb.height],
-                expected=[pa.width, pa.height],
-            )
+        differ(
+            f"resolution {pb.width}x{pb.height} differs from the original {pa.width}x{pa.height}",
+            [pb.width, pb.height],
+            [pa.width, pa.height],
         )
     if pa.frame_count != pb.frame_count:
-        out.append(
-            plan.finding(
-                "FRAMES_MISMATCH",
-                f"{pb.frame_count} frames, original has {pa.frame_count}",
-                measured=pb.frame_count,
-                expected=pa.frame_count,
-            )
-        )
+        differ(f"{pb.frame_count} frames, original has {pa.frame_count}", pb.frame_count, pa.frame_count)
     elif not np.array_equal(pa.pts_s, pb.pts_s):
         i = int(np.argmax(pa.pts_s != pb.pts_s))
-        out.append(
-            plan.finding(
-                "FRAMES_MISMATCH",
-                f"PTS differ from frame {i}: {pb.pts_s[i]!r} s vs original {pa.pts_s[i]!r} s",
-                start_s=float(pa.pts_s[i]),
-                end_s=float(pa.pts_s[i]),
-                measured=float(pb.pts_s[i]),
-                expected=float(pa.pts_s[i]),
-            )
+        t = float(pa.pts_s[i])
+        differ(
+            f"PTS differ from frame {i}: {pb.pts_s[i]!r} s vs original {pa.pts_s[i]!r} s",
+            float(pb.pts_s[i]),
+            t,
+            start_s=t,
+            end_s=t,
         )
     if pa.rotation != pb.rotation:
-        out.append(
-            plan.finding(
-                "FRAMES_MISMATCH",
-                f"rotation {pb.rotation} differs from the original {pa.rotation}",
-                measured=pb.rotation,
-                expected=pa.rotation,
-            )
-        )
+        differ(f"rotation {pb.rotation} differs from the original {pa.rotation}", pb.rotation, pa.rotation)
     if (da is None) != (db is None) or (da is not None and abs(da - db) > 1e-3):
-        out.append(
-            plan.finding(
-                "AUDIO_MISMATCH",
-                f"audio duration {db} s vs original {da} s (None = no audio stream)",
-                measured=db,
-                expected=da,
-            )
-        )
+        differ(f"audio duration {db} s vs original {da} s (None = no audio stream)", db, da, code="AUDIO_MISMATCH")
     return out
+
+
+#: code -> (its count, thumbnail name prefix, message) of a detection outside the masks
+_OUTSIDE_MASKS = {
+    "FACES_UNMASKED": (
+        "faces_unmasked",
+        "unmasked",
+        "face (score {score:.2f}) in the original is only {cov:.0%} inside the logged masks",
+    ),
+    "OUTPUT_FACE_OUTSIDE_MASK": (
+        "output_detections_outside_masks",
+        "output",
+        "detection (score {score:.2f}) on the output outside the masks: review the thumbnail",
+    ),
+}
 
 
 class _FrameScan:
@@ -552,38 +545,33 @@ class _FrameScan:
 
     def _search_original(self, i, pts, rgb_a, raster, rgb_b) -> None:
         """``FACES_UNMASKED``: the sensitive pass on the original, each face's cover by the masks."""
-        c = self.counts
         for bx, sc in zip(*_sensitive(self.model, rgb_a, self.plan.threshold, self.plan.scale)):
-            c["faces_in_original"] += 1
+            self.counts["faces_in_original"] += 1
             cov = _coverage(bx, raster)
             if cov < COVER_FRACTION:
-                c["faces_unmasked"] += 1
-                self._report(
-                    UnblurredFace("FACES_UNMASKED", i, pts, tuple(bx), float(sc)),
-                    f"face (score {sc:.2f}) in the original is only {cov:.0%} inside the logged masks",
-                    rgb_b,
-                    f"unmasked_f{i:06d}_{c['faces_unmasked']}.png",
-                    measured=round(cov, 4),
-                    expected=COVER_FRACTION,
-                )
+                self._outside_masks("FACES_UNMASKED", i, pts, bx, sc, cov, rgb_b)
 
     def _search_output(self, i, pts, boxes, raster, rgb_b) -> None:
         """``OUTPUT_FACE_OUTSIDE_MASK``: the sensitive pass on the output around the masks."""
-        c = self.counts
         for bx, sc in zip(*_sensitive_near_masks(self.model, rgb_b(), boxes, self.plan.threshold, self.plan.scale)):
             cov = _coverage(bx, raster)
             if cov >= COVER_FRACTION:
-                c["output_detections_inside_masks"] += 1
-                continue
-            c["output_detections_outside_masks"] += 1
-            self._report(
-                UnblurredFace("OUTPUT_FACE_OUTSIDE_MASK", i, pts, tuple(bx), float(sc)),
-                f"detection (score {sc:.2f}) on the output outside the masks: review the thumbnail",
-                rgb_b,
-                f"output_f{i:06d}_{c['output_detections_outside_masks']}.png",
-                measured=round(cov, 4),
-                expected=COVER_FRACTION,
-            )
+                self.counts["output_detections_inside_masks"] += 1
+            else:
+                self._outside_masks("OUTPUT_FACE_OUTSIDE_MASK", i, pts, bx, sc, cov, rgb_b)
+
+    def _outside_masks(self, code: str, i: int, pts, box, score, cov: float, rgb_b) -> None:
+        """A detection less than :data:`COVER_FRACTION` inside the masks, counted and reported."""
+        counter, prefix, text = _OUTSIDE_MASKS[code]
+        self.counts[counter] += 1
+        self._report(
+            UnblurredFace(code, i, pts, tuple(box), float(score)),
+            text.format(score=score, cov=cov),
+            rgb_b,
+            f"{prefix}_f{i:06d}_{self.counts[counter]}.png",
+            measured=round(cov, 4),
+            expected=COVER_FRACTION,
+        )
 
     def _report(self, face: UnblurredFace, message: str, rgb_b, thumb_name: str, **values) -> None:
         """Record ``face`` (with a thumbnail of the output, while the budget lasts) and its finding."""
