@@ -175,3 +175,14 @@ def test_file_level_findings_name_what_differs():
     ]
     (f,) = _file_findings(plan, a, probe(frame_count=4), 1.0, 1.0)  # a frame count mismatch hides the PTS one
     assert (f.measured, f.expected, f.camera) == (4, 5, "W_01")
+
+
+def test_a_malformed_record_is_a_format_error_saying_to_re_run():
+    rec = _record(2)
+    rec["findings"] = [{"code": "NO_SUCH_CODE", "severity": "error", "message": "x"}]
+    with pytest.raises(FormatError, match="malformed verification record.*re-run"):
+        VerifyResult.from_dict(rec)
+    rec = _record(3)
+    rec["unblurred_faces"] = [{"code": "FACES_UNMASKED"}]
+    with pytest.raises(FormatError, match="malformed verification record.*re-run"):
+        VerifyResult.from_dict(rec)

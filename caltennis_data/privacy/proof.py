@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 from caltennis_data.errors import FormatError
 from caltennis_data.privacy.centerface import CENTERFACE_SHA256
-from caltennis_data.protocol.codes import code_info
+from caltennis_data.protocol.codes import FINDING_CODES
 from caltennis_data.protocol.spec import load_protocol
 
 __all__ = [
@@ -192,15 +192,13 @@ def _findings_well_formed(record: Mapping[str, Any]) -> bool:
         return True
     if not isinstance(record.get("unblurred_faces"), list):
         return False
-    for f in record["findings"]:
-        if not isinstance(f, Mapping) or not isinstance(f.get("code"), str):
-            return False
-        try:
-            if code_info(f["code"]).severity != f.get("severity"):
-                return False
-        except KeyError:
-            return False
-    return True
+    return all(
+        isinstance(f, Mapping)
+        and isinstance(f.get("code"), str)
+        and f["code"] in FINDING_CODES
+        and FINDING_CODES[f["code"]].severity == f.get("severity")
+        for f in record["findings"]
+    )
 
 
 def record_problems(

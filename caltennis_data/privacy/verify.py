@@ -1,6 +1,8 @@
 """Verify an anonymized video against its original and its mask log; record the verdict.
 
-Checks (codes as in ``caltennis check``; errors fail the verification, warnings need a look):
+Checks (rows of the code table of ``caltennis check``, :mod:`caltennis_data.protocol.codes`, privacy group;
+errors fail the verification, warnings need a look; reported as its
+:class:`~caltennis_data.protocol.findings.Finding`, located by :class:`UnblurredFace`):
 
 ==========================  ========  ==========================================================
 ``FACES_UNMASKED``          error     a face CenterFace finds in the *original* at the most
@@ -226,12 +228,17 @@ class VerifyResult:
                 f"schema_version {d.get('schema_version')!r}); re-run `caltennis deface --verify`"
             )
         kw = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
-        if d["schema_version"] == 2:
-            kw["findings"], kw["unblurred_faces"] = _from_schema_2(d.get("findings", []), d.get("camera_id") or None)
-        else:
-            kw["findings"] = [Finding.from_dict(f) for f in d.get("findings", [])]
-            kw["unblurred_faces"] = [UnblurredFace.from_dict(u) for u in d.get("unblurred_faces", [])]
-        return cls(**kw)
+        try:
+            if d["schema_version"] == 2:
+                kw["findings"], kw["unblurred_faces"] = _from_schema_2(d.get("findings", []), d.get("camera_id"))
+            else:
+                kw["findings"] = [Finding.from_dict(f) for f in d.get("findings", [])]
+                kw["unblurred_faces"] = [UnblurredFace.from_dict(u) for u in d.get("unblurred_faces", [])]
+            return cls(**kw)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise FormatError(
+                f"malformed verification record ({type(exc).__name__}: {exc}); re-run `caltennis deface --verify`"
+            ) from exc
 
 
 def _from_schema_2(old: list, camera: str | None) -> tuple[list[Finding], list[UnblurredFace]]:
@@ -241,7 +248,9 @@ def _from_schema_2(old: list, camera: str | None) -> tuple[list[Finding], list[U
     for f in old:
         pts = f.get("pts")
         findings.append(
-            make_finding(f["code"], f["message"], camera=camera, start_s=pts, end_s=pts, measured=f.get("value"))
+            make_finding(
+                f["code"], f["message"], camera=camera or None, start_s=pts, end_s=pts, measured=f.get("value")
+            )
         )
         if f.get("box") is not None and f.get("frame") is not None:
             faces.append(UnblurredFace(f["code"], f["frame"], pts, tuple(f["box"]), f.get("value"), f.get("thumbnail")))
