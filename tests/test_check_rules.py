@@ -430,6 +430,11 @@ def test_privacy(rec):
     assert problems(check(rec, quick=True)) == {"PRIVACY_VERIFY_STALE": ["X2"]}
     (anon / "X2.verify.json").write_text(json.dumps({"type": "caltennis.camera", "passed": True}))
     assert problems(check(rec, quick=True)) == {"PRIVACY_VERIFY_INVALID": ["X2"]}
+    # a verdict spelled any other way than verify.json's "passed" is no verdict
+    record = json.loads(write_verify_record(anon / "X2.verify.json", anon / "X2.mov").read_text())
+    record["verified"] = record.pop("passed")
+    (anon / "X2.verify.json").write_text(json.dumps(record))
+    assert problems(check(rec, quick=True)) == {"PRIVACY_VERIFY_INVALID": ["X2"]}
     (rec / "anonymized" / "X2.verify.json").unlink()
     r = check(rec, quick=True)
     assert problems(r) == {"PRIVACY_NOT_VERIFIED": ["X2"]} and r.valid  # a warning for a new recording

@@ -283,3 +283,14 @@ def test_obscured_check_tolerates_encoding_noise_not_detail():
         assert is_obscured(500.0, 0.1 * 500.0, mode)
         assert not is_obscured(1000.0, 300.0, mode)
         assert not is_obscured(500.0, RESIDUAL_FLOOR[mode] + 0.2 * 500.0, mode)
+
+
+def test_verify_recording_finds_every_recording_video_suffix(tmp_path):
+    # the recording's one extension list (recording.VIDEO_SUFFIXES), not a shorter copy: an
+    # anonymized .mkv is found, and then refused for want of its original
+    from caltennis_data.privacy.verify import verify_recording
+
+    (tmp_path / "anonymized").mkdir()
+    (tmp_path / "anonymized" / "C1.mkv").write_bytes(b"")
+    with pytest.raises(UsageError, match="C1.mkv: no original"):
+        verify_recording(tmp_path)

@@ -86,7 +86,7 @@ from caltennis_data.privacy.proof import (
     verification_minimum,
 )
 from caltennis_data.protocol.findings import Finding, make_finding
-from caltennis_data.recording import ANONYMIZED_DIR
+from caltennis_data.recording import ANONYMIZED_DIR, is_video_file
 
 __all__ = [
     "UnblurredFace",
@@ -866,9 +866,7 @@ def verify_recording(recording_dir, anonymized_dir=None, *, workers: int = 1, **
     anon = Path(anonymized_dir) if anonymized_dir is not None else rec / ANONYMIZED_DIR
     if not anon.is_dir():
         raise UsageError(f"anonymized folder {anon} does not exist; run `caltennis deface {rec} {anon}` first")
-    videos = sorted(
-        p for p in anon.iterdir() if p.suffix.lower() in (".mov", ".mp4", ".m4v") and not p.name.startswith(".")
-    )
+    videos = sorted(p for p in anon.iterdir() if is_video_file(p))
     if not videos:
         raise UsageError(f"no anonymized videos in {anon}")
     jobs = []

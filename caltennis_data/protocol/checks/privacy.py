@@ -16,21 +16,18 @@ from caltennis_data.recording import SESSION_NOTES, open_recording
 
 __all__ = ["verification_passed"]
 
+
 #: Keys a verification record may use for its verdict, in order of preference.
-_VERDICT_KEYS = ("passed", "verified", "ok", "valid")
-
-
 def verification_passed(record: Any) -> bool | None:
-    """The verdict of a verification record (True/False), or None when it has none."""
+    """The verdict of a verification record: its ``passed`` field (True/False), or None when it has none.
+
+    The record is the one ``caltennis deface --verify`` writes (docs/formats.md, ``verify.json``);
+    no other spelling of a verdict is taken for one.
+    """
     if not isinstance(record, dict):
         return None
-    for key in _VERDICT_KEYS:
-        if isinstance(record.get(key), bool):
-            return record[key]
-    unmasked = record.get("unmasked_faces", record.get("faces_unmasked"))
-    if isinstance(unmasked, (int, list)):
-        return (unmasked if isinstance(unmasked, int) else len(unmasked)) == 0
-    return None
+    passed = record.get("passed")
+    return passed if isinstance(passed, bool) else None
 
 
 @register("privacy")
