@@ -294,3 +294,12 @@ def test_verify_recording_finds_every_recording_video_suffix(tmp_path):
     (tmp_path / "anonymized" / "C1.mkv").write_bytes(b"")
     with pytest.raises(UsageError, match="C1.mkv: no original"):
         verify_recording(tmp_path)
+
+
+def test_deface_recording_refuses_a_video_it_cannot_write_instead_of_skipping_it(tmp_path):
+    # an .mkv camera video used to be left out of the anonymization without a word
+    from caltennis_data.privacy.video import deface_recording
+
+    (tmp_path / "C1.mkv").write_bytes(b"")
+    with pytest.raises(UsageError, match=r"cannot anonymize \['C1.mkv'\].*remux"):
+        deface_recording(tmp_path)

@@ -48,16 +48,17 @@ from caltennis_data.errors import MediaError, UsageError
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
 from caltennis_data.privacy.fill import FILL_MODES, fill_yuv420
 from caltennis_data.privacy.masks import MaskLogSpool, MaskSettings, dilate_detections, mask_log_path
-from caltennis_data.recording import ANONYMIZED_DIR
+from caltennis_data.recording import ANONYMIZED_DIR, VIDEO_SUFFIXES, is_video_file
 
 if TYPE_CHECKING:
     from caltennis_data.media.probe import VideoProbe
 
-__all__ = ["DefaceResult", "deface_video", "deface_recording", "VIDEO_SUFFIXES", "ENCODE_CRF"]
+__all__ = ["DefaceResult", "deface_video", "deface_recording", "OUTPUT_SUFFIXES", "ENCODE_CRF"]
 
 log = logging.getLogger(__name__)
 
-VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v")
+#: The containers an anonymized video is written in (QuickTime / MP4, which keep the Apple metadata).
+OUTPUT_SUFFIXES = (".mov", ".mp4", ".m4v")
 #: x264 CRF of the output (visually lossless; see the module docstring for measured PSNR).
 ENCODE_CRF = 16
 _SKIP_CONTAINER_KEYS = {"major_brand", "minor_version", "compatible_brands", "encoder"}
@@ -155,8 +156,8 @@ def _deface_settings(src: Path, dst: Path, mode: str, threshold: float, detector
         raise UsageError(f"mode must be one of {FILL_MODES}, got {mode!r}")
     if not src.is_file():
         raise UsageError(f"input video {src} does not exist")
-    if dst.suffix.lower() not in VIDEO_SUFFIXES:
-        raise UsageError(f"output {dst} must end in one of {VIDEO_SUFFIXES}")
+    if dst.suffix.lower() not in OUTPUT_SUFFIXES:
+        raise UsageError(f"output {dst} must end in one of {OUTPUT_SUFFIXES}")
     refuse_output_on_inputs(dst, [src], what="output")  # same file, inside/over an input, a recording's video
     det_settings = DetectorSettings.from_dict({**(detector or DetectorSettings()).to_dict(), "threshold": threshold})
     mask_settings = masks or MaskSettings()
@@ -281,7 +282,7 @@ def _quicktime_metadata(src: Path):
     from caltennis_data.media.atoms import read_quicktime_metadata
 
     try:
-        return read_quicktime_metadata(src) if src.suffix.lower() in VIDEO_SUFFIXES else None
+        return read_quicktime_metadata(src) if src.suffix.lower() in OUTPUT_SUFFIXES else None
     except Exception:  # noqa: BLE001 - not a QuickTime file: no Apple atoms to keep
         return None
 
@@ -469,7 +470,7 @@ def deface_recording(
     """Anonymize every video of a folder into ``out_dir`` (same file names), in parallel.
 
     Args:
-        recording_dir: Folder with the camera videos (``*.mov``/``*.mp4`` at its top level).
+        recording_dir: Folder with the camera videos (any of the recording's ``VIDEO_SUFFIXES``, top level).
         out_dir: Output folder (default ``<recording_dir>/anonymized``); must not be the input folder.
         workers: Videos processed at once (one process each, one inference thread each).
         progress: Show a per-video progress bar on stderr.
@@ -484,11 +485,15 @@ def deface_recording(
     out = Path(out_dir) if out_dir is not None else rec / ANONYMIZED_DIR
     if out.resolve() == rec.resolve():
         raise UsageError(f"output folder {out} is the input folder: originals are never overwritten")
-    videos = sorted(
-        p for p in rec.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES and not p.name.startswith(".")
-    )
+    videos = sorted(p for p in rec.iterdir() if p.is_file() and is_video_file(p))
     if not videos:
         raise UsageError(f"no videos ({', '.join(VIDEO_SUFFIXES)}) in {rec}")
+    unwritable = [v.name for v in videos if v.suffix.lower() not in OUTPUT_SUFFIXES]
+    if unwritable:  # never skipped in silence: each recording video is anonymized or none is
+        raise UsageError(
+            f"{rec}: cannot anonymize {unwritable} in place of the original's container (written as "
+            f"{', '.join(OUTPUT_SUFFIXES)}); remux them to .mov (e.g. `ffmpeg -i IN -c copy OUT.mov`) and re-run"
+        )
     refuse_output_on_inputs(out, videos, what="output folder", output_is_folder=True)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(v), str(out / v.name), kwargs) for v in videos]
