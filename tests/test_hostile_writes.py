@@ -190,6 +190,22 @@ def test_concurrent_packs_leave_info_and_card_consistent(recordings, tmp_path, m
     assert f"{SID_B}: unverified faces" in card and "Overrides used when packing: none" not in card
 
 
+def _first_line_with(stream, text: str, timeout_s: float) -> str | None:
+    """The first line of ``stream`` containing ``text``, with the lines before it; None on time-out or EOF."""
+    seen: list[str] = []
+    found = threading.Event()
+
+    def read():
+        for line in stream:
+            seen.append(line)
+            if text in line:
+                found.set()
+                return
+
+    threading.Thread(target=read, daemon=True).start()
+    return "".join(seen) if found.wait(timeout_s) else None
+
+
 @pytest.mark.slow
 def test_deface_waits_for_another_writer_of_the_same_output_or_fails_clearly(recordings, tmp_path):
     rec = tmp_path / "rec"
@@ -202,10 +218,12 @@ def test_deface_waits_for_another_writer_of_the_same_output_or_fails_clearly(rec
         assert res.returncode == 3 and "locked by another caltennis process" in res.stderr, res.stderr
         assert not list(out.iterdir())  # nothing written while another run held the output
         waiting = start_cli(["deface", rec / "X1.mov", out / "X1.mov", "--mode", "solid"])
-        time.sleep(1.5)
-        assert waiting.poll() is None  # still waiting for the lock
+        # released only once the child says it waits (its start-up takes seconds on a loaded machine)
+        said = _first_line_with(waiting.stderr, "waiting", timeout_s=HANG_TIMEOUT_S)
+        assert said is not None and waiting.poll() is None, said  # still waiting for the lock
+        assert not list(out.iterdir())
     _, err = waiting.communicate(timeout=HANG_TIMEOUT_S)
-    assert waiting.returncode == 0 and "waiting" in err, err
+    assert waiting.returncode == 0, said + err
     header = json.loads((out / "X1.masks.jsonl").read_text().splitlines()[0])
     assert header["mode"] == "solid"
 
