@@ -179,6 +179,36 @@ def _net_sample(cam_c: np.ndarray, d: np.ndarray, t_limit: np.ndarray, court: Co
     return cov, col, tt
 
 
+@dataclass(frozen=True)
+class _Textures:
+    """The random textures of a session's static scene (drawn from the seed in a fixed order)."""
+
+    surface: str
+    palette: dict
+    noises: list  # value noise at 6 m, 1.3 m, 25 cm and 6 cm cells
+    grain: _Noise2D | None  # clay grain
+    az_phase: np.ndarray  # (8,) phases of the tree line's sinusoids
+
+
+@dataclass(frozen=True)
+class _RayHits:
+    """Where the centre rays of a block of pixels first meet the scene.
+
+    Attributes:
+        d: (N, 3) world-frame ray directions (unnormalised).
+        t_ground: (N,) ray parameter at the ground plane (inf if the ray rises).
+        t_fence: (N,) ray parameter at the fence box.
+        is_ground, is_fence, is_sky: (N,) bool, which surface each ray sees first.
+    """
+
+    d: np.ndarray
+    t_ground: np.ndarray
+    t_fence: np.ndarray
+    is_ground: np.ndarray
+    is_fence: np.ndarray
+    is_sky: np.ndarray
+
+
 def render_background(
     camera: Camera, surface: str = "hard", seed: int = 0, court: CourtModel = COURT, lines: bool = True
 ) -> Background:
@@ -196,155 +226,203 @@ def render_background(
     if camera.dist:
         raise ValueError(f"synthetic rendering models no lens distortion, got dist={camera.dist}")
     rng = np.random.default_rng([seed, 0xC0])
-    pal = _PALETTE[surface]
-    H, W = camera.height, camera.width
-    c = camera.centre
-    f = camera.focal_px
     noises = [_Noise2D(rng, cell) for cell in (6.0, 1.3, 0.25, 0.06)]
     grain = _Noise2D(rng, 0.02, extent=45.0) if surface == "clay" else None
-    az_phase = rng.uniform(0, 2 * np.pi, 8)
-    rects = _line_rects(court)
-    xd_out, yb_out = ITF["doubles_width"] / 2, ITF["length"] / 2
-
+    tex = _Textures(surface, _PALETTE[surface], noises, grain, rng.uniform(0, 2 * np.pi, 8))
+    rects = _line_rects(court) if lines else None
+    H, W = camera.height, camera.width
     ground = np.zeros((H, W, 3), np.float32)
     net_rgb = np.zeros((H, W, 3), np.float32)
     net_a = np.zeros((H, W), np.float32)
     net_z = np.full((H, W), np.inf, np.float32)
     gmask = np.zeros((H, W), bool)
-    line_col = np.asarray(pal["line"], np.float32)
-    sub = (np.arange(_SS) + 0.5) / _SS - 0.5
     chunk = max(8, 65536 // W)
     for r0 in range(0, H, chunk):
         r1 = min(H, r0 + chunk)
         vv, uu = np.mgrid[r0:r1, 0:W].astype(np.float64)
-        d = _rays(camera, uu, vv).reshape(-1, 3)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tg = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
-            tfx = (np.sign(d[:, 0]) * FENCE_HALF_X - c[0]) / d[:, 0]
-            tfy = (np.sign(d[:, 1]) * FENCE_HALF_Y - c[1]) / d[:, 1]
-        tf = np.minimum(np.where(np.isfinite(tfx), tfx, np.inf), np.where(np.isfinite(tfy), tfy, np.inf))
-        is_ground = tg < tf
-        zf = c[2] + tf * d[:, 2]
-        is_fence = ~is_ground & (zf <= FENCE_HEIGHT)
-        is_sky = ~is_ground & ~is_fence
-        col = np.zeros((len(d), 3), np.float32)
-
-        # -- ground ------------------------------------------------------------------------
-        gi = np.flatnonzero(is_ground)
-        P = c + tg[gi, None] * d[gi]
-        X, Y = P[:, 0], P[:, 1]
-        base = np.where(
-            (np.abs(X) <= xd_out)[:, None] & (np.abs(Y) <= yb_out)[:, None],
-            np.asarray(pal["court"], np.float32),
-            np.asarray(pal["runoff"], np.float32),
-        )
-        tex = 1 + 0.035 * noises[0](X, Y) + 0.025 * noises[1](X, Y) + 0.02 * noises[2](X, Y) + 0.015 * noises[3](X, Y)
-        # wear behind/around the baselines and on the centre of the court
-        wear_zone = np.exp(-(((np.abs(Y) - yb_out) / 1.6) ** 2)) * np.exp(-((X / 3.0) ** 2))
-        wear = np.clip(wear_zone * (0.7 + 0.6 * noises[1](X + 7, Y)), 0, 1)
-        if surface == "hard":
-            base = base * (1 + 0.10 * wear)[:, None]
-        elif surface == "clay":
-            tex = tex + 0.07 * grain(X, Y) + 0.03 * np.sin(Y * 9.0 + 2 * noises[1](X, Y))
-            base = base * (1 - 0.08 * wear)[:, None]
-        else:
-            stripes = np.where(np.floor((Y + 40) / 1.95) % 2 == 0, 1.05, 0.95)
-            tex = tex * stripes
-            brown = np.asarray((150, 128, 82), np.float32)
-            base = base * (1 - 0.8 * wear)[:, None] + brown * (0.8 * wear)[:, None]
-        gcol = base * tex[:, None]
-        # sunlight gradient across the court
-        gcol *= (0.94 + 0.06 * np.tanh((X + 0.4 * Y) / 12.0))[:, None]
-        if lines:
-            # ground footprint of a pixel: range / f across, stretched by 1 / sin(grazing angle)
-            dn = np.linalg.norm(d[gi], axis=1)
-            foot = tg[gi] * dn / f
-            margin = foot / np.maximum(np.abs(d[gi, 2]) / dn, 0.02) * 3.0
-            near_each = np.stack(
-                [
-                    (X >= x0 - margin) & (X <= x1 + margin) & (Y >= y0 - margin) & (Y <= y1 + margin)
-                    for x0, x1, y0, y1 in rects
-                ]
-            )  # (L, n) which lines each pixel is near
-            near = near_each.any(0)
-            ni = gi[near]
-            if len(ni):
-                rows, cols = np.divmod(ni, W)
-                su, sv, wt = _TENT
-                ds = _rays(camera, (cols[:, None] + su).reshape(-1), (rows[:, None] + r0 + sv).reshape(-1))
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ts = np.where(ds[:, 2] < 0, -c[2] / ds[:, 2], np.inf)
-                ns = len(su)
-                Xs = (c[0] + ts * ds[:, 0]).reshape(len(ni), ns)
-                Ys = (c[1] + ts * ds[:, 1]).reshape(len(ni), ns)
-                inl = np.zeros((len(ni), ns), bool)
-                sub_near = near_each[:, near]
-                for li, (x0, x1, y0, y1) in enumerate(rects):
-                    rows_l = np.flatnonzero(sub_near[li])
-                    if len(rows_l):
-                        xs_, ys_ = Xs[rows_l], Ys[rows_l]
-                        inl[rows_l] |= (xs_ >= x0) & (xs_ <= x1) & (ys_ >= y0) & (ys_ <= y1)
-                inl &= np.isfinite(ts).reshape(len(ni), ns)
-                cov = (inl @ wt).astype(np.float32)
-                lc = line_col * (1 + 0.02 * noises[3](X[near], Y[near]))[:, None]
-                if surface == "clay":
-                    lc = lc * 0.85 + np.asarray(pal["court"], np.float32) * 0.15
-                gcol[near] = gcol[near] * (1 - cov[:, None]) + lc * cov[:, None]
-        col[gi] = gcol
-
-        # -- fence -------------------------------------------------------------------------
-        fi = np.flatnonzero(is_fence)
+        hits = _cast_rays(camera, _rays(camera, uu, vv).reshape(-1, 3))
+        col = np.zeros((len(hits.d), 3), np.float32)
+        gi = np.flatnonzero(hits.is_ground)
+        col[gi] = _ground_colour(camera, hits, gi, r0, tex, rects)
+        fi = np.flatnonzero(hits.is_fence)
         if len(fi):
-            Pf = c + tf[fi, None] * d[fi]
-            along = np.where(np.abs(np.abs(Pf[:, 0]) - FENCE_HALF_X) < 1e-6, Pf[:, 1], Pf[:, 0])
-            zfi = Pf[:, 2]
-            screen = zfi <= _WINDSCREEN_TOP
-            fab = 1 + 0.04 * noises[2](along, zfi * 3) + 0.03 * noises[1](along, zfi)
-            fcol = np.where(
-                screen[:, None],
-                np.asarray((24, 58, 40), np.float32) * fab[:, None],
-                _sky_or_trees(d[fi], az_phase, rng_noise=noises) * 0.75,
-            )
-            post = np.mod(along + 1.5, 3.0) < 0.07
-            fcol[post] = (60, 64, 62)
-            topbar = np.abs(zfi - FENCE_HEIGHT) < 0.03
-            fcol[topbar] = (70, 74, 72)
-            col[fi] = fcol
-
-        # -- trees and sky ------------------------------------------------------------------
-        si = np.flatnonzero(is_sky)
+            col[fi] = _fence_colour(camera.centre + hits.t_fence[fi, None] * hits.d[fi], hits.d[fi], tex)
+        si = np.flatnonzero(hits.is_sky)
         if len(si):
-            col[si] = _sky_or_trees(d[si], az_phase, rng_noise=noises)
-
-        # -- net layer -----------------------------------------------------------------------
-        t_surf = np.minimum(tg, tf)
-        near_net = np.flatnonzero(_net_candidate(c, d, t_surf, court))
-        if len(near_net):
-            rows, cols = np.divmod(near_net, W)
-            su = np.tile(sub, _SS)
-            sv = np.repeat(sub, _SS)
-            uu_s = (cols[:, None] + su[None, :]).reshape(-1)
-            vv_s = (rows[:, None] + r0 + sv[None, :]).reshape(-1)
-            ds = _rays(camera, uu_s, vv_s)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                tgs = np.where(ds[:, 2] < 0, -c[2] / ds[:, 2], np.inf)
-            covs, cols_s, tts = _net_sample(c, ds, np.minimum(tgs, np.repeat(tf[near_net], _SS * _SS)), court)
-            k = len(near_net)
-            covs = covs.reshape(k, -1)
-            a = covs.mean(1)
-            rgb = (cols_s.reshape(k, -1, 3) * covs[..., None]).sum(1) / np.maximum(covs.sum(1), 1e-6)[:, None]
-            tts = tts.reshape(k, -1)
-            tmin = np.where(np.isfinite(tts), tts, np.inf).min(1)
-            # camera-frame depth of the hit: t * (R d)_z
-            dz_cam = (ds.reshape(k, -1, 3) @ camera.R_w2c.T)[:, 0, 2]
-            zc = tmin * dz_cam
-            rr, cc = rows + r0, cols
-            net_a[rr, cc] = a
-            net_rgb[rr, cc] = rgb
-            net_z[rr, cc] = np.where(a > 0, zc, np.inf)
+            col[si] = _sky_or_trees(hits.d[si], tex.az_phase, rng_noise=tex.noises)
+        _render_net_rows(camera, hits, r0, court, net_rgb, net_a, net_z)
         ground[r0:r1] = col.reshape(r1 - r0, W, 3)
-        gmask[r0:r1] = is_ground.reshape(r1 - r0, W)
+        gmask[r0:r1] = hits.is_ground.reshape(r1 - r0, W)
+    return _apply_optics(camera, ground, net_rgb, net_a, net_z, gmask)
 
+
+def _cast_rays(camera: Camera, d: np.ndarray) -> _RayHits:
+    """Intersect rays ``d`` from the camera centre with the ground plane and the fence box."""
+    c = camera.centre
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tg = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
+        tfx = (np.sign(d[:, 0]) * FENCE_HALF_X - c[0]) / d[:, 0]
+        tfy = (np.sign(d[:, 1]) * FENCE_HALF_Y - c[1]) / d[:, 1]
+    tf = np.minimum(np.where(np.isfinite(tfx), tfx, np.inf), np.where(np.isfinite(tfy), tfy, np.inf))
+    is_ground = tg < tf
+    zf = c[2] + tf * d[:, 2]
+    is_fence = ~is_ground & (zf <= FENCE_HEIGHT)
+    is_sky = ~is_ground & ~is_fence
+    return _RayHits(d=d, t_ground=tg, t_fence=tf, is_ground=is_ground, is_fence=is_fence, is_sky=is_sky)
+
+
+def _ground_colour(
+    camera: Camera, hits: _RayHits, gi: np.ndarray, r0: int, tex: _Textures, rects: np.ndarray | None
+) -> np.ndarray:
+    """(len(gi), 3) colour of the ground pixels ``gi`` of a block starting at row ``r0``: surface,
+    texture, wear and sunlight, then the court lines (``rects``; None paints none)."""
+    noises, pal = tex.noises, tex.palette
+    c = camera.centre
+    P = c + hits.t_ground[gi, None] * hits.d[gi]
+    X, Y = P[:, 0], P[:, 1]
+    xd_out, yb_out = ITF["doubles_width"] / 2, ITF["length"] / 2
+    base = np.where(
+        (np.abs(X) <= xd_out)[:, None] & (np.abs(Y) <= yb_out)[:, None],
+        np.asarray(pal["court"], np.float32),
+        np.asarray(pal["runoff"], np.float32),
+    )
+    shade = 1 + 0.035 * noises[0](X, Y) + 0.025 * noises[1](X, Y) + 0.02 * noises[2](X, Y) + 0.015 * noises[3](X, Y)
+    # wear behind/around the baselines and on the centre of the court
+    wear_zone = np.exp(-(((np.abs(Y) - yb_out) / 1.6) ** 2)) * np.exp(-((X / 3.0) ** 2))
+    wear = np.clip(wear_zone * (0.7 + 0.6 * noises[1](X + 7, Y)), 0, 1)
+    if tex.surface == "hard":
+        base = base * (1 + 0.10 * wear)[:, None]
+    elif tex.surface == "clay":
+        shade = shade + 0.07 * tex.grain(X, Y) + 0.03 * np.sin(Y * 9.0 + 2 * noises[1](X, Y))
+        base = base * (1 - 0.08 * wear)[:, None]
+    else:
+        stripes = np.where(np.floor((Y + 40) / 1.95) % 2 == 0, 1.05, 0.95)
+        shade = shade * stripes
+        brown = np.asarray((150, 128, 82), np.float32)
+        base = base * (1 - 0.8 * wear)[:, None] + brown * (0.8 * wear)[:, None]
+    gcol = base * shade[:, None]
+    # sunlight gradient across the court
+    gcol *= (0.94 + 0.06 * np.tanh((X + 0.4 * Y) / 12.0))[:, None]
+    if rects is not None:
+        _paint_lines(camera, hits, gi, r0, X, Y, tex, rects, gcol)
+    return gcol
+
+
+def _paint_lines(
+    camera: Camera,
+    hits: _RayHits,
+    gi: np.ndarray,
+    r0: int,
+    X: np.ndarray,
+    Y: np.ndarray,
+    tex: _Textures,
+    rects: np.ndarray,
+    gcol: np.ndarray,
+) -> None:
+    """Blend the court lines into ``gcol`` (the ground pixels ``gi`` at court points X, Y), with
+    tent-weighted supersamples over the pixels whose footprint is near a line."""
+    c, W, d = camera.centre, camera.width, hits.d
+    # ground footprint of a pixel: range / f across, stretched by 1 / sin(grazing angle)
+    dn = np.linalg.norm(d[gi], axis=1)
+    foot = hits.t_ground[gi] * dn / camera.focal_px
+    margin = foot / np.maximum(np.abs(d[gi, 2]) / dn, 0.02) * 3.0
+    near_each = np.stack(
+        [(X >= x0 - margin) & (X <= x1 + margin) & (Y >= y0 - margin) & (Y <= y1 + margin) for x0, x1, y0, y1 in rects]
+    )  # (L, n) which lines each pixel is near
+    near = near_each.any(0)
+    ni = gi[near]
+    if not len(ni):
+        return
+    rows, cols = np.divmod(ni, W)
+    su, sv, wt = _TENT
+    ds = _rays(camera, (cols[:, None] + su).reshape(-1), (rows[:, None] + r0 + sv).reshape(-1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ts = np.where(ds[:, 2] < 0, -c[2] / ds[:, 2], np.inf)
+    ns = len(su)
+    Xs = (c[0] + ts * ds[:, 0]).reshape(len(ni), ns)
+    Ys = (c[1] + ts * ds[:, 1]).reshape(len(ni), ns)
+    inl = np.zeros((len(ni), ns), bool)
+    sub_near = near_each[:, near]
+    for li, (x0, x1, y0, y1) in enumerate(rects):
+        rows_l = np.flatnonzero(sub_near[li])
+        if len(rows_l):
+            xs_, ys_ = Xs[rows_l], Ys[rows_l]
+            inl[rows_l] |= (xs_ >= x0) & (xs_ <= x1) & (ys_ >= y0) & (ys_ <= y1)
+    inl &= np.isfinite(ts).reshape(len(ni), ns)
+    cov = (inl @ wt).astype(np.float32)
+    pal = tex.palette
+    lc = np.asarray(pal["line"], np.float32) * (1 + 0.02 * tex.noises[3](X[near], Y[near]))[:, None]
+    if tex.surface == "clay":
+        lc = lc * 0.85 + np.asarray(pal["court"], np.float32) * 0.15
+    gcol[near] = gcol[near] * (1 - cov[:, None]) + lc * cov[:, None]
+
+
+def _fence_colour(Pf: np.ndarray, d: np.ndarray, tex: _Textures) -> np.ndarray:
+    """Colour of rays ``d`` meeting the fence at ``Pf``: windscreen, posts, top bar; the chain-link
+    above the windscreen shows the trees and sky, darkened."""
+    noises = tex.noises
+    along = np.where(np.abs(np.abs(Pf[:, 0]) - FENCE_HALF_X) < 1e-6, Pf[:, 1], Pf[:, 0])
+    zfi = Pf[:, 2]
+    screen = zfi <= _WINDSCREEN_TOP
+    fab = 1 + 0.04 * noises[2](along, zfi * 3) + 0.03 * noises[1](along, zfi)
+    fcol = np.where(
+        screen[:, None],
+        np.asarray((24, 58, 40), np.float32) * fab[:, None],
+        _sky_or_trees(d, tex.az_phase, rng_noise=noises) * 0.75,
+    )
+    post = np.mod(along + 1.5, 3.0) < 0.07
+    fcol[post] = (60, 64, 62)
+    topbar = np.abs(zfi - FENCE_HEIGHT) < 0.03
+    fcol[topbar] = (70, 74, 72)
+    return fcol
+
+
+def _render_net_rows(
+    camera: Camera,
+    hits: _RayHits,
+    r0: int,
+    court: CourtModel,
+    net_rgb: np.ndarray,
+    net_a: np.ndarray,
+    net_z: np.ndarray,
+) -> None:
+    """Supersample the net layer over the pixels of a block (rows from ``r0``) near the net and
+    write its colour, coverage and camera depth into the full-image layers."""
+    c, W = camera.centre, camera.width
+    t_surf = np.minimum(hits.t_ground, hits.t_fence)
+    near_net = np.flatnonzero(_net_candidate(c, hits.d, t_surf, court))
+    if not len(near_net):
+        return
+    sub = (np.arange(_SS) + 0.5) / _SS - 0.5
+    rows, cols = np.divmod(near_net, W)
+    su = np.tile(sub, _SS)
+    sv = np.repeat(sub, _SS)
+    uu_s = (cols[:, None] + su[None, :]).reshape(-1)
+    vv_s = (rows[:, None] + r0 + sv[None, :]).reshape(-1)
+    ds = _rays(camera, uu_s, vv_s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tgs = np.where(ds[:, 2] < 0, -c[2] / ds[:, 2], np.inf)
+    covs, cols_s, tts = _net_sample(c, ds, np.minimum(tgs, np.repeat(hits.t_fence[near_net], _SS * _SS)), court)
+    k = len(near_net)
+    covs = covs.reshape(k, -1)
+    a = covs.mean(1)
+    rgb = (cols_s.reshape(k, -1, 3) * covs[..., None]).sum(1) / np.maximum(covs.sum(1), 1e-6)[:, None]
+    tts = tts.reshape(k, -1)
+    tmin = np.where(np.isfinite(tts), tts, np.inf).min(1)
+    # camera-frame depth of the hit: t * (R d)_z
+    dz_cam = (ds.reshape(k, -1, 3) @ camera.R_w2c.T)[:, 0, 2]
+    zc = tmin * dz_cam
+    rr, cc = rows + r0, cols
+    net_a[rr, cc] = a
+    net_rgb[rr, cc] = rgb
+    net_z[rr, cc] = np.where(a > 0, zc, np.inf)
+
+
+def _apply_optics(
+    camera: Camera, ground: np.ndarray, net_rgb: np.ndarray, net_a: np.ndarray, net_z: np.ndarray, gmask: np.ndarray
+) -> Background:
+    """The layers through the lens: vignetting and the point-spread function."""
+    H, W = camera.height, camera.width
     # lens vignetting
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
     r2 = ((xx - camera.K[0, 2]) ** 2 + (yy - camera.K[1, 2]) ** 2) / (W * W / 4 + H * H / 4)

@@ -214,11 +214,24 @@ class _PlayerPlan:
         return 1.0 if self.side == "near" else -1.0
 
 
-def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, shapes: Sequence[BodyShape]):
-    yb = COURT.y_baseline
+def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator):
+    """Each player's plan, the shots ``(t, player, kind)`` and the court sides, drawn from ``rng``."""
     sides = ["near", "far", "near", "far"][:n_players] if n_players != 1 else ["near"]
+    plans = _home_positions(sides, rng)
+    hits_meta, breaks = _shot_schedule(sides, t0, t1, rng)
+    # Waypoints per player: ready/split-step around others' shots, planted at own hits.
+    for i, plan in enumerate(plans):
+        _plan_breaks(plan, breaks, t0, rng)
+        _plan_footwork(plan, i, len(plans), sides, hits_meta, t0, rng)
+        plan.waypoints.sort(key=lambda w: w[0])
+    return plans, hits_meta, sides
+
+
+def _home_positions(sides: list[str], rng: np.random.Generator) -> list[_PlayerPlan]:
+    """A plan per player with its home position: behind the baseline, or at the net in doubles."""
+    yb = COURT.y_baseline
     plans = []
-    doubles = n_players >= 3
+    doubles = len(sides) >= 3
     for i, side in enumerate(sides):
         sgn = -1.0 if side == "near" else 1.0
         if doubles:
@@ -227,7 +240,12 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
         else:
             home = np.array([rng.normal(0, 0.3), sgn * (yb + 0.6 + rng.uniform(0, 0.6))])
         plans.append(_PlayerPlan(side=side, home=home))
+    return plans
 
+
+def _shot_schedule(sides: list[str], t0: float, t1: float, rng: np.random.Generator):
+    """The shots ``(t, player, kind)`` of the points over [t0, t1], and the breaks between points."""
+    n_players = len(sides)
     hits_meta = []  # (t, player, kind)
     breaks = [(t0 - 1.0, t0 + 1.2)]  # players walk in from behind the baseline before the first serve
     t = t0 + 1.6
@@ -255,61 +273,65 @@ def _plan_rally(n_players: int, t0: float, t1: float, rng: np.random.Generator, 
             k = 0
             server = (server + 1) % max(1, len(sides)) if n_players > 1 else 0
             point_shots = int(rng.integers(3, 8))
+    return hits_meta, breaks
 
-    # Waypoints per player: ready/split-step around others' shots, planted at own hits.
-    for i, plan in enumerate(plans):
-        fs = plan.fsign
-        for b0, b1 in breaks:  # between points: walk towards the back fence, turn, walk back
-            back = np.array([np.clip(plan.home[0] + rng.normal(0, 2.0), -6, 6), -fs * (yb + rng.uniform(2.5, 4.0))])
-            if b0 < t0:  # the walk-in: from a little behind the home position
-                back = plan.home + np.array([rng.normal(0, 0.8), -fs * rng.uniform(0.8, 1.6)])
-                plan.waypoints.append((b0, back))
-                plan.waypoints.append((b0 + 0.3, back))
+
+def _plan_breaks(plan: _PlayerPlan, breaks: list[tuple[float, float]], t0: float, rng: np.random.Generator) -> None:
+    """Between points: walk towards the back fence, turn, walk back (the first break: walk in)."""
+    fs, yb = plan.fsign, COURT.y_baseline
+    for b0, b1 in breaks:
+        back = np.array([np.clip(plan.home[0] + rng.normal(0, 2.0), -6, 6), -fs * (yb + rng.uniform(2.5, 4.0))])
+        if b0 < t0:  # the walk-in: from a little behind the home position
+            back = plan.home + np.array([rng.normal(0, 0.8), -fs * rng.uniform(0.8, 1.6)])
+            plan.waypoints.append((b0, back))
+            plan.waypoints.append((b0 + 0.3, back))
+        else:
+            plan.waypoints.append((b0 + 0.2 + 0.45 * (b1 - b0), back))
+            plan.waypoints.append((b0 + 0.2 + 0.55 * (b1 - b0), back))
+        plan.walks.append((b0, b1))
+
+
+def _reachable(last_t: float, last_p: np.ndarray, t_arr: float, target: np.ndarray, vmax: float) -> np.ndarray:
+    """``target``, or as far towards it as an average speed ``vmax`` allows since ``(last_t, last_p)``."""
+    d = target - last_p
+    dist = float(np.linalg.norm(d))
+    lim = vmax * max(t_arr - last_t, 0.0)
+    return target if dist <= lim else last_p + d * (lim / dist)
+
+
+def _plan_footwork(
+    plan: _PlayerPlan, i: int, n_plans: int, sides: list[str], hits_meta: list, t0: float, rng: np.random.Generator
+) -> None:
+    """Player ``i``'s waypoints, strokes and jumps around every shot of the rally."""
+    fs, yb = plan.fsign, COURT.y_baseline
+    last_t, last_p = t0 + 0.3, plan.home.copy()  # where the rally footwork starts from
+    for th, who, kind in hits_meta:
+        if who == i:
+            if kind == "serve":
+                xs = np.sign(rng.normal()) * rng.uniform(0.6, 2.2) if n_plans < 3 else plan.home[0]
+                pos = np.array([xs, -fs * (yb + 0.25)])
+                plan.waypoints.append((th - 1.6, pos))
+                plan.waypoints.append((th + 0.05, pos))
+                plan.jumps.append((th - 0.10, th + 0.22, 0.22, 0.16))
+                last_t, last_p = th + 0.05, pos
             else:
-                plan.waypoints.append((b0 + 0.2 + 0.45 * (b1 - b0), back))
-                plan.waypoints.append((b0 + 0.2 + 0.55 * (b1 - b0), back))
-            plan.walks.append((b0, b1))
-        last_t, last_p = t0 + 0.3, plan.home.copy()  # where the rally footwork starts from
-
-        def reachable(t_arr: float, target: np.ndarray, vmax: float) -> np.ndarray:
-            """``target``, or as far towards it as an average speed ``vmax`` allows since the last waypoint."""
-            d = target - last_p
-            dist = float(np.linalg.norm(d))
-            lim = vmax * max(t_arr - last_t, 0.0)
-            return target if dist <= lim else last_p + d * (lim / dist)
-
-        for th, who, kind in hits_meta:
-            mine = who == i
-            if mine:
-                if kind == "serve":
-                    xs = np.sign(rng.normal()) * rng.uniform(0.6, 2.2) if len(plans) < 3 else plan.home[0]
-                    pos = np.array([xs, -fs * (yb + 0.25)])
-                    plan.waypoints.append((th - 1.6, pos))
-                    plan.waypoints.append((th + 0.05, pos))
-                    plan.jumps.append((th - 0.10, th + 0.22, 0.22, 0.16))
-                    last_t, last_p = th + 0.05, pos
-                else:
-                    r = rng.random()
-                    reach = (
-                        rng.uniform(0, 0.9) if r < 0.55 else rng.uniform(0.9, 2.3) if r < 0.9 else rng.uniform(2.3, 3.2)
-                    )
-                    pos = plan.home + np.array([np.sign(rng.normal()) * reach, fs * rng.uniform(-0.6, 2.0)])
-                    pos[0] = np.clip(pos[0], -6.5, 6.5)
-                    pos = reachable(th - 0.12, pos, 3.0)  # a sprint averages <= 3 m/s (peaks ~5.6)
-                    plan.waypoints.append((th - 0.12, pos))
-                    plan.waypoints.append((th + 0.25, pos))
-                    last_t, last_p = th + 0.25, pos
-                plan.strokes.append((th, kind))
-            else:
-                other_side = who == -1 or sides[who] != plan.side
-                if other_side and th - 0.5 > last_t:  # opponent strikes: recover, be ready, split step
-                    rp = reachable(th - 0.3, plan.home + rng.normal(0, 0.25, 2), 2.4)
-                    plan.waypoints.append((th - 0.3, rp))
-                    plan.waypoints.append((th + 0.12, rp))
-                    plan.jumps.append((th - 0.24, th - 0.03, 0.07 + 0.03 * rng.random(), 0.26))
-                    last_t, last_p = th + 0.12, rp
-        plan.waypoints.sort(key=lambda w: w[0])
-    return plans, hits_meta, sides
+                r = rng.random()
+                reach = rng.uniform(0, 0.9) if r < 0.55 else rng.uniform(0.9, 2.3) if r < 0.9 else rng.uniform(2.3, 3.2)
+                pos = plan.home + np.array([np.sign(rng.normal()) * reach, fs * rng.uniform(-0.6, 2.0)])
+                pos[0] = np.clip(pos[0], -6.5, 6.5)
+                pos = _reachable(last_t, last_p, th - 0.12, pos, 3.0)  # a sprint averages <= 3 m/s (peaks ~5.6)
+                plan.waypoints.append((th - 0.12, pos))
+                plan.waypoints.append((th + 0.25, pos))
+                last_t, last_p = th + 0.25, pos
+            plan.strokes.append((th, kind))
+        else:
+            other_side = who == -1 or sides[who] != plan.side
+            if other_side and th - 0.5 > last_t:  # opponent strikes: recover, be ready, split step
+                rp = _reachable(last_t, last_p, th - 0.3, plan.home + rng.normal(0, 0.25, 2), 2.4)
+                plan.waypoints.append((th - 0.3, rp))
+                plan.waypoints.append((th + 0.12, rp))
+                plan.jumps.append((th - 0.24, th - 0.03, 0.07 + 0.03 * rng.random(), 0.26))
+                last_t, last_p = th + 0.12, rp
 
 
 def _root_path(plan: _PlayerPlan, times: np.ndarray) -> np.ndarray:
@@ -376,7 +398,7 @@ def simulate_motion(shapes: Sequence[BodyShape], t0: float, t1: float, seed: int
     rng = np.random.default_rng([seed, 0x5EED])
     n = int(np.ceil((t1 - t0) * MOTION_RATE_HZ)) + 1
     times = t0 + np.arange(n) / MOTION_RATE_HZ
-    plans, hits_meta, sides = _plan_rally(P, t0, t1, rng, shapes)
+    plans, hits_meta, sides = _plan_rally(P, t0, t1, rng)
 
     joints = np.zeros((P, n, N_JOINTS, 3))
     contacts = np.zeros((P, n, 4), bool)
@@ -396,7 +418,7 @@ def simulate_motion(shapes: Sequence[BodyShape], t0: float, t1: float, seed: int
     gaze_ball = _ball_path(times, provisional, np.random.default_rng([seed, 7]))
 
     for i, (shape, plan) in enumerate(zip(shapes, plans)):
-        _simulate_player(i, shape, plan, times, roots[i], gaze_ball, rng, joints, contacts, face, racket)
+        _simulate_player(i, shape, plan, times, roots[i], gaze_ball, joints, contacts, face, racket)
 
     hits = []
     for th, who, kind in hits_meta:
@@ -410,224 +432,313 @@ def simulate_motion(shapes: Sequence[BodyShape], t0: float, t1: float, seed: int
     return Motion(times, joints, contacts, face, racket, ball, tuple(hits), tuple(sides))
 
 
-def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, ball, rng, joints, contacts, face, racket):
+_BASE_HALF_STANCE = 0.17  # lateral distance of a planted foot from the root path, m
+
+
+@dataclass(frozen=True)
+class _Moment:
+    """What a player's plan prescribes at one sample of the motion grid.
+
+    Attributes:
+        t: Session time, seconds.
+        speed: Root speed, m/s.
+        walking: Between points (facing where walking).
+        jump: ``(t_start, t_end, height, half_width)`` of the jump under way, or None.
+        jump_z: Height of the body above its standing height in that jump, metres.
+        stroke: ``(kind, phase)`` of the stroke under way (phase -1..0 to the hit, 0..1 after), or None.
+    """
+
+    t: float
+    speed: float
+    walking: bool
+    jump: tuple[float, float, float, float] | None
+    jump_z: float
+    stroke: tuple[str, float] | None
+
+
+@dataclass(frozen=True)
+class _Torso:
+    """The trunk of one sample: twisted heading frame, spine, neck, head, collars and shoulders."""
+
+    yaw: float
+    right: np.ndarray
+    forward: np.ndarray
+    lean: np.ndarray  # unit vector from the pelvis up the spine
+    spine: tuple[np.ndarray, np.ndarray, np.ndarray]
+    neck: np.ndarray
+    head: np.ndarray
+    collar: dict[str, np.ndarray]
+    shoulder: dict[str, np.ndarray]
+
+
+def _simulate_player(i, shape: BodyShape, plan: _PlayerPlan, times, root_xy, ball, joints, contacts, face, racket):
+    """Fill player ``i``'s rows of ``joints``, ``contacts``, ``face`` and ``racket``, sample by sample."""
     dt = times[1] - times[0]
     hand_sign = 1.0 if shape.handedness == "right" else -1.0
     vel = np.gradient(root_xy, dt, axis=0)
     speed = np.linalg.norm(vel, axis=1)
     yaw = plan.facing
-    feet = {}  # foot -> dict(pos (2,), yaw, swing: None | (t0, t1, start, target, h))
-    base_hw = 0.17
+    feet = {}  # foot -> dict(pos (2,), yaw, swing: None | (t0, t1, start, target, h, kind), land_t)
     for f, s in (("L", -1.0), ("R", 1.0)):
         right, _, _ = _yaw_frame(yaw)
-        feet[f] = {"pos": root_xy[0] + s * base_hw * right[:2], "yaw": yaw, "swing": None, "land_t": -9.0}
+        feet[f] = {"pos": root_xy[0] + s * _BASE_HALF_STANCE * right[:2], "yaw": yaw, "swing": None, "land_t": -9.0}
     jumps = sorted(plan.jumps)
     strokes = sorted(plan.strokes)
-    L_leg = shape.thigh + shape.shin
-
     for n, t in enumerate(times):
-        v = vel[n]
-        sp = speed[n]
-        # heading: face the net; when running fast, turn partly into the running direction
-        base = plan.facing
-        target_yaw = base
-        walking = any(w0 <= t <= w1 for w0, w1 in plan.walks)
-        if walking:
-            target_yaw = np.arctan2(v[1], v[0]) if sp > 0.35 else yaw
-        elif sp > 2.2:
-            dyaw = _wrap(np.arctan2(v[1], v[0]) - base)
-            if abs(dyaw) > np.pi / 2:  # moving backwards: turn sideways, not around
-                dyaw = np.sign(dyaw) * (np.pi - abs(dyaw))
-            target_yaw = base + np.clip(dyaw, -1.3, 1.3) * min(1.0, (sp - 2.2) / 2.0) * 0.8
-        yaw = yaw + _wrap(target_yaw - yaw) * min(1.0, dt * 6.0)
-        right, fwd, up = _yaw_frame(yaw)
-
-        # jumps (split steps, serve)
-        jump = next((j for j in jumps if j[0] <= t <= j[1]), None)
-        jump_z = 0.0
-        if jump is not None:
-            s = (t - jump[0]) / (jump[1] - jump[0])
-            jump_z = jump[2] * np.sin(np.pi * s)
-        # stroke phase
-        stroke = None
-        for th, kind in strokes:
-            pre, post = _STROKE_WINDOWS[kind]
-            if th - pre <= t <= th + post:
-                s = (t - th) / pre if t < th else (t - th) / post
-                stroke = (kind, float(s))
-                break
-
-        # --- feet ---------------------------------------------------------------------------
-        for f, s_lat in (("L", -1.0), ("R", 1.0)):
-            foot = feet[f]
-            if jump is not None:
-                if foot["swing"] is None or foot["swing"][5] != "jump":
-                    cur = _foot_xy(foot, t)
-                    land_root = interpolate(times, root_xy, jump[1])
-                    r_land, _, _ = _yaw_frame(yaw)
-                    target = land_root + s_lat * jump[3] * r_land[:2]
-                    foot["swing"] = (t, jump[1], cur, target, jump[2], "jump")
-            elif foot["swing"] is None:
-                other = feet["R" if f == "L" else "L"]
-                hw = base_hw + (0.08 if stroke is not None else 0.0)
-                lead = min(0.25, 0.06 + 0.06 * sp)
-                nom_ahead = interpolate(times, root_xy, t + lead) + s_lat * hw * right[:2]
-                err = np.linalg.norm(nom_ahead - foot["pos"])
-                err_other = (
-                    np.linalg.norm(interpolate(times, root_xy, t + lead) - s_lat * hw * right[:2] - other["pos"])
-                    if other["swing"] is None
-                    else 0
-                )
-                yaw_err = abs(_wrap(foot["yaw"] - yaw))
-                osw = other["swing"]
-                if osw is None:
-                    can = t - other["land_t"] > 0.04
-                else:  # running: the next foot may leave before the other lands (flight phase)
-                    can = sp > 2.5 and osw[5] == "step" and (t - osw[0]) > 0.55 * (osw[1] - osw[0])
-                thresh = 0.14 if sp < 1.0 else 0.10
-                if can and (err > thresh or yaw_err > 0.6) and err >= err_other:
-                    D = float(np.clip(0.28 - 0.045 * sp, 0.12, 0.28))
-                    nom_land = interpolate(times, root_xy, t + D) + s_lat * hw * right[:2]
-                    target = nom_land + interpolate(times, vel, t + D) * D * 0.5
-                    h = float(min(0.16, 0.05 + 0.018 * sp))
-                    foot["swing"] = (t, t + D, foot["pos"].copy(), target, h, "step")
-            if foot["swing"] is not None and t >= foot["swing"][1]:
-                foot["pos"] = np.asarray(foot["swing"][3], float).copy()
-                foot["yaw"] = yaw
-                foot["swing"] = None
-                foot["land_t"] = t
-
-        # --- pelvis and legs ---------------------------------------------------------------
-        crouch = 0.05 + 0.03 * min(sp, 4.0) / 4.0
-        if stroke is not None and stroke[0] != "serve":
-            crouch += 0.07 * np.exp(-((stroke[1] * 2.5) ** 2))
-        if jump is None:
-            recent = [j for j in jumps if 0 <= t - j[1] <= 0.3]
-            if recent:  # absorb the landing: knees bend and straighten again (continuous)
-                crouch += 0.08 * np.sin(np.pi * (t - recent[-1][1]) / 0.3)
-        if jump is None:  # running bob, fading in with speed
-            crouch += 0.02 * float(np.clip(sp - 1.0, 0.0, 1.0)) * (1 + np.sin(2 * np.pi * t * 3.2))
-        pelvis = np.array([root_xy[n, 0], root_xy[n, 1], shape.pelvis_height - crouch + jump_z])
-        kind_s = stroke if stroke is not None else ("ready", 0.0)
-        if stroke is not None:
-            rw, ow, twist, lean = _stroke_pose(stroke[0], stroke[1])
-        else:
-            rw, ow, twist, lean = _READY[0], _READY[1], 0.0, 0.25 + 0.05 * min(sp, 5) / 5
-        twist *= hand_sign
-        rw = rw * np.array([hand_sign, 1, 1])
-        ow = ow * np.array([hand_sign, 1, 1])
-
-        pel_yaw = yaw + 0.45 * twist
-        pr, pf, _ = _yaw_frame(pel_yaw)
-        hips = {
-            f: pelvis + s * shape.hip_half_width * pr - np.array([0, 0, 0.02 * shape.height])
-            for f, s in (("L", -1.0), ("R", 1.0))
-        }
-        ankles, foot_dirs, lifts = {}, {}, {}
-        for f in ("L", "R"):
-            xy, z, fyaw = _foot_state(feet[f], t, yaw)
-            ankles[f] = np.array([xy[0], xy[1], shape.ankle_height + z])
-            foot_dirs[f] = np.array([np.cos(fyaw), np.sin(fyaw), 0.0])
-            lifts[f] = z
-        # lower the pelvis if a leg cannot reach its ankle (so planted feet never slide)
-        drop = 0.0
-        for f in ("L", "R"):
-            h = hips[f]
-            horiz = np.linalg.norm(h[:2] - ankles[f][:2])
-            reach = 0.985 * L_leg
-            zmax = ankles[f][2] + np.sqrt(max(reach * reach - horiz * horiz, 0.04))
-            drop = max(drop, h[2] - zmax)
-        drop = min(drop, 0.15)
-        if drop > 0:
-            pelvis[2] -= drop
-            for f in hips:
-                hips[f][2] -= drop
-        # still out of reach: the body leans towards the foot
-        for f in ("L", "R"):
-            d = ankles[f] - hips[f]
-            dn = np.linalg.norm(d)
-            if dn > 0.985 * L_leg:
-                shift = d / dn * (dn - 0.985 * L_leg)
-                pelvis = pelvis + shift
-                for g in hips:
-                    hips[g] = hips[g] + shift
-        leg = {}
-        for f in ("L", "R"):
-            knee, ank = _two_bone(hips[f], ankles[f], shape.thigh, shape.shin, foot_dirs[f] + np.array([0, 0, 0.1]))
-            toe = ank + foot_dirs[f] * shape.foot - np.array([0, 0, shape.ankle_height - 0.025])
-            if lifts[f] > 0.01:  # toe points down a little in swing
-                toe[2] -= 0.3 * min(lifts[f], 0.1)
-            leg[f] = (knee, ank, toe)
-
-        # --- trunk ------------------------------------------------------------------------
-        tor_yaw = yaw + twist
-        tr, tf, _ = _yaw_frame(tor_yaw)
-        lean_v = np.cos(lean) * up + np.sin(lean) * tf
-        Ls = shape.spine
-        spine1 = pelvis + lean_v * 0.20 * Ls
-        spine2 = pelvis + lean_v * 0.45 * Ls
-        spine3 = pelvis + lean_v * 0.65 * Ls
-        neck = pelvis + lean_v * Ls
-        collar = {
-            f: pelvis + lean_v * 0.88 * Ls + s * 0.40 * shape.shoulder_half_width * tr
-            for f, s in (("L", -1.0), ("R", 1.0))
-        }
-        shoulder = {
-            f: pelvis + lean_v * 0.90 * Ls + s * shape.shoulder_half_width * tr for f, s in (("L", -1.0), ("R", 1.0))
-        }
-        # head looks at the ball (limited neck rotation), else at the far side
-        head = neck + (0.85 * up + 0.15 * lean_v) / np.linalg.norm(0.85 * up + 0.15 * lean_v) * shape.neck
-        look = ball[n] if np.all(np.isfinite(ball[n])) else np.array([0.0, -8.0 * plan.fsign, 1.0])
-        gaze = look - (head + np.array([0, 0, 0.08]))
-        gyaw = np.arctan2(gaze[1], gaze[0])
-        dy = np.clip(_wrap(gyaw - tor_yaw), -1.35, 1.35)
-        gpitch = np.clip(np.arctan2(gaze[2], np.hypot(gaze[0], gaze[1])), -0.6, 0.7)
-        if walking:  # look where you walk, a little down
-            dy, gpitch = 0.0, -0.12
-        fy = tor_yaw + dy
-        fdir = np.array([np.cos(fy) * np.cos(gpitch), np.sin(fy) * np.cos(gpitch), np.sin(gpitch)])
-
-        # --- arms (wrist targets in the heading frame at the pelvis) -------------------------
-        hr, hf, _ = _yaw_frame(yaw)
-
-        def to_world(o):
-            return pelvis + o[0] * hr + o[1] * hf + o[2] * up
-
-        racket_side = "R" if hand_sign > 0 else "L"
-        other_side = "L" if racket_side == "R" else "R"
-        wrist_t = {racket_side: to_world(rw), other_side: to_world(ow)}
-        arm = {}
-        for f, s in (("L", -1.0), ("R", 1.0)):
-            out = s * tr
-            pole = 0.6 * out - 0.8 * up - 0.2 * tf
-            if kind_s[0] == "serve" and -0.6 < kind_s[1] < 0.0 and f == racket_side:
-                pole = out + 0.3 * up - 0.4 * tf
-            elbow, wrist = _two_bone(shoulder[f], wrist_t[f], shape.upper_arm, shape.forearm, pole)
-            fd = (wrist - elbow) / np.linalg.norm(wrist - elbow)
-            hand = wrist + fd * shape.hand
-            arm[f] = (elbow, wrist, hand)
-        # racket: from the hand, along the forearm bent up by the wrist
-        eh, wh, hh = arm[racket_side]
-        fd = (wh - eh) / np.linalg.norm(wh - eh)
-        rdir = fd + 0.25 * up
-        rdir /= np.linalg.norm(rdir)
-
-        jt = joints[i, n]
-        jt[J["pelvis"]] = pelvis
-        jt[J["left_hip"]], jt[J["right_hip"]] = hips["L"], hips["R"]
-        jt[J["spine1"]], jt[J["spine2"]], jt[J["spine3"]] = spine1, spine2, spine3
-        jt[J["left_knee"]], jt[J["left_ankle"]], jt[J["left_foot"]] = leg["L"]
-        jt[J["right_knee"]], jt[J["right_ankle"]], jt[J["right_foot"]] = leg["R"]
-        jt[J["neck"]], jt[J["head"]] = neck, head
-        jt[J["left_collar"]], jt[J["right_collar"]] = collar["L"], collar["R"]
-        jt[J["left_shoulder"]], jt[J["right_shoulder"]] = shoulder["L"], shoulder["R"]
-        jt[J["left_elbow"]], jt[J["left_wrist"]], jt[J["left_hand"]] = arm["L"]
-        jt[J["right_elbow"]], jt[J["right_wrist"]], jt[J["right_hand"]] = arm["R"]
+        m = _moment(plan, jumps, strokes, t, speed[n])
+        yaw = _turn(plan.facing, yaw, vel[n], m, dt)
+        right, _, up = _yaw_frame(yaw)
+        _step_feet(feet, m, yaw, right, times, root_xy, vel)
+        pelvis = np.array([root_xy[n, 0], root_xy[n, 1], shape.pelvis_height - _crouch(m, jumps) + m.jump_z])
+        rw, ow, twist, lean = _wrist_targets(m, hand_sign)
+        pelvis, hips, leg = _legs(shape, pelvis, yaw, twist, feet, t)
+        torso = _torso(shape, pelvis, yaw, twist, lean, up)
+        arm, grip, rdir = _arms(shape, pelvis, yaw, up, torso, rw, ow, hand_sign, m.stroke)
+        _store_joints(joints[i, n], pelvis, hips, leg, torso, arm)
         for k, f in enumerate(("L", "L", "R", "R")):
             contacts[i, n, k] = feet[f]["swing"] is None
-        face[i, n] = fdir
-        racket[i, n, 0] = hh
-        racket[i, n, 1] = hh + rdir * _RACKET_HEAD_CENTRE
+        face[i, n] = _face_direction(torso, ball[n], plan.fsign, m.walking, up)
+        racket[i, n, 0] = grip
+        racket[i, n, 1] = grip + rdir * _RACKET_HEAD_CENTRE
+
+
+def _moment(plan: _PlayerPlan, jumps: list, strokes: list, t: float, speed: float) -> _Moment:
+    """The walk, jump and stroke under way at time ``t``."""
+    walking = any(w0 <= t <= w1 for w0, w1 in plan.walks)
+    jump = next((j for j in jumps if j[0] <= t <= j[1]), None)
+    jump_z = 0.0
+    if jump is not None:
+        s = (t - jump[0]) / (jump[1] - jump[0])
+        jump_z = jump[2] * np.sin(np.pi * s)
+    stroke = None
+    for th, kind in strokes:
+        pre, post = _STROKE_WINDOWS[kind]
+        if th - pre <= t <= th + post:
+            s = (t - th) / pre if t < th else (t - th) / post
+            stroke = (kind, float(s))
+            break
+    return _Moment(t=t, speed=speed, walking=walking, jump=jump, jump_z=jump_z, stroke=stroke)
+
+
+def _turn(base: float, yaw: float, v: np.ndarray, m: _Moment, dt: float) -> float:
+    """The next heading: face the net (``base``); when running fast, turn partly into the running
+    direction; between points, face where walking."""
+    sp = m.speed
+    target_yaw = base
+    if m.walking:
+        target_yaw = np.arctan2(v[1], v[0]) if sp > 0.35 else yaw
+    elif sp > 2.2:
+        dyaw = _wrap(np.arctan2(v[1], v[0]) - base)
+        if abs(dyaw) > np.pi / 2:  # moving backwards: turn sideways, not around
+            dyaw = np.sign(dyaw) * (np.pi - abs(dyaw))
+        target_yaw = base + np.clip(dyaw, -1.3, 1.3) * min(1.0, (sp - 2.2) / 2.0) * 0.8
+    return yaw + _wrap(target_yaw - yaw) * min(1.0, dt * 6.0)
+
+
+def _step_feet(feet: dict, m: _Moment, yaw: float, right: np.ndarray, times, root_xy, vel) -> None:
+    """Advance both feet: lift both into a jump, start a step when a planted foot lags, land."""
+    t = m.t
+    for f, s_lat in (("L", -1.0), ("R", 1.0)):
+        foot = feet[f]
+        if m.jump is not None:
+            if foot["swing"] is None or foot["swing"][5] != "jump":
+                cur = _foot_xy(foot, t)
+                land_root = interpolate(times, root_xy, m.jump[1])
+                r_land, _, _ = _yaw_frame(yaw)
+                target = land_root + s_lat * m.jump[3] * r_land[:2]
+                foot["swing"] = (t, m.jump[1], cur, target, m.jump[2], "jump")
+        elif foot["swing"] is None:
+            _maybe_start_step(foot, feet["R" if f == "L" else "L"], s_lat, m, yaw, right, times, root_xy, vel)
+        if foot["swing"] is not None and t >= foot["swing"][1]:
+            foot["pos"] = np.asarray(foot["swing"][3], float).copy()
+            foot["yaw"] = yaw
+            foot["swing"] = None
+            foot["land_t"] = t
+
+
+def _maybe_start_step(foot: dict, other: dict, s_lat: float, m: _Moment, yaw, right, times, root_xy, vel) -> None:
+    """Swing a planted foot towards its next place when the body has moved (or turned) away from it."""
+    t, sp = m.t, m.speed
+    hw = _BASE_HALF_STANCE + (0.08 if m.stroke is not None else 0.0)
+    lead = min(0.25, 0.06 + 0.06 * sp)
+    nom_ahead = interpolate(times, root_xy, t + lead) + s_lat * hw * right[:2]
+    err = np.linalg.norm(nom_ahead - foot["pos"])
+    err_other = (
+        np.linalg.norm(interpolate(times, root_xy, t + lead) - s_lat * hw * right[:2] - other["pos"])
+        if other["swing"] is None
+        else 0
+    )
+    yaw_err = abs(_wrap(foot["yaw"] - yaw))
+    osw = other["swing"]
+    if osw is None:
+        can = t - other["land_t"] > 0.04
+    else:  # running: the next foot may leave before the other lands (flight phase)
+        can = sp > 2.5 and osw[5] == "step" and (t - osw[0]) > 0.55 * (osw[1] - osw[0])
+    thresh = 0.14 if sp < 1.0 else 0.10
+    if can and (err > thresh or yaw_err > 0.6) and err >= err_other:
+        D = float(np.clip(0.28 - 0.045 * sp, 0.12, 0.28))
+        nom_land = interpolate(times, root_xy, t + D) + s_lat * hw * right[:2]
+        target = nom_land + interpolate(times, vel, t + D) * D * 0.5
+        h = float(min(0.16, 0.05 + 0.018 * sp))
+        foot["swing"] = (t, t + D, foot["pos"].copy(), target, h, "step")
+
+
+def _crouch(m: _Moment, jumps: list) -> float:
+    """How far the pelvis is below its standing height: speed, stroke, landing and running bob."""
+    sp, t = m.speed, m.t
+    crouch = 0.05 + 0.03 * min(sp, 4.0) / 4.0
+    if m.stroke is not None and m.stroke[0] != "serve":
+        crouch += 0.07 * np.exp(-((m.stroke[1] * 2.5) ** 2))
+    if m.jump is None:
+        recent = [j for j in jumps if 0 <= t - j[1] <= 0.3]
+        if recent:  # absorb the landing: knees bend and straighten again (continuous)
+            crouch += 0.08 * np.sin(np.pi * (t - recent[-1][1]) / 0.3)
+    if m.jump is None:  # running bob, fading in with speed
+        crouch += 0.02 * float(np.clip(sp - 1.0, 0.0, 1.0)) * (1 + np.sin(2 * np.pi * t * 3.2))
+    return crouch
+
+
+def _wrist_targets(m: _Moment, hand_sign: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(racket wrist, other wrist, twist, lean) of the stroke under way or the ready position,
+    mirrored for a left-hander."""
+    if m.stroke is not None:
+        rw, ow, twist, lean = _stroke_pose(m.stroke[0], m.stroke[1])
+    else:
+        rw, ow, twist, lean = _READY[0], _READY[1], 0.0, 0.25 + 0.05 * min(m.speed, 5) / 5
+    twist *= hand_sign
+    rw = rw * np.array([hand_sign, 1, 1])
+    ow = ow * np.array([hand_sign, 1, 1])
+    return rw, ow, twist, lean
+
+
+def _legs(shape: BodyShape, pelvis: np.ndarray, yaw: float, twist: float, feet: dict, t: float):
+    """(pelvis, hips, legs): hips on the twisted pelvis, legs by two-bone IK to the feet; the pelvis
+    drops (and then shifts) so that planted feet never slide."""
+    L_leg = shape.thigh + shape.shin
+    pel_yaw = yaw + 0.45 * twist
+    pr, _, _ = _yaw_frame(pel_yaw)
+    hips = {
+        f: pelvis + s * shape.hip_half_width * pr - np.array([0, 0, 0.02 * shape.height])
+        for f, s in (("L", -1.0), ("R", 1.0))
+    }
+    ankles, foot_dirs, lifts = {}, {}, {}
+    for f in ("L", "R"):
+        xy, z, fyaw = _foot_state(feet[f], t, yaw)
+        ankles[f] = np.array([xy[0], xy[1], shape.ankle_height + z])
+        foot_dirs[f] = np.array([np.cos(fyaw), np.sin(fyaw), 0.0])
+        lifts[f] = z
+    # lower the pelvis if a leg cannot reach its ankle (so planted feet never slide)
+    drop = 0.0
+    for f in ("L", "R"):
+        h = hips[f]
+        horiz = np.linalg.norm(h[:2] - ankles[f][:2])
+        reach = 0.985 * L_leg
+        zmax = ankles[f][2] + np.sqrt(max(reach * reach - horiz * horiz, 0.04))
+        drop = max(drop, h[2] - zmax)
+    drop = min(drop, 0.15)
+    if drop > 0:
+        pelvis[2] -= drop
+        for f in hips:
+            hips[f][2] -= drop
+    # still out of reach: the body leans towards the foot
+    for f in ("L", "R"):
+        d = ankles[f] - hips[f]
+        dn = np.linalg.norm(d)
+        if dn > 0.985 * L_leg:
+            shift = d / dn * (dn - 0.985 * L_leg)
+            pelvis = pelvis + shift
+            for g in hips:
+                hips[g] = hips[g] + shift
+    leg = {}
+    for f in ("L", "R"):
+        knee, ank = _two_bone(hips[f], ankles[f], shape.thigh, shape.shin, foot_dirs[f] + np.array([0, 0, 0.1]))
+        toe = ank + foot_dirs[f] * shape.foot - np.array([0, 0, shape.ankle_height - 0.025])
+        if lifts[f] > 0.01:  # toe points down a little in swing
+            toe[2] -= 0.3 * min(lifts[f], 0.1)
+        leg[f] = (knee, ank, toe)
+    return pelvis, hips, leg
+
+
+def _torso(shape: BodyShape, pelvis: np.ndarray, yaw: float, twist: float, lean: float, up: np.ndarray) -> _Torso:
+    """The trunk twisted by ``twist`` and leaning forward by ``lean`` (radians) over the pelvis."""
+    tor_yaw = yaw + twist
+    tr, tf, _ = _yaw_frame(tor_yaw)
+    lean_v = np.cos(lean) * up + np.sin(lean) * tf
+    Ls = shape.spine
+    neck = pelvis + lean_v * Ls
+    return _Torso(
+        yaw=tor_yaw,
+        right=tr,
+        forward=tf,
+        lean=lean_v,
+        spine=(pelvis + lean_v * 0.20 * Ls, pelvis + lean_v * 0.45 * Ls, pelvis + lean_v * 0.65 * Ls),
+        neck=neck,
+        head=neck + (0.85 * up + 0.15 * lean_v) / np.linalg.norm(0.85 * up + 0.15 * lean_v) * shape.neck,
+        collar={
+            f: pelvis + lean_v * 0.88 * Ls + s * 0.40 * shape.shoulder_half_width * tr
+            for f, s in (("L", -1.0), ("R", 1.0))
+        },
+        shoulder={
+            f: pelvis + lean_v * 0.90 * Ls + s * shape.shoulder_half_width * tr for f, s in (("L", -1.0), ("R", 1.0))
+        },
+    )
+
+
+def _face_direction(torso: _Torso, ball: np.ndarray, fsign: float, walking: bool, up: np.ndarray) -> np.ndarray:
+    """Unit face direction: at the ball (limited neck rotation), else at the far side; while walking,
+    ahead and a little down."""
+    look = ball if np.all(np.isfinite(ball)) else np.array([0.0, -8.0 * fsign, 1.0])
+    gaze = look - (torso.head + np.array([0, 0, 0.08]))
+    gyaw = np.arctan2(gaze[1], gaze[0])
+    dy = np.clip(_wrap(gyaw - torso.yaw), -1.35, 1.35)
+    gpitch = np.clip(np.arctan2(gaze[2], np.hypot(gaze[0], gaze[1])), -0.6, 0.7)
+    if walking:  # look where you walk, a little down
+        dy, gpitch = 0.0, -0.12
+    fy = torso.yaw + dy
+    return np.array([np.cos(fy) * np.cos(gpitch), np.sin(fy) * np.cos(gpitch), np.sin(gpitch)])
+
+
+def _arms(shape: BodyShape, pelvis, yaw: float, up, torso: _Torso, rw, ow, hand_sign: float, stroke):
+    """(arms, racket grip, racket direction): arms by two-bone IK to the wrist targets (heading frame
+    at the pelvis); the racket leaves the hand along the forearm, bent up by the wrist."""
+    hr, hf, _ = _yaw_frame(yaw)
+
+    def to_world(o):
+        return pelvis + o[0] * hr + o[1] * hf + o[2] * up
+
+    kind_s = stroke if stroke is not None else ("ready", 0.0)
+    racket_side = "R" if hand_sign > 0 else "L"
+    other_side = "L" if racket_side == "R" else "R"
+    wrist_t = {racket_side: to_world(rw), other_side: to_world(ow)}
+    arm = {}
+    for f, s in (("L", -1.0), ("R", 1.0)):
+        out = s * torso.right
+        pole = 0.6 * out - 0.8 * up - 0.2 * torso.forward
+        if kind_s[0] == "serve" and -0.6 < kind_s[1] < 0.0 and f == racket_side:
+            pole = out + 0.3 * up - 0.4 * torso.forward
+        elbow, wrist = _two_bone(torso.shoulder[f], wrist_t[f], shape.upper_arm, shape.forearm, pole)
+        fd = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+        hand = wrist + fd * shape.hand
+        arm[f] = (elbow, wrist, hand)
+    eh, wh, hh = arm[racket_side]
+    fd = (wh - eh) / np.linalg.norm(wh - eh)
+    rdir = fd + 0.25 * up
+    rdir /= np.linalg.norm(rdir)
+    return arm, hh, rdir
+
+
+def _store_joints(jt: np.ndarray, pelvis, hips: dict, leg: dict, torso: _Torso, arm: dict) -> None:
+    """Write one sample's joints into ``jt`` (24, 3), SMPL order."""
+    jt[J["pelvis"]] = pelvis
+    jt[J["left_hip"]], jt[J["right_hip"]] = hips["L"], hips["R"]
+    jt[J["spine1"]], jt[J["spine2"]], jt[J["spine3"]] = torso.spine
+    jt[J["left_knee"]], jt[J["left_ankle"]], jt[J["left_foot"]] = leg["L"]
+    jt[J["right_knee"]], jt[J["right_ankle"]], jt[J["right_foot"]] = leg["R"]
+    jt[J["neck"]], jt[J["head"]] = torso.neck, torso.head
+    jt[J["left_collar"]], jt[J["right_collar"]] = torso.collar["L"], torso.collar["R"]
+    jt[J["left_shoulder"]], jt[J["right_shoulder"]] = torso.shoulder["L"], torso.shoulder["R"]
+    jt[J["left_elbow"]], jt[J["left_wrist"]], jt[J["left_hand"]] = arm["L"]
+    jt[J["right_elbow"]], jt[J["right_wrist"]], jt[J["right_hand"]] = arm["R"]
 
 
 def _foot_xy(foot: dict, t: float) -> np.ndarray:

@@ -192,91 +192,15 @@ def predictions_for_camera(
     fr = truth.frames(camera_id)
     st, pts, fidx = fr["session_time_s"], fr["pts_s"], fr["frame_index"]
     world = truth.joints_at(st)  # (P, N, 24, 3)
-    P, N = world.shape[:2]
     shapes = truth.shapes()
     cam_index = truth.camera_ids.index(camera_id)
-    rows_f, rows_t, rows_j, rows_c, rows_b = [], [], [], [], []
-    dt = np.diff(st, prepend=st[0])
-    up_cam = cam.R_w2c @ np.array([0.0, 0.0, 1.0])
-    track_of = np.tile(np.arange(P)[:, None], (1, N))  # (P, N) track id per player per frame
-    rng_tracks = np.random.default_rng([seed, cam_index, 0x1D])
-    keep = np.ones((P, N), bool)
-    if profile.renumber_tracks:
-        perm = rng_tracks.permutation(P) + 1  # models number people from 1 in their own order
-        track_of = np.tile(perm[:, None], (1, N))
-    duration_min = max((st[-1] - st[0]) / 60.0, 1e-9)
-    next_id = P + 1
-    for p in range(P):
-        n_breaks = rng_tracks.poisson(profile.breaks_per_min * duration_min)
-        for _ in range(n_breaks):
-            i0 = int(rng_tracks.integers(0, N))
-            gap = int(np.searchsorted(st, st[i0] + rng_tracks.uniform(0.1, 0.5)))
-            keep[p, i0:gap] = False
-            track_of[p, gap:] = next_id
-            next_id += 1
-    if P >= 2:
-        for _ in range(rng_tracks.poisson(profile.id_switches_per_min * duration_min)):
-            i0 = int(rng_tracks.integers(0, N))
-            a, b = rng_tracks.choice(P, 2, replace=False)
-            ta, tb = track_of[a, i0:].copy(), track_of[b, i0:].copy()
-            track_of[a, i0:], track_of[b, i0:] = tb, ta
-    if profile.missing_frac > 0:
-        keep &= ~(rng_tracks.random(N) < profile.missing_frac)[None, :]
-
-    for p in range(P):
+    track_of, keep = _tracking(profile, world.shape[0], st, np.random.default_rng([seed, cam_index, 0x1D]))
+    rows = []
+    for p in range(world.shape[0]):
         rng = np.random.default_rng([seed, cam_index, p, 0xE77])
-        jc = cam.world_to_camera(world[p])  # (N, 24, 3)
-        pel = jc[:, J["pelvis"]]
-        z = pel[:, 2]
-        ray = pel / np.linalg.norm(pel, axis=1, keepdims=True)
-        # depth: along the ray through the pelvis
-        b = rng.normal(0, profile.depth_bias_rel)
-        w = _slow(st, rng, profile.depth_drift_rel)
-        dz = (b + w) * z * np.power(np.maximum(z, 1e-3) / 10.0, profile.depth_power - 1.0)
-        out = jc + (dz[:, None] * ray)[:, None, :]
-        # per-view shape bias: scale about the pelvis
-        scale = 1.0 + rng.normal(0, profile.shape_bias_rel)
-        pel_new = out[:, J["pelvis"]][:, None, :]
-        out = pel_new + (out - pel_new) * scale
-        # floating / sinking feet: vertical offset in the court frame
-        fz = rng.normal(0, profile.float_bias_m) + _slow(st, rng, profile.float_drift_m)
-        out = out + fz[:, None, None] * up_cam[None, None, :]
-        # extremities and jitter
-        if profile.extremity_m:
-            ext = _ar1(N, dt, 0.2, profile.extremity_m, rng, (8, 3))
-            out[:, _HANDS] += ext[:, :4]
-            out[:, _FEET] += 0.8 * ext[:, 4:]
-        if profile.jitter_m:
-            out = out + rng.normal(0, profile.jitter_m, out.shape)
-        if assumed is not None:  # the same image seen through the intrinsics the model assumes
-            hips = out[:, [J["left_hip"], J["right_hip"]]].mean(axis=1)
-            out = reexpress(out, hips, cam, assumed)
-        conf = np.ones((N, 24))
-        if profile.extremity_m or profile.depth_bias_rel or profile.depth_drift_rel:
-            conf[:, _HANDS] = 0.6
-            conf[:, _FEET] = 0.7
-            conf = np.clip(conf - 0.01 * np.abs(dz)[:, None], 0.05, 1.0)
-        visible = keep[p].copy()
-        if profile.drop_out_of_view:
-            uv = cam.project(world[p][:, J["pelvis"]])
-            inside = (
-                np.isfinite(uv).all(1)
-                & (uv[:, 0] >= 0)
-                & (uv[:, 0] <= cam.width - 1)
-                & (uv[:, 1] >= 0)
-                & (uv[:, 1] <= cam.height - 1)
-            )
-            visible &= inside
-        betas_true = np.asarray(shapes[p]["betas_like"], float)
-        betas = betas_true + rng.normal(0, 1.0, 10) * (profile.shape_bias_rel / 0.03 if profile.shape_bias_rel else 0.0)
-        idx = np.flatnonzero(visible)
-        rows_f.append(fidx[idx])
-        rows_t.append(track_of[p, idx])
-        rows_j.append(out[idx])
-        rows_c.append(conf[idx])
-        rows_b.append(np.tile(betas, (len(idx), 1)))
-    f = np.concatenate(rows_f) if rows_f else np.zeros(0, np.int64)
-    t = np.concatenate(rows_t) if rows_t else np.zeros(0, np.int64)
+        rows.append(_player_rows(profile, cam, world[p], st, shapes[p], assumed, keep[p], track_of[p], fidx, rng))
+    f = np.concatenate([r.frame_index for r in rows]) if rows else np.zeros(0, np.int64)
+    t = np.concatenate([r.track_id for r in rows]) if rows else np.zeros(0, np.int64)
     order = np.lexsort((t, f))
     pts_by_frame = dict(zip(fidx.tolist(), pts.tolist()))
     return Predictions(
@@ -287,14 +211,131 @@ def predictions_for_camera(
         joint_set="smpl24",
         frame_index=f[order],
         track_id=t[order],
-        joints_cam=np.concatenate(rows_j)[order],
+        joints_cam=np.concatenate([r.joints for r in rows])[order],
         pts_s=np.array([pts_by_frame[i] for i in f[order]], float),
-        joint_conf=np.concatenate(rows_c)[order],
-        betas=np.concatenate(rows_b)[order],
+        joint_conf=np.concatenate([r.conf for r in rows])[order],
+        betas=np.concatenate([r.betas for r in rows])[order],
         intrinsics_source=f"synthetic model assuming the {model_camera if isinstance(model_camera, str) else 'native'} "
         "camera",
         **mc,
     )
+
+
+def _tracking(
+    profile: PredictionProfile, P: int, st: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """(track id, reported) per player and frame, both (P, N): the model's numbering, trajectory
+    breaks, identity switches and missing frames."""
+    N = len(st)
+    track_of = np.tile(np.arange(P)[:, None], (1, N))  # (P, N) track id per player per frame
+    keep = np.ones((P, N), bool)
+    if profile.renumber_tracks:
+        perm = rng.permutation(P) + 1  # models number people from 1 in their own order
+        track_of = np.tile(perm[:, None], (1, N))
+    duration_min = max((st[-1] - st[0]) / 60.0, 1e-9)
+    next_id = P + 1
+    for p in range(P):
+        n_breaks = rng.poisson(profile.breaks_per_min * duration_min)
+        for _ in range(n_breaks):
+            i0 = int(rng.integers(0, N))
+            gap = int(np.searchsorted(st, st[i0] + rng.uniform(0.1, 0.5)))
+            keep[p, i0:gap] = False
+            track_of[p, gap:] = next_id
+            next_id += 1
+    if P >= 2:
+        for _ in range(rng.poisson(profile.id_switches_per_min * duration_min)):
+            i0 = int(rng.integers(0, N))
+            a, b = rng.choice(P, 2, replace=False)
+            ta, tb = track_of[a, i0:].copy(), track_of[b, i0:].copy()
+            track_of[a, i0:], track_of[b, i0:] = tb, ta
+    if profile.missing_frac > 0:
+        keep &= ~(rng.random(N) < profile.missing_frac)[None, :]
+    return track_of, keep
+
+
+@dataclass(frozen=True)
+class _PlayerRows:
+    """One player's reported rows (frames where the model saw them)."""
+
+    frame_index: np.ndarray
+    track_id: np.ndarray
+    joints: np.ndarray
+    conf: np.ndarray
+    betas: np.ndarray
+
+
+def _player_rows(
+    profile: PredictionProfile,
+    cam: Camera,
+    world: np.ndarray,
+    st: np.ndarray,
+    shape: dict,
+    assumed: np.ndarray | None,
+    keep: np.ndarray,
+    track_of: np.ndarray,
+    fidx: np.ndarray,
+    rng: np.random.Generator,
+) -> _PlayerRows:
+    """One player's outputs: the truth ``world`` (N, 24, 3) with the profile's errors, in the
+    camera's frame (re-expressed to the ``assumed`` intrinsics), on the frames it is reported."""
+    out, dz = _with_errors(profile, cam, world, st, rng)
+    if assumed is not None:  # the same image seen through the intrinsics the model assumes
+        hips = out[:, [J["left_hip"], J["right_hip"]]].mean(axis=1)
+        out = reexpress(out, hips, cam, assumed)
+    conf = np.ones((len(st), 24))
+    if profile.extremity_m or profile.depth_bias_rel or profile.depth_drift_rel:
+        conf[:, _HANDS] = 0.6
+        conf[:, _FEET] = 0.7
+        conf = np.clip(conf - 0.01 * np.abs(dz)[:, None], 0.05, 1.0)
+    visible = keep.copy()
+    if profile.drop_out_of_view:
+        uv = cam.project(world[:, J["pelvis"]])
+        inside = (
+            np.isfinite(uv).all(1)
+            & (uv[:, 0] >= 0)
+            & (uv[:, 0] <= cam.width - 1)
+            & (uv[:, 1] >= 0)
+            & (uv[:, 1] <= cam.height - 1)
+        )
+        visible &= inside
+    betas_true = np.asarray(shape["betas_like"], float)
+    betas = betas_true + rng.normal(0, 1.0, 10) * (profile.shape_bias_rel / 0.03 if profile.shape_bias_rel else 0.0)
+    idx = np.flatnonzero(visible)
+    return _PlayerRows(fidx[idx], track_of[idx], out[idx], conf[idx], np.tile(betas, (len(idx), 1)))
+
+
+def _with_errors(
+    profile: PredictionProfile, cam: Camera, world: np.ndarray, st: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """(joints (N, 24, 3) in the camera frame with depth, shape, float, extremity and jitter errors,
+    depth error (N,) of the pelvis)."""
+    N = len(st)
+    dt = np.diff(st, prepend=st[0])
+    up_cam = cam.R_w2c @ np.array([0.0, 0.0, 1.0])
+    jc = cam.world_to_camera(world)  # (N, 24, 3)
+    pel = jc[:, J["pelvis"]]
+    z = pel[:, 2]
+    ray = pel / np.linalg.norm(pel, axis=1, keepdims=True)
+    # depth: along the ray through the pelvis
+    b = rng.normal(0, profile.depth_bias_rel)
+    w = _slow(st, rng, profile.depth_drift_rel)
+    dz = (b + w) * z * np.power(np.maximum(z, 1e-3) / 10.0, profile.depth_power - 1.0)
+    out = jc + (dz[:, None] * ray)[:, None, :]
+    # per-view shape bias: scale about the pelvis
+    scale = 1.0 + rng.normal(0, profile.shape_bias_rel)
+    pel_new = out[:, J["pelvis"]][:, None, :]
+    out = pel_new + (out - pel_new) * scale
+    # floating / sinking feet: vertical offset in the court frame
+    fz = rng.normal(0, profile.float_bias_m) + _slow(st, rng, profile.float_drift_m)
+    out = out + fz[:, None, None] * up_cam[None, None, :]
+    # extremities and jitter
+    if profile.extremity_m:
+        ext = _ar1(N, dt, 0.2, profile.extremity_m, rng, (8, 3))
+        out[:, _HANDS] += ext[:, :4]
+        out[:, _FEET] += 0.8 * ext[:, 4:]
+    if profile.jitter_m:
+        out = out + rng.normal(0, profile.jitter_m, out.shape)
+    return out, dz
 
 
 def synthesize_predictions(

@@ -248,8 +248,23 @@ class FrameRenderer:
         Returns:
             (H, W, 3) uint8 RGB frame, and the faces seen in it.
         """
-        f = self._K[0, 0]
-        prims = []  # (depth_key, kind, data)
+        prims, heads = self._primitives(joints, face_dirs, rackets, ball)
+        if not prims:
+            return self._finish(self.base.copy(), rng, noise), []
+        items = self._project_primitives(prims)
+        frame = self.base.copy()
+        if shadows:
+            self._shadows(frame, joints, rackets)
+        face_boxes = []
+        for win, members in _merge_boxes(_player_boxes(items), self.W, self.H):
+            face_boxes += self._draw_window(frame, win, members, items, heads)
+        return self._finish(frame, rng, noise), face_boxes
+
+    def _primitives(self, joints, face_dirs, rackets, ball):
+        """(primitives, heads) of a frame in the court frame: every player's capsules, head and hair
+        spheres, and the ball. A primitive is ``("cap", player, a, b, ra, rb, colour)`` or
+        ``("sph", player, centre, radius, colour, part)``; a head ``(player, centre, radius, up, face)``."""
+        prims = []
         heads = []
         for p in range(len(joints)):
             jp = joints[p]
@@ -264,13 +279,15 @@ class FrameRenderer:
             heads.append((p, hc, hr, up, fdir))
         if ball is not None and np.all(np.isfinite(ball)):
             prims.append(("sph", -1, np.asarray(ball), 0.0335, (214, 230, 60), "ball"))
+        return prims, heads
 
-        # project everything at once
+    def _project_primitives(self, prims: list) -> list:
+        """The primitives in front of the camera, in pixels: ``(kind, player, end a, end b, colour,
+        depth key[, part])``, each end ``(u, v, z, radius px, radius m)`` (end b None for a sphere)."""
+        f = self._K[0, 0]
         pts = []
         for pr in prims:
             pts += [pr[2], pr[3]] if pr[0] == "cap" else [pr[2]]
-        if not pts:
-            return self._finish(self.base.copy(), rng, noise), []
         u, v, z = self._proj(np.asarray(pts))
         k = 0
         items = []
@@ -296,42 +313,33 @@ class FrameRenderer:
                 if zc <= 0.3:
                     continue
                 items.append(("sph", pr[1], (uc, vc, zc, f * pr[3] / zc, pr[3]), None, pr[4], zc, pr[5]))
-        # bounding boxes per player -> merged windows
-        boxes = {}
-        for it in items:
-            pa = it[2]
-            ext = [(pa[0], pa[1], pa[3])] + ([(it[3][0], it[3][1], it[3][3])] if it[0] == "cap" else [])
-            for uu, vv, rr in ext:
-                b = boxes.setdefault(it[1], [np.inf, np.inf, -np.inf, -np.inf])
-                b[0], b[1] = min(b[0], uu - rr - 2), min(b[1], vv - rr - 2)
-                b[2], b[3] = max(b[2], uu + rr + 2), max(b[3], vv + rr + 2)
-        frame = self.base.copy()
-        if shadows:
-            self._shadows(frame, joints, rackets)
+        return items
+
+    def _draw_window(self, frame, win, members: set, items: list, heads: list) -> list[FaceBox]:
+        """Rasterise the players ``members`` (far to near, then their faces) in the window ``win``
+        and composite them into ``frame``; returns the faces drawn."""
+        x0, y0, x1, y1 = win
+        h, w = y1 - y0, x1 - x0
+        if h <= 0 or w <= 0:
+            return []
+        C = np.zeros((h, w, 3), np.float32)
+        A = np.zeros((h, w), np.float32)
+        Z = np.full((h, w), np.inf, np.float32)
+        ID = np.full((h, w), -1, np.int32)
+        its = sorted((it for it in items if it[1] in members), key=lambda it: -it[5])
+        for n, it in enumerate(its):
+            if it[0] == "cap":
+                _raster_capsule(C, A, Z, ID, x0, y0, it[2], it[3], it[4], n)
+            else:
+                _raster_sphere(C, A, Z, ID, x0, y0, it[2], it[4], n)
         face_boxes = []
-        for win, members in _merge_boxes(boxes, self.W, self.H):
-            x0, y0, x1, y1 = win
-            h, w = y1 - y0, x1 - x0
-            if h <= 0 or w <= 0:
-                continue
-            C = np.zeros((h, w, 3), np.float32)
-            A = np.zeros((h, w), np.float32)
-            Z = np.full((h, w), np.inf, np.float32)
-            ID = np.full((h, w), -1, np.int32)
-            its = sorted((it for it in items if it[1] in members), key=lambda it: -it[5])
-            for n, it in enumerate(its):
-                if it[0] == "cap":
-                    _raster_capsule(C, A, Z, ID, x0, y0, it[2], it[3], it[4], n)
-                else:
-                    _raster_sphere(C, A, Z, ID, x0, y0, it[2], it[4], n)
-            # faces on the heads of this window
-            for p, hc, hr, up, fdir in heads:
-                if p in members:
-                    fb = self._draw_face(C, A, Z, ID, x0, y0, p, hc, hr, up, fdir)
-                    if fb is not None:
-                        face_boxes.append(fb)
-            self._composite(frame, C, A, Z, x0, y0)
-        return self._finish(frame, rng, noise), face_boxes
+        for p, hc, hr, up, fdir in heads:
+            if p in members:
+                fb = self._draw_face(C, A, Z, ID, x0, y0, p, hc, hr, up, fdir)
+                if fb is not None:
+                    face_boxes.append(fb)
+        self._composite(frame, C, A, Z, x0, y0)
+        return face_boxes
 
     def _finish(self, frame: np.ndarray, rng: np.random.Generator, noise: bool) -> np.ndarray:
         if noise and self.noise_banks:
@@ -459,6 +467,19 @@ class FrameRenderer:
         return FaceBox(
             player=p, box=(bx0, by0, bx1, by1), size_px=max(bx1 - bx0, by1 - by0), frontal=frontal, visible=visible
         )
+
+
+def _player_boxes(items: list) -> dict:
+    """Pixel bounding box ``[x0, y0, x1, y1]`` of each player's projected primitives (2 px margin)."""
+    boxes = {}
+    for it in items:
+        pa = it[2]
+        ext = [(pa[0], pa[1], pa[3])] + ([(it[3][0], it[3][1], it[3][3])] if it[0] == "cap" else [])
+        for uu, vv, rr in ext:
+            b = boxes.setdefault(it[1], [np.inf, np.inf, -np.inf, -np.inf])
+            b[0], b[1] = min(b[0], uu - rr - 2), min(b[1], vv - rr - 2)
+            b[2], b[3] = max(b[2], uu + rr + 2), max(b[3], vv + rr + 2)
+    return boxes
 
 
 def _merge_boxes(boxes: dict, W: int, H: int):

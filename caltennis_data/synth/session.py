@@ -28,17 +28,18 @@ from typing import Any
 import numpy as np
 
 from caltennis_data.errors import UsageError
+from caltennis_data.geometry.camera import Camera
 from caltennis_data.media.framecode import draw_frame_code
 from caltennis_data.media.writer import write_video
 from caltennis_data.recording import SESSION_NOTES
 from caltennis_data.synth.audio import AUDIO_RATE, hit_arrival_pts, synthesize_audio
 from caltennis_data.synth.background import SURFACES, render_background
-from caltennis_data.synth.faces import face_textures
-from caltennis_data.synth.motion import MOTION_RATE_HZ, interpolate, simulate_motion
-from caltennis_data.synth.render import FrameRenderer, random_style
+from caltennis_data.synth.faces import FaceTexture, face_textures
+from caltennis_data.synth.motion import MOTION_RATE_HZ, Motion, interpolate, simulate_motion
+from caltennis_data.synth.render import FrameRenderer, PlayerStyle, random_style
 from caltennis_data.synth.scene import layout_cameras
-from caltennis_data.synth.skeleton import CONTACT_JOINTS, JOINT_NAMES, random_body_shape
-from caltennis_data.synth.timing import camera_timing, session_clock
+from caltennis_data.synth.skeleton import CONTACT_JOINTS, JOINT_NAMES, BodyShape, random_body_shape
+from caltennis_data.synth.timing import CameraTiming, SessionEpoch, camera_timing, session_clock
 from caltennis_data.synth.truth import TRUTH_TYPE, default_truth_dir, write_camera, write_json, write_jsonl, write_npz
 from caltennis_data.units import Pathlike
 
@@ -97,36 +98,100 @@ class SynthResult:
         }
 
 
-def _render_camera(job: dict, on_frame=None) -> tuple[str, Path, list[dict], float]:
+@dataclass(frozen=True)
+class _Settings:
+    """The arguments of :func:`synthesize_session` that shape its output, as the caller gave them
+    (``size`` and ``fps`` normalised)."""
+
+    cameras: int
+    seconds: float
+    players: int
+    surface: str
+    size: tuple[int, int]
+    fps: float
+    codec: str
+    vfr: bool
+    drift_ppm: float
+    frame_code: bool
+    seed: int
+    noise: bool
+    crf: int
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """Everything drawn from the seed before any camera is rendered.
+
+    Attributes:
+        faces: The face textures (indexed by ``PlayerStyle.face_index``).
+        shapes, styles: Body shape and outfit per player.
+        cams: Cameras in layout order.
+        clock: The session's wall clock.
+        timing: Per camera (layout order) its frame timestamps and clock.
+        phones: Per camera (model, lens model, software) of :data:`IPHONE_MODELS`.
+        motion: The rally over the union of every camera's recording span.
+        session_id: The id written in session.json.
+    """
+
+    faces: tuple[FaceTexture, ...]
+    shapes: list[BodyShape]
+    styles: list[PlayerStyle]
+    cams: list[Camera]
+    clock: SessionEpoch
+    timing: list[CameraTiming]
+    phones: list[tuple[str, str, str]]
+    motion: Motion
+    session_id: str
+
+
+@dataclass(frozen=True)
+class _CameraJob:
+    """What one camera's render-and-encode needs (picklable, for worker processes)."""
+
+    k: int
+    cam: Camera
+    tm: CameraTiming
+    phone: tuple[str, str, str]
+    onsets: list[float]
+    dists: list[float]
+    out: Path
+    settings: _Settings
+    shapes: list[BodyShape]
+    styles: list[PlayerStyle]
+    motion: Motion
+
+
+def _render_camera(job: _CameraJob, on_frame=None) -> tuple[str, Path, list[dict], float]:
     """Render, encode and write one camera's video; returns (camera id, path, face rows, seconds)."""
     tc = time.perf_counter()
-    cam, tm, phone, motion, seed, k = job["cam"], job["tm"], job["phone"], job["motion"], job["seed"], job["k"]
-    bg = render_background(cam, job["surface"], seed=seed)
+    cam, tm, phone, motion, k, s = job.cam, job.tm, job.phone, job.motion, job.k, job.settings
+    seed = int(s.seed)
+    bg = render_background(cam, s.surface, seed=seed)
     renderer = FrameRenderer(
         cam,
         bg,
-        job["shapes"],
-        job["styles"],
+        job.shapes,
+        job.styles,
         face_textures(),
-        noise_sigma=2.0 if job["noise"] else 0.0,
+        noise_sigma=2.0 if s.noise else 0.0,
         seed=seed * 31 + k,
     )
     rows: list[dict] = []
 
     def frames():
-        for i, (pts, s) in enumerate(zip(tm.pts_s, tm.session_time_s)):
-            j = interpolate(motion.time_s, motion.joints, s, axis=1)
-            fd = interpolate(motion.time_s, motion.face_dir, s, axis=1)
-            rk = interpolate(motion.time_s, motion.racket, s, axis=1)
-            ball = interpolate(motion.time_s, motion.ball, s)
-            img, fboxes = renderer.render(j, fd, rk, ball, np.random.default_rng([seed, k, i]), noise=job["noise"])
-            if job["frame_code"]:
+        for i, (pts, st) in enumerate(zip(tm.pts_s, tm.session_time_s)):
+            j = interpolate(motion.time_s, motion.joints, st, axis=1)
+            fd = interpolate(motion.time_s, motion.face_dir, st, axis=1)
+            rk = interpolate(motion.time_s, motion.racket, st, axis=1)
+            ball = interpolate(motion.time_s, motion.ball, st)
+            img, fboxes = renderer.render(j, fd, rk, ball, np.random.default_rng([seed, k, i]), noise=s.noise)
+            if s.frame_code:
                 draw_frame_code(img, i)
             rows.append(
                 {
                     "frame_index": i,
                     "pts_s": float(pts),
-                    "session_time_s": float(s),
+                    "session_time_s": float(st),
                     "faces": [fb.to_dict() for fb in fboxes],
                 }
             )
@@ -134,15 +199,15 @@ def _render_camera(job: dict, on_frame=None) -> tuple[str, Path, list[dict], flo
                 on_frame(1)
             yield _aligned(img)
 
-    duration = float(tm.pts_s[-1]) + 1.0 / job["fps"]
-    audio = synthesize_audio(duration, job["onsets"], job["dists"], np.random.default_rng([seed, k, 0xA0D]))
-    path = job["out"] / f"{cam.camera_id}.mov"
+    duration = float(tm.pts_s[-1]) + 1.0 / s.fps
+    audio = synthesize_audio(duration, job.onsets, job.dists, np.random.default_rng([seed, k, 0xA0D]))
+    path = job.out / f"{cam.camera_id}.mov"
     write_video(
         path,
         frames(),
         tm.pts_s,
-        codec=job["codec"],
-        crf=job["crf"],
+        codec=s.codec,
+        crf=s.crf,
         audio=audio,
         audio_rate=AUDIO_RATE,
         file_metadata={
@@ -174,7 +239,11 @@ def _aligned(img: np.ndarray, alignment: int = 64) -> np.ndarray:
     return out
 
 
-def _check_args(cameras, seconds, players, surface, size, fps, codec, drift_ppm):
+def _checked_settings(
+    cameras, seconds, players, surface, size, fps, codec, vfr, drift_ppm, frame_code, seed, noise, crf
+) -> _Settings:
+    """The settings of :func:`synthesize_session` (same names and order as :class:`_Settings`),
+    refused with a :class:`UsageError` naming the bad one."""
     if int(cameras) not in (2, 3, 4, 5, 6):
         raise UsageError(f"cameras must be 2 to 6 (the protocol layouts), got {cameras}")
     if not 0 < float(seconds) <= 600:
@@ -192,6 +261,9 @@ def _check_args(cameras, seconds, players, surface, size, fps, codec, drift_ppm)
         raise UsageError(f"codec must be 'h264' or 'hevc', got {codec!r}")
     if abs(float(drift_ppm)) > 1000:
         raise UsageError(f"drift_ppm must be within +-1000 ppm, got {drift_ppm}")
+    return _Settings(
+        cameras, seconds, players, surface, (w, h), float(fps), codec, vfr, drift_ppm, frame_code, seed, noise, crf
+    )
 
 
 def synthesize_session(
@@ -240,52 +312,89 @@ def synthesize_session(
     Returns:
         A :class:`SynthResult`.
     """
-    _check_args(cameras, seconds, players, surface, size, fps, codec, drift_ppm)
+    settings = _checked_settings(
+        cameras, seconds, players, surface, size, fps, codec, vfr, drift_ppm, frame_code, seed, noise, crf
+    )
     t_start = time.perf_counter()
+    out, truth = _output_dirs(out_dir, truth_dir)
+    timings: dict[str, float] = {}
+    scene = _draw_scene(settings, timings)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs, hit_cams = _camera_jobs(settings, scene, out)
+    videos, face_rows = _render_cameras(jobs, workers, progress, timings)
+    write_json(out / SESSION_NOTES, _session_notes(settings, scene))
+    tt = time.perf_counter()
+    _write_truth(truth, out, settings, scene, face_rows, hit_cams)
+    timings["truth"] = time.perf_counter() - tt
+    timings["total"] = time.perf_counter() - t_start
+    return SynthResult(
+        recording_dir=out,
+        truth_dir=truth,
+        session_id=scene.session_id,
+        camera_ids=tuple(c.camera_id for c in scene.cams),
+        videos=videos,
+        seconds=float(seconds),
+        fps=settings.fps,
+        size=settings.size,
+        players=int(players),
+        surface=surface,
+        timings_s=timings,
+    )
+
+
+def _output_dirs(out_dir: Pathlike, truth_dir: Pathlike | None) -> tuple[Path, Path]:
+    """The resolved recording and truth folders; refuses one inside the other."""
     out = Path(out_dir).resolve()
     truth = Path(truth_dir).resolve() if truth_dir is not None else default_truth_dir(out)
     if truth == out or out in truth.parents:
         raise UsageError(f"the truth folder {truth} must not be inside the recording {out}: tools would read it")
     if truth in out.parents:
         raise UsageError(f"the recording {out} must not be inside the truth folder {truth}")
-    size = (int(size[0]), int(size[1]))
-    fps = float(fps)
-    rng = np.random.default_rng([int(seed), 0x5E55])
-    timings: dict[str, float] = {}
+    return out, truth
 
+
+def _draw_scene(s: _Settings, timings: dict[str, float]) -> _Scene:
+    """Players, cameras, clocks, phones and the rally, all drawn from ``s.seed`` in a fixed order."""
+    rng = np.random.default_rng([int(s.seed), 0x5E55])
     faces = face_textures()
-    shapes = [random_body_shape(rng) for _ in range(players)]
+    shapes = [random_body_shape(rng) for _ in range(s.players)]
     used: set[int] = set()
-    styles = [random_style(rng, faces, used) for _ in range(players)]
-    cams = layout_cameras(cameras, size, rng)
+    styles = [random_style(rng, faces, used) for _ in range(s.players)]
+    cams = layout_cameras(s.cameras, s.size, rng)
     clock = session_clock(rng)
     timing = []
     for k, cam in enumerate(cams):
-        d = 0.0 if k == 0 or not drift_ppm else float(rng.uniform(-abs(drift_ppm), abs(drift_ppm)))
-        timing.append(camera_timing(cam.camera_id, clock, seconds, fps, rng, vfr=vfr, drift_ppm=d))
+        d = 0.0 if k == 0 or not s.drift_ppm else float(rng.uniform(-abs(s.drift_ppm), abs(s.drift_ppm)))
+        timing.append(camera_timing(cam.camera_id, clock, s.seconds, s.fps, rng, vfr=s.vfr, drift_ppm=d))
     phones = [IPHONE_MODELS[int(rng.integers(len(IPHONE_MODELS)))] for _ in cams]
     t0 = min(float(tm.session_time_s[0]) for tm in timing) - 0.5
     t1 = max(float(tm.session_time_s[-1]) for tm in timing) + 0.5
     tm0 = time.perf_counter()
-    motion = simulate_motion(shapes, t0, t1, seed=int(seed))
+    motion = simulate_motion(shapes, t0, t1, seed=int(s.seed))
     timings["motion"] = time.perf_counter() - tm0
-    digest = hashlib.sha1(f"{seed}|{cameras}|{seconds}|{players}|{surface}|{size}|{fps}".encode()).hexdigest()[:6]
-    session_id = f"{clock.date}_synthetic-court_{digest}"
+    key = f"{s.seed}|{s.cameras}|{s.seconds}|{s.players}|{s.surface}|{s.size}|{s.fps}"
+    digest = hashlib.sha1(key.encode()).hexdigest()[:6]
+    return _Scene(
+        faces=faces,
+        shapes=shapes,
+        styles=styles,
+        cams=cams,
+        clock=clock,
+        timing=timing,
+        phones=phones,
+        motion=motion,
+        session_id=f"{clock.date}_synthetic-court_{digest}",
+    )
 
-    out.mkdir(parents=True, exist_ok=True)
-    bar = None
-    if progress:
-        from tqdm import tqdm
 
-        bar = tqdm(total=sum(len(tm.pts_s) for tm in timing), unit="frame", desc="caltennis synth", leave=False)
-    videos: dict[str, Path] = {}
-    face_rows: dict[str, list[dict]] = {}
-    hit_cams: list[dict] = [{} for _ in motion.hits]
+def _camera_jobs(s: _Settings, scene: _Scene, out: Path) -> tuple[list[_CameraJob], list[dict]]:
+    """One job per camera, and per hit the sound's arrival at every camera (for the truth)."""
+    hit_cams: list[dict] = [{} for _ in scene.motion.hits]
     jobs = []
-    for k, (cam, tm, phone) in enumerate(zip(cams, timing, phones)):
+    for k, (cam, tm, phone) in enumerate(zip(scene.cams, scene.timing, scene.phones)):
         # audio: every hit, delayed by its distance to this camera
         onsets, dists = [], []
-        for h, hit in enumerate(motion.hits):
+        for h, hit in enumerate(scene.motion.hits):
             arr_pts, delay = hit_arrival_pts(hit.time_s, np.array(hit.position), cam.centre, tm.offset_s, tm.drift_ppm)
             onsets.append(arr_pts)
             dists.append(delay * 343.0)
@@ -294,27 +403,23 @@ def synthesize_session(
                 "arrival_session_s": hit.time_s + delay,
                 "arrival_pts_s": arr_pts,
             }
-        jobs.append(
-            dict(
-                k=k,
-                cam=cam,
-                tm=tm,
-                phone=phone,
-                onsets=onsets,
-                dists=dists,
-                out=out,
-                surface=surface,
-                seed=int(seed),
-                noise=noise,
-                frame_code=frame_code,
-                codec=codec,
-                crf=crf,
-                fps=fps,
-                shapes=shapes,
-                styles=styles,
-                motion=motion,
-            )
-        )
+        job = _CameraJob(k, cam, tm, phone, onsets, dists, out, s, scene.shapes, scene.styles, scene.motion)
+        jobs.append(job)
+    return jobs, hit_cams
+
+
+def _render_cameras(
+    jobs: list[_CameraJob], workers: int, progress: bool, timings: dict[str, float]
+) -> tuple[dict[str, Path], dict[str, list[dict]]]:
+    """Run every camera job, here or in ``workers`` processes: (videos, face rows) per camera."""
+    videos: dict[str, Path] = {}
+    face_rows: dict[str, list[dict]] = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        total = sum(len(job.tm.pts_s) for job in jobs)
+        bar = tqdm(total=total, unit="frame", desc="caltennis synth", leave=False)
     workers = max(1, min(int(workers or 1), len(jobs)))
     try:
         if workers == 1:
@@ -332,28 +437,36 @@ def synthesize_session(
     finally:
         if bar is not None:
             bar.close()
+    return videos, face_rows
 
-    notes = {
+
+def _session_notes(s: _Settings, scene: _Scene) -> dict[str, Any]:
+    """The recording's session.json: what a contributor writes, no truth."""
+    return {
         "type": "caltennis.session_notes",
         "schema_version": 1,
-        "session_id": session_id,
-        "date": clock.date,
+        "session_id": scene.session_id,
+        "date": scene.clock.date,
         "location": "Synthetic court (caltennis synth)",
-        "surface": surface,
-        "layout": str(int(cameras)),
-        "cameras": [c.camera_id for c in cams],
+        "surface": s.surface,
+        "layout": str(int(s.cameras)),
+        "cameras": [c.camera_id for c in scene.cams],
         "players": [
-            {"id": f"P{i + 1:02d}", "handedness": s.handedness, "level": "synthetic"} for i, s in enumerate(shapes)
+            {"id": f"P{i + 1:02d}", "handedness": sh.handedness, "level": "synthetic"}
+            for i, sh in enumerate(scene.shapes)
         ],
-        "activity": "practice" if players == 1 else ("doubles" if players > 2 else "match"),
+        "activity": "practice" if s.players == 1 else ("doubles" if s.players > 2 else "match"),
         "consent": True,
         "notes": "synthetic session generated by caltennis-data",
     }
-    write_json(out / SESSION_NOTES, notes)
 
-    # -- truth ----------------------------------------------------------------------------------
-    tt = time.perf_counter()
-    for cam, tm in zip(cams, timing):
+
+def _write_truth(
+    truth: Path, out: Path, s: _Settings, scene: _Scene, face_rows: dict[str, list[dict]], hit_cams: list[dict]
+) -> None:
+    """Write the truth sidecar (:mod:`caltennis_data.synth.truth`)."""
+    motion = scene.motion
+    for cam, tm in zip(scene.cams, scene.timing):
         write_camera(truth / "cameras" / f"{cam.camera_id}.json", cam, tm.offset_s, tm.drift_ppm)
         write_npz(
             truth / "frames" / f"{cam.camera_id}.npz",
@@ -376,7 +489,10 @@ def synthesize_session(
     )
     write_json(
         truth / "shapes.json",
-        {"type": "caltennis.synth_shapes", "players": [{"player": i, **s.to_dict()} for i, s in enumerate(shapes)]},
+        {
+            "type": "caltennis.synth_shapes",
+            "players": [{"player": i, **sh.to_dict()} for i, sh in enumerate(scene.shapes)],
+        },
     )
     write_json(
         truth / "hits.json",
@@ -386,25 +502,30 @@ def synthesize_session(
             "hits": [{**h.to_dict(), "cameras": hit_cams[n]} for n, h in enumerate(motion.hits)],
         },
     )
-    meta = {
+    write_json(truth / "truth.json", _truth_meta(out, s, scene))
+
+
+def _truth_meta(out: Path, s: _Settings, scene: _Scene) -> dict[str, Any]:
+    """truth.json: the settings, the conventions, and per camera and player what was drawn."""
+    return {
         "type": TRUTH_TYPE,
         "schema_version": 1,
         "generator_version": GENERATOR_VERSION,
-        "seed": int(seed),
-        "session_id": session_id,
+        "seed": int(s.seed),
+        "session_id": scene.session_id,
         "recording_dir": str(out),
-        "cameras_layout": str(int(cameras)),
-        "seconds": float(seconds),
-        "fps": fps,
-        "size": list(size),
-        "surface": surface,
-        "codec": codec,
-        "vfr": bool(vfr),
-        "drift_ppm_scale": float(drift_ppm),
-        "frame_code": bool(frame_code),
-        "noise": bool(noise),
-        "epoch_utc": clock.epoch_utc,
-        "utc_offset_min": clock.utc_offset_min,
+        "cameras_layout": str(int(s.cameras)),
+        "seconds": float(s.seconds),
+        "fps": s.fps,
+        "size": list(s.size),
+        "surface": s.surface,
+        "codec": s.codec,
+        "vfr": bool(s.vfr),
+        "drift_ppm_scale": float(s.drift_ppm),
+        "frame_code": bool(s.frame_code),
+        "noise": bool(s.noise),
+        "epoch_utc": scene.clock.epoch_utc,
+        "utc_offset_min": scene.clock.utc_offset_min,
         "motion_rate_hz": MOTION_RATE_HZ,
         "session_time_convention": "session_time = pts * (1 + drift_ppm * 1e-6) + offset_s",
         "creation_time_convention": "floor(epoch_utc + offset_s) to whole seconds",
@@ -423,18 +544,18 @@ def synthesize_session(
                 "f35_mm_true": float(cam.extra.get("f35_mm_true", 0.0)),
                 "dropped_nominal_index": tm.dropped.tolist(),
             }
-            for tm, ph, cam in zip(timing, phones, cams)
+            for tm, ph, cam in zip(scene.timing, scene.phones, scene.cams)
         },
         "players": [
             {
                 "player": i,
-                "side": motion.sides[i],
-                "handedness": s.handedness,
-                "height_m": s.height,
+                "side": scene.motion.sides[i],
+                "handedness": sh.handedness,
+                "height_m": sh.height,
                 "style": st.to_dict(),
-                "face_source": faces[st.face_index].source,
+                "face_source": scene.faces[st.face_index].source,
             }
-            for i, (s, st) in enumerate(zip(shapes, styles))
+            for i, (sh, st) in enumerate(zip(scene.shapes, scene.styles))
         ],
         "files": {
             "cameras": "cameras/<camera>.json",
@@ -445,19 +566,3 @@ def synthesize_session(
             "hits": "hits.json",
         },
     }
-    write_json(truth / "truth.json", meta)
-    timings["truth"] = time.perf_counter() - tt
-    timings["total"] = time.perf_counter() - t_start
-    return SynthResult(
-        recording_dir=out,
-        truth_dir=truth,
-        session_id=session_id,
-        camera_ids=tuple(c.camera_id for c in cams),
-        videos=videos,
-        seconds=float(seconds),
-        fps=fps,
-        size=size,
-        players=int(players),
-        surface=surface,
-        timings_s=timings,
-    )
