@@ -179,7 +179,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.predictions.model_camera": ("reexpress", "rule_K", "MODEL_RULES"),
     "caltennis_data.dataset": ("load_dataset", "pack_recording", "push_dataset", "DatasetRoot"),
     "caltennis_data.dataset.clip_plan": ("ClipPlan", "ClipSettings"),
-    "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "collate_clips"),
+    "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "ClipInfo", "collate_clips"),
     "caltennis_data.dataset.iterable": ("IterableClipDataset",),
     "caltennis_data.dataset.delta_timestamps": ("DeltaTimestampsDataset",),
     "caltennis_data.dataset.release": ("import_release", "export_easymocap", "ImportResult"),

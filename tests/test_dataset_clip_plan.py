@@ -65,11 +65,11 @@ def test_table_map_style_and_iterable_give_the_same_clips_and_frames(packed):
     assert MultiViewClipDataset(root, **KW).start_times() == ds.start_times()
     for k, row in enumerate(table):
         info = ds.clip_info(k)
-        q = info["query_times"]
+        q = info.query_times
         assert len(q) == 30 and row["end_time_s"] - row["start_time_s"] == pytest.approx(0.5)
-        for v, cam in enumerate(info["camera_ids"]):
+        for v, cam in enumerate(info.camera_ids):
             exp_idx, exp_ok = reference_selection(truth.session_times(cam), q)
-            np.testing.assert_array_equal(info["frame_indices"][v], exp_idx, err_msg=f"{k} {cam}")
+            np.testing.assert_array_equal(info.frame_indices[v], exp_idx, err_msg=f"{k} {cam}")
             t = truth.session_times(cam)
             covers = exp_ok[0] and exp_ok[-1]
             assert (cam in row["camera_ids"]) == covers
@@ -136,11 +136,11 @@ def test_queries_at_the_video_rate_never_show_a_frame_twice(packed):
     ds = MultiViewClipDataset(root, target_fps=FPS, clip_seconds=1.0, min_views=1)
     for k in range(len(ds)):
         info = ds.clip_info(k)
-        for v, cam in enumerate(info["camera_ids"]):
-            shown = info["frame_indices"][v][info["valid"][v]]
+        for v, cam in enumerate(info.camera_ids):
+            shown = info.frame_indices[v][info.valid[v]]
             assert len(shown) == len(set(shown.tolist())), (k, cam)
             assert np.all(np.diff(shown) == 1), (k, cam)  # no gaps in these videos: consecutive frames
-            gap = np.abs(info["timestamps"][v][info["valid"][v]] - info["query_times"][info["valid"][v]])
+            gap = np.abs(info.timestamps[v][info.valid[v]] - info.query_times[info.valid[v]])
             assert np.all(gap < 0.5 / FPS + 1e-9)
 
 

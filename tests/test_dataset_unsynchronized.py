@@ -107,5 +107,5 @@ def test_pack_keeps_an_unsynchronized_camera_out_of_the_clips(recording, tmp_pat
     assert s.info["start_time_s"] == pytest.approx(first, abs=1e-9)
     assert s.clips and all(lost not in c["camera_ids"] for c in s.clips)
     ds = MultiViewClipDataset(tmp_path / "root", num_frames=4, target_fps=30.0)
-    v = list(ds.clip_info(0)["camera_ids"]).index(lost)
-    assert not any(ds.clip_info(i)["valid"][v].any() for i in range(len(ds)))
+    v = list(ds.clip_info(0).camera_ids).index(lost)
+    assert not any(ds.clip_info(i).valid[v].any() for i in range(len(ds)))

@@ -117,7 +117,7 @@ def loader(fx):
 
 def _loader_frames(loader, session_id, q):
     info = loader.clip_info_at(session_id, float(q))
-    return {c: int(info["frame_indices"][v, 0]) for v, c in enumerate(info["camera_ids"])}
+    return {c: int(info.frame_indices[v, 0]) for v, c in enumerate(info.camera_ids)}
 
 
 def _shown_frames(page, session):

@@ -42,6 +42,7 @@ from __future__ import annotations
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -55,7 +56,35 @@ from caltennis_data.errors import DatasetError, UsageError
 from caltennis_data.geometry.camera import stack_cameras
 from caltennis_data.units import Pathlike
 
-__all__ = ["MultiViewClipDataset", "collate_clips", "DecoderPool"]
+__all__ = ["MultiViewClipDataset", "ClipInfo", "collate_clips", "DecoderPool"]
+
+
+@dataclass(frozen=True, eq=False)
+class ClipInfo:
+    """What :meth:`MultiViewClipDataset.clip_info` knows of a clip before decoding it.
+
+    The metadata fields of the item (module docstring), as numpy arrays for ``V`` views and ``T``
+    frames. ``dataclasses.asdict(info)`` gives the same fields as a dict.
+
+    Attributes:
+        session_id: The clip's session.
+        clip_index: Flat index of the clip in the dataset (-1 when not one of its clips).
+        camera_ids: The ``V`` views, in item order.
+        query_times: float64 [T], the clip's session times, s.
+        frame_indices: int64 [V, T], index of the frame in its video (-1 if padded).
+        valid: bool [V, T], False = padding.
+        timestamps: float64 [V, T], session time of the frame shown (NaN if padded), s.
+        view_present: bool [V], False for a requested camera the session lacks.
+    """
+
+    session_id: str
+    clip_index: int
+    camera_ids: list[str]
+    query_times: np.ndarray
+    frame_indices: np.ndarray
+    valid: np.ndarray
+    timestamps: np.ndarray
+    view_present: np.ndarray
 
 
 #: Reader caches inherited through fork, kept alive on purpose (see DecoderPool._this_process).
@@ -283,12 +312,13 @@ class MultiViewClipDataset(Dataset):
         """``(session_id, start_time_s)`` of every clip, in index order."""
         return [(sid, float(t)) for sid in self.index.keys for t in self._starts[sid]]
 
-    def clip_info(self, index: int) -> dict[str, Any]:
-        """Metadata of clip ``index`` without decoding: session, query times, frame selection."""
+    def clip_info(self, index: int) -> ClipInfo:
+        """Metadata of clip ``index`` without decoding: session, query times, frame selection
+        (a :class:`ClipInfo`; ``dataclasses.asdict`` of it for a dict)."""
         sid, k = self.index.locate(index)
         return self.clip_info_at(sid, float(self._starts[sid][k]), index if index >= 0 else index + len(self))
 
-    def clip_info_at(self, session_id: str, start_time_s: float, clip_index: int = -1) -> dict[str, Any]:
+    def clip_info_at(self, session_id: str, start_time_s: float, clip_index: int = -1) -> ClipInfo:
         """Like :meth:`clip_info` for any session and start time (``clip_index`` is just carried)."""
         sid = session_id
         if sid not in self._sessions:
@@ -306,16 +336,16 @@ class MultiViewClipDataset(Dataset):
             if cam in row:
                 present[v] = True
                 fi[v], valid[v], ts[v] = sel.frame_indices[row[cam]], sel.valid[row[cam]], sel.timestamps[row[cam]]
-        return {
-            "session_id": sid,
-            "clip_index": int(clip_index),
-            "camera_ids": list(cams),
-            "query_times": sel.query_times,
-            "frame_indices": fi,
-            "valid": valid,
-            "timestamps": ts,
-            "view_present": present,
-        }
+        return ClipInfo(
+            session_id=sid,
+            clip_index=int(clip_index),
+            camera_ids=list(cams),
+            query_times=sel.query_times,
+            frame_indices=fi,
+            valid=valid,
+            timestamps=ts,
+            view_present=present,
+        )
 
     def _calibration(self, s: SessionView, cams: Sequence[str], present: np.ndarray) -> dict[str, np.ndarray]:
         got = [s.cameras[c] for c, p in zip(cams, present) if p]
@@ -455,23 +485,23 @@ class MultiViewClipDataset(Dataset):
             )
         return self.size if self.size is not None else (next(iter(sizes)) if sizes else (1, 1))
 
-    def _decode(self, info: dict[str, Any]) -> dict[str, Any]:
-        s = self._sessions[info["session_id"]]
-        cams, present = info["camera_ids"], info["view_present"]
+    def _decode(self, info: ClipInfo) -> dict[str, Any]:
+        s = self._sessions[info.session_id]
+        cams, present = info.camera_ids, info.view_present
         w, h = self._frame_size(s, cams, present)
         jobs = [(v, c) for v, c in enumerate(cams) if present[v]]
         shape = (len(cams), self.num_frames) + ((3, h, w) if self.channels_first else (h, w, 3))
         t = _item_buffer(shape)  # the only full-size buffer: views decode into it
         frames = t.numpy()
-        frames[~info["valid"]] = 0  # padding is black (a missing view is all invalid)
-        self._decode_views([(s, c, info["frame_indices"][v], info["valid"][v], frames[v]) for v, c in jobs])
+        frames[~info.valid] = 0  # padding is black (a missing view is all invalid)
+        self._decode_views([(s, c, info.frame_indices[v], info.valid[v], frames[v]) for v, c in jobs])
         calib = self._calibration(s, cams, present)
         item: dict[str, Any] = {"frames": t}
         for k in ("valid", "timestamps", "query_times", "frame_indices", "view_present"):
-            item[k] = torch.from_numpy(np.ascontiguousarray(info[k]))
+            item[k] = torch.from_numpy(np.ascontiguousarray(getattr(info, k)))
         for k, a in calib.items():
             item[k] = torch.from_numpy(a)
-        item.update(camera_ids=list(cams), session_id=s.session_id, clip_index=info["clip_index"])
+        item.update(camera_ids=list(cams), session_id=s.session_id, clip_index=info.clip_index)
         return item
 
     def __repr__(self) -> str:
