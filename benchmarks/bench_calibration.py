@@ -196,7 +196,7 @@ def main(argv=None) -> int:
                     ray=ray_error_deg(res.camera, truth),
                     conf=res.confidence,
                     n_points=res.n_points,
-                    pp_fit=bool(res.camera.extra.get("principal_point_estimated", False)),
+                    pp_fit=bool(res.camera.quality.principal_point_estimated),
                     reason="",
                 )
             except CalibrationError as exc:

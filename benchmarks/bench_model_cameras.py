@@ -69,7 +69,7 @@ def calibrate(rec: Path, truth_dir: Path) -> tuple[dict, list[str], list[str]]:
     for c, est in cams.items():
         tru = truth.camera(c)
         lines.append(
-            f"| {c} | {est.extra.get('method', '')} | {100 * np.linalg.norm(est.centre - tru.centre):.1f} | "
+            f"| {c} | {est.quality.method or ''} | {100 * np.linalg.norm(est.centre - tru.centre):.1f} | "
             f"{np.degrees(rotation_angle_between(est.R_w2c, tru.R_w2c)):.3f} | "
             f"{100 * (est.focal_px / tru.focal_px - 1):+.2f} | "
             f"{est.K[0, 2] - tru.K[0, 2]:+.1f}, {est.K[1, 2] - tru.K[1, 2]:+.1f} |"

@@ -37,7 +37,7 @@ def run(profile: str, rec: Path, truth_dir: Path) -> dict:
     preds = {cam: p for (_, cam), p in load_prediction_dir(small_predictions(rec, truth_dir, profile)).items()}
     cams = {c: truth.camera(c) for c in truth.camera_ids}
     offsets = {c: truth.offset_s(c) for c in cams}
-    drift = {c: float(cams[c].extra.get("drift_ppm", 0.0) or 0.0) for c in cams}
+    drift = {c: cams[c].clock.drift_ppm for c in cams}
     pts = {c: truth.frames(c)["pts_s"] for c in cams}
     r = evaluate_session(preds, cams, offsets, pts, drift_ppm=drift)
     views = {c: prepare_view(p, cams[c], offsets[c], drift_ppm=drift[c], video_pts_s=pts[c]) for c, p in preds.items()}

@@ -102,6 +102,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "intrinsics_prior",
         "load_camera",
         "save_camera",
+        "CalibrationQuality",
     ),
     "caltennis_data.geometry.draw": ("draw_court_overlay", "draw_court_diagram"),
     "caltennis_data.media": (

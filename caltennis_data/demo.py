@@ -225,7 +225,7 @@ def _calibration_errors(run: DemoRun, cam: str) -> str:
 
     est, tru = load_camera(run.rec / CALIB_DIR / f"{cam}.json"), load_camera(run.truth / "cameras" / f"{cam}.json")
     return (
-        f"   {cam:<7} {est.extra.get('method', ''):<12} {est.extra.get('rmse_px', float('nan')):8.2f}  "
+        f"   {cam:<7} {est.quality.method or '':<12} {est.quality.rmse_px if est.quality.rmse_px is not None else float('nan'):8.2f}  "
         f"{100 * np.linalg.norm(est.centre - tru.centre):15.1f}  "
         f"{np.degrees(rotation_angle_between(est.R_w2c, tru.R_w2c)):18.3f}  "
         f"{100 * (est.focal_px / tru.focal_px - 1):13.2f}"

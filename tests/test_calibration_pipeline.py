@@ -49,7 +49,7 @@ def test_calibrates_protocol_cameras(cid, surface, max_c):
     assert dc < max_c and dr < 0.4 and df < 0.03, (dc, dr, df)
     assert res.rmse_px < 1.0 and res.n_points >= 6 and res.n_lines >= 6
     assert 0.5 < res.confidence <= 1.0
-    assert res.camera.extra["method"] == "court_lines" and res.camera.extra["intrinsics_source"] == "metadata"
+    assert res.camera.quality.method == "court_lines" and res.camera.quality.intrinsics_source == "metadata"
     assert res.height_m == pytest.approx(cam.centre[2], abs=0.1)
 
 
@@ -115,7 +115,7 @@ def test_manual_points_give_the_same_outputs(tmp_path):
     res = calibrate_manual(entry, camera_id="E_04", prior=intrinsics_prior(1920, 1080, 24.0 * 0.95))
     dc, dr, df = _errors(res.camera, cam)
     assert dc < 0.1 and dr < 0.2 and df < 0.01
-    assert res.method == "manual" and res.camera.extra["method"] == "manual" and res.n_points == len(names)
+    assert res.method == "manual" and res.camera.quality.method == "manual" and res.n_points == len(names)
     few = {"type": "caltennis.manual_points", "camera_id": "E_04", "points": dict(list(pts.items())[:3])}
     with pytest.raises(CalibrationError, match="only 3 points"):
         calibrate_manual(load_manual_points(few)["E_04"], camera_id="E_04", prior=intrinsics_prior(1920, 1080))
@@ -157,8 +157,8 @@ def test_recording_cli_writes_outputs_and_exit_codes(tmp_path, capsys):
         "focal_prior_ratio",
         "confidence",
     ):
-        assert key in saved.extra
-    assert saved.extra["frames_used"] == 5
+        assert getattr(saved.quality, key) is not None, key
+    assert saved.quality.frames_used == 5
     assert (rec / "calib" / "overlay_S_06.png").stat().st_size > 1000
     assert (rec / "calib" / "court_diagram.png").stat().st_size > 1000
     assert (rec / "S_06.mov").read_bytes() == before  # the video is never modified
@@ -181,7 +181,7 @@ def test_recording_cli_writes_outputs_and_exit_codes(tmp_path, capsys):
         ["calibrate", str(rec), "--camera", "N_05", "--out", str(out_dir), "--manual", str(tmp_path / "m.json")]
     )
     assert code == 0
-    assert load_camera(out_dir / "N_05.json").extra["method"] == "manual"
+    assert load_camera(out_dir / "N_05.json").quality.method == "manual"
     assert main(["calibrate", str(tmp_path / "missing")]) == 2
 
 

@@ -39,8 +39,8 @@ def test_horizontal_principal_point_is_estimated(shifted_s06):
     prior = intrinsics_prior(W, H, 24.0)
     fixed = calibrate_image(bg, camera_id="S_06", prior=prior, evidence=ev, principal_point="centre")
     free = calibrate_image(bg, camera_id="S_06", prior=prior, evidence=ev)  # default: "x"
-    assert not fixed.camera.extra["principal_point_estimated"] and fixed.camera.K[0, 2] == prior.K[0, 2]
-    assert free.camera.extra["principal_point_estimated"]
+    assert not fixed.camera.quality.principal_point_estimated and fixed.camera.K[0, 2] == prior.K[0, 2]
+    assert free.camera.quality.principal_point_estimated
     # The estimate moves most of the way to the true offset, and the rotation error shrinks with it.
     assert abs(free.camera.K[0, 2] - cam.K[0, 2]) < 3.0, free.camera.K[0, 2] - prior.K[0, 2]
     rot_fixed = np.degrees(rotation_angle_between(fixed.camera.R_w2c, cam.R_w2c))
@@ -180,5 +180,5 @@ def test_principal_point_flag_round_trips_without_warnings(tmp_path, shifted_s06
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         back = load_camera(tmp_path / "S_06.json")
-    assert back.extra["principal_point_estimated"] is True
+    assert back.quality.principal_point_estimated is True
     np.testing.assert_allclose(back.K, res.camera.K)

@@ -20,7 +20,7 @@ def _inputs(recording, truth_dir, pred_dir):
     preds = {cam: p for (sid, cam), p in load_prediction_dir(pred_dir).items()}
     cams = {c: truth.camera(c) for c in truth.camera_ids}
     offsets = {c: truth.offset_s(c) for c in truth.camera_ids}
-    drift = {c: float(cams[c].extra.get("drift_ppm", 0.0) or 0.0) for c in cams}
+    drift = {c: cams[c].clock.drift_ppm for c in cams}
     pts = {c: truth.frames(c)["pts_s"] for c in truth.camera_ids}
     return truth, preds, cams, offsets, drift, pts
 

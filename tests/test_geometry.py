@@ -9,6 +9,7 @@ import pytest
 from caltennis_data.errors import FormatError
 from caltennis_data.geometry import (
     COURT,
+    CalibrationQuality,
     Camera,
     CourtModel,
     focal_px_from_35mm,
@@ -80,13 +81,13 @@ def test_camera_centre_axis_and_footprint():
 
 
 def test_camera_json_round_trip_and_legacy_files(tmp_path):
-    cam = Camera.from_look_at([13.5, 6, 1.65], [0, 6, 0], 1250.0, camera_id="E_03").with_extra(rmse_px=0.7)
+    cam = Camera.from_look_at([13.5, 6, 1.65], [0, 6, 0], 1250.0, camera_id="E_03").with_quality(rmse_px=0.7)
     path = save_camera(cam, tmp_path / "calib" / "E_03.json")
     back = load_camera(path)
     np.testing.assert_array_equal(back.K, cam.K)
     np.testing.assert_array_equal(back.R_w2c, cam.R_w2c)
     np.testing.assert_array_equal(back.t_w2c, cam.t_w2c)
-    assert back.extra["rmse_px"] == 0.7 and back.camera_id == "E_03"
+    assert back.quality.rmse_px == 0.7 and back.camera_id == "E_03" and back.extra == {}
     # The files circulating for CalTennis carry only K, R_w2c, t_w2c.
     legacy = tmp_path / "X1.json"
     legacy.write_text(json.dumps({"K": cam.K.tolist(), "R_w2c": cam.R_w2c.tolist(), "t_w2c": cam.t_w2c.tolist()}))
@@ -98,6 +99,77 @@ def test_camera_json_round_trip_and_legacy_files(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(FormatError, match="bad.json"):
         load_camera(bad)
+
+
+def _flat_calibration(cam: Camera, **fields) -> dict:
+    """A calibration JSON object as files of schema version 1 hold it: every field at the top."""
+    return {
+        "type": "caltennis.camera",
+        "schema_version": 1,
+        "camera_id": cam.camera_id,
+        "K": cam.K.tolist(),
+        "dist": [],
+        "R_w2c": cam.R_w2c.tolist(),
+        "t_w2c": cam.t_w2c.tolist(),
+        "width": cam.width,
+        "height": cam.height,
+        **fields,
+    }
+
+
+def test_calibration_quality_and_clock_fields_are_typed_and_written_back_unchanged(tmp_path):
+    cam = Camera.from_look_at([13.5, 6, 1.65], [0, 6, 0], 1250.0, camera_id="E_03")
+    quality = dict(
+        rmse_px=0.4321,
+        method="court_lines",
+        intrinsics_source="metadata",
+        frames_used=5,
+        n_points=14,
+        n_lines=9,
+        focal_prior_ratio=1.01234,
+        confidence=0.9876,
+        principal_point_estimated=False,
+    )
+    written = _flat_calibration(cam, offset_s=-0.25, drift_ppm=3.5, **quality, vendor_note="kept")
+    path = tmp_path / "E_03.json"
+    path.write_text(json.dumps(written, indent=2) + "\n")
+    with pytest.warns(UserWarning, match=r"\['vendor_note'\]"):  # only the unknown key is named
+        back = load_camera(path)
+    assert back.quality == CalibrationQuality(**quality)
+    assert (back.clock.offset_s, back.clock.drift_ppm) == (-0.25, 3.5)
+    assert back.extra == {"vendor_note": "kept"}  # only keys nobody knows stay in extra
+    again = save_camera(back, tmp_path / "again" / "E_03.json")
+    assert again.read_text() == path.read_text()  # the same bytes: same keys, order and values
+    # A camera from a file without any of them has none recorded.
+    plain = Camera.from_dict(_flat_calibration(cam))
+    assert plain.quality == CalibrationQuality() and plain.clock is None and plain.extra == {}
+    # with_extra / save_camera route known names to their fields, the rest to extra.
+    routed = cam.with_extra(method="manual", offset_s=1.5, note=3)
+    assert routed.quality.method == "manual" and routed.clock.offset_s == 1.5 and routed.extra == {"note": 3}
+    with pytest.raises(ValueError, match="own fields"):
+        Camera(cam.K, cam.R_w2c, cam.t_w2c, cam.width, cam.height, extra={"rmse_px": 1.0})
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("rmse_px", -1.0, r"rmse_px=-1.0 is outside \[0, 10000\]"),
+        ("confidence", 1.5, "confidence=1.5 is outside"),
+        ("n_points", 2.5, "n_points=2.5 is not a whole number"),
+        ("frames_used", "5", "frames_used='5' is not a number"),
+        ("principal_point_estimated", 1, "is not true/false"),
+        ("method", "", "method='' is not a text"),
+        ("offset_s", 1e9, "offset_s=1e"),
+        ("drift_ppm", 3.0, "drift_ppm is given without offset_s"),
+    ],
+)
+def test_a_bad_quality_or_clock_field_names_the_file_and_field(tmp_path, field, value, match):
+    cam = Camera.from_look_at([13.5, 6, 1.65], [0, 6, 0], 1250.0, camera_id="E_03")
+    path = tmp_path / "E_03.json"
+    path.write_text(json.dumps(_flat_calibration(cam, **{field: value})))
+    with pytest.raises(FormatError, match="E_03.json") as caught:
+        load_camera(path)
+    assert caught.match(match)
 
 
 def test_camera_validation_messages():

@@ -39,7 +39,7 @@ def native_dirs(small_recording, tmp_path_factory):
 
 def _inputs(truth):
     cams = {c: truth.camera(c) for c in truth.camera_ids}
-    return cams, {c: float(cams[c].extra["offset_s"]) for c in cams}, {c: truth.frames(c)["pts_s"] for c in cams}
+    return cams, {c: cams[c].clock.offset_s for c in cams}, {c: truth.frames(c)["pts_s"] for c in cams}
 
 
 def test_files_follow_the_models_layouts(small_recording, native_dirs):

@@ -230,7 +230,7 @@ def test_truth_sidecar_files_are_complete(small_recording):
     assert len(shapes) == P and all(1.5 < s["height"] < 2.1 for s in shapes)
     for cid in truth.camera_ids:
         cam = truth.camera(cid)
-        assert cam.width == truth.meta["size"][0] and "offset_s" in cam.extra
+        assert cam.width == truth.meta["size"][0] and cam.clock is not None
         rows = truth.faces(cid)
         assert len(rows) == len(truth.frames(cid)["pts_s"])
     assert all({"time_s", "position", "player", "kind", "cameras"} <= set(h) for h in truth.hits())

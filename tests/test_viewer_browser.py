@@ -305,7 +305,7 @@ def test_calibration_clicks_round_trip_through_calibrate_manual(page, fx, tmp_pa
         == 0
     )
     est = load_camera(out / f"{cam_id}.json")
-    assert est.extra["method"] == "manual"
+    assert est.quality.method == "manual"
     # clicks are quantized to the page's pixels (here ~0.3 px of the 480x270 video): the manual
     # path's accuracy for sub-pixel clicks at this resolution
     assert np.linalg.norm(est.centre - cam.centre) < 0.25

@@ -165,7 +165,7 @@ def calibrate_manual(
     placement = load_protocol().placement(camera_id)
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
     frames = tuple(float(t) for t in frames_used)
-    cam = cam.with_extra(
+    cam = cam.with_quality(
         rmse_px=round(rmse, 4),
         method="manual",
         intrinsics_source=prior.source,

@@ -56,7 +56,7 @@ class CalibrationResult:
 
     Attributes:
         camera_id: The camera's id.
-        camera: The calibrated camera; its ``extra`` holds the quality fields written to JSON.
+        camera: The calibrated camera; its ``quality`` holds the quality fields written to JSON.
         rmse_px: Keypoint reprojection RMSE, pixels of this video.
         line_rmse_px: RMS distance of the line pixels to the projected court lines, pixels.
         n_points: Keypoints used.
@@ -708,7 +708,7 @@ def calibrate_image(
     keypoints = rename_for_twin(final.keypoints, court) if flipped else dict(final.keypoints)
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
     frames = tuple(float(t) for t in frames_used)
-    cam = cam.with_extra(
+    cam = cam.with_quality(
         rmse_px=round(final.rmse_px, 4),
         method="court_lines",
         intrinsics_source=prior.source,

@@ -133,7 +133,7 @@ def calibrate_view(
                 f"{float(f35_mm):g} mm given; check the focal length or zoom"
             )
     ratio = res.camera.focal_px / prior.focal_px
-    cam = res.camera.with_extra(intrinsics_source=prior.source, focal_prior_ratio=round(ratio, 5))
+    cam = res.camera.with_quality(intrinsics_source=prior.source, focal_prior_ratio=round(ratio, 5))
     return replace(
         res,
         camera=cam,

@@ -478,7 +478,7 @@ def _write_camera(
         vdst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(src.verify, vdst)
     s = plan.sync[cam]
-    rmse = camera.extra.get("rmse_px")
+    rmse = camera.quality.rmse_px
     row = {
         "session_id": sid,
         "camera_id": cam,

@@ -32,7 +32,7 @@ from caltennis_data.clock import SessionClock
 from caltennis_data.dataset import layout
 from caltennis_data.dataset.features import ProxyRow, SessionRow, VideoRow, column_names, row_from_dict
 from caltennis_data.errors import DatasetError
-from caltennis_data.geometry import Camera
+from caltennis_data.geometry import CalibrationQuality, Camera
 from caltennis_data.units import Pathlike
 
 __all__ = ["DatasetRoot", "SessionView", "read_table", "read_pts", "check_pts"]
@@ -205,7 +205,10 @@ class SessionView:
             height=v.height,
             dist=tuple(v.dist or ()),
             camera_id=camera_id,
-            extra={"rmse_px": v.reprojection_rmse_px, "calibrated": v.calibrated},
+            quality=CalibrationQuality.from_json(  # NaN: not recorded
+                {"rmse_px": v.reprojection_rmse_px} if np.isfinite(v.reprojection_rmse_px) else {},
+                source=f"{self._what(camera_id)} (videos row)",
+            ),
         )
 
     @cached_property

@@ -14,7 +14,10 @@ writes, the dataset packs and the synthetic truth uses::
     {"type": "caltennis.camera", "schema_version": 1, "camera_id": "W_01",
      "K": [[fx,0,cx],[0,fy,cy],[0,0,1]], "dist": [k1,k2,p1,p2,k3],
      "R_w2c": [[...],[...],[...]], "t_w2c": [tx,ty,tz], "width": 1920, "height": 1080,
-     ... optional quality fields (rmse_px, method, ...) kept in ``extra``}
+     ... optional quality fields (rmse_px, method, ...), read into ``Camera.quality``,
+     ... the synthetic truth's clock fields (offset_s, drift_ppm), read into ``Camera.clock``}
+
+Any other top-level key is kept in ``Camera.extra`` and written back (a warning names it on load).
 
 Files without ``type`` (as written by earlier CalTennis tooling, with only ``K``, ``R_w2c``,
 ``t_w2c``) are read too; missing ``dist`` means no distortion.
@@ -32,29 +35,19 @@ import numpy as np
 
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data._json import read_json_object
+from caltennis_data.clock import SessionClock
 from caltennis_data.errors import FormatError
+from caltennis_data.geometry.quality import QUALITY_BOUNDS, CalibrationQuality
 from caltennis_data.units import Pathlike
 
-__all__ = ["Camera", "CAMERA_JSON_TYPE", "load_camera", "save_camera", "stack_cameras"]
+__all__ = ["Camera", "CalibrationQuality", "CAMERA_JSON_TYPE", "load_camera", "save_camera", "stack_cameras"]
 
 CAMERA_JSON_TYPE = "caltennis.camera"
 _CORE_KEYS = {"type", "schema_version", "camera_id", "K", "dist", "R_w2c", "t_w2c", "width", "height"}
+#: The synthetic truth's clock fields (``Camera.clock``).
+CLOCK_KEYS = ("offset_s", "drift_ppm")
 #: The optional quality fields of docs/formats.md (calibration) and the synthetic truth's clock fields.
-QUALITY_KEYS = frozenset(
-    {
-        "rmse_px",
-        "method",
-        "intrinsics_source",
-        "frames_used",
-        "n_points",
-        "n_lines",
-        "focal_prior_ratio",
-        "confidence",
-        "principal_point_estimated",
-        "offset_s",
-        "drift_ppm",
-    }
-)
+QUALITY_KEYS = frozenset(QUALITY_BOUNDS) | frozenset(CLOCK_KEYS)
 
 
 def _as_matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -78,7 +71,9 @@ class Camera:
         height: Image height in pixels.
         dist: OpenCV distortion coefficients (0, 4, 5 values).
         camera_id: The camera's id within its session (e.g. ``"W_01"``), or ``""``.
-        extra: Further fields carried through JSON (quality figures, method, ...).
+        quality: How good the calibration is (:class:`~caltennis_data.geometry.quality.CalibrationQuality`).
+        clock: The camera's clock, where the file records one (the synthetic truth does), else ``None``.
+        extra: Any other fields of the calibration JSON, kept so they are written back.
 
     Example:
         >>> cam = Camera.from_look_at([0, -20, 1.65], [0, 0, 0], focal_px=1222.0)
@@ -95,6 +90,8 @@ class Camera:
     height: int
     dist: tuple[float, ...] = ()
     camera_id: str = ""
+    quality: CalibrationQuality = field(default_factory=CalibrationQuality)
+    clock: SessionClock | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -120,6 +117,9 @@ class Camera:
         object.__setattr__(self, "dist", dist)
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
+        known = sorted(set(self.extra) & (_CORE_KEYS | QUALITY_KEYS))
+        if known:
+            raise ValueError(f"extra holds only unknown keys; {known} have their own fields (quality, clock)")
 
     # -- construction ---------------------------------------------------------------------------
     @classmethod
@@ -152,9 +152,23 @@ class Camera:
         """A copy with other intrinsics."""
         return replace(self, K=K, dist=tuple(dist))
 
+    def with_quality(self, **fields: Any) -> "Camera":
+        """A copy whose ``quality`` fields are updated with ``fields`` (names of ``CalibrationQuality``)."""
+        return replace(self, quality=replace(self.quality, **fields))
+
     def with_extra(self, **fields: Any) -> "Camera":
-        """A copy whose ``extra`` fields are updated with ``fields``."""
-        return replace(self, extra={**self.extra, **fields})
+        """A copy whose fields are updated with ``fields``: quality fields go to ``quality``,
+        ``offset_s``/``drift_ppm`` to ``clock``, any other key to ``extra``."""
+        quality, clock, extra = _split_fields(fields)
+        if clock:
+            old = self.clock or SessionClock(float("nan"))
+            clock = {"offset_s": old.offset_s, "drift_ppm": old.drift_ppm, **clock}
+        return replace(
+            self,
+            quality=replace(self.quality, **quality),
+            clock=SessionClock(float(clock["offset_s"]), float(clock["drift_ppm"])) if clock else self.clock,
+            extra={**self.extra, **extra},
+        )
 
     # -- geometry -------------------------------------------------------------------------------
     @property
@@ -313,7 +327,10 @@ class Camera:
             "width": self.width,
             "height": self.height,
         }
-        d.update({k: v for k, v in self.extra.items() if k not in _CORE_KEYS})
+        if self.clock is not None:
+            d.update(offset_s=self.clock.offset_s, drift_ppm=self.clock.drift_ppm)
+        d.update(self.quality.to_json())
+        d.update(self.extra)
         return d
 
     @classmethod
@@ -339,7 +356,9 @@ class Camera:
             missing += [k for k in ("width", "height") if d.get(k) is None]
         if missing:
             raise FormatError(f"{source}: calibration is missing {missing}; it needs K, R_w2c, t_w2c, width, height")
+        quality = CalibrationQuality.from_json(d, source=source)
         try:
+            clock = _clock_of(d)
             return cls(
                 K=d["K"],
                 R_w2c=d["R_w2c"],
@@ -348,15 +367,40 @@ class Camera:
                 height=int(h),
                 dist=tuple(d.get("dist") or ()),
                 camera_id=str(d.get("camera_id", "")),
-                extra={k: v for k, v in d.items() if k not in _CORE_KEYS},
+                quality=quality,
+                clock=clock,
+                extra={k: v for k, v in d.items() if k not in _CORE_KEYS and k not in QUALITY_KEYS},
             )
         except (ValueError, TypeError) as exc:
             raise FormatError(f"{source}: invalid calibration: {exc}") from exc
 
 
-def save_camera(camera: Camera, path: Pathlike, **extra: Any) -> Path:
-    """Write ``camera`` as calibration JSON atomically (temporary name, then rename)."""
-    data = camera.with_extra(**extra).to_dict() if extra else camera.to_dict()
+def _split_fields(fields: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """``fields`` as (quality fields, clock fields, other keys)."""
+    quality = {k: v for k, v in fields.items() if k in QUALITY_BOUNDS}
+    clock = {k: v for k, v in fields.items() if k in CLOCK_KEYS}
+    core = sorted(set(fields) & _CORE_KEYS)
+    if core:
+        raise ValueError(f"{core} are the camera's own fields, not extra ones")
+    return quality, clock, {k: v for k, v in fields.items() if k not in quality and k not in clock}
+
+
+def _clock_of(d: Mapping[str, Any]) -> SessionClock | None:
+    """The clock fields of a calibration JSON object (``drift_ppm`` defaults to 0), or ``None``."""
+    if d.get("offset_s") is None:
+        if d.get("drift_ppm") is not None:
+            raise ValueError("drift_ppm is given without offset_s")
+        return None
+    drift = d.get("drift_ppm")
+    return SessionClock(d["offset_s"], 0.0 if drift is None else drift)
+
+
+def save_camera(camera: Camera, path: Pathlike, **fields: Any) -> Path:
+    """Write ``camera`` as calibration JSON atomically (temporary name, then rename).
+
+    ``fields`` update the camera first (:meth:`Camera.with_extra`: quality, clock or other fields).
+    """
+    data = camera.with_extra(**fields).to_dict() if fields else camera.to_dict()
     return write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 

@@ -20,7 +20,7 @@ from caltennis_data.sync_file import SyncResult
 __all__ = ["CheckTools", "PrivacyProof", "Calibrate", "Synchronize"]
 
 #: ``calibrate(recording, cameras)``: camera id -> its calibration (with the quality fields in
-#: ``Camera.extra``) or the error it failed with; writes nothing into the recording.
+#: ``Camera.quality``) or the error it failed with; writes nothing into the recording.
 Calibrate = Callable[[Path, Sequence[str]], Mapping[str, "Camera | CaltennisError"]]
 #: ``synchronize(recording)``: the recording's clocks; writes nothing into the recording.
 Synchronize = Callable[[Path], SyncResult]

@@ -70,8 +70,8 @@ def _camera_payload(cam: Camera | None) -> dict[str, Any] | None:
         "centre": cam.centre.tolist(),
         "heading": [float(axis[0]), float(axis[1])],
         "footprint": np.round(cam.ground_footprint(max_range=40.0, samples_per_edge=8), 3).tolist(),
-        "rmse_px": cam.extra.get("rmse_px"),
-        "method": cam.extra.get("method"),
+        "rmse_px": cam.quality.rmse_px,
+        "method": cam.quality.method,
     }
 
 

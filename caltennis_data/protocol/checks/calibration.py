@@ -116,7 +116,7 @@ def check_calibration(ctx: CheckContext) -> Iterator[Finding]:
             continue
         camera = ctx.cameras[cam]
         src = ctx.calib_sources[cam]
-        rmse = camera.extra.get("rmse_px")
+        rmse = camera.quality.rmse_px
         ctx.note(cam, calibrated=True, calibration=src, rmse_px=rmse)
         size = (e.probe.width, e.probe.height)
         if size != tuple(camera.image_size):

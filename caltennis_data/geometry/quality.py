@@ -1,0 +1,110 @@
+"""How good a calibration is: the optional quality fields of the calibration JSON, as a record.
+
+The calibration JSON (:mod:`caltennis_data.geometry.camera`, ``docs/formats.md``) keeps these
+fields at its top level beside ``K`` and ``R_w2c`` (schema version 1, unchanged); a
+:class:`~caltennis_data.geometry.Camera` carries them as ``camera.quality``. Every field is
+optional (``None`` = not recorded). :func:`CalibrationQuality.from_json` is the one parser: it
+reads the fields of a JSON object and bounds each (:data:`QUALITY_BOUNDS`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+from caltennis_data.errors import FormatError
+
+__all__ = ["CalibrationQuality", "QUALITY_BOUNDS"]
+
+#: field -> (type, lowest, highest) of a quality field; strings are bounded in length.
+QUALITY_BOUNDS: dict[str, tuple[type, float, float]] = {
+    "rmse_px": (float, 0.0, 1e4),  # keypoint reprojection RMSE, px
+    "method": (str, 1, 64),  # "court_lines", "manual", "synthetic_truth", ...
+    "intrinsics_source": (str, 1, 64),  # where the intrinsics prior came from
+    "frames_used": (int, 0, 1e6),  # frames the background was made from
+    "n_points": (int, 0, 1e6),  # keypoints used
+    "n_lines": (int, 0, 1e6),  # court lines with evidence
+    "focal_prior_ratio": (float, 1e-3, 1e3),  # refined focal length / prior
+    "confidence": (float, 0.0, 1.0),
+    "principal_point_estimated": (bool, 0, 1),  # the calibration estimated the principal point
+}
+
+
+def _problem(name: str, value: Any) -> str | None:
+    """Why ``value`` is not a valid ``name`` field, or ``None``."""
+    kind, lo, hi = QUALITY_BOUNDS[name]
+    if kind is bool:
+        return None if isinstance(value, bool) else f"{name}={value!r} is not true/false"
+    if kind is str:
+        ok = isinstance(value, str) and lo <= len(value) <= hi
+        return None if ok else f"{name}={value!r} is not a text of {lo:g}-{hi:g} characters"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"{name}={value!r} is not a number"
+    if kind is int and value != int(value):
+        return f"{name}={value!r} is not a whole number"
+    if not (math.isfinite(value) and lo <= value <= hi):
+        return f"{name}={value!r} is outside [{lo:g}, {hi:g}]"
+    return None
+
+
+@dataclass(frozen=True)
+class CalibrationQuality:
+    """The quality fields of one camera's calibration (``None`` = not recorded).
+
+    Attributes:
+        rmse_px: Keypoint reprojection RMSE, pixels of the calibrated video.
+        method: How it was calibrated (``"court_lines"``, ``"manual"``, ``"synthetic_truth"``, ...).
+        intrinsics_source: Where the intrinsics prior came from (``"metadata"``, ``"given"``, ...).
+        frames_used: Frames the background image was made from.
+        n_points: Keypoints used.
+        n_lines: Court lines with evidence.
+        focal_prior_ratio: Refined focal length / prior.
+        confidence: In [0, 1].
+        principal_point_estimated: The calibration estimated the principal point.
+
+    Raises:
+        ValueError: A field of the wrong type or past :data:`QUALITY_BOUNDS`.
+
+    Example:
+        >>> CalibrationQuality(rmse_px=0.5, method="manual").to_json()
+        {'rmse_px': 0.5, 'method': 'manual'}
+    """
+
+    rmse_px: float | None = None
+    method: str | None = None
+    intrinsics_source: str | None = None
+    frames_used: int | None = None
+    n_points: int | None = None
+    n_lines: int | None = None
+    focal_prior_ratio: float | None = None
+    confidence: float | None = None
+    principal_point_estimated: bool | None = None
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            problem = _problem(f.name, value)
+            if problem is not None:
+                raise ValueError(problem)
+            kind = QUALITY_BOUNDS[f.name][0]
+            if kind in (int, float):
+                object.__setattr__(self, f.name, kind(value))
+
+    def to_json(self) -> dict[str, Any]:
+        """The recorded fields, in field order, as written at the top of the calibration JSON."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> "CalibrationQuality":
+        """The quality fields of a calibration JSON object (other keys ignored).
+
+        Raises:
+            FormatError: A field of the wrong type or out of bounds, naming ``source`` and the field.
+        """
+        try:
+            return cls(**{k: d[k] for k in QUALITY_BOUNDS if d.get(k) is not None})
+        except ValueError as exc:
+            raise FormatError(f"{source}: calibration quality field {exc}; re-run `caltennis calibrate`") from exc
