@@ -41,7 +41,7 @@ import uuid
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -317,9 +317,6 @@ def import_release(
             size nor a flat macro-block pad of it, a world frame that cannot be told.
         UsageError: ``out_recording`` exists and is not empty, or lies on the release.
     """
-    from caltennis_data.media.probe import probe_video
-    from caltennis_data.media.remux import crop_bottom_rows, remux
-
     release, out = Path(release_dir), Path(out_recording)
     say = progress or (lambda msg: None)
     if world not in WORLD_FRAMES:
@@ -339,17 +336,7 @@ def import_release(
     layout.check_id(sid, "session id (pass --session-id)")
 
     # everything is read and checked before anything is written
-    sources, sizes, pads = {}, {}, {}
-    for cam in cams:
-        src = sources[cam] = _release_video(release, cam)
-        info = probe_video(src)
-        if info.rotation:
-            raise FormatError(
-                f"{src}: rotated {info.rotation} degrees by its display matrix; release videos "
-                "are stored upright, and K would not match the rotated frames"
-            )
-        pads[cam] = _pad_rows(src, info.width, info.height, image_height)
-        sizes[cam] = (info.width, info.height - pads[cam])
+    sources, sizes, pads = _probe_release_videos(release, cams, image_height)
     frames = (
         ("court",)
         if record is not None or world == "court"
@@ -366,26 +353,13 @@ def import_release(
     stage = out.parent / f".{out.name}.importing-{os.getpid()}-{uuid.uuid4().hex[:6]}"
     stage.mkdir(parents=True)
     try:
-        crops, provenance, videos = {}, {}, {}
+        provenance, videos = {}, {}
         for cam in cams:
-            src, pad, dst = sources[cam], pads[cam], stage / f"{cam}.mp4"
-            w, h = sizes[cam]
-            entry: dict[str, Any] = {"source_video": f"{VIDEOS_DIR}/{src.name}", "stored_size": [w, h + pad]}
-            if pad:
-                say(f"camera {cam}: cropping the {pad}-row pad of {src.name} ({w}x{h + pad}) losslessly")
-                crop_bottom_rows(src, dst, h)
-                entry.update(video="cropped copy", rows_cropped=pad, rows_kept=h, pad_check=pad_checks[cam])
-                crops[cam] = pad
-            elif src.suffix.lower() == ".mp4":
-                say(f"camera {cam}: copying {src.name}")
-                shutil.copyfile(src, dst)
-                entry["video"] = "copy"
-            else:
-                say(f"camera {cam}: remuxing {src.name} into MP4")
-                remux(src, dst)
-                entry["video"] = "remuxed copy (packets unchanged)"
-            videos[cam] = dst
-            provenance[cam] = entry
+            videos[cam] = stage / f"{cam}.mp4"
+            provenance[cam] = _copy_release_video(
+                cam, sources[cam], videos[cam], sizes[cam], pads[cam], pad_checks.get(cam), say
+            )
+        crops = {cam: pads[cam] for cam in cams if pads[cam]}
         if record is not None:
             chosen, check = "court", f"{EXPORT_RECORD}: written by caltennis export in the court frame"
         elif len(frames) == 1:
@@ -395,22 +369,7 @@ def import_release(
             chosen, check = _check_world(candidates, videos)
         for cam, camera in candidates[chosen].items():
             save_camera(camera, stage / "calib" / f"{cam}.json")
-        notes = {
-            "type": "caltennis.session_notes",
-            "schema_version": 1,
-            "date": "",
-            "location": "",
-            "surface": "",
-            "players": [],
-            "activity": "",
-            "notes": f"imported from the release folder {release.name}",
-            "split": "train",
-            **notes,
-            "session_id": sid,
-            "cameras": list(cams),
-            "layout": notes.get("layout") or str(len(cams)),
-        }
-        layout.write_json_atomic(stage / "session.json", notes)
+        layout.write_json_atomic(stage / "session.json", _imported_notes(notes, sid, cams, release))
         if record is not None and record.get("sync"):
             from caltennis_data.sync.result import SyncResult  # the one sync.json parser, with its bounds
 
@@ -437,6 +396,74 @@ def import_release(
             shutil.rmtree(stage, ignore_errors=True)
     say(f"imported {len(cams)} cameras into {out}" + (f" (cropped: {crops})" if crops else ""))
     return ImportResult(out, sid, tuple(cams), crops, chosen, check)
+
+
+def _probe_release_videos(
+    release: Path, cams: Sequence[str], image_height: int | None
+) -> tuple[dict[str, Path], dict[str, tuple[int, int]], dict[str, int]]:
+    """Each camera's release video, calibrated (width, height) and rows of pad (checked upright)."""
+    from caltennis_data.media.probe import probe_video
+
+    sources, sizes, pads = {}, {}, {}
+    for cam in cams:
+        src = sources[cam] = _release_video(release, cam)
+        info = probe_video(src)
+        if info.rotation:
+            raise FormatError(
+                f"{src}: rotated {info.rotation} degrees by its display matrix; release videos "
+                "are stored upright, and K would not match the rotated frames"
+            )
+        pads[cam] = _pad_rows(src, info.width, info.height, image_height)
+        sizes[cam] = (info.width, info.height - pads[cam])
+    return sources, sizes, pads
+
+
+def _copy_release_video(
+    cam: str,
+    src: Path,
+    dst: Path,
+    size: tuple[int, int],
+    pad: int,
+    pad_check: dict[str, float] | None,
+    say: Callable[[str], None],
+) -> dict[str, Any]:
+    """Copy (crop the pad of, or remux) one release video to ``dst``; returns its provenance entry."""
+    from caltennis_data.media.remux import crop_bottom_rows, remux
+
+    w, h = size
+    entry: dict[str, Any] = {"source_video": f"{VIDEOS_DIR}/{src.name}", "stored_size": [w, h + pad]}
+    if pad:
+        say(f"camera {cam}: cropping the {pad}-row pad of {src.name} ({w}x{h + pad}) losslessly")
+        crop_bottom_rows(src, dst, h)
+        entry.update(video="cropped copy", rows_cropped=pad, rows_kept=h, pad_check=pad_check)
+    elif src.suffix.lower() == ".mp4":
+        say(f"camera {cam}: copying {src.name}")
+        shutil.copyfile(src, dst)
+        entry["video"] = "copy"
+    else:
+        say(f"camera {cam}: remuxing {src.name} into MP4")
+        remux(src, dst)
+        entry["video"] = "remuxed copy (packets unchanged)"
+    return entry
+
+
+def _imported_notes(notes: Mapping[str, Any], sid: str, cams: Sequence[str], release: Path) -> dict[str, Any]:
+    """The ``session.json`` of an imported recording: the export record's notes over defaults."""
+    return {
+        "type": "caltennis.session_notes",
+        "schema_version": 1,
+        "date": "",
+        "location": "",
+        "surface": "",
+        "players": [],
+        "activity": "",
+        "notes": f"imported from the release folder {release.name}",
+        "split": "train",
+        **notes,
+        "session_id": sid,
+        "cameras": list(cams),
+        "layout": notes.get("layout") or str(len(cams)),
+    }
 
 
 # -- writing the release -----------------------------------------------------------------------

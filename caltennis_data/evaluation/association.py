@@ -138,8 +138,6 @@ def associate(
         An :class:`Association` whose runs hold, per matched (track_a, track_b), the grid frame
         indices where both are present and within the gates.
     """
-    from scipy.optimize import linear_sum_assignment
-
     times = np.asarray(times, float)
     T = times.size
     cover = (
@@ -168,37 +166,10 @@ def associate(
                 n[s:e] += np.isfinite(p[:, 0])
         if not pa or not pb or not cover[s:e].any():
             continue
-        ids_a, ids_b = sorted(pa), sorted(pb)
-        plane = np.stack(
-            [np.stack([np.linalg.norm(pa[ta][:, :2] - pb[tb][:, :2], axis=1) for tb in ids_b]) for ta in ids_a]
-        )  # (na, nb, n)
-        ray = np.stack([np.stack([ray_distance(ca, pa[ta], cb, pb[tb]) for tb in ids_b]) for ta in ids_a])
-        dist = ray + params.plane_weight * plane
-        with warnings.catch_warnings():  # all-NaN slices (pairs never together) are expected
-            warnings.simplefilter("ignore", RuntimeWarning)
-            gate = (ray <= params.max_ray_dist_m) & (plane <= params.max_dist_m)  # False where NaN
-            # per frame, keep a window's match only where the two are each other's best candidate
-            # (an id switch inside the window would otherwise pair the wrong persons until it ends)
-            inf = np.where(np.isfinite(dist), dist, np.inf)
-            gate &= (inf <= inf.min(axis=1, keepdims=True)) & (inf <= inf.min(axis=0, keepdims=True))
-            enough = np.isfinite(dist).sum(axis=2) >= max(1, int(np.ceil(params.min_overlap * (e - s))))
-            cost = _nanmedian_last(dist)
-            ok = (
-                enough & (_nanmedian_last(ray) <= params.max_ray_dist_m) & (_nanmedian_last(plane) <= params.max_dist_m)
-            )
-        if not ok.any():
-            continue
-        rows, cols = linear_sum_assignment(np.where(ok, cost, 1e6))
-        for i, k in zip(rows, cols):
-            if not ok[i, k]:
-                continue
-            frame_ok = gate[i, k] & cover[s:e]
-            if not frame_ok.any():
-                continue
-            key = (ids_a[i], ids_b[k])
+        for key, frame_ok, plane_k, ray_k in _match_window(pa, pb, ca, cb, cover[s:e], params):
             frames.setdefault(key, []).append(s + np.flatnonzero(frame_ok))
-            plane_d.setdefault(key, []).append(plane[i, k][frame_ok])
-            ray_d.setdefault(key, []).append(ray[i, k][frame_ok])
+            plane_d.setdefault(key, []).append(plane_k)
+            ray_d.setdefault(key, []).append(ray_k)
             m[s:e] += frame_ok
     assoc = Association(pair=(view_a.camera_id, view_b.camera_id))
     for key in sorted(frames):
@@ -222,3 +193,45 @@ def associate(
         "matched": int(m.sum()),
     }
     return assoc
+
+
+def _match_window(
+    pa: dict[int, np.ndarray],
+    pb: dict[int, np.ndarray],
+    ca: np.ndarray,
+    cb: np.ndarray,
+    cover: np.ndarray,
+    params: AssociationParams,
+) -> list[tuple[tuple[int, int], np.ndarray, np.ndarray, np.ndarray]]:
+    """The tracks matched in one window, from the pelvis positions ``pa``/``pb`` (track -> (n, 3))
+    of two cameras at centres ``ca``/``cb``: ``[((track_a, track_b), frames kept (n,) bool,
+    plane distances, ray distances of those frames)]``."""
+    from scipy.optimize import linear_sum_assignment
+
+    ids_a, ids_b = sorted(pa), sorted(pb)
+    plane = np.stack(
+        [np.stack([np.linalg.norm(pa[ta][:, :2] - pb[tb][:, :2], axis=1) for tb in ids_b]) for ta in ids_a]
+    )  # (na, nb, n)
+    ray = np.stack([np.stack([ray_distance(ca, pa[ta], cb, pb[tb]) for tb in ids_b]) for ta in ids_a])
+    dist = ray + params.plane_weight * plane
+    with warnings.catch_warnings():  # all-NaN slices (pairs never together) are expected
+        warnings.simplefilter("ignore", RuntimeWarning)
+        gate = (ray <= params.max_ray_dist_m) & (plane <= params.max_dist_m)  # False where NaN
+        # per frame, keep a window's match only where the two are each other's best candidate
+        # (an id switch inside the window would otherwise pair the wrong persons until it ends)
+        inf = np.where(np.isfinite(dist), dist, np.inf)
+        gate &= (inf <= inf.min(axis=1, keepdims=True)) & (inf <= inf.min(axis=0, keepdims=True))
+        enough = np.isfinite(dist).sum(axis=2) >= max(1, int(np.ceil(params.min_overlap * cover.size)))
+        cost = _nanmedian_last(dist)
+        ok = enough & (_nanmedian_last(ray) <= params.max_ray_dist_m) & (_nanmedian_last(plane) <= params.max_dist_m)
+    if not ok.any():
+        return []
+    out = []
+    rows, cols = linear_sum_assignment(np.where(ok, cost, 1e6))
+    for i, k in zip(rows, cols):
+        if not ok[i, k]:
+            continue
+        frame_ok = gate[i, k] & cover
+        if frame_ok.any():
+            out.append(((ids_a[i], ids_b[k]), frame_ok, plane[i, k][frame_ok], ray[i, k][frame_ok]))
+    return out

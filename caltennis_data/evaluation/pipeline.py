@@ -137,35 +137,10 @@ def evaluate_session(
         PredictionError: Predictions for a camera the session does not have, mixed models, etc.
     """
     sid, model, version = _check_inputs(predictions_by_camera, cameras, offsets_s, session_id)
-    unsynced = sorted(c for c in predictions_by_camera if not np.isfinite(float(offsets_s[c])))
-    predictions_by_camera = {c: p for c, p in predictions_by_camera.items() if c not in unsynced}
-    if not predictions_by_camera:
-        raise PredictionError(
-            f"session {sid}: no camera with predictions is synchronized ({unsynced}); run `caltennis sync` first"
-        )
-    preds = {c: (p if p.info.get("validated") else validate(p)) for c, p in predictions_by_camera.items()}
-    if joints not in ("body22", "native"):
-        raise UsageError(f"joints must be 'body22' or 'native', got {joints!r}")
-    joint_sets = {p.joint_set for p in preds.values()}
-    if joints == "body22" or len(joint_sets) > 1:  # the 22 body joints every set shares
-        preds = {
-            c: p.to_body22() if len(joint_sets) == 1 else replace(p.to_body22(), vertices=None)
-            for c, p in preds.items()
-        }
-    js = get_joint_set(next(iter(preds.values())).joint_set)
-    pts_by_camera = pts_by_camera or {}
     drift_ppm = drift_ppm or {}
-    views: dict[str, ViewTracks] = {
-        c: prepare_view(
-            p,
-            cameras[c],
-            float(offsets_s[c]),
-            drift_ppm=float(drift_ppm.get(c, 0.0)),
-            video_pts_s=pts_by_camera.get(c),
-            lift=lift,
-        )
-        for c, p in sorted(preds.items())
-    }
+    views, js, unsynced = _prepare_views(
+        predictions_by_camera, cameras, offsets_s, pts_by_camera or {}, drift_ppm, sid=sid, joints=joints, lift=lift
+    )
     rates = [v.fps for v in views.values() if np.isfinite(v.fps)]
     grid_fps = check_fps(fps, "fps") if fps is not None else (float(np.median(rates)) if rates else float("nan"))
     if not grid_fps > 0:
@@ -183,7 +158,6 @@ def evaluate_session(
     cams = sorted(views)
     todo = list(pairs) if pairs is not None else list(combinations(cams, 2))
     partnered = {c for p in todo for c in p}
-    links: list[tuple[str, int, str, int, np.ndarray]] = []
     result.notes.append(
         {
             "model": model,
@@ -200,41 +174,99 @@ def evaluate_session(
             "model_intrinsics": {c: v.info.get("model_intrinsics") for c, v in views.items()},
         }
     )
-    for ca, cb in todo:
-        if ca not in views or cb not in views:
-            raise UsageError(f"pair ({ca}, {cb}) asked for, but predictions exist only for {cams}")
-        va, vb = views[ca], views[cb]
-        assoc = associate(va, vb, times, association)
-        result.exclusions.append({"model": model, "session_id": sid, "camera_a": ca, "camera_b": cb, **assoc.counts})
-        for m in assoc.matched_tracks:
-            result.matches.append({"model": model, "session_id": sid, "camera_a": ca, "camera_b": cb, **m})
-        for ta, tb, idx in assoc.runs:
-            links.append((ca, ta, cb, tb, idx))
-            # split the matched frames into contiguous grid segments (velocities need neighbours)
-            breaks = np.flatnonzero(np.diff(idx) > 1) + 1
-            for seg in np.split(idx, breaks):
-                _score_segment(
-                    result,
-                    seg,
-                    times,
-                    va,
-                    vb,
-                    ta,
-                    tb,
-                    model,
-                    sid,
-                    js,
-                    grid_fps,
-                    params,
-                    consensus,
-                    chunk_frames,
-                    workers,
-                )
+    scoring = _Scoring(model, sid, js, grid_fps, params, consensus, chunk_frames, workers)
+    links = _score_pairs(result, views, todo, times, association, scoring)
     if nview_consensus:
         for block in session_consensus(views, times, links, consensus, chunk_frames=chunk_frames):
             result.add_consensus(block, model=model, session_id=sid, joint_names=js.names)
     result.cross_view.extend(cross_view_picks(result.chunks, views, offsets_s, drift_ppm, parents=js.parents))
     return result
+
+
+def _prepare_views(
+    predictions_by_camera: Mapping[str, Predictions],
+    cameras: Mapping[str, Camera],
+    offsets_s: Mapping[str, float],
+    pts_by_camera: Mapping[str, np.ndarray],
+    drift_ppm: Mapping[str, float],
+    *,
+    sid: str,
+    joints: str,
+    lift: str,
+):
+    """The synchronized cameras' predictions, validated, reduced to one joint set and lifted into
+    the court frame: ``(camera id -> ViewTracks, the joint set, the unsynchronized cameras)``."""
+    unsynced = sorted(c for c in predictions_by_camera if not np.isfinite(float(offsets_s[c])))
+    predictions_by_camera = {c: p for c, p in predictions_by_camera.items() if c not in unsynced}
+    if not predictions_by_camera:
+        raise PredictionError(
+            f"session {sid}: no camera with predictions is synchronized ({unsynced}); run `caltennis sync` first"
+        )
+    preds = {c: (p if p.info.get("validated") else validate(p)) for c, p in predictions_by_camera.items()}
+    if joints not in ("body22", "native"):
+        raise UsageError(f"joints must be 'body22' or 'native', got {joints!r}")
+    joint_sets = {p.joint_set for p in preds.values()}
+    if joints == "body22" or len(joint_sets) > 1:  # the 22 body joints every set shares
+        preds = {
+            c: p.to_body22() if len(joint_sets) == 1 else replace(p.to_body22(), vertices=None)
+            for c, p in preds.items()
+        }
+    js = get_joint_set(next(iter(preds.values())).joint_set)
+    views: dict[str, ViewTracks] = {
+        c: prepare_view(
+            p,
+            cameras[c],
+            float(offsets_s[c]),
+            drift_ppm=float(drift_ppm.get(c, 0.0)),
+            video_pts_s=pts_by_camera.get(c),
+            lift=lift,
+        )
+        for c, p in sorted(preds.items())
+    }
+    return views, js, unsynced
+
+
+@dataclass(frozen=True)
+class _Scoring:
+    """What every scored segment of one (model, session) shares."""
+
+    model: str
+    sid: str
+    js: Any  # the joint set
+    fps: float
+    params: MetricParams
+    consensus: ConsensusParams
+    chunk_frames: int
+    workers: int
+
+
+def _score_pairs(
+    result: EvaluationResult,
+    views: Mapping[str, ViewTracks],
+    todo: Sequence[tuple[str, str]],
+    times: np.ndarray,
+    association: AssociationParams,
+    sc: _Scoring,
+) -> list[tuple[str, int, str, int, np.ndarray]]:
+    """Associate and score each camera pair of ``todo`` into ``result``; returns the matched
+    track runs ``(camera a, track a, camera b, track b, grid indices)`` for the N-view consensus."""
+    links: list[tuple[str, int, str, int, np.ndarray]] = []
+    for ca, cb in todo:
+        if ca not in views or cb not in views:
+            raise UsageError(f"pair ({ca}, {cb}) asked for, but predictions exist only for {sorted(views)}")
+        va, vb = views[ca], views[cb]
+        assoc = associate(va, vb, times, association)
+        where = {"model": sc.model, "session_id": sc.sid, "camera_a": ca, "camera_b": cb}
+        result.exclusions.append({**where, **assoc.counts})
+        for m in assoc.matched_tracks:
+            result.matches.append({**where, **m})
+        for ta, tb, idx in assoc.runs:
+            links.append((ca, ta, cb, tb, idx))
+            # split the matched frames into contiguous grid segments (velocities need neighbours)
+            breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+            for seg in np.split(idx, breaks):
+                _score_segment(result, seg, times, va, vb, ta, tb, sc)
+    return links
 
 
 def _score_segment(
@@ -245,15 +277,9 @@ def _score_segment(
     vb: ViewTracks,
     ta: int,
     tb: int,
-    model: str,
-    sid: str,
-    js,
-    fps: float,
-    params: MetricParams,
-    consensus: ConsensusParams,
-    chunk_frames: int,
-    workers: int,
+    sc: _Scoring,
 ) -> None:
+    js, params = sc.js, sc.params
     t_seg = times[seg]
     tra, trb = va.tracks[ta], vb.tracks[tb]
     vta = va.vertex_tracks.get(ta) if va.vertex_tracks else None
@@ -276,26 +302,26 @@ def _score_segment(
         feet = list(js.feet)
         for tag, tr, v in (("a", tra, va), ("b", trb, vb)):
             fz = tr.select_joints(feet).at(t_seg, max_gap_s=v.max_gap_s)[0][..., 2]
-            floors[tag] = estimate_floor(fz, fps, params.floor_window_s)
+            floors[tag] = estimate_floor(fz, sc.fps, params.floor_window_s)
 
     pair = f"{va.camera_id}-{vb.camera_id}"
     person = f"{va.camera_id}:{ta}|{vb.camera_id}:{tb}"
     for start, stop, cols in stream_pair_metrics(
         get_chunk,
         len(seg),
-        chunk_frames=chunk_frames,
-        workers=workers,
-        fps=fps,
+        chunk_frames=sc.chunk_frames,
+        workers=sc.workers,
+        fps=sc.fps,
         joint_set=js,
         cam_a=va.camera,
         cam_b=vb.camera,
         params=params,
-        consensus=consensus,
+        consensus=sc.consensus,
     ):
         n = stop - start
         chunk = {
-            "model": np.repeat(np.array([model]), n),
-            "session_id": np.repeat(np.array([sid]), n),
+            "model": np.repeat(np.array([sc.model]), n),
+            "session_id": np.repeat(np.array([sc.sid]), n),
             "camera_a": np.repeat(np.array([va.camera_id]), n),
             "camera_b": np.repeat(np.array([vb.camera_id]), n),
             "pair": np.repeat(np.array([pair]), n),

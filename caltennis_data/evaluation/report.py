@@ -26,6 +26,7 @@ import numpy as np
 
 from caltennis_data._atomic import atomic_path, write_text_atomic
 from caltennis_data.evaluation.result import SHAPE_METRICS, SUMMARY_METRICS, EvaluationResult
+from caltennis_data.predictions.joints import SMPL24_NAMES
 from caltennis_data.units import Pathlike
 
 __all__ = [
@@ -38,31 +39,16 @@ __all__ = [
     "plot_accuracy_vs_cost",
 ]
 
+_PELVIS = ("pelvis", "left_hip", "right_hip")
+_LOWER = ("left_knee", "right_knee", "left_ankle", "right_ankle", "left_foot", "right_foot")
 #: Body regions of the joint-error correlation figure, by joint name (the paper's "Joint Error
 #: Correlations": upper body, pelvis/hips, lower body); joints of no region (fingers, face) are left out.
 BODY_GROUPS: dict[str, tuple[str, ...]] = {
-    "upper": (
-        "spine1",
-        "spine2",
-        "spine3",
-        "neck",
-        "left_collar",
-        "right_collar",
-        "head",
-        "left_shoulder",
-        "right_shoulder",
-        "left_elbow",
-        "right_elbow",
-        "left_wrist",
-        "right_wrist",
-        "left_hand",
-        "right_hand",
-        "jaw",
-        "left_eye_smplhf",
-        "right_eye_smplhf",
-    ),
-    "pelvis": ("pelvis", "left_hip", "right_hip"),
-    "lower": ("left_knee", "right_knee", "left_ankle", "right_ankle", "left_foot", "right_foot"),
+    # the other SMPL joints (spine to hands, in SMPL order), and the SMPL-X head joints
+    "upper": tuple(n for n in SMPL24_NAMES if n not in _PELVIS + _LOWER)
+    + ("jaw", "left_eye_smplhf", "right_eye_smplhf"),
+    "pelvis": _PELVIS,
+    "lower": _LOWER,
 }
 
 
@@ -172,12 +158,29 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
     d.mkdir(parents=True, exist_ok=True)
     summary = summary or result.summary()
     models = list(summary["models"])
-    paths: dict[str, Path] = {}
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    paths: dict[str, Path] = {
+        "pose_vs_translation": _plot_pose_vs_translation(summary, colors, d / "pose_vs_translation.png"),
+        "metric_bars": _plot_metric_bars(summary, colors, d / "metric_bars.png"),
+    }
+    if result.n_rows == 0:
+        return paths
+    paths["histograms"] = _plot_histograms(result, models, colors, d / "histograms.png")
+    paths.update(_plot_over_time(result, models, colors, d))
+    # 5. per-joint error correlation (paper Fig. "Joint Error Correlations")
+    paths["joint_correlation"] = plot_joint_correlation(result, d / "joint_correlation.png")
+    # 6. accuracy vs runtime / parameter count (paper appendix "Model performance trade-offs")
+    if result.params.get("timing"):
+        paths["accuracy_vs_cost"] = plot_accuracy_vs_cost(summary, result.params["timing"], d / "accuracy_vs_cost.png")
+    return paths
 
-    # 1. median pose vs translation error, IQR bars (paper Fig. "Multi-view consistency analysis")
+
+def _plot_pose_vs_translation(summary: dict, colors: list[str], path: Path) -> Path:
+    """1. Median pose vs translation error, IQR bars (paper Fig. "Multi-view consistency analysis")."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(5, 4))
-    for i, m in enumerate(models):
+    for i, m in enumerate(summary["models"]):
         tr, po = summary["models"][m]["translation_mm"], summary["models"][m]["pose_mm"]
         if not tr or not po or tr["n_frames"] == 0:
             continue
@@ -196,9 +199,14 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
     ax.set_title("cross-view disagreement")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    paths["pose_vs_translation"] = _save(fig, d / "pose_vs_translation.png")
+    return _save(fig, path)
 
-    # 2. per-metric bars
+
+def _plot_metric_bars(summary: dict, colors: list[str], path: Path) -> Path:
+    """2. Median and IQR of every summary metric, one panel per metric, one bar per model."""
+    import matplotlib.pyplot as plt
+
+    models = list(summary["models"])
     keys = [k for k in SUMMARY_METRICS if k != "contact_disagreement"] + [f"shape.{k}" for k in SHAPE_METRICS]
     cols = 4
     rows = int(np.ceil(len(keys) / cols))
@@ -228,22 +236,27 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
         ax.axis("off")
     fig.suptitle("median and IQR per metric")
     fig.tight_layout()
-    paths["metric_bars"] = _save(fig, d / "metric_bars.png")
+    return _save(fig, path)
 
-    if result.n_rows == 0:
-        return paths
+
+#: (column, scale, label) of the per-frame error histograms.
+_HISTOGRAMS = (
+    ("translation_m", 1000, "translation (mm)"),
+    ("pose_m", 1000, "pose (mm)"),
+    ("pa_mpjpe_m", 1000, "PA-MPJPE (mm)"),
+    ("foot_vel_mps", 1, "foot velocity (m/s)"),
+    ("foot_height_m", 1000, "foot height (mm)"),
+    ("stability_m", 1000, "stability (mm)"),
+)
+
+
+def _plot_histograms(result: EvaluationResult, models: list[str], colors: list[str], path: Path) -> Path:
+    """3. Per-frame error distributions of every model (:data:`_HISTOGRAMS`)."""
+    import matplotlib.pyplot as plt
+
     model_col = result.column("model").astype(str)
-    # 3. histograms
-    hist_cols = [
-        ("translation_m", 1000, "translation (mm)"),
-        ("pose_m", 1000, "pose (mm)"),
-        ("pa_mpjpe_m", 1000, "PA-MPJPE (mm)"),
-        ("foot_vel_mps", 1, "foot velocity (m/s)"),
-        ("foot_height_m", 1000, "foot height (mm)"),
-        ("stability_m", 1000, "stability (mm)"),
-    ]
     fig, axes = plt.subplots(2, 3, figsize=(11, 6))
-    for ax, (c, f, label) in zip(axes.ravel(), hist_cols):
+    for ax, (c, f, label) in zip(axes.ravel(), _HISTOGRAMS):
         v_all = result.column(c) * f
         fin = v_all[np.isfinite(v_all)]
         if fin.size == 0:
@@ -266,9 +279,15 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("per-frame error distributions")
     fig.tight_layout()
-    paths["histograms"] = _save(fig, d / "histograms.png")
+    return _save(fig, path)
 
-    # 4. error over time per session
+
+def _plot_over_time(result: EvaluationResult, models: list[str], colors: list[str], d: Path) -> dict[str, Path]:
+    """4. Translation and pose error over time, one figure per session (the first 20)."""
+    import matplotlib.pyplot as plt
+
+    paths: dict[str, Path] = {}
+    model_col = result.column("model").astype(str)
     sess_col = result.column("session_id").astype(str)
     t_col, tr_col, po_col = result.column("time_s"), result.column("translation_m"), result.column("pose_m")
     pair_col = result.column("person").astype(str)
@@ -289,12 +308,6 @@ def plot_report(result: EvaluationResult, plot_dir: Pathlike, *, summary: dict |
         axes[0].set_title(f"session {sid}: error over time (every pair and person)")
         fig.tight_layout()
         paths[f"over_time_{sid}"] = _save(fig, d / f"over_time_{sid}.png")
-
-    # 5. per-joint error correlation (paper Fig. "Joint Error Correlations")
-    paths["joint_correlation"] = plot_joint_correlation(result, d / "joint_correlation.png")
-    # 6. accuracy vs runtime / parameter count (paper appendix "Model performance trade-offs")
-    if result.params.get("timing"):
-        paths["accuracy_vs_cost"] = plot_accuracy_vs_cost(summary, result.params["timing"], d / "accuracy_vs_cost.png")
     return paths
 
 

@@ -161,7 +161,6 @@ def draw_court_diagram(
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Polygon
 
     cams = (
         dict(cameras) if isinstance(cameras, Mapping) else {c.camera_id or f"cam{i}": c for i, c in enumerate(cameras)}
@@ -170,58 +169,11 @@ def draw_court_diagram(
         fig, ax = plt.subplots(figsize=(8, 9), dpi=110)
     else:
         fig = ax.figure
-    ax.set_facecolor("#4f7f5a")
-    surface = court.half_court_polygon("near")[:, :2].tolist() + court.half_court_polygon("far")[:, :2].tolist()
-    xs_, ys_ = zip(*surface)
-    pad = 3.0
-    ax.add_patch(
-        Polygon(
-            [
-                [min(xs_) - pad, min(ys_) - pad],
-                [max(xs_) + pad, min(ys_) - pad],
-                [max(xs_) + pad, max(ys_) + pad],
-                [min(xs_) - pad, max(ys_) + pad],
-            ],
-            closed=True,
-            facecolor="#3a6ea5",
-            edgecolor="none",
-            zorder=0,
-        )
-    )
-    for ln in court.lines:
-        ax.plot([ln.start[0], ln.end[0]], [ln.start[1], ln.end[1]], color="white", lw=1.4, zorder=2)
-    ax.plot([-court.x_net_post, court.x_net_post], [0, 0], color="#222222", lw=2.5, zorder=3)
+    extent = _draw_court_top_view(ax, court)
     colours = plt.get_cmap("tab10")
-    extent = [min(xs_) - pad, max(xs_) + pad, min(ys_) - pad, max(ys_) + pad]
     for i, (cid, cam) in enumerate(cams.items()):
-        col = colours(i % 10)
+        _draw_camera_top_view(ax, cid, cam, colours(i % 10), footprint_range_m)
         c = cam.centre
-        fp = cam.ground_footprint(max_range=footprint_range_m)
-        if len(fp) >= 3:
-            ax.add_patch(Polygon(fp, closed=True, facecolor=col, alpha=0.18, edgecolor=col, lw=1, zorder=1))
-        a = cam.optical_axis[:2]
-        if np.linalg.norm(a) > 1e-9:
-            a = a / np.linalg.norm(a) * 3.0
-            ax.annotate(
-                "",
-                xy=(c[0] + a[0], c[1] + a[1]),
-                xytext=(c[0], c[1]),
-                arrowprops=dict(arrowstyle="->", color=col, lw=2),
-                zorder=5,
-            )
-        heading = np.degrees(np.arctan2(cam.optical_axis[1], cam.optical_axis[0]))
-        ax.plot(c[0], c[1], "o", color=col, ms=9, mec="black", zorder=6)
-        ax.text(
-            c[0],
-            c[1] - 1.4,
-            f"{cid}\nh={c[2]:.2f} m, {heading:.0f}°",
-            color="white",
-            fontsize=8,
-            ha="center",
-            va="top",
-            zorder=7,
-            bbox=dict(boxstyle="round,pad=0.2", fc=(0, 0, 0, 0.55), ec="none"),
-        )
         extent = [
             min(extent[0], c[0] - 3),
             max(extent[1], c[0] + 3),
@@ -267,3 +219,64 @@ def draw_court_diagram(
             fig.savefig(tmp, format="png")
         plt.close(fig)
     return fig
+
+
+def _draw_court_top_view(ax, court: CourtModel) -> list[float]:
+    """The court (lines, net, surrounds) seen from above; returns its extent [x0, x1, y0, y1], m."""
+    from matplotlib.patches import Polygon
+
+    ax.set_facecolor("#4f7f5a")
+    surface = court.half_court_polygon("near")[:, :2].tolist() + court.half_court_polygon("far")[:, :2].tolist()
+    xs_, ys_ = zip(*surface)
+    pad = 3.0
+    ax.add_patch(
+        Polygon(
+            [
+                [min(xs_) - pad, min(ys_) - pad],
+                [max(xs_) + pad, min(ys_) - pad],
+                [max(xs_) + pad, max(ys_) + pad],
+                [min(xs_) - pad, max(ys_) + pad],
+            ],
+            closed=True,
+            facecolor="#3a6ea5",
+            edgecolor="none",
+            zorder=0,
+        )
+    )
+    for ln in court.lines:
+        ax.plot([ln.start[0], ln.end[0]], [ln.start[1], ln.end[1]], color="white", lw=1.4, zorder=2)
+    ax.plot([-court.x_net_post, court.x_net_post], [0, 0], color="#222222", lw=2.5, zorder=3)
+    return [min(xs_) - pad, max(xs_) + pad, min(ys_) - pad, max(ys_) + pad]
+
+
+def _draw_camera_top_view(ax, cid: str, cam: Camera, col, footprint_range_m: float) -> None:
+    """One camera from above: ground footprint, heading arrow, marker and label (id, height, heading)."""
+    from matplotlib.patches import Polygon
+
+    c = cam.centre
+    fp = cam.ground_footprint(max_range=footprint_range_m)
+    if len(fp) >= 3:
+        ax.add_patch(Polygon(fp, closed=True, facecolor=col, alpha=0.18, edgecolor=col, lw=1, zorder=1))
+    a = cam.optical_axis[:2]
+    if np.linalg.norm(a) > 1e-9:
+        a = a / np.linalg.norm(a) * 3.0
+        ax.annotate(
+            "",
+            xy=(c[0] + a[0], c[1] + a[1]),
+            xytext=(c[0], c[1]),
+            arrowprops=dict(arrowstyle="->", color=col, lw=2),
+            zorder=5,
+        )
+    heading = np.degrees(np.arctan2(cam.optical_axis[1], cam.optical_axis[0]))
+    ax.plot(c[0], c[1], "o", color=col, ms=9, mec="black", zorder=6)
+    ax.text(
+        c[0],
+        c[1] - 1.4,
+        f"{cid}\nh={c[2]:.2f} m, {heading:.0f}°",
+        color="white",
+        fontsize=8,
+        ha="center",
+        va="top",
+        zorder=7,
+        bbox=dict(boxstyle="round,pad=0.2", fc=(0, 0, 0, 0.55), ec="none"),
+    )

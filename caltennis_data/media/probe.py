@@ -371,6 +371,30 @@ def _utc_from_tag(value: str | None) -> str | None:
     return dt.astimezone(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
+def _quicktime_fields(p: Path, fmt_name: str | None, tags: dict[str, str]) -> tuple[Any, Any, list[str]]:
+    """From the Apple atoms of a QuickTime/MP4 file: the video track's display matrix, the movie
+    header's creation time and the Dolby Vision boxes (``None, None, []`` for other files or
+    unreadable atoms); adds the atoms' metadata keys to ``tags`` where not already there."""
+    if not fmt_name or not ("mov" in fmt_name or "mp4" in fmt_name):
+        return None, None, []
+    try:
+        qt = read_quicktime_metadata(p)
+    except ProbeError:
+        return None, None, []
+    matrix, dolby = None, []
+    vi = qt.video_track_index()
+    if vi is not None:
+        for k, v in qt.track_keys[vi].items():
+            tags.setdefault(k, v)
+        matrix = qt.track_matrices[vi]
+        entry = qt.track_sample_entries[vi]
+        dolby = [b for b in qt.track_sample_boxes[vi] if b in DOLBY_VISION_BOXES]
+        dolby += [entry] if entry in _DOLBY_VISION_ENTRIES else []
+    for k, v in qt.file_keys.items():
+        tags.setdefault(k, v)
+    return matrix, qt.mvhd_creation_time, dolby
+
+
 def probe_video(path: Pathlike) -> VideoProbe:
     """Probe a video file (see :class:`VideoProbe`).
 
@@ -407,27 +431,8 @@ def probe_video(path: Pathlike) -> VideoProbe:
         tags: dict[str, str] = {str(k): str(v) for k, v in container.metadata.items()}
         for k, v in vs.metadata.items():
             tags.setdefault(str(k), str(v))
-        matrix = None
-        mvhd_time = None
-        dolby: list[str] = []
         fmt_name = container.format.name if container.format else None
-        if fmt_name and ("mov" in fmt_name or "mp4" in fmt_name):
-            try:
-                qt = read_quicktime_metadata(p)
-            except ProbeError:
-                qt = None
-            if qt is not None:
-                vi = qt.video_track_index()
-                if vi is not None:
-                    for k, v in qt.track_keys[vi].items():
-                        tags.setdefault(k, v)
-                    matrix = qt.track_matrices[vi]
-                    entry = qt.track_sample_entries[vi]
-                    dolby = [b for b in qt.track_sample_boxes[vi] if b in DOLBY_VISION_BOXES]
-                    dolby += [entry] if entry in _DOLBY_VISION_ENTRIES else []
-                for k, v in qt.file_keys.items():
-                    tags.setdefault(k, v)
-                mvhd_time = qt.mvhd_creation_time
+        matrix, mvhd_time, dolby = _quicktime_fields(p, fmt_name, tags)
         audio = container.streams.audio[0] if container.streams.audio else None
         audio_start = None
         if audio is not None and audio.start_time is not None and audio.time_base is not None:
