@@ -40,6 +40,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from caltennis_data import errors as _errors
 from caltennis_data._version import __version__
 from caltennis_data.errors import (
     BusyError,
@@ -59,23 +60,9 @@ from caltennis_data.errors import (
     UsageError,
 )
 
-_ERRORS = (
-    "CaltennisError",
-    "UsageError",
-    "FormatError",
-    "PredictionError",
-    "DatasetError",
-    "MediaError",
-    "ProbeError",
-    "DecodeError",
-    "FrameTimestampError",
-    "CalibrationError",
-    "SyncError",
-    "PrivacyError",
-    "ProtocolError",
-    "MissingDependencyError",
-    "BusyError",
-)
+#: The exception types, in errors.py's order (its ``__all__``; the import above names each for
+#: static tools, and tests/test_package_api.py checks the two agree).
+_ERRORS: tuple[str, ...] = tuple(_errors.__all__)
 
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.

@@ -22,6 +22,19 @@ def test_export_table_points_at_the_defining_modules():
             assert getattr(caltennis_data, name) is getattr(mod, name), (module, name)
 
 
+def test_every_exception_type_is_exported_eagerly():
+    # errors.py's __all__ is the one list; the package exports exactly those (imported eagerly, not
+    # through __getattr__), and every CaltennisError subclass of errors.py is in it.
+    import inspect
+
+    from caltennis_data import errors
+
+    defined = {n for n, v in vars(errors).items() if inspect.isclass(v) and issubclass(v, errors.CaltennisError)}
+    assert set(errors.__all__) == defined
+    for name in errors.__all__:
+        assert name in caltennis_data.__all__ and vars(caltennis_data)[name] is getattr(errors, name), name
+
+
 def test_unknown_name_raises_attribute_error():
     try:
         caltennis_data.no_such_function  # noqa: B018
