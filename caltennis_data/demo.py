@@ -156,10 +156,9 @@ def run_step(run: DemoRun, step: Step, report: DemoReport) -> DemoStep:
 
 
 def _truth_offsets(truth: Path) -> dict[str, float]:
-    out = {}
-    for p in sorted((truth / "cameras").glob("*.json")):
-        out[p.stem] = float(json.loads(p.read_text())["offset_s"])
-    return out
+    from caltennis_data.geometry import load_camera
+
+    return {p.stem: load_camera(p).clock.offset_s for p in sorted((truth / "cameras").glob("*.json"))}
 
 
 def _simulated_clicks(truth: Path, cameras: list[str], path: Path, seed: int) -> Path:

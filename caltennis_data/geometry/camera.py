@@ -160,13 +160,12 @@ class Camera:
         """A copy whose fields are updated with ``fields``: quality fields go to ``quality``,
         ``offset_s``/``drift_ppm`` to ``clock``, any other key to ``extra``."""
         quality, clock, extra = _split_fields(fields)
-        if clock:
-            old = self.clock or SessionClock(float("nan"))
-            clock = {"offset_s": old.offset_s, "drift_ppm": old.drift_ppm, **clock}
+        if clock and self.clock is not None:
+            clock = {"offset_s": self.clock.offset_s, "drift_ppm": self.clock.drift_ppm, **clock}
         return replace(
             self,
             quality=replace(self.quality, **quality),
-            clock=SessionClock(float(clock["offset_s"]), float(clock["drift_ppm"])) if clock else self.clock,
+            clock=_clock_of(clock) if clock else self.clock,
             extra={**self.extra, **extra},
         )
 

@@ -10,8 +10,11 @@ reads the fields of a JSON object and bounds each (:data:`QUALITY_BOUNDS`).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
+
+import numpy as np
 
 from caltennis_data.errors import FormatError
 
@@ -35,11 +38,11 @@ def _problem(name: str, value: Any) -> str | None:
     """Why ``value`` is not a valid ``name`` field, or ``None``."""
     kind, lo, hi = QUALITY_BOUNDS[name]
     if kind is bool:
-        return None if isinstance(value, bool) else f"{name}={value!r} is not true/false"
+        return None if isinstance(value, (bool, np.bool_)) else f"{name}={value!r} is not true/false"
     if kind is str:
         ok = isinstance(value, str) and lo <= len(value) <= hi
         return None if ok else f"{name}={value!r} is not a text of {lo:g}-{hi:g} characters"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         return f"{name}={value!r} is not a number"
     if kind is int and value != int(value):
         return f"{name}={value!r} is not a whole number"
@@ -89,9 +92,7 @@ class CalibrationQuality:
             problem = _problem(f.name, value)
             if problem is not None:
                 raise ValueError(problem)
-            kind = QUALITY_BOUNDS[f.name][0]
-            if kind in (int, float):
-                object.__setattr__(self, f.name, kind(value))
+            object.__setattr__(self, f.name, QUALITY_BOUNDS[f.name][0](value))  # plain Python types
 
     def to_json(self) -> dict[str, Any]:
         """The recorded fields, in field order, as written at the top of the calibration JSON."""
