@@ -40,6 +40,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from caltennis_data import errors as _errors
 from caltennis_data._version import __version__
 from caltennis_data.errors import (
     BusyError,
@@ -59,23 +60,9 @@ from caltennis_data.errors import (
     UsageError,
 )
 
-_ERRORS = (
-    "CaltennisError",
-    "UsageError",
-    "FormatError",
-    "PredictionError",
-    "DatasetError",
-    "MediaError",
-    "ProbeError",
-    "DecodeError",
-    "FrameTimestampError",
-    "CalibrationError",
-    "SyncError",
-    "PrivacyError",
-    "ProtocolError",
-    "MissingDependencyError",
-    "BusyError",
-)
+#: The exception types, in errors.py's order (its ``__all__``; the import above names each for
+#: static tools, and tests/test_package_api.py checks the two agree).
+_ERRORS: tuple[str, ...] = tuple(_errors.__all__)
 
 #: module -> the public names it provides, imported on first access. Grouped by capability in the
 #: import direction above; a capability adds its names to its own row.
@@ -102,6 +89,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "intrinsics_prior",
         "load_camera",
         "save_camera",
+        "CalibrationQuality",
     ),
     "caltennis_data.geometry.draw": ("draw_court_overlay", "draw_court_diagram"),
     "caltennis_data.media": (
@@ -180,7 +168,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "caltennis_data.predictions.model_camera": ("reexpress", "rule_K", "MODEL_RULES"),
     "caltennis_data.dataset": ("load_dataset", "pack_recording", "push_dataset", "DatasetRoot"),
     "caltennis_data.dataset.clip_plan": ("ClipPlan", "ClipSettings"),
-    "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "collate_clips"),
+    "caltennis_data.dataset.torch_dataset": ("MultiViewClipDataset", "ClipInfo", "collate_clips"),
     "caltennis_data.dataset.iterable": ("IterableClipDataset",),
     "caltennis_data.dataset.delta_timestamps": ("DeltaTimestampsDataset",),
     "caltennis_data.dataset.release": ("import_release", "export_easymocap", "ImportResult"),

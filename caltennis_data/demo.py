@@ -156,10 +156,9 @@ def run_step(run: DemoRun, step: Step, report: DemoReport) -> DemoStep:
 
 
 def _truth_offsets(truth: Path) -> dict[str, float]:
-    out = {}
-    for p in sorted((truth / "cameras").glob("*.json")):
-        out[p.stem] = float(json.loads(p.read_text())["offset_s"])
-    return out
+    from caltennis_data.geometry import load_camera
+
+    return {p.stem: load_camera(p).clock.offset_s for p in sorted((truth / "cameras").glob("*.json"))}
 
 
 def _simulated_clicks(truth: Path, cameras: list[str], path: Path, seed: int) -> Path:
@@ -225,7 +224,7 @@ def _calibration_errors(run: DemoRun, cam: str) -> str:
 
     est, tru = load_camera(run.rec / CALIB_DIR / f"{cam}.json"), load_camera(run.truth / "cameras" / f"{cam}.json")
     return (
-        f"   {cam:<7} {est.extra.get('method', ''):<12} {est.extra.get('rmse_px', float('nan')):8.2f}  "
+        f"   {cam:<7} {est.quality.method or '':<12} {est.quality.rmse_px if est.quality.rmse_px is not None else float('nan'):8.2f}  "
         f"{100 * np.linalg.norm(est.centre - tru.centre):15.1f}  "
         f"{np.degrees(rotation_angle_between(est.R_w2c, tru.R_w2c)):18.3f}  "
         f"{100 * (est.focal_px / tru.focal_px - 1):13.2f}"

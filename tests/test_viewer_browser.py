@@ -117,7 +117,7 @@ def loader(fx):
 
 def _loader_frames(loader, session_id, q):
     info = loader.clip_info_at(session_id, float(q))
-    return {c: int(info["frame_indices"][v, 0]) for v, c in enumerate(info["camera_ids"])}
+    return {c: int(info.frame_indices[v, 0]) for v, c in enumerate(info.camera_ids)}
 
 
 def _shown_frames(page, session):
@@ -305,7 +305,7 @@ def test_calibration_clicks_round_trip_through_calibrate_manual(page, fx, tmp_pa
         == 0
     )
     est = load_camera(out / f"{cam_id}.json")
-    assert est.extra["method"] == "manual"
+    assert est.quality.method == "manual"
     # clicks are quantized to the page's pixels (here ~0.3 px of the 480x270 video): the manual
     # path's accuracy for sub-pixel clicks at this resolution
     assert np.linalg.norm(est.centre - cam.centre) < 0.25
