@@ -148,6 +148,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "IntrinsicsCalibration",
         "load_intrinsics",
     ),
+    "caltennis_data.calibration.distortion": ("fit_radial_distortion", "DistortionFit"),
     "caltennis_data.sync": (
         "CameraSync",
         "PairEstimate",
