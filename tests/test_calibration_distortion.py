@@ -58,13 +58,15 @@ def test_k1_distortion_is_recovered_and_lowers_held_out_residuals(scene, k1):
 
 def test_undistorted_image_keeps_the_pinhole(scene):
     cam, image = scene
-    fit = fit_radial_distortion(_start_camera(cam), image)
+    start = _start_camera(cam)
+    fit = fit_radial_distortion(start, image)
     assert fit.model == "none", fit.reason
-    assert fit.camera.dist == ()
+    assert fit.camera is start  # "none" hands the input camera back untouched
     assert abs(fit.coefficients["k1"][0]) < 0.02  # the k1 fit itself finds no lens to speak of
+    # The pinhole refit the comparison used does find the true camera from the perturbed start.
     X = COURT.keypoints(list(COURT.keypoint_names))
     seen = cam.sees(X)
-    assert np.linalg.norm(fit.camera.project(X)[seen] - cam.project(X)[seen], axis=1).max() < 0.5
+    assert np.linalg.norm(fit.cameras["none"].project(X)[seen] - cam.project(X)[seen], axis=1).max() < 0.5
 
 
 def test_too_few_lines_is_no_distortion_not_a_failure():

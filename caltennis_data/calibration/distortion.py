@@ -11,7 +11,8 @@ held out, the model is fitted to the others, and the held-out line's points are 
 held-out RMS of each model is compared; a richer model is chosen only if it beats the simpler one by
 :data:`MIN_RELATIVE_GAIN` *and* :data:`MIN_GAIN_PX` (per 1920 px of width), and its coefficients are
 plausible (:func:`_plausible`): bounded, a radial map that stays monotonic over the image, and a
-``k2`` that does not overturn ``k1``. Otherwise the camera comes back unchanged, model ``"none"``.
+``k2`` that does not overturn ``k1``. Otherwise the input camera comes back unchanged, model
+``"none"`` (its pinhole refit on the line centres is only reported, in ``cameras``).
 
 Too little evidence (fewer than :data:`MIN_LINES` lines with :data:`MIN_POINTS_PER_LINE` points)
 is not a failure: the camera is returned as it was, with the reason.
@@ -59,8 +60,8 @@ class DistortionFit:
 
     Attributes:
         model: The chosen model, one of :data:`DISTORTION_MODELS`.
-        camera: The camera of the chosen model (the input camera when ``"none"`` is chosen for lack
-            of evidence; else the pose and focal refitted on every line, with ``dist`` set).
+        camera: The camera to use: the input camera, unchanged, when ``"none"`` is chosen; else the
+            pose and focal length refitted with the chosen terms on every line, ``dist`` set.
         held_out_px: Model -> RMS (pixels) of the held-out lines' points (NaN when not measured).
         coefficients: Model -> ``(k1, k2)`` fitted on every line.
         cameras: Model -> its camera fitted on every line (chosen or not).
@@ -253,7 +254,7 @@ def fit_radial_distortion(
         chosen, reason = richer, f"{richer} lowers the held-out line RMS {held['none']:.2f} -> {b:.2f} px"
     return DistortionFit(
         chosen,
-        full[chosen],
+        camera if chosen == "none" else full[chosen],
         held_out_px=held,
         coefficients=coeffs,
         cameras=full,
