@@ -47,11 +47,13 @@ MIN_LINES, MIN_POINTS_PER_LINE = 5, 15
 #: Held-out residuals are capped at this many pixels (per 1920 px) in the RMS, so one mis-measured
 #: point does not decide; the cap can only favour the simpler model.
 HELD_OUT_CAP_PX = 8.0
-#: Search half-width (pixels per 1920 px) of the line-centre measurement: wide enough to find lines
-#: a distortion-free fit misplaces by several pixels at the image edges.
+#: Search half-width (pixels per 1920 px) of the final line-centre measurement, around the
+#: camera of the last round below.
 SEARCH_PX = 8.0
-#: Rounds of measure -> fit k1 -> measure again before the comparison.
-MEASURE_ROUNDS = 2
+#: Search half-widths (pixels per 1920 px) of the rounds of measure -> fit k1 before it, coarse to
+#: fine: a distortion-free camera misplaces the lines at the image edges by up to ~16 px (a wide
+#: club camera, issue 16).
+MEASURE_ROUNDS_PX = (24.0, 12.0)
 
 
 @dataclass(frozen=True)
@@ -196,8 +198,8 @@ def fit_radial_distortion(
     base = camera.with_intrinsics(camera.K, ())
     if centres is None:
         probe = base
-        for _ in range(MEASURE_ROUNDS):
-            centres = _measure(gradient, probe, court, SEARCH_PX * scale_px)
+        for search in MEASURE_ROUNDS_PX:
+            centres = _measure(gradient, probe, court, search * scale_px)
             if len(centres) < MIN_LINES * MIN_POINTS_PER_LINE:
                 break
             world, direction, pixels = _arrays(centres, court)
