@@ -117,15 +117,15 @@ def run(set_dir: Path, cache: Path | None, only: set[str] | None) -> list[dict]:
 def summarise(rows: list[dict]) -> str:
     ok = [r for r in rows if r["status"] == "ok"]
     out = [
-        "| item | view | size | model | k1 | k2 | held-out px: none / k1 / k1k2 | keypoint RMS % diag: pinhole -> chosen (k1 fit) | CPU s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| item | view | size | model | k1 | k2 | held-out px: none / k1 / k1k2 | keypoint RMS % diag: pinhole -> chosen (k1 fit) | CPU s | why |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in ok:
         h = r["held_out_px"]
         held = " / ".join(f"{h[m]:.2f}" if m in h else "-" for m in ("none", "k1", "k1k2"))
         out.append(
             f"| {r['id']} | {r['view_type']} | {r['size']} | {r['model']} | {r['k1']:+.3f} | {r['k2']:+.3f} | {held} | "
-            f"{100 * r['kp_rms_before']:.3f} -> {100 * r['kp_rms_after']:.3f} ({100 * r['kp_rms_k1']:.3f}) | {r['cpu_s']:.1f} |"
+            f"{100 * r['kp_rms_before']:.3f} -> {100 * r['kp_rms_after']:.3f} ({100 * r['kp_rms_k1']:.3f}) | {r['cpu_s']:.1f} | {r['reason'][:70]} |"
         )
     worse = [r["id"] for r in ok if r["kp_rms_after"] > r["kp_rms_before"] * 1.05 + 1e-5]
     better = [r["id"] for r in ok if r["kp_rms_after"] < r["kp_rms_before"] * 0.95 - 1e-5]

@@ -78,6 +78,13 @@ def test_too_few_lines_is_no_distortion_not_a_failure():
     assert fit.n_lines < 5 and "need 5" in fit.reason
 
 
+def test_long_lens_is_not_fitted():
+    # An 80 mm-equivalent view: the image corner at normalized radius 0.27 (< 0.35), refused before measuring.
+    cam = camera_for("S_06", 960, 540, f35_mm=80.0)
+    fit = fit_radial_distortion(cam, np.zeros((540, 960, 3), np.uint8))
+    assert fit.model == "none" and fit.camera is cam and "long lens" in fit.reason
+
+
 def test_implausible_coefficients_are_refused():
     assert _plausible(-0.1, 0.0, 1.0, None) == ""
     assert "above" in _plausible(-0.9, 0.0, 1.0, None)

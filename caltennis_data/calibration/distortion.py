@@ -50,6 +50,12 @@ HELD_OUT_CAP_PX = 8.0
 #: Search half-width (pixels per 1920 px) of the final line-centre measurement, around the
 #: camera of the last round below.
 SEARCH_PX = 8.0
+#: Smallest normalized radius of the farthest image corner (tan of the corner's half field angle)
+#: for which distortion is tried: about a 62 mm 35-mm-equivalent lens. On a longer lens k1 r^3 is
+#: hardly told apart from the focal length over the small field (and such lenses distort little);
+#: on the real dev set the two broadcast long lenses where k1 was taken (r 0.22 and 0.30) got
+#: slightly worse hand-keypoint errors, see docs/calibration.md.
+MIN_CORNER_RADIUS = 0.35
 #: Search half-widths (pixels per 1920 px) of the rounds of measure -> fit k1 before it, coarse to
 #: fine: a distortion-free camera misplaces the lines at the image edges by up to ~16 px (a wide
 #: club camera, issue 16).
@@ -193,9 +199,17 @@ def fit_radial_distortion(
     Returns:
         A :class:`DistortionFit`; its ``camera`` is the one to use.
     """
+    base = camera.with_intrinsics(camera.K, ())
+    r_corner = _max_radius(base)
+    if r_corner < MIN_CORNER_RADIUS:
+        return DistortionFit(
+            "none",
+            camera,
+            reason=f"a long lens (image corner at normalized radius {r_corner:.2f} < {MIN_CORNER_RADIUS}, about "
+            f"{21.6 / r_corner:.0f} mm 35-mm equivalent): distortion is not told apart from the focal length",
+        )
     gradient = ImageGradient.of(image)
     scale_px = max(0.5, camera.width / 1920.0)
-    base = camera.with_intrinsics(camera.K, ())
     if centres is None:
         probe = base
         for search in MEASURE_ROUNDS_PX:
@@ -239,6 +253,8 @@ def fit_radial_distortion(
     coeffs = {m: ((c.dist[0], c.dist[1]) if c.dist else (0.0, 0.0)) for m, c in full.items()}
     r_max = _max_radius(full["none"])
     chosen, reason = "none", "distortion does not improve the held-out lines"
+    if not np.isfinite(held["none"]):
+        reason = "no court line can be held out with the pose still determined (need 2 lines each way without it)"
     for simpler, richer in (("none", "k1"), ("k1", "k1k2")):
         if richer == "k1k2" and chosen != "k1":
             break
