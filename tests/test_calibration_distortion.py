@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
+from caltennis_data.calibration import calibrate_image
 from caltennis_data.calibration.distortion import _plausible, fit_radial_distortion
 from caltennis_data.geometry.court import COURT
+from caltennis_data.geometry.intrinsics import intrinsics_prior
 from caltennis_data.testing.calibration import camera_for, render_court
 
 
@@ -54,6 +56,23 @@ def test_k1_distortion_is_recovered_and_lowers_held_out_residuals(scene, k1):
     err_pinhole = np.linalg.norm(fit.cameras["none"].project(X)[seen] - uv_true[seen], axis=1)
     # (The worst is the near corner at the image's edge, 12.8 / 7.9 px off with the pinhole.)
     assert np.median(err) < 0.15 and err.max() < 0.8 and err.max() < 0.1 * err_pinhole.max()
+
+
+def test_k1_after_the_pinhole_calibration_fixes_the_camera():
+    # The hook's path: calibrate_image (pinhole) on a k1-distorted picture, then the stage.
+    cam = camera_for("S_06", 960, 540, f35_mm=20.0, perturb_m=0.3, perturb_deg=1, seed=4)
+    truth = cam.with_intrinsics(cam.K, (-0.12, 0.0, 0.0, 0.0, 0.0))
+    image = _distort_image(render_court(cam, seed=3), cam, truth.dist)
+    pinhole = calibrate_image(image, camera_id="S_06", prior=intrinsics_prior(960, 540, 20.0)).camera
+    fit = fit_radial_distortion(pinhole, image)
+    assert fit.model == "k1" and abs(fit.k1 + 0.12) < 0.01, fit.reason
+    X = COURT.keypoints(list(COURT.keypoint_names))
+    seen = truth.sees(X)
+    err_before = np.linalg.norm(pinhole.project(X)[seen] - truth.project(X)[seen], axis=1)
+    err_after = np.linalg.norm(fit.camera.project(X)[seen] - truth.project(X)[seen], axis=1)
+    # Measured: pinhole 12.3 px worst keypoint, centre 36 cm off; with k1 0.46 px and 3 mm.
+    assert err_before.max() > 5.0 and err_after.max() < 1.0
+    assert np.linalg.norm(fit.camera.centre - cam.centre) < 0.05 < np.linalg.norm(pinhole.centre - cam.centre)
 
 
 def test_undistorted_image_keeps_the_pinhole(scene):
