@@ -313,12 +313,17 @@ def main(argv=None) -> int:
         f"(best of identity / 180-degree turn), correct <= {100 * CORRECT_FRAC:g} % of the diagonal, "
         f"wrong > {100 * WRONG_FRAC:g} %.\n" + summarise(rows)
     )
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1, default=float))
+    write_report(text, rows, args.out, args.json)
     return 0
+
+
+def write_report(text: str, rows: list[dict], out: Path | None, json_path: Path | None) -> None:
+    """Print the markdown ``text``; also write it to ``out`` and the rows to ``json_path`` when given."""
+    print(text)
+    if out:
+        out.write_text(text + "\n")
+    if json_path:
+        json_path.write_text(json.dumps(rows, indent=1, default=float))
 
 
 if __name__ == "__main__":

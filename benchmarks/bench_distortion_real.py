@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_calibration_real import CORRECT_FRAC, _read_rgb, keypoint_rms  # noqa: E402
+from bench_calibration_real import CORRECT_FRAC, _read_rgb, keypoint_rms, write_report  # noqa: E402
 
 
 def _solved_camera(img: np.ndarray, item_id: str, cache: Path | None):
@@ -154,11 +154,7 @@ def main(argv=None) -> int:
         f"## Radial distortion on the real set\n\nMachine: {platform.machine()}, {os.cpu_count()} CPUs, "
         f"load {os.getloadavg()[0]:.1f}.\n\n" + summarise(rows)
     )
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1, default=float))
+    write_report(text, rows, args.out, args.json)
     return 0
 
 

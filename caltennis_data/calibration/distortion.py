@@ -156,7 +156,9 @@ def _fit(
 def _max_radius(cam: Camera) -> float:
     """Largest normalized (undistorted-focal) radius of the image corners."""
     cx, cy, f = cam.K[0, 2], cam.K[1, 2], cam.focal_px
-    corners = np.array([[-0.5, -0.5], [cam.width - 0.5, -0.5], [-0.5, cam.height - 0.5], [cam.width - 0.5, cam.height - 0.5]])
+    corners = np.array(
+        [[-0.5, -0.5], [cam.width - 0.5, -0.5], [-0.5, cam.height - 0.5], [cam.width - 0.5, cam.height - 0.5]]
+    )
     return float(np.max(np.hypot(corners[:, 0] - cx, corners[:, 1] - cy)) / f)
 
 
@@ -259,7 +261,9 @@ def fit_radial_distortion(
         if richer == "k1k2" and chosen != "k1":
             break
         a, b = held[simpler], held[richer]
-        gain_ok = np.isfinite(a) and np.isfinite(b) and b < a * (1 - MIN_RELATIVE_GAIN) and a - b > MIN_GAIN_PX * scale_px
+        gain_ok = (
+            np.isfinite(a) and np.isfinite(b) and b < a * (1 - MIN_RELATIVE_GAIN) and a - b > MIN_GAIN_PX * scale_px
+        )
         if not gain_ok:
             if richer == "k1k2":
                 reason += f"; k2 does not improve them further ({a:.2f} -> {b:.2f} px)"
