@@ -178,10 +178,6 @@ def _plausible(k1: float, k2: float, r_max: float, k1_alone: float | None) -> st
     return ""
 
 
-def _measure(gradient: ImageGradient, cam: Camera, court: CourtModel, search: float) -> LineCentres:
-    return measure_court_lines(gradient, cam, court, search_px=search)
-
-
 def fit_radial_distortion(
     camera: Camera,
     image: "np.ndarray | ImageGradient",
@@ -215,7 +211,7 @@ def fit_radial_distortion(
     if centres is None:
         probe = base
         for search in MEASURE_ROUNDS_PX:
-            centres = _measure(gradient, probe, court, search * scale_px)
+            centres = measure_court_lines(gradient, probe, court, search_px=search * scale_px)
             if len(centres) < MIN_LINES * MIN_POINTS_PER_LINE:
                 break
             world, direction, pixels = _arrays(centres, court)
@@ -223,7 +219,7 @@ def fit_radial_distortion(
             if _plausible(probe.dist[0], 0.0, _max_radius(probe), None):
                 probe = base
                 break
-        centres = _measure(gradient, probe, court, SEARCH_PX * scale_px)
+        centres = measure_court_lines(gradient, probe, court, search_px=SEARCH_PX * scale_px)
     counts = np.bincount(centres.line, minlength=len(court.lines)) if len(centres) else np.zeros(len(court.lines), int)
     lines = [i for i in range(len(court.lines)) if counts[i] >= MIN_POINTS_PER_LINE]
     keep = np.isin(centres.line, lines)
@@ -267,6 +263,8 @@ def fit_radial_distortion(
         if not gain_ok:
             if richer == "k1k2":
                 reason += f"; k2 does not improve them further ({a:.2f} -> {b:.2f} px)"
+            elif np.isfinite(a):
+                reason += f" (held-out RMS {a:.2f} px without, {b:.2f} px with k1)"
             break
         k1, k2 = coeffs[richer]
         why_not = _plausible(k1, k2, r_max, coeffs["k1"][0] if richer == "k1k2" else None)
