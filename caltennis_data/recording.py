@@ -18,7 +18,8 @@ calibrates and packs.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -35,6 +36,8 @@ __all__ = [
     "ANONYMIZED_DIR",
     "NOTES_REQUIRED",
     "SessionNotes",
+    "DeclaredPlacement",
+    "CAMERA_PLACEMENTS",
     "Recording",
     "discover_videos",
     "is_video_file",
@@ -70,7 +73,65 @@ _NOTES_OPTIONAL: dict[str, type | tuple[type, ...]] = {
     "schema_version": int,
     "type": str,
     "split": str,
+    "camera_placements": dict,
 }
+
+#: The ``session.json`` field where a contributor says roughly where each camera stood (it settles
+#: the court's end-for-end symmetry for camera ids outside the protocol, docs/calibration.md).
+CAMERA_PLACEMENTS = "camera_placements"
+#: Bounds of a declared position, metres in the court frame (a court with run-off is ~37 x 18 m).
+PLACEMENT_MAX_XY_M = 100.0
+PLACEMENT_MAX_Z_M = 50.0
+
+
+@dataclass(frozen=True)
+class DeclaredPlacement:
+    """Where the contributor says a camera stood (one entry of ``camera_placements``).
+
+    Exactly one of:
+        position_m: (x, y) in metres, the court frame (X along the net to the right seen from the
+            near baseline, Y towards the far baseline); approximate, a few metres are fine.
+        protocol_camera: A protocol camera id whose placement the camera took (``"W_01"``).
+    """
+
+    camera_id: str
+    position_m: tuple[float, float] | None = None
+    protocol_camera: str | None = None
+
+
+def _placements(value: Any, cams: list) -> tuple[dict[str, DeclaredPlacement], list[str]]:
+    """Parse ``camera_placements``: (camera id -> placement, problems)."""
+    out: dict[str, DeclaredPlacement] = {}
+    problems: list[str] = []
+    for cid, entry in value.items():
+        where = f"{CAMERA_PLACEMENTS}[{cid!r}]"
+        if isinstance(cams, list) and cams and cid not in cams:
+            problems.append(f"{where}: {cid!r} is not in 'cameras' {cams}")
+            continue
+        if not isinstance(entry, dict) or len(entry) != 1 or not set(entry) <= {"position_m", "protocol_camera"}:
+            problems.append(f'{where} must be {{"position_m": [x, y]}} or {{"protocol_camera": "W_01"}}, got {entry!r}')
+            continue
+        if "protocol_camera" in entry:
+            name = entry["protocol_camera"]
+            if not isinstance(name, str) or not name:
+                problems.append(f"{where}.protocol_camera must be a camera id string, got {name!r}")
+                continue
+            out[cid] = DeclaredPlacement(cid, protocol_camera=name)
+            continue
+        pos = entry["position_m"]
+        ok = isinstance(pos, list) and len(pos) in (2, 3)
+        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pos)
+        if not ok:
+            problems.append(f"{where}.position_m must be [x, y] (or [x, y, z]) in metres, got {pos!r}")
+            continue
+        if max(abs(pos[0]), abs(pos[1])) > PLACEMENT_MAX_XY_M or (len(pos) == 3 and not 0 <= pos[2] <= PLACEMENT_MAX_Z_M):
+            problems.append(
+                f"{where}.position_m {pos} is off the court: |x|, |y| <= {PLACEMENT_MAX_XY_M:g} m"
+                f" and 0 <= z <= {PLACEMENT_MAX_Z_M:g} m"
+            )
+            continue
+        out[cid] = DeclaredPlacement(cid, position_m=(float(pos[0]), float(pos[1])))
+    return out, problems
 
 
 def is_video_file(path: Path) -> bool:
@@ -101,6 +162,7 @@ class SessionNotes:
         session_id: ``session_id`` (None when absent).
         cameras: ``cameras`` (empty when absent).
         split: ``split`` (None when absent).
+        placements: ``camera_placements``: camera id -> :class:`DeclaredPlacement` (empty when absent).
         missing: Required keys (:data:`NOTES_REQUIRED`) that are absent or empty.
     """
 
@@ -110,6 +172,7 @@ class SessionNotes:
     cameras: tuple[str, ...]
     split: str | None
     missing: tuple[str, ...]
+    placements: Mapping[str, DeclaredPlacement] = field(default_factory=dict)
 
     def get(self, key: str, default: Any = None) -> Any:
         return self.data.get(key, default)
@@ -125,8 +188,9 @@ def read_session_notes(path: Pathlike) -> SessionNotes:
     Raises:
         UsageError: The file may not be read (permission denied).
         FormatError: The file is missing or unreadable, not a JSON object, has another ``type`` or
-            ``schema_version``, a field of the wrong kind, or repeated camera ids (every
-            problem is named). Absent required fields are not an error: see ``missing``.
+            ``schema_version``, a field of the wrong kind, repeated camera ids, or a
+            ``camera_placements`` entry that is malformed, off the court or for a camera not in
+            ``cameras`` (every problem is named). Absent required fields are not an error: see ``missing``.
     """
     p = Path(path)
     data = read_json_object(p, "session notes", error=FormatError)
@@ -144,6 +208,10 @@ def read_session_notes(path: Pathlike) -> SessionNotes:
             problems.append("'cameras' must be a list of camera id strings")
         elif len(set(cams)) != len(cams):
             problems.append(f"duplicate camera ids in 'cameras' {cams}")
+    placements: dict[str, DeclaredPlacement] = {}
+    if isinstance(data.get(CAMERA_PLACEMENTS), dict):
+        placements, wrong = _placements(data[CAMERA_PLACEMENTS], cams)
+        problems += wrong
     if problems:
         raise FormatError(f"{p}: " + "; ".join(problems) + " (fix it against the schema in docs/formats.md)")
     missing = tuple(k for k in NOTES_REQUIRED if data.get(k) in (None, ""))
@@ -154,6 +222,7 @@ def read_session_notes(path: Pathlike) -> SessionNotes:
         cameras=tuple(cams),
         split=data.get("split"),
         missing=missing,
+        placements=placements,
     )
 
 

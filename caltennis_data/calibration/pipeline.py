@@ -861,9 +861,13 @@ def calibrate_recording(
 
     Returns:
         camera id -> result, or the :class:`CalibrationError` that camera failed with (nothing is
-        written for a failed camera; a stale file from an earlier run is removed).
+        written for a failed camera; a stale file from an earlier run is removed). The cameras'
+        end-for-end choices are settled jointly into one court frame
+        (:func:`~caltennis_data.calibration.session_frame.settle_session_frame`); a camera that
+        cannot be tied to the others says so in its warnings and ``session_frame`` record.
     """
     from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
+    from caltennis_data.calibration.session_frame import settle_session_frame
 
     rec = Path(recording_dir)
     if not rec.is_dir():
@@ -904,15 +908,18 @@ def calibrate_recording(
                 res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
             else:
                 res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts)
-            res = _with_runtime(res, time.perf_counter() - t0)
-            res.save(out / f"{cid}.json")
-            results[cid] = res
+            results[cid] = _with_runtime(res, time.perf_counter() - t0)
         except CalibrationError as exc:
             results[cid] = exc
             stale = out / f"{cid}.json"
             if stale.exists():
                 stale.unlink()
             log.warning("%s", exc)
+    # One court frame for the session: each camera's end-for-end twin chosen jointly.
+    results, _ = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
+    for cid, res in results.items():
+        if isinstance(res, CalibrationResult):
+            res.save(out / f"{cid}.json")
     if pictures:
         from caltennis_data.calibration.report import write_pictures
 

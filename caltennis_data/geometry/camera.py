@@ -51,6 +51,7 @@ QUALITY_KEYS = frozenset(
         "focal_prior_ratio",
         "confidence",
         "principal_point_estimated",
+        "session_frame",
         "offset_s",
         "drift_ppm",
     }

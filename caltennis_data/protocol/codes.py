@@ -406,6 +406,16 @@ _ROWS: tuple[CodeInfo, ...] = (
         "Aim the phone at the centre of its half-court (GUIDE.md) and check the framing.",
     ),
     CodeInfo(
+        "CALIB_FRAME_UNTIED",
+        "calibration",
+        "warning",
+        "A camera's calibration could not be tied to the other cameras' court frame (no protocol id, manual "
+        "points, declared placement or shared players' feet): it may be the court's end-for-end mirror of theirs, "
+        "which breaks sync from poses, lifting and evaluation.",
+        'Declare where the camera stood in session.json ("camera_placements", docs/calibration.md) and '
+        "recalibrate, or calibrate it with --manual.",
+    ),
+    CodeInfo(
         "COVERAGE_INSUFFICIENT",
         "calibration",
         "error",

@@ -22,7 +22,7 @@ from caltennis_data.geometry.intrinsics import focal_px_from_35mm
 from caltennis_data.geometry.rotations import axis_angle_to_matrix
 from caltennis_data.protocol import load_protocol
 
-__all__ = ["SURFACES", "camera_for", "render_court", "render_frames"]
+__all__ = ["SURFACES", "camera_for", "render_court", "render_frames", "draw_people"]
 
 #: Surface colour (RGB) and the colour of the lines on it.
 SURFACES: dict[str, tuple[tuple[int, int, int], tuple[int, int, int]]] = {
@@ -223,4 +223,34 @@ def render_frames(cam: Camera, n: int = 7, *, players: int = 3, seed: int = 0, *
     for i in range(n):
         frame = render_court(cam, players=players, seed=seed * 1000 + i, **kwargs)
         out.append(frame)
+    return out
+
+
+def draw_people(
+    image: np.ndarray,
+    cam: Camera,
+    positions: np.ndarray,
+    colours: "list[tuple[int, int, int]] | None" = None,
+    size: tuple[float, float, float] = (0.5, 0.5, 1.8),
+) -> np.ndarray:
+    """A copy of ``image`` with upright boxes standing on the ground at ``positions`` (P, 2), metres.
+
+    Unlike the random ``players`` of :func:`render_court`, these stand where they are told, so
+    several cameras can film the same people at the same time (far ones drawn first). Boxes are
+    ``size`` (x, y, height) metres, drawn as the outline of their 8 projected corners.
+    """
+    import cv2
+
+    out = image.copy()
+    sx, sy, sz = size
+    corners = np.array([[dx, dy, dz] for dx in (-sx / 2, sx / 2) for dy in (-sy / 2, sy / 2) for dz in (0.0, sz)])
+    pos = np.asarray(positions, float).reshape(-1, 2)
+    depth = [cam.world_to_camera(np.array([[p[0], p[1], 0.9]]))[0, 2] for p in pos]
+    for k in np.argsort(depth)[::-1]:
+        pts, z = cam.project(corners + np.array([pos[k, 0], pos[k, 1], 0.0]), return_depth=True)
+        if np.any(z <= 0.5) or not np.all(np.isfinite(pts)):
+            continue
+        hull = cv2.convexHull(np.round(pts * 16).astype(np.int32))
+        colour = colours[k % len(colours)] if colours else (200, 60, 40)
+        cv2.fillPoly(out, [hull], tuple(int(c) for c in colour), lineType=cv2.LINE_8, shift=4)
     return out

@@ -154,6 +154,21 @@ def check_calibration(ctx: CheckContext) -> Iterator[Finding]:
 
 
 @register("calibration")
+def check_session_frame(ctx: CheckContext) -> Iterator[Finding]:
+    """Cameras whose calibration says it could not be tied to the session's court frame."""
+    for cam, camera in sorted(ctx.cameras.items()):
+        record = camera.extra.get("session_frame")
+        if isinstance(record, dict) and record.get("tied") is False:
+            yield make_finding(
+                "CALIB_FRAME_UNTIED",
+                "the calibration could not be tied to the other cameras' court frame; its end-for-end choice "
+                "may be the mirror of theirs",
+                camera=cam,
+                file=ctx.calib_sources.get(cam),
+            )
+
+
+@register("calibration")
 def check_placement(ctx: CheckContext) -> Iterator[Finding]:
     """Calibrated position, height and heading against the layout's placement of each camera."""
     spec = ctx.rules.camera

@@ -1,0 +1,680 @@
+"""One court frame per session: every camera's end-for-end choice, settled together.
+
+The court is symmetric under a half turn about the vertical axis through its centre, so each
+camera's solve has a twin that gives the identical picture (docs/calibration.md). Alone, a camera
+is right either way; the cameras of a session must all be in the same convention, or sync from
+poses, lifting and evaluation compare a player with their mirror image.
+
+After the per-camera solves, :func:`settle_session_frame` ties the cameras to each other and to
+the court, strongest evidence first:
+
+1. ``protocol``: a protocol camera id names where the camera stood (``W_01`` west of the court,
+   beyond the net...); the twin nearer that placement is the one.
+2. ``manual``: clicked keypoints carry their names, which fix the frame.
+3. ``declared``: the placement the contributor declares in ``session.json``
+   (``camera_placements``, :class:`~caltennis_data.recording.DeclaredPlacement`).
+4. ``feet``: two cameras watching the same players at the same times see their feet on the same
+   ground points only when both are in the same convention (the other choice puts one camera's
+   players at the mirror points). The feet are the bottoms of the foreground blobs (frame minus
+   the median background) projected on the ground; the time base is ``sync.json`` when there is
+   one, else the videos' capture dates, with the residual offset searched.
+
+Ties are taken strongest first (a maximum spanning forest over the cameras and the court); a tie
+that contradicts the ones already taken is a conflict, reported. A camera tied to none of the
+others is never silently left in its own frame: it is named in :attr:`SessionFrame.untied`, in
+its result's warnings and in ``calib/<camera>.json`` (``session_frame``), which the checker turns
+into ``CALIB_FRAME_UNTIED``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from caltennis_data.calibration.match import ROT_Z_180, rename_for_twin, twin_line_name
+from caltennis_data.errors import CaltennisError, FormatError, MediaError
+from caltennis_data.geometry.camera import Camera
+from caltennis_data.geometry.court import COURT, CourtModel
+from caltennis_data.protocol import load_protocol
+from caltennis_data.recording import CAMERA_PLACEMENTS, SESSION_NOTES, SYNC_FILE, DeclaredPlacement
+from caltennis_data.units import Pathlike
+
+__all__ = [
+    "GroundTrack",
+    "FrameTie",
+    "SessionFrame",
+    "SESSION_FRAME_KEY",
+    "twin_result",
+    "placement_tie",
+    "feet_tie",
+    "ground_track",
+    "foot_pixels",
+    "settle_cameras",
+    "settle_session_frame",
+]
+
+log = logging.getLogger(__name__)
+
+#: The key of ``calib/<camera>.json`` (and ``Camera.extra``) that records how the camera was tied.
+SESSION_FRAME_KEY = "session_frame"
+
+#: Evidence kinds, strongest first (ties are taken in this order, then by strength).
+EVIDENCE_ORDER = ("protocol", "manual", "declared", "feet")
+
+#: A declared placement settles a camera when it is within this distance of the calibrated camera
+#: or of its twin, and the other is at least ``DECLARED_MARGIN_M`` further (a camera and its twin
+#: stand 2 |centre| apart: ~29 m for a side tripod, ~38 m behind a baseline).
+DECLARED_RADIUS_M, DECLARED_MARGIN_M = 8.0, 4.0
+
+#: Feet: frames sampled at this rate over at most this long a window shared by the cameras.
+FEET_RATE_HZ, FEET_WINDOW_S = 10.0, 6.0
+#: Residual clock offset searched (seconds): with ``sync.json``, and from capture dates (whole
+#: seconds on iPhones) or nothing.
+FEET_SEARCH_SYNCED_S, FEET_SEARCH_COARSE_S = 0.15, 1.2
+#: A ground distance is counted at most this (metres): a player one camera sees and the other
+#: does not costs this, not the width of the court.
+FEET_TRUNCATE_M = 4.0
+#: The winning relative choice must match within this (median metres over the shared samples), the
+#: other be at least twice as far and ``FEET_MARGIN_M`` further, over ``FEET_MIN_SAMPLES`` samples.
+FEET_MATCH_M, FEET_MARGIN_M, FEET_MIN_SAMPLES = 1.0, 1.0, 8
+#: Foreground: a pixel differs from the background by more than this (levels, any channel); a blob
+#: covers at least this share of the (downscaled) image and at most ``FG_MAX_AREA``.
+FG_LEVEL, FG_MIN_AREA, FG_MAX_AREA = 35, 3e-4, 0.2
+#: Feet further than this from the court centre (|x|, |y|, metres) are not players on court.
+FEET_MAX_X_M, FEET_MAX_Y_M = 14.0, 22.0
+#: A foot counts only where one pixel of the camera moves it at most this far along the ground
+#: (``distance^2 / (height * focal)``): far feet, seen at a grazing angle, are metres off.
+FEET_M_PER_PX = 0.5
+#: Without ``sync.json`` the residual offset is searched over +-1.2 s, and players' paths can be
+#: matched to another player's mirrored path at a wrong offset over a few seconds: more samples
+#: are then needed.
+FEET_MIN_SAMPLES_COARSE = 40
+
+
+@dataclass(frozen=True)
+class FrameTie:
+    """One piece of evidence about the end-for-end choice.
+
+    Attributes:
+        a: The camera it is about.
+        b: The other camera (a relation between two cameras), or None (``a`` against the court).
+        turn: Against the court: ``a``'s solve must be turned to its twin. Between cameras: ``a``
+            and ``b`` are solved in opposite conventions (one of them must be turned).
+        evidence: ``"protocol"``, ``"manual"``, ``"declared"`` or ``"feet"``.
+        strength: Within one kind of evidence, larger is surer (metres of separation).
+        detail: What was measured, in words.
+    """
+
+    a: str
+    b: str | None
+    turn: bool
+    evidence: str
+    strength: float
+    detail: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "a": self.a,
+            "b": self.b,
+            "turn": self.turn,
+            "evidence": self.evidence,
+            "strength": round(float(self.strength), 3) if math.isfinite(self.strength) else None,
+            "detail": self.detail,
+        }
+
+
+@dataclass(frozen=True)
+class SessionFrame:
+    """The settled end-for-end choice of a session's cameras.
+
+    Attributes:
+        turned: Cameras whose per-camera solve was replaced by its twin.
+        tied_by: Camera -> the evidence that ties it (``"protocol"``, ``"manual"``, ``"declared"``,
+            ``"feet"``; ``"reference"`` for the one camera whose own convention a group of
+            cameras tied only to each other keeps).
+        tied_to: Camera -> the camera it is tied through (None when tied to the court itself).
+        untied: Cameras tied to neither the court nor the session's main group of cameras.
+        conflicts: Evidence that contradicted the stronger evidence taken, in words.
+        warnings: Every loud message (untied cameras, conflicts, declarations that settle nothing).
+        ties: All evidence considered.
+        camera_warnings: Camera -> the warnings about it.
+    """
+
+    turned: tuple[str, ...] = ()
+    tied_by: Mapping[str, str] = field(default_factory=dict)
+    tied_to: Mapping[str, str | None] = field(default_factory=dict)
+    untied: tuple[str, ...] = ()
+    conflicts: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    ties: tuple[FrameTie, ...] = ()
+    camera_warnings: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def record(self, camera_id: str) -> dict[str, Any]:
+        """What ``calib/<camera>.json`` keeps under :data:`SESSION_FRAME_KEY`."""
+        return {
+            "tied": camera_id not in self.untied,
+            "tied_by": self.tied_by.get(camera_id),
+            "tied_to": self.tied_to.get(camera_id),
+            "turned": camera_id in self.turned,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": "caltennis.session_frame",
+            "turned": list(self.turned),
+            "tied_by": dict(self.tied_by),
+            "tied_to": dict(self.tied_to),
+            "untied": list(self.untied),
+            "conflicts": list(self.conflicts),
+            "warnings": list(self.warnings),
+            "ties": [t.to_dict() for t in self.ties],
+        }
+
+
+def twin_result(result, court: CourtModel = COURT):
+    """A :class:`~caltennis_data.calibration.pipeline.CalibrationResult` replaced by its 180-degree twin.
+
+    The same picture, the court turned half-way round: the pose is turned, and the keypoint and
+    line names turned with it (:func:`~caltennis_data.calibration.match.rename_for_twin`,
+    :func:`~caltennis_data.calibration.match.twin_line_name`), so each name stays the model point
+    the camera projects onto that pixel.
+    """
+    cam = result.camera
+    turned = cam.with_pose(cam.R_w2c @ ROT_Z_180, cam.t_w2c)
+    return replace(
+        result,
+        camera=turned,
+        end_for_end_flipped=not result.end_for_end_flipped,
+        keypoints=rename_for_twin(result.keypoints, court),
+        line_support={twin_line_name(k): v for k, v in result.line_support.items()},
+    )
+
+
+def placement_tie(camera_id: str, camera: Camera, position, evidence: str, what: str) -> tuple[FrameTie | None, str | None]:
+    """Tie a camera to the court by a placement (x, y): (the tie or None, a warning or None).
+
+    The solve or its twin, whichever stands nearer ``position``; for a ``declared`` placement
+    only when it is within :data:`DECLARED_RADIUS_M` of one and :data:`DECLARED_MARGIN_M` nearer
+    it than the other (else the declaration settles nothing and says so).
+    """
+    p = np.asarray(position, float)[:2]
+    c = camera.centre[:2]
+    d_same, d_twin = float(np.hypot(*(c - p))), float(np.hypot(*(-c - p)))
+    near, far = min(d_same, d_twin), max(d_same, d_twin)
+    detail = (
+        f"{what} ({p[0]:.1f}, {p[1]:.1f}) m; the solve stands {d_same:.1f} m from it, its twin {d_twin:.1f} m"
+    )
+    if evidence == "declared" and (near > DECLARED_RADIUS_M or far - near < DECLARED_MARGIN_M):
+        return None, (
+            f"camera {camera_id}: {what} ({p[0]:.1f}, {p[1]:.1f}) m settles nothing: the calibrated camera stands "
+            f"at ({c[0]:.1f}, {c[1]:.1f}) m, {d_same:.1f} m from it, and its twin at ({-c[0]:.1f}, {-c[1]:.1f}) m, "
+            f"{d_twin:.1f} m (need one within {DECLARED_RADIUS_M:g} m and {DECLARED_MARGIN_M:g} m nearer than the "
+            f"other); check {CAMERA_PLACEMENTS} in {SESSION_NOTES}"
+        )
+    return FrameTie(camera_id, None, d_twin < d_same, evidence, far - near, detail), None
+
+
+# -- feet -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GroundTrack:
+    """Where one camera sees feet on the ground over time.
+
+    Attributes:
+        camera_id: The camera.
+        times_s: (N,) session time of each sample (the shared sampling grid), seconds.
+        points: Per sample, (k, 2) ground points (X, Y metres) in the court frame of the camera's
+            solve; (0, 2) when none, and for a sample the video does not cover.
+        camera: The camera's solve.
+    """
+
+    camera_id: str
+    times_s: np.ndarray
+    points: tuple[np.ndarray, ...]
+    camera: Camera
+
+
+def foot_pixels(frame: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """(k, 2) pixels (x, y, full resolution) of the bottoms of the foreground blobs in ``frame``.
+
+    Foreground: any channel more than :data:`FG_LEVEL` from ``background``, opened and closed,
+    on the frame downscaled to at most 640 pixels wide; blobs between :data:`FG_MIN_AREA` and
+    :data:`FG_MAX_AREA` of the image, not touching its bottom edge (feet cut off). A blob's foot
+    is the middle of its lowest rows.
+    """
+    import cv2
+
+    H, W = frame.shape[:2]
+    s = max(1, int(math.ceil(W / 640)))
+    a = frame[::s, ::s].astype(np.int16)
+    b = background[::s, ::s].astype(np.int16)
+    mask = (np.abs(a - b).max(axis=2) > FG_LEVEL).astype(np.uint8)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    h, w = mask.shape
+    out = []
+    for i in range(1, n):
+        x0, y0, bw, bh, area = (int(v) for v in stats[i])
+        if not FG_MIN_AREA * h * w <= area <= FG_MAX_AREA * h * w or y0 + bh >= h:
+            continue
+        bottom = y0 + bh - 1
+        rows = labels[max(y0, bottom - 1) : bottom + 1, x0 : x0 + bw] == i
+        xs = np.nonzero(rows)[1]
+        out.append(((x0 + xs.mean() + 0.5) * s - 0.5, (bottom + 1.0) * s - 0.5))
+    return np.asarray(out, float).reshape(-1, 2)
+
+
+def _reach_m(camera: Camera) -> float:
+    """How far (horizontally, metres) the camera measures feet to :data:`FEET_M_PER_PX`."""
+    return float(np.sqrt(FEET_M_PER_PX * max(camera.centre[2], 0.1) * camera.focal_px))
+
+
+def _measurable(camera: Camera, points: np.ndarray) -> np.ndarray:
+    """Which ground points (k, 2) ``camera`` sees, near enough to place them well."""
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    near = np.hypot(*(points - camera.centre[:2]).T) <= _reach_m(camera)
+    ground = np.concatenate([points, np.zeros((len(points), 1))], axis=1)
+    return near & camera.sees(ground, 0.02 * camera.width)
+
+
+def _ground_points(camera: Camera, pixels: np.ndarray) -> np.ndarray:
+    """Foot pixels on the ground (X, Y): those on or around the court that the camera places well."""
+    if len(pixels) == 0:
+        return np.zeros((0, 2))
+    g = camera.backproject_to_plane(pixels, 0.0)[:, :2]
+    ok = np.isfinite(g).all(axis=1)
+    g = g[ok]
+    ok = (np.abs(g[:, 0]) <= FEET_MAX_X_M) & (np.abs(g[:, 1]) <= FEET_MAX_Y_M)
+    return g[ok & _measurable(camera, g)]
+
+
+def ground_track(
+    video: Pathlike, camera: Camera, background: np.ndarray, times_s: np.ndarray, offset_s: float
+) -> GroundTrack:
+    """The feet one camera sees at session times ``times_s`` (its PTS = session time - ``offset_s``).
+
+    Raises:
+        MediaError: The video cannot be read.
+    """
+    from caltennis_data.media import VideoReader
+
+    times = np.asarray(times_s, float)
+    with VideoReader(Path(video), threads=0) as reader:
+        pts = np.asarray(reader.pts_s, float)
+        want = times - offset_s
+        idx = np.clip(np.searchsorted(pts, want), 1, len(pts) - 1)
+        idx = np.where(np.abs(pts[idx - 1] - want) <= np.abs(pts[idx] - want), idx - 1, idx)
+        inside = (want >= pts[0] - 0.05) & (want <= pts[-1] + 0.05)
+        points: list[np.ndarray] = [np.zeros((0, 2))] * len(times)
+        todo = np.nonzero(inside)[0]
+        for start in range(0, len(todo), 8):  # a few frames at a time: 1080p frames are 6 MB each
+            chunk = todo[start : start + 8]
+            for k, frame in zip(chunk, reader.get_frames(idx[chunk])):
+                points[k] = _ground_points(camera, foot_pixels(np.asarray(frame), background))
+    return GroundTrack(str(camera.camera_id), times, tuple(points), camera)
+
+
+def _seen_cost(p: np.ndarray, q: np.ndarray, p_seen: np.ndarray, q_seen: np.ndarray) -> float | None:
+    """Mean distance (metres, each at most :data:`FEET_TRUNCATE_M`) of each foot one camera sees
+    where the other camera looks to the nearest foot the other sees; None when no foot is in both views."""
+    d = np.linalg.norm(p[:, None, :] - q[None, :, :], axis=2) if len(p) and len(q) else np.zeros((len(p), len(q)))
+    costs = [
+        *(min(FEET_TRUNCATE_M, float(d[i].min())) if len(q) else FEET_TRUNCATE_M for i in np.nonzero(p_seen)[0]),
+        *(min(FEET_TRUNCATE_M, float(d[:, j].min())) if len(p) else FEET_TRUNCATE_M for j in np.nonzero(q_seen)[0]),
+    ]
+    return float(np.mean(costs)) if costs else None
+
+
+def _relation_cost(
+    a: GroundTrack, b: GroundTrack, sign: float, shifts: range, min_samples: int
+) -> tuple[float, int, int]:
+    """(best median cost, its shift in samples, samples compared) of ``b`` (times ``sign``) against ``a``.
+
+    Only feet both cameras measure count (``b``'s camera turned with its points when ``sign`` is
+    -1): a camera cannot confirm or deny a player outside its picture, or one too far to place.
+    """
+    cam_b = b.camera if sign > 0 else b.camera.with_pose(b.camera.R_w2c @ ROT_Z_180, b.camera.t_w2c)
+    pa = list(a.points)
+    pb = [sign * q for q in b.points]
+    a_in_b = [_measurable(cam_b, p) for p in pa]
+    b_in_a = [_measurable(a.camera, q) for q in pb]
+    best = (math.inf, 0, 0)
+    n = len(pa)
+    for k in shifts:
+        costs = [
+            c
+            for i in range(max(0, -k), min(n, n - k))
+            if (c := _seen_cost(pa[i], pb[i + k], a_in_b[i], b_in_a[i + k])) is not None
+        ]
+        if len(costs) >= min_samples:
+            c = float(np.median(costs))
+            if c < best[0]:
+                best = (c, k, len(costs))
+    return best
+
+
+def feet_tie(
+    a: GroundTrack, b: GroundTrack, search_s: float, min_samples: int = FEET_MIN_SAMPLES
+) -> tuple[FrameTie | None, str]:
+    """Relate two cameras by the feet they both see: (the tie or None, what was measured).
+
+    For each relative choice (same convention, or ``b`` turned: its points mirrored through the
+    court centre) the residual clock offset within +-``search_s`` that matches the feet best;
+    a tie only when one choice matches within :data:`FEET_MATCH_M` and the other is clearly worse
+    (players standing point-symmetrically, e.g. both on their centre marks, tie nothing).
+    """
+    step = float(np.median(np.diff(a.times_s))) if len(a.times_s) > 1 else 1.0 / FEET_RATE_HZ
+    K = int(round(search_s / step))
+    shifts = range(-K, K + 1)
+    same, k_same, n_same = _relation_cost(a, b, 1.0, shifts, min_samples)
+    turn, k_turn, n_turn = _relation_cost(a, b, -1.0, shifts, min_samples)
+    detail = (
+        f"feet of {a.camera_id} and {b.camera_id}: {same:.2f} m apart in the same convention "
+        f"(offset {k_same * step:+.2f} s, {n_same} samples), {turn:.2f} m with one turned "
+        f"(offset {k_turn * step:+.2f} s, {n_turn} samples)"
+    )
+    lo, hi = min(same, turn), max(same, turn)
+    # A choice under which no foot is in both views (inf) is not measured; the other then decides
+    # alone, by matching (a mismatch alone may be occlusion or missed blobs: no evidence).
+    if not (lo <= FEET_MATCH_M and hi >= max(2 * lo, lo + FEET_MARGIN_M)):
+        return None, detail
+    return FrameTie(a.camera_id, b.camera_id, turn < same, "feet", hi - lo, detail), detail
+
+
+# -- joint choice ---------------------------------------------------------------------------------
+
+
+class _ParityForest:
+    """Union-find with parity: which cameras are tied, and whether each is turned against its root."""
+
+    def __init__(self, nodes: Sequence[Any]):
+        self.parent = {n: n for n in nodes}
+        self.parity = {n: False for n in nodes}
+
+    def find(self, n) -> tuple[Any, bool]:
+        p, flip = n, False
+        while self.parent[p] != p:
+            flip ^= self.parity[p]
+            p = self.parent[p]
+        return p, flip
+
+    def union(self, a, b, turn: bool) -> bool | None:
+        """Tie ``a`` and ``b`` (``turn``: opposite conventions). True: tied now; False: contradicts; None: agrees."""
+        ra, pa = self.find(a)
+        rb, pb = self.find(b)
+        if ra == rb:
+            return None if (pa ^ pb) == turn else False
+        self.parent[rb] = ra
+        self.parity[rb] = pa ^ pb ^ turn
+        return True
+
+
+_COURT = "<court>"
+
+
+def settle_cameras(camera_ids: Sequence[str], ties: Sequence[FrameTie]) -> SessionFrame:
+    """The joint end-for-end choice from ``ties`` (strongest first), and what could not be tied.
+
+    Cameras tied (directly or through others) to the court take the court's convention. A group
+    tied only among themselves keeps its first camera's own convention (``"reference"``). With
+    no group tied to the court, the largest group is the session's; every camera outside the
+    session's group is untied.
+    """
+    ids = list(camera_ids)
+    forest = _ParityForest([_COURT, *ids])
+    order = {k: i for i, k in enumerate(EVIDENCE_ORDER)}
+    ranked = sorted(ties, key=lambda t: (order.get(t.evidence, len(order)), -t.strength))
+    tree: dict[str, list[tuple[str, str]]] = {n: [] for n in [_COURT, *ids]}
+    conflicts: list[tuple[FrameTie, str]] = []
+    for t in ranked:
+        other = _COURT if t.b is None else t.b
+        got = forest.union(other, t.a, t.turn)
+        if got is False:
+            conflicts.append((t, f"{t.evidence} evidence contradicts stronger evidence taken before it: {t.detail}"))
+        elif got:
+            tree[other].append((t.a, t.evidence))
+            tree[t.a].append((other, t.evidence))
+    groups: dict[str, list[str]] = {}
+    for c in ids:
+        groups.setdefault(forest.find(c)[0], []).append(c)
+    court_root = forest.find(_COURT)[0]
+    main = court_root if court_root in groups else max(groups, key=lambda r: len(groups[r]), default=None)
+    tied_by: dict[str, str] = {}
+    tied_to: dict[str, str | None] = {}
+    turned: list[str] = []
+    for root, members in groups.items():
+        start = _COURT if root == court_root else members[0]
+        if root == main and start != _COURT:
+            tied_by[start], tied_to[start] = "reference", None
+        ref_parity = forest.find(start)[1]
+        turned += [c for c in members if forest.find(c)[1] ^ ref_parity]
+        queue, seen = [start], {start}
+        while queue:  # how each camera is tied: the path of strongest ties from the court (or reference)
+            node = queue.pop(0)
+            for nxt, evidence in tree[node]:
+                if nxt not in seen:
+                    seen.add(nxt)
+                    tied_by[nxt], tied_to[nxt] = evidence, (None if node == _COURT else node)
+                    queue.append(nxt)
+    untied = tuple(c for c in ids if len(ids) > 1 and forest.find(c)[0] != main)
+    per_camera: dict[str, list[str]] = {c: [] for c in ids}
+    for c in untied:
+        per_camera[c].append(
+            f"camera {c}: cannot be tied to the session's court frame (no protocol id, manual points, declared "
+            f"placement or feet shared with the other cameras tie it); its end-for-end choice may be the mirror "
+            f"of theirs. Declare where it stood in {SESSION_NOTES} ({CAMERA_PLACEMENTS}, docs/calibration.md) or "
+            "calibrate it with --manual"
+        )
+    for t, text in conflicts:
+        for c in {t.a, t.b} - {None}:
+            per_camera[c].append(f"camera {c}: session frame: {text}")
+    return SessionFrame(
+        turned=tuple(turned),
+        tied_by={c: tied_by[c] for c in ids if c in tied_by},
+        tied_to={c: tied_to[c] for c in ids if c in tied_by},
+        untied=untied,
+        conflicts=tuple(text for _, text in conflicts),
+        warnings=tuple(dict.fromkeys(w for c in ids for w in per_camera[c])),
+        ties=tuple(ranked),
+        camera_warnings={c: tuple(w) for c, w in per_camera.items() if w},
+    )
+
+
+# -- a recording ----------------------------------------------------------------------------------
+
+
+def _declared(recording: Path) -> dict[str, DeclaredPlacement]:
+    """``camera_placements`` of the recording's ``session.json`` (empty without one).
+
+    Raises:
+        FormatError: The notes are invalid and declare placements (naming the file and field);
+            invalid notes without placements are only logged (calibration never needed them).
+    """
+    from caltennis_data._json import read_json_object
+    from caltennis_data.recording import read_session_notes
+
+    path = recording / SESSION_NOTES
+    if not path.is_file():
+        return {}
+    try:
+        return dict(read_session_notes(path).placements)
+    except FormatError as exc:
+        try:
+            declares = CAMERA_PLACEMENTS in read_json_object(path, "session notes", error=FormatError)
+        except FormatError:
+            declares = False
+        if declares:
+            raise
+        log.warning("%s; no declared camera placements read", exc)
+        return {}
+
+
+def _declared_position(entry: DeclaredPlacement, recording: Path) -> tuple[np.ndarray, str]:
+    if entry.position_m is not None:
+        return np.asarray(entry.position_m, float), f"the declared position in {SESSION_NOTES}"
+    placement = load_protocol().placement(entry.protocol_camera)
+    if placement is None:
+        raise FormatError(
+            f"{recording / SESSION_NOTES}: {CAMERA_PLACEMENTS}[{entry.camera_id!r}].protocol_camera "
+            f"{entry.protocol_camera!r} is not a protocol camera id (see protocol/protocol.yaml); "
+            'give "position_m": [x, y] instead'
+        )
+    return np.asarray(placement.position, float)[:2], f"the protocol placement of {entry.protocol_camera}, declared"
+
+
+def _clock_offsets(recording: Path, videos: Mapping[str, Path], cams: Sequence[str]) -> tuple[dict[str, float], float]:
+    """Per camera: session time - PTS; and the residual offset to search (seconds)."""
+    from caltennis_data.sync_file import load_sync
+
+    sync_path = recording / SYNC_FILE
+    if sync_path.is_file():
+        try:
+            sync = load_sync(sync_path)
+            if all(c in sync.synchronized for c in cams):
+                return {c: float(sync.offset(c)) for c in cams}, FEET_SEARCH_SYNCED_S
+        except CaltennisError as exc:
+            log.warning("%s: not used for the session frame (%s)", sync_path, exc)
+    from caltennis_data.media import capture_time, probe_video
+
+    starts: dict[str, float] = {}
+    for c in cams:
+        try:
+            t = capture_time(probe_video(videos[c]))
+        except MediaError:
+            t = None
+        if t is not None and t[1] != "mvhd creation_time":  # mvhd is stamped when the file is finished
+            starts[c] = t[0]
+    if len(starts) == len(cams) and cams:
+        t0 = min(starts.values())
+        return {c: starts[c] - t0 for c in cams}, FEET_SEARCH_COARSE_S
+    return {c: 0.0 for c in cams}, FEET_SEARCH_COARSE_S
+
+
+def _sample_times(videos: Mapping[str, Path], offsets: Mapping[str, float]) -> np.ndarray:
+    """The shared sampling grid (session seconds): the middle of the span every camera covers."""
+    from caltennis_data.media import VideoReader
+
+    lo, hi = -math.inf, math.inf
+    for c, off in offsets.items():
+        with VideoReader(videos[c], threads=0) as reader:
+            pts = reader.pts_s
+        lo, hi = max(lo, float(pts[0]) + off), min(hi, float(pts[-1]) + off)
+    if not hi > lo:
+        return np.zeros(0)
+    mid, half = (lo + hi) / 2, min(FEET_WINDOW_S, hi - lo) / 2
+    return np.arange(mid - half, mid + half + 1e-9, 1.0 / FEET_RATE_HZ)
+
+
+def _feet_ties(
+    recording: Path,
+    cameras: Mapping[str, Camera],
+    videos: Mapping[str, Path],
+    backgrounds: Mapping[str, np.ndarray],
+) -> tuple[list[FrameTie], list[str]]:
+    """Feet ties between every pair of cameras with a video and a background; (ties, measurements)."""
+    cams = [c for c in cameras if c in videos and c in backgrounds]
+    if len(cams) < 2:
+        return [], []
+    notes: list[str] = []
+    try:
+        offsets, search = _clock_offsets(recording, videos, cams)
+        times = _sample_times(videos, offsets)
+        tracks = {c: ground_track(videos[c], cameras[c], backgrounds[c], times, offsets[c]) for c in cams}
+    except (MediaError, OSError) as exc:
+        return [], [f"feet not measured: {exc}"]
+    ties = []
+    for i, a in enumerate(cams):
+        for b in cams[i + 1 :]:
+            need = FEET_MIN_SAMPLES if search <= FEET_SEARCH_SYNCED_S else FEET_MIN_SAMPLES_COARSE
+            tie, detail = feet_tie(tracks[a], tracks[b], search, need)
+            notes.append(detail)
+            if tie is not None:
+                ties.append(tie)
+    return ties, notes
+
+
+def settle_session_frame(
+    recording_dir: Pathlike,
+    results: Mapping[str, Any],
+    *,
+    videos: Mapping[str, Pathlike] | None = None,
+    backgrounds: Mapping[str, np.ndarray] | None = None,
+    court: CourtModel = COURT,
+) -> tuple[dict[str, Any], SessionFrame]:
+    """Settle the end-for-end choice of a recording's calibrated cameras jointly.
+
+    Args:
+        recording_dir: The recording folder (its ``session.json`` and ``sync.json`` are read).
+        results: Camera id -> :class:`~caltennis_data.calibration.pipeline.CalibrationResult`, or the
+            error that camera failed with (kept as it is).
+        videos: Camera id -> video (for the feet; without, no feet evidence).
+        backgrounds: Camera id -> the median background its calibration used (for the feet).
+        court: Court model (keypoint names).
+
+    Returns:
+        The results with the turned cameras replaced by their twins, each calibrated camera's
+        ``camera.extra[SESSION_FRAME_KEY]`` set and the session frame's warnings about it added
+        to its ``warnings``; and the :class:`SessionFrame`.
+
+    Raises:
+        FormatError: ``session.json`` declares placements that are invalid (the message names the
+            file and the field).
+    """
+    rec = Path(recording_dir)
+    ok = {c: r for c, r in results.items() if not isinstance(r, BaseException)}
+    cameras = {c: r.camera for c, r in ok.items()}
+    declared = _declared(rec)
+    ties: list[FrameTie] = []
+    notes: list[str] = []
+    protocol = load_protocol()
+    for c, r in ok.items():
+        placement = protocol.placement(c)
+        if placement is not None:
+            tie, _ = placement_tie(c, r.camera, placement.position, "protocol", f"the protocol placement of {c}")
+            ties.append(tie)
+        if r.method == "manual":
+            ties.append(FrameTie(c, None, False, "manual", math.inf, f"camera {c}: named keypoints clicked by hand"))
+        if c in declared:
+            position, what = _declared_position(declared[c], rec)
+            tie, warning = placement_tie(c, r.camera, position, "declared", what)
+            if tie is not None:
+                ties.append(tie)
+            else:
+                notes.append(warning)
+    # The feet only where the stronger evidence leaves cameras unsettled (they cost frame reads).
+    anchored = {t.a for t in ties}
+    if len(ok) > 1 and not anchored >= set(ok) and videos is not None and backgrounds is not None:
+        feet, measured = _feet_ties(rec, cameras, {c: Path(v) for c, v in videos.items()}, backgrounds)
+        ties += feet
+        for m in measured:
+            log.info("session frame: %s", m)
+    frame = settle_cameras(list(ok), ties)
+    if notes:
+        per_camera = {c: tuple(w for w in notes if w.startswith(f"camera {c}:")) for c in ok}
+        frame = replace(
+            frame,
+            warnings=tuple(notes) + frame.warnings,
+            camera_warnings={
+                c: per_camera[c] + tuple(frame.camera_warnings.get(c, ())) for c in ok if per_camera[c] or c in frame.camera_warnings
+            },
+        )
+    out: dict[str, Any] = dict(results)
+    for c, r in ok.items():
+        if c in frame.turned:
+            r = twin_result(r, court)
+        out[c] = replace(
+            r,
+            camera=r.camera.with_extra(**{SESSION_FRAME_KEY: frame.record(c)}),
+            warnings=tuple(r.warnings) + tuple(frame.camera_warnings.get(c, ())),
+        )
+    for w in frame.warnings:
+        log.warning("%s", w)
+    return out, frame
