@@ -147,6 +147,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "calibrate_intrinsics",
         "IntrinsicsCalibration",
         "load_intrinsics",
+        "settle_session_frame",
+        "SessionFrame",
     ),
     "caltennis_data.sync": (
         "CameraSync",

@@ -124,7 +124,9 @@ def _placements(value: Any, cams: list) -> tuple[dict[str, DeclaredPlacement], l
         if not ok:
             problems.append(f"{where}.position_m must be [x, y] (or [x, y, z]) in metres, got {pos!r}")
             continue
-        if max(abs(pos[0]), abs(pos[1])) > PLACEMENT_MAX_XY_M or (len(pos) == 3 and not 0 <= pos[2] <= PLACEMENT_MAX_Z_M):
+        if max(abs(pos[0]), abs(pos[1])) > PLACEMENT_MAX_XY_M or (
+            len(pos) == 3 and not 0 <= pos[2] <= PLACEMENT_MAX_Z_M
+        ):
             problems.append(
                 f"{where}.position_m {pos} is off the court: |x|, |y| <= {PLACEMENT_MAX_XY_M:g} m"
                 f" and 0 <= z <= {PLACEMENT_MAX_Z_M:g} m"

@@ -56,7 +56,13 @@ def true_cameras(width, height, n=6, seed=0):
 def write_sync(folder, cams):
     """The sync.json `caltennis sync` would write: each camera's true start (session = PTS + offset)."""
     cameras = {
-        c: {"offset_s": STARTS[k] - STARTS[0], "drift_ppm": 0.0, "confidence": 1.0, "method": "audio", "synchronized": True}
+        c: {
+            "offset_s": STARTS[k] - STARTS[0],
+            "drift_ppm": 0.0,
+            "confidence": 1.0,
+            "method": "audio",
+            "synchronized": True,
+        }
         for k, c in enumerate(cams)
     }
     doc = {"type": "caltennis.sync", "schema_version": 1, "reference": next(iter(cams)), "cameras": cameras}
@@ -114,8 +120,7 @@ def result_for(cid, cam):
 
 def same_pose(a, b, tol_m=0.05, tol_deg=0.2):
     return (
-        np.linalg.norm(a.centre - b.centre) < tol_m
-        and np.degrees(rotation_angle_between(a.R_w2c, b.R_w2c)) < tol_deg
+        np.linalg.norm(a.centre - b.centre) < tol_m and np.degrees(rotation_angle_between(a.R_w2c, b.R_w2c)) < tol_deg
     )
 
 
@@ -222,7 +227,12 @@ def test_no_shared_evidence_is_loud(tmp_path):
     out, frame = settle_session_frame(tmp_path / "rec", solved, videos=videos, backgrounds=backgrounds)
     assert len(frame.untied) == 2 and frame.tied_by[next(c for c in truth if c not in frame.untied)] == "reference"
     for c in frame.untied:
-        assert out[c].camera.extra["session_frame"] == {"tied": False, "tied_by": None, "tied_to": None, "turned": False}
+        assert out[c].camera.extra["session_frame"] == {
+            "tied": False,
+            "tied_by": None,
+            "tied_to": None,
+            "turned": False,
+        }
         assert any("cannot be tied" in w for w in out[c].warnings)
     # One camera alone is its own session frame: nothing to warn about.
     one, f1 = settle_session_frame(tmp_path / "rec", {"cam1": solved["cam1"]}, videos=videos, backgrounds=backgrounds)
@@ -258,7 +268,9 @@ def test_declared_placements_are_validated(tmp_path):
     msg = str(err.value)
     assert str(p) in msg and "camera_placements['cam1'].position_m" in msg and "'cam3' is not in 'cameras'" in msg
     assert "camera_placements['cam2'] must be" in msg
-    p.write_text(json.dumps({"cameras": ["cam1"], "camera_placements": {"cam1": {"position_m": [-13.5, float("nan")]}}}))
+    p.write_text(
+        json.dumps({"cameras": ["cam1"], "camera_placements": {"cam1": {"position_m": [-13.5, float("nan")]}}})
+    )
     with pytest.raises(FormatError, match="position_m must be"):
         read_session_notes(p)
     # An unknown protocol id is named when the placement is used.
@@ -266,3 +278,37 @@ def test_declared_placements_are_validated(tmp_path):
     res = {"cam1": result_for("cam1", camera_for("W_01", 320, 180))}
     with pytest.raises(FormatError, match=r"camera_placements\['cam1'\].protocol_camera 'Q_9'"):
         settle_session_frame(tmp_path, res)
+
+
+@pytest.mark.slow
+def test_calibrate_recording_puts_cam1_to_cam6_in_one_frame(tmp_path):
+    """The measured bug: ids outside the protocol, each camera solved alone, half the cameras in
+    the mirrored convention. Through calibrate_recording, with sync.json as `caltennis sync` writes it."""
+    from caltennis_data.calibration import calibrate_recording
+    from caltennis_data.geometry.camera import load_camera
+
+    truth = true_cameras(960, 540, seed=10)
+    rec = tmp_path / "rec"
+    write_session(rec, truth)
+    results = calibrate_recording(rec, pictures=False)
+    failed = {c: str(r) for c, r in results.items() if not isinstance(r, CalibrationResult)}
+    assert not failed
+    loose = {}
+    for c, cam in truth.items():  # calibrated, not exact: compare with a calibration's accuracy
+        got = results[c].camera
+        twin = cam.with_pose(cam.R_w2c @ ROT_Z_180, cam.t_w2c)
+        loose[c] = "truth" if same_pose(got, cam, 0.4, 0.6) else ("twin" if same_pose(got, twin, 0.4, 0.6) else "other")
+    assert len(set(loose.values())) == 1 and "other" not in loose.values(), loose
+    for c, r in results.items():
+        saved = load_camera(rec / "calib" / f"{c}.json")
+        assert np.allclose(saved.centre, r.camera.centre) and saved.extra["session_frame"]["tied"] is True
+        for name, px in r.keypoints.items():  # names follow the turned camera
+            assert np.hypot(*(r.camera.project(COURT.keypoint(name)[None])[0] - px)) < 3.0, (c, name)
+    # A declared placement for one camera puts the whole session in the true frame.
+    notes = json.loads((rec / "session.json").read_text())
+    notes["camera_placements"] = {"cam6": {"protocol_camera": "S_06"}}
+    (rec / "session.json").write_text(json.dumps(notes))
+    videos = {c: rec / f"{c}.mov" for c in truth}
+    backgrounds = {c: median_background(read_spread_frames(v, 9)[0]) for c, v in videos.items()}
+    out, frame = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
+    assert all(same_pose(out[c].camera, truth[c], 0.4, 0.6) for c in truth) and frame.untied == ()

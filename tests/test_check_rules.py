@@ -343,6 +343,22 @@ def test_camera_misplaced_by_3m(rec):
     assert r.cameras["X2"]["position_error_m"] == pytest.approx(3.0)
 
 
+def test_calibration_untied_from_the_session_frame(rec):
+    from caltennis_data.geometry.camera import save_camera
+
+    cam = write_layout_calibration(rec, "X1")
+    save_camera(
+        cam, rec / "calib" / "X1.json", session_frame={"tied": False, "tied_by": None, "tied_to": None, "turned": False}
+    )
+    assert problems(check(rec)) == {"CALIB_FRAME_UNTIED": ["X1"]}
+    save_camera(
+        cam,
+        rec / "calib" / "X1.json",
+        session_frame={"tied": True, "tied_by": "protocol", "tied_to": None, "turned": False},
+    )
+    assert problems(check(rec)) == {}
+
+
 def test_tripod_at_one_metre(rec):
     write_layout_calibration(rec, "X1", height_m=1.0)
     r = check(rec)

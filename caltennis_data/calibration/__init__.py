@@ -5,7 +5,8 @@ Stages, one module each: :mod:`~.background` (median of frames spread over the v
 court line: hypothesis search, mirror and 180-degree ambiguities), :mod:`~.solve` (PnP / joint
 refinement of pose and focal length against all line evidence), :mod:`~.verify` (a labelling must
 prove itself: every predicted line has evidence, the lines inside the court are explained),
-:mod:`~.pipeline` (per camera and per recording, quality gates, outputs), :mod:`~.view` (one still
+:mod:`~.pipeline` (per camera and per recording, quality gates, outputs), :mod:`~.session_frame`
+(one court frame for all cameras of a session: the end-for-end choice settled jointly), :mod:`~.view` (one still
 or clip, focal length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and
 court diagram PNGs). See docs/calibration.md.
 
@@ -21,6 +22,7 @@ from caltennis_data.calibration.pipeline import (
     calibrate_image,
     calibrate_recording,
 )
+from caltennis_data.calibration.session_frame import SessionFrame, settle_session_frame
 from caltennis_data.calibration.view import calibrate_view
 
 __all__ = [
@@ -29,6 +31,8 @@ __all__ = [
     "calibrate_image",
     "calibrate_recording",
     "calibrate_view",
+    "settle_session_frame",
+    "SessionFrame",
     "calibrate_manual",
     "load_manual_points",
     "IntrinsicsCalibration",

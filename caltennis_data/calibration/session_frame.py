@@ -195,7 +195,9 @@ def twin_result(result, court: CourtModel = COURT):
     )
 
 
-def placement_tie(camera_id: str, camera: Camera, position, evidence: str, what: str) -> tuple[FrameTie | None, str | None]:
+def placement_tie(
+    camera_id: str, camera: Camera, position, evidence: str, what: str
+) -> tuple[FrameTie | None, str | None]:
     """Tie a camera to the court by a placement (x, y): (the tie or None, a warning or None).
 
     The solve or its twin, whichever stands nearer ``position``; for a ``declared`` placement
@@ -206,9 +208,7 @@ def placement_tie(camera_id: str, camera: Camera, position, evidence: str, what:
     c = camera.centre[:2]
     d_same, d_twin = float(np.hypot(*(c - p))), float(np.hypot(*(-c - p)))
     near, far = min(d_same, d_twin), max(d_same, d_twin)
-    detail = (
-        f"{what} ({p[0]:.1f}, {p[1]:.1f}) m; the solve stands {d_same:.1f} m from it, its twin {d_twin:.1f} m"
-    )
+    detail = f"{what} ({p[0]:.1f}, {p[1]:.1f}) m; the solve stands {d_same:.1f} m from it, its twin {d_twin:.1f} m"
     if evidence == "declared" and (near > DECLARED_RADIUS_M or far - near < DECLARED_MARGIN_M):
         return None, (
             f"camera {camera_id}: {what} ({p[0]:.1f}, {p[1]:.1f}) m settles nothing: the calibrated camera stands "
@@ -663,7 +663,9 @@ def settle_session_frame(
             frame,
             warnings=tuple(notes) + frame.warnings,
             camera_warnings={
-                c: per_camera[c] + tuple(frame.camera_warnings.get(c, ())) for c in ok if per_camera[c] or c in frame.camera_warnings
+                c: per_camera[c] + tuple(frame.camera_warnings.get(c, ()))
+                for c in ok
+                if per_camera[c] or c in frame.camera_warnings
             },
         )
     out: dict[str, Any] = dict(results)

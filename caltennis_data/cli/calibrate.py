@@ -78,6 +78,12 @@ def _run(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else Path(args.recording) / CALIB_DIR
     failed = {cid: str(r) for cid, r in results.items() if isinstance(r, CalibrationError)}
+    # A camera that could not be tied to the session's court frame is a finding too (exit 1).
+    untied = [
+        c
+        for c, r in results.items()
+        if not isinstance(r, CalibrationError) and not r.camera.extra.get("session_frame", {}).get("tied", True)
+    ]
     if args.json:
         print_json(
             {
@@ -92,6 +98,7 @@ def _run(args: argparse.Namespace) -> int:
                     )
                     for cid, r in results.items()
                 },
+                "untied": untied,
             }
         )
     else:
@@ -105,8 +112,10 @@ def _run(args: argparse.Namespace) -> int:
                     f"f/f0 {r.focal_prior_ratio:.3f} ({r.intrinsics.source}), camera at ({c[0]:.2f}, {c[1]:.2f}) m, "
                     f"height {r.height_m:.2f} m, heading {r.heading_deg:.0f} deg, confidence {r.confidence:.2f}"
                 )
+                for w in r.warnings:
+                    print(f"  warning: {w}")
         print(f"wrote {out}/ ({len(results) - len(failed)} of {len(results)} cameras calibrated)")
-    return EXIT_FINDINGS if failed else EXIT_OK
+    return EXIT_FINDINGS if failed or untied else EXIT_OK
 
 
 def parse_principal_points(values: list[str]) -> dict[str, tuple[float, float]]:
