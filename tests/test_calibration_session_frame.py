@@ -312,3 +312,12 @@ def test_calibrate_recording_puts_cam1_to_cam6_in_one_frame(tmp_path):
     backgrounds = {c: median_background(read_spread_frames(v, 9)[0]) for c, v in videos.items()}
     out, frame = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
     assert all(same_pose(out[c].camera, truth[c], 0.4, 0.6) for c in truth) and frame.untied == ()
+
+
+def test_cameras_recalibrated_alone_must_tie_to_the_court():
+    ties = [FrameTie("a", "b", False, "feet", 3.0, "feet a-b"), FrameTie("c", None, False, "protocol", 20.0, "c")]
+    f = settle_cameras(["a", "b", "c"], ties, earlier=2)  # two more cameras were calibrated before
+    assert set(f.untied) == {"a", "b"} and f.tied_by["c"] == "protocol"
+    f = settle_cameras(["a"], [], earlier=1)  # one camera recalibrated alone, no court evidence
+    assert f.untied == ("a",)
+    assert settle_cameras(["a"], []).untied == ()  # a one-camera session is its own frame

@@ -916,7 +916,8 @@ def calibrate_recording(
                 stale.unlink()
             log.warning("%s", exc)
     # One court frame for the session: each camera's end-for-end twin chosen jointly.
-    results, _ = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
+    earlier = [c for c in videos if c not in results and (out / f"{c}.json").is_file()]
+    results, _ = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds, earlier=earlier)
     for cid, res in results.items():
         if isinstance(res, CalibrationResult):
             res.save(out / f"{cid}.json")

@@ -420,13 +420,15 @@ class _ParityForest:
 _COURT = "<court>"
 
 
-def settle_cameras(camera_ids: Sequence[str], ties: Sequence[FrameTie]) -> SessionFrame:
+def settle_cameras(camera_ids: Sequence[str], ties: Sequence[FrameTie], *, earlier: int = 0) -> SessionFrame:
     """The joint end-for-end choice from ``ties`` (strongest first), and what could not be tied.
 
     Cameras tied (directly or through others) to the court take the court's convention. A group
     tied only among themselves keeps its first camera's own convention (``"reference"``). With
     no group tied to the court, the largest group is the session's; every camera outside the
-    session's group is untied.
+    session's group is untied. ``earlier``: cameras of the session calibrated before and not
+    among ``camera_ids``; then only the court's group is the session's (nothing else ties the
+    new cameras to those).
     """
     ids = list(camera_ids)
     forest = _ParityForest([_COURT, *ids])
@@ -446,7 +448,10 @@ def settle_cameras(camera_ids: Sequence[str], ties: Sequence[FrameTie]) -> Sessi
     for c in ids:
         groups.setdefault(forest.find(c)[0], []).append(c)
     court_root = forest.find(_COURT)[0]
-    main = court_root if court_root in groups else max(groups, key=lambda r: len(groups[r]), default=None)
+    if court_root in groups or earlier:
+        main = court_root
+    else:
+        main = max(groups, key=lambda r: len(groups[r]), default=None)
     tied_by: dict[str, str] = {}
     tied_to: dict[str, str | None] = {}
     turned: list[str] = []
@@ -464,7 +469,7 @@ def settle_cameras(camera_ids: Sequence[str], ties: Sequence[FrameTie]) -> Sessi
                     seen.add(nxt)
                     tied_by[nxt], tied_to[nxt] = evidence, (None if node == _COURT else node)
                     queue.append(nxt)
-    untied = tuple(c for c in ids if len(ids) > 1 and forest.find(c)[0] != main)
+    untied = tuple(c for c in ids if len(ids) + earlier > 1 and forest.find(c)[0] != main)
     per_camera: dict[str, list[str]] = {c: [] for c in ids}
     for c in untied:
         per_camera[c].append(
@@ -607,6 +612,7 @@ def settle_session_frame(
     *,
     videos: Mapping[str, Pathlike] | None = None,
     backgrounds: Mapping[str, np.ndarray] | None = None,
+    earlier: Sequence[str] = (),
     court: CourtModel = COURT,
 ) -> tuple[dict[str, Any], SessionFrame]:
     """Settle the end-for-end choice of a recording's calibrated cameras jointly.
@@ -617,6 +623,9 @@ def settle_session_frame(
             error that camera failed with (kept as it is).
         videos: Camera id -> video (for the feet; without, no feet evidence).
         backgrounds: Camera id -> the median background its calibration used (for the feet).
+        earlier: Cameras of the session calibrated before (their ``calib/<camera>.json`` kept):
+            a camera of ``results`` is then tied only through the court (protocol id, manual
+            points, a declared placement), else it is untied.
         court: Court model (keypoint names).
 
     Returns:
@@ -656,7 +665,7 @@ def settle_session_frame(
         ties += feet
         for m in measured:
             log.info("session frame: %s", m)
-    frame = settle_cameras(list(ok), ties)
+    frame = settle_cameras(list(ok), ties, earlier=len([c for c in earlier if c not in ok]))
     if notes:
         per_camera = {c: tuple(w for w in notes if w.startswith(f"camera {c}:")) for c in ok}
         frame = replace(
