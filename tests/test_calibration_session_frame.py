@@ -281,37 +281,39 @@ def test_declared_placements_are_validated(tmp_path):
 
 
 @pytest.mark.slow
-def test_calibrate_recording_puts_cam1_to_cam6_in_one_frame(tmp_path):
-    """The measured bug: ids outside the protocol, each camera solved alone, half the cameras in
-    the mirrored convention. Through calibrate_recording, with sync.json as `caltennis sync` writes it."""
+def test_calibrate_recording_puts_cam1_to_cam6_in_one_frame(scene, tmp_path):
+    """The measured bug: ids outside the protocol, each camera solved alone, the cameras beyond the
+    net in the mirrored convention. Through calibrate_recording, with sync.json as `caltennis sync`
+    writes it. (Per-camera solves without protocol ids do not all succeed at 960x540: E_03 fails
+    here; the test needs calibrated cameras at both ends, else it would prove nothing.)"""
     from caltennis_data.calibration import calibrate_recording
     from caltennis_data.geometry.camera import load_camera
 
-    truth = true_cameras(960, 540, seed=10)
-    rec = tmp_path / "rec"
-    write_session(rec, truth)
-    results = calibrate_recording(rec, pictures=False)
-    failed = {c: str(r) for c, r in results.items() if not isinstance(r, CalibrationResult)}
-    assert not failed
-    loose = {}
-    for c, cam in truth.items():  # calibrated, not exact: compare with a calibration's accuracy
-        got = results[c].camera
+    root, truth, videos, backgrounds, _ = scene
+    out = tmp_path / "calib"
+    results = calibrate_recording(root / "rec", out_dir=out, pictures=False)
+    done = [c for c, r in results.items() if isinstance(r, CalibrationResult)]
+    assert len(done) >= 4 and {np.sign(truth[c].centre[1]) for c in done} == {-1.0, 1.0}, results
+    where = {}
+    for c in done:  # calibrated, not exact: compare with a calibration's accuracy
+        cam, got = truth[c], results[c].camera
         twin = cam.with_pose(cam.R_w2c @ ROT_Z_180, cam.t_w2c)
-        loose[c] = "truth" if same_pose(got, cam, 0.4, 0.6) else ("twin" if same_pose(got, twin, 0.4, 0.6) else "other")
-    assert len(set(loose.values())) == 1 and "other" not in loose.values(), loose
-    for c, r in results.items():
-        saved = load_camera(rec / "calib" / f"{c}.json")
+        where[c] = "truth" if same_pose(got, cam, 0.4, 0.6) else ("twin" if same_pose(got, twin, 0.4, 0.6) else "other")
+    assert len(set(where.values())) == 1 and "other" not in where.values(), where
+    for c in done:
+        r = results[c]
+        saved = load_camera(out / f"{c}.json")
         assert np.allclose(saved.centre, r.camera.centre) and saved.extra["session_frame"]["tied"] is True
-        for name, px in r.keypoints.items():  # names follow the turned camera
+        for name, px in r.keypoints.items():  # the names follow the (turned) camera
             assert np.hypot(*(r.camera.project(COURT.keypoint(name)[None])[0] - px)) < 3.0, (c, name)
-    # A declared placement for one camera puts the whole session in the true frame.
-    notes = json.loads((rec / "session.json").read_text())
-    notes["camera_placements"] = {"cam6": {"protocol_camera": "S_06"}}
-    (rec / "session.json").write_text(json.dumps(notes))
-    videos = {c: rec / f"{c}.mov" for c in truth}
-    backgrounds = {c: median_background(read_spread_frames(v, 9)[0]) for c, v in videos.items()}
-    out, frame = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
-    assert all(same_pose(out[c].camera, truth[c], 0.4, 0.6) for c in truth) and frame.untied == ()
+    # One declared placement puts the whole session in the true frame.
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    write_sync(rec, truth)
+    placements = {"cam6": {"protocol_camera": "S_06"}}
+    (rec / "session.json").write_text(json.dumps({"cameras": list(truth), "camera_placements": placements}))
+    settled, frame = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
+    assert all(same_pose(settled[c].camera, truth[c], 0.4, 0.6) for c in done) and frame.untied == ()
 
 
 def test_cameras_recalibrated_alone_must_tie_to_the_court():

@@ -867,7 +867,7 @@ def calibrate_recording(
         cannot be tied to the others says so in its warnings and ``session_frame`` record.
     """
     from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
-    from caltennis_data.calibration.session_frame import settle_session_frame
+    from caltennis_data.calibration.session_frame import declared_placements, settle_session_frame
 
     rec = Path(recording_dir)
     if not rec.is_dir():
@@ -880,6 +880,7 @@ def calibrate_recording(
     if missing:
         raise UsageError(f"{rec}: no video for camera(s) {missing}; have {sorted(videos)}")
     manual_points = load_manual_points(manual) if manual is not None else {}
+    declared = declared_placements(rec)  # a bad session.json "camera_placements" fails before the work
     known_pp = dict(principal_points or {})
     unknown = sorted(set(known_pp) - set(videos))
     if unknown:
@@ -917,7 +918,9 @@ def calibrate_recording(
             log.warning("%s", exc)
     # One court frame for the session: each camera's end-for-end twin chosen jointly.
     earlier = [c for c in videos if c not in results and (out / f"{c}.json").is_file()]
-    results, _ = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds, earlier=earlier)
+    results, _ = settle_session_frame(
+        rec, results, videos=videos, backgrounds=backgrounds, earlier=earlier, declared=declared
+    )
     for cid, res in results.items():
         if isinstance(res, CalibrationResult):
             res.save(out / f"{cid}.json")

@@ -55,6 +55,7 @@ __all__ = [
     "ground_track",
     "foot_pixels",
     "settle_cameras",
+    "declared_placements",
     "settle_session_frame",
 ]
 
@@ -496,21 +497,22 @@ def settle_cameras(camera_ids: Sequence[str], ties: Sequence[FrameTie], *, earli
 # -- a recording ----------------------------------------------------------------------------------
 
 
-def _declared(recording: Path) -> dict[str, DeclaredPlacement]:
+def declared_placements(recording: Pathlike) -> dict[str, DeclaredPlacement]:
     """``camera_placements`` of the recording's ``session.json`` (empty without one).
 
     Raises:
-        FormatError: The notes are invalid and declare placements (naming the file and field);
-            invalid notes without placements are only logged (calibration never needed them).
+        FormatError: The notes are invalid and declare placements, or a ``protocol_camera`` is
+            not a protocol id (naming the file and field); invalid notes without placements are
+            only logged (calibration never needed them).
     """
     from caltennis_data._json import read_json_object
     from caltennis_data.recording import read_session_notes
 
-    path = recording / SESSION_NOTES
+    path = Path(recording) / SESSION_NOTES
     if not path.is_file():
         return {}
     try:
-        return dict(read_session_notes(path).placements)
+        placements = dict(read_session_notes(path).placements)
     except FormatError as exc:
         try:
             declares = CAMERA_PLACEMENTS in read_json_object(path, "session notes", error=FormatError)
@@ -520,6 +522,9 @@ def _declared(recording: Path) -> dict[str, DeclaredPlacement]:
             raise
         log.warning("%s; no declared camera placements read", exc)
         return {}
+    for entry in placements.values():
+        _declared_position(entry, Path(recording))  # an unknown protocol id fails here, before any work
+    return placements
 
 
 def _declared_position(entry: DeclaredPlacement, recording: Path) -> tuple[np.ndarray, str]:
@@ -613,6 +618,7 @@ def settle_session_frame(
     videos: Mapping[str, Pathlike] | None = None,
     backgrounds: Mapping[str, np.ndarray] | None = None,
     earlier: Sequence[str] = (),
+    declared: Mapping[str, DeclaredPlacement] | None = None,
     court: CourtModel = COURT,
 ) -> tuple[dict[str, Any], SessionFrame]:
     """Settle the end-for-end choice of a recording's calibrated cameras jointly.
@@ -626,6 +632,8 @@ def settle_session_frame(
         earlier: Cameras of the session calibrated before (their ``calib/<camera>.json`` kept):
             a camera of ``results`` is then tied only through the court (protocol id, manual
             points, a declared placement), else it is untied.
+        declared: The declared placements (default: read from ``session.json`` with
+            :func:`declared_placements`).
         court: Court model (keypoint names).
 
     Returns:
@@ -640,7 +648,7 @@ def settle_session_frame(
     rec = Path(recording_dir)
     ok = {c: r for c, r in results.items() if not isinstance(r, BaseException)}
     cameras = {c: r.camera for c, r in ok.items()}
-    declared = _declared(rec)
+    declared = declared_placements(rec) if declared is None else declared
     ties: list[FrameTie] = []
     notes: list[str] = []
     protocol = load_protocol()
