@@ -16,8 +16,9 @@ the court, strongest evidence first:
 4. ``feet``: two cameras watching the same players at the same times see their feet on the same
    ground points only when both are in the same convention (the other choice puts one camera's
    players at the mirror points). The feet are the bottoms of the foreground blobs (frame minus
-   the median background) projected on the ground; the time base is ``sync.json`` when there is
-   one, else the videos' capture dates, with the residual offset searched.
+   the median background) projected on the ground, only where both cameras see them well; the
+   time base is ``sync.json`` (residual offset searched +-0.15 s); without one synchronizing
+   every camera, the feet are not compared.
 
 Ties are taken strongest first (a maximum spanning forest over the cameras and the court); a tie
 that contradicts the ones already taken is a conflict, reported. A camera tied to none of the
@@ -74,15 +75,21 @@ DECLARED_RADIUS_M, DECLARED_MARGIN_M = 8.0, 4.0
 
 #: Feet: frames sampled at this rate over at most this long a window shared by the cameras.
 FEET_RATE_HZ, FEET_WINDOW_S = 10.0, 6.0
-#: Residual clock offset searched (seconds): with ``sync.json``, and from capture dates (whole
-#: seconds on iPhones) or nothing.
-FEET_SEARCH_SYNCED_S, FEET_SEARCH_COARSE_S = 0.15, 1.2
+#: Residual clock offset searched around ``sync.json``'s (seconds). The feet are compared only
+#: after sync: with the +-1.2 s the capture dates leave, a player's path matched another
+#: player's mirrored path at a wrong offset (0.8 m median over 3 s of a synthetic scene).
+FEET_SEARCH_S = 0.15
+#: Why the feet were not compared without ``sync.json``.
+NO_SYNC = (
+    "the players' feet were not compared: no sync.json synchronizing every camera "
+    "(run `caltennis sync RECORDING` before `caltennis calibrate`)"
+)
 #: A ground distance is counted at most this (metres): a player one camera sees and the other
 #: does not costs this, not the width of the court.
 FEET_TRUNCATE_M = 4.0
 #: The winning relative choice must match within this (median metres over the shared samples), the
 #: other be at least twice as far and ``FEET_MARGIN_M`` further, over ``FEET_MIN_SAMPLES`` samples.
-FEET_MATCH_M, FEET_MARGIN_M, FEET_MIN_SAMPLES = 1.0, 1.0, 8
+FEET_MATCH_M, FEET_MARGIN_M, FEET_MIN_SAMPLES = 1.5, 1.0, 12
 #: Foreground: a pixel differs from the background by more than this (levels, any channel); a blob
 #: covers at least this share of the (downscaled) image and at most ``FG_MAX_AREA``.
 FG_LEVEL, FG_MIN_AREA, FG_MAX_AREA = 35, 3e-4, 0.2
@@ -91,10 +98,6 @@ FEET_MAX_X_M, FEET_MAX_Y_M = 14.0, 22.0
 #: A foot counts only where one pixel of the camera moves it at most this far along the ground
 #: (``distance^2 / (height * focal)``): far feet, seen at a grazing angle, are metres off.
 FEET_M_PER_PX = 0.5
-#: Without ``sync.json`` the residual offset is searched over +-1.2 s, and players' paths can be
-#: matched to another player's mirrored path at a wrong offset over a few seconds: more samples
-#: are then needed.
-FEET_MIN_SAMPLES_COARSE = 40
 
 
 @dataclass(frozen=True)
@@ -363,7 +366,7 @@ def _relation_cost(
 
 
 def feet_tie(
-    a: GroundTrack, b: GroundTrack, search_s: float, min_samples: int = FEET_MIN_SAMPLES
+    a: GroundTrack, b: GroundTrack, search_s: float = FEET_SEARCH_S, min_samples: int = FEET_MIN_SAMPLES
 ) -> tuple[FrameTie | None, str]:
     """Relate two cameras by the feet they both see: (the tie or None, what was measured).
 
@@ -540,32 +543,21 @@ def _declared_position(entry: DeclaredPlacement, recording: Path) -> tuple[np.nd
     return np.asarray(placement.position, float)[:2], f"the protocol placement of {entry.protocol_camera}, declared"
 
 
-def _clock_offsets(recording: Path, videos: Mapping[str, Path], cams: Sequence[str]) -> tuple[dict[str, float], float]:
-    """Per camera: session time - PTS; and the residual offset to search (seconds)."""
+def _sync_offsets(recording: Path, cams: Sequence[str]) -> dict[str, float] | None:
+    """Per camera: session time - PTS from ``sync.json``; None without one synchronizing every camera."""
     from caltennis_data.sync_file import load_sync
 
     sync_path = recording / SYNC_FILE
-    if sync_path.is_file():
-        try:
-            sync = load_sync(sync_path)
-            if all(c in sync.synchronized for c in cams):
-                return {c: float(sync.offset(c)) for c in cams}, FEET_SEARCH_SYNCED_S
-        except CaltennisError as exc:
-            log.warning("%s: not used for the session frame (%s)", sync_path, exc)
-    from caltennis_data.media import capture_time, probe_video
-
-    starts: dict[str, float] = {}
-    for c in cams:
-        try:
-            t = capture_time(probe_video(videos[c]))
-        except MediaError:
-            t = None
-        if t is not None and t[1] != "mvhd creation_time":  # mvhd is stamped when the file is finished
-            starts[c] = t[0]
-    if len(starts) == len(cams) and cams:
-        t0 = min(starts.values())
-        return {c: starts[c] - t0 for c in cams}, FEET_SEARCH_COARSE_S
-    return {c: 0.0 for c in cams}, FEET_SEARCH_COARSE_S
+    if not sync_path.is_file():
+        return None
+    try:
+        sync = load_sync(sync_path)
+    except CaltennisError as exc:
+        log.warning("%s: not used for the session frame (%s)", sync_path, exc)
+        return None
+    if not all(c in sync.synchronized for c in cams):
+        return None
+    return {c: float(sync.offset(c)) for c in cams}
 
 
 def _sample_times(videos: Mapping[str, Path], offsets: Mapping[str, float]) -> np.ndarray:
@@ -593,18 +585,19 @@ def _feet_ties(
     cams = [c for c in cameras if c in videos and c in backgrounds]
     if len(cams) < 2:
         return [], []
+    offsets = _sync_offsets(recording, cams)
+    if offsets is None:
+        return [], [NO_SYNC]
     notes: list[str] = []
     try:
-        offsets, search = _clock_offsets(recording, videos, cams)
         times = _sample_times(videos, offsets)
         tracks = {c: ground_track(videos[c], cameras[c], backgrounds[c], times, offsets[c]) for c in cams}
     except (MediaError, OSError) as exc:
-        return [], [f"feet not measured: {exc}"]
+        return [], [f"the players' feet were not compared: {exc}"]
     ties = []
     for i, a in enumerate(cams):
         for b in cams[i + 1 :]:
-            need = FEET_MIN_SAMPLES if search <= FEET_SEARCH_SYNCED_S else FEET_MIN_SAMPLES_COARSE
-            tie, detail = feet_tie(tracks[a], tracks[b], search, need)
+            tie, detail = feet_tie(tracks[a], tracks[b], FEET_SEARCH_S)
             notes.append(detail)
             if tie is not None:
                 ties.append(tie)
@@ -668,10 +661,11 @@ def settle_session_frame(
                 notes.append(warning)
     # The feet only where the stronger evidence leaves cameras unsettled (they cost frame reads).
     anchored = {t.a for t in ties}
+    feet_notes: list[str] = []
     if len(ok) > 1 and not anchored >= set(ok) and videos is not None and backgrounds is not None:
-        feet, measured = _feet_ties(rec, cameras, {c: Path(v) for c, v in videos.items()}, backgrounds)
+        feet, feet_notes = _feet_ties(rec, cameras, {c: Path(v) for c, v in videos.items()}, backgrounds)
         ties += feet
-        for m in measured:
+        for m in feet_notes:
             log.info("session frame: %s", m)
     frame = settle_cameras(list(ok), ties, earlier=len([c for c in earlier if c not in ok]))
     if notes:
@@ -686,6 +680,14 @@ def settle_session_frame(
             },
         )
     out: dict[str, Any] = dict(results)
+    if NO_SYNC in feet_notes and frame.untied:
+        extra = {
+            c: tuple(f"{w} ({NO_SYNC})" if "cannot be tied" in w else w for w in ws)
+            for c, ws in frame.camera_warnings.items()
+        }
+        frame = replace(
+            frame, camera_warnings=extra, warnings=tuple(dict.fromkeys(w for ws in extra.values() for w in ws))
+        )
     for c, r in ok.items():
         if c in frame.turned:
             r = twin_result(r, court)
