@@ -694,7 +694,7 @@ def settle_session_frame(
         out[c] = replace(
             r,
             camera=r.camera.with_extra(**{SESSION_FRAME_KEY: frame.record(c)}),
-            warnings=tuple(r.warnings) + tuple(frame.camera_warnings.get(c, ())),
+            warnings=tuple(dict.fromkeys((*r.warnings, *frame.camera_warnings.get(c, ())))),
         )
     for w in frame.warnings:
         log.warning("%s", w)
