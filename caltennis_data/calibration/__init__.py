@@ -6,7 +6,8 @@ court line: hypothesis search, mirror and 180-degree ambiguities), :mod:`~.solve
 refinement of pose and focal length against all line evidence), :mod:`~.verify` (a labelling must
 prove itself: every predicted line has evidence, the lines inside the court are explained),
 :mod:`~.pipeline` (per camera and per recording, quality gates, outputs), :mod:`~.session_frame`
-(one court frame for all cameras of a session: the end-for-end choice settled jointly), :mod:`~.view` (one still
+(one court frame for all cameras of a session: the end-for-end choice settled jointly, with the
+players' feet of :mod:`~.feet` as evidence), :mod:`~.view` (one still
 or clip, focal length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and
 court diagram PNGs). See docs/calibration.md.
 
