@@ -135,6 +135,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "calibrate_intrinsics",
         "IntrinsicsCalibration",
         "load_intrinsics",
+        "settle_session_frame",
+        "SessionFrame",
     ),
     "caltennis_data.calibration.distortion": ("fit_radial_distortion", "DistortionFit"),
     "caltennis_data.sync": (

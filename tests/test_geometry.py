@@ -129,6 +129,7 @@ def test_calibration_quality_and_clock_fields_are_typed_and_written_back_unchang
         focal_prior_ratio=1.01234,
         confidence=0.9876,
         principal_point_estimated=False,
+        session_frame={"tied": True, "tied_by": "feet", "tied_to": "cam2", "turned": True},
     )
     written = _flat_calibration(cam, offset_s=-0.25, drift_ppm=3.5, **quality, vendor_note="kept")
     path = tmp_path / "E_03.json"
@@ -161,6 +162,10 @@ def test_calibration_quality_and_clock_fields_are_typed_and_written_back_unchang
         ("method", "", "method='' is not a text"),
         ("offset_s", 1e9, "offset_s=1e"),
         ("drift_ppm", 3.0, "drift_ppm is given without offset_s"),
+        ("session_frame", {"tied": "yes"}, "session_frame.tied='yes' is not true/false"),
+        ("session_frame", {"tied": True, "tied_to": "x" * 65}, "session_frame.tied_to='x+' is not a text"),
+        ("session_frame", {"turned": True}, "is not an object of tied, tied_by, tied_to, turned"),
+        ("session_frame", [True], "is not an object of tied"),
     ],
 )
 def test_a_bad_quality_or_clock_field_names_the_file_and_field(tmp_path, field, value, match):

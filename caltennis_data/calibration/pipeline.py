@@ -861,9 +861,13 @@ def calibrate_recording(
 
     Returns:
         camera id -> result, or the :class:`CalibrationError` that camera failed with (nothing is
-        written for a failed camera; a stale file from an earlier run is removed).
+        written for a failed camera; a stale file from an earlier run is removed). The cameras'
+        end-for-end choices are settled jointly into one court frame
+        (:func:`~caltennis_data.calibration.session_frame.settle_session_frame`); a camera that
+        cannot be tied to the others says so in its warnings and ``session_frame`` record.
     """
     from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
+    from caltennis_data.calibration.session_frame import declared_placements, settle_session_frame
 
     rec = Path(recording_dir)
     if not rec.is_dir():
@@ -876,6 +880,7 @@ def calibrate_recording(
     if missing:
         raise UsageError(f"{rec}: no video for camera(s) {missing}; have {sorted(videos)}")
     manual_points = load_manual_points(manual) if manual is not None else {}
+    declared = declared_placements(rec)  # a bad session.json "camera_placements" fails before the work
     known_pp = dict(principal_points or {})
     unknown = sorted(set(known_pp) - set(videos))
     if unknown:
@@ -904,15 +909,21 @@ def calibrate_recording(
                 res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
             else:
                 res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts)
-            res = _with_runtime(res, time.perf_counter() - t0)
-            res.save(out / f"{cid}.json")
-            results[cid] = res
+            results[cid] = _with_runtime(res, time.perf_counter() - t0)
         except CalibrationError as exc:
             results[cid] = exc
             stale = out / f"{cid}.json"
             if stale.exists():
                 stale.unlink()
             log.warning("%s", exc)
+    # One court frame for the session: each camera's end-for-end twin chosen jointly.
+    earlier = [c for c in videos if c not in results and (out / f"{c}.json").is_file()]
+    results, _ = settle_session_frame(
+        rec, results, videos=videos, backgrounds=backgrounds, earlier=earlier, declared=declared
+    )
+    for cid, res in results.items():
+        if isinstance(res, CalibrationResult):
+            res.save(out / f"{cid}.json")
     if pictures:
         from caltennis_data.calibration.report import write_pictures
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from caltennis_data.errors import FormatError
 
-__all__ = ["CalibrationQuality", "QUALITY_BOUNDS"]
+__all__ = ["CalibrationQuality", "QUALITY_BOUNDS", "SessionFrameRecord", "SESSION_FRAME_KEY"]
 
 #: field -> (type, lowest, highest) of a quality field; strings are bounded in length.
 QUALITY_BOUNDS: dict[str, tuple[type, float, float]] = {
@@ -32,6 +32,11 @@ QUALITY_BOUNDS: dict[str, tuple[type, float, float]] = {
     "confidence": (float, 0.0, 1.0),
     "principal_point_estimated": (bool, 0, 1),  # the calibration estimated the principal point
 }
+
+#: The calibration JSON key of :class:`SessionFrameRecord` (``CalibrationQuality.session_frame``).
+SESSION_FRAME_KEY = "session_frame"
+#: Longest camera id or evidence name a session-frame record may hold.
+_MAX_NAME = 64
 
 
 def _problem(name: str, value: Any) -> str | None:
@@ -52,6 +57,45 @@ def _problem(name: str, value: Any) -> str | None:
 
 
 @dataclass(frozen=True)
+class SessionFrameRecord:
+    """How one camera was tied to its session's court frame (``calibration.session_frame``).
+
+    Attributes:
+        tied: Tied to the court or to the session's main group of cameras; False: its
+            end-for-end choice may be the mirror of the others'.
+        tied_by: The evidence (``"protocol"``, ``"manual"``, ``"declared"``, ``"feet"``,
+            ``"reference"``), or None.
+        tied_to: The camera it is tied through, or None (tied to the court itself).
+        turned: Its per-camera solve was replaced by the 180-degree twin.
+    """
+
+    tied: bool
+    tied_by: str | None = None
+    tied_to: str | None = None
+    turned: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("tied", "turned"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{SESSION_FRAME_KEY}.{name}={getattr(self, name)!r} is not true/false")
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        for name in ("tied_by", "tied_to"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, str) and 1 <= len(value) <= _MAX_NAME):
+                raise ValueError(f"{SESSION_FRAME_KEY}.{name}={value!r} is not a text of 1-{_MAX_NAME} characters")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"tied": self.tied, "tied_by": self.tied_by, "tied_to": self.tied_to, "turned": self.turned}
+
+    @classmethod
+    def from_json(cls, d: Any) -> "SessionFrameRecord":
+        """Raises ValueError (naming the field) on anything but the four fields of :meth:`to_json`."""
+        if not isinstance(d, Mapping) or "tied" not in d or set(d) - {"tied", "tied_by", "tied_to", "turned"}:
+            raise ValueError(f"{SESSION_FRAME_KEY}={d!r} is not an object of tied, tied_by, tied_to, turned")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
 class CalibrationQuality:
     """The quality fields of one camera's calibration (``None`` = not recorded).
 
@@ -65,6 +109,8 @@ class CalibrationQuality:
         focal_prior_ratio: Refined focal length / prior.
         confidence: In [0, 1].
         principal_point_estimated: The calibration estimated the principal point.
+        session_frame: How the camera was tied to its session's court frame (written by
+            ``caltennis calibrate`` on a recording), or None.
 
     Raises:
         ValueError: A field of the wrong type or past :data:`QUALITY_BOUNDS`.
@@ -83,11 +129,14 @@ class CalibrationQuality:
     focal_prior_ratio: float | None = None
     confidence: float | None = None
     principal_point_estimated: bool | None = None
+    session_frame: SessionFrameRecord | None = None
 
     def __post_init__(self) -> None:
+        if self.session_frame is not None and not isinstance(self.session_frame, SessionFrameRecord):
+            object.__setattr__(self, "session_frame", SessionFrameRecord.from_json(self.session_frame))
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None:
+            if value is None or f.name == SESSION_FRAME_KEY:
                 continue
             problem = _problem(f.name, value)
             if problem is not None:
@@ -96,7 +145,10 @@ class CalibrationQuality:
 
     def to_json(self) -> dict[str, Any]:
         """The recorded fields, in field order, as written at the top of the calibration JSON."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+        out = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+        if self.session_frame is not None:
+            out[SESSION_FRAME_KEY] = self.session_frame.to_json()
+        return out
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> "CalibrationQuality":
@@ -106,6 +158,6 @@ class CalibrationQuality:
             FormatError: A field of the wrong type or out of bounds, naming ``source`` and the field.
         """
         try:
-            return cls(**{k: d[k] for k in QUALITY_BOUNDS if d.get(k) is not None})
+            return cls(**{k: d[k] for k in (*QUALITY_BOUNDS, SESSION_FRAME_KEY) if d.get(k) is not None})
         except ValueError as exc:
             raise FormatError(f"{source}: calibration quality field {exc}; re-run `caltennis calibrate`") from exc
