@@ -144,6 +144,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "calibrate_recording",
         "calibrate_view",
         "CalibrationResult",
+        "CalibrationSettings",
         "calibrate_intrinsics",
         "IntrinsicsCalibration",
         "load_intrinsics",

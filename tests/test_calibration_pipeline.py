@@ -9,6 +9,7 @@ import pytest
 from caltennis_data.calibration import calibrate_image, load_manual_points
 from caltennis_data.calibration.background import median_background
 from caltennis_data.calibration.manual import calibrate_manual
+from caltennis_data.calibration.settings import CalibrationSettings, RefineSettings
 from caltennis_data.cli.main import main
 from caltennis_data.errors import CalibrationError, FormatError
 from caltennis_data.geometry.camera import load_camera
@@ -220,8 +221,8 @@ def _near_tie(monkeypatch, competitor_pose):
     )
     real = pipeline.refine_camera
 
-    def fake_quick(ev, init, K0, **kw):
-        if kw.get("max_pixels") == 2000:  # the quick stage
+    def fake_quick(ev, init, K0, settings=RefineSettings(), **kw):
+        if settings.max_pixels == 2000:  # the quick stage
             score = 0.5 if init is start else 0.499
             return SolveResult(
                 camera=init,
@@ -236,12 +237,17 @@ def _near_tie(monkeypatch, competitor_pose):
                 score=score,
                 keypoints={},
             )
-        return real(ev, init, K0, **kw)
+        return real(ev, init, K0, settings, **kw)
 
     monkeypatch.setattr(pipeline, "refine_camera", fake_quick)
     return (
         cam,
-        lambda: calibrate_image(bg, camera_id="W_02", prior=intrinsics_prior(W, H, 24.0), protocol_start=False),
+        lambda: calibrate_image(
+            bg,
+            camera_id="W_02",
+            prior=intrinsics_prior(W, H, 24.0),
+            settings=CalibrationSettings(protocol_start=False),
+        ),
         other,
     )
 
@@ -276,9 +282,9 @@ def test_near_tie_between_different_labelings_stays_ambiguous(monkeypatch):
     inner = pipeline.refine_camera
     winner = []
 
-    def full(ev, init, K0, **kw):
-        out = inner(ev, init, K0, **kw)
-        if kw.get("max_pixels") == 2000:
+    def full(ev, init, K0, settings=RefineSettings(), **kw):
+        out = inner(ev, init, K0, settings, **kw)
+        if settings.max_pixels == 2000:
             return out
         if init is not other:
             winner.append(out)
@@ -320,10 +326,7 @@ def test_final_camera_is_converged():
         detect_lines(bg),
         res.camera,
         prior.K,
-        fit_principal_point=True,
-        min_tape_pixels=0,
-        principal_point_axes="x",
-        bands_px=(3.0,),
+        RefineSettings(fit_principal_point=True, min_tape_pixels=0, principal_point_axes="x", bands_px=(3.0,)),
         line_centres=measure_court_lines(bg, res.camera),
         net_top=measure_net_top(bg, res.camera),
     )
@@ -349,9 +352,9 @@ def test_protocol_start_alone_with_focal_held(monkeypatch, cid):
     calls = []
     inner = pipeline.refine_camera
 
-    def spy(ev, init, K0, **kw):
-        out = inner(ev, init, K0, **kw)
-        if kw.get("focal_bounds") == pipeline.PRIOR_FOCAL_HOLD:
+    def spy(ev, init, K0, settings=RefineSettings(), **kw):
+        out = inner(ev, init, K0, settings, **kw)
+        if settings.focal_bounds == pipeline.PRIOR_FOCAL_HOLD:
             calls.append(out.focal_prior_ratio)
         return out
 

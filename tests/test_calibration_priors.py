@@ -8,6 +8,7 @@ from caltennis_data.calibration import calibrate_image
 from caltennis_data.calibration.background import median_background
 from caltennis_data.calibration.lines import detect_lines
 from caltennis_data.calibration.pipeline import placement_findings
+from caltennis_data.calibration.settings import CalibrationSettings, RefineSettings
 from caltennis_data.calibration.solve import refine_camera
 from caltennis_data.errors import CalibrationError
 from caltennis_data.geometry.intrinsics import intrinsics_prior
@@ -37,7 +38,9 @@ def shifted_s06():
 def test_horizontal_principal_point_is_estimated(shifted_s06):
     cam, bg, ev = shifted_s06
     prior = intrinsics_prior(W, H, 24.0)
-    fixed = calibrate_image(bg, camera_id="S_06", prior=prior, evidence=ev, principal_point="centre")
+    fixed = calibrate_image(
+        bg, camera_id="S_06", prior=prior, evidence=ev, settings=CalibrationSettings(principal_point="centre")
+    )
     free = calibrate_image(bg, camera_id="S_06", prior=prior, evidence=ev)  # default: "x"
     assert not fixed.camera.extra["principal_point_estimated"] and fixed.camera.K[0, 2] == prior.K[0, 2]
     assert free.camera.extra["principal_point_estimated"]
@@ -54,7 +57,9 @@ def test_refinement_does_not_pin_the_principal_point_to_its_start(shifted_s06):
     cam, _, ev = shifted_s06
     K0 = intrinsics_prior(W, H, 24.0).K
     start = cam.with_intrinsics(np.array([[cam.focal_px, 0, K0[0, 2]], [0, cam.focal_px, K0[1, 2]], [0, 0, 1.0]]), ())
-    r = refine_camera(ev, start, K0, fit_principal_point=True, principal_point_axes="x", min_tape_pixels=0)
+    r = refine_camera(
+        ev, start, K0, RefineSettings(fit_principal_point=True, principal_point_axes="x", min_tape_pixels=0)
+    )
     assert r.principal_point_estimated
     assert abs(r.camera.K[0, 2] - cam.K[0, 2]) < 0.5 * abs(K0[0, 2] - cam.K[0, 2])
     assert r.camera.K[1, 2] == K0[1, 2]  # the vertical coordinate stays at the prior
@@ -66,7 +71,9 @@ def test_height_prior_pulls_the_height():
     ev = detect_lines(render_court(cam, seed=6))
     K0 = intrinsics_prior(W, H, 24.0).K
     free = refine_camera(ev, cam, K0)
-    pulled = refine_camera(ev, cam, K0, height_prior=(cam.centre[2] + 0.5, 0.01), height_prior_weight=1e3)
+    pulled = refine_camera(
+        ev, cam, K0, RefineSettings(height_prior=(cam.centre[2] + 0.5, 0.01), height_prior_weight=1e3)
+    )
     assert abs(free.camera.centre[2] - cam.centre[2]) < 0.1
     assert pulled.camera.centre[2] > free.camera.centre[2] + 0.3  # a strong prior wins over the lines
 
@@ -145,7 +152,12 @@ def test_protocol_start_alone_reaches_the_truth(monkeypatch):
     res = calibrate_image(img, camera_id="S_06", prior=intrinsics_prior(W, H, 24.0))
     assert np.linalg.norm(res.camera.centre - cam.centre) < 0.1
     with pytest.raises(CalibrationError, match="switched off"):  # without it: the search's own error
-        calibrate_image(img, camera_id="S_06", prior=intrinsics_prior(W, H, 24.0), protocol_start=False)
+        calibrate_image(
+            img,
+            camera_id="S_06",
+            prior=intrinsics_prior(W, H, 24.0),
+            settings=CalibrationSettings(protocol_start=False),
+        )
 
 
 @pytest.mark.slow

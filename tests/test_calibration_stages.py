@@ -6,7 +6,9 @@ import pytest
 from caltennis_data.calibration.background import median_background, sample_times
 from caltennis_data.calibration.lines import detect_lines, detect_lines_through_net, whiteness
 from caltennis_data.calibration.match import ROT_Z_180, line_families, resolve_end_for_end, search_hypotheses
-from caltennis_data.calibration.solve import behind_net, keypoint_lines, refine_camera, refine_from_points
+from caltennis_data.calibration.occlusion import behind_net
+from caltennis_data.calibration.settings import RefineSettings
+from caltennis_data.calibration.solve import keypoint_lines, refine_camera, refine_from_points
 from caltennis_data.errors import CalibrationError
 from caltennis_data.geometry.court import COURT
 from caltennis_data.geometry.intrinsics import intrinsics_prior
@@ -188,8 +190,8 @@ def test_refinement_honours_off_plane_points(s06):
     def off(res):  # mean distance of the reprojected points to the clicks
         return np.linalg.norm(res.camera.project(X) - clicks, axis=1).mean()
 
-    plain = refine_camera(ev, start, K0, max_pixels=100)
-    clicked = refine_camera(ev, start, K0, max_pixels=100, extra_points=(X, clicks))
+    plain = refine_camera(ev, start, K0, RefineSettings(max_pixels=100))
+    clicked = refine_camera(ev, start, K0, RefineSettings(max_pixels=100), extra_points=(X, clicks))
     assert off(plain) > 1.5  # the lines alone do not put the points at the clicks
     assert off(clicked) < off(plain) - 0.5, (off(plain), off(clicked))
 

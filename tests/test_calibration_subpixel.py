@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from caltennis_data.calibration import calibrate_image
+from caltennis_data.calibration import CalibrationSettings, calibrate_image
 from caltennis_data.calibration.background import median_background
 from caltennis_data.calibration.lines import detect_lines, whiteness
 from caltennis_data.calibration.subpixel import locate_bands, measure_court_lines, measure_net_top, net_top_segments
@@ -139,7 +139,9 @@ def test_edge_refinement_beats_the_line_pixel_fit():
     ev = detect_lines(bg)
     errs = {}
     for edges in (False, True):
-        res = calibrate_image(bg, camera_id="E_04", prior=prior, evidence=ev, edge_refinement=edges)
+        res = calibrate_image(
+            bg, camera_id="E_04", prior=prior, evidence=ev, settings=CalibrationSettings(edge_refinement=edges)
+        )
         errs[edges] = (np.linalg.norm(res.camera.centre - cam.centre), abs(res.camera.focal_px / cam.focal_px - 1))
     assert errs[True][0] < 0.03 and errs[True][1] < 0.003
     assert errs[True][0] < errs[False][0]

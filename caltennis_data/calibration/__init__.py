@@ -3,11 +3,26 @@
 Stages, one module each: :mod:`~.background` (median of frames spread over the video),
 :mod:`~.lines` (white-line pixels and straight lines), :mod:`~.match` (which image line is which
 court line: hypothesis search, mirror and 180-degree ambiguities), :mod:`~.solve` (PnP / joint
-refinement of pose and focal length against all line evidence), :mod:`~.verify` (a labelling must
-prove itself: every predicted line has evidence, the lines inside the court are explained),
-:mod:`~.pipeline` (per camera and per recording, quality gates, outputs), :mod:`~.view` (one still
-or clip, focal length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and
-court diagram PNGs). See docs/calibration.md.
+refinement of pose and focal length against all line evidence), :mod:`~.subpixel` (line centres
+and net top measured where a camera predicts them), :mod:`~.verify` (a labelling must prove itself:
+every predicted line has evidence, the lines inside the court are explained), :mod:`~.pipeline`
+(per camera and per recording, quality gates, outputs), :mod:`~.view` (one still or clip, focal
+length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and court diagram
+PNGs). See docs/calibration.md.
+
+Records below them: :mod:`~.settings` (the tuning knobs, ``CalibrationSettings`` and
+``RefineSettings``), :mod:`~.result` (``CalibrationResult``, what every calibration returns) and
+:mod:`~.occlusion` (what the net hides from a camera).
+
+Import direction, bottom row first (a module imports only modules of the rows below its own; checked
+by tests/test_calibration_layers.py)::
+
+    settings, result, occlusion, background, lines, report
+    <- subpixel, match, verify, checkerboard
+    <- solve
+    <- manual
+    <- pipeline
+    <- view
 
 Apart from the court: :mod:`~.checkerboard` measures a phone's intrinsics (the principal point the
 court cannot measure) from a checkerboard video, once per phone. See docs/intrinsics.md.
@@ -15,16 +30,14 @@ court cannot measure) from a checkerboard video, once per phone. See docs/intrin
 
 from caltennis_data.calibration.checkerboard import IntrinsicsCalibration, calibrate_intrinsics, load_intrinsics
 from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
-from caltennis_data.calibration.pipeline import (
-    CalibrationResult,
-    calibrate_camera,
-    calibrate_image,
-    calibrate_recording,
-)
+from caltennis_data.calibration.pipeline import calibrate_camera, calibrate_image, calibrate_recording
+from caltennis_data.calibration.result import CalibrationResult
+from caltennis_data.calibration.settings import CalibrationSettings
 from caltennis_data.calibration.view import calibrate_view
 
 __all__ = [
     "CalibrationResult",
+    "CalibrationSettings",
     "calibrate_camera",
     "calibrate_image",
     "calibrate_recording",

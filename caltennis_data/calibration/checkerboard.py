@@ -494,6 +494,38 @@ def _protocol_size() -> tuple[int, int]:
     return int(video.get("width", 1920)), int(video.get("height", 1080))
 
 
+def _checked_fit(
+    path: Path, fit: _Fit, n_views: int, max_rmse_px: float, max_principal_std_px: float
+) -> dict[str, float]:
+    """The standard errors (``fx``, ``cx``, ``cy``, px) of a fit of ``n_views`` views, once its RMSE and
+    principal point are within the limits (pixels of this video).
+
+    Raises:
+        CalibrationError: The RMSE or the principal point's standard error is above its limit.
+    """
+    std = {
+        "fx": float(max(fit.std_intrinsics[0], fit.std_intrinsics[1])),
+        "cx": float(fit.std_intrinsics[2]),
+        "cy": float(fit.std_intrinsics[3]),
+    }
+    if fit.rmse_px > max_rmse_px:
+        raise CalibrationError(
+            f"{path}: reprojection RMSE {fit.rmse_px:.2f} px over {n_views} views is above "
+            f"{max_rmse_px:.2f} px: the corners do not fit one camera. Likely causes: a board that is not "
+            "flat (glue the print on a rigid plate), motion blur or rolling shutter (hold each pose still), or "
+            "stabilisation (turn Enhanced Stabilization and Action mode off)."
+        )
+    worst = max(std["cx"], std["cy"])
+    if worst > max_principal_std_px:
+        raise CalibrationError(
+            f"{path}: the principal point is poorly determined (standard error cx {std['cx']:.2f} px, cy "
+            f"{std['cy']:.2f} px; limit {max_principal_std_px:.2f} px) from {n_views} views: they are too "
+            "alike. Tilt the board more (20-45 degrees, towards and away from you, left and right) and cover the "
+            "corners of the frame too."
+        )
+    return std
+
+
 def calibrate_intrinsics(
     video: Pathlike,
     board: tuple[int, int],
@@ -574,26 +606,7 @@ def calibrate_intrinsics(
         )
         views = [v for v, b in zip(views, bad) if not b]
         fit = fit_intrinsics(views, board, square_m, want)
-    std = {
-        "fx": float(max(fit.std_intrinsics[0], fit.std_intrinsics[1])),
-        "cx": float(fit.std_intrinsics[2]),
-        "cy": float(fit.std_intrinsics[3]),
-    }
-    if fit.rmse_px > max_rmse_px * scale:
-        raise CalibrationError(
-            f"{path}: reprojection RMSE {fit.rmse_px:.2f} px over {len(views)} views is above "
-            f"{max_rmse_px * scale:.2f} px: the corners do not fit one camera. Likely causes: a board that is not "
-            "flat (glue the print on a rigid plate), motion blur or rolling shutter (hold each pose still), or "
-            "stabilisation (turn Enhanced Stabilization and Action mode off)."
-        )
-    worst = max(std["cx"], std["cy"])
-    if worst > max_principal_std_px * scale:
-        raise CalibrationError(
-            f"{path}: the principal point is poorly determined (standard error cx {std['cx']:.2f} px, cy "
-            f"{std['cy']:.2f} px; limit {max_principal_std_px * scale:.2f} px) from {len(views)} views: they are too "
-            "alike. Tilt the board more (20-45 degrees, towards and away from you, left and right) and cover the "
-            "corners of the frame too."
-        )
+    std = _checked_fit(path, fit, len(views), max_rmse_px * scale, max_principal_std_px * scale)
     return IntrinsicsCalibration(
         K=fit.K,
         dist=fit.dist,

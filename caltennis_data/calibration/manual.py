@@ -33,6 +33,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from caltennis_data._json import read_json_object
+from caltennis_data.calibration.result import CalibrationResult
 from caltennis_data.calibration.solve import refine_from_points
 from caltennis_data.errors import CalibrationError, FormatError
 from caltennis_data.geometry.court import COURT, CourtModel
@@ -92,6 +93,23 @@ def load_manual_points(source: Pathlike | Mapping[str, Any]) -> dict[str, dict[s
     return out
 
 
+def _entry_prior(entry: Mapping[str, Any], given: IntrinsicsPrior) -> IntrinsicsPrior:
+    """The entry's own focal length (``focal_length_35mm``) as the prior, with the given principal point; else ``given``."""
+    if entry.get("focal_length_35mm") is None:
+        return given
+    W, H = given.width, given.height
+    prior = intrinsics_prior(W, H, entry["focal_length_35mm"])
+    return IntrinsicsPrior(
+        prior.focal_px,
+        prior.f35_mm,
+        W,
+        H,
+        "manual",
+        str(entry["focal_length_35mm"]),
+        principal_point=given.principal_point,
+    )
+
+
 def calibrate_manual(
     entry: Mapping[str, Any],
     *,
@@ -100,27 +118,14 @@ def calibrate_manual(
     court: CourtModel = COURT,
     frames_used: Iterable[float] = (),
     focal_bounds: tuple[float, float] = (0.8, 1.2),
-):
+) -> CalibrationResult:
     """Calibrate one camera from clicked keypoints (one entry of :func:`load_manual_points`).
 
     Raises:
         CalibrationError: Too few points, points outside the image, or a poor fit.
     """
-    from caltennis_data.calibration.pipeline import CalibrationResult
-
+    prior = _entry_prior(entry, prior)
     W, H = prior.width, prior.height
-    given = prior
-    if entry.get("focal_length_35mm") is not None:
-        prior = intrinsics_prior(W, H, entry["focal_length_35mm"])
-        prior = IntrinsicsPrior(
-            prior.focal_px,
-            prior.f35_mm,
-            W,
-            H,
-            "manual",
-            str(entry["focal_length_35mm"]),
-            principal_point=given.principal_point,
-        )
     pts = dict(entry["points"])
     who = f"camera {camera_id} (manual points)"
     if len(pts) < 4:

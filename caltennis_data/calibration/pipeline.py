@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -19,6 +19,7 @@ import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
 from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
+from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
 from caltennis_data.calibration.match import (
     ROT_Z_180,
     rename_for_twin,
@@ -26,10 +27,13 @@ from caltennis_data.calibration.match import (
     search_hypotheses,
     twin_line_name,
 )
-from caltennis_data.calibration.solve import SolveResult, refine_camera
+from caltennis_data.calibration.result import CALIBRATION_RESULT_TYPE, CalibrationResult
+from caltennis_data.calibration.settings import CalibrationSettings, RefineSettings
+from caltennis_data.calibration.solve import SolveResult, keypoint_lines, refine_camera
+from caltennis_data.calibration.subpixel import ImageGradient, measure_court_lines, measure_net_top
 from caltennis_data.calibration.verify import labelling_confidence, verify_labelling
 from caltennis_data.errors import CalibrationError, UsageError
-from caltennis_data.geometry.camera import Camera, save_camera
+from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 from caltennis_data.geometry.intrinsics import IntrinsicsPrior, intrinsics_prior
 from caltennis_data.protocol import load_protocol
@@ -46,102 +50,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-CALIBRATION_RESULT_TYPE = "caltennis.calibration_result"
-
-
-@dataclass(frozen=True)
-class CalibrationResult:
-    """One calibrated camera and how good the calibration is.
-
-    Attributes:
-        camera_id: The camera's id.
-        camera: The calibrated camera; its ``extra`` holds the quality fields written to JSON.
-        rmse_px: Keypoint reprojection RMSE, pixels of this video.
-        line_rmse_px: RMS distance of the line pixels to the projected court lines, pixels.
-        n_points: Keypoints used.
-        n_lines: Court lines with evidence.
-        focal_prior_ratio: Refined focal length / prior.
-        confidence: In [0, 1] (see :func:`~caltennis_data.calibration.verify.labelling_confidence`).
-        method: ``"court_lines"`` or ``"manual"``.
-        intrinsics: The intrinsics prior used (and its source).
-        frames_used: PTS (seconds) of the frames the background was made from.
-        end_for_end_flipped: The 180-degree twin was chosen (see docs/calibration.md).
-        placement_distance_m: Horizontal distance from the protocol's placement (None if unknown).
-        keypoints: Observed keypoints, name -> (x, y) pixel, named in the returned camera's court
-            frame (after the 180-degree convention).
-        runtime_s: Wall time of the calibration.
-        warnings: Findings that did not stop the calibration (e.g. a camera away from its protocol
-            placement or height, a given focal length the court disagrees with).
-        line_support: Model line -> share of its visible length with line evidence (the lines in view).
-    """
-
-    camera_id: str
-    camera: Camera
-    rmse_px: float
-    line_rmse_px: float
-    n_points: int
-    n_lines: int
-    focal_prior_ratio: float
-    confidence: float
-    method: str
-    intrinsics: IntrinsicsPrior
-    frames_used: tuple[float, ...] = ()
-    end_for_end_flipped: bool = False
-    placement_distance_m: float | None = None
-    keypoints: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    runtime_s: float = 0.0
-    warnings: tuple[str, ...] = ()
-    line_support: Mapping[str, float] = field(default_factory=dict)
-    unexplained_frac: float = 0.0
-
-    @property
-    def position(self) -> np.ndarray:
-        """(3,) camera centre in the court frame, metres."""
-        return self.camera.centre
-
-    @property
-    def height_m(self) -> float:
-        """Camera height above the court, metres."""
-        return float(self.camera.centre[2])
-
-    @property
-    def heading_deg(self) -> float:
-        """Horizontal viewing direction, degrees from +X towards +Y."""
-        a = self.camera.optical_axis
-        return float(np.degrees(np.arctan2(a[1], a[0])))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": CALIBRATION_RESULT_TYPE,
-            "camera_id": self.camera_id,
-            "ok": True,
-            "rmse_px": self.rmse_px,
-            "line_rmse_px": self.line_rmse_px,
-            "n_points": self.n_points,
-            "n_lines": self.n_lines,
-            "focal_prior_ratio": self.focal_prior_ratio,
-            "confidence": self.confidence,
-            "method": self.method,
-            "intrinsics": self.intrinsics.to_dict(),
-            "frames_used": list(self.frames_used),
-            "position_m": self.position.tolist(),
-            "height_m": self.height_m,
-            "heading_deg": self.heading_deg,
-            "focal_px": self.camera.focal_px,
-            "dist": list(self.camera.dist),
-            "end_for_end_flipped": self.end_for_end_flipped,
-            "placement_distance_m": self.placement_distance_m,
-            "keypoints": {k: list(v) for k, v in self.keypoints.items()},
-            "runtime_s": self.runtime_s,
-            "warnings": list(self.warnings),
-            "line_support": dict(self.line_support),
-        }
-
-    def save(self, path: Pathlike) -> Path:
-        """Write the calibration JSON (``caltennis_data.geometry.camera`` schema) atomically."""
-        return save_camera(self.camera, path)
-
 
 #: Largest share of the long detected lines inside the projected court that may lie along no
 #: model line (other sports' lines, shadows): more is a wrong labelling (the net tape taken for a
@@ -256,7 +164,7 @@ EDGE_PASSES, EDGE_MIN_POINTS = 3, 200
 
 
 def _refine_on_edges(
-    image: np.ndarray, ev: LineEvidence, start: SolveResult, K0: np.ndarray, fine: dict, bands_px: tuple[float, ...]
+    image: np.ndarray, ev: LineEvidence, start: SolveResult, K0: np.ndarray, fine: RefineSettings
 ) -> SolveResult:
     """Refine against the sub-pixel line centres and net top, re-measured after each pass.
 
@@ -264,9 +172,7 @@ def _refine_on_edges(
     (0.1-0.4 px); the edge midpoints are not (see :mod:`~caltennis_data.calibration.subpixel`).
     A pass that would lower the line-evidence score by more than 0.02 is not taken.
     """
-    from caltennis_data.calibration.subpixel import ImageGradient, measure_court_lines, measure_net_top
-
-    court = fine["court"]
+    court = fine.court
     gradient = ImageGradient.of(image)  # once for every pass
     result = start
     for _ in range(EDGE_PASSES):
@@ -276,7 +182,7 @@ def _refine_on_edges(
             break
         top = measure_net_top(gradient, result.camera, court)
         try:
-            again = refine_camera(ev, result.camera, K0, **fine, bands_px=bands_px, line_centres=centres, net_top=top)
+            again = refine_camera(ev, result.camera, K0, fine, line_centres=centres, net_top=top)
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("edge refinement failed: %s", exc)
             break
@@ -296,8 +202,6 @@ def _keypoint_span(keypoints: Mapping[str, Any]) -> tuple[set[str], set[str]]:
     Keypoints on fewer than two lines each way (e.g. all on one baseline) do not determine a
     camera: a mislabelled court can fit them as well as the right one.
     """
-    from caltennis_data.calibration.solve import keypoint_lines
-
     table = keypoint_lines()
     across = {table[k][0] for k in keypoints if k in table}
     along = {table[k][1] for k in keypoints if k in table}
@@ -340,23 +244,9 @@ def calibrate_image(
     *,
     camera_id: str,
     prior: IntrinsicsPrior,
-    court: CourtModel = COURT,
-    fit_k1: bool = False,
-    focal_bounds: tuple[float, float] = (0.8, 1.2),
-    n_candidates: int = 12,
-    n_distinct: int = 4,
     frames_used: Iterable[float] = (),
     evidence: LineEvidence | None = None,
-    min_confidence: float = 0.4,
-    placement_radius_m: float | None = 8.0,
-    principal_point: str | None = None,
-    height_prior_sigma_m: float | None = None,
-    height_prior_weight: float = 1.0,
-    protocol_start: bool = True,
-    through_net: bool = True,
-    edge_refinement: bool = True,
-    height_range_m: tuple[float, float] | None = None,
-    focal_windows: tuple[tuple[float, float], ...] | None = None,
+    settings: CalibrationSettings = CalibrationSettings(),
 ) -> CalibrationResult:
     """Calibrate one camera from one (background) RGB image (H, W, 3) uint8.
 
@@ -364,240 +254,38 @@ def calibrate_image(
         image: The image, ideally the median background of the recording.
         camera_id: The camera's id; its protocol placement settles the 180-degree symmetry.
         prior: Intrinsics prior (focal length, principal point, source).
-        court: Court model (line widths).
-        fit_k1: Refine one radial distortion term.
-        focal_bounds: Allowed refined focal / prior focal.
-        n_candidates: Best hypotheses considered.
-        n_distinct: Distinct ones among them refined before choosing.
         frames_used: PTS of the frames behind ``image`` (recorded in the result).
-        evidence: Pre-computed line evidence of ``image`` (else detected here).
-        min_confidence: Refuse results below this confidence (see :func:`~caltennis_data.calibration.verify.labelling_confidence`).
-        placement_radius_m: For a protocol camera id, only consider cameras within this distance
-            (horizontally) of the protocol placement (or of its 180-degree twin); None: no limit.
-        principal_point: Which principal-point coordinates the final refinement estimates (with a
-            Gaussian prior at the prior's, see docs/calibration.md): ``"x"`` (the horizontal one,
-            which the court lines constrain), ``"xy"`` or ``"fixed"`` (held at the prior's; also
-            ``"centre"``). Default: ``"fixed"`` when ``prior`` has a known principal point, else ``"x"``.
-        height_prior_sigma_m: For a protocol camera, a Gaussian prior on the camera height at the
-            protocol's tripod height with this standard deviation; None: no prior.
-        height_prior_weight: Weight of that prior (see :func:`~caltennis_data.calibration.solve.refine_camera`).
-        protocol_start: For a protocol camera id, also refine the camera the protocol prescribes
-            (its placement and aim) as one more candidate.
-        through_net: When ``evidence`` is not given: detect the lines also where they are seen
-            through the net mesh (``detect_lines(mesh_close_px="auto")``), and if that calibration
-            fails, retry once with the plain detection; False: the plain detection only.
-        focal_windows: Search the hypotheses in each of these focal ranges (f / prior focal
-            length) with the prior's focal length moved to the window's centre, and pool them
-            (default: one window, ``focal_bounds``). The two line families are told apart by the
-            orthogonality of their directions through the focal length, so a long lens needs a
-            window near its own focal length (an unknown focal length: several windows).
-        height_range_m: Camera heights (metres) a hypothesis may have when the camera id has no
-            protocol placement (default 0.3-15 m).
-        edge_refinement: End with the refinement against the sub-pixel line centres and net top
-            (:mod:`~caltennis_data.calibration.subpixel`) measured where the camera predicts them.
+        evidence: Pre-computed line evidence of ``image`` (else detected here, see
+            ``settings.through_net``).
+        settings: The tuning knobs (:class:`~caltennis_data.calibration.settings.CalibrationSettings`).
 
     Raises:
         CalibrationError: When the court is not visible enough, or no hypothesis is good.
+        UsageError: A prior for another image size, or an unknown ``settings.principal_point``.
     """
-    if evidence is None and through_net:
-        # The lines seen through the net mesh too (side cameras see the far court through it), and
-        # only if that fails, once more with the plain detection, under the same gates. The other
-        # order (plain first) cost a second calibration on the cameras that need the mesh, for the
-        # same accuracy on the others (72 benchmark cameras, docs/calibration.md).
-        kw = dict(
-            camera_id=camera_id,
-            prior=prior,
-            court=court,
-            fit_k1=fit_k1,
-            focal_bounds=focal_bounds,
-            n_candidates=n_candidates,
-            n_distinct=n_distinct,
-            frames_used=tuple(frames_used),
-            min_confidence=min_confidence,
-            placement_radius_m=placement_radius_m,
-            principal_point=principal_point,
-            height_prior_sigma_m=height_prior_sigma_m,
-            height_prior_weight=height_prior_weight,
-            protocol_start=protocol_start,
-            through_net=False,
-            edge_refinement=edge_refinement,
-            height_range_m=height_range_m,
-            focal_windows=focal_windows,
-        )
-        meshed, plain_detection = detect_lines_through_net(image)
-        try:
-            return calibrate_image(image, evidence=meshed, **kw)
-        except CalibrationError as first:
-            plain = plain_detection()
-            if int(meshed.mask.sum()) == int(plain.mask.sum()):
-                raise
-            try:
-                return calibrate_image(image, evidence=plain, **kw)
-            except CalibrationError:
-                raise first from None
+    if evidence is None and settings.through_net:
+        return _calibrate_through_net(image, camera_id, prior, tuple(frames_used), settings)
     t0 = time.perf_counter()
-    H, W = image.shape[:2]
-    if (prior.width, prior.height) != (W, H):
-        raise UsageError(
-            f"camera {camera_id}: the intrinsics prior is for {prior.width}x{prior.height}, the image is {W}x{H}"
-        )
-    K0 = prior.K
-    if principal_point is None:
-        principal_point = "fixed" if prior.principal_point is not None else "x"
-    if principal_point not in ("x", "xy", "fixed", "centre"):
-        raise UsageError(f"camera {camera_id}: principal_point must be 'x', 'xy' or 'fixed', got {principal_point!r}")
-    pp_held = principal_point in ("fixed", "centre")
+    setup = _setup(image, camera_id, prior, settings)
     ev = evidence if evidence is not None else detect_lines(image)
-    scale = W / 1920.0
-
-    def bands(px) -> tuple[float, ...]:  # association bands given at 1920 wide, for this image
-        return tuple(max(1.5, b * scale) for b in px)
-
-    placement = _placement(camera_id)
-    # The protocol id says roughly where the camera stands: labelings that put it somewhere else
-    # entirely (e.g. the court squeezed into the net mesh) are not candidates.
-    near = (placement.position, placement_radius_m) if placement is not None and placement_radius_m else None
-    heights = _height_range(placement) if placement is not None else height_range_m
-    search_error: CalibrationError | None = None
-    try:
-        hyps = _search_windows(
-            ev,
-            K0,
-            focal_windows or (focal_bounds,),
-            court=court,
-            top_k=n_candidates,
-            camera_id=camera_id,
-            near=near,
-            height_range=heights,
-        )
-    except CalibrationError as exc:
-        if placement is None or not protocol_start:
-            raise
-        hyps, search_error = [], exc  # the protocol start below may still find the court
-    quick: list[SolveResult] = []
-    distinct = []
-    for h in hyps:  # near-identical starting cameras refine to the same solution: refine one of them
-        if not any(_same_solution(h.camera, d.camera, tol_m=1.0, tol_deg=3.0) for d in distinct):
-            distinct.append(h)
-    for h in distinct[:n_distinct]:
-        try:
-            quick.append(
-                refine_camera(
-                    ev,
-                    h.camera,
-                    K0,
-                    court=court,
-                    focal_bounds=focal_bounds,
-                    fit_k1=False,
-                    max_pixels=2000,
-                    bands_px=bands((24, 8)),
-                )
-            )
-        except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate start: skip it
-            log.debug("hypothesis refinement failed: %s", exc)
-    if placement is not None and protocol_start:
-        # One more candidate: the camera the protocol prescribes (placement, aim, prior focal
-        # length), refined from wide association bands. It competes with the line hypotheses on
-        # the same score and passes the same gates.
-        start = Camera.from_look_at(
-            placement.position, placement.aim, prior.focal_px, W, H, camera_id=camera_id
-        ).with_intrinsics(K0)  # the prior's principal point
-        try:
-            quick.append(
-                refine_camera(
-                    ev,
-                    start,
-                    K0,
-                    court=court,
-                    focal_bounds=focal_bounds,
-                    fit_k1=False,
-                    max_pixels=2000,
-                    bands_px=bands(PROTOCOL_START_BANDS_PX),
-                )
-            )
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            log.debug("protocol-start refinement failed: %s", exc)
-        # And the same start with the focal length held at the prior through the wide bands,
-        # freed only for the narrow ones: when the far lines are missing, focal length and
-        # distance trade off along the grazing lines and the free start can slide to a focal bound.
-        try:
-            held = refine_camera(
-                ev,
-                start,
-                K0,
-                court=court,
-                focal_bounds=PRIOR_FOCAL_HOLD,
-                fit_k1=False,
-                max_pixels=2000,
-                bands_px=bands(PROTOCOL_START_BANDS_PX),
-            )
-            quick.append(
-                refine_camera(
-                    ev,
-                    held.camera,
-                    K0,
-                    court=court,
-                    focal_bounds=focal_bounds,
-                    fit_k1=False,
-                    max_pixels=2000,
-                    bands_px=bands((24, 8)),
-                )
-            )
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            log.debug("held-focal protocol-start refinement failed: %s", exc)
+    hyps, search_error = _hypotheses(ev, setup, settings)
+    quick = _quick_from_hypotheses(ev, hyps, setup, settings)
+    if setup.placement is not None and settings.protocol_start:
+        quick += _quick_from_protocol_start(ev, setup, settings)
     if not quick:
         if search_error is not None:
             raise search_error
         raise CalibrationError(f"camera {camera_id}: none of the {len(hyps)} court hypotheses could be refined")
-    if placement is not None and placement_radius_m:
-        quick = [r for r in quick if _near_placement(r.camera, placement.position, placement_radius_m)] or quick
+    if setup.placement is not None and settings.placement_radius_m:
+        near = [r for r in quick if _near_placement(r.camera, setup.placement.position, settings.placement_radius_m)]
+        quick = near or quick
     quick.sort(key=lambda r: -(r.score - (1e9 if r.at_focal_bound else 0)))
     best = quick[0]
-    # The final refinement's settings (also for the extra passes and the ambiguity re-check).
-    fine = dict(
-        court=court,
-        focal_bounds=focal_bounds,
-        fit_k1=fit_k1,
-        fit_principal_point=not pp_held,
-        min_tape_pixels=0,
-        principal_point_axes="xy" if pp_held else principal_point,
-        height_prior=_height_prior(placement, height_prior_sigma_m),
-        height_prior_weight=height_prior_weight,
-    )
-    final = refine_camera(ev, best.camera, K0, **fine)
-    # The fine bands again from where that ended, until the camera stops moving: along the grazing
-    # side-camera lines one pass can stop short (a hard benchmark camera 32 cm off after one pass,
-    # 11 cm after two, 2.5 cm after three).
-    for _ in range(FINAL_EXTRA_PASSES):
-        again = refine_camera(ev, final.camera, K0, **fine, bands_px=bands((6.0, 3.0)))
-        moved = float(np.linalg.norm(again.camera.centre - final.camera.centre))
-        if again.score < final.score - 1e-3:
-            break
-        final = again
-        if moved < FINAL_CONVERGED_M:
-            break
+    fine = _fine_settings(setup, settings)
+    final = _final_refinement(ev, best, setup, fine)
     # Margin to the best *different* solution.
     others = [r for r in quick[1:] if not r.at_focal_bound and not _same_solution(r.camera, best.camera)]
-    margin = _margin(best.score, [r.score for r in others])
-    # A near tie on the quick (coarse) refinement may be the same labeling not yet converged (e.g.
-    # the 180-degree twin 0.6 m off): refine the close competitors like the winner and compare
-    # converged solutions; one that converges onto the winner is not a different labeling.
-    if margin < AMBIGUITY_RECHECK_MARGIN and others and final.score > 0:
-        rechecked = []
-        for r in sorted(others, key=lambda r: -r.score):
-            if _margin(best.score, [r.score]) >= AMBIGUITY_RECHECK_MARGIN or len(rechecked) >= 2:
-                rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
-                continue
-            try:
-                full = refine_camera(ev, r.camera, K0, **fine)
-            except (ValueError, np.linalg.LinAlgError) as exc:
-                log.debug("competitor refinement failed: %s", exc)
-                rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
-                continue
-            if full.at_focal_bound or _same_solution(full.camera, final.camera):
-                continue
-            rechecked.append(full.score)
-        margin = _margin(final.score, rechecked)
+    margin = _ambiguity_margin(ev, others, best, final, setup, fine)
     for r in quick:
         log.debug(
             "candidate: score %.3f coverage %.3f explained %.3f f/f0 %.3f centre %s",
@@ -607,135 +295,440 @@ def calibrate_image(
             r.focal_prior_ratio,
             np.round(r.camera.centre, 2).tolist(),
         )
-    who = f"camera {camera_id}"
-    max_rmse = float(load_protocol()["calibration"].get("rmse_px_max", 2.0))
-    # Scaled to the image for large images; on small ones line positions are no finer than a pixel.
-    allowed_rmse = max_rmse * max(1.0, H / 1080.0)
-
-    warnings: list[str] = []
-    runner_up = _describe(max(others, key=lambda r: r.score)) if others else "none"
-
-    def gates(final: SolveResult):
-        """The quality gates (each failure says why): (camera after the 180-degree convention, flipped,
-        confidence, the per-line verification)."""
-        cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
-        try:
-            if final.at_focal_bound:
-                raise CalibrationError(
-                    f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
-                    f"{prior.source}) hit its bound {focal_bounds}; the metadata focal length or zoom is wrong, or the lines "
-                    "were mismatched. Pass the right focal length, or calibrate manually with --manual"
-                )
-            if final.n_points < 4 or final.n_lines < 4:
-                raise CalibrationError(
-                    f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
-                    "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)"
-                )
-            span_x, span_y = _keypoint_span(final.keypoints)
-            if len(span_x) < 2 or len(span_y) < 2:
-                raise CalibrationError(
-                    f"{who}: the {final.n_points} line intersections found lie on only {len(span_x)} court line(s) across "
-                    f"({', '.join(sorted(span_x)) or 'none'}) and {len(span_y)} along ({', '.join(sorted(span_y)) or 'none'}); "
-                    "need intersections on two lines each way (e.g. the baseline and the service line, and two sidelines), "
-                    "else the fit is not determined; aim the camera at the half-court or calibrate manually with --manual"
-                )
-            if not np.isfinite(final.rmse_px) or final.rmse_px > allowed_rmse:
-                raise CalibrationError(
-                    f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px > {allowed_rmse:.2f} px "
-                    f"allowed ({max_rmse} px per 1080 lines, never less than {max_rmse} px); the court lines may be hidden "
-                    "or the lens distorted"
-                )
-            if final.coverage < 0.5:
-                raise CalibrationError(
-                    f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
-                    "in view (need 50%); the lines may be mismatched"
-                )
-            check = verify_labelling(final.camera, ev, court, image=image)
-            if check.missing:
-                found = ", ".join(f"{c.name} {100 * c.support:.0f}%" for c in check.lines if c.name in check.missing)
-                raise CalibrationError(
-                    f"{who}: the best court fit predicts court line(s) in view that the image does not show ({found} of "
-                    "their length has line evidence); the labelling is wrong or the lines are hidden. Make more of the "
-                    "court visible, give the focal length, or calibrate manually with --manual"
-                )
-            if check.unexplained_frac > MAX_UNEXPLAINED:
-                segs = "; ".join(f"({a[0]:.0f}, {a[1]:.0f})-({b[0]:.0f}, {b[1]:.0f})" for a, b in check.unexplained[:3])
-                raise CalibrationError(
-                    f"{who}: the best court fit leaves {100 * check.unexplained_frac:.0f}% of the long straight lines inside "
-                    f"the court unexplained (image segments {segs}); the labelling is likely wrong (e.g. the net tape "
-                    "or a kerb taken for a court line). Make more of the court visible, or calibrate manually with --manual"
-                )
-            if margin < 0.02:
-                raise CalibrationError(
-                    f"{who}: two different court labelings explain the lines equally well (score margin "
-                    f"{100 * margin:.1f}%): {_describe(final)} vs {runner_up}; more of the court must be in view, "
-                    "or calibrate manually with --manual"
-                )
-            if (
-                placement is not None
-                and placement_radius_m
-                and not _near_placement(cam, placement.position, placement_radius_m)
-            ):
-                raise CalibrationError(
-                    f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
-                    f"{placement_radius_m:g} m from its protocol placement; refusing it (check the camera id, or use --manual)"
-                )
-            warnings[:] = placement_findings(who, cam, placement) if placement is not None else []
-            conf = labelling_confidence(check, final.coverage, margin) * _rmse_term(final.rmse_px, H)
-            if conf < min_confidence:
-                raise CalibrationError(
-                    f"{who}: the best court fit is not trustworthy (confidence {conf:.2f} < {min_confidence}: "
-                    f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
-                    f"lines found, score margin {100 * margin:.0f}%); more of the court must be in view, or use --manual"
-                )
-        except CalibrationError as gate_exc:
-            if search_error is None:
-                raise
-            # The line hypotheses had already failed: say why first, then what the protocol start gave.
-            detail = str(gate_exc).removeprefix(f"{who}: ")
-            raise CalibrationError(
-                f"{search_error} (refining from the protocol placement instead: {detail})"
-            ) from gate_exc
-        return cam, flipped, conf, check
-
+    ranking = _Ranking(margin, _describe(max(others, key=lambda r: r.score)) if others else "none", search_error)
     # The gates apply to the line-pixel fit (the edge refinement must not rescue a fit they refuse:
     # a 45 %-off focal prior's wrong fit crept over the coverage gate once refined on edges) and
     # again to the edge-refined camera.
-    cam, flipped, conf, check = gates(final)
-    if edge_refinement:
-        final = _refine_on_edges(image, ev, final, K0, fine, bands((3.0,)))
-        cam, flipped, conf, check = gates(final)
+    verdict = _gates(final, image, ev, setup, settings, ranking)
+    if settings.edge_refinement:
+        final = _refine_on_edges(image, ev, final, setup.K0, replace(fine, bands_px=setup.bands((3.0,))))
+        verdict = _gates(final, image, ev, setup, settings, ranking)
+    frames = tuple(float(t) for t in frames_used)
+    return _result(final, verdict, setup, settings.court, frames, time.perf_counter() - t0)
+
+
+def _calibrate_through_net(
+    image: np.ndarray,
+    camera_id: str,
+    prior: IntrinsicsPrior,
+    frames_used: tuple[float, ...],
+    settings: CalibrationSettings,
+) -> CalibrationResult:
+    """Calibrate on the lines seen through the net mesh too, and only if that fails on the plain detection.
+
+    Side cameras see the far court through the net mesh. Both tries pass the same gates. The other
+    order (plain first) cost a second calibration on the cameras that need the mesh, for the same
+    accuracy on the others (72 benchmark cameras, docs/calibration.md). When both fail, the
+    error is the meshed one's.
+    """
+    plain_settings = replace(settings, through_net=False)
+
+    def on(ev: LineEvidence) -> CalibrationResult:
+        return calibrate_image(
+            image, camera_id=camera_id, prior=prior, frames_used=frames_used, evidence=ev, settings=plain_settings
+        )
+
+    meshed, plain_detection = detect_lines_through_net(image)
+    try:
+        return on(meshed)
+    except CalibrationError as first:
+        plain = plain_detection()
+        if int(meshed.mask.sum()) == int(plain.mask.sum()):
+            raise
+        try:
+            return on(plain)
+        except CalibrationError:
+            raise first from None
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What the stages of one camera's calibration share (derived from its data, not tuned).
+
+    Attributes:
+        camera_id: The camera's id.
+        prior: Its intrinsics prior; ``K0`` its matrix.
+        width, height: The image size, pixels.
+        placement: The camera id's protocol placement, or None.
+        principal_point: Which principal-point coordinates the final refinement estimates
+            (``"x"``, ``"xy"``, ``"fixed"`` or ``"centre"``, the default resolved).
+        max_rmse_px: The protocol's keypoint RMSE limit, pixels per 1080 lines.
+    """
+
+    camera_id: str
+    prior: IntrinsicsPrior
+    K0: np.ndarray
+    width: int
+    height: int
+    placement: Any
+    principal_point: str
+    max_rmse_px: float
+
+    @property
+    def who(self) -> str:
+        return f"camera {self.camera_id}"
+
+    @property
+    def pp_held(self) -> bool:
+        """The principal point is held at the prior's."""
+        return self.principal_point in ("fixed", "centre")
+
+    def bands(self, px: Iterable[float]) -> tuple[float, ...]:
+        """Association bands given in pixels at 1920 wide, for this image (at least 1.5 px)."""
+        scale = self.width / 1920.0
+        return tuple(max(1.5, b * scale) for b in px)
+
+
+def _setup(image: np.ndarray, camera_id: str, prior: IntrinsicsPrior, settings: CalibrationSettings) -> _Setup:
+    """Check the prior and the principal-point mode against the image; look up the placement."""
+    H, W = image.shape[:2]
+    if (prior.width, prior.height) != (W, H):
+        raise UsageError(
+            f"camera {camera_id}: the intrinsics prior is for {prior.width}x{prior.height}, the image is {W}x{H}"
+        )
+    principal_point = settings.principal_point
+    if principal_point is None:
+        principal_point = "fixed" if prior.principal_point is not None else "x"
+    if principal_point not in ("x", "xy", "fixed", "centre"):
+        raise UsageError(f"camera {camera_id}: principal_point must be 'x', 'xy' or 'fixed', got {principal_point!r}")
+    return _Setup(
+        camera_id=camera_id,
+        prior=prior,
+        K0=prior.K,
+        width=W,
+        height=H,
+        placement=_placement(camera_id),
+        principal_point=principal_point,
+        max_rmse_px=float(load_protocol()["calibration"].get("rmse_px_max", 2.0)),
+    )
+
+
+def _hypotheses(ev: LineEvidence, setup: _Setup, settings: CalibrationSettings) -> tuple[list, CalibrationError | None]:
+    """The line hypotheses, best first, and the search's error when it found none.
+
+    The search's error is kept, not raised, when the protocol start may still find the court.
+    """
+    placement = setup.placement
+    # The protocol id says roughly where the camera stands: labelings that put it somewhere else
+    # entirely (e.g. the court squeezed into the net mesh) are not candidates.
+    radius = settings.placement_radius_m
+    near = (placement.position, radius) if placement is not None and radius else None
+    heights = _height_range(placement) if placement is not None else settings.height_range_m
+    try:
+        hyps = _search_windows(
+            ev,
+            setup.K0,
+            settings.focal_windows or (settings.focal_bounds,),
+            court=settings.court,
+            top_k=settings.n_candidates,
+            camera_id=setup.camera_id,
+            near=near,
+            height_range=heights,
+        )
+    except CalibrationError as exc:
+        if placement is None or not settings.protocol_start:
+            raise
+        return [], exc  # the protocol start may still find the court
+    return hyps, None
+
+
+def _quick_settings(settings: CalibrationSettings, bands_px: tuple[float, ...], focal_bounds=None) -> RefineSettings:
+    """The quick (coarse, 2000-pixel, no distortion) refinement of a candidate."""
+    return RefineSettings(
+        court=settings.court,
+        focal_bounds=settings.focal_bounds if focal_bounds is None else focal_bounds,
+        fit_k1=False,
+        max_pixels=2000,
+        bands_px=bands_px,
+    )
+
+
+def _quick_from_hypotheses(
+    ev: LineEvidence, hyps: list, setup: _Setup, settings: CalibrationSettings
+) -> list[SolveResult]:
+    """The quick refinement of the first ``n_distinct`` distinct hypotheses."""
+    distinct = []
+    for h in hyps:  # near-identical starting cameras refine to the same solution: refine one of them
+        if not any(_same_solution(h.camera, d.camera, tol_m=1.0, tol_deg=3.0) for d in distinct):
+            distinct.append(h)
+    quick = []
+    for h in distinct[: settings.n_distinct]:
+        try:
+            quick.append(refine_camera(ev, h.camera, setup.K0, _quick_settings(settings, setup.bands((24, 8)))))
+        except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate start: skip it
+            log.debug("hypothesis refinement failed: %s", exc)
+    return quick
+
+
+def _quick_from_protocol_start(ev: LineEvidence, setup: _Setup, settings: CalibrationSettings) -> list[SolveResult]:
+    """Candidates from the camera the protocol prescribes (placement, aim, prior focal length).
+
+    Refined from wide association bands, they compete with the line hypotheses on the same score
+    and pass the same gates.
+    """
+    placement, K0 = setup.placement, setup.K0
+    start = Camera.from_look_at(
+        placement.position, placement.aim, setup.prior.focal_px, setup.width, setup.height, camera_id=setup.camera_id
+    ).with_intrinsics(K0)  # the prior's principal point
+    wide = setup.bands(PROTOCOL_START_BANDS_PX)
+    quick = []
+    try:
+        quick.append(refine_camera(ev, start, K0, _quick_settings(settings, wide)))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        log.debug("protocol-start refinement failed: %s", exc)
+    # And the same start with the focal length held at the prior through the wide bands,
+    # freed only for the narrow ones: when the far lines are missing, focal length and
+    # distance trade off along the grazing lines and the free start can slide to a focal bound.
+    try:
+        held = refine_camera(ev, start, K0, _quick_settings(settings, wide, focal_bounds=PRIOR_FOCAL_HOLD))
+        quick.append(refine_camera(ev, held.camera, K0, _quick_settings(settings, setup.bands((24, 8)))))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        log.debug("held-focal protocol-start refinement failed: %s", exc)
+    return quick
+
+
+def _fine_settings(setup: _Setup, settings: CalibrationSettings) -> RefineSettings:
+    """The final refinement's settings (also for the extra passes and the ambiguity re-check)."""
+    return RefineSettings(
+        court=settings.court,
+        focal_bounds=settings.focal_bounds,
+        fit_k1=settings.fit_k1,
+        fit_principal_point=not setup.pp_held,
+        min_tape_pixels=0,
+        principal_point_axes="xy" if setup.pp_held else setup.principal_point,
+        height_prior=_height_prior(setup.placement, settings.height_prior_sigma_m),
+        height_prior_weight=settings.height_prior_weight,
+    )
+
+
+def _final_refinement(ev: LineEvidence, best: SolveResult, setup: _Setup, fine: RefineSettings) -> SolveResult:
+    """The full refinement of the best candidate, then the fine bands again until the camera stops moving.
+
+    Along the grazing side-camera lines one pass can stop short (a hard benchmark camera 32 cm off
+    after one pass, 11 cm after two, 2.5 cm after three).
+    """
+    final = refine_camera(ev, best.camera, setup.K0, fine)
+    extra = replace(fine, bands_px=setup.bands((6.0, 3.0)))
+    for _ in range(FINAL_EXTRA_PASSES):
+        again = refine_camera(ev, final.camera, setup.K0, extra)
+        moved = float(np.linalg.norm(again.camera.centre - final.camera.centre))
+        if again.score < final.score - 1e-3:
+            break
+        final = again
+        if moved < FINAL_CONVERGED_M:
+            break
+    return final
+
+
+def _ambiguity_margin(
+    ev: LineEvidence,
+    others: list[SolveResult],
+    best: SolveResult,
+    final: SolveResult,
+    setup: _Setup,
+    fine: RefineSettings,
+) -> float:
+    """Relative score margin of the final camera to the best different labelling among ``others``.
+
+    A near tie on the quick (coarse) refinement may be the same labeling not yet converged (e.g.
+    the 180-degree twin 0.6 m off): the close competitors are refined like the winner and
+    converged solutions compared; one that converges onto the winner is not a different labeling.
+    """
+    margin = _margin(best.score, [r.score for r in others])
+    if not (margin < AMBIGUITY_RECHECK_MARGIN and others and final.score > 0):
+        return margin
+    rechecked = []
+    for r in sorted(others, key=lambda r: -r.score):
+        if _margin(best.score, [r.score]) >= AMBIGUITY_RECHECK_MARGIN or len(rechecked) >= 2:
+            rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
+            continue
+        try:
+            full = refine_camera(ev, r.camera, setup.K0, fine)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("competitor refinement failed: %s", exc)
+            rechecked.append(r.score * final.score / best.score if best.score > 0 else r.score)
+            continue
+        if full.at_focal_bound or _same_solution(full.camera, final.camera):
+            continue
+        rechecked.append(full.score)
+    return _margin(final.score, rechecked)
+
+
+@dataclass(frozen=True)
+class _Ranking:
+    """How the final camera stands against the other candidates.
+
+    Attributes:
+        margin: Relative score margin to the best different labelling.
+        runner_up: That labelling in words (``"none"``).
+        search_error: The line hypothesis search's error, when the candidates are the protocol start's only.
+    """
+
+    margin: float
+    runner_up: str
+    search_error: CalibrationError | None
+
+
+@dataclass(frozen=True)
+class _Verdict:
+    """A camera that passed the gates: after the 180-degree convention, flipped or not, its
+    confidence, the per-line verification and the warnings."""
+
+    camera: Camera
+    flipped: bool
+    confidence: float
+    check: Any
+    warnings: tuple[str, ...]
+
+
+def _gates(
+    final: SolveResult,
+    image: np.ndarray,
+    ev: LineEvidence,
+    setup: _Setup,
+    settings: CalibrationSettings,
+    ranking: _Ranking,
+) -> _Verdict:
+    """The quality gates; each failure is a :class:`CalibrationError` that says why.
+
+    When the candidates were the protocol start's only, a failure says first why the line
+    hypotheses failed, then what the protocol start gave.
+    """
+    placement = setup.placement
+    cam, flipped = resolve_end_for_end(final.camera, None if placement is None else placement.position)
+    try:
+        _fit_gates(final, setup, settings)
+        check = verify_labelling(final.camera, ev, settings.court, image=image)
+        _labelling_gates(final, cam, check, setup, settings, ranking)
+        warnings = placement_findings(setup.who, cam, placement) if placement is not None else []
+        conf = labelling_confidence(check, final.coverage, ranking.margin) * _rmse_term(final.rmse_px, setup.height)
+        if conf < settings.min_confidence:
+            raise CalibrationError(
+                f"{setup.who}: the best court fit is not trustworthy (confidence {conf:.2f} < {settings.min_confidence}: "
+                f"{final.n_points} keypoints, RMSE {final.rmse_px:.2f} px, {100 * final.coverage:.0f}% of the predicted "
+                f"lines found, score margin {100 * ranking.margin:.0f}%); more of the court must be in view, or use --manual"
+            )
+    except CalibrationError as gate_exc:
+        if ranking.search_error is None:
+            raise
+        # The line hypotheses had already failed: say why first, then what the protocol start gave.
+        detail = str(gate_exc).removeprefix(f"{setup.who}: ")
+        raise CalibrationError(
+            f"{ranking.search_error} (refining from the protocol placement instead: {detail})"
+        ) from gate_exc
+    return _Verdict(cam, flipped, conf, check, tuple(warnings))
+
+
+def _fit_gates(final: SolveResult, setup: _Setup, settings: CalibrationSettings) -> None:
+    """The gates on the fit itself: focal bound, keypoints and lines matched, their span, RMSE, coverage."""
+    who, prior = setup.who, setup.prior
+    # Scaled to the image for large images; on small ones line positions are no finer than a pixel.
+    max_rmse = setup.max_rmse_px
+    allowed_rmse = max_rmse * max(1.0, setup.height / 1080.0)
+    if final.at_focal_bound:
+        raise CalibrationError(
+            f"{who}: the refined focal length ({final.focal_prior_ratio:.2f} x the prior {prior.focal_px:.0f} px from "
+            f"{prior.source}) hit its bound {settings.focal_bounds}; the metadata focal length or zoom is wrong, or the "
+            "lines were mismatched. Pass the right focal length, or calibrate manually with --manual"
+        )
+    if final.n_points < 4 or final.n_lines < 4:
+        raise CalibrationError(
+            f"{who}: only {final.n_points} line intersections and {final.n_lines} court lines matched; need the "
+            "baseline and a sideline and at least 4 intersections (aim the camera at the half-court)"
+        )
+    span_x, span_y = _keypoint_span(final.keypoints)
+    if len(span_x) < 2 or len(span_y) < 2:
+        raise CalibrationError(
+            f"{who}: the {final.n_points} line intersections found lie on only {len(span_x)} court line(s) across "
+            f"({', '.join(sorted(span_x)) or 'none'}) and {len(span_y)} along ({', '.join(sorted(span_y)) or 'none'}); "
+            "need intersections on two lines each way (e.g. the baseline and the service line, and two sidelines), "
+            "else the fit is not determined; aim the camera at the half-court or calibrate manually with --manual"
+        )
+    if not np.isfinite(final.rmse_px) or final.rmse_px > allowed_rmse:
+        raise CalibrationError(
+            f"{who}: the best court fit has a reprojection RMSE of {final.rmse_px:.2f} px > {allowed_rmse:.2f} px "
+            f"allowed ({max_rmse} px per 1080 lines, never less than {max_rmse} px); the court lines may be hidden "
+            "or the lens distorted"
+        )
+    if final.coverage < 0.5:
+        raise CalibrationError(
+            f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
+            "in view (need 50%); the lines may be mismatched"
+        )
+
+
+def _labelling_gates(
+    final: SolveResult, cam: Camera, check, setup: _Setup, settings: CalibrationSettings, ranking: _Ranking
+) -> None:
+    """The gates on the labelling: every predicted line seen, the lines inside explained, no rival, near the placement."""
+    who, placement, radius = setup.who, setup.placement, settings.placement_radius_m
+    if check.missing:
+        found = ", ".join(f"{c.name} {100 * c.support:.0f}%" for c in check.lines if c.name in check.missing)
+        raise CalibrationError(
+            f"{who}: the best court fit predicts court line(s) in view that the image does not show ({found} of "
+            "their length has line evidence); the labelling is wrong or the lines are hidden. Make more of the "
+            "court visible, give the focal length, or calibrate manually with --manual"
+        )
+    if check.unexplained_frac > MAX_UNEXPLAINED:
+        segs = "; ".join(f"({a[0]:.0f}, {a[1]:.0f})-({b[0]:.0f}, {b[1]:.0f})" for a, b in check.unexplained[:3])
+        raise CalibrationError(
+            f"{who}: the best court fit leaves {100 * check.unexplained_frac:.0f}% of the long straight lines inside "
+            f"the court unexplained (image segments {segs}); the labelling is likely wrong (e.g. the net tape "
+            "or a kerb taken for a court line). Make more of the court visible, or calibrate manually with --manual"
+        )
+    if ranking.margin < 0.02:
+        raise CalibrationError(
+            f"{who}: two different court labelings explain the lines equally well (score margin "
+            f"{100 * ranking.margin:.1f}%): {_describe(final)} vs {ranking.runner_up}; more of the court must be in "
+            "view, or calibrate manually with --manual"
+        )
+    if placement is not None and radius and not _near_placement(cam, placement.position, radius):
+        raise CalibrationError(
+            f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
+            f"{radius:g} m from its protocol placement; refusing it (check the camera id, or use --manual)"
+        )
+
+
+def _result(
+    final: SolveResult,
+    verdict: _Verdict,
+    setup: _Setup,
+    court: CourtModel,
+    frames: tuple[float, ...],
+    runtime_s: float,
+) -> CalibrationResult:
+    """The result record of a camera that passed the gates, named in its court frame."""
+    flipped, check, cam, placement = verdict.flipped, verdict.check, verdict.camera, setup.placement
     keypoints = rename_for_twin(final.keypoints, court) if flipped else dict(final.keypoints)
     dist_m = None if placement is None else float(np.hypot(*(cam.centre[:2] - np.asarray(placement.position[:2]))))
-    frames = tuple(float(t) for t in frames_used)
     cam = cam.with_extra(
         rmse_px=round(final.rmse_px, 4),
         method="court_lines",
-        intrinsics_source=prior.source,
+        intrinsics_source=setup.prior.source,
         frames_used=len(frames),
         n_points=final.n_points,
         n_lines=final.n_lines,
         focal_prior_ratio=round(final.focal_prior_ratio, 5),
-        confidence=round(conf, 4),
+        confidence=round(verdict.confidence, 4),
         principal_point_estimated=final.principal_point_estimated,
     )
     return CalibrationResult(
-        camera_id=camera_id,
+        camera_id=setup.camera_id,
         camera=cam,
         rmse_px=final.rmse_px,
         line_rmse_px=final.line_rmse_px,
         n_points=final.n_points,
         n_lines=final.n_lines,
         focal_prior_ratio=final.focal_prior_ratio,
-        confidence=conf,
+        confidence=verdict.confidence,
         method="court_lines",
-        intrinsics=prior,
+        intrinsics=setup.prior,
         frames_used=frames,
         end_for_end_flipped=flipped,
         placement_distance_m=dist_m,
         keypoints=keypoints,
-        runtime_s=time.perf_counter() - t0,
-        warnings=tuple(warnings),
+        runtime_s=runtime_s,
+        warnings=verdict.warnings,
         line_support={
             (twin_line_name(c.name) if flipped else c.name): round(c.support, 3)
             for c in check.lines
@@ -796,13 +789,12 @@ def calibrate_camera(
     bg = median_background(imgs)
     H, W = bg.shape[:2]
     prior = _video_prior(path, W, H, focal_length_35mm, model).with_principal_point(principal_point)
-    res = calibrate_image(bg, camera_id=cid, prior=prior, court=court, fit_k1=fit_k1, frames_used=pts)
+    settings = CalibrationSettings(court=court, fit_k1=fit_k1)
+    res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts, settings=settings)
     return _with_runtime(res, time.perf_counter() - t0)
 
 
 def _with_runtime(res: CalibrationResult, runtime: float) -> CalibrationResult:
-    from dataclasses import replace
-
     return replace(res, runtime_s=runtime)
 
 
@@ -863,8 +855,6 @@ def calibrate_recording(
         camera id -> result, or the :class:`CalibrationError` that camera failed with (nothing is
         written for a failed camera; a stale file from an earlier run is removed).
     """
-    from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
-
     rec = Path(recording_dir)
     if not rec.is_dir():
         raise UsageError(f"{rec}: recording folder not found")

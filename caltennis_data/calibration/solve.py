@@ -33,6 +33,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from caltennis_data.calibration.lines import LineEvidence
+from caltennis_data.calibration.occlusion import behind_net
+from caltennis_data.calibration.settings import RefineSettings
 from caltennis_data.calibration.subpixel import LineCentres, NetTopEdges, net_top_segments
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
@@ -242,20 +244,6 @@ def _fit_line_norm(q: np.ndarray) -> np.ndarray:
     return np.array([n[0], n[1], -n @ m])
 
 
-def behind_net(centre: np.ndarray, points: np.ndarray, court: CourtModel = COURT) -> np.ndarray:
-    """(N,) bool: the line of sight from ``centre`` to each ground point passes through the net.
-
-    Lines seen through the net mesh are mostly not detectable; they do not count as missing.
-    """
-    c = np.asarray(centre, float)
-    p = np.asarray(points, float)
-    cross = np.sign(p[:, 1]) * np.sign(c[1]) < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = c[1] / (c[1] - p[:, 1])
-    q = c + (p - c) * s[:, None]
-    return cross & (np.abs(q[:, 0]) <= court.x_net_post) & (q[:, 2] <= 1.07)
-
-
 def coverage(
     camera: Camera,
     evidence: LineEvidence,
@@ -302,21 +290,9 @@ def refine_camera(
     evidence: LineEvidence,
     init: Camera,
     K0: np.ndarray,
+    settings: RefineSettings = RefineSettings(),
     *,
-    court: CourtModel = COURT,
-    focal_bounds: tuple[float, float] = (0.8, 1.2),
-    fit_k1: bool = False,
-    bands_px: tuple[float, ...] | None = None,
-    max_pixels: int = 6000,
     extra_points: tuple[np.ndarray, np.ndarray] | None = None,
-    seed: int = 0,
-    fit_principal_point: bool = False,
-    pp_sigma_rel: float = 0.01,
-    pp_bound_rel: float = 0.03,
-    min_tape_pixels: int = 60,
-    height_prior: tuple[float, float] | None = None,
-    height_prior_weight: float = 1.0,
-    principal_point_axes: str = "xy",
     net_top: NetTopEdges | None = None,
     line_centres: LineCentres | None = None,
 ) -> SolveResult:
@@ -326,194 +302,278 @@ def refine_camera(
         evidence: Line pixels of the image.
         init: Starting camera (e.g. a hypothesis).
         K0: (3, 3) prior intrinsics (focal length and principal point).
-        court: Court model.
-        focal_bounds: Allowed focal / prior focal range.
-        fit_k1: Estimate one radial distortion term.
-        bands_px: Association bands, coarse to fine (default scaled to the image width).
-        max_pixels: Use at most this many line pixels (random subset).
+        settings: The knobs (:class:`~caltennis_data.calibration.settings.RefineSettings`).
         extra_points: Optional (world (M, 3), pixels (M, 2)) correspondences, e.g. net-post tops.
-        seed: Seed of the pixel subset.
-        fit_principal_point: Refine the principal point when the net tape (off the ground plane) is
-            seen by at least ``min_tape_pixels`` line pixels; one planar view alone cannot fix it.
-        pp_sigma_rel: Standard deviation of its prior about the image centre, times the width.
-        pp_bound_rel: Its bound about the image centre, times the width.
-        min_tape_pixels: See ``fit_principal_point``.
-        height_prior: ``(height_m, sigma_m)``: a Gaussian prior on the camera centre's height (the
-            protocol's tripod height); None: no prior.
-        height_prior_weight: Its residual, ``(z - height_m) / sigma_m``, times this (in units of
-            the pixel residuals: 1 weighs a one-sigma height error like one line pixel one pixel off).
-        principal_point_axes: Which principal-point coordinates ``fit_principal_point`` frees:
-            ``"x"``, ``"y"`` or ``"xy"``.
         net_top: Located points of the net's top edge (:func:`~caltennis_data.calibration.subpixel.measure_net_top`):
             their distances to the projected net top replace the net-tape line pixels (which are
-            then left out), and count as off-plane evidence for ``fit_principal_point``.
+            then left out), and count as off-plane evidence for ``settings.fit_principal_point``.
         line_centres: Located centres of the court lines
             (:func:`~caltennis_data.calibration.subpixel.measure_court_lines`): their distances to
             their projected lines replace the line pixels and the keypoints in the fit (the
             line-pixel association is still made, for the reported keypoints and figures).
     """
+    problem = _problem(evidence, K0, settings, extra_points, net_top, line_centres)
+    x, lo_full, hi_full = _start_vector(init, K0, settings, evidence.width)
+    pp_estimated = False
+    for it, band in enumerate(problem.bands):
+        step = _band_fit(problem, x, lo_full, hi_full, band, max_nfev=40 if it < len(problem.bands) - 1 else 100)
+        if step is None:
+            break
+        x, pp_estimated = step
+    return _solve_result(problem, evidence, x, init.camera_id, pp_estimated)
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The fixed inputs of one refinement.
+
+    Attributes:
+        K0, width, height, settings: The prior intrinsics, the image size and the knobs.
+        bands: Association bands, coarse to fine, pixels.
+        pts, wts: The line pixels used (a subset of at most ``settings.max_pixels``) and their weights.
+        names: Model line names: the ground lines, then the two net-tape halves.
+        ends: (S, 2, 3) their 3D end points.
+        n_ground: Number of ground lines among them.
+        kp_lines, kp_names, kp_world: The keypoints at line crossings (:func:`keypoint_lines`),
+            their names and 3D positions.
+        top: ``(segment ends, half of each point, pixels)`` of the located net top, or None.
+        centres: ``(line index, pixels)`` of the located line centres, or None.
+        extra_points: Off-plane correspondences, or None.
+    """
+
+    K0: np.ndarray
+    width: int
+    height: int
+    settings: RefineSettings
+    bands: tuple[float, ...]
+    pts: np.ndarray
+    wts: np.ndarray
+    names: list[str]
+    ends: np.ndarray
+    n_ground: int
+    kp_lines: dict
+    kp_names: list[str]
+    kp_world: np.ndarray
+    top: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    centres: tuple[np.ndarray, np.ndarray] | None
+    extra_points: tuple[np.ndarray, np.ndarray] | None
+
+
+def _problem(
+    evidence: LineEvidence,
+    K0: np.ndarray,
+    settings: RefineSettings,
+    extra_points: tuple[np.ndarray, np.ndarray] | None,
+    net_top: NetTopEdges | None,
+    line_centres: LineCentres | None,
+) -> _Problem:
+    """The line pixels (subset), model segments and sub-pixel measurements of one refinement."""
+    court = settings.court
     W, H = evidence.width, evidence.height
     scale = W / 1920.0
-    bands = bands_px if bands_px is not None else tuple(max(1.5, b * scale) for b in (24.0, 12.0, 6.0, 3.0))
-    rng = np.random.default_rng(seed)
+    bands = settings.bands_px
+    if bands is None:
+        bands = tuple(max(1.5, b * scale) for b in (24.0, 12.0, 6.0, 3.0))
+    rng = np.random.default_rng(settings.seed)
     pts, wts = evidence.points, evidence.weights
-    if len(pts) > max_pixels:
-        sel = rng.choice(len(pts), max_pixels, replace=False)
+    if len(pts) > settings.max_pixels:
+        sel = rng.choice(len(pts), settings.max_pixels, replace=False)
         pts, wts = pts[sel], wts[sel]
     names = [ln.name for ln in court.lines]
     ends = np.stack([np.stack([np.asarray(ln.start), np.asarray(ln.end)]) for ln in court.lines])
-    n_ground = len(names)
-    tape = net_tape_segments(court)
-    names = names + ["net_tape_left", "net_tape_right"]
+    top = None
     if net_top is not None and len(net_top):
-        top_ends = net_top_segments(court)
         top_half = (np.asarray(net_top.world)[:, 0] > 0).astype(int)  # segment 0: x < 0, 1: x > 0
-        top_pix = np.asarray(net_top.pixels, float)
-    else:
-        net_top = None
+        top = (net_top_segments(court), top_half, np.asarray(net_top.pixels, float))
+    centres = None
     if line_centres is not None and len(line_centres):
-        lc_line = np.asarray(line_centres.line, int)
-        lc_pix = np.asarray(line_centres.pixels, float)
-    else:
-        line_centres = None
-    ends = np.concatenate([ends, tape])
+        centres = (np.asarray(line_centres.line, int), np.asarray(line_centres.pixels, float))
     kp_lines = keypoint_lines(court)
     kp_names = list(kp_lines)
-    kp_world = court.keypoints(kp_names)
+    return _Problem(
+        K0=K0,
+        width=W,
+        height=H,
+        settings=settings,
+        bands=bands,
+        pts=pts,
+        wts=wts,
+        names=names + ["net_tape_left", "net_tape_right"],
+        ends=np.concatenate([ends, net_tape_segments(court)]),
+        n_ground=len(names),
+        kp_lines=kp_lines,
+        kp_names=kp_names,
+        kp_world=court.keypoints(kp_names),
+        top=top,
+        centres=centres,
+        extra_points=extra_points,
+    )
+
+
+def _start_vector(
+    init: Camera, K0: np.ndarray, settings: RefineSettings, width: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The full parameter vector of ``init`` and its bounds.
+
+    Parameters: rotation vector (3), translation (3), f / f0, k1, principal-point offset (2, px).
+    """
+    focal_bounds = settings.focal_bounds
     f0 = K0[0, 0]
     r0 = matrix_to_axis_angle(init.R_w2c)
-    k1_0 = float(init.dist[0]) if (fit_k1 and init.dist) else 0.0
+    k1_0 = float(init.dist[0]) if (settings.fit_k1 and init.dist) else 0.0
     ratio0 = float(np.clip(init.focal_px / f0, focal_bounds[0] + 1e-6, focal_bounds[1] - 1e-6))
     pp0 = init.K[:2, 2] - K0[:2, 2]
-    # Full parameter vector: rotvec (3), t (3), f / f0, k1, principal-point offset (2, px).
     x = np.concatenate([r0, init.t_w2c, [ratio0, k1_0], pp0])
     lo_full = np.full(10, -np.inf)
     hi_full = np.full(10, np.inf)
     lo_full[6], hi_full[6] = focal_bounds
     lo_full[7], hi_full[7] = -0.5, 0.5
-    pp_max = pp_bound_rel * W
+    pp_max = settings.pp_bound_rel * width
     lo_full[8:10], hi_full[8:10] = -pp_max, pp_max
-    free = list(range(7)) + ([7] if fit_k1 else [])
-    sigma_pp = pp_sigma_rel * W
-    f_scale = max(0.75, 1.0 * scale)
-    obs_kp: dict[str, np.ndarray] = {}
-    obs_lines: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    assign = np.full(len(pts), -1)
-    pp_estimated = False
-    for it, band in enumerate(bands):
-        f = f0 * x[6]
-        cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
-        q = _undistort_norm(pts, f, cx, cy, x[7])
-        lines_n, seg_ends, valid = _model_segments_norm(x, ends)
-        assign, _ = _associate(q, lines_n, seg_ends, valid, f, band)
-        obs_kp, obs_lines = _observed_keypoints(
-            q, np.where(assign < n_ground, assign, -1), names, kp_lines, f, cx, cy, x[7], W, H
-        )
-        use = assign >= 0
-        if use.sum() < 20:
-            break
-        # The principal point is observable only with off-plane evidence (the net tape).
-        n_tape = int((assign >= n_ground).sum()) if net_top is None else len(top_pix)
-        if net_top is not None:  # the located net top stands in for the (biased) tape pixels
-            use &= assign < n_ground
-        pp_axes = {"x": [8], "y": [9], "xy": [8, 9]}[principal_point_axes]
-        fp_free = free + (pp_axes if (fit_principal_point and n_tape >= min_tape_pixels) else [])
-        p_use, w_use, a_use = pts[use], wts[use], assign[use]
-        kp_idx = [kp_names.index(k) for k in obs_kp]
-        # The fitted image lines through the keypoints, in (undistorted) pixels: in normalized
-        # coordinates they would pin the principal point to this iteration's value.
-        K_it_inv = np.linalg.inv(np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]]))
-        kp_l1 = np.array([obs_lines[k][0] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
-        kp_l2 = np.array([obs_lines[k][1] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
-        template = x.copy()
+    return x, lo_full, hi_full
 
-        def residuals_batch(pf: np.ndarray) -> np.ndarray:
-            """Residuals (B, M) of B free-parameter vectors (B, len(fp_free))."""
-            p = np.repeat(template[None], len(pf), axis=0)
-            p[:, fp_free] = pf
-            fp = f0 * p[:, 6]
-            cxp, cyp = K0[0, 2] + p[:, 8], K0[1, 2] + p[:, 9]
-            ln = _model_segments_norm(p, ends)[0]  # (B, S, 3)
-            if line_centres is None:
-                qq = _undistort_norm(p_use, fp, cxp, cyp, p[:, 7])
-                lsel = ln[:, a_use]
-                parts = [_line_values(qq, lsel) * fp[:, None] * np.sqrt(w_use)]
-            else:
-                qc = _undistort_norm(lc_pix, fp, cxp, cyp, p[:, 7])
-                lsel = ln[:, lc_line]
-                parts = [np.nan_to_num(_line_values(qc, lsel) * fp[:, None], nan=1e3)]
-            if len(kp_idx) and line_centres is None:
-                Kp = np.zeros((len(p), 3, 3))
-                Kp[:, 0, 0] = Kp[:, 1, 1] = fp
-                Kp[:, 0, 2], Kp[:, 1, 2], Kp[:, 2, 2] = cxp, cyp, 1.0
-                l1, l2 = kp_l1[None] @ Kp, kp_l2[None] @ Kp
-                l1 = l1 / np.linalg.norm(l1[..., :2], axis=-1, keepdims=True)
-                l2 = l2 / np.linalg.norm(l2[..., :2], axis=-1, keepdims=True)
-                r_kp = _keypoint_line_residuals(p, kp_world[kp_idx], l1, l2) * fp[:, None]
-                parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
-            if net_top is not None:
-                qt = _undistort_norm(top_pix, fp, cxp, cyp, p[:, 7])
-                lt = _model_segments_norm(p, top_ends)[0][:, top_half]
-                r_top = _line_values(qt, lt) * fp[:, None]
-                parts.append(np.nan_to_num(r_top, nan=1e3))
-            if extra_points is not None:
-                r_ex = np.stack([(_project(pb, K0, extra_points[0], fit_k1) - extra_points[1]).ravel() for pb in p])
-                parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
-            parts.append(np.stack([p[:, 7] * 2.0, p[:, 8] / sigma_pp, p[:, 9] / sigma_pp], 1))  # weak priors
-            if height_prior is not None:
-                Rp = _rot_batch(p[:, :3])
-                z = -(Rp[:, :, 2] * p[:, 3:6]).sum(1)  # centre height: -(R^T t)_z
-                parts.append(((z - height_prior[0]) / height_prior[1] * height_prior_weight)[:, None])
-            return np.concatenate(parts, axis=1)
 
-        lo_free, hi_free = lo_full[fp_free], hi_full[fp_free]
+def _association(problem: _Problem, x: np.ndarray, band: float, **keypoint_kw):
+    """Associate the line pixels with the model lines of camera ``x`` within ``band`` pixels.
 
-        def residuals(pf: np.ndarray) -> np.ndarray:
-            return residuals_batch(pf[None])[0]
-
-        def jacobian(pf: np.ndarray) -> np.ndarray:
-            # Forward differences with scipy's default steps (sqrt(eps) relative, away from a
-            # bound), all perturbed vectors evaluated in one batch: ~4x cheaper than one call each.
-            h = _FD_STEP * np.where(pf >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(pf))
-            h = np.where((pf + h > hi_free) | (pf + h < lo_free), -h, h)
-            dx = (pf + h) - pf
-            F = residuals_batch(np.concatenate([pf[None], pf[None] + np.diag(dx)]))
-            return ((F[1:] - F[0]) / dx[:, None]).T
-
-        x0 = np.clip(x[fp_free], lo_free + 1e-9, hi_free - 1e-9)
-        sol = least_squares(
-            residuals,
-            x0,
-            jac=jacobian,
-            bounds=(lo_free, hi_free),
-            loss="soft_l1",
-            f_scale=f_scale,
-            method="trf",
-            x_scale="jac",
-            tr_solver="exact",
-            max_nfev=40 if it < len(bands) - 1 else 100,
-        )
-        x = template.copy()
-        x[fp_free] = sol.x
-        pp_estimated = 8 in fp_free or 9 in fp_free
-    cam = _camera(x, K0, W, H, fit_k1, init.camera_id)
-    f = f0 * x[6]
+    Returns (undistorted normalized pixels, line index of each pixel or -1, its distance, pixels,
+    observed keypoints, the two fitted lines through each).
+    """
+    K0 = problem.K0
+    f = K0[0, 0] * x[6]
     cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
-    q = _undistort_norm(pts, f, cx, cy, x[7])
-    lines_n, seg_ends, valid = _model_segments_norm(x, ends)
-    assign, dist = _associate(q, lines_n, seg_ends, valid, f, bands[-1])
+    q = _undistort_norm(problem.pts, f, cx, cy, x[7])
+    lines_n, seg_ends, valid = _model_segments_norm(x, problem.ends)
+    assign, dist = _associate(q, lines_n, seg_ends, valid, f, band)
+    ground = np.where(assign < problem.n_ground, assign, -1)
     obs_kp, obs_lines = _observed_keypoints(
-        q,
-        np.where(assign < n_ground, assign, -1),
-        names,
-        kp_lines,
-        f,
-        cx,
-        cy,
-        x[7],
-        W,
-        H,
-        max_spread_px=KEYPOINT_MAX_SPREAD_PX,
+        q, ground, problem.names, problem.kp_lines, f, cx, cy, x[7], problem.width, problem.height, **keypoint_kw
+    )
+    return q, assign, dist, obs_kp, obs_lines
+
+
+def _band_fit(
+    problem: _Problem, x: np.ndarray, lo_full: np.ndarray, hi_full: np.ndarray, band: float, max_nfev: int
+) -> tuple[np.ndarray, bool] | None:
+    """One coarse-to-fine stage: associate within ``band``, then fit; None with too few associated pixels.
+
+    Returns the new full parameter vector and whether the principal point was free.
+    """
+    settings, K0 = problem.settings, problem.K0
+    _, assign, _, obs_kp, obs_lines = _association(problem, x, band)
+    use = assign >= 0
+    if use.sum() < 20:
+        return None
+    # The principal point is observable only with off-plane evidence (the net tape).
+    n_tape = int((assign >= problem.n_ground).sum()) if problem.top is None else len(problem.top[2])
+    if problem.top is not None:  # the located net top stands in for the (biased) tape pixels
+        use &= assign < problem.n_ground
+    free = list(range(7)) + ([7] if settings.fit_k1 else [])
+    pp_axes = {"x": [8], "y": [9], "xy": [8, 9]}[settings.principal_point_axes]
+    fp_free = free + (pp_axes if (settings.fit_principal_point and n_tape >= settings.min_tape_pixels) else [])
+    # The fitted image lines through the keypoints, in (undistorted) pixels: in normalized
+    # coordinates they would pin the principal point to this iteration's value.
+    f = K0[0, 0] * x[6]
+    cx, cy = K0[0, 2] + x[8], K0[1, 2] + x[9]
+    K_it_inv = np.linalg.inv(np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]]))
+    kp_l1 = np.array([obs_lines[k][0] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
+    kp_l2 = np.array([obs_lines[k][1] for k in obs_kp]).reshape(-1, 3) @ K_it_inv
+    kp_idx = [problem.kp_names.index(k) for k in obs_kp]
+    res = _Residuals(problem, x.copy(), fp_free, use, assign, kp_idx, kp_l1, kp_l2, lo_full, hi_full)
+    x0 = np.clip(x[fp_free], res.lo + 1e-9, res.hi - 1e-9)
+    sol = least_squares(
+        res,
+        x0,
+        jac=res.jacobian,
+        bounds=(res.lo, res.hi),
+        loss="soft_l1",
+        f_scale=max(0.75, problem.width / 1920.0),
+        method="trf",
+        x_scale="jac",
+        tr_solver="exact",
+        max_nfev=max_nfev,
+    )
+    x = res.template.copy()
+    x[fp_free] = sol.x
+    return x, 8 in fp_free or 9 in fp_free
+
+
+class _Residuals:
+    """The residuals of one band's fit as a function of its free parameters (the others held at ``template``)."""
+
+    def __init__(self, problem, template, fp_free, use, assign, kp_idx, kp_l1, kp_l2, lo_full, hi_full):
+        self.problem, self.template, self.fp_free = problem, template, fp_free
+        self.p_use, self.w_use, self.a_use = problem.pts[use], problem.wts[use], assign[use]
+        self.kp_idx, self.kp_l1, self.kp_l2 = kp_idx, kp_l1, kp_l2
+        self.lo, self.hi = lo_full[fp_free], hi_full[fp_free]
+        self.sigma_pp = problem.settings.pp_sigma_rel * problem.width
+
+    def batch(self, pf: np.ndarray) -> np.ndarray:
+        """Residuals (B, M) of B free-parameter vectors (B, len(fp_free))."""
+        problem, settings, K0 = self.problem, self.problem.settings, self.problem.K0
+        p = np.repeat(self.template[None], len(pf), axis=0)
+        p[:, self.fp_free] = pf
+        fp = K0[0, 0] * p[:, 6]
+        cxp, cyp = K0[0, 2] + p[:, 8], K0[1, 2] + p[:, 9]
+        ln = _model_segments_norm(p, problem.ends)[0]  # (B, S, 3)
+        if problem.centres is None:
+            qq = _undistort_norm(self.p_use, fp, cxp, cyp, p[:, 7])
+            lsel = ln[:, self.a_use]
+            parts = [_line_values(qq, lsel) * fp[:, None] * np.sqrt(self.w_use)]
+        else:
+            lc_line, lc_pix = problem.centres
+            qc = _undistort_norm(lc_pix, fp, cxp, cyp, p[:, 7])
+            lsel = ln[:, lc_line]
+            parts = [np.nan_to_num(_line_values(qc, lsel) * fp[:, None], nan=1e3)]
+        if len(self.kp_idx) and problem.centres is None:
+            Kp = np.zeros((len(p), 3, 3))
+            Kp[:, 0, 0] = Kp[:, 1, 1] = fp
+            Kp[:, 0, 2], Kp[:, 1, 2], Kp[:, 2, 2] = cxp, cyp, 1.0
+            l1, l2 = self.kp_l1[None] @ Kp, self.kp_l2[None] @ Kp
+            l1 = l1 / np.linalg.norm(l1[..., :2], axis=-1, keepdims=True)
+            l2 = l2 / np.linalg.norm(l2[..., :2], axis=-1, keepdims=True)
+            r_kp = _keypoint_line_residuals(p, problem.kp_world[self.kp_idx], l1, l2) * fp[:, None]
+            parts.append(np.nan_to_num(r_kp, nan=1e3) * 3.0)
+        if problem.top is not None:
+            top_ends, top_half, top_pix = problem.top
+            qt = _undistort_norm(top_pix, fp, cxp, cyp, p[:, 7])
+            lt = _model_segments_norm(p, top_ends)[0][:, top_half]
+            r_top = _line_values(qt, lt) * fp[:, None]
+            parts.append(np.nan_to_num(r_top, nan=1e3))
+        if problem.extra_points is not None:
+            X, uv = problem.extra_points
+            r_ex = np.stack([(_project(pb, K0, X, settings.fit_k1) - uv).ravel() for pb in p])
+            parts.append(np.nan_to_num(r_ex, nan=1e3) * 3.0)
+        parts.append(np.stack([p[:, 7] * 2.0, p[:, 8] / self.sigma_pp, p[:, 9] / self.sigma_pp], 1))  # weak priors
+        if settings.height_prior is not None:
+            Rp = _rot_batch(p[:, :3])
+            z = -(Rp[:, :, 2] * p[:, 3:6]).sum(1)  # centre height: -(R^T t)_z
+            h0, sigma = settings.height_prior
+            parts.append(((z - h0) / sigma * settings.height_prior_weight)[:, None])
+        return np.concatenate(parts, axis=1)
+
+    def __call__(self, pf: np.ndarray) -> np.ndarray:
+        return self.batch(pf[None])[0]
+
+    def jacobian(self, pf: np.ndarray) -> np.ndarray:
+        # Forward differences with scipy's default steps (sqrt(eps) relative, away from a
+        # bound), all perturbed vectors evaluated in one batch: ~4x cheaper than one call each.
+        h = _FD_STEP * np.where(pf >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(pf))
+        h = np.where((pf + h > self.hi) | (pf + h < self.lo), -h, h)
+        dx = (pf + h) - pf
+        F = self.batch(np.concatenate([pf[None], pf[None] + np.diag(dx)]))
+        return ((F[1:] - F[0]) / dx[:, None]).T
+
+
+def _solve_result(
+    problem: _Problem, evidence: LineEvidence, x: np.ndarray, camera_id: str, pp_estimated: bool
+) -> SolveResult:
+    """The refined camera ``x`` and its figures, associated within the finest band."""
+    settings, court = problem.settings, problem.settings.court
+    cam = _camera(x, problem.K0, problem.width, problem.height, settings.fit_k1, camera_id)
+    f = problem.K0[0, 0] * x[6]
+    _, assign, dist, obs_kp, obs_lines = _association(
+        problem, x, problem.bands[-1], max_spread_px=KEYPOINT_MAX_SPREAD_PX
     )
     if obs_kp:
         r = (
@@ -530,11 +590,13 @@ def refine_camera(
         rmse = float("nan")
     use = assign >= 0
     line_rmse = float(np.sqrt(np.mean(dist[use] ** 2))) if use.any() else float("nan")
-    counts = np.bincount(assign[use], minlength=len(names))
-    used = tuple(n for n, c in zip(names[:n_ground], counts[:n_ground]) if c >= 15)
+    n_ground = problem.n_ground
+    counts = np.bincount(assign[use], minlength=len(problem.names))
+    used = tuple(n for n, c in zip(problem.names[:n_ground], counts[:n_ground]) if c >= 15)
     cov, explained, score = coverage(cam, evidence, court)
     ratio = float(x[6])
-    at_bound = ratio <= focal_bounds[0] * 1.01 or ratio >= focal_bounds[1] * 0.99  # on or within 1 % of it
+    lo, hi = settings.focal_bounds
+    at_bound = ratio <= lo * 1.01 or ratio >= hi * 0.99  # on or within 1 % of it
     return SolveResult(
         camera=cam,
         rmse_px=rmse,

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from caltennis_data.calibration.lines import whiteness
+from caltennis_data.calibration.occlusion import behind_net
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
@@ -258,8 +259,6 @@ def measure_court_lines(
             wide, at least 2).
         min_rise: Smallest brightness change (grey levels per pixel) accepted as an edge.
     """
-    from caltennis_data.calibration.solve import behind_net
-
     gradient = ImageGradient.of(image)
     H, W = gradient.shape
     search = float(search_px) if search_px is not None else max(2.0, 3.0 * W / 1920.0)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from caltennis_data.calibration.lines import LineEvidence, smoothed_whiteness
+from caltennis_data.calibration.occlusion import behind_net
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
@@ -151,8 +152,6 @@ def verify_labelling(
     Given the ``image``, a line with too little mask support gets a second look in the image
     itself (:func:`_ridge_hits`): its support is the better of the two.
     """
-    from caltennis_data.calibration.solve import behind_net
-
     W, H = evidence.width, evidence.height
     base = radius_px if radius_px is not None else max(2.0, W / 480)
     dist = evidence.distance_map()

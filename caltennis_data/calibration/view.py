@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
-from caltennis_data.calibration.pipeline import CalibrationResult, calibrate_image
+from caltennis_data.calibration.pipeline import calibrate_image
+from caltennis_data.calibration.result import CalibrationResult
+from caltennis_data.calibration.settings import CalibrationSettings
 from caltennis_data.errors import CalibrationError, UsageError
 from caltennis_data.geometry.intrinsics import FULL_FRAME_DIAGONAL_MM, intrinsics_prior
 from caltennis_data.units import Pathlike
@@ -29,7 +31,7 @@ F35_RANGE_MM = (12.0, 160.0)
 #: The refined focal length may end up to this factor beyond the searched range before it counts
 #: as hitting its bound (a camera at the range's end must not be refused for it).
 REFINE_SLACK = 1.25
-#: The range is searched in this many focal windows (see ``calibrate_image(focal_windows=...)``).
+#: The range is searched in this many focal windows (see ``CalibrationSettings.focal_windows``).
 N_FOCAL_WINDOWS = 5
 #: Highest camera (metres) a hypothesis may have: broadcast positions, not aerial views.
 MAX_HEIGHT_M = 40.0
@@ -116,10 +118,9 @@ def calibrate_view(
         camera_id=cid,
         prior=prior,
         frames_used=used,
-        focal_bounds=bounds,
-        height_range_m=(0.3, MAX_HEIGHT_M),
-        focal_windows=windows,
-        n_distinct=6,
+        settings=CalibrationSettings(
+            focal_bounds=bounds, height_range_m=(0.3, MAX_HEIGHT_M), focal_windows=windows, n_distinct=6
+        ),
     )
     warnings = list(res.warnings)
     f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
