@@ -31,12 +31,12 @@ from caltennis_data.calibration.result import CALIBRATION_RESULT_TYPE, Calibrati
 from caltennis_data.calibration.settings import CalibrationSettings, RefineSettings
 from caltennis_data.calibration.solve import SolveResult, keypoint_lines, refine_camera
 from caltennis_data.calibration.subpixel import ImageGradient, measure_court_lines, measure_net_top
-from caltennis_data.calibration.verify import labelling_confidence, verify_labelling
+from caltennis_data.calibration.verify import Verification, labelling_confidence, verify_labelling
 from caltennis_data.errors import CalibrationError, UsageError
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 from caltennis_data.geometry.intrinsics import IntrinsicsPrior, intrinsics_prior
-from caltennis_data.protocol import load_protocol
+from caltennis_data.protocol import CameraPlacement, load_protocol
 from caltennis_data.recording import CALIB_DIR, VIDEO_SUFFIXES, open_recording
 from caltennis_data.units import Pathlike
 
@@ -360,7 +360,7 @@ class _Setup:
     K0: np.ndarray
     width: int
     height: int
-    placement: Any
+    placement: CameraPlacement | None
     principal_point: str
     max_rmse_px: float
 
@@ -577,7 +577,7 @@ class _Verdict:
     camera: Camera
     flipped: bool
     confidence: float
-    check: Any
+    check: Verification
     warnings: tuple[str, ...]
 
 
@@ -658,7 +658,12 @@ def _fit_gates(final: SolveResult, setup: _Setup, settings: CalibrationSettings)
 
 
 def _labelling_gates(
-    final: SolveResult, cam: Camera, check, setup: _Setup, settings: CalibrationSettings, ranking: _Ranking
+    final: SolveResult,
+    cam: Camera,
+    check: Verification,
+    setup: _Setup,
+    settings: CalibrationSettings,
+    ranking: _Ranking,
 ) -> None:
     """The gates on the labelling: every predicted line seen, the lines inside explained, no rival, near the placement."""
     who, placement, radius = setup.who, setup.placement, settings.placement_radius_m
