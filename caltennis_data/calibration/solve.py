@@ -501,7 +501,22 @@ def _band_fit(
 class _Residuals:
     """The residuals of one band's fit as a function of its free parameters (the others held at ``template``)."""
 
-    def __init__(self, problem, template, fp_free, use, assign, kp_idx, kp_l1, kp_l2, lo_full, hi_full):
+    def __init__(
+        self,
+        problem: _Problem,
+        template: np.ndarray,
+        fp_free: list[int],
+        use: np.ndarray,
+        assign: np.ndarray,
+        kp_idx: list[int],
+        kp_l1: np.ndarray,
+        kp_l2: np.ndarray,
+        lo_full: np.ndarray,
+        hi_full: np.ndarray,
+    ):
+        """``template``: the full parameter vector; ``fp_free``: its free entries; ``use``: the line
+        pixels in the fit, ``assign`` their model lines; ``kp_*``: the observed keypoints and their
+        two fitted lines (pixels); ``lo_full``, ``hi_full``: the full vector's bounds."""
         self.problem, self.template, self.fp_free = problem, template, fp_free
         self.p_use, self.w_use, self.a_use = problem.pts[use], problem.wts[use], assign[use]
         self.kp_idx, self.kp_l1, self.kp_l2 = kp_idx, kp_l1, kp_l2
