@@ -171,7 +171,7 @@ class SessionFrame:
 
 
 def twin_result(result, court: CourtModel = COURT):
-    """A :class:`~caltennis_data.calibration.pipeline.CalibrationResult` replaced by its 180-degree twin.
+    """A :class:`~caltennis_data.calibration.result.CalibrationResult` replaced by its 180-degree twin.
 
     The same picture, the court turned half-way round: the pose is turned, and the keypoint and
     line names turned with it (:func:`~caltennis_data.calibration.match.rename_for_twin`,
@@ -434,7 +434,7 @@ def settle_session_frame(
 
     Args:
         recording_dir: The recording folder (its ``session.json`` and ``sync.json`` are read).
-        results: Camera id -> :class:`~caltennis_data.calibration.pipeline.CalibrationResult`, or the
+        results: Camera id -> :class:`~caltennis_data.calibration.result.CalibrationResult`, or the
             error that camera failed with (kept as it is).
         videos: Camera id -> video (for the feet; without, no feet evidence).
         backgrounds: Camera id -> the median background its calibration used (for the feet).

@@ -82,7 +82,9 @@ def _run(args: argparse.Namespace) -> int:
     untied = [
         c
         for c, r in results.items()
-        if not isinstance(r, CalibrationError) and r.camera.quality.session_frame is not None and not r.camera.quality.session_frame.tied
+        if not isinstance(r, CalibrationError)
+        and r.camera.quality.session_frame is not None
+        and not r.camera.quality.session_frame.tied
     ]
     if args.json:
         print_json(
