@@ -245,101 +245,129 @@ def _detection(
 ):
     """(plain(), through_net(mesh_close_px)): the two detections of :func:`detect_lines`, computed
     lazily, the top-hat, its threshold and the density test shared."""
-    import cv2
-
-    H, W = image.shape[:2]
+    W = image.shape[1]
     w0 = smoothed_whiteness(image)
     resp, opened = _top_hat(w0, kernel_px)
     thr_map = _local_threshold(resp, min_level, noise_factor)
-    thr = float(np.median(thr_map))
     mask0 = resp > thr_map
-    dense0 = None
     k = _odd(W / 40)  # window of the density and texture tests
-    # Court lines are painted on a flat surface: where the line-free background is textured
-    # (trees, fences, hills, the net mesh, spectators), bright thin bits are not court lines.
-    if max_density is not None:
-        # Dense clutter (the net mesh, foliage, chain-link) lights a large share of a window;
-        # painted lines, even where they cross, only a thin strip of it.
-        density = cv2.blur(mask0.astype(np.float32), (k, k))
-        dense0 = density >= max_density
-        # ... but a near court line, or two crossing, lights a dense window too. What tells a
-        # net, a fence or foliage apart is texture: no single orientation in the window, and
-        # no paint colour. Dense pixels in an oriented window, neutral in colour, forming a
-        # straight band of steady width (measured from its own pixels) are kept.
-        # The net itself (its tape and band are straight white bands too) is where closing the
-        # mesh cords lifts many pixels (see through_net): nothing is added there.
-        closed = _mesh_closing(w0, _odd(W / 384))
-        mesh = _mesh_lift(w0, closed, k) >= 0.25
-        coherence, angle = _orientation(resp, k)
-        kept = _painted_bands(
-            mask0 & dense0 & ~mesh & _neutral(image) & (coherence >= MIN_COHERENCE), angle, W, stack_px=k
-        )
-        mask0 &= ~dense0
-        mask0 |= kept
-    else:
-        mesh, closed = np.zeros((H, W), bool), None
+    dense = _DenseTest(image, w0, resp, mask0, k, max_density) if max_density is not None else None
+    if dense is not None:
+        mask0 = (mask0 & ~dense.dense) | dense.kept
     # Lines wider than the top-hat square (a phone 1-3 m from a line: 15-30 px at 1080p) vanish
     # in its opening. A second top-hat WIDE_FACTOR times wider finds them; its pixels count only
     # as painted bands of steady width between about the first square's third and the second's half.
-    wide = _wide_lines(w0, image, (resp > thr_map) | mesh, thr_map, kernel_px, W)
+    thin = (resp > thr_map) | (dense.mesh if dense is not None else False)
+    wide = _wide_lines(w0, image, thin, thr_map, kernel_px, W)
     if wide is not None:
         wide_mask, wide_resp = wide
         mask0 |= wide_mask
         resp = np.where(wide_mask, np.maximum(resp, wide_resp), resp)
 
-    def through_net(mesh_close_px) -> LineEvidence:
-        mask, resp_m, dense = mask0.copy(), resp, dense0
-        if dense is None:
-            return finish(mask, resp_m)
-        if mesh_close_px == "auto":
-            mesh_close_px = _odd(W / 384)  # 5 px at 1920: fills dark cords up to 4 px wide
-        if mesh_close_px and dense.any():
-            # Far lines seen *through the net*: the dark mesh cords cut the grass into small
-            # bright cells that all pass the top-hat, so the whole net region is dense and dropped.
-            # A grey closing thinner than a mesh cell fills the cords (white paint stays). The mesh
-            # is where that closing lifts many pixels (>= 25 % of a window by > 4 grey levels);
-            # dense grass texture, fences and line junctions are barely changed by it. There, and
-            # only in dense regions of at least 1 % of the image, the top-hat of the closed image
-            # is thresholded again, no lower than the first pass, with the same density test.
-            wc = closed if mesh_close_px == _odd(W / 384) else _mesh_closing(w0, mesh_close_px)
-            dense = dense & (_mesh_lift(w0, wc, k) >= 0.25)
-            nd, lab_d, st_d, _ = cv2.connectedComponentsWithStats(dense.astype(np.uint8), connectivity=8)
-            large = st_d[:, cv2.CC_STAT_AREA] >= 0.01 * W * H
-            large[0] = False
-            dense = large[lab_d]
-        if mesh_close_px and dense.any():
-            resp2 = _top_hat(wc, kernel_px)[0]
-            thr2 = np.maximum(thr_map, _local_threshold(resp2, min_level, noise_factor))
-            mask2 = dense & (resp2 > thr2)
-            density2 = cv2.blur(mask2.astype(np.float32), (k, k))
-            mask2 &= density2 < max_density
-            mask |= mask2
-            resp_m = np.where(mask2, resp2, resp)
-        return finish(mask, resp_m)
-
     def finish(mask: np.ndarray, resp_m: np.ndarray) -> LineEvidence:
         if max_texture is not None:
-            m1 = cv2.blur(opened, (k, k))
-            m2 = cv2.blur(opened * opened, (k, k))
-            mask &= np.sqrt(np.maximum(m2 - m1 * m1, 0.0)) < max_texture
-        # Drop specks: components too small to be a piece of line.
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-        min_extent = max(8, W // 120)
-        big = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_extent
-        big[0] = False
-        mask = big[lab]
-        ys, xs = np.nonzero(mask)
-        points = np.stack([xs, ys], axis=1).astype(np.float64)
-        # Weights proportional to the top-hat response: weighted fits then centre on the ridge with
-        # sub-pixel precision even where a thin far line lights a single pixel row.
-        r = resp_m[ys, xs].astype(np.float64)
-        weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
-        lines = _fit_lines(mask, points, weights, W, H, 5 * max_lines)[:max_lines]
-        return LineEvidence(
-            mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=thr, width=W, height=H
-        )
+            mask &= _texture(opened, k) < max_texture
+        return _evidence(mask, resp_m, float(np.median(thr_map)), max_lines)
+
+    def through_net(mesh_close_px) -> LineEvidence:
+        if dense is None:
+            return finish(mask0.copy(), resp)
+        mask2, resp2 = dense.through_net(mesh_close_px, kernel_px, thr_map, min_level, noise_factor)
+        if mask2 is None:
+            return finish(mask0.copy(), resp)
+        return finish(mask0 | mask2, np.where(mask2, resp2, resp))
 
     return (lambda: finish(mask0.copy(), resp)), through_net
+
+
+class _DenseTest:
+    """The density test of :func:`detect_lines` and what it keeps, with the mesh measures it shares.
+
+    Dense clutter (the net mesh, foliage, chain-link) lights a large share of a window (``k`` px);
+    painted lines, even where they cross, only a thin strip of it: line pixels in windows more
+    than ``max_density`` full are ``dense`` and dropped. But a near court line, or two crossing,
+    lights a dense window too. What tells a net, a fence or foliage apart is texture: no single
+    orientation in the window, and no paint colour. Dense pixels in an oriented window, neutral in
+    colour, forming a straight band of steady width (measured from its own pixels) are ``kept``.
+    The net itself (its tape and band are straight white bands too) is where closing the mesh
+    cords lifts many pixels (``mesh``, see :meth:`through_net`): nothing is kept there.
+    """
+
+    def __init__(self, image, w0, resp, mask0, k, max_density):
+        import cv2
+
+        W = image.shape[1]
+        self.w0, self.k, self.max_density = w0, k, max_density
+        self.dense = cv2.blur(mask0.astype(np.float32), (k, k)) >= max_density
+        self.closed = _mesh_closing(w0, _odd(W / 384))
+        self.mesh = _mesh_lift(w0, self.closed, k) >= 0.25
+        coherence, angle = _orientation(resp, k)
+        cand = mask0 & self.dense & ~self.mesh & _neutral(image) & (coherence >= MIN_COHERENCE)
+        self.kept = _painted_bands(cand, angle, W, stack_px=k)
+
+    def through_net(self, mesh_close_px, kernel_px, thr_map, min_level, noise_factor):
+        """(mask, response) of the far lines seen *through the net*, or (None, None).
+
+        The dark mesh cords cut the grass into small bright cells that all pass the top-hat, so the
+        whole net region is dense and dropped. A grey closing thinner than a mesh cell fills the
+        cords (white paint stays). The mesh is where that closing lifts many pixels (>= 25 % of a
+        window by > 4 grey levels); dense grass texture, fences and line junctions are barely
+        changed by it. There, and only in dense regions of at least 1 % of the image, the top-hat
+        of the closed image is thresholded again, no lower than the first pass, with the same
+        density test. ``mesh_close_px`` "auto": width / 384 (5 px at 1920: fills dark cords up to
+        4 px wide).
+        """
+        import cv2
+
+        H, W = self.w0.shape
+        if mesh_close_px == "auto":
+            mesh_close_px = _odd(W / 384)
+        if not mesh_close_px or not self.dense.any():
+            return None, None
+        wc = self.closed if mesh_close_px == _odd(W / 384) else _mesh_closing(self.w0, mesh_close_px)
+        dense = self.dense & (_mesh_lift(self.w0, wc, self.k) >= 0.25)
+        _, lab_d, st_d, _ = cv2.connectedComponentsWithStats(dense.astype(np.uint8), connectivity=8)
+        large = st_d[:, cv2.CC_STAT_AREA] >= 0.01 * W * H
+        large[0] = False
+        dense = large[lab_d]
+        if not dense.any():
+            return None, None
+        resp2 = _top_hat(wc, kernel_px)[0]
+        thr2 = np.maximum(thr_map, _local_threshold(resp2, min_level, noise_factor))
+        mask2 = dense & (resp2 > thr2)
+        mask2 &= cv2.blur(mask2.astype(np.float32), (self.k, self.k)) < self.max_density
+        return mask2, resp2
+
+
+def _texture(opened: np.ndarray, k: int) -> np.ndarray:
+    """(H, W) local standard deviation (grey levels, k x k window) of the line-free background."""
+    import cv2
+
+    m1 = cv2.blur(opened, (k, k))
+    m2 = cv2.blur(opened * opened, (k, k))
+    return np.sqrt(np.maximum(m2 - m1 * m1, 0.0))
+
+
+def _evidence(mask: np.ndarray, resp: np.ndarray, threshold: float, max_lines: int) -> LineEvidence:
+    """The line evidence of a line-pixel mask: specks dropped, pixels weighted, lines fitted."""
+    import cv2
+
+    H, W = mask.shape
+    # Drop specks: components too small to be a piece of line.
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    big = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= max(8, W // 120)
+    big[0] = False
+    mask = big[lab]
+    ys, xs = np.nonzero(mask)
+    points = np.stack([xs, ys], axis=1).astype(np.float64)
+    # Weights proportional to the top-hat response: weighted fits then centre on the ridge with
+    # sub-pixel precision even where a thin far line lights a single pixel row.
+    r = resp[ys, xs].astype(np.float64)
+    weights = np.clip(r / max(float(np.median(r)) if len(r) else 1.0, 1e-6), 0.05, 3.0)
+    lines = _fit_lines(mask, points, weights, W, H, 5 * max_lines)[:max_lines]
+    return LineEvidence(
+        mask=mask, points=points, weights=weights, lines=tuple(lines), threshold=threshold, width=W, height=H
+    )
 
 
 #: Smallest orientation coherence (0: no direction, 1: one direction) of a window whose dense
@@ -622,13 +650,18 @@ def _ridge_extent(sd: np.ndarray, band: float) -> tuple[float, float]:
 _REFIT_SLACK_PX = 40.0
 
 
-def _fit_lines(
-    mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int, H: int, max_lines: int
-) -> list[ImageLine]:
+def _hough_candidates(
+    mask: np.ndarray, points: np.ndarray, W: int, H: int
+) -> list[tuple[int, np.ndarray, tuple[float, float]]]:
+    """Candidate lines, most supported first: (pixels within the band, reference line (a, b, c), span).
+
+    Probabilistic Hough segments on the mask, grouped into lines (the same direction within 2
+    degrees, both ends within a few pixels of the group's first, longest segment). The span is the
+    stretch along the line that the group's segments cover plus 10 % of the image diagonal: a refit
+    may not wander to a collinear piece elsewhere (a fence post).
+    """
     import cv2
 
-    if len(points) < 10:
-        return []
     diag = float(np.hypot(W, H))
     segs = cv2.HoughLinesP(
         mask.astype(np.uint8) * 255,
@@ -642,104 +675,138 @@ def _fit_lines(
         return []
     segs = segs.reshape(-1, 4).astype(np.float64)
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
-    order = np.argsort(-lengths)
     tol = max(2.0, W / 500)
     clusters: list[list[int]] = []
     reps: list[np.ndarray] = []
-    for i in order:
+    for i in np.argsort(-lengths):
         x0, y0, x1, y1 = segs[i]
         d = np.array([x1 - x0, y1 - y0]) / max(lengths[i], 1e-9)
-        placed = False
         for ci, rep in enumerate(reps):
             dev = abs(rep[0] * d[0] + rep[1] * d[1])  # sin of the angle between the directions
             if dev > 0.035:
                 continue
             if abs(rep[0] * x0 + rep[1] * y0 + rep[2]) < tol and abs(rep[0] * x1 + rep[1] * y1 + rep[2]) < tol:
                 clusters[ci].append(i)
-                placed = True
                 break
-        if not placed:
+        else:
             n = np.array([-d[1], d[0]])
             reps.append(np.array([n[0], n[1], -(n[0] * x0 + n[1] * y0)]))
             clusters.append([i])
-    # Sequential fitting: the strongest candidate claims its pixels, the next ones are refitted
-    # on what is left, so one painted line gives one image line (not several drifting copies).
     band = max(2.0, W / 480)
-    min_len = max(12, W / 50)
-    claimed = np.zeros(len(points), bool)
     cand = []
     for rep, members in zip(reps, clusters):
         dist = np.abs(points @ rep[:2] + rep[2])
-        # The stretch of the image the candidate's Hough segments cover (plus 10 % of the image
-        # diagonal): the refit may not wander to a collinear piece elsewhere (a fence post).
         d = np.array([-rep[1], rep[0]])
         se = np.concatenate([segs[members][:, :2] @ d, segs[members][:, 2:] @ d])
         span = (se.min() - 0.1 * diag, se.max() + 0.1 * diag)
         cand.append((int((dist < band).sum()), rep, span))
     cand.sort(key=lambda c: -c[0])
+    return cand
+
+
+def _longest_run(s: np.ndarray, W: int, diag: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(order, keep): the pixels, sorted along the line by ``order``, of the longest run of support.
+
+    1D occupancy of the positions ``s`` along the line in small bins; islands shorter than 4 bins
+    (where another line crosses the extension of this one) are dropped, gaps of up to 2.5 % of the
+    image diagonal bridged, and the run with the most pixels kept. None if there is no island.
+    """
+    order_s = np.argsort(s)
+    ss = s[order_s]
+    binw = max(3.0, W / 320)
+    b = np.floor((ss - ss[0]) / binw).astype(int)
+    occ = np.zeros(b[-1] + 1, bool)
+    occ[b] = True
+    islands = [(a, e) for a, e in _runs(occ) if e - a >= 4]
+    if not islands:
+        return None
+    merged = [list(islands[0])]
+    for a, e in islands[1:]:
+        if (a - merged[-1][1]) * binw <= 0.025 * diag:
+            merged[-1][1] = e
+        else:
+            merged.append([a, e])
+    counts = [int(((b >= a) & (b < e)).sum()) for a, e in merged]
+    a, e = merged[int(np.argmax(counts))]
+    return order_s, (b >= a) & (b < e)
+
+
+class _Neighbourhood:
+    """The line pixels near a candidate (within ``reach`` of a reference line), re-centred on demand.
+
+    While a refit stays within _REFIT_SLACK_PX of the reference anywhere in the image, no pixel
+    outside them can come within 3 bands of it (a line's distance to a pixel changes by at most its
+    largest change at an image corner); when it moves further, the neighbourhood is re-centred on
+    it. The same lines as fitting against every pixel, several times faster.
+    """
+
+    def __init__(self, points, weights, rep, span, reach, W, H):
+        self.points, self.weights, self.rep, self.span, self.reach = points, weights, rep, span, reach
+        self.corners = np.array([[0.0, 0.0], [W, 0.0], [0.0, H], [W, H]])
+        self.ref = None
+
+    def around(self, coeffs: np.ndarray) -> None:
+        aligned = coeffs if coeffs[:2] @ self.rep[:2] >= 0 else -coeffs  # the same line, normal as rep's
+        if self.ref is not None:
+            moved = np.abs(self.corners @ (aligned[:2] - self.ref[:2]) + (aligned[2] - self.ref[2])).max()
+            if moved <= _REFIT_SLACK_PX:
+                return
+        self.ref = aligned
+        self.sub = np.nonzero(np.abs(self.points @ aligned[:2] + aligned[2]) < self.reach)[0]
+        self.pts, self.w = self.points[self.sub], self.weights[self.sub]
+        along = self.pts @ np.array([-self.rep[1], self.rep[0]])
+        self.in_span = (along >= self.span[0]) & (along <= self.span[1])
+
+
+def _refit_piece(nb: _Neighbourhood, claimed: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(coeffs, selection in nb's pixels): three refits of the candidate to its unclaimed pixels in its ridge."""
+    coeffs, sel = nb.rep, None
+    for _ in range(3):
+        nb.around(coeffs)
+        sd = nb.pts @ coeffs[:2] + coeffs[2]
+        near = (np.abs(sd) < 3 * band) & ~claimed[nb.sub] & nb.in_span
+        lo_w, hi_w = _ridge_extent(sd[near], band)
+        sel = near & (sd >= lo_w) & (sd <= hi_w)
+        if sel.sum() < 10:
+            return None
+        coeffs = _tls_fit(nb.pts[sel], nb.w[sel])
+    return coeffs, sel
+
+
+def _fit_lines(
+    mask: np.ndarray, points: np.ndarray, weights: np.ndarray, W: int, H: int, max_lines: int
+) -> list[ImageLine]:
+    """Straight lines of the line pixels, most supported first (at most ``max_lines``).
+
+    Sequential fitting: the strongest candidate (:func:`_hough_candidates`) claims its pixels, the
+    next ones are refitted on what is left, so one painted line gives one image line (not several
+    drifting copies). A candidate may hold several collinear pieces (a line and a post): up to
+    three are taken from it, each the longest run of its support (:func:`_longest_run`).
+    """
+    if len(points) < 10:
+        return []
+    diag = float(np.hypot(W, H))
+    band = max(2.0, W / 480)
+    min_len = max(12, W / 50)
+    claimed = np.zeros(len(points), bool)
     lines: list[ImageLine] = []
-    corners = np.array([[0.0, 0.0], [W, 0.0], [0.0, H], [W, H]])
-    reach = 3 * band + _REFIT_SLACK_PX
-    for _, rep, span in cand:
-        # Work on the pixels near the candidate only (within ``reach`` of a reference line): while
-        # a refit stays within _REFIT_SLACK_PX of the reference anywhere in the image, no pixel
-        # outside them can come within 3 bands of it (a line's distance to a pixel changes by at
-        # most its largest change at an image corner); when it moves further, the neighbourhood is
-        # re-centred on it. The same lines as fitting against every pixel, several times faster.
-        ref = None
-        for _attempt in range(3):  # a candidate may hold several collinear pieces (a line and a post)
-            coeffs = rep
-            sel = None
-            for _ in range(3):
-                aligned = coeffs if coeffs[:2] @ rep[:2] >= 0 else -coeffs  # the same line, normal as rep's
-                if (
-                    ref is None
-                    or np.abs(corners @ (aligned[:2] - ref[:2]) + (aligned[2] - ref[2])).max() > _REFIT_SLACK_PX
-                ):
-                    ref = aligned
-                    sub = np.nonzero(np.abs(points @ ref[:2] + ref[2]) < reach)[0]
-                    pts_s, w_s = points[sub], weights[sub]
-                    along = pts_s @ np.array([-rep[1], rep[0]])
-                    in_span = (along >= span[0]) & (along <= span[1])
-                sd = pts_s @ coeffs[:2] + coeffs[2]
-                near = (np.abs(sd) < 3 * band) & ~claimed[sub] & in_span
-                lo_w, hi_w = _ridge_extent(sd[near], band)
-                sel = near & (sd >= lo_w) & (sd <= hi_w)
-                if sel.sum() < 10:
-                    break
-                coeffs = _tls_fit(pts_s[sel], w_s[sel])
-            if sel is None or sel.sum() < 10:
+    for _, rep, span in _hough_candidates(mask, points, W, H):
+        nb = _Neighbourhood(points, weights, rep, span, 3 * band + _REFIT_SLACK_PX, W, H)
+        for _attempt in range(3):
+            piece = _refit_piece(nb, claimed, band)
+            if piece is None:
                 break
+            coeffs, sel = piece
             dirn = np.array([-coeffs[1], coeffs[0]])
-            s = pts_s[sel] @ dirn
-            # The longest run of support: 1D occupancy in small bins, islands shorter than 4 bins
-            # (where another line crosses the extension of this one) dropped, gaps of up to 2.5 % of
-            # the image diagonal bridged.
-            order_s = np.argsort(s)
-            ss = s[order_s]
-            binw = max(3.0, W / 320)
-            b = np.floor((ss - ss[0]) / binw).astype(int)
-            occ = np.zeros(b[-1] + 1, bool)
-            occ[b] = True
-            runs = _runs(occ)
-            islands = [(a, e) for a, e in runs if e - a >= 4]
-            if not islands:
+            run = _longest_run(nb.pts[sel] @ dirn, W, diag)
+            if run is None:
                 break
-            merged = [list(islands[0])]
-            for a, e in islands[1:]:
-                if (a - merged[-1][1]) * binw <= 0.025 * diag:
-                    merged[-1][1] = e
-                else:
-                    merged.append([a, e])
-            counts = [int(((b >= a) & (b < e)).sum()) for a, e in merged]
-            k = int(np.argmax(counts))
-            a, e = merged[k]
-            keep = (b >= a) & (b < e)
+            order_s, keep = run
+            ss = (nb.pts[sel] @ dirn)[order_s][keep]
             count = int(keep.sum())
-            lo, hi = ss[keep][0], ss[keep][-1]
-            if hi - lo < min_len or count < max(10, 0.4 * (hi - lo)):
+            if ss[-1] - ss[0] < min_len or count < max(10, 0.4 * (ss[-1] - ss[0])):
                 break
-            run_idx = sub[np.nonzero(sel)[0][order_s[keep]]]
+            run_idx = nb.sub[np.nonzero(sel)[0][order_s[keep]]]
             coeffs = _tls_fit(points[run_idx], weights[run_idx])
             claimed[run_idx] = True
             # The ends along the *refitted* line (its normal may have flipped sign in the refit).
@@ -747,9 +814,7 @@ def _fit_lines(
             dirn = np.array([-coeffs[1], coeffs[0]])
             s_run = points[run_idx] @ dirn
             lo, hi = float(s_run.min()), float(s_run.max())
-            lines.append(ImageLine(coeffs=coeffs, p0=foot + lo * dirn, p1=foot + hi * dirn, support=int(count)))
+            lines.append(ImageLine(coeffs=coeffs, p0=foot + lo * dirn, p1=foot + hi * dirn, support=count))
             if len(lines) >= max_lines:
-                break
-        if len(lines) >= max_lines:
-            break
+                return sorted(lines, key=lambda ln: -ln.support)
     return sorted(lines, key=lambda ln: -ln.support)

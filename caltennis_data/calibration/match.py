@@ -438,12 +438,39 @@ def search_hypotheses(
     ``height_range = (lo, hi)`` only cameras whose centre is lo..hi metres above the court (the
     protocol's tripod height with a margin for the coarse focal length of a hypothesis).
 
+    Stages: the two line families (:func:`_court_families`), a camera for every labelling of two
+    lines of each (:func:`_labelling_cameras`), the placement, height and extent filters
+    (:func:`_admissible`), and the score against all line evidence (:func:`_best_distinct`).
+
     Raises:
         CalibrationError: When the lines cannot support a calibration (says which are missing).
     """
     lines = evidence.lines
-    W, H = evidence.width, evidence.height
     who = f"camera {camera_id}: " if camera_id else ""
+    fam_a, fam_b = _court_families(lines, K0, who, evidence.width, evidence.height)
+    labelled = _labelling_cameras(lines, fam_a, fam_b, K0, court, focal_bounds, height_range)
+    ok = _admissible(labelled, lines, K0, court, near, height_range, evidence.width)
+    if not ok.any():
+        raise CalibrationError(
+            f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
+            f"focal-length bounds ({focal_bounds[0]:.2f}, {focal_bounds[1]:.2f}) x the prior"
+            + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
+            + (f" at a height of {height_range[0]:g}-{height_range[1]:g} m" if height_range is not None else "")
+            + "; the lines found may not be court lines, or the camera id is wrong"
+        )
+    return _best_distinct(labelled, np.nonzero(ok)[0], evidence, K0, court, top_k, support_radius_px, camera_id)
+
+
+def _court_families(lines, K0: np.ndarray, who: str, W: int, H: int) -> tuple[list[int], list[int]]:
+    """The two families of court lines (indices into ``lines``), checked to support a calibration.
+
+    Court lines lie on the ground: what is above the horizon of a first split is dropped and the
+    rest split again (twice); lines of the first split the re-split lost are added back
+    (:func:`_keep_first_members`).
+
+    Raises:
+        CalibrationError: Fewer than 4 lines, fewer than two in a family, or fewer than 4 intersections.
+    """
     if len(lines) < 4:
         raise CalibrationError(
             f"{who}only {len(lines)} court line(s) found in the image; need at least 4 (e.g. the baseline, the "
@@ -452,13 +479,12 @@ def search_hypotheses(
     fam_a, fam_b = line_families(lines, K0)
     first = (list(fam_a), list(fam_b))
     ground = np.arange(len(lines))
-    for _ in range(2):  # court lines lie on the ground: drop what is above the horizon, re-split
+    for _ in range(2):
         up = ground_up(lines, fam_a, fam_b, K0)
         if up is None:
             break
         ground = np.nonzero(below_horizon(lines, up, K0, margin=-0.03))[0]  # keep unless clearly above
-        sub = [lines[k] for k in ground]
-        fa, fb = line_families(sub, K0)
+        fa, fb = line_families([lines[k] for k in ground], K0)
         if len(fa) < 2 or len(fb) < 2:
             break
         fam_a, fam_b = [int(ground[k]) for k in fa], [int(ground[k]) for k in fb]
@@ -474,8 +500,38 @@ def search_hypotheses(
             f"{who}only {n_int} line intersections visible; need the baseline and a sideline, and at least 4 "
             "intersections in all (aim the camera at the half-court)"
         )
+    return fam_a, fam_b
+
+
+@dataclass(frozen=True)
+class _Labelled:
+    """The cameras of every labelling, one row each (see :func:`_labelling_cameras`).
+
+    Attributes:
+        idx: (N, 4) image lines (two of one family, then two of the other).
+        mod: (N, 4) model lines: indices into the along-X set, twice, then into the along-Y set, twice.
+        Hn: (N, 3, 3) ground homographies (metres -> K0-normalized image points).
+        ok: (N,) the camera passed the geometric tests of :func:`_decompose`.
+        ratio, R, t, C: Focal length over the prior's, rotation, translation and centre per row.
+    """
+
+    idx: np.ndarray
+    mod: np.ndarray
+    Hn: np.ndarray
+    ok: np.ndarray
+    ratio: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    C: np.ndarray
+
+
+def _labelling_cameras(lines, fam_a, fam_b, K0: np.ndarray, court: CourtModel, focal_bounds, height_range) -> _Labelled:
+    """A camera for every pair of lines of each family assigned to every ordered pair of model lines.
+
+    Four line correspondences fix the ground homography; each is decomposed with the prior
+    intrinsics (:func:`_decompose`). Hypothesis n pairs quad n // len(labels) with label n % len(labels).
+    """
     nrm = _normals(lines, K0)
-    K0inv = np.linalg.inv(K0)
     ax, ay = _model_line_sets(court)
     pairs_a = list(combinations(fam_a, 2))
     pairs_b = list(combinations(fam_b, 2))
@@ -489,7 +545,6 @@ def search_hypotheses(
     labels = [(a, b, c, d) for (a, b) in permutations(range(len(ax)), 2) for (c, d) in permutations(range(len(ay)), 2)]
     quads_a = np.asarray(quads, dtype=np.intp).reshape(-1, 4)
     labels_a = np.asarray(labels, dtype=np.intp)
-    # Hypothesis n pairs quad n // len(labels) with label n % len(labels).
     idx = np.repeat(quads_a, len(labels_a), axis=0)
     mod = np.tile(labels_a, (len(quads_a), 1))
     yv = np.array([-m[2] for _, m in ax])  # model line Y / _SCALE
@@ -514,35 +569,51 @@ def search_hypotheses(
     fin = np.all(np.isfinite(Hn), axis=(1, 2))
     Hn[~fin] = np.eye(3)
     mids_px = np.stack([(ln.p0 + ln.p1) / 2 for ln in lines])
-    mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ K0inv.T
-    ok, ratio, R, t, C = _decompose(
-        Hn, mids, idx, focal_bounds, max(15.0, height_range[1]) if height_range is not None else 15.0
-    )
-    ok &= fin
+    mids = np.concatenate([mids_px, np.ones((len(lines), 1))], axis=1) @ np.linalg.inv(K0).T
+    max_height = max(15.0, height_range[1]) if height_range is not None else 15.0
+    ok, ratio, R, t, C = _decompose(Hn, mids, idx, focal_bounds, max_height)
+    return _Labelled(idx, mod, Hn, ok & fin, ratio, R, t, C)
+
+
+def _admissible(lab: _Labelled, lines, K0, court: CourtModel, near, height_range, W: int) -> np.ndarray:
+    """(N,) bool: the labellings whose camera is where it may be and whose lines fit their model segments.
+
+    Near the protocol placement (or its 180-degree twin) and within the height range when given;
+    then, only where everything else passed, the supporting segments back-project onto their model
+    lines' actual extents (:func:`_extent_ok`).
+    """
+    ok, C = lab.ok.copy(), lab.C
     if near is not None:  # where the protocol puts this camera (or its 180-degree twin)
         pos, radius = np.asarray(near[0], float)[:2], float(near[1])
         d = np.minimum(np.hypot(C[:, 0] - pos[0], C[:, 1] - pos[1]), np.hypot(-C[:, 0] - pos[0], -C[:, 1] - pos[1]))
         ok &= d <= radius
     if height_range is not None:
         ok &= (C[:, 2] >= height_range[0]) & (C[:, 2] <= height_range[1])
-    cand = np.nonzero(ok)[0]  # the (costlier) extent check only where everything else passed
-    # Model-line ids in _HYP_LINES order: the X-direction lines come first, then the Y-direction ones.
-    nid = np.stack([mod[cand, 0], mod[cand, 1], mod[cand, 2] + len(ax), mod[cand, 3] + len(ax)], axis=1)
+    cand = np.nonzero(ok)[0]
     if len(cand):
-        ok[cand] = _extent_ok(Hn[cand], idx[cand], nid, lines, K0, court, margin_px=0.03 * W)
-    if not ok.any():
-        raise CalibrationError(
-            f"{who}no labeling of the {len(lines)} detected lines gives a camera above the court within the "
-            f"focal-length bounds ({focal_bounds[0]:.2f}, {focal_bounds[1]:.2f}) x the prior"
-            + (f" and within {near[1]:g} m of its protocol placement" if near is not None else "")
-            + (f" at a height of {height_range[0]:g}-{height_range[1]:g} m" if height_range is not None else "")
-            + "; the lines found may not be court lines, or the camera id is wrong"
-        )
-    sel = np.nonzero(ok)[0]
+        n_ax = len(_model_line_sets(court)[0])
+        # Model-line ids in _HYP_LINES order: the X-direction lines come first, then the Y-direction ones.
+        m = lab.mod[cand]
+        nid = np.stack([m[:, 0], m[:, 1], m[:, 2] + n_ax, m[:, 3] + n_ax], axis=1)
+        ok[cand] = _extent_ok(lab.Hn[cand], lab.idx[cand], nid, lines, K0, court, margin_px=0.03 * W)
+    return ok
+
+
+def _best_distinct(
+    lab: _Labelled, sel: np.ndarray, evidence: LineEvidence, K0, court: CourtModel, top_k, support_radius_px, camera_id
+) -> list[Hypothesis]:
+    """The ``top_k`` best-scoring admissible labellings ``sel``, distinct up to the 180-degree twin.
+
+    Every model line is sampled on the ground, projected, and scored +1 on line pixels, -0.5 off
+    them (:func:`score_cameras`); two cameras whose probe keypoints project within 3 support radii
+    of each other (or of the other's twin) are one.
+    """
+    W, H = evidence.width, evidence.height
+    ax, ay = _model_line_sets(court)
     Kf = np.repeat(K0[None], len(sel), axis=0)
-    Kf[:, 0, 0] *= ratio[sel]
-    Kf[:, 1, 1] *= ratio[sel]
-    Hs = Kf @ np.concatenate([R[sel][:, :, :2], t[sel][:, :, None]], axis=2)
+    Kf[:, 0, 0] *= lab.ratio[sel]
+    Kf[:, 1, 1] *= lab.ratio[sel]
+    Hs = Kf @ np.concatenate([lab.R[sel][:, :, :2], lab.t[sel][:, :, None]], axis=2)
     radius = support_radius_px if support_radius_px is not None else max(2.0, W / 480)
     support = evidence.support_map(radius)
     samples = model_line_samples(court)
@@ -553,7 +624,6 @@ def search_hypotheses(
         keep = np.sort(np.argpartition(-coarse, PREFILTER_ABOVE)[:PREFILTER_ABOVE])
         sel, Kf, Hs = sel[keep], Kf[keep], Hs[keep]
     scores = score_cameras(Hs, support, samples)
-    order = np.argsort(-scores)
     out: list[Hypothesis] = []
     seen: list[np.ndarray] = []
     probe = court.keypoints(
@@ -566,19 +636,18 @@ def search_hypotheses(
             "far_baseline_x_right_doubles",
         ]
     )
-    for o in order:
+    for o in np.argsort(-scores):
         s = sel[o]
-        cam = Camera(K=Kf[o], R_w2c=R[s], t_w2c=t[s], width=W, height=H, camera_id=camera_id)
+        cam = Camera(K=Kf[o], R_w2c=lab.R[s], t_w2c=lab.t[s], width=W, height=H, camera_id=camera_id)
         # Distinct up to the 180-degree twin (identical projections).
         sig = cam.project(probe)
         sig_twin = cam.project(probe @ ROT_Z_180.T)
         if any(_max_abs_diff(sig, q) < 3 * radius or _max_abs_diff(sig_twin, q) < 3 * radius for q in seen):
             continue
         seen.append(sig)
-        a, b, c, d = mod[s]
-        out.append(
-            Hypothesis(cam, float(scores[o]), tuple(int(v) for v in idx[s]), (ax[a][0], ax[b][0], ay[c][0], ay[d][0]))
-        )
+        a, b, c, d = lab.mod[s]
+        names = (ax[a][0], ax[b][0], ay[c][0], ay[d][0])
+        out.append(Hypothesis(cam, float(scores[o]), tuple(int(v) for v in lab.idx[s]), names))
         if len(out) >= top_k:
             break
     return out
