@@ -37,6 +37,11 @@ MIN_VISIBLE_FRAC = 0.05
 MIN_LINE_SUPPORT = 0.2
 #: Model lines shorter than this (metres: the centre marks) are not checked one by one.
 MIN_MODEL_LENGTH_M = 1.0
+#: A line with less mask support than this gets the second look in the image (:func:`_ridge_hits`):
+#: the confidence counts a line's support fully from 0.6 on, so below that the mask alone would
+#: lower it for a faint line the mask half lost (a real 356 px court-level view: its far sidelines
+#: beside the net had 23-35 % mask support and 15-30 grey-level ridges, and were refused at 0.22).
+RIDGE_LOOK_BELOW = 0.6
 
 
 @dataclass(frozen=True)
@@ -148,8 +153,8 @@ def verify_labelling(
 
     Where another model line crosses it (within that line's reach), a sample proves nothing (the
     crossing line's pixels are there either way): such samples are left out of the line's support.
-    Given the ``image``, a line with too little mask support gets a second look in the image
-    itself (:func:`_ridge_hits`): its support is the better of the two.
+    Given the ``image``, a line with less mask support than RIDGE_LOOK_BELOW gets a second look in
+    the image itself (:func:`_ridge_hits`): its support is the better of the two.
     """
     from caltennis_data.calibration.solve import behind_net
 
@@ -187,7 +192,7 @@ def verify_labelling(
         reach = _reach_px(camera, pts, ln.width, base)
         hit = dist[vi, ui] <= reach
         support = float((step[own] * hit[own]).sum() / visible) if visible > 0 else 0.0
-        if image is not None and support < MIN_LINE_SUPPORT and visible > 0:
+        if image is not None and support < RIDGE_LOOK_BELOW and visible > 0:
             if white is None:
                 white = smoothed_whiteness(image)
             ridge = np.zeros(len(pts), bool)

@@ -111,6 +111,9 @@ def calibrate_view(
     edges = np.geomspace(lo, hi, N_FOCAL_WINDOWS + 1) / f_mid
     windows = tuple((float(a) * 0.95, float(b) * 1.05) for a, b in zip(edges[:-1], edges[1:]))
     bounds = (lo / f_mid / REFINE_SLACK, hi / f_mid * REFINE_SLACK)
+    # The principal point is held at the image centre: with the focal length unknown too, the few
+    # lines of a small picture cannot also place it (a real 356 px court-level view ended 0.62 % of
+    # the diagonal off with its horizontal coordinate free, 0.34 % with it held).
     res = calibrate_image(
         img,
         camera_id=cid,
@@ -120,6 +123,7 @@ def calibrate_view(
         height_range_m=(0.3, MAX_HEIGHT_M),
         focal_windows=windows,
         n_distinct=6,
+        principal_point="fixed",
     )
     warnings = list(res.warnings)
     f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
