@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from caltennis_data.calibration import calibrate_image
+from caltennis_data.calibration import CalibrationSettings, calibrate_image
 from caltennis_data.calibration.distortion import _plausible, fit_radial_distortion
 from caltennis_data.geometry.court import COURT
 from caltennis_data.geometry.intrinsics import intrinsics_prior
@@ -63,9 +63,17 @@ def test_k1_after_the_pinhole_calibration_fixes_the_camera():
     cam = camera_for("S_06", 960, 540, f35_mm=20.0, perturb_m=0.3, perturb_deg=1, seed=4)
     truth = cam.with_intrinsics(cam.K, (-0.12, 0.0, 0.0, 0.0, 0.0))
     image = _distort_image(render_court(cam, seed=3), cam, truth.dist)
-    pinhole = calibrate_image(image, camera_id="S_06", prior=intrinsics_prior(960, 540, 20.0)).camera
+    prior = intrinsics_prior(960, 540, 20.0)
+    pinhole = calibrate_image(image, camera_id="S_06", prior=prior).camera
     fit = fit_radial_distortion(pinhole, image)
     assert fit.model == "k1" and abs(fit.k1 + 0.12) < 0.01, fit.reason
+    # The same through the setting: the calibration's camera is the stage's, and says which model it kept.
+    hooked = calibrate_image(
+        image, camera_id="S_06", prior=prior, settings=CalibrationSettings(radial_distortion=True)
+    ).camera
+    assert hooked.quality.distortion_model == "k1" and pinhole.quality.distortion_model is None
+    np.testing.assert_allclose(hooked.dist, fit.camera.dist, atol=1e-9)
+    np.testing.assert_allclose(hooked.centre, fit.camera.centre, atol=1e-9)
     X = COURT.keypoints(list(COURT.keypoint_names))
     seen = truth.sees(X)
     err_before = np.linalg.norm(pinhole.project(X)[seen] - truth.project(X)[seen], axis=1)

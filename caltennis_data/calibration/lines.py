@@ -171,14 +171,6 @@ def _local_threshold(resp: np.ndarray, min_level: float, factor: float) -> np.nd
     return np.maximum(min_level, factor * local).astype(np.float32)
 
 
-def _adaptive_threshold(resp: np.ndarray, min_level: float) -> float:
-    """Threshold above the top-hat's own noise: median + 8 robust standard deviations."""
-    sub = resp[::4, ::4].ravel()
-    med = float(np.median(sub))
-    mad = float(np.median(np.abs(sub - med))) * 1.4826
-    return max(min_level, med + 8.0 * mad)
-
-
 def detect_lines(
     image: np.ndarray,
     *,

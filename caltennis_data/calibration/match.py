@@ -78,17 +78,6 @@ def _normals(lines: tuple[ImageLine, ...] | list[ImageLine], K0: np.ndarray) -> 
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-def _vp_misfit(lines, v: np.ndarray) -> np.ndarray:
-    """Pixel misfit (L,) of each segment to a vanishing point ``v`` (homogeneous pixels).
-
-    The distance of the segment's ends from the line joining its midpoint to ``v``: about half
-    the length times the angle error, so short segments get the angular slack they need.
-    """
-    p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
-    p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
-    return _vp_misfit_arrays(p0, p1, v)
-
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis, broadcast (written out: np.cross is slow on small arrays)."""
     return np.stack(

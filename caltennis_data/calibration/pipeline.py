@@ -18,6 +18,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
+from caltennis_data.calibration.distortion import fit_radial_distortion
 from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
 from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
 from caltennis_data.calibration.match import (
@@ -304,8 +305,20 @@ def calibrate_image(
     if settings.edge_refinement:
         final = _refine_on_edges(image, ev, final, setup.K0, replace(fine, bands_px=setup.bands((3.0,))))
         verdict = _gates(final, image, ev, setup, settings, ranking)
+    if settings.radial_distortion:
+        verdict = _with_radial_distortion(image, verdict, settings.court)
     frames = tuple(float(t) for t in frames_used)
     return _result(final, verdict, setup, settings.court, frames, time.perf_counter() - t0)
+
+
+def _with_radial_distortion(image: np.ndarray, verdict: _Verdict, court: CourtModel) -> _Verdict:
+    """The verdict's camera with radial distortion where held-out court lines say it pays.
+
+    The court is symmetric under the half turn, so the fit is the same on the chosen twin.
+    """
+    fit = fit_radial_distortion(verdict.camera, image, court)
+    log.info("%s: radial distortion %s (%s)", verdict.camera.camera_id, fit.model, fit.reason)
+    return replace(verdict, camera=fit.camera.with_quality(distortion_model=fit.model))
 
 
 def _calibrate_through_net(
@@ -841,6 +854,7 @@ def calibrate_recording(
     principal_points: Mapping[str, Any] | None = None,
     pictures: bool = True,
     progress: bool = False,
+    radial_distortion: bool = False,
 ) -> dict[str, CalibrationResult | CalibrationError]:
     """Calibrate every camera of a recording; write ``calib/<camera>.json`` and pictures.
 
@@ -856,6 +870,8 @@ def calibrate_recording(
             (its image size must be the video's); the other cameras use the image centre.
         pictures: Also write ``overlay_<camera>.png`` and ``court_diagram.png``.
         progress: Show a progress bar on stderr.
+        radial_distortion: Also fit radial distortion per camera, kept when held-out court lines
+            improve (``CalibrationSettings.radial_distortion``).
 
     Returns:
         camera id -> result, or the :class:`CalibrationError` that camera failed with (nothing is
@@ -903,7 +919,13 @@ def calibrate_recording(
             if cid in manual_points:
                 res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
             else:
-                res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts)
+                res = calibrate_image(
+                    bg,
+                    camera_id=cid,
+                    prior=prior,
+                    frames_used=pts,
+                    settings=CalibrationSettings(radial_distortion=radial_distortion),
+                )
             results[cid] = _with_runtime(res, time.perf_counter() - t0)
         except CalibrationError as exc:
             results[cid] = exc

@@ -26,7 +26,11 @@ class CalibrationSettings:
 
     Attributes:
         court: Court model (line positions and widths).
-        fit_k1: Refine one radial distortion term.
+        fit_k1: Refine one radial distortion term inside the refinement (no held-out check).
+        radial_distortion: After the gates, fit radial distortion (k1, k1 k2) to the line centres and
+            keep it only when held-out court lines improve
+            (:func:`~caltennis_data.calibration.distortion.fit_radial_distortion`). Off by default:
+            on the real dev set it helped 2 of 14 correct cameras and was not shown to be needed.
         focal_bounds: Allowed refined focal / prior focal.
         n_candidates: Best hypotheses considered.
         n_distinct: Distinct ones among them refined before choosing.
@@ -60,6 +64,7 @@ class CalibrationSettings:
 
     court: CourtModel = COURT
     fit_k1: bool = False
+    radial_distortion: bool = False
     focal_bounds: tuple[float, float] = (0.8, 1.2)
     n_candidates: int = 12
     n_distinct: int = 4

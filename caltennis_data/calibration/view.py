@@ -79,6 +79,7 @@ def calibrate_view(
     camera_id: str | None = None,
     frames: int = 9,
     frames_used: tuple[float, ...] = (),
+    radial_distortion: bool = False,
 ) -> CalibrationResult:
     """Calibrate the camera of one still or video from the court lines.
 
@@ -88,6 +89,8 @@ def calibrate_view(
         camera_id: The camera's id (default: the file stem, or "view").
         frames: Frames spread over a video for the median background.
         frames_used: With an image: the PTS (seconds) of the frames it was made from (see :func:`read_view`).
+        radial_distortion: Also fit radial distortion, kept when held-out court lines improve
+            (``CalibrationSettings.radial_distortion``).
 
     Raises:
         CalibrationError: When the court cannot be calibrated reliably (the message says why).
@@ -127,6 +130,7 @@ def calibrate_view(
             focal_windows=windows,
             n_distinct=6,
             principal_point="fixed",
+            radial_distortion=radial_distortion,
         ),
     )
     warnings = list(res.warnings)

@@ -28,6 +28,7 @@ __all__ = [
     "existing_dir",
     "existing_file",
     "existing_path",
+    "add_radial_distortion",
     "output_dir",
     "output_file",
     "check_output_dir",
@@ -158,3 +159,13 @@ def check_distinct(paths: list[str], option: str) -> None:
         if real in seen:
             raise UsageError(f"{option} {text} is given twice (also as {seen[real]}); each folder once")
         seen[real] = text
+
+
+def add_radial_distortion(p) -> None:
+    """``--radial-distortion`` of ``calibrate`` and ``calibrate-view`` (``CalibrationSettings.radial_distortion``)."""
+    p.add_argument(
+        "--radial-distortion",
+        action="store_true",
+        help="also fit radial distortion (k1, k2), kept only when it lowers the residuals of held-out court "
+        "lines (docs/calibration.md; off by default)",
+    )

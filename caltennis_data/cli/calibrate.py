@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from caltennis_data.cli import _args
+
 
 def add_parser(subparsers) -> None:
     """Register ``caltennis calibrate``."""
@@ -47,6 +49,7 @@ def add_parser(subparsers) -> None:
         "its principal point is held fixed, as with --principal-point (repeatable; a camera may not "
         "be given both)",
     )
+    _args.add_radial_distortion(p)
     p.add_argument("--out", metavar="DIR", help="output folder (default RECORDING/calib)")
     p.add_argument("--no-pictures", action="store_true", help="do not write the overlay/diagram PNGs")
     p.add_argument("--json", action="store_true", help="print one JSON object with every camera's result")
@@ -73,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
         principal_points=known_principal_points(args.principal_point, args.intrinsics),
         pictures=not args.no_pictures,
         progress=not args.json,
+        radial_distortion=args.radial_distortion,
     )
     from caltennis_data.recording import CALIB_DIR
 

@@ -36,6 +36,7 @@ def add_parser(subparsers) -> None:
         metavar="N",
         help="frames spread over a video for the median background (default 9)",
     )
+    _args.add_radial_distortion(p)
     p.add_argument("--json", action="store_true", help="print the calibration JSON (keys of calib/<camera>.json)")
     p.add_argument(
         "--overlay", metavar="OUT.png", type=_args.output_file, help="write the court model drawn over the picture here"
@@ -65,7 +66,13 @@ def _run(args: argparse.Namespace) -> int:
         if out.exists() and out.resolve() == src.resolve():
             raise UsageError(f"--overlay {out}: refusing to overwrite the input")
     image, frames_used = read_view(src, args.frames)
-    res = calibrate_view(image, f35_mm=args.f35, camera_id=args.id or src.stem, frames_used=frames_used)
+    res = calibrate_view(
+        image,
+        f35_mm=args.f35,
+        camera_id=args.id or src.stem,
+        frames_used=frames_used,
+        radial_distortion=args.radial_distortion,
+    )
     import sys
 
     for w in res.warnings:

@@ -31,6 +31,7 @@ QUALITY_BOUNDS: dict[str, tuple[type, float, float]] = {
     "focal_prior_ratio": (float, 1e-3, 1e3),  # refined focal length / prior
     "confidence": (float, 0.0, 1.0),
     "principal_point_estimated": (bool, 0, 1),  # the calibration estimated the principal point
+    "distortion_model": (str, 1, 16),  # "none", "k1" or "k1k2": the radial distortion kept
 }
 
 #: The calibration JSON key of :class:`SessionFrameRecord` (``CalibrationQuality.session_frame``).
@@ -109,6 +110,8 @@ class CalibrationQuality:
         focal_prior_ratio: Refined focal length / prior.
         confidence: In [0, 1].
         principal_point_estimated: The calibration estimated the principal point.
+        distortion_model: The radial distortion the calibration kept after its held-out test
+            (``"none"``, ``"k1"``, ``"k1k2"``), or None when it was not tried.
         session_frame: How the camera was tied to its session's court frame (written by
             ``caltennis calibrate`` on a recording), or None.
 
@@ -129,6 +132,7 @@ class CalibrationQuality:
     focal_prior_ratio: float | None = None
     confidence: float | None = None
     principal_point_estimated: bool | None = None
+    distortion_model: str | None = None
     session_frame: SessionFrameRecord | None = None
 
     def __post_init__(self) -> None:
