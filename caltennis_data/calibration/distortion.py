@@ -206,20 +206,9 @@ def fit_radial_distortion(
             reason=f"a long lens (image corner at normalized radius {r_corner:.2f} < {MIN_CORNER_RADIUS}, about "
             f"{21.6 / r_corner:.0f} mm 35-mm equivalent): distortion is not told apart from the focal length",
         )
-    gradient = ImageGradient.of(image)
     scale_px = max(0.5, camera.width / 1920.0)
     if centres is None:
-        probe = base
-        for search in MEASURE_ROUNDS_PX:
-            centres = measure_court_lines(gradient, probe, court, search_px=search * scale_px)
-            if len(centres) < MIN_LINES * MIN_POINTS_PER_LINE:
-                break
-            world, direction, pixels = _arrays(centres, court)
-            probe = _fit(probe, base, "k1", world, direction, pixels, scale_px)
-            if _plausible(probe.dist[0], 0.0, _max_radius(probe), None):
-                probe = base
-                break
-        centres = measure_court_lines(gradient, probe, court, search_px=SEARCH_PX * scale_px)
+        centres = _measure_centres(ImageGradient.of(image), base, court, scale_px)
     counts = np.bincount(centres.line, minlength=len(court.lines)) if len(centres) else np.zeros(len(court.lines), int)
     lines = [i for i in range(len(court.lines)) if counts[i] >= MIN_POINTS_PER_LINE]
     keep = np.isin(centres.line, lines)
@@ -233,7 +222,43 @@ def fit_radial_distortion(
             reason=f"{len(lines)} court lines with {MIN_POINTS_PER_LINE}+ located points (need {MIN_LINES})",
         )
     world, direction, pixels = _arrays(centres, court)
-    world, direction, pixels, line_of = world[keep], direction[keep], pixels[keep], centres.line[keep]
+    points = (world[keep], direction[keep], pixels[keep], centres.line[keep])
+    full, held = _fit_models(base, points, lines, court, scale_px)
+    coeffs = {m: ((c.dist[0], c.dist[1]) if c.dist else (0.0, 0.0)) for m, c in full.items()}
+    chosen, reason = _choose_model(held, coeffs, _max_radius(full["none"]), scale_px)
+    return DistortionFit(
+        chosen,
+        camera if chosen == "none" else full[chosen],
+        held_out_px=held,
+        coefficients=coeffs,
+        cameras=full,
+        n_points=n_points,
+        n_lines=len(lines),
+        reason=reason,
+    )
+
+
+def _measure_centres(gradient: ImageGradient, base: Camera, court: CourtModel, scale_px: float) -> LineCentres:
+    """The line centres, measured in wide rounds (a k1 fitted after each, so lines a pinhole fit
+    misplaces are found) and then a final narrow one around the last camera."""
+    probe = base
+    for search in MEASURE_ROUNDS_PX:
+        centres = measure_court_lines(gradient, probe, court, search_px=search * scale_px)
+        if len(centres) < MIN_LINES * MIN_POINTS_PER_LINE:
+            break
+        world, direction, pixels = _arrays(centres, court)
+        probe = _fit(probe, base, "k1", world, direction, pixels, scale_px)
+        if _plausible(probe.dist[0], 0.0, _max_radius(probe), None):
+            probe = base
+            break
+    return measure_court_lines(gradient, probe, court, search_px=SEARCH_PX * scale_px)
+
+
+def _fit_models(
+    base: Camera, points: tuple, lines: list[int], court: CourtModel, scale_px: float
+) -> tuple[dict[str, Camera], dict[str, float]]:
+    """Each model fitted on every line, and its held-out RMS (each line left out in turn, px)."""
+    world, direction, pixels, line_of = points
     cap = HELD_OUT_CAP_PX * scale_px
     full: dict[str, Camera] = {}
     held: dict[str, float] = {}
@@ -248,8 +273,13 @@ def fit_radial_distortion(
             cam_i = _fit(full[model], base, model, world[fold], direction[fold], pixels[fold], scale_px)
             out.append(np.minimum(np.abs(_residuals(cam_i, world[~fold], direction[~fold], pixels[~fold])), cap))
         held[model] = float(np.sqrt(np.mean(np.concatenate(out) ** 2))) if out else float("nan")
-    coeffs = {m: ((c.dist[0], c.dist[1]) if c.dist else (0.0, 0.0)) for m, c in full.items()}
-    r_max = _max_radius(full["none"])
+    return full, held
+
+
+def _choose_model(
+    held: Mapping[str, float], coeffs: Mapping[str, tuple[float, float]], r_max: float, scale_px: float
+) -> tuple[str, str]:
+    """The richest model whose held-out gain over the simpler one clears the margins and is plausible."""
     chosen, reason = "none", "distortion does not improve the held-out lines"
     if not np.isfinite(held["none"]):
         reason = "no court line can be held out with the pose still determined (need 2 lines each way without it)"
@@ -272,16 +302,7 @@ def fit_radial_distortion(
             reason = f"{richer} refused: {why_not}" if richer == "k1" else f"{reason}; k1k2 refused: {why_not}"
             break
         chosen, reason = richer, f"{richer} lowers the held-out line RMS {held['none']:.2f} -> {b:.2f} px"
-    return DistortionFit(
-        chosen,
-        camera if chosen == "none" else full[chosen],
-        held_out_px=held,
-        coefficients=coeffs,
-        cameras=full,
-        n_points=n_points,
-        n_lines=len(lines),
-        reason=reason,
-    )
+    return chosen, reason
 
 
 def _arrays(centres: LineCentres, court: CourtModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
