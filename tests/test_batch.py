@@ -205,6 +205,25 @@ def test_batch_reports_every_item_and_resumes(local_ray, tmp_path, capsys):
     assert "2026-03-14_test-court_A" in table and f"10 of 10 tasks ok ({10 - len(redone)} up to date)" in table
 
 
+def test_tasks_start_longest_chain_first_within_the_cpus_with_their_usage(local_ray, tmp_path):
+    recs = [_tiny(tmp_path / t, t, i) for i, t in enumerate("AB")]
+    one = run_batch(recs, tmp_path / "root1", steps="deface,verify", max_workers=1, progress=False)
+    started = [r["key"].split("/", 1)[1] for r in sorted(one.results, key=lambda r: r["usage"]["start"])]
+    # every deface (its chain: deface, verify) before any verify, not session after session
+    assert started[:4] == ["deface/X1", "deface/X2"] * 2 and one.ok, started
+    for r in one.results:
+        u, d = r["usage"], r["driver"]
+        assert d["submitted"] <= u["start"] + 0.05 and u["end"] <= d["collected"] + 0.05  # one clock
+        assert 0 < u["cpu_task_thread_s"] <= u["cpu_s"] + 0.02 and u["settings"]["OMP_NUM_THREADS"] == "1"
+    for rec in recs:  # new copies: nothing reused
+        shutil.rmtree(rec / "anonymized")
+        shutil.rmtree(rec / RECORDS_DIR)
+    both = run_batch(recs, tmp_path / "root2", steps="deface,verify", progress=False)  # as many as CPUs (2)
+    spans = [(r["usage"]["start"], r["usage"]["end"]) for r in both.results]
+    most = max(sum(s <= t < e for s, e in spans) for t, _ in spans)
+    assert both.ok and most == 2  # both CPUs used, never more tasks at once
+
+
 def test_pack_in_a_batch_refuses_unverified_videos_like_pack(local_ray, tmp_path):
     rec = _tiny(tmp_path / "a", "A", 0)
     report = run_batch([rec], tmp_path / "root", steps="deface,pack", pack_options=PACK, progress=False)

@@ -9,6 +9,13 @@ not waited for; its outputs from an earlier run are used as they are.
 Resources: every task declares one CPU and a memory bound scaled by the pixel count of the
 videos it reads (the 1080p figures are :data:`MEMORY_1080P`), so Ray never starts more tasks on
 a node than its memory holds.
+
+Order: :func:`dispatch_order` ranks the tasks by their critical path (a task's estimated CPU
+time, :data:`COST_1080P`, plus the longest chain of estimated times of the tasks waiting for
+it), and the driver starts the ready task of the longest chain first. So every ``deface`` (whose
+chain is deface, verify, check, pack) starts before the calibrations, and the short per-session
+steps are left to fill the workers at the end instead of forming a tail behind the last
+session's long tasks (measured: ``benchmarks/results/batch.md``).
 """
 
 from __future__ import annotations
@@ -21,7 +28,16 @@ from caltennis_data.batch.tasks import PER_CAMERA, STEPS, TaskSpec
 from caltennis_data.errors import UsageError
 from caltennis_data.units import Pathlike
 
-__all__ = ["plan_batch", "read_recording_list", "parse_steps", "MEMORY_1080P", "LIST_MAX_BYTES"]
+__all__ = [
+    "plan_batch",
+    "read_recording_list",
+    "parse_steps",
+    "dispatch_order",
+    "critical_paths",
+    "MEMORY_1080P",
+    "COST_1080P",
+    "LIST_MAX_BYTES",
+]
 
 _GiB = 1 << 30
 #: Memory each step declares for a 1920x1080 video (per-session steps: per camera), bytes.
@@ -33,6 +49,19 @@ MEMORY_1080P: dict[str, int] = {
     "verify": 2 * _GiB,
     "check": _GiB,
     "pack": _GiB // 2,
+}
+#: Estimated CPU seconds of each step on one 1920x1080 video (per-session steps: per camera),
+#: one thread: (per task, per frame). From the per-task CPU times of ``benchmarks/bench_batch.py``
+#: (2-core AMD EPYC; deface's full-frame pass every 60 frames and verify's detection every 60th
+#: frame are folded into the per-frame figure). They only rank tasks (:func:`dispatch_order`):
+#: their relative size matters, not their value on another machine.
+COST_1080P: dict[str, tuple[float, float]] = {
+    "calibrate": (3.0, 0.0),
+    "sync": (2.0, 0.01),
+    "deface": (9.0, 0.45),
+    "verify": (11.0, 0.2),
+    "check": (0.3, 0.0),
+    "pack": (0.6, 0.005),
 }
 #: The least any task declares, bytes (the interpreter, PyAV, onnxruntime).
 MEMORY_FLOOR = 512 << 20
@@ -90,19 +119,45 @@ def _session_id(rec: Path) -> str:
     return sid if isinstance(sid, str) and sid else rec.name
 
 
-def _pixels(video: Path) -> int:
+def _size(video: Path) -> tuple[int, int]:
+    """(pixels per frame, frames) of a video; 1080p and no frames when it cannot be read."""
     from caltennis_data.errors import MediaError
     from caltennis_data.media import probe_video
 
     try:
         p = probe_video(video)
-        return int(p.width) * int(p.height)
-    except (MediaError, OSError, ValueError):
-        return _PIXELS_1080P  # the task itself reports the unreadable video
+        return int(p.width) * int(p.height), max(0, int(p.frame_count or 0))
+    except (MediaError, OSError, ValueError, TypeError):
+        return _PIXELS_1080P, 0  # the task itself reports the unreadable video
 
 
 def _memory(step: str, pixels: int) -> int:
     return max(MEMORY_FLOOR, int(MEMORY_1080P[step] * pixels / _PIXELS_1080P))
+
+
+def _cost(step: str, sizes: Sequence[tuple[int, int]]) -> float:
+    """Estimated CPU seconds of a step over videos of these (pixels, frames) (:data:`COST_1080P`)."""
+    per_task, per_frame = COST_1080P[step]
+    return sum((per_task + per_frame * frames) * pixels / _PIXELS_1080P for pixels, frames in sizes)
+
+
+def critical_paths(specs: Sequence[TaskSpec]) -> dict[str, float]:
+    """Each task's estimated CPU time plus the longest chain of estimated times waiting for it, s."""
+    waiting_for: dict[str, list[TaskSpec]] = {s.key: [] for s in specs}
+    for s in specs:
+        for k in (*s.needs, *s.after):
+            if k in waiting_for:
+                waiting_for[k].append(s)
+    out: dict[str, float] = {}
+    for s in reversed(specs):  # plan order: a task comes after those it waits for
+        out[s.key] = s.cost_s + max((out[t.key] for t in waiting_for[s.key]), default=0.0)
+    return out
+
+
+def dispatch_order(specs: Sequence[TaskSpec]) -> list[TaskSpec]:
+    """The tasks by start priority: the longest critical path first, then plan order."""
+    path = critical_paths(specs)
+    return sorted(specs, key=lambda s: -path[s.key])  # stable: ties keep plan order
 
 
 def plan_batch(
@@ -134,7 +189,8 @@ def plan_batch(
             videos = find_videos(rec)
         except UsageError:
             videos = {}
-        pixels = {cam: _pixels(v) for cam, v in videos.items()}
+        sizes = {cam: _size(v) for cam, v in videos.items()}
+        pixels = {cam: px for cam, (px, _) in sizes.items()}
         total = sum(pixels.values()) or _PIXELS_1080P
         keys: dict[str, list[str]] = {}
         for step in steps:
@@ -153,6 +209,7 @@ def plan_batch(
                             root_s,
                             needs=needs,
                             memory_bytes=_memory(step, pixels[cam]),
+                            cost_s=_cost(step, [sizes[cam]]),
                         )
                     )
                     keys.setdefault(step, []).append(key)
@@ -163,7 +220,15 @@ def plan_batch(
             key = f"{sid}/{step}"
             specs.append(
                 TaskSpec(
-                    key, step, str(rec), sid, root=root_s, params=params, after=after, memory_bytes=_memory(step, total)
+                    key,
+                    step,
+                    str(rec),
+                    sid,
+                    root=root_s,
+                    params=params,
+                    after=after,
+                    memory_bytes=_memory(step, total),
+                    cost_s=_cost(step, list(sizes.values()) or [(_PIXELS_1080P, 0)]),
                 )
             )
             keys[step] = [key]

@@ -14,7 +14,8 @@ BATCH_REPORT_TYPE = "caltennis.batch_report"
 
 @dataclass
 class BatchReport:
-    """Every task's result (``run_task``'s dict plus ``node_id``), in plan order.
+    """Every task's result (``run_task``'s dict plus ``node_id`` and ``driver``: when the driver
+    submitted and collected it, wall clock), in plan order.
 
     A task is ``ok``, ``failed`` (its ``detail`` says why) or ``skipped`` (a task it needs failed).
     """
@@ -59,7 +60,17 @@ class BatchReport:
                     step: [
                         {
                             k: r.get(k)
-                            for k in ("camera", "status", "detail", "reused", "seconds", "node_id", "peak_rss_mb")
+                            for k in (
+                                "camera",
+                                "status",
+                                "detail",
+                                "reused",
+                                "seconds",
+                                "node_id",
+                                "peak_rss_mb",
+                                "usage",
+                                "driver",
+                            )
                         }
                         for r in rs
                     ]

@@ -1,8 +1,9 @@
 """``run_batch``: the contributor chain over many recordings, as Ray tasks.
 
 The driver (this process) plans the tasks (:mod:`caltennis_data.batch.plan`), submits each one
-to Ray when the tasks it waits for have finished, with its declared CPU and memory, and
-collects the results as they come. Ray retries a task whose worker died (``max_retries``); a
+to Ray when the tasks it waits for have finished, with its declared CPU and memory, the ready
+task with the longest critical path first and no more at once than the cluster has CPUs (or
+``max_workers``), and collects the results as they come. Ray retries a task whose worker died (``max_retries``); a
 task that still cannot finish is reported failed, and the tasks that need it are skipped. A
 failing item never stops the others. One progress bar on stderr counts every task, with the
 per-step counts and an ETA.
@@ -20,7 +21,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from caltennis_data.batch.cluster import connect
-from caltennis_data.batch.plan import parse_steps, plan_batch, read_recording_list
+from caltennis_data.batch.heap import worker_env
+from caltennis_data.batch.plan import dispatch_order, parse_steps, plan_batch, read_recording_list
 from caltennis_data.batch.report import BatchReport
 from caltennis_data.batch.tasks import STEPS, TaskSpec, run_task
 from caltennis_data.errors import DatasetError, UsageError
@@ -146,14 +148,18 @@ def run_batch(
     report = BatchReport(chosen, str(root_p.resolve()))
     t0 = time.perf_counter()
     with connect(address, max_workers) as ray:
+        env = worker_env()  # large buffers on huge pages (heap.py)
         remote = ray.remote(_remote_task)
         results: dict[str, dict[str, Any]] = {}
-        waiting = list(specs)
+        submitted: dict[str, float] = {}  # wall clock at submission: with the task's usage, Ray's share
+        waiting = dispatch_order(specs)  # the longest critical path first (plan.py)
         running: dict[Any, TaskSpec] = {}
         bar = _Progress(specs, progress)
-        limit = max_workers or 1 << 30
         try:
             while waiting or running:
+                # no more tasks in flight than CPUs: Ray would start queued tasks in its own
+                # order, not the critical-path order (a cluster may grow: asked every round)
+                limit = max_workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
                 for spec in list(waiting):
                     if len(running) >= limit:
                         break
@@ -170,8 +176,10 @@ def run_batch(
                         memory=spec.memory_bytes,
                         max_retries=TASK_RETRIES,
                         name=f"caltennis-{spec.step} {spec.key}",
+                        runtime_env={"env_vars": env} if env else None,
                     ).remote(spec.to_dict())
                     running[ref] = spec
+                    submitted[spec.key] = time.time()
                 if not running:
                     continue
                 done, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
@@ -181,6 +189,7 @@ def run_batch(
                         results[spec.key] = ray.get(ref)
                     except Exception as exc:  # noqa: BLE001 - a worker that died past its retries
                         results[spec.key] = _crashed(spec, exc)
+                    results[spec.key]["driver"] = {"submitted": submitted[spec.key], "collected": time.time()}
                     bar.advance(spec.step)
         except BaseException:
             for ref in running:

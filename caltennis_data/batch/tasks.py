@@ -24,6 +24,7 @@ from typing import Any
 
 from caltennis_data._lock import output_lock
 from caltennis_data.batch.records import file_hashes, load_matching_record, record_path, write_record
+from caltennis_data.batch.usage import TaskUsage
 from caltennis_data.errors import CaltennisError
 
 __all__ = ["STEPS", "TaskSpec", "run_task"]
@@ -53,6 +54,7 @@ class TaskSpec:
         after: Keys of tasks that must have finished (whatever their outcome) before it runs.
         num_cpus: CPUs the task declares to Ray.
         memory_bytes: Memory the task declares to Ray.
+        cost_s: Its estimated CPU time, seconds (only ranks the tasks: ``plan.dispatch_order``).
     """
 
     key: str
@@ -67,6 +69,7 @@ class TaskSpec:
     after: tuple[str, ...] = ()
     num_cpus: float = 1.0
     memory_bytes: int = 1 << 30
+    cost_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -210,10 +213,17 @@ def run_task(spec: TaskSpec | dict[str, Any]) -> dict[str, Any]:
 
     Returns:
         ``{"key", "step", "session_id", "camera", "status": "ok"|"failed", "detail", "reused",
-        "seconds", "pid"}``.
+        "seconds", "pid", "peak_rss_mb", "usage"}``; ``usage`` is the task's
+        :class:`~caltennis_data.batch.usage.TaskUsage` (wall and CPU time, threads).
     """
     if isinstance(spec, dict):
         spec = TaskSpec(**{**spec, "needs": tuple(spec.get("needs", ())), "after": tuple(spec.get("after", ()))})
+    with TaskUsage() as usage:
+        out = _run_task(spec)
+    return {**out, "peak_rss_mb": _peak_rss_mb(), "usage": usage.as_dict()}
+
+
+def _run_task(spec: TaskSpec) -> dict[str, Any]:
     t0 = time.perf_counter()
     out = {
         "key": spec.key,
@@ -255,13 +265,7 @@ def run_task(spec: TaskSpec | dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - one item's crash must not stop the batch
         log.debug("task %s crashed", spec.key, exc_info=True)
         status, detail = "failed", f"could not run: {type(exc).__name__}: {exc}"
-    return {
-        **out,
-        "status": status,
-        "detail": detail,
-        "seconds": time.perf_counter() - t0,
-        "peak_rss_mb": _peak_rss_mb(),
-    }
+    return {**out, "status": status, "detail": detail, "seconds": time.perf_counter() - t0}
 
 
 def _peak_rss_mb() -> float:

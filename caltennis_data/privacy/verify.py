@@ -309,7 +309,7 @@ def verify_anonymization(
     write_record: bool = True,
     model_path=None,
     backend: str = "auto",
-    num_threads: int | None = None,
+    num_threads: int | None = 1,  # batch (issue 18): one inference thread, as deface_video
     progress: bool = False,
 ) -> VerifyResult:
     """Check that an anonymized video hides every face of its original (see module docstring).
@@ -328,7 +328,9 @@ def verify_anonymization(
         camera_id: The camera verified (default: the original's file stem, ``<camera>.mov``).
         max_thumbnails: Stop writing thumbnails after this many.
         write_record: Write ``<anonymized stem>.verify.json``.
-        model_path, backend, num_threads: CenterFace options.
+        model_path, backend, num_threads: CenterFace options (``num_threads`` default 1, as
+            ``deface_video``: onnxruntime's own pool, one thread per core, cost 1.6x the CPU
+            time on 2 cores, its threads spinning, ``benchmarks/results/batch.md``; None: that pool).
         progress: tqdm bar on stderr.
 
     Returns:
