@@ -56,6 +56,11 @@ log = logging.getLogger(__name__)
 VIDEO_SUFFIXES = (".mov", ".mp4", ".m4v")
 #: x264 CRF of the output (visually lossless; see the module docstring for measured PSNR).
 ENCODE_CRF = 16
+# -- batch (issue 18): x264's threads fixed, so the output bytes do not depend on the node's
+# cores (measured: 1, 2, 3 and 24 threads give four different files; 2 is what x264 chose on
+# the 2-core machine the project's outputs were made on, so they are unchanged)
+ENCODE_THREADS = 2
+# -- end batch
 _SKIP_CONTAINER_KEYS = {"major_brand", "minor_version", "compatible_brands", "encoder"}
 
 
@@ -233,7 +238,7 @@ def deface_video(
                 vout.codec_context.time_base = tb
                 vout.time_base = tb
                 vout.codec_tag = "avc1"
-                vout.options = {"crf": str(crf), "preset": preset}
+                vout.options = {"crf": str(crf), "preset": preset, "threads": str(ENCODE_THREADS)}  # batch (issue 18)
                 cc_in = vin.codec_context
                 for attr in ("color_primaries", "color_trc", "colorspace", "color_range"):
                     try:
