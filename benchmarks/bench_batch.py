@@ -1,6 +1,6 @@
 """Benchmark: ``caltennis batch`` on Ray with 1 and 2 workers vs the plain serial commands.
 
-Run (defaults: 4 sessions x 2 cameras x 10 frames at 1080p, about 10 min on an idle 2-core machine):
+Run (defaults: 4 sessions x 2 cameras x 10 frames at 1080p, 9-11 min on an idle 2-core machine):
 ``nice python benchmarks/bench_batch.py [--sessions 4] [--cameras 2] [--frames 10]
 [--results benchmarks/results] [--tag NAME] [--work DIR] [--runs serial,1,2]``
 
@@ -414,11 +414,11 @@ def main() -> None:
                         rep = run_batch(
                             recs, copies / f"root_ray{n}", steps=STEPS, max_workers=n, pack_options=PACK, progress=False
                         )
-                    p.tasks, p.extra["slots"], p.extra["statuses"] = (
-                        rep.results,
-                        n,
-                        {s: sorted({r["status"] for r in rep.results if r["step"] == s}) for s in STEPS},
-                    )
+                    p.tasks = [r for r in rep.results if r.get("usage")]  # a skipped task never ran
+                    p.extra["slots"] = n
+                    p.extra["statuses"] = {
+                        s: sorted({r["status"] for r in rep.results if r["step"] == s}) for s in STEPS
+                    }
                     parts.append(p)
                     print(f"{p.name}: {p.wall:.1f} s (run_batch {rep.seconds:.1f} s)", flush=True)
             finally:
@@ -458,7 +458,7 @@ def main() -> None:
     if one and serial:
         lines.append(
             f"- 1 Ray worker vs serial: **{one.wall / serial.wall:.3f}** of the serial time "
-            "(target within 10 %: 0.9-1.1)"
+            "(target within 10 %: <= 1.1; below 1 the batch is the faster)"
         )
     for p in parts:
         if p.extra.get("slots"):

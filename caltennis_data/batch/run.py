@@ -3,8 +3,8 @@
 The driver (this process) plans the tasks (:mod:`caltennis_data.batch.plan`), submits each one
 to Ray when the tasks it waits for have finished, with its declared CPU and memory, the ready
 task with the longest critical path first and no more at once than the cluster has CPUs (or
-``max_workers``), and collects the results as they come. Ray retries a task whose worker died (``max_retries``); a
-task that still cannot finish is reported failed, and the tasks that need it are skipped. A
+``max_workers``), and collects the results as they come. Ray retries a task whose worker died
+(``max_retries``); a task that still cannot finish is reported failed, and the tasks that need it are skipped. A
 failing item never stops the others. One progress bar on stderr counts every task, with the
 per-step counts and an ETA.
 
