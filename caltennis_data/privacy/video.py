@@ -61,6 +61,10 @@ log = logging.getLogger(__name__)
 OUTPUT_SUFFIXES = (".mov", ".mp4", ".m4v")
 #: x264 CRF of the output (visually lossless; see the module docstring for measured PSNR).
 ENCODE_CRF = 16
+#: x264 threads, fixed so that the output bytes do not depend on the node's cores (measured: 1, 2,
+#: 3 and 24 threads give four different files; 2 is what x264 chose on the 2-core machine the
+#: project's outputs were made on, so they are unchanged).
+ENCODE_THREADS = 2
 _SKIP_CONTAINER_KEYS = {"major_brand", "minor_version", "compatible_brands", "encoder"}
 
 
@@ -400,7 +404,11 @@ def _add_video_stream(out, inp, vin, job: _DefaceJob, tb: Fraction):
     vout.codec_context.time_base = tb
     vout.time_base = tb
     vout.codec_tag = "avc1"
-    vout.options = {"crf": str(job.crf), "preset": job.preset}
+    vout.options = {
+        "crf": str(job.crf),
+        "preset": job.preset,
+        "threads": str(ENCODE_THREADS),
+    }  # fixed: see ENCODE_THREADS
     cc_in = vin.codec_context
     for attr in ("color_primaries", "color_trc", "colorspace", "color_range"):
         try:
