@@ -151,6 +151,7 @@ def main(argv=None) -> int:
     from caltennis_data.calibration.background import read_spread_frames
     from caltennis_data.errors import CalibrationError
     from caltennis_data.geometry.camera import load_camera
+    from caltennis_data.recording import is_video_file
     from caltennis_data.synth import synthesize_session
 
     W, H = (int(v) for v in args.size.split("x"))
@@ -168,7 +169,7 @@ def main(argv=None) -> int:
     for name, _layout, surface, _seed in specs:
         rec = work / name
         truth_dir = Path(str(rec) + "-truth")
-        for video in sorted(rec.glob("*.mov")):
+        for video in sorted(p for p in rec.iterdir() if is_video_file(p)):  # not an interrupted run's .tmp
             cid = video.stem
             truth = load_camera(truth_dir / "cameras" / f"{cid}.json")
             t0 = time.perf_counter()
