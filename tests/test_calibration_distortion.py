@@ -58,6 +58,7 @@ def test_k1_distortion_is_recovered_and_lowers_held_out_residuals(scene, k1):
     assert np.median(err) < 0.15 and err.max() < 0.8 and err.max() < 0.1 * err_pinhole.max()
 
 
+@pytest.mark.slow
 def test_k1_after_the_pinhole_calibration_fixes_the_camera():
     # The hook's path: calibrate_image (pinhole) on a k1-distorted picture, then the stage.
     cam = camera_for("S_06", 960, 540, f35_mm=20.0, perturb_m=0.3, perturb_deg=1, seed=4)

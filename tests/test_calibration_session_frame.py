@@ -167,6 +167,7 @@ def test_twin_result_turns_pose_and_names():
     assert same_pose(back.camera, cam, 1e-9, 1e-9) and dict(back.keypoints) == dict(res.keypoints)
 
 
+@pytest.mark.slow
 def test_feet_settle_one_frame(scene):
     root, truth, videos, backgrounds, solved = scene
     assert set(frame_of(solved, truth).values()) == {"truth", "twin"}  # the split to repair
@@ -180,6 +181,7 @@ def test_feet_settle_one_frame(scene):
     assert not any(r.warnings for r in out.values())
 
 
+@pytest.mark.slow
 def test_declared_placement_settles_the_true_frame(scene, tmp_path):
     root, truth, videos, backgrounds, solved = scene
     rec = tmp_path / "rec"
@@ -211,6 +213,7 @@ def test_declared_placement_settles_the_true_frame(scene, tmp_path):
     assert all("run `caltennis sync RECORDING`" in w for c in frame.untied for w in out[c].warnings)
 
 
+@pytest.mark.slow
 def test_contradicting_declaration_is_loud(scene, tmp_path):
     root, truth, videos, backgrounds, solved = scene
     rec = tmp_path / "rec"

@@ -89,6 +89,7 @@ def test_dataset_stats_on_the_packed_session(analysed):
     assert "this dataset" in (base / "stats" / "stats.md").read_text()
 
 
+@pytest.mark.slow
 def test_analyze_bad_inputs(tmp_path, analysed):
     from caltennis_data.errors import FormatError, UsageError
 
