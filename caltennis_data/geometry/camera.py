@@ -37,7 +37,7 @@ from caltennis_data._atomic import write_text_atomic
 from caltennis_data._json import read_json_object
 from caltennis_data.clock import SessionClock
 from caltennis_data.errors import FormatError
-from caltennis_data.geometry.quality import QUALITY_BOUNDS, SESSION_FRAME_KEY, CalibrationQuality
+from caltennis_data.geometry.quality import QUALITY_FIELDS, CalibrationQuality
 from caltennis_data.units import Pathlike
 
 __all__ = ["Camera", "CalibrationQuality", "CAMERA_JSON_TYPE", "load_camera", "save_camera", "stack_cameras"]
@@ -47,7 +47,7 @@ _CORE_KEYS = {"type", "schema_version", "camera_id", "K", "dist", "R_w2c", "t_w2
 #: The synthetic truth's clock fields (``Camera.clock``).
 CLOCK_KEYS = ("offset_s", "drift_ppm")
 #: The optional quality fields of docs/formats.md (calibration) and the synthetic truth's clock fields.
-QUALITY_KEYS = frozenset(QUALITY_BOUNDS) | {SESSION_FRAME_KEY} | frozenset(CLOCK_KEYS)
+QUALITY_KEYS = frozenset(QUALITY_FIELDS) | frozenset(CLOCK_KEYS)
 
 
 def _as_matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -376,7 +376,7 @@ class Camera:
 
 def _split_fields(fields: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """``fields`` as (quality fields, clock fields, other keys)."""
-    quality = {k: v for k, v in fields.items() if k in QUALITY_BOUNDS or k == SESSION_FRAME_KEY}
+    quality = {k: v for k, v in fields.items() if k in QUALITY_FIELDS}
     clock = {k: v for k, v in fields.items() if k in CLOCK_KEYS}
     core = sorted(set(fields) & _CORE_KEYS)
     if core:

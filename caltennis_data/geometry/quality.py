@@ -18,7 +18,7 @@ import numpy as np
 
 from caltennis_data.errors import FormatError
 
-__all__ = ["CalibrationQuality", "QUALITY_BOUNDS", "SessionFrameRecord", "SESSION_FRAME_KEY"]
+__all__ = ["CalibrationQuality", "QUALITY_BOUNDS", "QUALITY_FIELDS", "SessionFrameRecord", "SESSION_FRAME_KEY"]
 
 #: field -> (type, lowest, highest) of a quality field; strings are bounded in length.
 QUALITY_BOUNDS: dict[str, tuple[type, float, float]] = {
@@ -162,6 +162,10 @@ class CalibrationQuality:
             FormatError: A field of the wrong type or out of bounds, naming ``source`` and the field.
         """
         try:
-            return cls(**{k: d[k] for k in (*QUALITY_BOUNDS, SESSION_FRAME_KEY) if d.get(k) is not None})
+            return cls(**{k: d[k] for k in QUALITY_FIELDS if d.get(k) is not None})
         except ValueError as exc:
             raise FormatError(f"{source}: calibration quality field {exc}; re-run `caltennis calibrate`") from exc
+
+
+#: The calibration JSON keys of the quality record: its fields, in the order they are written.
+QUALITY_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(CalibrationQuality))
