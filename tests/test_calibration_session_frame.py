@@ -89,13 +89,19 @@ def write_session(folder, cams, *, seconds=3.0, fps=10.0, people=True, placement
             crf=12,
             video_metadata={"com.apple.quicktime.camera.focal_length.35mm_equivalent": "24.00mm"},
         )
+    write_notes(folder, cams, placements, sync=sync)
+    return videos
+
+
+def write_notes(folder, cams, placements=None, *, sync=True):
+    """The recording folder's session.json (with ``placements`` declared) and (``sync``) its sync.json."""
+    folder.mkdir(parents=True, exist_ok=True)
     notes = {"type": "caltennis.session_notes", "cameras": list(cams)}
     if placements is not None:
         notes["camera_placements"] = placements
     (folder / "session.json").write_text(json.dumps(notes))
     if sync:
         write_sync(folder, cams)
-    return videos
 
 
 def result_for(cid, cam):
@@ -185,15 +191,13 @@ def test_feet_settle_one_frame(scene):
 def test_declared_placement_settles_the_true_frame(scene, tmp_path):
     root, truth, videos, backgrounds, solved = scene
     rec = tmp_path / "rec"
-    rec.mkdir()
-    write_sync(rec, truth)
     # Rough placements (metres off) for three cameras, one by a protocol id; feet tie the rest.
     placements = {
         "cam1": {"position_m": [-12.0, 8.0]},
         "cam4": {"protocol_camera": "E_04"},
         "cam5": {"position_m": [-1.0, 21.0]},
     }
-    (rec / "session.json").write_text(json.dumps({"cameras": list(truth), "camera_placements": placements}))
+    write_notes(rec, truth, placements)
     out, frame = settle_session_frame(rec, solved, videos=videos, backgrounds=backgrounds)
     assert set(frame_of(out, truth).values()) == {"truth"}
     assert frame.tied_by["cam1"] == frame.tied_by["cam4"] == frame.tied_by["cam5"] == "declared"
@@ -217,11 +221,9 @@ def test_declared_placement_settles_the_true_frame(scene, tmp_path):
 def test_contradicting_declaration_is_loud(scene, tmp_path):
     root, truth, videos, backgrounds, solved = scene
     rec = tmp_path / "rec"
-    rec.mkdir()
-    write_sync(rec, truth)
     # cam1 declared right, cam2 declared at its mirror: the feet between them contradict.
     placements = {"cam1": {"protocol_camera": "W_01"}, "cam2": {"position_m": [13.5, 6.0]}}
-    (rec / "session.json").write_text(json.dumps({"cameras": list(truth), "camera_placements": placements}))
+    write_notes(rec, truth, placements)
     out, frame = settle_session_frame(rec, solved, videos=videos, backgrounds=backgrounds)
     assert frame.conflicts and any("contradicts" in w for w in frame.warnings)
     assert any("contradicts" in w for c in out for w in out[c].warnings)
@@ -317,10 +319,8 @@ def test_calibrate_recording_puts_cam1_to_cam6_in_one_frame(scene, tmp_path):
             assert np.hypot(*(r.camera.project(COURT.keypoint(name)[None])[0] - px)) < 3.0, (c, name)
     # One declared placement puts the whole session in the true frame.
     rec = tmp_path / "rec"
-    rec.mkdir()
-    write_sync(rec, truth)
     placements = {"cam6": {"protocol_camera": "S_06"}}
-    (rec / "session.json").write_text(json.dumps({"cameras": list(truth), "camera_placements": placements}))
+    write_notes(rec, truth, placements)
     settled, frame = settle_session_frame(rec, results, videos=videos, backgrounds=backgrounds)
     assert all(same_pose(settled[c].camera, truth[c], 0.4, 0.6) for c in done) and frame.untied == ()
 
