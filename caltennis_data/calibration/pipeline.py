@@ -898,6 +898,7 @@ def calibrate_recording(
         raise UsageError(f"{rec}: principal points given for camera(s) {unknown} with no video; have {sorted(videos)}")
     out = Path(out_dir) if out_dir is not None else rec / CALIB_DIR
     out.mkdir(parents=True, exist_ok=True)
+    settings = CalibrationSettings(radial_distortion=radial_distortion)
     results: dict[str, CalibrationResult | CalibrationError] = {}
     backgrounds: dict[str, np.ndarray] = {}
     it = wanted
@@ -924,7 +925,7 @@ def calibrate_recording(
                     camera_id=cid,
                     prior=prior,
                     frames_used=pts,
-                    settings=CalibrationSettings(radial_distortion=radial_distortion),
+                    settings=settings,
                 )
             results[cid] = _with_runtime(res, time.perf_counter() - t0)
         except CalibrationError as exc:
