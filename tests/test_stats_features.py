@@ -21,8 +21,9 @@ def test_pose_features_of_a_standing_person_match_geometry():
     # Camera 20 m in front along -Y at pelvis height, looking along +Y: depth of every joint is 20 + its Y.
     cam = Camera.from_look_at([0, -20, j[0, 0, 2]], [0, 0, j[0, 0, 2]], 1222.0)
     f = pose_scene_features(j, cam)
-    assert f["depth"][0] == pytest.approx(20 + j[0, :, 1].mean(), abs=1e-9)
-    assert f["cam_distance"][0] == pytest.approx(np.linalg.norm(j[0].mean(0) - cam.centre), abs=1e-9)
+    hips = (j[0, 1] + j[0, 2]) / 2  # SMPL-24 left and right hip: the evaluation's default pelvis
+    assert f["depth"][0] == pytest.approx(20 + hips[1], abs=1e-9)
+    assert f["cam_distance"][0] == pytest.approx(np.linalg.norm(hips - cam.centre), abs=1e-9)
     assert f["height"][0] == pytest.approx(j[0, 15, 2] - j[0, [7, 8, 10, 11], 2].min(), abs=1e-12)
     # Scale: image height of the joints / f ~ (vertical extent) / depth for a distant person.
     extent = j[0, :, 2].max() - j[0, :, 2].min()

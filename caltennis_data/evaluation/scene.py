@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from caltennis_data.evaluation.metrics import pelvis_joints, pelvis_position
 from caltennis_data.geometry.camera import Camera
 
 __all__ = ["pose_scene_features"]
@@ -17,8 +18,17 @@ __all__ = ["pose_scene_features"]
 _LIMBS = ((1, 4), (4, 7), (2, 5), (5, 8), (16, 18), (18, 20), (17, 19), (19, 21), (0, 12))
 
 
-def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, np.ndarray]:
+def pose_scene_features(
+    joints_world: np.ndarray, camera: Camera, pelvis: tuple[int, ...] | None = None
+) -> dict[str, np.ndarray]:
     """The pose features for (N, J, 3) court-frame joints (SMPL/SMPL-X body order) seen by ``camera``.
+
+    Args:
+        joints_world: (N, J, 3) court frame, m.
+        camera: The view.
+        pelvis: Joint indices whose mean is the person's position (``depth``, ``cam_distance``);
+            None = the hips (:func:`~caltennis_data.evaluation.metrics.pelvis_joints`), the
+            evaluation's default pelvis.
 
     Returns:
         ``depth``, ``cam_distance``, ``scale``, ``height``, ``joint_spread``, ``foreshortening``, each (N,);
@@ -34,12 +44,10 @@ def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, n
         lo_v, hi_v = rows.min(axis=1), rows.max(axis=1)
         w = np.full(j.shape[1], 1.0 / j.shape[1])
         centroid = np.matmul(w, uv)[:, None, :]
-        depth = z @ w
         spread = np.sqrt(((uv - centroid) ** 2).sum(-1) @ w)
     else:
         lo_v, hi_v = np.nanmin(uv[..., 1], axis=1), np.nanmax(uv[..., 1], axis=1)
         centroid = np.nanmean(uv, axis=1, keepdims=True)
-        depth = np.nanmean(z, axis=1)
         spread = np.sqrt(np.nanmean(((uv - centroid) ** 2).sum(-1), axis=1))
     ratios = []
     for a, b in _LIMBS:
@@ -49,9 +57,10 @@ def pose_scene_features(joints_world: np.ndarray, camera: Camera) -> dict[str, n
         with np.errstate(divide="ignore", invalid="ignore"):
             ratios.append(proj * zmid / (f * length))
     feet = j[:, [7, 8, 10, 11], 2].min(axis=1)
+    position = pelvis_position(j, pelvis_joints("hips") if pelvis is None else pelvis)
     return {
-        "depth": depth,
-        "cam_distance": np.linalg.norm(j.mean(axis=1) - camera.centre, axis=-1),
+        "depth": camera.world_to_camera(position)[:, 2],
+        "cam_distance": np.linalg.norm(position - camera.centre, axis=-1),
         "scale": (hi_v - lo_v) / f,
         "height": j[:, 15, 2] - feet,
         "joint_spread": spread,

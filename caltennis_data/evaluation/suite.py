@@ -167,11 +167,10 @@ def pair_metrics(
         pelvis_c = M.pelvis_position(cons, pel)
         out["court_x_m"], out["court_y_m"] = pelvis_c[:, 0], pelvis_c[:, 1]
         for tag, cam, j in (("a", cam_a, ja), ("b", cam_b, jb)):
-            p = M.pelvis_position(j, pel)
-            out[f"depth_{tag}_m"] = cam.world_to_camera(p)[:, 2]
-            out[f"cam_dist_{tag}_m"] = M._norm(p - cam.centre)
+            view = pose_scene_features(j, cam, pel)
+            out[f"depth_{tag}_m"] = view["depth"]
+            out[f"cam_dist_{tag}_m"] = view["cam_distance"]
             out[f"bbox_h_{tag}_px"] = _bbox_height_px(j, cam)
-            view = pose_scene_features(j, cam)
             out[f"body_height_{tag}_m"] = view["height"]
             out[f"spread_{tag}_px"] = view["joint_spread"]
             out[f"foreshortening_{tag}"] = view["foreshortening"]

@@ -4,9 +4,9 @@ Counts come from the dataset's metadata (frames, hours, sessions, players, camer
 camera configurations, average sequence length). Pose statistics need poses: a model's per-view
 predictions (a prediction folder), lifted into the court frame with each camera's calibration.
 
-* **depth range**: 5th-95th percentile of the person-to-camera distance over every person, frame
-  and view (each view sees its people at its own distance); the paper reports this 90 % interval
-  (13.4-16.7 m for CalTennis);
+* **depth range**: 5th-95th percentile of the person-to-camera distance (from the pelvis, the hip
+  mean, as in the evaluation) over every person, frame and view (each view sees its people at its
+  own distance); the paper reports this 90 % interval (13.4-16.7 m for CalTennis);
 * **people per video**: distinct tracks with at least ``min_track_frames`` frames;
 * **pose-space coverage/uniformity** and **per-joint articulation**: of the lifted poses
   (:mod:`.pose_space`, :mod:`.articulation`).
@@ -26,6 +26,7 @@ import numpy as np
 from caltennis_data._atomic import write_text_atomic
 from caltennis_data.dataset.reader import DatasetRoot
 from caltennis_data.errors import UsageError
+from caltennis_data.evaluation.metrics import pelvis_joints, pelvis_position
 from caltennis_data.predictions.lift import lift_predictions
 from caltennis_data.stats.articulation import ROM_SOURCE, articulation
 from caltennis_data.stats.pose_space import pose_space_metrics
@@ -137,7 +138,9 @@ def lifted_poses(
         out[(sid, cam)] = {
             "joints": world,
             "track_id": np.asarray(pred.track_id),
-            "distance": np.linalg.norm(world[:, 0] - camera.centre, axis=-1),
+            "distance": np.linalg.norm(
+                pelvis_position(world, pelvis_joints("hips", pred.joint_set)) - camera.centre, axis=-1
+            ),
         }
     return out
 

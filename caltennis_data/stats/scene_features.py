@@ -11,8 +11,9 @@ feature         definition here                                                 
 motion          mean Farneback optical-flow magnitude inside the person's box,    px/frame
                 frame t-1 -> t (at the analysis resolution, rescaled to full res)
 acceleration    |motion(t) - motion(t-1)|                                         px/frame
-depth           mean camera-frame z of the person's joints                        m
-cam_distance    distance from the camera centre to the mean joint position        m
+depth           camera-frame z of the person's pelvis (the evaluation's pelvis,   m
+                the hip mean by default)
+cam_distance    distance from the camera centre to that pelvis                    m
 scale           box height of the projected joints / focal length                 1
 height          body height: head joint z minus the lowest ankle/toe z            m
 joint_spread    RMS distance of the projected joints from their centroid          px
