@@ -145,9 +145,17 @@ def main(argv=None) -> int:
         action="store_true",
         help="skip the second calibration of each camera with its principal point measured from a checkerboard video",
     )
+    ap.add_argument(
+        "--audit",
+        help="also refine, gate and judge every candidate labelling of each camera against the truth and write "
+        "them as JSON rows here (slower: the timings are then not comparable)",
+    )
     args = ap.parse_args(argv)
 
+    from contextlib import nullcontext
+
     from caltennis_data.calibration import calibrate_camera
+    from caltennis_data.calibration.candidates import audit_candidates
     from caltennis_data.calibration.background import read_spread_frames
     from caltennis_data.errors import CalibrationError
     from caltennis_data.geometry.camera import load_camera
@@ -165,7 +173,7 @@ def main(argv=None) -> int:
                 rec, cameras=layout, seconds=args.seconds, size=(W, H), surface=surface, seed=seed, progress=False
             )
     load_before = os.getloadavg()
-    rows = []
+    rows, audited = [], []
     for name, _layout, surface, _seed in specs:
         rec = work / name
         truth_dir = Path(str(rec) + "-truth")
@@ -181,7 +189,11 @@ def main(argv=None) -> int:
             pp_deg = float(np.degrees(np.arctan(pp_off / truth.focal_px)))
             t0, c0 = time.perf_counter(), time.process_time()
             try:
-                res = calibrate_camera(video, cid, frames=args.frames)
+                with audit_candidates() if args.audit else nullcontext([]) as records:
+                    try:
+                        res = calibrate_camera(video, cid, frames=args.frames)
+                    finally:
+                        audited += [_judged_candidate(c, name, truth, pp_deg) for c in records]
                 err = _errors(res.camera, truth)
                 wrong = err[0] > WRONG_CENTRE_M or err[1] > WRONG_ROT_DEG + pp_deg or err[2] > WRONG_FOCAL
                 row = dict(
@@ -231,7 +243,37 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
+    if args.audit:
+        import json
+
+        Path(args.audit).write_text(json.dumps(audited, indent=1))
     return 0
+
+
+def _judged_candidate(c, session: str, truth, pp_deg: float) -> dict:
+    """A candidate labelling (``audit_candidates``) judged against the camera's truth, as :func:`main` judges results."""
+    from caltennis_data.calibration.match import resolve_end_for_end
+
+    # A candidate is in its own end-for-end convention: compare the twin nearer the truth.
+    centre, rot, focal = _errors(resolve_end_for_end(c.camera, truth.centre)[0], truth)
+    wrong = centre > WRONG_CENTRE_M or rot > WRONG_ROT_DEG + pp_deg or focal > WRONG_FOCAL
+    return dict(
+        session=session,
+        camera=c.camera_id,
+        rank=c.rank,
+        verdict="wrong" if wrong else "correct",
+        centre_m=centre,
+        score=c.score,
+        coverage=c.coverage,
+        rmse_px=c.rmse_px,
+        worst_support=c.worst_support,
+        unexplained=c.unexplained_frac,
+        n_checked=c.n_checked,
+        margin=c.margin,
+        margin_surviving=c.margin_surviving,
+        confidence=c.confidence,
+        refusal=c.refusal,
+    )
 
 
 def report(rows, args, size, specs, load_before, load_after) -> str:

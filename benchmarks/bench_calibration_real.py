@@ -103,10 +103,41 @@ def calibrate_item(image: np.ndarray, f35: float | None, item_id: str, window: b
         return None, str(exc), time.perf_counter() - t0, time.process_time() - c0
 
 
+def judged_candidates(records, keypoints: dict, width: int, height: int) -> list[dict]:
+    """Every candidate labelling the calibration examined (``audit_candidates``), judged by the hand keypoints."""
+    diag = float(np.hypot(width, height))
+    out = []
+    for c in records:
+        rms, _ = keypoint_rms(c.camera, keypoints, width, height)
+        out.append(
+            dict(
+                rank=c.rank,
+                verdict=verdict(rms, diag),
+                rms_frac=rms / diag,
+                score=c.score,
+                coverage=c.coverage,
+                rmse_px=c.rmse_px,
+                worst_support=c.worst_support,
+                unexplained=c.unexplained_frac,
+                n_checked=c.n_checked,
+                margin=c.margin,
+                margin_surviving=c.margin_surviving,
+                confidence=c.confidence,
+                refusal=c.refusal,
+            )
+        )
+    return out
+
+
 CONDITIONS = ("no_prior", "wrong_prior", "wrong_prior_window")
 
 
-def run(set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=CONDITIONS[:2]) -> list[dict]:
+def run(
+    set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=CONDITIONS[:2], audit: bool = False
+) -> list[dict]:
+    from contextlib import nullcontext
+
+    from caltennis_data.calibration.candidates import audit_candidates
     from caltennis_data.calibration.report import (
         _write_png,  # noqa: PLC2701 - the same PNG writer
         overlay_image,
@@ -125,7 +156,8 @@ def run(set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=
         for cond, f35 in (("no_prior", None), ("wrong_prior", wrong), ("wrong_prior_window", wrong)):
             if cond not in conditions:
                 continue
-            res, err, secs, cpu = calibrate_item(img, f35, item["id"], window=cond == "wrong_prior_window")
+            with audit_candidates() if audit else nullcontext([]) as records:
+                res, err, secs, cpu = calibrate_item(img, f35, item["id"], window=cond == "wrong_prior_window")
             row = {
                 "id": item["id"],
                 "view_type": item["view_type"],
@@ -137,6 +169,8 @@ def run(set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=
                 "cpu_s": cpu,
                 "error": err,
             }
+            if audit:
+                row["candidates"] = judged_candidates(records, item["keypoints_px"], W, H)
             if res is not None:
                 rms, n = keypoint_rms(res.camera, item["keypoints_px"], W, H)
                 f35_est = res.camera.focal_px * 43.2666 / diag
@@ -286,6 +320,11 @@ def main(argv=None) -> int:
         default=",".join(CONDITIONS[:2]),
         help=f"comma-separated, of {', '.join(CONDITIONS)} (default: the first two)",
     )
+    ap.add_argument(
+        "--audit",
+        action="store_true",
+        help="also refine, gate and judge every candidate labelling (rows' 'candidates'; slower, times not comparable)",
+    )
     args = ap.parse_args(argv)
     if args.from_json:
         rows = [r for f in args.from_json for r in json.loads(f.read_text())]
@@ -305,7 +344,7 @@ def main(argv=None) -> int:
     conds = tuple(c for c in args.conditions.split(",") if c)
     if not set(conds) <= set(CONDITIONS):
         ap.error(f"--conditions: unknown {sorted(set(conds) - set(CONDITIONS))}")
-    rows = run(args.set, args.overlays, set(args.only.split(",")) if args.only else None, conds)
+    rows = run(args.set, args.overlays, set(args.only.split(",")) if args.only else None, conds, args.audit)
     text = (
         f"## Real-court calibration benchmark\n\nMachine: {platform.machine()} {platform.processor() or ''}, "
         f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, python {sys.version.split()[0]}; "

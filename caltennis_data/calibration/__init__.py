@@ -20,7 +20,7 @@ Records below them: :mod:`~.settings` (the tuning knobs, ``CalibrationSettings``
 Import direction, bottom row first (a module imports only modules of the rows below its own; checked
 by tests/test_calibration_layers.py)::
 
-    settings, result, occlusion, background, lines, report
+    settings, result, occlusion, background, lines, report, candidates
     <- subpixel, match, verify, checkerboard
     <- solve
     <- manual, feet, distortion

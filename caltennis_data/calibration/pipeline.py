@@ -18,6 +18,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from caltennis_data.calibration.background import median_background, read_spread_frames
+from caltennis_data.calibration.candidates import CandidateRecord, record_candidate, recording_candidates
 from caltennis_data.calibration.distortion import fit_radial_distortion
 from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
 from caltennis_data.calibration.manual import calibrate_manual, load_manual_points
@@ -61,8 +62,10 @@ MAX_UNEXPLAINED = 0.25
 
 
 #: Competitors within this relative score of the winner after the quick refinement are refined
-#: fully before the ambiguity gate (2 %) is applied to converged solutions.
+#: fully before the ambiguity gate (AMBIGUITY_MARGIN) is applied to converged solutions.
 AMBIGUITY_RECHECK_MARGIN = 0.05
+#: The chosen labelling's refined score must beat the best different labelling by this share.
+AMBIGUITY_MARGIN = 0.02
 
 
 def _margin(best: float, others: list[float]) -> float:
@@ -148,9 +151,8 @@ def placement_findings(who: str, cam: Camera, placement) -> list[str]:
 
 def _describe(r: SolveResult) -> str:
     """A labelling in words: where it puts the camera, its focal length and the lines it sees."""
-    c = r.camera.centre
     lines = ", ".join(n for n in r.lines_used if "mark" not in n)
-    return f"camera at ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) m, f {r.camera.focal_px:.0f} px, lines [{lines}]"
+    return f"{_where(r)}, lines [{lines}]"
 
 
 def _rmse_term(rmse_px: float, height: int) -> float:
@@ -298,10 +300,16 @@ def calibrate_image(
             np.round(r.camera.centre, 2).tolist(),
         )
     ranking = _Ranking(margin, _describe(max(others, key=lambda r: r.score)) if others else "none", search_error)
+    if recording_candidates():
+        _audit(quick, image, ev, setup, settings, fine)
     # The gates apply to the line-pixel fit (the edge refinement must not rescue a fit they refuse:
     # a 45 %-off focal prior's wrong fit crept over the coverage gate once refined on edges) and
     # again to the edge-refined camera.
-    verdict = _gates(final, image, ev, setup, settings, ranking)
+    try:
+        verdict = _gates(final, image, ev, setup, settings, ranking)
+    except _Refuted as refused:
+        final, ranking = _next_labelling(refused, quick, best, final, image, ev, setup, settings, fine)
+        verdict = _gates(final, image, ev, setup, settings, ranking)
     if settings.edge_refinement:
         final = _refine_on_edges(image, ev, final, setup.K0, replace(fine, bands_px=setup.bands((3.0,))))
         verdict = _gates(final, image, ev, setup, settings, ranking)
@@ -681,21 +689,8 @@ def _labelling_gates(
 ) -> None:
     """The gates on the labelling: every predicted line seen, the lines inside explained, no rival, near the placement."""
     who, placement, radius = setup.who, setup.placement, settings.placement_radius_m
-    if check.missing:
-        found = ", ".join(f"{c.name} {100 * c.support:.0f}%" for c in check.lines if c.name in check.missing)
-        raise CalibrationError(
-            f"{who}: the best court fit predicts court line(s) in view that the image does not show ({found} of "
-            "their length has line evidence); the labelling is wrong or the lines are hidden. Make more of the "
-            "court visible, give the focal length, or calibrate manually with --manual"
-        )
-    if check.unexplained_frac > MAX_UNEXPLAINED:
-        segs = "; ".join(f"({a[0]:.0f}, {a[1]:.0f})-({b[0]:.0f}, {b[1]:.0f})" for a, b in check.unexplained[:3])
-        raise CalibrationError(
-            f"{who}: the best court fit leaves {100 * check.unexplained_frac:.0f}% of the long straight lines inside "
-            f"the court unexplained (image segments {segs}); the labelling is likely wrong (e.g. the net tape "
-            "or a kerb taken for a court line). Make more of the court visible, or calibrate manually with --manual"
-        )
-    if ranking.margin < 0.02:
+    _refutation_gates(check, setup)
+    if ranking.margin < AMBIGUITY_MARGIN:
         raise CalibrationError(
             f"{who}: two different court labelings explain the lines equally well (score margin "
             f"{100 * ranking.margin:.1f}%): {_describe(final)} vs {ranking.runner_up}; more of the court must be in "
@@ -705,6 +700,190 @@ def _labelling_gates(
         raise CalibrationError(
             f"{who}: the refined camera stands at ({cam.centre[0]:.1f}, {cam.centre[1]:.1f}) m, more than "
             f"{radius:g} m from its protocol placement; refusing it (check the camera id, or use --manual)"
+        )
+
+
+class _Refuted(CalibrationError):
+    """A labelling the image contradicts: a line it predicts is not there, or lines inside its court are unexplained."""
+
+
+def _refutation_gates(check: Verification, setup: _Setup) -> None:
+    """Refuse (:class:`_Refuted`) a labelling that predicts lines the image lacks or leaves its lines unexplained."""
+    who = setup.who
+    if check.missing:
+        found = ", ".join(f"{c.name} {100 * c.support:.0f}%" for c in check.lines if c.name in check.missing)
+        raise _Refuted(
+            f"{who}: the best court fit predicts court line(s) in view that the image does not show ({found} of "
+            "their length has line evidence); the labelling is wrong or the lines are hidden. Make more of the "
+            "court visible, give the focal length, or calibrate manually with --manual"
+        )
+    if check.unexplained_frac > MAX_UNEXPLAINED:
+        segs = "; ".join(f"({a[0]:.0f}, {a[1]:.0f})-({b[0]:.0f}, {b[1]:.0f})" for a, b in check.unexplained[:3])
+        raise _Refuted(
+            f"{who}: the best court fit leaves {100 * check.unexplained_frac:.0f}% of the long straight lines inside "
+            f"the court unexplained (image segments {segs}); the labelling is likely wrong (e.g. the net tape "
+            "or a kerb taken for a court line). Make more of the court visible, or calibrate manually with --manual"
+        )
+
+
+@dataclass(frozen=True)
+class _Examined:
+    """One candidate labelling after the full refinement and the per-line check.
+
+    Attributes:
+        rank: Its place in the quick ranking.
+        final: The refined fit.
+        check: Its per-line verification.
+        refusal: The first fit or refutation gate that refuses it, or None.
+    """
+
+    rank: int
+    final: SolveResult
+    check: Verification
+    refusal: CalibrationError | None
+
+
+def _examine(
+    rank: int,
+    candidate: SolveResult,
+    image: np.ndarray,
+    ev: LineEvidence,
+    setup: _Setup,
+    settings: CalibrationSettings,
+    fine: RefineSettings,
+) -> _Examined:
+    """Refine one candidate like the winner and pass it through the fit and refutation gates."""
+    final = _final_refinement(ev, candidate, setup, fine)
+    check = verify_labelling(final.camera, ev, settings.court, image=image)
+    try:
+        _fit_gates(final, setup, settings)
+        _refutation_gates(check, setup)
+    except CalibrationError as exc:
+        return _Examined(rank, final, check, exc)
+    return _Examined(rank, final, check, None)
+
+
+def _judged(
+    quick: list[SolveResult],
+    skip: SolveResult | None,
+    image: np.ndarray,
+    ev: LineEvidence,
+    setup: _Setup,
+    settings: CalibrationSettings,
+    fine: RefineSettings,
+) -> list[_Examined]:
+    """Every distinct candidate of ``quick`` (not at a focal bound, not the same solution as ``skip``), examined.
+
+    A candidate whose refinement converges onto one examined before is the same labelling: left out.
+    """
+    out: list[_Examined] = []
+    for rank, r in enumerate(quick):
+        if r.at_focal_bound or (skip is not None and _same_solution(r.camera, skip.camera)):
+            continue
+        try:
+            e = _examine(rank, r, image, ev, setup, settings, fine)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("candidate refinement failed: %s", exc)
+            continue
+        if not any(_same_solution(e.final.camera, o.final.camera) for o in out):
+            out.append(e)
+    return out
+
+
+def _short(exc: CalibrationError, setup: _Setup) -> str:
+    """A gate's refusal without the camera name and the advice."""
+    return str(exc).removeprefix(f"{setup.who}: ").split("; ")[0]
+
+
+def _where(r: SolveResult) -> str:
+    """Where a labelling puts the camera, and its focal length."""
+    c = r.camera.centre
+    return f"camera at ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) m, f {r.camera.focal_px:.0f} px"
+
+
+def _next_labelling(
+    refused: _Refuted,
+    quick: list[SolveResult],
+    best: SolveResult,
+    first: SolveResult,
+    image: np.ndarray,
+    ev: LineEvidence,
+    setup: _Setup,
+    settings: CalibrationSettings,
+    fine: RefineSettings,
+) -> tuple[SolveResult, _Ranking]:
+    """After the quick winner is refuted: the one other candidate that survives the gates, with its margin.
+
+    The score ranked a labelling first that the image contradicts, so the score alone cannot
+    choose: every other distinct candidate is refined and gated the same way, and those the image
+    contradicts too drop out (one that converges onto the refuted winner is the winner). The best
+    survivor is returned when its refined score beats every other survivor's by AMBIGUITY_MARGIN;
+    no survivor, or two within the margin, is a loud failure naming the labellings.
+
+    Raises:
+        CalibrationError: No candidate survives, or two survivors tie.
+    """
+    examined = _judged(quick, best, image, ev, setup, settings, fine)
+    examined = [e for e in examined if not _same_solution(e.final.camera, first.camera)]
+    survivors = sorted((e for e in examined if e.refusal is None), key=lambda e: -e.final.score)
+    refuted = "; ".join(f"{_where(e.final)}: {_short(e.refusal, setup)}" for e in examined if e.refusal)
+    if not survivors:
+        raise CalibrationError(
+            f"{refused}. The other {len(examined)} candidate labelling(s) are refused too"
+            + (f": {refuted}" if refuted else "")
+        ) from refused
+    winner = survivors[0]
+    margin = _margin(winner.final.score, [e.final.score for e in survivors[1:]])
+    if margin < AMBIGUITY_MARGIN:
+        raise CalibrationError(
+            f"{setup.who}: the best court fit is refuted ({_short(refused, setup)}), and the next labellings "
+            f"explain the lines equally well (score margin {100 * margin:.1f}%): "
+            + " vs ".join(_describe(e.final) for e in survivors[:3])
+            + "; more of the court must be in view, or calibrate manually with --manual"
+        ) from refused
+    runner = _describe(survivors[1].final) if len(survivors) > 1 else "none surviving the gates"
+    log.info(
+        "%s: the quick winner is refuted (%s); candidate %d of %d survives, margin %.3f",
+        setup.who,
+        _short(refused, setup),
+        winner.rank,
+        len(quick),
+        margin,
+    )
+    return winner.final, _Ranking(margin, runner, None)
+
+
+def _audit(
+    quick: list[SolveResult],
+    image: np.ndarray,
+    ev: LineEvidence,
+    setup: _Setup,
+    settings: CalibrationSettings,
+    fine: RefineSettings,
+) -> None:
+    """Record every distinct candidate, refined and gated (see :mod:`~caltennis_data.calibration.candidates`)."""
+    examined = _judged(quick, None, image, ev, setup, settings, fine)
+    for e in examined:
+        rivals = [o.final.score for o in examined if o is not e]
+        living = [o.final.score for o in examined if o is not e and o.refusal is None]
+        margin = _margin(e.final.score, rivals) if rivals else 1.0
+        conf = labelling_confidence(e.check, e.final.coverage, margin) * _rmse_term(e.final.rmse_px, setup.height)
+        record_candidate(
+            CandidateRecord(
+                camera_id=setup.camera_id,
+                rank=e.rank,
+                camera=e.final.camera,
+                score=e.final.score,
+                coverage=e.final.coverage,
+                rmse_px=e.final.rmse_px,
+                worst_support=e.check.worst_support,
+                unexplained_frac=e.check.unexplained_frac,
+                n_checked=e.check.n_checked,
+                margin=margin,
+                margin_surviving=_margin(e.final.score, living) if living else 1.0,
+                confidence=conf,
+                refusal=None if e.refusal is None else _short(e.refusal, setup),
+            )
         )
 
 
