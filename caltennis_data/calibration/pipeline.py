@@ -34,7 +34,13 @@ from caltennis_data.calibration.session_frame import declared_placements, settle
 from caltennis_data.calibration.settings import CalibrationSettings, RefineSettings
 from caltennis_data.calibration.solve import SolveResult, keypoint_lines, refine_camera
 from caltennis_data.calibration.subpixel import ImageGradient, measure_court_lines, measure_net_top
-from caltennis_data.calibration.verify import Verification, labelling_confidence, verify_labelling
+from caltennis_data.calibration.verify import (
+    MAX_UNEXPLAINED,
+    MIN_COVERAGE,
+    Verification,
+    labelling_confidence,
+    verify_labelling,
+)
 from caltennis_data.errors import CalibrationError, UsageError
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
@@ -53,12 +59,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-#: Largest share of the long detected lines inside the projected court that may lie along no
-#: model line (other sports' lines, shadows): more is a wrong labelling (the net tape taken for a
-#: service line leaves the real service lines unexplained). Set on the real-court dev set (correct
-#: fits 0-0.19, the one wrong fit seen 0.30), see docs/calibration.md.
-MAX_UNEXPLAINED = 0.25
 
 
 #: Competitors within this relative score of the winner after the quick refinement are refined
@@ -672,7 +672,7 @@ def _fit_gates(final: SolveResult, setup: _Setup, settings: CalibrationSettings)
             f"allowed ({max_rmse} px per 1080 lines, never less than {max_rmse} px); the court lines may be hidden "
             "or the lens distorted"
         )
-    if final.coverage < 0.5:
+    if final.coverage < MIN_COVERAGE:
         raise CalibrationError(
             f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
             "in view (need 50%); the lines may be mismatched"

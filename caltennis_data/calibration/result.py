@@ -46,7 +46,7 @@ class CalibrationResult:
             placement or height, a given focal length the court disagrees with).
         line_support: Model line -> share of its visible length with line evidence (the lines in view).
         unexplained_frac: Share of the long detected lines inside the projected court that lie
-            along no model line (see :data:`~caltennis_data.calibration.pipeline.MAX_UNEXPLAINED`).
+            along no model line (see :data:`~caltennis_data.calibration.verify.MAX_UNEXPLAINED`).
     """
 
     camera_id: str

@@ -30,7 +30,15 @@ from caltennis_data.calibration.occlusion import behind_net
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
-__all__ = ["LineCheck", "Verification", "verify_labelling", "labelling_confidence", "MIN_LINE_SUPPORT"]
+__all__ = [
+    "LineCheck",
+    "Verification",
+    "verify_labelling",
+    "labelling_confidence",
+    "headroom_confidence",
+    "MIN_LINE_SUPPORT",
+    "MAX_UNEXPLAINED",
+]
 
 #: A model line whose visible part is at least this share of the image diagonal must have evidence.
 MIN_VISIBLE_FRAC = 0.05
@@ -137,6 +145,15 @@ def _ridge_hits(white: np.ndarray, uv: np.ndarray, reach: np.ndarray) -> np.ndar
     right = np.mean([at(r * k + 2) for k in (2.0, 3.0)], axis=0)
     return on - np.maximum(left, right) > RIDGE_MIN_GREY
 
+
+#: Largest share of the long detected lines inside the projected court that may lie along no
+#: model line (other sports' lines, shadows): more is a wrong labelling (the net tape taken for a
+#: service line leaves the real service lines unexplained). Set on the real-court dev set (correct
+#: fits 0-0.19, the one wrong fit seen 0.30), see docs/calibration.md.
+MAX_UNEXPLAINED = 0.25
+#: Coverage the pipeline requires of a fit (its fit gate), and the support and coverage from
+#: which :func:`labelling_confidence` counts a line and the court as fully seen.
+MIN_COVERAGE, FULL_SUPPORT, FULL_COVERAGE = 0.5, 0.6, 0.7
 
 #: Grey levels (whiteness) by which a line must stand out of both its sides (see _ridge_hits).
 RIDGE_MIN_GREY = 6.0
@@ -301,8 +318,36 @@ def labelling_confidence(verification: Verification, coverage: float, margin: fl
 
     ``min(1, worst / 0.6) * min(1, coverage / 0.7) * (1 - exp(-margin / 0.05)) * min(1, n_checked / 4)``.
     """
-    w = min(1.0, verification.worst_support / 0.6)
-    c = min(1.0, max(coverage, 0.0) / 0.7)
+    w = min(1.0, verification.worst_support / FULL_SUPPORT)
+    c = min(1.0, max(coverage, 0.0) / FULL_COVERAGE)
     m = 1 - np.exp(-max(margin, 0.0) / 0.05)
     k = min(1.0, verification.n_checked / 4)
     return float(np.clip(w * c * m * k, 0.0, 1.0))
+
+
+def headroom_confidence(
+    worst_support: float, unexplained_frac: float, coverage: float, margin: float, n_checked: int
+) -> float:
+    """Confidence in [0, 1] as the headroom of each piece of evidence over the gate that refuses it.
+
+    ``h(worst, MIN_LINE_SUPPORT, FULL_SUPPORT) * (1 - unexplained / MAX_UNEXPLAINED)
+    * h(coverage, MIN_COVERAGE, FULL_COVERAGE) * (1 - exp(-margin / 0.05)) * min(1, n_checked / 4)``,
+    clipped to [0, 1], with ``h(x, lo, hi) = (x - lo) / (hi - lo)``: each factor is 0 where its
+    gate refuses the labelling (a predicted line with no evidence, a quarter of the long in-court
+    lines unexplained, half the predicted court unseen) and 1 where the evidence is full. No
+    parameter is fitted: the bounds are the gates' and :func:`labelling_confidence`'s. ``margin``
+    is the relative score margin over the best other labelling that passes the gates. The RMSE
+    is left out: it measures precision, and did not separate right from wrong labellings (issue 16).
+    """
+
+    def h(x: float, lo: float, hi: float) -> float:
+        return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
+
+    terms = (
+        h(worst_support, MIN_LINE_SUPPORT, FULL_SUPPORT),
+        float(np.clip(1.0 - unexplained_frac / MAX_UNEXPLAINED, 0.0, 1.0)),
+        h(coverage, MIN_COVERAGE, FULL_COVERAGE),
+        1.0 - float(np.exp(-max(margin, 0.0) / 0.05)),
+        min(1.0, n_checked / 4),
+    )
+    return float(np.prod(terms))
