@@ -155,8 +155,8 @@ def main(argv=None) -> int:
     from contextlib import nullcontext
 
     from caltennis_data.calibration import calibrate_camera
-    from caltennis_data.calibration.candidates import audit_candidates
     from caltennis_data.calibration.background import read_spread_frames
+    from caltennis_data.calibration.candidates import audit_candidates
     from caltennis_data.errors import CalibrationError
     from caltennis_data.geometry.camera import load_camera
     from caltennis_data.recording import is_video_file
@@ -257,23 +257,8 @@ def _judged_candidate(c, session: str, truth, pp_deg: float) -> dict:
     # A candidate is in its own end-for-end convention: compare the twin nearer the truth.
     centre, rot, focal = _errors(resolve_end_for_end(c.camera, truth.centre)[0], truth)
     wrong = centre > WRONG_CENTRE_M or rot > WRONG_ROT_DEG + pp_deg or focal > WRONG_FOCAL
-    return dict(
-        session=session,
-        camera=c.camera_id,
-        rank=c.rank,
-        verdict="wrong" if wrong else "correct",
-        centre_m=centre,
-        score=c.score,
-        coverage=c.coverage,
-        rmse_px=c.rmse_px,
-        worst_support=c.worst_support,
-        unexplained=c.unexplained_frac,
-        n_checked=c.n_checked,
-        margin=c.margin,
-        margin_surviving=c.margin_surviving,
-        confidence=c.confidence,
-        refusal=c.refusal,
-    )
+    verdict = "wrong" if wrong else "correct"
+    return dict(session=session, camera=c.camera_id, verdict=verdict, centre_m=centre, **c.figures())
 
 
 def report(rows, args, size, specs, load_before, load_after) -> str:

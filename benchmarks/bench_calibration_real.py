@@ -109,23 +109,7 @@ def judged_candidates(records, keypoints: dict, width: int, height: int) -> list
     out = []
     for c in records:
         rms, _ = keypoint_rms(c.camera, keypoints, width, height)
-        out.append(
-            dict(
-                rank=c.rank,
-                verdict=verdict(rms, diag),
-                rms_frac=rms / diag,
-                score=c.score,
-                coverage=c.coverage,
-                rmse_px=c.rmse_px,
-                worst_support=c.worst_support,
-                unexplained=c.unexplained_frac,
-                n_checked=c.n_checked,
-                margin=c.margin,
-                margin_surviving=c.margin_surviving,
-                confidence=c.confidence,
-                refusal=c.refusal,
-            )
-        )
+        out.append(dict(verdict=verdict(rms, diag), rms_frac=rms / diag, **c.figures()))
     return out
 
 

@@ -57,7 +57,11 @@ def candidates(real: list[Path], synth: Path | None) -> dict[str, list[dict]]:
     for cs in sets.values():
         for c in cs:
             c["headroom"] = headroom_confidence(
-                c["worst_support"], c["unexplained"], c["coverage"], c["margin_surviving"], c["n_checked"]
+                c["worst_support"],
+                c.get("unexplained_frac", c.get("unexplained")),
+                c["coverage"],
+                c["margin_surviving"],
+                c["n_checked"],
             )
     return sets
 

@@ -56,6 +56,10 @@ class CandidateRecord:
     confidence: float
     refusal: str | None
 
+    def figures(self) -> dict:
+        """Its figures as a plain dict (JSON-ready): every field but the camera and its id."""
+        return {k: v for k, v in vars(self).items() if k not in ("camera", "camera_id")}
+
 
 _RECORDS: ContextVar[list | None] = ContextVar("calibration_candidate_records", default=None)
 
