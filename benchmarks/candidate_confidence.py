@@ -4,8 +4,9 @@ Reads the candidate rows of ``bench_calibration_real.py --audit --json ROWS.json
 ``candidates``, judged by the hand keypoints: correct <= 0.6 % of the diagonal, wrong > 1 %) and of
 ``bench_calibration.py --audit CANDS.json`` (judged by the synthetic truth: wrong = centre > 30 cm,
 rotation > 1 deg beyond the principal-point offset, or focal > 5 %). For two confidences, the
-reported one (``labelling_confidence`` x the RMSE term, margin over every other candidate) and
-``headroom_confidence`` (margin over the other candidates that pass the gates), it gives the AUC
+reported one (``labelling_confidence`` x the RMSE term, margin over every other candidate), the
+same without its margin term (the verification evidence alone) and :func:`headroom_confidence`
+(margin over the other candidates that pass the gates), it gives the AUC
 (probability that a right candidate scores above a wrong one, ties half) and the threshold with
 the fewest right-below plus wrong-at-or-above, over all candidates and over those that pass every
 gate (the ones a calibration could report). Writes a histogram PNG and a markdown table.
@@ -44,16 +45,60 @@ def best_threshold(right: list[float], wrong: list[float]) -> tuple[float, int, 
     return best
 
 
-def candidates(real: list[Path], synth: Path | None) -> dict[str, list[dict]]:
-    from caltennis_data.calibration.verify import headroom_confidence
+def headroom_confidence(
+    worst_support: float, unexplained_frac: float, coverage: float, margin: float, n_checked: int
+) -> float:
+    """Confidence in [0, 1] as the headroom of each piece of evidence over the gate that refuses it.
 
+    ``h(worst, MIN_LINE_SUPPORT, FULL_SUPPORT) * (1 - unexplained / MAX_UNEXPLAINED)
+    * h(coverage, MIN_COVERAGE, FULL_COVERAGE) * (1 - exp(-margin / 0.05)) * min(1, n_checked / 4)``,
+    clipped to [0, 1], with ``h(x, lo, hi) = (x - lo) / (hi - lo)``: each factor is 0 where its
+    gate refuses the labelling and 1 where the evidence is full. No parameter is fitted: the bounds
+    are the gates' and ``labelling_confidence``'s. ``margin`` is over the other candidates that
+    pass the gates. The RMSE is left out (it did not separate right from wrong results, issue 16).
+    """
+    from caltennis_data.calibration.verify import (
+        FULL_COVERAGE,
+        FULL_SUPPORT,
+        MAX_UNEXPLAINED,
+        MIN_COVERAGE,
+        MIN_LINE_SUPPORT,
+    )
+
+    def h(x: float, lo: float, hi: float) -> float:
+        return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
+
+    terms = (
+        h(worst_support, MIN_LINE_SUPPORT, FULL_SUPPORT),
+        float(np.clip(1.0 - unexplained_frac / MAX_UNEXPLAINED, 0.0, 1.0)),
+        h(coverage, MIN_COVERAGE, FULL_COVERAGE),
+        1.0 - float(np.exp(-max(margin, 0.0) / 0.05)),
+        min(1.0, n_checked / 4),
+    )
+    return float(np.prod(terms))
+
+
+def evidence_only(c: dict, height: int) -> float:
+    """The reported confidence without its margin term: line evidence, coverage, lines checked, RMSE."""
+    from caltennis_data.calibration.pipeline import _rmse_term  # noqa: PLC2701 - the same term
+
+    w = min(1.0, c["worst_support"] / 0.6)
+    cov = min(1.0, max(c["coverage"], 0.0) / 0.7)
+    return w * cov * min(1.0, c["n_checked"] / 4) * _rmse_term(c["rmse_px"], height)
+
+
+def candidates(real: list[Path], synth: Path | None) -> dict[str, list[dict]]:
     sets: dict[str, list[dict]] = {"real": [], "synthetic": []}
     for f in real:
         for row in json.loads(f.read_text()):
             for c in row.get("candidates", []):
-                sets["real"].append(dict(c, item=row["id"], condition=row["condition"]))
+                height = int(row["size"].split("x")[1])
+                sets["real"].append(dict(c, item=row["id"], condition=row["condition"], height=height))
     if synth is not None:
-        sets["synthetic"] = [dict(c, item=f"{c['session']}/{c['camera']}") for c in json.loads(synth.read_text())]
+        sets["synthetic"] = [
+            dict(c, item=f"{c['session']}/{c['camera']}", height=int(c["session"].split("_")[2].split("x")[1]))
+            for c in json.loads(synth.read_text())
+        ]
     for cs in sets.values():
         for c in cs:
             c["headroom"] = headroom_confidence(
@@ -63,10 +108,15 @@ def candidates(real: list[Path], synth: Path | None) -> dict[str, list[dict]]:
                 c["margin_surviving"],
                 c["n_checked"],
             )
+            c["evidence"] = evidence_only(c, c["height"])
     return sets
 
 
-CONFIDENCES = (("confidence", "reported confidence"), ("headroom", "headroom confidence"))
+CONFIDENCES = (
+    ("confidence", "reported confidence"),
+    ("evidence", "reported, without its margin term"),
+    ("headroom", "headroom confidence"),
+)
 
 
 def table(sets: dict[str, list[dict]]) -> str:
@@ -101,7 +151,7 @@ def plot(sets: dict[str, list[dict]], png: Path) -> None:
     import matplotlib.pyplot as plt
 
     names = [n for n, cs in sets.items() if cs]
-    fig, axes = plt.subplots(len(names), 2, figsize=(10, 3.2 * len(names)), squeeze=False)
+    fig, axes = plt.subplots(len(names), len(CONFIDENCES), figsize=(15, 3.4 * len(names)), squeeze=False)
     bins = np.linspace(0, 1, 21)
     for i, name in enumerate(names):
         cs = sets[name]
@@ -120,9 +170,10 @@ def plot(sets: dict[str, list[dict]], png: Path) -> None:
                             label=f"{'right' if verdict == 'correct' else 'wrong'}, "
                             f"{'passes the gates' if passed else 'refused'} ({len(x)})",
                         )
-            ax.set_title(f"{name}: {label}")
+            ax.set_title(f"{name}: {label}", fontsize=9)
             ax.set_xlabel(label)
             ax.set_ylabel("candidates")
+            ax.set_yscale("log")
             ax.legend(fontsize=7)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)

@@ -35,7 +35,6 @@ __all__ = [
     "Verification",
     "verify_labelling",
     "labelling_confidence",
-    "headroom_confidence",
     "MIN_LINE_SUPPORT",
     "MAX_UNEXPLAINED",
 ]
@@ -323,31 +322,3 @@ def labelling_confidence(verification: Verification, coverage: float, margin: fl
     m = 1 - np.exp(-max(margin, 0.0) / 0.05)
     k = min(1.0, verification.n_checked / 4)
     return float(np.clip(w * c * m * k, 0.0, 1.0))
-
-
-def headroom_confidence(
-    worst_support: float, unexplained_frac: float, coverage: float, margin: float, n_checked: int
-) -> float:
-    """Confidence in [0, 1] as the headroom of each piece of evidence over the gate that refuses it.
-
-    ``h(worst, MIN_LINE_SUPPORT, FULL_SUPPORT) * (1 - unexplained / MAX_UNEXPLAINED)
-    * h(coverage, MIN_COVERAGE, FULL_COVERAGE) * (1 - exp(-margin / 0.05)) * min(1, n_checked / 4)``,
-    clipped to [0, 1], with ``h(x, lo, hi) = (x - lo) / (hi - lo)``: each factor is 0 where its
-    gate refuses the labelling (a predicted line with no evidence, a quarter of the long in-court
-    lines unexplained, half the predicted court unseen) and 1 where the evidence is full. No
-    parameter is fitted: the bounds are the gates' and :func:`labelling_confidence`'s. ``margin``
-    is the relative score margin over the best other labelling that passes the gates. The RMSE
-    is left out: it measures precision, and did not separate right from wrong labellings (issue 16).
-    """
-
-    def h(x: float, lo: float, hi: float) -> float:
-        return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
-
-    terms = (
-        h(worst_support, MIN_LINE_SUPPORT, FULL_SUPPORT),
-        float(np.clip(1.0 - unexplained_frac / MAX_UNEXPLAINED, 0.0, 1.0)),
-        h(coverage, MIN_COVERAGE, FULL_COVERAGE),
-        1.0 - float(np.exp(-max(margin, 0.0) / 0.05)),
-        min(1.0, n_checked / 4),
-    )
-    return float(np.prod(terms))
