@@ -101,3 +101,37 @@ def test_every_candidate_refuted_is_a_loud_failure_naming_them(monkeypatch, view
     with pytest.raises(CalibrationError, match="other 1 candidate labelling.*refused too: camera at") as exc:
         run()
     assert "does not show" in str(exc.value)
+
+
+def test_two_survivors_within_the_margin_are_a_loud_failure_naming_both(monkeypatch, view):
+    # After the refuted winner, two different cameras survive every gate with the same score: the
+    # true one, and one 0.6 m further back along its axis (a different solution, with its lines
+    # still within reach at 32 m). Neither may be chosen.
+    from dataclasses import replace as dc_replace
+
+    cam, _ = view
+    wrong = _shifted(cam, 0.0, COURT.y_baseline - COURT.y_service)
+    back = cam.R_w2c.T @ np.array([0.0, 0.0, -0.6])
+    other_start = _shifted(cam, 0.0, -3.0)  # a start of its own (3 m from the true camera's)
+    _, run = _run(monkeypatch, view, [wrong], with_true=True)
+    inner = pipeline.refine_camera
+    true_fit = []
+
+    def refine(ev, init, K0, settings=RefineSettings(), **kw):
+        if init is other_start:
+            if settings.max_pixels == 2000:
+                return _as_fit(init, 0.49)
+            moved = true_fit[-1].camera.with_pose(
+                true_fit[-1].camera.R_w2c, -true_fit[-1].camera.R_w2c @ (true_fit[-1].camera.centre + back)
+            )
+            return dc_replace(true_fit[-1], camera=moved)
+        out = inner(ev, init, K0, settings, **kw)
+        if settings.max_pixels != 2000 and out.score < 0.9:  # the true camera's full refinement
+            true_fit.append(out)
+        return out
+
+    monkeypatch.setattr(pipeline, "refine_camera", refine)
+    hyps = pipeline.search_hypotheses()
+    monkeypatch.setattr(pipeline, "search_hypotheses", lambda *a, **k: hyps + [Hypothesis(other_start, 1.0, (), ())])
+    with pytest.raises(CalibrationError, match="refuted.*equally well.*camera at.* vs camera at"):
+        run()
