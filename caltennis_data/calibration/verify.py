@@ -30,7 +30,14 @@ from caltennis_data.calibration.occlusion import behind_net
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT, CourtModel
 
-__all__ = ["LineCheck", "Verification", "verify_labelling", "labelling_confidence", "MIN_LINE_SUPPORT"]
+__all__ = [
+    "LineCheck",
+    "Verification",
+    "verify_labelling",
+    "labelling_confidence",
+    "MIN_LINE_SUPPORT",
+    "MAX_UNEXPLAINED",
+]
 
 #: A model line whose visible part is at least this share of the image diagonal must have evidence.
 MIN_VISIBLE_FRAC = 0.05
@@ -137,6 +144,15 @@ def _ridge_hits(white: np.ndarray, uv: np.ndarray, reach: np.ndarray) -> np.ndar
     right = np.mean([at(r * k + 2) for k in (2.0, 3.0)], axis=0)
     return on - np.maximum(left, right) > RIDGE_MIN_GREY
 
+
+#: Largest share of the long detected lines inside the projected court that may lie along no
+#: model line (other sports' lines, shadows): more is a wrong labelling (the net tape taken for a
+#: service line leaves the real service lines unexplained). Set on the real-court dev set (correct
+#: fits 0-0.19, the one wrong fit seen 0.30), see docs/calibration.md.
+MAX_UNEXPLAINED = 0.25
+#: Coverage the pipeline requires of a fit (its fit gate), and the support and coverage from
+#: which :func:`labelling_confidence` counts a line and the court as fully seen.
+MIN_COVERAGE, FULL_SUPPORT, FULL_COVERAGE = 0.5, 0.6, 0.7
 
 #: Grey levels (whiteness) by which a line must stand out of both its sides (see _ridge_hits).
 RIDGE_MIN_GREY = 6.0
@@ -301,8 +317,8 @@ def labelling_confidence(verification: Verification, coverage: float, margin: fl
 
     ``min(1, worst / 0.6) * min(1, coverage / 0.7) * (1 - exp(-margin / 0.05)) * min(1, n_checked / 4)``.
     """
-    w = min(1.0, verification.worst_support / 0.6)
-    c = min(1.0, max(coverage, 0.0) / 0.7)
+    w = min(1.0, verification.worst_support / FULL_SUPPORT)
+    c = min(1.0, max(coverage, 0.0) / FULL_COVERAGE)
     m = 1 - np.exp(-max(margin, 0.0) / 0.05)
     k = min(1.0, verification.n_checked / 4)
     return float(np.clip(w * c * m * k, 0.0, 1.0))
