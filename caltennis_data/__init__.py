@@ -5,7 +5,7 @@ never the reverse, so no function-local imports are needed to dodge cycles):
 
     errors, units, _version           (exceptions; unit aliases; the version)
       <- bounds                       (bounds on numbers read from files and flags)
-      <- clock, _optional, _atomic, _json, _lock, _workers   (clock; helpers: imports, writes, locks, pools)
+      <- clock, _optional, _atomic, _json, _lock, _workers, _threads   (clock; helpers: imports, writes, locks, pools, thread budget)
       <- recording, sync_file         (a recording folder: its videos, session.json, paths; the sync.json record)
       <- _paths                       (output paths that cannot destroy inputs)
       <- geometry                     (court and camera model)

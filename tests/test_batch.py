@@ -168,10 +168,11 @@ def test_batch_reports_every_item_and_resumes(local_ray, tmp_path, capsys):
     assert bad["verify"][0]["status"] == "skipped" and "deface/X1" in bad["verify"][0]["detail"]
     assert bad["pack"][0]["status"] == "failed"
     assert _originals([a, b, broken]) == before  # the originals are never touched
-    # The single commands give the same outputs: deface + verify + pack of A by hand.
+    # The single commands give the same outputs: deface + verify + pack of A by hand, x264 on the
+    # one thread a batch task encodes with (its default, 2, gives other bytes: test_batch_threads.py)
     manual = tmp_path / "manual"
     shutil.copytree(a, manual, ignore=shutil.ignore_patterns("anonymized", RECORDS_DIR))
-    assert main(["deface", str(manual), str(manual / "anonymized")]) == 0
+    assert main(["deface", str(manual), str(manual / "anonymized"), "--encode-threads", "1"]) == 0
     assert main(["deface", "--verify", str(manual), str(manual / "anonymized")]) == 0
     assert (
         main(["pack", str(manual), str(tmp_path / "root_manual"), "--allow-protocol-errors", "--clip-seconds", "0.5"])

@@ -20,11 +20,12 @@ import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from caltennis_data._threads import thread_env
 from caltennis_data.batch.cluster import connect
 from caltennis_data.batch.heap import worker_env
 from caltennis_data.batch.plan import dispatch_order, parse_steps, plan_batch, read_recording_list
 from caltennis_data.batch.report import BatchReport
-from caltennis_data.batch.tasks import STEPS, TaskSpec, run_task
+from caltennis_data.batch.tasks import STEPS, TaskSpec, run_task, task_cpus
 from caltennis_data.errors import DatasetError, UsageError
 from caltennis_data.units import Pathlike
 
@@ -176,7 +177,8 @@ def run_batch(
                         memory=spec.memory_bytes,
                         max_retries=TASK_RETRIES,
                         name=f"caltennis-{spec.step} {spec.key}",
-                        runtime_env={"env_vars": env} if env else None,
+                        # the thread pools sized when a library loads: to the task's CPUs too
+                        runtime_env={"env_vars": {**env, **thread_env(task_cpus(spec))}},
                     ).remote(spec.to_dict())
                     running[ref] = spec
                     submitted[spec.key] = time.time()

@@ -10,6 +10,12 @@ match (``reused: True``).
 
 Grain: ``calibrate`` per camera; ``deface`` and ``verify`` per video; ``sync``, ``check`` and
 ``pack`` per session.
+
+Threads: a task uses the CPUs it declares to Ray (``num_cpus``, :func:`task_cpus`) and no more. It
+runs inside :func:`caltennis_data._threads.cpu_limit` (decoders, OpenCV, BLAS), CenterFace gets
+that many onnxruntime threads and x264 that many threads. x264's count changes the output's
+bytes, so it is one of the ``deface`` task's recorded parameters (:func:`task_params`): a run with
+another count redoes the videos instead of keeping those of the other setting.
 """
 
 from __future__ import annotations
@@ -23,12 +29,13 @@ from pathlib import Path
 from typing import Any
 
 from caltennis_data._lock import output_lock
+from caltennis_data._threads import cpu_limit
 from caltennis_data.batch.records import file_hashes, load_matching_record, record_path, write_record
 from caltennis_data.batch.usage import TaskUsage
 from caltennis_data.errors import CaltennisError
 from caltennis_data.recording import ANONYMIZED_DIR, is_video_file
 
-__all__ = ["STEPS", "TaskSpec", "run_task"]
+__all__ = ["STEPS", "TaskSpec", "run_task", "task_cpus", "task_params"]
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +57,7 @@ class TaskSpec:
         camera: The camera (per-camera steps), else None.
         video: The camera's original video (per-camera steps), else None.
         root: The dataset root (``pack``).
-        params: Step options recorded with the result (``pack``'s overrides, ...).
+        params: Step options recorded with the result (``pack``'s overrides, ...; see :func:`task_params`).
         needs: Keys of tasks that must have succeeded before this one runs.
         after: Keys of tasks that must have finished (whatever their outcome) before it runs.
         num_cpus: CPUs the task declares to Ray.
@@ -74,6 +81,19 @@ class TaskSpec:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def task_cpus(spec: TaskSpec) -> int:
+    """The threads a task's work may use: the CPUs it declares (at least one)."""
+    return max(1, int(spec.num_cpus))
+
+
+def task_params(spec: TaskSpec) -> dict[str, Any]:
+    """The parameters a task's outputs depend on, as recorded: its ``params`` and, for ``deface``,
+    x264's thread count (``encode_threads``: the task's CPUs unless ``params`` gives it)."""
+    if spec.step == "deface":
+        return {"encode_threads": task_cpus(spec), **spec.params}
+    return dict(spec.params)
 
 
 def _videos(rec: Path) -> list[Path]:
@@ -170,14 +190,16 @@ def _deface(spec: TaskSpec) -> tuple[str, str]:
     dst = _anonymized_video(spec)
     dst.parent.mkdir(parents=True, exist_ok=True)
     with output_lock(dst, "deface output"):  # one writer of a video and its mask log at a time
-        r = deface_video(spec.video, dst, num_threads=1)
+        r = deface_video(
+            spec.video, dst, num_threads=task_cpus(spec), encode_threads=task_params(spec)["encode_threads"]
+        )
     return "ok", f"{r.n_frames} frames, {r.n_frames_masked} masked, {r.fps:.1f} frames/s"
 
 
 def _verify(spec: TaskSpec) -> tuple[str, str]:
     from caltennis_data.privacy.verify import verify_anonymization
 
-    r = verify_anonymization(spec.video, _anonymized_video(spec), num_threads=1)
+    r = verify_anonymization(spec.video, _anonymized_video(spec), num_threads=task_cpus(spec))
     if not r.passed:
         return "failed", "verification FAILED: " + "; ".join(str(f) for f in r.findings[:3])
     c = r.counts
@@ -221,7 +243,7 @@ def run_task(spec: TaskSpec | dict[str, Any]) -> dict[str, Any]:
     """
     if isinstance(spec, dict):
         spec = TaskSpec(**{**spec, "needs": tuple(spec.get("needs", ())), "after": tuple(spec.get("after", ()))})
-    with TaskUsage() as usage:
+    with cpu_limit(task_cpus(spec)), TaskUsage() as usage:
         out = _run_task(spec)
     return {**out, "peak_rss_mb": _peak_rss_mb(), "usage": usage.as_dict()}
 
@@ -240,7 +262,8 @@ def _run_task(spec: TaskSpec) -> dict[str, Any]:
     try:
         inputs = file_hashes(Path(spec.recording), _inputs(spec))
         base, _ = _outputs(spec)
-        prior = load_matching_record(rec_file, params=spec.params, inputs=inputs, output_base=base)
+        params = task_params(spec)
+        prior = load_matching_record(rec_file, params=params, inputs=inputs, output_base=base)
         if prior is not None:
             return {
                 **out,
@@ -257,7 +280,7 @@ def _run_task(spec: TaskSpec) -> dict[str, Any]:
             rec_file,
             step=spec.step,
             item=spec.camera,
-            params=spec.params,
+            params=params,
             inputs=inputs,
             outputs=file_hashes(base, produced),
             status=status,

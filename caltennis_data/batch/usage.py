@@ -36,12 +36,12 @@ import threading
 import time
 from typing import Any
 
+from caltennis_data._threads import THREAD_ENV, cpu_budget
+
 __all__ = ["TaskUsage", "thread_settings", "SAMPLE_SECONDS", "THREAD_ENV"]
 
 #: How often the number of live threads is sampled, seconds.
 SAMPLE_SECONDS = 0.1
-#: Environment variables that size the thread pools of OpenMP, MKL, OpenBLAS and numexpr.
-THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
@@ -69,17 +69,18 @@ def _n_threads() -> int | None:
 def thread_settings() -> dict[str, Any]:
     """The thread settings this process's libraries have now.
 
-    ``cpus`` (the CPUs this process may run on), the :data:`THREAD_ENV` variables (Ray sets
-    ``OMP_NUM_THREADS`` to a task's ``num_cpus`` in its workers), ``opencv_threads``
+    ``cpus`` (the CPUs this process may run on), ``cpu_budget`` (the CPUs its thread pools are
+    sized to, :func:`caltennis_data._threads.cpu_limit`; None: the libraries' own defaults), the
+    :data:`THREAD_ENV` variables (a batch sets them to a task's ``num_cpus`` in its workers), ``opencv_threads``
     (``cv2.getNumThreads()``, when OpenCV is loaded) and the BLAS/OpenMP pools threadpoolctl
     finds (when it is installed). onnxruntime's and x264's pools are sized by their callers
-    (``num_threads`` of CenterFace; x264's ``threads`` option, ``auto`` when not given), not here.
+    (``num_threads`` of CenterFace; ``encode_threads`` of ``deface_video``), not here.
     """
     try:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cpus = os.cpu_count()
-    out: dict[str, Any] = {"cpus": cpus, **{k: os.environ.get(k) for k in THREAD_ENV}}
+    out: dict[str, Any] = {"cpus": cpus, "cpu_budget": cpu_budget(), **{k: os.environ.get(k) for k in THREAD_ENV}}
     cv2 = sys.modules.get("cv2")
     if cv2 is not None:
         out["opencv_threads"] = int(cv2.getNumThreads())

@@ -45,6 +45,13 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--crf", type=_args.int_in(0, 51), default=None, help="x264 CRF of the output (default 16)")
     p.add_argument(
+        "--encode-threads",
+        type=_args.int_in(1, 64),
+        default=None,
+        help="x264 threads per video (default 2); the output's bytes depend on it: `caltennis batch` "
+        "encodes with 1, give 1 to get its bytes",
+    )
+    p.add_argument(
         "--full-every", type=_args.positive_int, default=None, help="full-frame pass every N frames (default 60)"
     )
     p.add_argument(
@@ -108,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_OK if all(r.passed for r in results) else EXIT_FINDINGS
 
     from caltennis_data.privacy.detect import DetectorSettings
-    from caltennis_data.privacy.video import ENCODE_CRF, deface_recording, deface_video
+    from caltennis_data.privacy.video import ENCODE_CRF, ENCODE_THREADS, deface_recording, deface_video
 
     src, dst = Path(args.input), Path(args.output)
     from caltennis_data.privacy.masks import MaskSettings
@@ -117,7 +124,14 @@ def _run(args: argparse.Namespace) -> int:
     sched = {k: v for k, v in (("full_every", args.full_every), ("detect_every", args.detect_every)) if v}
     det = DetectorSettings(threshold=threshold, **sched)
     masks = MaskSettings(dilate_frames=max(MaskSettings().dilate_frames, 2 * det.detect_every))
-    kw = dict(threshold=threshold, mode=args.mode, detector=det, masks=masks, crf=args.crf or ENCODE_CRF)
+    kw = dict(
+        threshold=threshold,
+        mode=args.mode,
+        detector=det,
+        masks=masks,
+        crf=args.crf or ENCODE_CRF,
+        encode_threads=args.encode_threads or ENCODE_THREADS,
+    )
     if src.is_file() and dst.is_dir():
         dst = dst / src.name
     (_args.check_output_dir if src.is_dir() else _args.check_output_file)(str(dst))

@@ -64,6 +64,7 @@ from pathlib import Path
 import numpy as np
 
 from caltennis_data._atomic import write_text_atomic
+from caltennis_data._threads import configure_decoder
 from caltennis_data._version import __version__
 from caltennis_data._workers import worker_pool
 from caltennis_data.errors import FormatError, UsageError
@@ -301,7 +302,7 @@ def _frames(path: Path):
 
     with av.open(str(path)) as c:
         s = c.streams.video[0]
-        s.thread_type = "AUTO"
+        configure_decoder(s)
         for f in c.decode(s):
             yuv = f.to_ndarray() if f.format.name in ("yuv420p", "yuvj420p") else None
             if yuv is None or yuv.shape != (f.height * 3 // 2, f.width):

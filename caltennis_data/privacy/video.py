@@ -43,6 +43,7 @@ import numpy as np
 
 from caltennis_data._atomic import temporary_sibling
 from caltennis_data._paths import refuse_output_on_inputs
+from caltennis_data._threads import configure_decoder
 from caltennis_data._workers import worker_pool
 from caltennis_data.errors import MediaError, UsageError
 from caltennis_data.privacy.detect import DetectorSettings, SmallFaceDetector
@@ -61,9 +62,10 @@ log = logging.getLogger(__name__)
 OUTPUT_SUFFIXES = (".mov", ".mp4", ".m4v")
 #: x264 CRF of the output (visually lossless; see the module docstring for measured PSNR).
 ENCODE_CRF = 16
-#: x264 threads, fixed so that the output bytes do not depend on the node's cores (measured: 1, 2,
-#: 3 and 24 threads give four different files; 2 is what x264 chose on the 2-core machine the
-#: project's outputs were made on, so they are unchanged).
+#: x264 threads when not given: fixed so that the output bytes do not depend on the node's cores
+#: (measured: 1, 2, 3 and 24 threads give four different files; 2 is what x264 chose on the 2-core
+#: machine the project's outputs were made on, so they are unchanged). A batch task encodes with
+#: the CPUs it declares (1), recorded with its outputs (docs/batch.md).
 ENCODE_THREADS = 2
 _SKIP_CONTAINER_KEYS = {"major_brand", "minor_version", "compatible_brands", "encoder"}
 
@@ -141,6 +143,7 @@ class _DefaceJob:
     mode: str
     crf: int
     preset: str
+    encode_threads: int
     detector: DetectorSettings
     masks: MaskSettings
     probe: VideoProbe
@@ -183,6 +186,7 @@ def deface_video(
     masks: MaskSettings | None = None,
     crf: int = ENCODE_CRF,
     preset: str = "medium",
+    encode_threads: int = ENCODE_THREADS,
     model_path=None,
     backend: str = "auto",
     num_threads: int | None = 1,
@@ -199,6 +203,8 @@ def deface_video(
         masks: Mask padding and temporal dilation (:class:`MaskSettings`).
         crf: x264 constant rate factor of the output.
         preset: x264 preset.
+        encode_threads: x264 threads (default :data:`ENCODE_THREADS`); the output's bytes depend
+            on it (its decoded frames too), so the same video comes out the same only with the same count.
         model_path: ``centerface.onnx`` (default: found in the deface wheel).
         backend: CenterFace backend (``"auto"``, ``"onnxruntime"``, ``"opencv"``).
         num_threads: Inference threads.
@@ -208,7 +214,7 @@ def deface_video(
         A :class:`DefaceResult`.
 
     Raises:
-        UsageError: Same input and output, unknown mode, bad output suffix.
+        UsageError: Same input and output, unknown mode, bad output suffix, ``encode_threads`` < 1.
         MediaError: When the input cannot be decoded or the output cannot be written.
     """
     import av
@@ -218,6 +224,8 @@ def deface_video(
 
     src, dst = Path(input_path), Path(output_path)
     det_settings, mask_settings = _deface_settings(src, dst, mode, threshold, detector, masks)
+    if int(encode_threads) < 1:
+        raise UsageError(f"encode_threads must be >= 1, got {encode_threads}")
     probe = probe_video(src)
     qt = _quicktime_metadata(src)
     model = CenterFace(model_path, backend=backend, num_threads=num_threads)
@@ -226,14 +234,16 @@ def deface_video(
     _remove_stale_temporaries(dst)
     log_path = mask_log_path(dst)
     _remove_stale_temporaries(MaskLogSpool.spool_name(log_path))
-    job = _DefaceJob(src, dst, temporary_sibling(dst), mode, crf, preset, det_settings, mask_settings, probe)
+    job = _DefaceJob(
+        src, dst, temporary_sibling(dst), mode, crf, preset, int(encode_threads), det_settings, mask_settings, probe
+    )
     t_start = time.perf_counter()
     tally = _Tally()
     spool = MaskLogSpool(log_path)  # the masks go to disk as they are made, not held
     try:
         with av.open(str(src), "r") as inp:
             vin = inp.streams.video[0]
-            vin.thread_type = "AUTO"
+            configure_decoder(vin)
             width, height = vin.codec_context.width, vin.codec_context.height
             bar = None
             if progress:
@@ -276,7 +286,12 @@ def deface_video(
         seconds,
         n_written / seconds if seconds > 0 else 0.0,
         mode,
-        {"detector": det_settings.to_dict(), "masks": mask_settings.to_dict(), "crf": crf},
+        {
+            "detector": det_settings.to_dict(),
+            "masks": mask_settings.to_dict(),
+            "crf": crf,
+            "encode_threads": job.encode_threads,
+        },
         cost_total / max(n_written, 1),
     )
 
@@ -404,11 +419,7 @@ def _add_video_stream(out, inp, vin, job: _DefaceJob, tb: Fraction):
     vout.codec_context.time_base = tb
     vout.time_base = tb
     vout.codec_tag = "avc1"
-    vout.options = {
-        "crf": str(job.crf),
-        "preset": job.preset,
-        "threads": str(ENCODE_THREADS),
-    }  # fixed: see ENCODE_THREADS
+    vout.options = {"crf": str(job.crf), "preset": job.preset, "threads": str(job.encode_threads)}
     cc_in = vin.codec_context
     for attr in ("color_primaries", "color_trc", "colorspace", "color_range"):
         try:
@@ -449,7 +460,7 @@ def _detect_pass(
     n_det = cost_total = 0
     with av.open(str(src), "r") as inp:
         vin = inp.streams.video[0]
-        vin.thread_type = "AUTO"
+        configure_decoder(vin)
         for index, frame in enumerate(inp.decode(vin)):
             frame, yuv = _yuv420(frame, width, height)
             last = bool(frame_count) and index == frame_count - 1

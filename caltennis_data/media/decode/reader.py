@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._threads import decoder_threads
 from caltennis_data.clock import default_half_interval, frames_shown_at
 from caltennis_data.errors import DecodeError, FrameTimestampError, UsageError
 from caltennis_data.media.decode.base import DecoderBackend, FrameBackend, resize_frame
@@ -157,7 +158,8 @@ class VideoReader:
                 keep_inherited(self._decoder)  # the parent's: neither close nor free it here
             self._decoder = None
             index = self._ensure_index()
-            self._decoder = _make_backend(self.resolved_backend, self.path, index, self._codec, self.threads, self.size)
+            threads = decoder_threads(self.threads)  # at most a batch task's CPUs (caltennis_data._threads)
+            self._decoder = _make_backend(self.resolved_backend, self.path, index, self._codec, threads, self.size)
             self._pid = pid
         return self._decoder
 

@@ -8,6 +8,7 @@ from typing import Iterator
 
 import numpy as np
 
+from caltennis_data._threads import configure_decoder
 from caltennis_data.errors import CaltennisError
 from caltennis_data.media.timebase import find_dropped_frames, nominal_frame_rate
 from caltennis_data.protocol.checks import register
@@ -290,7 +291,7 @@ def decode_pass(path, *, samples: int = 8, clip_level: int = 250, thumb_width: i
     try:
         with av.open(str(path)) as container:
             stream = container.streams.video[0]
-            stream.thread_type = "AUTO"
+            configure_decoder(stream)
             n_expected = stream.frames or 0
             every = max(1, n_expected // samples) if n_expected else 30
             for i, frame in enumerate(container.decode(stream)):
