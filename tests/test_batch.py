@@ -110,7 +110,15 @@ def test_plan_has_the_grain_the_order_and_the_resources(tmp_path):
     assert v.needs == ("2026-03-14_test-court_B/deface/E_03",)
     pack_b = next(t for t in specs if t.key == "2026-03-14_test-court_B/pack")
     assert len(pack_b.after) == 3 * 3 + 2  # calibrate, deface, verify of 3 cameras; sync; check
-    big = court_recording(tmp_path / "big", "2026-03-14_test-court_C", cameras=("S_06",), size=(1920, 1080), n_frames=1)
+    # Camera ids outside the protocol: one calibration of the whole session (its frame settled jointly)
+    c = court_recording(
+        tmp_path / "c", "2026-03-14_test-court_C", cameras=("N_05", "S_06"), names=("cam1", "cam2"), n_frames=1
+    )
+    joint = plan_batch([c], ("calibrate", "sync", "deface"), tmp_path / "root")
+    assert [(t.key, t.camera) for t in joint if t.step == "calibrate"] == [("2026-03-14_test-court_C/calibrate", None)]
+    assert next(t for t in joint if t.step == "sync").after == ("2026-03-14_test-court_C/calibrate",)
+    assert sum(t.step == "deface" for t in joint) == 2
+    big = court_recording(tmp_path / "big", "2026-03-14_test-court_D", cameras=("S_06",), size=(1920, 1080), n_frames=1)
     d = next(t for t in plan_batch([big], ("deface",), tmp_path / "root"))
     assert d.memory_bytes == MEMORY_1080P["deface"]  # the declared 1080p bound
     with pytest.raises(UsageError, match="unknown step"):
@@ -235,6 +243,27 @@ def test_pack_in_a_batch_refuses_unverified_videos_like_pack(local_ray, tmp_path
         pack_recording(rec, tmp_path / "root_single", **PACK)
     assert detail == f"PrivacyError: {single.value}"
     assert not (tmp_path / "root" / "sessions").exists()
+
+
+@pytest.mark.slow
+def test_a_session_without_protocol_ids_is_calibrated_as_one_frame_like_calibrate(local_ray, tmp_path):
+    # Two cameras at the end cameras' places, under ids outside the protocol: nothing but the
+    # session's other cameras ties them to one frame. Calibrated one task per camera, two tasks
+    # running at once each saw no other camera and made itself the reference of its own frame.
+    cams = ("cam1", "cam2")
+    rec = court_recording(tmp_path / "batch", "2026-03-14_test-court_A", cameras=("N_05", "S_06"), names=cams)
+    single = Path(shutil.copytree(rec, tmp_path / "single"))
+    report = run_batch([rec], tmp_path / "root", steps="calibrate", progress=False)
+    assert [r["key"] for r in report.results] == ["2026-03-14_test-court_A/calibrate"] and report.ok, report.table()
+    main(["calibrate", str(single), "--no-pictures"])
+    for cam in cams:  # the same calibration JSON as `caltennis calibrate RECORDING`
+        assert (rec / "calib" / f"{cam}.json").read_bytes() == (single / "calib" / f"{cam}.json").read_bytes(), cam
+    frames = {c: json.loads((rec / "calib" / f"{c}.json").read_text())["session_frame"] for c in cams}
+    # one camera is the session's reference; the other is tied to it by the feet or named untied
+    assert sorted(str(f["tied_by"]) for f in frames.values()) in (["feet", "reference"], ["None", "reference"]), frames
+    assert [f["tied"] for f in frames.values()].count(False) == [f["tied_by"] for f in frames.values()].count(None)
+    again = run_batch([rec], tmp_path / "root", steps="calibrate", progress=False)
+    assert [r["reused"] for r in again.results] == [True]
 
 
 def _kill_first_deface_worker(anon: Path, killed: list[int], stop: threading.Event) -> None:

@@ -6,6 +6,13 @@ naming the tasks it must wait for. Per session, in this order: ``calibrate`` (pe
 ``check`` and ``pack`` (after everything else of the session). A step that is not selected is
 not waited for; its outputs from an earlier run are used as they are.
 
+Calibration grain: a camera with a protocol id is tied to the court by its id alone, so its
+calibration is the same whether it is solved alone or with the others: one task per camera.
+A session with any camera outside the protocol's ids needs its cameras settled together (the
+feet they share, one camera as the reference of the others,
+:mod:`caltennis_data.calibration.session_frame`), so it gets one ``calibrate`` task for the
+whole session, the same call as ``caltennis calibrate RECORDING`` (:func:`calibrates_jointly`).
+
 Resources: every task declares one CPU and a memory bound scaled by the pixel count of the
 videos it reads (the 1080p figures are :data:`MEMORY_1080P`), so Ray never starts more tasks on
 a node than its memory holds.
@@ -34,6 +41,7 @@ __all__ = [
     "parse_steps",
     "dispatch_order",
     "critical_paths",
+    "calibrates_jointly",
     "MEMORY_1080P",
     "COST_1080P",
     "LIST_MAX_BYTES",
@@ -131,6 +139,14 @@ def _size(video: Path) -> tuple[int, int]:
         return _PIXELS_1080P, 0  # the task itself reports the unreadable video
 
 
+def calibrates_jointly(cameras: Sequence[str]) -> bool:
+    """Whether a session's cameras are calibrated in one task (any camera id outside the protocol)."""
+    from caltennis_data.protocol import load_protocol
+
+    protocol = load_protocol()
+    return any(protocol.placement(c) is None for c in cameras)
+
+
 def _memory(step: str, pixels: int) -> int:
     return max(MEMORY_FLOOR, int(MEMORY_1080P[step] * pixels / _PIXELS_1080P))
 
@@ -193,8 +209,9 @@ def plan_batch(
         pixels = {cam: px for cam, (px, _) in sizes.items()}
         total = sum(pixels.values()) or _PIXELS_1080P
         keys: dict[str, list[str]] = {}
+        joint = calibrates_jointly(list(videos))
         for step in steps:
-            if step in PER_CAMERA:
+            if step in PER_CAMERA and not (step == "calibrate" and joint):
                 for cam, video in videos.items():
                     key = f"{sid}/{step}/{cam}"
                     needs = (f"{sid}/deface/{cam}",) if step == "verify" and "deface" in steps else ()
@@ -214,7 +231,7 @@ def plan_batch(
                     )
                     keys.setdefault(step, []).append(key)
                 continue
-            earlier = {"sync": ("calibrate",), "check": STEPS[:4], "pack": STEPS[:5]}[step]
+            earlier = {"calibrate": (), "sync": ("calibrate",), "check": STEPS[:4], "pack": STEPS[:5]}[step]
             after = tuple(k for s in earlier for k in keys.get(s, ()))
             params = {**PACK_DEFAULTS, **(pack_options or {})} if step == "pack" else {}
             key = f"{sid}/{step}"

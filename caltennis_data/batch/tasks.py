@@ -8,8 +8,9 @@ failing item never stops the others. Before running, it compares the task's reco
 (:mod:`caltennis_data.batch.records`) with the current inputs and skips the work when they
 match (``reused: True``).
 
-Grain: ``calibrate`` per camera; ``deface`` and ``verify`` per video; ``sync``, ``check`` and
-``pack`` per session.
+Grain: ``calibrate`` per camera (per session when a camera has no protocol id,
+:func:`~caltennis_data.batch.plan.calibrates_jointly`); ``deface`` and ``verify`` per video;
+``sync``, ``check`` and ``pack`` per session.
 
 Threads: a task uses the CPUs it declares to Ray (``num_cpus``, :func:`task_cpus`) and no more. It
 runs inside :func:`caltennis_data._threads.cpu_limit` (decoders, OpenCV, BLAS), CenterFace gets
@@ -102,6 +103,12 @@ def _videos(rec: Path) -> list[Path]:
     return list(find_videos(rec).values())
 
 
+def _cameras(rec: Path) -> list[str]:
+    from caltennis_data.sync.pipeline import find_videos
+
+    return list(find_videos(rec))
+
+
 #: The files beside each anonymized video: its mask log and its verification record.
 _PROOF_SUFFIXES = (".masks.jsonl", ".verify.json")
 
@@ -132,7 +139,11 @@ def _masks_of(video: Path) -> Path:
 
 def _inputs(spec: TaskSpec) -> list[Path]:
     rec = Path(spec.recording)
-    if spec.step in ("calibrate", "deface"):
+    if spec.step == "calibrate" and spec.camera is None:  # the session's cameras settled together
+        return [*_videos(rec), rec / "session.json", rec / "sync.json"]
+    if spec.step == "calibrate":  # session.json: declared placements
+        return [Path(str(spec.video)), rec / "session.json"]
+    if spec.step == "deface":
         return [Path(str(spec.video))]
     if spec.step == "verify":
         anon = _anonymized_video(spec)
@@ -145,7 +156,8 @@ def _inputs(spec: TaskSpec) -> list[Path]:
 def _outputs(spec: TaskSpec) -> tuple[Path, list[Path]]:
     rec = Path(spec.recording)
     if spec.step == "calibrate":
-        return rec, [rec / "calib" / f"{spec.camera}.json"]
+        cams = [spec.camera] if spec.camera is not None else _cameras(rec)
+        return rec, [rec / "calib" / f"{c}.json" for c in cams]
     if spec.step == "deface":
         anon = _anonymized_video(spec)
         return rec, [anon, _masks_of(anon)]
@@ -168,10 +180,14 @@ def _calibrate(spec: TaskSpec) -> tuple[str, str]:
     from caltennis_data.calibration import calibrate_recording
     from caltennis_data.errors import CalibrationError
 
-    res = calibrate_recording(spec.recording, cameras=[str(spec.camera)], pictures=False)[str(spec.camera)]
-    if isinstance(res, CalibrationError):
-        return "failed", str(res)
-    return "ok", f"{res.method}, RMSE {res.rmse_px:.2f} px, confidence {res.confidence:.2f}"
+    cameras = None if spec.camera is None else [spec.camera]  # None: every camera, settled together
+    results = calibrate_recording(spec.recording, cameras=cameras, pictures=False)
+    failed = [str(r) for r in results.values() if isinstance(r, CalibrationError)]
+    if failed:
+        return "failed", "; ".join(failed)
+    return "ok", "; ".join(
+        f"{c}: {r.method}, RMSE {r.rmse_px:.2f} px, confidence {r.confidence:.2f}" for c, r in results.items()
+    )
 
 
 def _sync(spec: TaskSpec) -> tuple[str, str]:
