@@ -248,8 +248,8 @@ def test_pack_in_a_batch_refuses_unverified_videos_like_pack(local_ray, tmp_path
 @pytest.mark.slow
 def test_a_session_without_protocol_ids_is_calibrated_as_one_frame_like_calibrate(local_ray, tmp_path):
     # Two cameras at the end cameras' places, under ids outside the protocol: nothing but the
-    # session's other cameras ties them to one frame. Calibrated one task per camera, two tasks
-    # running at once each saw no other camera and made itself the reference of its own frame.
+    # session's other cameras ties them to one frame. Calibrated one task per camera, each was
+    # settled alone (no feet compared; the reference was whichever task finished first).
     cams = ("cam1", "cam2")
     rec = court_recording(tmp_path / "batch", "2026-03-14_test-court_A", cameras=("N_05", "S_06"), names=cams)
     single = Path(shutil.copytree(rec, tmp_path / "single"))
