@@ -61,7 +61,7 @@ def test_cpu_limit_sizes_the_pools_and_puts_them_back(tmp_path):
             assert s.codec_context.thread_count == 1
         with VideoReader(rec / "X1.mov", threads=0) as reader:  # "automatic": the budget
             reader.get_frames([0])
-            assert reader._decoder.threads == 1
+            assert reader._decoder.threads == 1 and reader._decoder._stream.codec_context.thread_count == 1
         threadpoolctl = pytest.importorskip("threadpoolctl")
         assert {p["num_threads"] for p in threadpoolctl.threadpool_info()} <= {1}
     assert cv2.getNumThreads() == opencv_before and decoder_threads(0) == 0

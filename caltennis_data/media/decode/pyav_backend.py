@@ -65,6 +65,8 @@ class PyAVBackend(FrameBackend):
         if threads != 1:
             cc.thread_type = "AUTO"
             cc.thread_count = int(threads)
+        else:  # one thread means one: PyAV's default is FFmpeg's automatic count of slice threads
+            cc.thread_count = 1
         self._reformatter = VideoReformatter()
         self._sws_threads = int(sws_threads)
         self._pts_to_index = {int(p): i for i, p in enumerate(index.pts.tolist())}
