@@ -177,7 +177,8 @@ def test_batch_reports_every_item_and_resumes(local_ray, tmp_path, capsys):
     assert bad["pack"][0]["status"] == "failed"
     assert _originals([a, b, broken]) == before  # the originals are never touched
     # The single commands give the same outputs: deface + verify + pack of A by hand, x264 on the
-    # one thread a batch task encodes with (its default, 2, gives other bytes: test_batch_threads.py)
+    # one thread a batch task encodes with (at real sizes its default, 2, gives other bytes:
+    # test_batch_threads.py; at 128x96 x264 runs one thread whatever it is given)
     manual = tmp_path / "manual"
     shutil.copytree(a, manual, ignore=shutil.ignore_patterns("anonymized", RECORDS_DIR))
     assert main(["deface", str(manual), str(manual / "anonymized"), "--encode-threads", "1"]) == 0
