@@ -129,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
         mode=args.mode,
         detector=det,
         masks=masks,
-        crf=args.crf or ENCODE_CRF,
+        crf=ENCODE_CRF if args.crf is None else args.crf,
         encode_threads=args.encode_threads or ENCODE_THREADS,
     )
     if src.is_file() and dst.is_dir():
