@@ -100,6 +100,43 @@ def _vp_misfit_arrays(p0: np.ndarray, p1: np.ndarray, v: np.ndarray) -> np.ndarr
     return np.where(nrm > 1e-12, d, 0.0)
 
 
+def _pair_proposals(lines, tol_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """The vanishing point of every pair of lines and its members, one row per distinct member set.
+
+    Returns ``(members (K, L) bool, vanishing points (K, 3))``: the member sets of at least two
+    lines, each with the vanishing point of the first pair (in ``combinations`` order) that has
+    it, in that order of first appearance. Pairs of the same line twice are skipped.
+    """
+    L = len(lines)
+    p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
+    p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
+    pairs = np.array(list(combinations(range(L), 2)), int).reshape(-1, 2)
+    coeffs = np.stack([ln.coeffs for ln in lines])
+    ci, cj = coeffs[pairs[:, 0]], coeffs[pairs[:, 1]]
+    vps = _cross(ci, cj)  # (P, 3)
+    member = _vp_misfit_arrays(p0, p1, vps) < tol_px  # (P, L)
+    dirs = np.stack([ln.direction for ln in lines])
+    same = (np.abs((dirs[pairs[:, 0]] * cj[:, :2]).sum(1)) < 1e-4) & (
+        np.abs((ci[:, :2] * p0[pairs[:, 1], :2]).sum(1) + ci[:, 2]) < 2
+    )  # the same line twice
+    usable = ~same & np.all(np.isfinite(vps), axis=1) & (np.linalg.norm(vps, axis=1) >= 1e-15)
+    usable &= member.sum(1) >= 2
+    rows, vps = member[usable], vps[usable]
+    if not len(rows):
+        return np.zeros((0, L), bool), np.zeros((0, 3))
+    # np.unique sorts stably with return_index: the index of each set's first appearance.
+    _, first = np.unique(np.packbits(rows, axis=1), axis=0, return_index=True)
+    first.sort()
+    return rows[first], vps[first]
+
+
+def _upright(va: np.ndarray, vb: np.ndarray, up_cos: float) -> np.ndarray:
+    """Whether the plane of directions va and vb (..., 3) has its normal within acos(up_cos) of the camera's y axis."""
+    normals = _cross(va, vb)
+    nn = np.linalg.norm(normals, axis=-1)
+    return np.abs(normals[..., 1]) > up_cos * np.maximum(nn, 1e-12)
+
+
 def line_families(
     lines: tuple[ImageLine, ...] | list[ImageLine],
     K0: np.ndarray,
@@ -129,71 +166,57 @@ def line_families(
     """
     if tol_px is None:
         tol_px = max(1.5, 2.0 * K0[0, 2] / 640)
-    sup = np.array([ln.support for ln in lines], float)
-    K0inv = np.linalg.inv(K0)
-    props: dict[tuple[int, ...], np.ndarray] = {}
     if not lines:
         return [], []
-    p0 = np.array([[ln.p0[0], ln.p0[1], 1.0] for ln in lines])
-    p1 = np.array([[ln.p1[0], ln.p1[1], 1.0] for ln in lines])
-    # Every pair's vanishing point and its members at once.
-    pairs = np.array(list(combinations(range(len(lines)), 2)), int).reshape(-1, 2)
-    coeffs = np.stack([ln.coeffs for ln in lines])
-    ci, cj = coeffs[pairs[:, 0]], coeffs[pairs[:, 1]]
-    vps = _cross(ci, cj)  # (P, 3)
-    member = _vp_misfit_arrays(p0, p1, vps) < tol_px  # (P, L)
-    dirs = np.stack([ln.direction for ln in lines])
-    same = (np.abs((dirs[pairs[:, 0]] * cj[:, :2]).sum(1)) < 1e-4) & (
-        np.abs((ci[:, :2] * p0[pairs[:, 1], :2]).sum(1) + ci[:, 2]) < 2
-    )  # the same line twice
-    usable = ~same & np.all(np.isfinite(vps), axis=1) & (np.linalg.norm(vps, axis=1) >= 1e-15)
-    for k in np.flatnonzero(usable):
-        members = tuple(int(m) for m in np.flatnonzero(member[k]))
-        if len(members) >= 2 and members not in props:
-            d = K0inv @ vps[k]
-            props[members] = d / np.linalg.norm(d)
-    keys = list(props)
-    if not keys:
+    sup = np.array([ln.support for ln in lines], float)
+    member, vps = _pair_proposals(lines, tol_px)
+    if not len(member):
         return [], []
-    best = (list(keys[0]), [])
-    vs = np.stack([props[k] for k in keys])
+    K0inv = np.linalg.inv(K0)
+    vs = vps @ K0inv.T  # the vanishing directions
+    vs /= np.linalg.norm(vs, axis=1, keepdims=True)
+
+    def key(r) -> tuple[int, ...]:
+        return tuple(int(m) for m in np.flatnonzero(member[r]))
+
+    best = (list(key(0)), [])
     cosm = np.abs(vs @ vs.T)
-    # The phone stands on a tripod, roughly level: the plane of the two directions (the ground)
-    # has its normal near the camera's vertical axis. Fences, posts and trees fail this.
-    normals = _cross(vs[:, None, :], vs[None, :, :])
-    nn = np.linalg.norm(normals, axis=2)
-    upright = np.abs(normals[..., 1]) > up_cos * np.maximum(nn, 1e-12)
-    msup = np.array([sup[list(k)].sum() for k in keys])
+    # Support sums are sums of pixel counts: exact in floating point, whatever the order.
+    M = member.astype(float)
+    msup = M @ sup
     order = np.argsort(-msup)
     best_ab = (int(order[0]), -1)
     # The best pair of proposals (a, b): a's support plus that of b's members not in a, over pairs
     # nearly orthogonal, upright, with at least two members of b left; the first maximum in the
-    # order of decreasing support (a first, then b).
-    M = np.zeros((len(keys), len(lines)))
-    for r, k in enumerate(keys):
-        M[r, list(k)] = 1.0
-    shared = M @ M.T
-    only_b = M.sum(1)[None, :] - shared  # members of b not in a
-    total = msup[:, None] + (M @ sup)[None, :] - (M * sup) @ M.T
-    valid = (cosm <= max_cos) & upright & (only_b >= 2)
-    np.fill_diagonal(valid, False)
-    t_ord = np.where(valid, total, -np.inf)[np.ix_(order, order)]
-    if np.isfinite(t_ord).any():
-        flat = int(np.argmax(t_ord))
-        ai, bi = int(order[flat // len(order)]), int(order[flat % len(order)])
-        best = (list(keys[ai]), [k for k in keys[bi] if k not in keys[ai]])
+    # order of decreasing support (a first, then b). The phone stands on a tripod, roughly level:
+    # the plane of the two directions (the ground) has its normal near the camera's vertical
+    # axis (fences, posts and trees fail this); tested only where the cheaper tests passed.
+    only_b = M.sum(1)[None, :] - M @ M.T  # members of b not in a
+    shared_sup = (M * sup) @ M.T
+    cand = (cosm <= max_cos) & (only_b >= 2)
+    np.fill_diagonal(cand, False)
+    a, b = np.nonzero(cand)
+    up = _upright(vs[a], vs[b], up_cos)
+    a, b = a[up], b[up]
+    if len(a):
+        total = msup[a] + msup[b] - shared_sup[a, b]
+        rank = np.empty(len(order), int)
+        rank[order] = np.arange(len(order))
+        top = np.flatnonzero(total == total.max())
+        k = top[np.lexsort((rank[b[top]], rank[a[top]]))[0]]
+        ai, bi = int(a[k]), int(b[k])
+        best = (list(key(ai)), [k for k in key(bi) if k not in key(ai)])
         best_ab = (ai, bi)
     fa, fb = best
     if best_ab[1] >= 0:
         # Short or sagging lines (a service line stub, the net tape) can pull a vanishing point
         # away from their neighbours': take the union of the best few compatible proposals.
         ai = best_ab[0]
-        extra_b = [
-            bi
-            for bi in order
-            if bi != ai and cosm[ai, bi] <= max_cos and upright[ai, bi] and len(set(keys[bi]) - set(keys[ai])) >= 2
-        ][:3]
-        fb = sorted({k for bi in extra_b for k in keys[bi] if k not in keys[ai]} | set(fb), key=lambda k: -sup[k])
+        rest = order[order != ai]
+        rest = rest[(cosm[ai, rest] <= max_cos) & (only_b[ai, rest] >= 2)]
+        extra_b = rest[_upright(vs[ai][None, :], vs[rest], up_cos)][:3]
+        key_a = key(ai)
+        fb = sorted({k for bi in extra_b for k in key(bi) if k not in key_a} | set(fb), key=lambda k: -sup[k])
     if sup[fb].sum() > sup[fa].sum():
         fa, fb = fb, fa
     return fa[:max_size], fb[: max_size + 1]
@@ -247,20 +270,22 @@ def model_line_samples(court: CourtModel = COURT, spacing: float = 0.15) -> np.n
     return np.concatenate([ln.sample(spacing) for ln in court.lines])
 
 
-def score_cameras(Hs: np.ndarray, support: np.ndarray, samples: np.ndarray, chunk: int = 2048) -> np.ndarray:
+def score_cameras(Hs: np.ndarray, support: np.ndarray, samples: np.ndarray, chunk: int = 256) -> np.ndarray:
     """Score ground homographies (N, 3, 3) (court X, Y, 1 -> pixels) against a support map (H, W).
 
-    Samples (M, 3) behind the camera or outside the image count 0.
+    Samples (M, 3) behind the camera or outside the image count 0. The projection is written out
+    per image coordinate (``h_i0 X + h_i1 Y + h_i2``, the order of a matrix product) on chunks
+    of ``chunk`` homographies that stay in the processor's cache.
     """
     H, W = support.shape
-    P = np.concatenate([samples[:, :2], np.ones((len(samples), 1))], axis=1)
+    X, Y = samples[:, 0], samples[:, 1]
     out = np.empty(len(Hs))
     for s in range(0, len(Hs), chunk):
-        proj = np.einsum("nij,mj->nmi", Hs[s : s + chunk], P)
-        w = proj[..., 2]
+        h = Hs[s : s + chunk]
+        u, v, w = (h[:, i, 0, None] * X + h[:, i, 1, None] * Y + h[:, i, 2, None] for i in range(3))
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.round(proj[..., 0] / w)
-            v = np.round(proj[..., 1] / w)
+            u = np.round(u / w)
+            v = np.round(v / w)
         ok = (w > 1e-9) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
         ui = np.where(ok, u, 0).astype(np.intp)
         vi = np.where(ok, v, 0).astype(np.intp)
