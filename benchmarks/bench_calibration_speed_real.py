@@ -87,7 +87,9 @@ def main(argv=None) -> int:
             rows[name] += run_item(checkout, args.set, item_id)
         loads.append(os.getloadavg())
         b, t = rows["base"][-1], rows["this"][-1]
-        print(f"{item_id:14s} cpu base {b['cpu_s']:.2f} s  this {t['cpu_s']:.2f} s  load {loads[-1][0]:.1f}", flush=True)
+        print(
+            f"{item_id:14s} cpu base {b['cpu_s']:.2f} s  this {t['cpu_s']:.2f} s  load {loads[-1][0]:.1f}", flush=True
+        )
     text = summarise(rows, loads, args.base)
     print(text)
     if args.out is not None:
@@ -130,7 +132,11 @@ def summarise(rows: dict[str, list[dict]], loads: list[tuple], base: Path) -> st
                 f"| {cond} | {label} | {len(sel)} | {np.median(cb):.2f} / {cb.max():.2f} | "
                 f"{np.median(ct):.2f} / {ct.max():.2f} | {np.median(ct) / np.median(cb):.2f} |"
             )
-    lines += ["", "| item | condition | size | verdict | base CPU s | this CPU s | fields differing |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| item | condition | size | verdict | base CPU s | this CPU s | fields differing |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for (b, t), (_, _, d) in zip(pairs, diffs):
         lines.append(
             f"| {b['id']} | {b['condition']} | {b['size']} | {t['verdict']} | {b['cpu_s']:.2f} | {t['cpu_s']:.2f} | "

@@ -23,10 +23,25 @@ import signal
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import Iterator
 
-__all__ = ["worker_pool", "PARENT_POLL_S"]
+__all__ = ["worker_pool", "single_threaded_blas", "PARENT_POLL_S"]
+
+
+def single_threaded_blas() -> AbstractContextManager:
+    """A context in which BLAS (numpy's, scipy's) runs on one thread; the thread count is restored after.
+
+    For code of many small matrix products: there BLAS threads cost more CPU than they save
+    (about a third of a court calibration's CPU time at 1080p went into OpenBLAS's second
+    thread, for identical results). Without threadpoolctl installed, BLAS keeps its default.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional: without it BLAS keeps its default thread count
+        return nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
 
 #: How often a worker checks that its parent is alive, seconds.
 PARENT_POLL_S = 0.5

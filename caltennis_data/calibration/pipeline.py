@@ -17,6 +17,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from caltennis_data._workers import single_threaded_blas
 from caltennis_data.calibration.background import median_background, read_spread_frames
 from caltennis_data.calibration.distortion import fit_radial_distortion
 from caltennis_data.calibration.lines import LineEvidence, detect_lines, detect_lines_through_net
@@ -809,7 +810,8 @@ def calibrate_camera(
     H, W = bg.shape[:2]
     prior = _video_prior(path, W, H, focal_length_35mm, model).with_principal_point(principal_point)
     settings = CalibrationSettings(court=court, fit_k1=fit_k1)
-    res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts, settings=settings)
+    with single_threaded_blas():  # small matrices: a second BLAS thread costs CPU, saves nothing
+        res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts, settings=settings)
     return _with_runtime(res, time.perf_counter() - t0)
 
 

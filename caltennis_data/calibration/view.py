@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caltennis_data._workers import single_threaded_blas
 from caltennis_data.calibration.background import median_background, read_spread_frames
 from caltennis_data.calibration.pipeline import calibrate_image
 from caltennis_data.calibration.result import CalibrationResult
@@ -119,20 +120,16 @@ def calibrate_view(
     # The principal point is held at the image centre: with the focal length unknown too, the few
     # lines of a small picture cannot also place it (a real 356 px court-level view ended 0.62 % of
     # the diagonal off with its horizontal coordinate free, 0.34 % with it held).
-    res = calibrate_image(
-        img,
-        camera_id=cid,
-        prior=prior,
-        frames_used=used,
-        settings=CalibrationSettings(
-            focal_bounds=bounds,
-            height_range_m=(0.3, MAX_HEIGHT_M),
-            focal_windows=windows,
-            n_distinct=6,
-            principal_point="fixed",
-            radial_distortion=radial_distortion,
-        ),
+    settings = CalibrationSettings(
+        focal_bounds=bounds,
+        height_range_m=(0.3, MAX_HEIGHT_M),
+        focal_windows=windows,
+        n_distinct=6,
+        principal_point="fixed",
+        radial_distortion=radial_distortion,
     )
+    with single_threaded_blas():  # small matrices: a second BLAS thread costs CPU, saves nothing
+        res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used, settings=settings)
     warnings = list(res.warnings)
     f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
     if f35_mm is None:

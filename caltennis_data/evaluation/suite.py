@@ -9,12 +9,12 @@ releases the GIL inside its kernels).
 
 from __future__ import annotations
 
-import contextlib
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterator
 
 import numpy as np
 
+from caltennis_data._workers import single_threaded_blas
 from caltennis_data.evaluation import metrics as M
 from caltennis_data.evaluation.consensus import ConsensusParams, consensus_pose, view_deviation
 from caltennis_data.evaluation.scene import pose_scene_features
@@ -182,14 +182,6 @@ def pair_metrics(
     return out
 
 
-def _single_threaded_blas():
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # optional: without it BLAS keeps its default thread count
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
-
-
 def stream_pair_metrics(
     get_chunk: Callable[[int, int], dict], n_frames: int, *, chunk_frames: int = 20000, workers: int = 2, **kw
 ) -> Iterator[tuple[int, int, dict[str, np.ndarray]]]:
@@ -229,7 +221,7 @@ def stream_pair_metrics(
         return
     # Our threads already use the cores; OpenBLAS threads on top of them spin and slow every
     # small matrix product down (measured 1.6x). Limit BLAS to one thread while streaming.
-    with _single_threaded_blas(), ThreadPoolExecutor(max_workers=workers) as pool:
+    with single_threaded_blas(), ThreadPoolExecutor(max_workers=workers) as pool:
         pending = []
         for s in starts:
             pending.append(pool.submit(job, s))
