@@ -922,13 +922,8 @@ def calibrate_recording(
             if cid in manual_points:
                 res = calibrate_manual(manual_points[cid], camera_id=cid, prior=prior, frames_used=pts)
             else:
-                res = calibrate_image(
-                    bg,
-                    camera_id=cid,
-                    prior=prior,
-                    frames_used=pts,
-                    settings=settings,
-                )
+                with single_threaded_blas():  # as in calibrate_camera
+                    res = calibrate_image(bg, camera_id=cid, prior=prior, frames_used=pts, settings=settings)
             results[cid] = _with_runtime(res, time.perf_counter() - t0)
         except CalibrationError as exc:
             results[cid] = exc
