@@ -13,32 +13,18 @@ import numpy as np
 import pytest
 
 from caltennis_data.calibration.lines import ImageLine
-from caltennis_data.calibration.match import line_families, model_line_samples, score_cameras
+from caltennis_data.calibration.match import (  # the unchanged building blocks
+    _cross,
+    _vp_misfit_arrays,
+    line_families,
+    model_line_samples,
+    score_cameras,
+)
 from caltennis_data.geometry.camera import Camera
 from caltennis_data.geometry.court import COURT
 from caltennis_data.geometry.intrinsics import intrinsics_prior
 
 W, H = 1920, 1080
-
-
-def _cross(a, b):
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
-
-
-def _misfit(p0, p1, v):
-    m = (p0 + p1) / 2
-    l2 = _cross(m, v[..., None, :])
-    nrm = np.hypot(l2[..., 0], l2[..., 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.maximum(np.abs((l2 * p0).sum(-1)), np.abs((l2 * p1).sum(-1))) / nrm
-    return np.where(nrm > 1e-12, d, 0.0)
 
 
 def reference_line_families(lines, K0, tol_px=None, max_size=6, max_cos=0.35, up_cos=0.75):
@@ -56,7 +42,7 @@ def reference_line_families(lines, K0, tol_px=None, max_size=6, max_cos=0.35, up
         same = abs(lines[i].direction @ coeffs[j, :2]) < 1e-4 and abs(coeffs[i, :2] @ p0[j, :2] + coeffs[i, 2]) < 2
         if same or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-15:
             continue
-        members = tuple(int(m) for m in np.flatnonzero(_misfit(p0, p1, v) < tol_px))
+        members = tuple(int(m) for m in np.flatnonzero(_vp_misfit_arrays(p0, p1, v) < tol_px))
         if len(members) >= 2 and members not in props:
             d = K0inv @ v
             props[members] = d / np.linalg.norm(d)
