@@ -32,9 +32,9 @@ __all__ = ["worker_pool", "single_threaded_blas", "PARENT_POLL_S"]
 def single_threaded_blas() -> AbstractContextManager:
     """A context in which BLAS (numpy's, scipy's) runs on one thread; the thread count is restored after.
 
-    For code of many small matrix products: there BLAS threads cost more CPU than they save
-    (about a third of a court calibration's CPU time at 1080p went into OpenBLAS's second
-    thread, for identical results). Without threadpoolctl installed, BLAS keeps its default.
+    For code of many small matrix products, where BLAS threads cost more CPU than they save: a
+    court calibration at 1080p spent a fifth to a third of its CPU time in OpenBLAS's second
+    thread (2 cores, shared), for identical results. Without threadpoolctl, BLAS keeps its default.
     """
     try:
         from threadpoolctl import threadpool_limits
