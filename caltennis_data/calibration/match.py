@@ -203,8 +203,8 @@ def line_families(
         rank = np.empty(len(order), int)
         rank[order] = np.arange(len(order))
         top = np.flatnonzero(total == total.max())
-        k = top[np.lexsort((rank[b[top]], rank[a[top]]))[0]]
-        ai, bi = int(a[k]), int(b[k])
+        win = top[np.lexsort((rank[b[top]], rank[a[top]]))[0]]
+        ai, bi = int(a[win]), int(b[win])
         best = (list(key(ai)), [k for k in key(bi) if k not in key(ai)])
         best_ab = (ai, bi)
     fa, fb = best
