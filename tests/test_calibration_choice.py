@@ -5,6 +5,8 @@ labelling first (the court moved by the service-line-to-baseline spacing, which 
 check refutes); the final refinements and every gate are the real ones.
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -135,3 +137,12 @@ def test_two_survivors_within_the_margin_are_a_loud_failure_naming_both(monkeypa
     monkeypatch.setattr(pipeline, "search_hypotheses", lambda *a, **k: hyps + [Hypothesis(other_start, 1.0, (), ())])
     with pytest.raises(CalibrationError, match="refuted.*equally well.*camera at.* vs camera at"):
         run()
+
+
+def test_a_refusal_is_shortened_at_its_advice_not_inside_a_parenthesis():
+    setup = SimpleNamespace(who="camera X1")
+    exc = CalibrationError(
+        "camera X1: 36% of long lines unexplained (2 lines; 1 inside the court); calibrate with --manual"
+    )
+    assert pipeline._short(exc, setup) == "36% of long lines unexplained (2 lines; 1 inside the court)"
+    assert pipeline._short(CalibrationError("camera X1: no court lines"), setup) == "no court lines"

@@ -792,8 +792,15 @@ def _judged(
 
 
 def _short(exc: CalibrationError, setup: _Setup) -> str:
-    """A gate's refusal without the camera name and the advice."""
-    return str(exc).removeprefix(f"{setup.who}: ").split("; ")[0]
+    """A gate's refusal without the camera name and the advice (what follows its first "; "
+    outside parentheses)."""
+    text = str(exc).removeprefix(f"{setup.who}: ")
+    depth = 0
+    for i, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0 and text.startswith("; ", i):
+            return text[:i]
+    return text
 
 
 def _where(r: SolveResult) -> str:
