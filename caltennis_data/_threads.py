@@ -11,7 +11,7 @@ declared (a 1080p ``deface`` used ~1.5 cores with the pools sized by the machine
   :class:`~caltennis_data.media.decode.VideoReader`, :func:`configure_decoder` for a PyAV
   stream opened directly); decoded frames do not depend on the decoder's thread count;
 * OpenCV's pool is set to N (``cv2.setNumThreads``) and the BLAS/OpenMP pools already loaded are
-  limited to N (threadpoolctl, when it is installed), both put back at the end;
+  limited to N (threadpoolctl), both put back at the end;
 * :func:`thread_env` gives the environment variables that size OpenMP, MKL, OpenBLAS and numexpr
   when a library loads; they are read once per process, so they go into the environment a
   worker process starts with (Ray's ``runtime_env``), not here.
@@ -85,10 +85,9 @@ def cpu_limit(n: int) -> Iterator[None]:
             previous = cv2.getNumThreads()
             cv2.setNumThreads(n)
             undo.callback(cv2.setNumThreads, previous)
-        if importlib.util.find_spec("threadpoolctl") is not None:
-            from threadpoolctl import threadpool_limits
+        from threadpoolctl import threadpool_limits
 
-            undo.enter_context(threadpool_limits(limits=n))
+        undo.enter_context(threadpool_limits(limits=n))
         undo.callback(_restore, before)
         yield
 

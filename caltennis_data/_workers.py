@@ -23,7 +23,7 @@ import signal
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import AbstractContextManager, contextmanager, nullcontext
+from contextlib import AbstractContextManager, contextmanager
 from typing import Iterator
 
 __all__ = ["worker_pool", "single_threaded_blas", "PARENT_POLL_S"]
@@ -34,12 +34,10 @@ def single_threaded_blas() -> AbstractContextManager:
 
     For code of many small matrix products, where BLAS threads cost more CPU than they save: a
     court calibration at 1080p spent a fifth to a third of its CPU time in OpenBLAS's second
-    thread (2 cores, shared), for identical results. Without threadpoolctl, BLAS keeps its default.
+    thread (2 cores, shared), for identical results.
     """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # optional: without it BLAS keeps its default thread count
-        return nullcontext()
+    from threadpoolctl import threadpool_limits
+
     return threadpool_limits(limits=1, user_api="blas")
 
 

@@ -1,11 +1,9 @@
 """single_threaded_blas: BLAS on one thread inside the context, the thread count restored after."""
 
 import numpy as np
-import pytest
+import threadpoolctl
 
 from caltennis_data._workers import single_threaded_blas
-
-threadpoolctl = pytest.importorskip("threadpoolctl")
 
 
 def _blas_threads() -> list[int]:

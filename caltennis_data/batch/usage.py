@@ -84,10 +84,8 @@ def thread_settings() -> dict[str, Any]:
     cv2 = sys.modules.get("cv2")
     if cv2 is not None:
         out["opencv_threads"] = int(cv2.getNumThreads())
-    try:
-        from threadpoolctl import threadpool_info
-    except ImportError:
-        return out
+    from threadpoolctl import threadpool_info
+
     pools = {}
     for p in threadpool_info():
         pools[f"{p.get('user_api')}:{p.get('internal_api')}"] = p.get("num_threads")
