@@ -65,7 +65,7 @@ def make_root(cache: Path, codec: str, seconds: float, mbps: float) -> Path:
     from caltennis_data.dataset.proxies import make_proxies
     from caltennis_data.testing.dataset import make_recording
 
-    base = cache / f"{codec}_{seconds:g}s_{mbps:g}mbps"
+    base = cache / f"{codec}_{seconds:g}s_{mbps:g}mbps_copies"
     root = base / "root"
     if not (root / "meta" / "info.json").is_file():
         t0 = time.perf_counter()
@@ -81,6 +81,7 @@ def make_root(cache: Path, codec: str, seconds: float, mbps: float) -> Path:
             codec=codec,
             bitrate=int(mbps * 1e6),
             offsets_s={c: 0.0 for c in CAMERAS},
+            same_video=True,  # one encode copied to the 4 views: the same decode work, 1/4 the encode time
         )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -1,4 +1,4 @@
-"""A ``datasets.GeneratorBasedBuilder`` for the CalTennis configs (``sessions``, ``videos``, ``clips``).
+"""A ``datasets.GeneratorBasedBuilder`` for the CalTennis configs (``sessions``, ``videos``, ``clips``, ``proxies``).
 
 For tools that want a builder object, and for any ``datasets`` version (scripts loaded by
 ``load_dataset(path)`` were removed in ``datasets`` 4.0, but builder classes imported from a
@@ -12,6 +12,7 @@ package still work)::
 This file lives in the repository's ``loading_script/`` (installed as a package), never at a dataset root: a ``<root name>.py`` there makes
 ``datasets.load_dataset(root)`` refuse the folder. Rows and features are the same as those of
 ``datasets.load_dataset(root, name)`` (both come from :mod:`caltennis_data.dataset.features`).
+``proxies`` (the training proxies of ``caltennis proxies``) has rows only in a root that has them.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ __all__ = ["CalTennisBuilder"]
 
 
 class CalTennisBuilder(datasets.GeneratorBasedBuilder):
-    """Builds the ``sessions``, ``videos`` or ``clips`` table of a local dataset root (``data_dir``)."""
+    """Builds the ``sessions``, ``videos``, ``clips`` or ``proxies`` table of a local dataset root (``data_dir``)."""
 
     VERSION = datasets.Version(f"{layout.FORMAT_VERSION}.0.0")
     BUILDER_CONFIGS = [
@@ -38,7 +39,7 @@ class CalTennisBuilder(datasets.GeneratorBasedBuilder):
             version=datasets.Version(f"{layout.FORMAT_VERSION}.0.0"),
             description=f"the {name} table of a CalTennis dataset root",
         )
-        for name in layout.CONFIGS
+        for name in layout.CONFIGS + layout.OPTIONAL_CONFIGS
     ]
     DEFAULT_CONFIG_NAME = "clips"
 

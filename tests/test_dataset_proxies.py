@@ -166,3 +166,52 @@ def test_worker_items_arrive_in_shared_memory_frame_exact(proxied):
         assert (batch["frames"][0][~batch["valid"][0]] == 0).all()  # padding is black
         n += 1
     assert n == len(ds)
+
+
+def test_repack_keeps_the_proxies_of_unchanged_videos_only(tmp_path):
+    import warnings
+
+    from caltennis_data.testing.videos import make_test_video
+
+    truth = make_recording(tmp_path / "rec", cameras=("W_01", "W_02"), n_frames=12, anonymized=False)
+    root = tmp_path / "root"
+    kw = dict(allow_protocol_errors=True, allow_unverified_faces=True, clip_seconds=0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pack_recording(truth.recording, root, **kw)
+    made = make_proxies(root, size=(64, 48), gop=4)
+    before = {p: _sha(root / p) for p in made.written}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        again = pack_recording(truth.recording, root, **kw)  # the same videos: proxies kept
+    assert again.replaced and not any("proxy" in w for w in again.warnings)
+    s = DatasetRoot(root).session(SID)
+    assert {r["proxy_path"] for c in s.camera_ids for r in s.proxies[c]} == set(before)
+    assert {p: _sha(root / p) for p in before} == before
+    assert make_proxies(root, size=(64, 48), gop=4).written == []  # rows and files in place
+    # W_02 re-recorded (other pictures, same timing): its proxy no longer shows its frames
+    make_test_video(truth.recording / "W_02.mov", pts_s=truth.pts_s["W_02"], width=128, height=96, gop=8, seed=7)
+    with pytest.warns(UserWarning, match="proxy dropped by the re-pack.*W_02_64x48.mp4.*changed"):
+        third = pack_recording(truth.recording, root, **kw)
+    assert any("W_02_64x48" in w for w in third.warnings)
+    s = DatasetRoot(root).session(SID)
+    assert [r["camera_id"] for c in s.camera_ids for r in s.proxies[c]] == ["W_01"]
+    assert not (root / layout.proxy_path(SID, "W_02", 64, 48)).exists()
+    assert s.proxy_path("W_02", (64, 48)) is None and s.proxy_path("W_01", (64, 48)) is not None
+    assert _sha(root / layout.proxy_path(SID, "W_01", 64, 48)) == before[layout.proxy_path(SID, "W_01", 64, 48)]
+    assert validate_card(root) == []
+
+
+def test_generator_based_builder_has_the_proxies_config(proxied, tmp_path):
+    from loading_script import CalTennisBuilder
+
+    from caltennis_data.dataset.features import hf_features
+
+    root, *_ = proxied
+    b = CalTennisBuilder(config_name="proxies", data_dir=str(root), cache_dir=str(tmp_path / "cache"))
+    b.download_and_prepare()
+    got = b.as_dataset(split="train")
+    assert got.features == hf_features("proxies")
+    s = DatasetRoot(root).session(SID)
+    want = {(r["camera_id"], r["proxy_path"], r["bytes"]) for c in s.camera_ids for r in s.proxies[c]}
+    assert {(r["camera_id"], r["proxy_path"], r["bytes"]) for r in got} == want and len(want) == 4

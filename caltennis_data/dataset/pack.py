@@ -45,6 +45,7 @@ from caltennis_data.dataset import layout
 from caltennis_data.dataset.card import render_card, write_card
 from caltennis_data.dataset.clip_plan import ClipPlan, ClipSettings, nominal_fps
 from caltennis_data.dataset.features import rows_to_table
+from caltennis_data.dataset.proxies import carry_over_proxies
 from caltennis_data.dataset.reader import check_pts
 from caltennis_data.errors import DatasetError, FormatError, PrivacyError, ProtocolError, UsageError
 from caltennis_data.geometry import Camera, load_camera
@@ -673,16 +674,23 @@ def pack_recording(
             stage, plan, clip_seconds=clip_seconds, clip_stride_s=clip_stride_s, min_cameras=min_cameras, say=say
         )
         final = root / layout.session_dir(sid)
+        warn = list(plan.warnings)
         with _root_lock(root):
             check_root(root)
             recover_root(root)
+            if final.is_dir():  # a re-pack: keep the proxies of the videos packed again unchanged
+                kept, dropped = carry_over_proxies(final, stage, sid, plan.split)
+                if kept:
+                    say(f"session {sid}: kept {len(kept)} training proxies of unchanged videos")
+                for msg in dropped:
+                    _loud(warn, f"session {sid}: proxy dropped by the re-pack: {msg}", 3)
             replaced = _swap_in(stage, final, staging_root / f"{sid}{_ASIDE}{uuid.uuid4().hex[:8]}")
             _rebuild_card(root)
     finally:
         if stage.exists():
             shutil.rmtree(stage, ignore_errors=True)
     say(f"session {sid}: packed {len(plan.cameras)} cameras, {num_clips} clips into {final}")
-    return PackResult(sid, final, plan.cameras, num_clips, replaced, plan.overrides, tuple(plan.warnings))
+    return PackResult(sid, final, plan.cameras, num_clips, replaced, plan.overrides, tuple(warn))
 
 
 def check_root(root: Pathlike) -> None:

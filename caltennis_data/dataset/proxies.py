@@ -16,7 +16,9 @@ card lists as the config ``proxies`` and ``caltennis push`` uploads with the fil
 smallest proxy at least that large, else the original.
 
 Writes are atomic (temporary name, then rename), under the root's lock; a re-run skips proxies
-whose row and file are in place (resumable), and originals are only read.
+whose row and file are in place (resumable), and originals are only read. A re-pack of the session
+(``caltennis pack``) keeps the proxies of every video it packs again byte for byte
+(:func:`carry_over_proxies`) and drops, with a warning, those of a video that changed.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from caltennis_data.dataset.reader import DatasetRoot, SessionView
 from caltennis_data.errors import DatasetError, UsageError
 from caltennis_data.units import Pathlike
 
-__all__ = ["make_proxies", "ProxyResult", "DEFAULT_PROXY_SIZE"]
+__all__ = ["make_proxies", "ProxyResult", "DEFAULT_PROXY_SIZE", "carry_over_proxies"]
 
 #: ``caltennis proxies`` default output size (16:9, what 256-512 px pose models train at).
 DEFAULT_PROXY_SIZE = (512, 288)
@@ -165,15 +167,72 @@ def _row(s: SessionView, cam: str, rel: str, size: tuple[int, int], gop: int, cr
     }
 
 
-def _write_table(s: SessionView, rows: list[dict[str, Any]]) -> None:
+def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     import pyarrow.parquet as pq
 
     from caltennis_data._atomic import atomic_path
     from caltennis_data.dataset.features import rows_to_table
 
-    path = s.root / layout.meta_path(s.session_id, layout.PROXIES_CONFIG, s.split)
+    path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         pq.write_table(rows_to_table(layout.PROXIES_CONFIG, rows), tmp)
+
+
+def _write_table(s: SessionView, rows: list[dict[str, Any]]) -> None:
+    _write_rows(s.root / layout.meta_path(s.session_id, layout.PROXIES_CONFIG, s.split), rows)
+
+
+def _same_bytes(a: Path, b: Path) -> bool:
+    import filecmp
+
+    return a.is_file() and b.is_file() and filecmp.cmp(a, b, shallow=False)
+
+
+def carry_over_proxies(old_dir: Path, new_dir: Path, session_id: str, split: str) -> tuple[list[str], list[str]]:
+    """Keep a session's proxies across a re-pack: for the old copy ``old_dir`` of the session and
+    its new copy ``new_dir`` (``caltennis pack``'s staging folder, not yet swapped in), link (else
+    copy) into ``new_dir`` every proxy whose original video is byte-identical in both, and write
+    their ``proxies`` rows (of the new ``split``). A proxy of a video that changed, moved or is no
+    longer packed is not carried over: its frames would not be the new video's.
+
+    Returns:
+        ``(kept, dropped)``: root-relative proxy paths kept, and one sentence per proxy dropped.
+    """
+    import os
+    import shutil
+
+    from caltennis_data.dataset.reader import read_table
+
+    sdir = layout.session_dir(session_id)
+
+    def inside(base: Path, rel: str) -> Path:
+        # rows hold root-relative paths ("sessions/<id>/..."); resolve them under a session copy
+        if not rel.startswith(sdir + "/"):
+            raise DatasetError(f"session {session_id}: proxies row path {rel!r} is not inside {sdir}/")
+        return layout.resolve_inside(base, rel[len(sdir) + 1 :], what=f"session {session_id} proxies row")
+
+    kept_rows, dropped = [], []
+    for table in sorted((old_dir / "meta").glob(f"*-{layout.PROXIES_CONFIG}.parquet")):
+        for row in read_table(table, layout.PROXIES_CONFIG, what=f"session {session_id} proxies"):
+            old_proxy, new_proxy = inside(old_dir, row["proxy_path"]), inside(new_dir, row["proxy_path"])
+            if not (old_proxy.is_file() and old_proxy.stat().st_size == row["bytes"]):
+                dropped.append(f"{row['proxy_path']}: missing or not the size its row says")
+            elif not _same_bytes(inside(old_dir, row["video_path"]), inside(new_dir, row["video_path"])):
+                dropped.append(
+                    f"{row['proxy_path']}: the packed video {row['video_path']} changed; "
+                    f"run `caltennis proxies` again for it"
+                )
+            else:
+                new_proxy.parent.mkdir(parents=True, exist_ok=True)
+                try:
+                    os.link(old_proxy, new_proxy)  # the old copy is deleted after the swap; the link keeps the data
+                except OSError:
+                    shutil.copyfile(old_proxy, new_proxy)
+                kept_rows.append({**row, "split": split})
+    if kept_rows:
+        kept_rows.sort(key=lambda r: r["proxy_path"])
+        _write_rows(inside(new_dir, layout.meta_path(session_id, layout.PROXIES_CONFIG, split)), kept_rows)
+    return [r["proxy_path"] for r in kept_rows], dropped
 
 
 def make_proxies(

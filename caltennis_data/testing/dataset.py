@@ -12,8 +12,10 @@ values that did not go through the code under test.
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -118,6 +120,7 @@ def make_recording(
     footage: str = "coded",
     codec: str = "h264",
     bitrate: int | None = None,
+    same_video: bool = False,
 ) -> RecordingTruth:
     """Write a recording folder with frame-coded videos and known truth.
 
@@ -141,6 +144,9 @@ def make_recording(
         footage: Picture content, ``"coded"`` or ``"natural"`` (:func:`make_test_video`).
         codec: ``"h264"`` or ``"hevc"``.
         bitrate: Target bit rate, bit/s, instead of ``crf``.
+        same_video: Encode the first camera's video once and copy it for the others (which
+            then need its frame count and ``vfr``): decode benchmarks get the same work per view
+            for 1/V of the encode time.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -153,20 +159,27 @@ def make_recording(
     for i, cam_id in enumerate(cameras):
         kw = dict((vfr or {}).get(cam_id, {}))
         pts, _ = vfr_pts(counts[i], fps, **kw)
-        video = make_test_video(
-            out / f"{cam_id}.mov",
-            pts_s=pts,
-            width=w,
-            height=h,
-            fps=fps,
-            gop=gop,
-            crf=crf,
-            seed=seed + i,
-            footage=footage,
-            codec=codec,
-            bitrate=bitrate,
-            preset="ultrafast" if codec == "hevc" else "veryfast",
-        )
+        if same_video and i > 0:
+            first = out / f"{cameras[0]}.mov"
+            if counts[i] != counts[0] or kw != dict((vfr or {}).get(cameras[0], {})):
+                raise ValueError("same_video needs the same n_frames and vfr for every camera")
+            shutil.copyfile(first, out / f"{cam_id}.mov")
+            video = SimpleNamespace(pts_s=pts_all[cameras[0]])
+        else:
+            video = make_test_video(
+                out / f"{cam_id}.mov",
+                pts_s=pts,
+                width=w,
+                height=h,
+                fps=fps,
+                gop=gop,
+                crf=crf,
+                seed=seed + i,
+                footage=footage,
+                codec=codec,
+                bitrate=bitrate,
+                preset="ultrafast" if codec == "hevc" else "veryfast",
+            )
         pts_all[cam_id] = np.asarray(video.pts_s)
         cam = camera_for(cam_id, w, h, seed=seed + i)
         cam = cam.with_intrinsics(cam.K, (0.01 * (i + 1), -0.002, 0.0, 0.0, 0.0))
