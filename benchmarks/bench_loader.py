@@ -7,9 +7,11 @@ Part 1, throughput (4 cameras, 1920x1080 at 60 fps, H.264 at ~17 Mbit/s (x264 CR
 960x540 (a 4-view 2-s clip at native 1080p is 3 GB of uint8; at 960x540 it is 746 MB),
 DataLoader with 2 workers), against, in the same run:
 
-* the sequential decode limit of the same files: plain PyAV decode + RGB conversion of every
-  frame, one decoder thread, (a) in one process and (b) in 2 processes (the loader's parallelism),
-  each both without and with the same resize to 960x540;
+* the sequential decode limit of the same files: plain PyAV decode of every frame, one decoder
+  thread, converted to RGB as the loader converts (the PyAV backend's ``frame_to_rgb``: one
+  swscale call at the output size, or for an integer downscale RGB + OpenCV area resize into a
+  preallocated buffer), (a) in one process and (b) in 2 processes (the loader's parallelism),
+  each both at the stored size and at 960x540;
 * a straightforward baseline: per-frame ``cv2.VideoCapture`` seeking (``CAP_PROP_POS_FRAMES``);
 * torchcodec per-timestamp decoding like LeRobot's, if torchcodec can be imported.
 
@@ -70,19 +72,23 @@ SIZE = (960, 540)
 
 
 def sequential_decode(paths: list[str], size=None) -> int:
+    """Decode every frame of ``paths`` and convert it to RGB at ``size`` the way the loader does."""
     import av
     from av.video.reformatter import VideoReformatter
 
-    from caltennis_data.media.decode.base import resize_frames
+    from caltennis_data.media.decode.base import resize_frame
+    from caltennis_data.media.decode.pyav_backend import frame_to_rgb
 
-    n = 0
+    n, buf = 0, None
     for p in paths:
         with av.open(p) as c:
             fmt = VideoReformatter()  # a per-process reformatter (see media/decode/pyav_backend.py)
             for frame in c.decode(video=0):
-                rgb = fmt.reformat(frame, format="rgb24", threads=1).to_ndarray()
-                if size is not None:
-                    resize_frames([rgb], size)
+                rgb = frame_to_rgb(frame, size, fmt)
+                if buf is None:
+                    w, h = size or (frame.width, frame.height)
+                    buf = np.empty((h, w, 3), np.uint8)  # the reader's destination row
+                resize_frame(rgb, size, buf)
                 n += 1
     return n
 

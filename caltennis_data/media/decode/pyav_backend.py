@@ -26,7 +26,7 @@ from caltennis_data.errors import DecodeError
 from caltennis_data.media.decode.base import FrameBackend
 from caltennis_data.media.probe import PacketIndex
 
-__all__ = ["PyAVBackend"]
+__all__ = ["PyAVBackend", "frame_to_rgb"]
 
 #: Decode forward instead of seeking when the target is at most this many frames ahead.
 _FORWARD_LIMIT = 24
@@ -41,6 +41,31 @@ def _integer_downscale(frame, size: tuple[int, int]) -> bool:
     """True when ``size`` divides the frame by the same integer in both directions."""
     w, h = size
     return frame.width % w == 0 and frame.height % h == 0 and frame.width // w == frame.height // h > 1
+
+
+def frame_to_rgb(frame, size: tuple[int, int] | None, reformatter, *, threads: int = 1) -> np.ndarray:
+    """A decoded ``av.VideoFrame`` as (H, W, 3) uint8 RGB, the backend's conversion (module docstring).
+
+    At ``size`` in one swscale call (area when shrinking), except for ``None``, the stored size or
+    an integer downscale, where the frame comes at its stored size (resize it with
+    :func:`caltennis_data.media.decode.base.resize_frame`, as the reader does). The array may be a
+    view of the converted frame. ``reformatter`` is this process's
+    :class:`av.video.reformatter.VideoReformatter`.
+    """
+    if size is None or (frame.width, frame.height) == tuple(size) or _integer_downscale(frame, size):
+        out = reformatter.reformat(frame, format="rgb24", threads=threads)
+    else:
+        w, h = size
+        shrink = w < frame.width and h < frame.height
+        out = reformatter.reformat(
+            frame,
+            width=w,
+            height=h,
+            format="rgb24",
+            interpolation="AREA" if shrink else "BILINEAR",
+            threads=threads,
+        )
+    return out.to_ndarray()
 
 
 class PyAVBackend(FrameBackend):
@@ -101,20 +126,7 @@ class PyAVBackend(FrameBackend):
             self._skipping = on
 
     def _to_rgb(self, frame) -> np.ndarray:
-        if self.size is None or (frame.width, frame.height) == self.size or _integer_downscale(frame, self.size):
-            out = self._reformatter.reformat(frame, format="rgb24", threads=self._sws_threads)
-        else:
-            w, h = self.size
-            shrink = w < frame.width and h < frame.height
-            out = self._reformatter.reformat(
-                frame,
-                width=w,
-                height=h,
-                format="rgb24",
-                interpolation="AREA" if shrink else "BILINEAR",
-                threads=self._sws_threads,
-            )
-        return out.to_ndarray()
+        return frame_to_rgb(frame, self.size, self._reformatter, threads=self._sws_threads)
 
     def _next_frame(self, want: int):
         import av
