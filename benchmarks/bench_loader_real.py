@@ -29,6 +29,7 @@ The default ``--clips 200`` is what fits a short run on a small machine, not the
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import platform
 import resource
@@ -96,33 +97,46 @@ def make_root(cache: Path, codec: str, seconds: float, mbps: float) -> Path:
     return root
 
 
-def decode_limit(paths: list[str], size, *, two_step: bool | None = None) -> dict:
-    """Threaded PyAV, sequential, every frame to RGB at ``size``: in one swscale call, or
-    (``two_step``) RGB at the stored size then ``cv2.resize``. ``None``: as the loader does
-    (two steps for an integer downscale such as 1920x1080 -> 960x540, else one call)."""
+def decode_limit(paths: list[str], size, *, two_step: bool | None = None, seconds: float | None = None) -> dict:
+    """Threaded PyAV, sequential, every frame (or the first ``seconds`` of each file) to RGB at
+    ``size``, into one preallocated row: ``two_step=None`` converts as the loader does
+    (:func:`caltennis_data.media.decode.pyav_backend.frame_to_rgb`, then the reader's resize),
+    ``False`` in one swscale call, ``True`` RGB at the stored size + ``cv2.resize``."""
     import av
     import cv2
     from av.video.reformatter import VideoReformatter
 
+    from caltennis_data.media.decode.base import resize_frame
+    from caltennis_data.media.decode.pyav_backend import frame_to_rgb
+
+    buf = np.empty((size[1], size[0], 3), np.uint8)
     n, c0, f0, t0 = 0, cpu_s(), faults(), time.perf_counter()
     for p in paths:
         with av.open(p) as c:
             st = c.streams.video[0]
             st.codec_context.thread_type = "AUTO"
             fmt = VideoReformatter()
-            for frame in c.decode(st):
+            for k, frame in enumerate(c.decode(st)):
+                if seconds is not None and k >= seconds * 60:
+                    break
                 if two_step is None:
-                    two_step = frame.width % size[0] == 0 and frame.width // size[0] == frame.height / size[1] > 1
-                if two_step:
+                    resize_frame(frame_to_rgb(frame, size, fmt), size, buf)
+                elif two_step:
                     rgb = fmt.reformat(frame, format="rgb24", threads=1).to_ndarray()
-                    cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+                    cv2.resize(rgb, size, dst=buf, interpolation=cv2.INTER_AREA)
                 else:
-                    fmt.reformat(
+                    buf[...] = fmt.reformat(
                         frame, width=size[0], height=size[1], format="rgb24", interpolation="AREA", threads=1
                     ).to_ndarray()
                 n += 1
     dt = time.perf_counter() - t0
-    return {"fps": n / dt, "cpu_ms": (cpu_s() - c0) / n * 1e3, "frames": n, "faults": (faults() - f0) / n}
+    return {
+        "fps": n / dt,
+        "cpu_ms": (cpu_s() - c0) / n * 1e3,
+        "frames": n,
+        "faults": (faults() - f0) / n,
+        "wall_s": dt,
+    }
 
 
 def random_clips(root: Path, n: int, seed: int) -> list[dict]:
@@ -135,6 +149,14 @@ def random_clips(root: Path, n: int, seed: int) -> list[dict]:
     return [{"session_id": s.session_id, "start_time_s": float(x)} for x in rng.uniform(lo, hi, n)]
 
 
+def _rss_of(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except OSError:
+        return float("nan")
+
+
 def run_loader(
     root: Path,
     clips: list[dict],
@@ -145,26 +167,32 @@ def run_loader(
     proxies: bool,
     decode_threads: int | None = None,
     backend: str | None = None,
+    deadline: float | None = None,
+    num_frames: int | None = None,
 ) -> dict:
+    """``MultiViewClipDataset`` over ``clips`` (2-s clips at ``fps``, or ``num_frames`` frames),
+    stopping early at ``deadline`` (``time.perf_counter()``). RSS: of this process with 0 workers,
+    of the worker processes (summed) with workers, sampled after every item."""
     import torch
 
     from caltennis_data.dataset.torch_dataset import MultiViewClipDataset, collate_clips
 
+    length = dict(num_frames=num_frames) if num_frames else dict(clip_seconds=2.0)
     ds = MultiViewClipDataset(
         root,
         clips=clips,
-        clip_seconds=2.0,
         target_fps=fps,
         min_views=1,
         size=size,
         proxies=proxies,
         decode_threads=decode_threads,
         backend=backend,
+        **length,
     )
     frames, lat, rss = 0, [], []
     c0, f0 = cpu_s(), faults()
+    t0 = time.perf_counter()
     if workers == 0:
-        t0 = time.perf_counter()
         for i in range(len(ds)):
             t = time.perf_counter()
             item = ds[i]
@@ -172,6 +200,8 @@ def run_loader(
             frames += int(item["valid"].sum())
             del item
             rss.append(rss_mb())
+            if deadline is not None and time.perf_counter() > deadline:
+                break
     else:
         dl = torch.utils.data.DataLoader(
             ds,
@@ -181,28 +211,64 @@ def run_loader(
             prefetch_factor=2,
             multiprocessing_context="fork",
         )
-        t0 = time.perf_counter()
+        it = iter(dl)
+        pids = [w.pid for w in it._workers]
         t = t0
-        for batch in dl:
+        for batch in it:
             now = time.perf_counter()
             lat.append(now - t)
             t = now
             frames += int(batch["valid"].sum())
-        del dl
+            del batch
+            rss.append(sum(_rss_of(pid) for pid in pids))
+            if deadline is not None and now > deadline:
+                break
+        del it, dl
     dt = time.perf_counter() - t0
     lat_ms = np.array(lat) * 1e3
     out = {
+        "clips": len(lat),
         "fps": frames / dt,
         "cpu_ms": (cpu_s() - c0) / max(frames, 1) * 1e3,
         "frames": frames,
         "faults": (faults() - f0) / max(frames, 1),
         "p50_ms": float(np.percentile(lat_ms, 50)),
         "p95_ms": float(np.percentile(lat_ms, 95)),
+        "wall_s": dt,
     }
-    if rss and len(rss) > 10:
+    if len(rss) > 20:
+        # from clip 10 on (the first clips open the readers and fill the allocator's pools)
         out["rss_growth_pct"] = 100.0 * (max(rss[10:]) - rss[10]) / rss[10]
         out["rss_mb"] = rss[-1]
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _keyframes(path: str) -> np.ndarray:
+    from caltennis_data.media.decode import VideoReader
+
+    return np.flatnonzero(VideoReader(path)._ensure_index().keyframe)
+
+
+def decoded_per_clip(root: Path, clips: list[dict], fps: float, size, *, proxies: bool) -> float:
+    """Frames a reader decodes per clip, all views: from the keyframe at or before each view's
+    first frame to its last frame (the GOP lead-in included, non-reference frames not skipped)."""
+    from caltennis_data.dataset.torch_dataset import MultiViewClipDataset
+
+    ds = MultiViewClipDataset(root, clips=clips, clip_seconds=2.0, target_fps=fps, size=size, proxies=proxies)
+    s = next(ds.root.sessions())
+    keys = {}
+    for cam in s.camera_ids:
+        path = (s.proxy_path(cam, size) if proxies else None) or s.video_path(cam)
+        keys[cam] = _keyframes(str(path))
+    n = 0
+    for i in range(len(ds)):
+        info = ds.clip_info(i)
+        for v, cam in enumerate(info.camera_ids):
+            fi = info.frame_indices[v][info.valid[v]]
+            k = keys[cam][np.searchsorted(keys[cam], fi[0], side="right") - 1]
+            n += int(fi[-1] - k + 1)
+    return n / len(ds)
 
 
 def proxy_quality(root: Path, n: int = 12) -> dict:
@@ -226,12 +292,221 @@ def proxy_quality(root: Path, n: int = 12) -> dict:
 
 
 def fmt(r: dict) -> str:
-    extra = f", RSS +{r['rss_growth_pct']:.1f} % ({r['rss_mb']:.0f} MB)" if "rss_growth_pct" in r else ""
-    return (
-        f"{r['fps']:7.1f} frames/s, {r['cpu_ms']:5.2f} CPU ms/frame, {r['faults']:6.0f} page faults/frame, "
-        f"p50 {r['p50_ms']:6.0f} ms, "
-        f"p95 {r['p95_ms']:6.0f} ms{extra}"
-    )
+    extra = f", RSS +{r['rss_growth_pct']:.2f} % ({r['rss_mb']:.0f} MB)" if "rss_growth_pct" in r else ""
+    lat = f", p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms" if "p50_ms" in r else ""
+    n = f"{r['clips']} clips, " if "clips" in r else f"{r['frames']} frames, "
+    return f"{n}{r['fps']:7.1f} frames/s, {r['cpu_ms']:5.2f} CPU ms/frame, {r['faults']:4.0f} faults/frame{lat}{extra}"
+
+
+#: What each plan runs, per codec: ``repeats`` of (decode limit + loader, 60 fps, 960x540, 2
+#: workers) on ``clips`` clips; the other loader configurations on ``clips_more``; proxy latency
+#: on ``latency_clips``. ``limit_seconds``: the decode limit reads the first that many seconds of
+#: each of the 4 files. The last job (RSS of the proxies loader) fills what is left of
+#: ``budget_min``, up to 2,000 clips. Jobs whose estimate (from the decode limits measured earlier
+#: in the same run) would overrun the budget are skipped and listed as skipped.
+PLANS = {
+    "idle25": {
+        "budget_min": 25.0,
+        "limit_seconds": 10.0,
+        "h264": dict(repeats=3, clips=12, clips_more=6, latency_clips=100, extras=True),
+        "hevc": dict(repeats=1, clips=8, clips_more=4, latency_clips=0, extras=False),
+    },
+    "smoke": {  # the code path in a few minutes (a short cache: --seconds 4)
+        "budget_min": 10.0,
+        "limit_seconds": 2.0,
+        "h264": dict(repeats=2, clips=3, clips_more=2, latency_clips=6, extras=True),
+        "hevc": dict(repeats=1, clips=2, clips_more=2, latency_clips=0, extras=False),
+    },
+}
+
+
+class Report:
+    """Rows printed as they come and the markdown table rewritten after each (an interrupted run
+    keeps what it measured)."""
+
+    def __init__(self, path: Path | None, head: list[str]):
+        self.path, self.head, self.rows, self.notes = path, head, [], []
+        self.t0 = time.perf_counter()
+
+    def add(self, codec: str, what: str, r: dict | None, ratio: str = "", note: str = "") -> None:
+        self.rows.append((codec, what, r, ratio, note))
+        print(
+            f"  [{time.perf_counter() - self.t0:6.0f} s] {codec} {what}: "
+            + (fmt(r) if r else note)
+            + (f"; {ratio}" if ratio else ""),
+            flush=True,
+        )
+        self.write()
+
+    def note(self, text: str) -> None:
+        self.notes.append(text)
+        print(f"  {text}", flush=True)
+        self.write()
+
+    def write(self) -> None:
+        if self.path is None:
+            return
+        out = list(self.head)
+        out += [
+            f"- load average now: {' '.join(f'{x:.1f}' for x in os.getloadavg())}, "
+            f"{time.perf_counter() - self.t0:.0f} s into the run",
+            "",
+            "| codec | configuration | clips | frames/s | CPU ms/frame | page faults/frame | "
+            "clip p50 / p95 ms | RSS growth | ratio | wall s |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for codec, what, r, ratio, note in self.rows:
+            if r is None:
+                out.append(f"| {codec} | {what} | | | | | | | {note} | |")
+                continue
+            lat = f"{r['p50_ms']:.0f} / {r['p95_ms']:.0f}" if "p50_ms" in r else ""
+            rss = f"{r['rss_growth_pct']:+.2f} % over {r['clips'] - 10} clips" if "rss_growth_pct" in r else ""
+            out.append(
+                f"| {codec} | {what} | {r.get('clips', '')} | {r['fps']:.1f} | {r['cpu_ms']:.2f} | "
+                f"{r['faults']:.0f} | {lat} | {rss} | {ratio} | {r['wall_s']:.0f} |"
+            )
+        out += [""] + [f"- {n}" for n in self.notes]
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text("\n".join(out) + "\n")
+        os.replace(tmp, self.path)
+
+
+def run_plan(args, roots: dict[str, Path], rep: Report) -> None:
+    from caltennis_data.dataset.reader import DatasetRoot
+
+    plan = PLANS[args.plan]
+    budget_end = rep.t0 + plan["budget_min"] * 60.0
+    L = plan["limit_seconds"]
+    speed: dict[tuple, float] = {}  # (codec, kind) -> decoded frames/s measured in this run
+
+    def fits(est_s: float, codec: str, what: str) -> bool:
+        if time.perf_counter() + est_s <= budget_end:
+            return True
+        rep.add(
+            codec,
+            what,
+            None,
+            note=f"skipped: estimated {est_s:.0f} s would overrun the {plan['budget_min']:g}-min budget",
+        )
+        return False
+
+    def limit(codec, root, size, *, proxies=False, label=""):
+        s = next(DatasetRoot(root).sessions())
+        paths = [str(s.proxy_path(c, PROXY_SIZE) if proxies else s.video_path(c)) for c in s.camera_ids]
+        r = decode_limit(paths, size, seconds=L)
+        speed[codec, "proxies" if proxies else "originals", size] = r["fps"]
+        src = "proxies" if proxies else "originals"
+        rep.add(
+            codec,
+            f"decode limit{label}, {src} -> {size[0]}x{size[1]} (threaded PyAV, sequential, first {L:g} s of each file)",
+            r,
+        )
+        return r
+
+    def loader(codec, root, clips, fps, size, workers, *, proxies=False, lim=None, label="", **kw):
+        src = "proxies" if proxies else "originals"
+        what = f"loader{label} {fps:g} fps, {src} -> {size[0]}x{size[1]}, {workers} workers" + (f", {kw}" if kw else "")
+        per_clip = decoded_per_clip(root, clips[:4], fps, size, proxies=proxies)
+        v = speed.get((codec, src, size)) or speed.get((codec, src, ORIG_SIZE)) or 50.0
+        if not fits(len(clips) * per_clip / v / (0.8 if workers else 0.7) + 5.0, codec, what):
+            return None
+        r = run_loader(root, clips, fps, size, workers, proxies=proxies, **kw)
+        r["decoded_per_clip"] = per_clip
+        ratio = f"{r['fps'] / lim['fps']:.2f}x the decode limit" if lim else ""
+        rep.add(codec, what, r, ratio)
+        return r
+
+    for codec in args.codecs:
+        cp, root = plan[codec], roots[codec]
+        clips = random_clips(root, max(cp["clips"], cp["clips_more"], cp["latency_clips"], 2000), args.seed)
+        n, m = cp["clips"], cp["clips_more"]
+        if codec == args.codecs[0]:
+            rep.note(
+                f"{codec} proxy quality (CRF 20, 512x288 vs the original resized, OpenCV area): {proxy_quality(root)}"
+            )
+        # 1. the headline ratio, each repeat with its own decode limit
+        for k in range(cp["repeats"]):
+            lim = limit(codec, root, ORIG_SIZE, label=f" (repeat {k + 1})")
+            loader(codec, root, clips[:n], 60.0, ORIG_SIZE, 2, lim=lim, label=f" (repeat {k + 1})")
+            if k == 0:
+                # 2. proxies vs originals at 512x288, 2 workers, 60 fps: the training case
+                l512 = limit(codec, root, PROXY_SIZE)
+                lp = limit(codec, root, PROXY_SIZE, proxies=True)
+                o = loader(codec, root, clips[:m], 60.0, PROXY_SIZE, 2, lim=l512)
+                p = loader(codec, root, clips[:m], 60.0, PROXY_SIZE, 2, proxies=True, lim=lp)
+                if o and p:
+                    rep.note(
+                        f"{codec} 512x288, 60 fps, 2 workers: proxies {p['fps'] / o['fps']:.2f}x the originals' frames/s (target >= 4x)"
+                    )
+                if cp["latency_clips"]:
+                    # 3. latency of random 2-s 4-view clips from the proxies (main process)
+                    for fps in (60.0, 30.0):
+                        r = loader(codec, root, clips[: cp["latency_clips"]], fps, PROXY_SIZE, 0, proxies=True)
+                        if r:
+                            floor = r["decoded_per_clip"] / lp["fps"] * 1e3
+                            rep.note(
+                                f"{codec} proxies, {fps:g}-fps clips: p95 latency {r['p95_ms']:.0f} ms (target <= 60 ms); "
+                                f"{r['decoded_per_clip']:.0f} frames decoded per clip (GOP lead-in included), which at "
+                                f"the proxies' decode limit of {lp['fps']:.0f} frames/s is {floor:.0f} ms"
+                            )
+                    one = loader(
+                        codec,
+                        root,
+                        clips[: cp["latency_clips"]],
+                        60.0,
+                        PROXY_SIZE,
+                        0,
+                        proxies=True,
+                        num_frames=1,
+                        label=" (1-frame clips: seek + GOP)",
+                    )
+                    if one:
+                        rep.note(
+                            f"{codec} proxies, the fixed cost of a clip (4 views, 1 frame each: open/seek + GOP lead-in): p50 {one['p50_ms']:.0f} ms, p95 {one['p95_ms']:.0f} ms"
+                        )
+        # 4. workers and clip rates
+        for fps, ws in ((60.0, (0, 4)), (30.0, (0, 2, 4) if cp["extras"] else (2,))):
+            for w in ws:
+                loader(codec, root, clips[:m], fps, ORIG_SIZE, w, lim=lim)
+        if cp["extras"]:
+            o = loader(codec, root, clips[:m], 30.0, PROXY_SIZE, 2, lim=l512)
+            p = loader(codec, root, clips[:m], 30.0, PROXY_SIZE, 2, proxies=True, lim=lp)
+            if o and p:
+                rep.note(f"{codec} 512x288, 30 fps, 2 workers: proxies {p['fps'] / o['fps']:.2f}x the originals")
+            s = next(DatasetRoot(root).sessions())
+            for size in (ORIG_SIZE, PROXY_SIZE):
+                a = decode_limit([str(s.video_path(s.camera_ids[0]))], size, two_step=True, seconds=L / 2)
+                b = decode_limit([str(s.video_path(s.camera_ids[0]))], size, two_step=False, seconds=L / 2)
+                rep.note(
+                    f"{codec} one view to {size[0]}x{size[1]}, decode + conversion: RGB at 1080p + cv2.resize "
+                    f"{a['cpu_ms']:.2f} CPU ms/frame, one swscale call {b['cpu_ms']:.2f}"
+                )
+            one = loader(
+                codec, root, clips[: max(m // 2, 2)], 60.0, ORIG_SIZE, 0, decode_threads=1, label=" (views in 1 thread)"
+            )
+            par = loader(codec, root, clips[: max(m // 2, 2)], 60.0, ORIG_SIZE, 0, label=" (views in 4 threads)")
+            if one and par:
+                rep.note(
+                    f"{codec} views decoded in 4 threads vs 1 (0 workers): {par['fps'] / one['fps']:.2f}x frames/s, CPU/frame {par['cpu_ms'] / one['cpu_ms']:.2f}x"
+                )
+            if codec == "h264":
+                d = loader(
+                    codec, root, clips[: max(m // 2, 2)], 60.0, ORIG_SIZE, 0, backend="decord", label=" (decord)"
+                )
+                if d and par:
+                    rep.note(f"decord vs PyAV (H.264, 0 workers, 960x540): {d['fps'] / par['fps']:.2f}x frames/s")
+    # 5. RSS of the proxies loader over as many random clips as the budget leaves (<= 2,000)
+    codec = args.codecs[0]
+    root = roots[codec]
+    left = budget_end - time.perf_counter()
+    if left > 60:
+        clips = random_clips(root, 2000, args.seed + 1)
+        r = run_loader(root, clips, 60.0, PROXY_SIZE, 0, proxies=True, deadline=budget_end - 15.0)
+        rep.add(
+            codec, "RSS run: loader 60 fps, proxies -> 512x288, 0 workers, until the budget ends (<= 2,000 clips)", r
+        )
+    else:
+        rep.add(codec, "RSS run (proxies)", None, note="skipped: no budget left")
 
 
 def main() -> None:
@@ -239,93 +514,60 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "caltennis-bench")
     ap.add_argument("--seconds", type=float, default=60.0, help="length of each camera video, s (issue: >= 60)")
     ap.add_argument("--mbps", type=float, default=24.0, help="encoder bit rate, Mbit/s (iPhone: 20-50)")
-    ap.add_argument("--clips", type=int, default=200, help="random 2-s clips per configuration (issue: 2,000)")
-    ap.add_argument("--workers", type=int, nargs="+", default=[0, 2, 4])
     ap.add_argument("--codecs", nargs="+", default=["h264", "hevc"], choices=["h264", "hevc"])
-    ap.add_argument("--fps", type=float, nargs="+", default=[30.0, 60.0])
-    ap.add_argument("--repeats", type=int, default=1, help="repeat the 960x540 2-worker ratio this many times")
+    ap.add_argument("--plan", choices=sorted(PLANS), default="idle25", help="what to run and the time budget")
+    ap.add_argument("--build-only", action="store_true", help="encode, pack and make proxies into --cache, then stop")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "loader_real.md")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--skip-proxy-compare", action="store_true", help="skip the 512x288 proxies-vs-originals runs")
     args = ap.parse_args()
-    print(
-        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"os.cpu_count()={os.cpu_count()}, load average {' '.join(f'{x:.1f}' for x in os.getloadavg())}"
-    )
-    print(
-        f"settings: {len(CAMERAS)} views x {args.seconds:g} s 1080p60, {args.mbps:g} Mbit/s, {args.clips} random "
-        f"2-s clips per configuration, workers {args.workers}, clip rates {args.fps}"
-    )
+    args.cache.mkdir(parents=True, exist_ok=True)
+    if args.build_only:
+        for codec in args.codecs:
+            print(f"{codec}: {make_root(args.cache, codec, args.seconds, args.mbps)}")
+        return
+    roots = {}
+    for codec in args.codecs:
+        base = args.cache / f"{codec}_{args.seconds:g}s_{args.mbps:g}mbps_copies"
+        if not (base / "root" / "meta" / "info.json").is_file():
+            raise SystemExit(f"no cached footage in {base}: run with --build-only first (it encodes for a long time)")
+        roots[codec] = make_root(args.cache, codec, args.seconds, args.mbps)  # (re)makes missing proxies only
+    load0 = os.getloadavg()
     try:
         import torchcodec.decoders  # noqa: F401
 
-        print("torchcodec: imports (not measured here)")
+        tc = "imports (not measured here)"
     except Exception as exc:  # noqa: BLE001 - say why it cannot be measured
-        print(f"torchcodec: does not import ({type(exc).__name__}: {str(exc).splitlines()[0][:140]})")
-    args.cache.mkdir(parents=True, exist_ok=True)
-    for codec in args.codecs:
-        print(f"\n== {codec} ==")
-        root = make_root(args.cache, codec, args.seconds, args.mbps)
-        from caltennis_data.dataset.reader import DatasetRoot
+        tc = f"does not import ({type(exc).__name__}: {str(exc).splitlines()[0][:140]})"
+    from caltennis_data.dataset.reader import DatasetRoot
 
+    files = []
+    for codec, root in roots.items():
         s = next(DatasetRoot(root).sessions())
-        paths = [str(s.video_path(c)) for c in s.camera_ids]
         dur = len(s.pts_s(s.camera_ids[0])) / 60.0
-        mbps = [os.path.getsize(p) * 8 / dur / 1e6 for p in paths]
-        pmb = [os.path.getsize(s.proxy_path(c, PROXY_SIZE)) * 8 / dur / 1e6 for c in s.camera_ids]
-        print(f"  files: {len(paths)} x {dur:.0f} s, {np.mean(mbps):.1f} Mbit/s each (proxies {np.mean(pmb):.2f})")
-        print(f"  proxy quality (CRF 20, 512x288 vs the original resized): {proxy_quality(root)}")
-        clips = random_clips(root, args.clips, args.seed)
-        lim = {size: decode_limit(paths, size) for size in (ORIG_SIZE, PROXY_SIZE)}
-        plim = decode_limit([str(s.proxy_path(c, PROXY_SIZE)) for c in s.camera_ids], PROXY_SIZE)
-        for size in (ORIG_SIZE, PROXY_SIZE):
-            old = decode_limit(paths[:1], size, two_step=True)
-            new = decode_limit(paths[:1], size, two_step=False)
-            print(
-                f"  one view to {size[0]}x{size[1]}: RGB at 1080p + cv2.resize {old['cpu_ms']:5.2f} CPU ms/frame "
-                f"({old['faults']:.0f} page faults); one swscale call {new['cpu_ms']:5.2f} CPU ms/frame "
-                f"({new['faults']:.0f} page faults)"
-            )
-        for size, r in lim.items():
-            print(
-                f"  decode limit, originals -> {size[0]}x{size[1]}: {r['fps']:7.1f} frames/s, "
-                f"{r['cpu_ms']:5.2f} CPU ms/frame, {r['faults']:.0f} page faults/frame"
-            )
-        print(
-            f"  decode limit, proxies  -> 512x288: {plim['fps']:7.1f} frames/s, {plim['cpu_ms']:5.2f} CPU ms/frame, "
-            f"{plim['faults']:.0f} page faults/frame"
-        )
-        for fps in args.fps:
-            for w in args.workers:
-                r = run_loader(root, clips, fps, ORIG_SIZE, w, proxies=False)
-                print(
-                    f"  loader {fps:g} fps, originals -> 960x540, {w} workers: {fmt(r)}; "
-                    f"{r['fps'] / lim[ORIG_SIZE]['fps']:.2f}x the decode limit"
-                )
-            for w in [] if args.skip_proxy_compare else args.workers:
-                o = run_loader(root, clips, fps, PROXY_SIZE, w, proxies=False)
-                p = run_loader(root, clips, fps, PROXY_SIZE, w, proxies=True)
-                print(f"  loader {fps:g} fps, 512x288, {w} workers: originals {fmt(o)}")
-                print(
-                    f"  loader {fps:g} fps, 512x288, {w} workers: proxies   {fmt(p)}; "
-                    f"{p['fps'] / o['fps']:.2f}x the originals"
-                )
-        if 2 in args.workers:
-            for rep in range(max(args.repeats - 1, 0)):
-                r = run_loader(root, clips, 60.0, ORIG_SIZE, 2, proxies=False)
-                print(
-                    f"  repeat {rep + 2}: loader 60 fps, originals -> 960x540, 2 workers: {fmt(r)}; "
-                    f"{r['fps'] / lim[ORIG_SIZE]['fps']:.2f}x"
-                )
-        one = run_loader(root, clips[: max(args.clips // 4, 4)], 60.0, ORIG_SIZE, 0, proxies=False, decode_threads=1)
-        par = run_loader(root, clips[: max(args.clips // 4, 4)], 60.0, ORIG_SIZE, 0, proxies=False)
-        print(
-            f"  views in parallel threads (0 workers, 60 fps, 960x540): 1 thread {one['fps']:.1f}, "
-            f"{len(CAMERAS)} threads {par['fps']:.1f} frames/s ({par['fps'] / one['fps']:.2f}x)"
-        )
-        if codec == "h264":
-            d = run_loader(root, clips[: max(args.clips // 4, 4)], 60.0, ORIG_SIZE, 0, proxies=False, backend="decord")
-            print(f"  decord backend (0 workers, 60 fps, 960x540): {fmt(d)}; {d['fps'] / par['fps']:.2f}x PyAV")
-    print(f"\nload average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+        mb = np.mean([os.path.getsize(s.video_path(c)) * 8 / dur / 1e6 for c in s.camera_ids])
+        pmb = np.mean([os.path.getsize(s.proxy_path(c, PROXY_SIZE)) * 8 / dur / 1e6 for c in s.camera_ids])
+        files.append(f"{codec} {len(s.camera_ids)} x {dur:.0f} s, {mb:.1f} Mbit/s each (proxies {pmb:.2f} Mbit/s)")
+    head = [
+        "# Loader on iPhone-like footage (`benchmarks/bench_loader_real.py`, issue 23)",
+        "",
+        f"Written by `python benchmarks/bench_loader_real.py --plan {args.plan} --cache {args.cache}` "
+        f"(budget {PLANS[args.plan]['budget_min']:g} min).",
+        "",
+        f"- machine: {platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}",
+        f"- load average at the start: {' '.join(f'{x:.1f}' for x in load0)}",
+        f"- footage: 1920x1080 at 60 fps, procedural natural-image texture + moving players + sensor noise, "
+        f"GOP 60; the 4 views are copies of one encoded file (the same decode work per view); {'; '.join(files)}",
+        "- clips: 2 s, uniform random starts, the same clips in every configuration of a codec; frames/s are "
+        "delivered frames; CPU ms/frame counts this process and its reaped workers; latency is time per item "
+        "(0 workers) or between items (workers); RSS growth from clip 10 on (0 workers: this process; "
+        "workers: the workers, summed)",
+        f"- torchcodec: {tc}",
+    ]
+    print("\n".join(head), flush=True)
+    rep = Report(args.out, head)
+    run_plan(args, roots, rep)
+    rep.note(f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -203,9 +203,8 @@ def test_repack_keeps_the_proxies_of_unchanged_videos_only(tmp_path):
 
 
 def test_generator_based_builder_has_the_proxies_config(proxied, tmp_path):
-    from loading_script import CalTennisBuilder
-
     from caltennis_data.dataset.features import hf_features
+    from loading_script import CalTennisBuilder
 
     root, *_ = proxied
     b = CalTennisBuilder(config_name="proxies", data_dir=str(root), cache_dir=str(tmp_path / "cache"))

@@ -214,3 +214,45 @@ def test_reader_cache_is_bounded_lru(videos):
     assert codes(r0.get_frames([5])) == [5]  # ...and still usable
     cache._pid = -1
     assert len(cache) == 0  # a new process starts with an empty cache
+
+
+@pytest.mark.parametrize("codec,kind", [(c, k) for c in ("h264", "hevc") for k in ("cfr", "vfr")])
+@pytest.mark.parametrize("threads", [1, 0])
+def test_strided_and_random_requests_are_exact(videos, codec, kind, threads):
+    """Frames not asked for reach the decoder as skippable; every frame asked for still comes
+    back exact, in any pattern (strided as a 30-fps clip of 60-fps video, random, after seeks)."""
+    tv = videos[(codec, kind)]
+    r = VideoReader(tv.path, "pyav", threads=threads)
+    n = r.frame_count
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        start, step = int(rng.integers(0, n - 8)), int(rng.integers(1, 4))
+        idx = np.arange(start, n, step)[: int(rng.integers(1, 20))]
+        assert codes(r.get_frames(idx)) == idx.tolist()
+    idx = np.sort(rng.choice(n, 15, replace=False))
+    assert codes(r.get_frames(idx)) == idx.tolist()
+    r.close()
+
+
+@pytest.mark.parametrize("codec", ["h264", "hevc"])
+@pytest.mark.parametrize("threads", [1, 0])
+def test_frames_not_asked_for_are_not_decoded_when_nothing_refers_to_them(tmp_path, codec, threads):
+    # camera-like footage: the encoders put non-reference B-frames between the references
+    tv = make_test_video(tmp_path / f"b_{codec}.mp4", n_frames=48, codec=codec, gop=24, footage="natural")
+    r = VideoReader(tv.path, "pyav", threads=threads)
+    dec = r._decoder_for_this_process()
+    seen = []
+    inner = dec._decoded_frames
+
+    def counting():
+        for f in inner():
+            seen.append(f.pts)
+            yield f
+
+    dec._decoded_frames = counting
+    for idx in (np.arange(0, 48, 2), np.arange(1, 48, 2), np.arange(30, 34)):
+        seen.clear()
+        assert codes(r.get_frames(idx)) == idx.tolist()
+        every = (idx[-1] + 1) if idx[0] < 24 else idx[-1] - 24 + 1  # all frames from the keyframe on
+        assert len(seen) < every, (idx, len(seen), every)
+    r.close()

@@ -7,6 +7,12 @@ resize (which has a fast path for integer factors, and writes into the reader's 
 less. CPU per 1080p frame, measured (2 cores, loaded): to 960x540 one swscale call 3.6 ms, RGB +
 ``cv2.resize`` 1.9 ms; to 512x288 one swscale call 2.0 ms, RGB + ``cv2.resize`` 10.0 ms.
 
+Frames that are not asked for are sent to the decoder with ``skip_frame = NONREF`` (decided per
+packet, by its PTS): a non-reference B-frame in a GOP's lead-in, or between the frames of a
+30-fps clip of 60-fps video, is never decoded. On 1080p60 camera-like H.264 (three B-frames per
+P-frame) that cut the CPU of 30-fps requests by 14 % and, on HEVC, of 60-fps ones by 10 %
+(``tests/test_media_decode.py`` proves that frames are skipped and every asked-for one exact).
+
 RGB conversion uses a :class:`av.video.reformatter.VideoReformatter` owned by this backend, i.e.
 by this process (swscale ``threads=1`` by default). PyAV's implicit ``frame.to_ndarray(
 format="rgb24")`` shares a reformatter whose threaded swscale context a forked DataLoader worker
@@ -16,7 +22,6 @@ inherits with dead threads: the worker then hangs on its first conversion [measu
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,11 +35,6 @@ __all__ = ["PyAVBackend", "frame_to_rgb"]
 
 #: Decode forward instead of seeking when the target is at most this many frames ahead.
 _FORWARD_LIMIT = 24
-#: While more than this many frames (plus the decoder's thread lag) before a target, skip
-#: decoding non-reference frames (nobody needs them). Packets reach the decoder a few frames
-#: ahead of its output (B-frame reordering, frame threads); the margin covers that lead, and a
-#: target that was skipped anyway is caught by the PTS check and decoded again without skipping.
-_SKIP_MARGIN = 12
 
 
 def _integer_downscale(frame, size: tuple[int, int]) -> bool:
@@ -99,8 +99,8 @@ class PyAVBackend(FrameBackend):
         self._frames = None  # iterator of decoded frames
         self._pos = -1  # index of the last frame taken from the iterator
         self._skipping = False
-        lag = int(threads) if threads > 1 else (os.cpu_count() or 2) if threads == 0 else 1
-        self._skip_margin = _SKIP_MARGIN + 2 * lag
+        self._wanted: frozenset[int] = frozenset()  # PTS of the frames the current call asks for
+        self._skip_ok = True
 
     def _keyframe_at_or_before(self, i: int) -> int:
         k = int(np.searchsorted(self._keyframes, i, side="right")) - 1
@@ -117,8 +117,27 @@ class PyAVBackend(FrameBackend):
                 self._container.seek(target, stream=self._stream, backward=True, any_frame=False)
         except av.error.FFmpegError as exc:
             raise DecodeError(f"{self.path}: seeking to frame {key_index} failed ({exc})") from exc
-        self._frames = self._container.decode(self._stream)
+        self._frames = self._decoded_frames()
         self._pos = key_index - 1  # (a seek may land earlier; that only delays frame skipping)
+
+    def _decoded_frames(self):
+        """Decoded frames from the current position. Packets are demuxed here, so that a packet
+        that is no frame asked for reaches the decoder with ``skip_frame = NONREF``: a frame no
+        other frame refers to (a non-reference B-frame) is then not decoded at all. The decision
+        is per packet (its own PTS, read when it is sent, also with frame threads), so it holds
+        for a GOP's lead-in and for the frames between the frames of a 30-fps clip of 60-fps
+        video. Keyframes and reference frames are always decoded."""
+        cc = self._stream.codec_context
+        for packet in self._container.demux(self._stream):
+            pts = packet.pts
+            self._set_skipping(
+                self._skip_ok
+                and packet.size > 0
+                and pts is not None
+                and not packet.is_keyframe
+                and pts not in self._wanted
+            )
+            yield from cc.decode(packet)  # an empty packet (the end) flushes the decoder
 
     def _set_skipping(self, on: bool) -> None:
         if on != self._skipping:
@@ -141,6 +160,7 @@ class PyAVBackend(FrameBackend):
             ) from exc
 
     def decode(self, indices: np.ndarray) -> Iterator[np.ndarray]:
+        self._wanted = frozenset(int(p) for p in self.index.pts[np.asarray(indices, dtype=np.int64)].tolist())
         for t in indices:
             yield self._decode_one(int(t))
 
@@ -159,9 +179,9 @@ class PyAVBackend(FrameBackend):
         for n_try, start in enumerate(attempts):
             if start is not None:
                 self._seek(start)
-            allow_skip = n_try == 0 or (n_try == 1 and attempts[0] is None)
+            # a retry decodes every frame: a target skipped by mistake is caught by the PTS check
+            self._skip_ok = n_try == 0 or (n_try == 1 and attempts[0] is None)
             while True:
-                self._set_skipping(allow_skip and t - self._pos > self._skip_margin)
                 frame = self._next_frame(t)
                 if frame is None:
                     break
