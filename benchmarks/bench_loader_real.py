@@ -1,29 +1,36 @@
 """The clip loader on footage like an iPhone's, against the decode limit of the same files (issue 23).
 
-    python benchmarks/bench_loader_real.py [--seconds 60] [--clips 200] [--workers 0 2 4]
-        [--codecs h264 hevc] [--fps 30 60] [--cache DIR] [--repeats 1]
+    python benchmarks/bench_loader_real.py --cache DIR --build-only      # once: encode, pack, proxies
+    python benchmarks/bench_loader_real.py --cache DIR [--plan idle25]   # the measurement, <= 24 min
 
-Footage: 4 views x ``--seconds`` of 1920x1080 at 60 fps, procedural with natural-image texture,
-moving players and temporal sensor noise (``caltennis_data.testing.footage``), encoded at
-``--mbps`` (default 24 Mbit/s, x264 veryfast / x265 ultrafast, GOP 60 = 1 s), packed into a dataset
-root, and a 512x288 proxy of every video (``caltennis proxies``). Everything is cached under
-``--cache`` (default ``~/.cache/caltennis-bench``) and reused by later runs.
+Footage (``--build-only``, cached in ``--cache`` and reused): 4 views x ``--seconds`` (60) of
+1920x1080 at 60 fps, procedural with natural-image texture, moving players and temporal sensor
+noise (``caltennis_data.testing.footage``), H.264 (x264 veryfast) and HEVC (x265 ultrafast) at
+``--mbps`` (24 Mbit/s), GOP 60 = 1 s, B-frames as the encoders choose; packed into a dataset root
+with a 512x288 proxy of every video (``caltennis proxies``' encoder, CRF 20, GOP 8). The 4 views
+are byte copies of one encoded file, and so are their proxies: the same decode work per view
+for a quarter of the encode time (which on 2 shared cores is most of an hour per codec).
 
-Measured, in one run:
+The plan (``PLANS``) runs, most important first, and skips (listing it) any job whose estimate,
+from the decode limits measured earlier in the same run, would overrun its time budget:
 
-* **decode limit**: threaded PyAV (``thread_type=AUTO``), every frame of the 4 files in sequence, to
-  RGB at the output size (one swscale call, area), the loader's work without the loader;
-* **loader**: ``MultiViewClipDataset`` over ``--clips`` random 2-s clips (uniform random starts,
-  the same clips for every configuration) at 30 and 60 fps, ``DataLoader`` with 0, 2, 4 workers,
-  at 960x540 from the originals, and at 512x288 from the proxies and from the originals;
-* per configuration: delivered frames/s, CPU ms per delivered frame (this process and its reaped
-  workers), clip latency p50/p95 (time per item in the main process with 0 workers; time between
-  items with workers), RSS growth of the process that decodes (0 workers) from clip 10 on;
-* proxy quality: PSNR of proxy frames against the originals resized (OpenCV area) at the same
-  frame, and the frame codes of both.
+1. per codec, ``repeats`` x (the **decode limit** -- threaded PyAV, every frame of the first
+   ``limit_seconds`` of each file in sequence, to RGB at 960x540 the way the loader converts --
+   then ``MultiViewClipDataset`` with 2 workers on random 2-s 60-fps clips at 960x540), each
+   repeat with its own limit; the decode limits at 512x288 of the originals and of the proxies;
+   originals vs proxies at 512x288 (2 workers, 60 fps); the latency of random 2-s 4-view clips
+   from the proxies (0 workers, 60 and 30 fps, and 1-frame clips for the fixed cost per clip);
+2. 0 and 4 workers at 60 fps, 0/2/4 workers at 30 fps, proxies vs originals at 30 fps and with
+   0 workers, the conversion (one swscale call vs RGB + ``cv2.resize``), views in 4 threads vs 1,
+   decord (H.264);
+3. RSS of the proxies loader over as many random clips as the budget leaves (<= 2,000).
 
-The default ``--clips 200`` is what fits a short run on a small machine, not the issue's 2,000
-(give ``--clips 2000``). Prints the machine, the load average before and after, and every figure.
+Per configuration: delivered frames/s, CPU ms per delivered frame (this process and its reaped
+workers), page faults per frame, clip latency p50/p95 (time per item with 0 workers, time between
+items with workers), RSS growth from clip 10 on (this process with 0 workers, the workers summed
+with workers), wall time. Prints as it goes, and rewrites the markdown table (``--out``, default
+``benchmarks/results/loader_real.md``) after every row, so an interrupted run keeps its figures.
+``--plan smoke`` on a ``--seconds 4`` cache runs the same code in a few minutes.
 """
 
 from __future__ import annotations
@@ -42,6 +49,10 @@ import numpy as np
 CAMERAS = ("W_01", "W_02", "E_03", "E_04")
 ORIG_SIZE = (960, 540)
 PROXY_SIZE = (512, 288)
+#: Originals that get proxies here. A proxy is H.264 at 512x288 whatever its original's codec, so
+#: its decode cost does not depend on it; the HEVC originals are compared with the H.264
+#: root's proxies of the same clips (making HEVC proxies here would cost another 3,600 HEVC decodes).
+PROXY_CODECS = ("h264",)
 
 
 def rss_mb() -> float:
@@ -90,11 +101,39 @@ def make_root(cache: Path, codec: str, seconds: float, mbps: float) -> Path:
                 rec.recording, root, allow_protocol_errors=True, allow_unverified_faces=True, clip_seconds=2.0
             )
         print(f"  encoded and packed {codec}: {time.perf_counter() - t0:.0f} s")
+    if codec not in PROXY_CODECS:
+        return root
     t0 = time.perf_counter()
-    res = make_proxies(root, size=PROXY_SIZE)
+    _proxy_once(root)
+    res = make_proxies(root, size=PROXY_SIZE)  # checks every row and file (kept), rebuilds the card
     if res.written:
         print(f"  proxies {codec}: {len(res.written)} written in {time.perf_counter() - t0:.0f} s")
     return root
+
+
+def _proxy_once(root: Path) -> None:
+    """The views are copies of one file: encode the first view's proxy with ``caltennis proxies``'
+    own encoder and copy it for the others (rows as ``make_proxies`` writes them)."""
+    import filecmp
+    import shutil
+
+    from caltennis_data.dataset import layout
+    from caltennis_data.dataset import proxies as px
+    from caltennis_data.dataset.reader import DatasetRoot
+
+    s = next(DatasetRoot(root).sessions())
+    first, *others = s.camera_ids
+    if any(s.proxies.values()) or not all(
+        filecmp.cmp(s.video_path(first), s.video_path(c), shallow=False) for c in others
+    ):
+        return  # done already, or not copies: make_proxies does every view
+    gop, crf = 8, 20  # make_proxies' defaults
+    rels = {c: layout.proxy_path(s.session_id, c, *PROXY_SIZE) for c in s.camera_ids}
+    (root / rels[first]).parent.mkdir(parents=True, exist_ok=True)
+    px._encode_proxy(s, first, PROXY_SIZE, gop, crf, root / rels[first])
+    for c in others:
+        shutil.copyfile(root / rels[first], root / rels[c])
+    px._write_table(s, [px._row(s, c, rels[c], PROXY_SIZE, gop, crf, root / rels[c]) for c in s.camera_ids])
 
 
 def decode_limit(paths: list[str], size, *, two_step: bool | None = None, seconds: float | None = None) -> dict:
@@ -271,7 +310,7 @@ def decoded_per_clip(root: Path, clips: list[dict], fps: float, size, *, proxies
     return n / len(ds)
 
 
-def proxy_quality(root: Path, n: int = 12) -> dict:
+def proxy_quality(root: Path, n: int = 12) -> str:
     import cv2
 
     from caltennis_data.dataset.reader import DatasetRoot
@@ -288,7 +327,7 @@ def proxy_quality(root: Path, n: int = 12) -> dict:
             ref = cv2.resize(fa, PROXY_SIZE, interpolation=cv2.INTER_AREA).astype(np.float64)
             psnr.append(10 * np.log10(255.0**2 / np.mean((ref - fb) ** 2)))
             same += read_frame_code(fa) == read_frame_code(fb) == i
-    return {"psnr_min": min(psnr), "psnr_mean": float(np.mean(psnr)), "codes_equal": f"{same}/{len(psnr)}"}
+    return f"PSNR min {min(psnr):.1f} dB, mean {np.mean(psnr):.1f} dB, frame codes equal {same}/{len(psnr)}"
 
 
 def fmt(r: dict) -> str:
@@ -306,15 +345,15 @@ def fmt(r: dict) -> str:
 #: in the same run) would overrun the budget are skipped and listed as skipped.
 PLANS = {
     "idle25": {
-        "budget_min": 25.0,
+        "budget_min": 24.0,
         "limit_seconds": 10.0,
-        "h264": dict(repeats=3, clips=12, clips_more=6, latency_clips=100, extras=True),
-        "hevc": dict(repeats=1, clips=8, clips_more=4, latency_clips=0, extras=False),
+        "h264": dict(repeats=3, clips=16, clips_more=8, latency_clips=100, extras=True),
+        "hevc": dict(repeats=3, clips=8, clips_more=4, latency_clips=0, extras=False),
     },
     "smoke": {  # the code path in a few minutes (a short cache: --seconds 4)
         "budget_min": 10.0,
-        "limit_seconds": 2.0,
-        "h264": dict(repeats=2, clips=3, clips_more=2, latency_clips=6, extras=True),
+        "limit_seconds": 1.0,
+        "h264": dict(repeats=2, clips=2, clips_more=2, latency_clips=4, extras=True),
         "hevc": dict(repeats=1, clips=2, clips_more=2, latency_clips=0, extras=False),
     },
 }
@@ -372,136 +411,145 @@ class Report:
 
 
 def run_plan(args, roots: dict[str, Path], rep: Report) -> None:
+    """The plan's jobs, most important first: per codec the headline ratio in its repeats, the
+    proxies against the originals and the proxies' latency; then the other configurations; then
+    the RSS run in what is left of the budget."""
     from caltennis_data.dataset.reader import DatasetRoot
 
     plan = PLANS[args.plan]
     budget_end = rep.t0 + plan["budget_min"] * 60.0
     L = plan["limit_seconds"]
-    speed: dict[tuple, float] = {}  # (codec, kind) -> decoded frames/s measured in this run
+    speed: dict[tuple, float] = {}  # (codec, source, size) -> decode-limit frames/s measured in this run
+    lims: dict[tuple, dict] = {}  # (codec, source, size) -> the latest decode limit
 
     def fits(est_s: float, codec: str, what: str) -> bool:
         if time.perf_counter() + est_s <= budget_end:
             return True
-        rep.add(
-            codec,
-            what,
-            None,
-            note=f"skipped: estimated {est_s:.0f} s would overrun the {plan['budget_min']:g}-min budget",
-        )
+        rep.add(codec, what, None, note=f"skipped: estimated {est_s:.0f} s, past the {plan['budget_min']:g}-min budget")
         return False
 
-    def limit(codec, root, size, *, proxies=False, label=""):
-        s = next(DatasetRoot(root).sessions())
+    def limit(codec, size, *, proxies=False, label=""):
+        s = next(DatasetRoot(roots[codec]).sessions())
         paths = [str(s.proxy_path(c, PROXY_SIZE) if proxies else s.video_path(c)) for c in s.camera_ids]
-        r = decode_limit(paths, size, seconds=L)
-        speed[codec, "proxies" if proxies else "originals", size] = r["fps"]
         src = "proxies" if proxies else "originals"
+        what = (
+            f"decode limit{label}, {src} -> {size[0]}x{size[1]} (threaded PyAV, sequential, first {L:g} s of each file)"
+        )
+        if not fits(len(paths) * L * 60 / speed.get((codec, src, size), 60.0) + 2.0, codec, what):
+            return None
+        r = decode_limit(paths, size, seconds=L)
+        speed[codec, src, size], lims[codec, src, size] = r["fps"], r
+        rep.add(codec, what, r)
+        return r
+
+    def loader(codec, clips, fps, size, workers, *, proxies=False, label="", **kw):
+        src = "proxies" if proxies else "originals"
+        what = f"loader{label} {fps:g} fps, {src} -> {size[0]}x{size[1]}, {workers} workers"
+        lim = lims.get((codec, src, size))
+        per_clip = decoded_per_clip(roots[codec], clips[:4], fps, size, proxies=proxies)
+        v = speed.get((codec, src, size)) or speed.get((codec, src, ORIG_SIZE)) or 40.0
+        if lim is None or not fits(len(clips) * per_clip / v / (0.8 if workers else 0.6) + 5.0, codec, what):
+            if lim is None:
+                rep.add(codec, what, None, note="skipped: its decode limit was not measured")
+            return None
+        r = run_loader(roots[codec], clips, fps, size, workers, proxies=proxies, **kw)
+        r["decoded_per_clip"] = per_clip
         rep.add(
-            codec,
-            f"decode limit{label}, {src} -> {size[0]}x{size[1]} (threaded PyAV, sequential, first {L:g} s of each file)",
-            r,
+            codec, what, r, f"{r['fps'] / lim['fps']:.2f}x the decode limit" if kw.get("num_frames") is None else ""
         )
         return r
 
-    def loader(codec, root, clips, fps, size, workers, *, proxies=False, lim=None, label="", **kw):
-        src = "proxies" if proxies else "originals"
-        what = f"loader{label} {fps:g} fps, {src} -> {size[0]}x{size[1]}, {workers} workers" + (f", {kw}" if kw else "")
-        per_clip = decoded_per_clip(root, clips[:4], fps, size, proxies=proxies)
-        v = speed.get((codec, src, size)) or speed.get((codec, src, ORIG_SIZE)) or 50.0
-        if not fits(len(clips) * per_clip / v / (0.8 if workers else 0.7) + 5.0, codec, what):
-            return None
-        r = run_loader(root, clips, fps, size, workers, proxies=proxies, **kw)
-        r["decoded_per_clip"] = per_clip
-        ratio = f"{r['fps'] / lim['fps']:.2f}x the decode limit" if lim else ""
-        rep.add(codec, what, r, ratio)
-        return r
-
-    for codec in args.codecs:
-        cp, root = plan[codec], roots[codec]
-        clips = random_clips(root, max(cp["clips"], cp["clips_more"], cp["latency_clips"], 2000), args.seed)
-        n, m = cp["clips"], cp["clips_more"]
-        if codec == args.codecs[0]:
+    def versus(codec, fps, workers, clips):
+        pc = codec if codec in PROXY_CODECS else PROXY_CODECS[0]  # the same clips (same starts)
+        o = loader(codec, clips, fps, PROXY_SIZE, workers)
+        p = loader(pc, clips, fps, PROXY_SIZE, workers, proxies=True)
+        if o and p:
             rep.note(
-                f"{codec} proxy quality (CRF 20, 512x288 vs the original resized, OpenCV area): {proxy_quality(root)}"
+                f"{codec} 512x288, {fps:g}-fps clips, {workers} workers: proxies{'' if pc == codec else f' (of the {pc} root)'} "
+                f"{p['fps'] / o['fps']:.2f}x the frames/s of the same clips from the 1080p originals (target >= 4x)"
             )
-        # 1. the headline ratio, each repeat with its own decode limit
-        for k in range(cp["repeats"]):
-            lim = limit(codec, root, ORIG_SIZE, label=f" (repeat {k + 1})")
-            loader(codec, root, clips[:n], 60.0, ORIG_SIZE, 2, lim=lim, label=f" (repeat {k + 1})")
-            if k == 0:
-                # 2. proxies vs originals at 512x288, 2 workers, 60 fps: the training case
-                l512 = limit(codec, root, PROXY_SIZE)
-                lp = limit(codec, root, PROXY_SIZE, proxies=True)
-                o = loader(codec, root, clips[:m], 60.0, PROXY_SIZE, 2, lim=l512)
-                p = loader(codec, root, clips[:m], 60.0, PROXY_SIZE, 2, proxies=True, lim=lp)
-                if o and p:
+
+    clips = {c: random_clips(roots[c], 2000, args.seed) for c in args.codecs}
+    rep.note(
+        f"{args.codecs[0]} proxy quality (CRF 20, 512x288 vs the original frame resized, OpenCV area): "
+        f"{proxy_quality(roots[args.codecs[0]])}"
+    )
+    for codec in args.codecs:  # 1. the targets
+        cp, cl = plan[codec], clips[codec]
+        for k in range(cp["repeats"]):  # each repeat with its own decode limit, right before it
+            limit(codec, ORIG_SIZE, label=f" (repeat {k + 1})")
+            loader(codec, cl[: cp["clips"]], 60.0, ORIG_SIZE, 2, label=f" (repeat {k + 1})")
+        limit(codec, PROXY_SIZE)
+        if codec in PROXY_CODECS:
+            limit(codec, PROXY_SIZE, proxies=True)
+        versus(codec, 60.0, 2, cl[: cp["clips_more"]])
+        if cp["latency_clips"]:  # random 2-s 4-view clips from the proxies, in the main process
+            lp = lims.get((codec, "proxies", PROXY_SIZE))
+            for fps in (60.0, 30.0):
+                r = loader(codec, cl[: cp["latency_clips"]], fps, PROXY_SIZE, 0, proxies=True)
+                if r:
                     rep.note(
-                        f"{codec} 512x288, 60 fps, 2 workers: proxies {p['fps'] / o['fps']:.2f}x the originals' frames/s (target >= 4x)"
+                        f"{codec} proxies, {fps:g}-fps clips, 0 workers: p95 latency {r['p95_ms']:.0f} ms (target <= 60 ms);"
+                        f" {r['decoded_per_clip']:.0f} frames decoded per clip at most (GOP lead-in included), "
+                        f"{r['decoded_per_clip'] / lp['fps'] * 1e3:.0f} ms at the proxies' decode limit"
                     )
-                if cp["latency_clips"]:
-                    # 3. latency of random 2-s 4-view clips from the proxies (main process)
-                    for fps in (60.0, 30.0):
-                        r = loader(codec, root, clips[: cp["latency_clips"]], fps, PROXY_SIZE, 0, proxies=True)
-                        if r:
-                            floor = r["decoded_per_clip"] / lp["fps"] * 1e3
-                            rep.note(
-                                f"{codec} proxies, {fps:g}-fps clips: p95 latency {r['p95_ms']:.0f} ms (target <= 60 ms); "
-                                f"{r['decoded_per_clip']:.0f} frames decoded per clip (GOP lead-in included), which at "
-                                f"the proxies' decode limit of {lp['fps']:.0f} frames/s is {floor:.0f} ms"
-                            )
-                    one = loader(
-                        codec,
-                        root,
-                        clips[: cp["latency_clips"]],
-                        60.0,
-                        PROXY_SIZE,
-                        0,
-                        proxies=True,
-                        num_frames=1,
-                        label=" (1-frame clips: seek + GOP)",
-                    )
-                    if one:
-                        rep.note(
-                            f"{codec} proxies, the fixed cost of a clip (4 views, 1 frame each: open/seek + GOP lead-in): p50 {one['p50_ms']:.0f} ms, p95 {one['p95_ms']:.0f} ms"
-                        )
-        # 4. workers and clip rates
+            one = loader(
+                codec,
+                cl[: cp["latency_clips"]],
+                60.0,
+                PROXY_SIZE,
+                0,
+                proxies=True,
+                num_frames=1,
+                label=" (1-frame clips)",
+            )
+            if one:
+                rep.note(
+                    f"{codec} proxies, the fixed cost of a clip (4 views x 1 frame: seek + GOP lead-in + item): "
+                    f"p50 {one['p50_ms']:.1f} ms, p95 {one['p95_ms']:.1f} ms"
+                )
+    for codec in args.codecs:  # 2. the other configurations
+        cp, cl = plan[codec], clips[codec]
+        m = cl[: cp["clips_more"]]
         for fps, ws in ((60.0, (0, 4)), (30.0, (0, 2, 4) if cp["extras"] else (2,))):
             for w in ws:
-                loader(codec, root, clips[:m], fps, ORIG_SIZE, w, lim=lim)
-        if cp["extras"]:
-            o = loader(codec, root, clips[:m], 30.0, PROXY_SIZE, 2, lim=l512)
-            p = loader(codec, root, clips[:m], 30.0, PROXY_SIZE, 2, proxies=True, lim=lp)
-            if o and p:
-                rep.note(f"{codec} 512x288, 30 fps, 2 workers: proxies {p['fps'] / o['fps']:.2f}x the originals")
-            s = next(DatasetRoot(root).sessions())
-            for size in (ORIG_SIZE, PROXY_SIZE):
-                a = decode_limit([str(s.video_path(s.camera_ids[0]))], size, two_step=True, seconds=L / 2)
-                b = decode_limit([str(s.video_path(s.camera_ids[0]))], size, two_step=False, seconds=L / 2)
-                rep.note(
-                    f"{codec} one view to {size[0]}x{size[1]}, decode + conversion: RGB at 1080p + cv2.resize "
-                    f"{a['cpu_ms']:.2f} CPU ms/frame, one swscale call {b['cpu_ms']:.2f}"
-                )
-            one = loader(
-                codec, root, clips[: max(m // 2, 2)], 60.0, ORIG_SIZE, 0, decode_threads=1, label=" (views in 1 thread)"
+                loader(codec, m, fps, ORIG_SIZE, w)
+        if not cp["extras"]:
+            continue
+        versus(codec, 30.0, 2, m)
+        versus(codec, 60.0, 0, m[: max(len(m) // 2, 2)])
+        s = next(DatasetRoot(roots[codec]).sessions())
+        for size in (ORIG_SIZE, PROXY_SIZE):
+            a = decode_limit([str(s.video_path(s.camera_ids[0]))], size, two_step=True, seconds=L / 2)
+            b = decode_limit([str(s.video_path(s.camera_ids[0]))], size, two_step=False, seconds=L / 2)
+            rep.note(
+                f"{codec} one view to {size[0]}x{size[1]}, threaded decode + conversion: RGB at 1080p + cv2.resize "
+                f"{a['cpu_ms']:.2f} CPU ms/frame, one swscale call {b['cpu_ms']:.2f}"
             )
-            par = loader(codec, root, clips[: max(m // 2, 2)], 60.0, ORIG_SIZE, 0, label=" (views in 4 threads)")
-            if one and par:
-                rep.note(
-                    f"{codec} views decoded in 4 threads vs 1 (0 workers): {par['fps'] / one['fps']:.2f}x frames/s, CPU/frame {par['cpu_ms'] / one['cpu_ms']:.2f}x"
-                )
-            if codec == "h264":
-                d = loader(
-                    codec, root, clips[: max(m // 2, 2)], 60.0, ORIG_SIZE, 0, backend="decord", label=" (decord)"
-                )
-                if d and par:
-                    rep.note(f"decord vs PyAV (H.264, 0 workers, 960x540): {d['fps'] / par['fps']:.2f}x frames/s")
-    # 5. RSS of the proxies loader over as many random clips as the budget leaves (<= 2,000)
+        few = m[: max(len(m) // 2, 2)]
+        one = loader(codec, few, 60.0, ORIG_SIZE, 0, decode_threads=1, label=" (views in 1 thread)")
+        par = loader(codec, few, 60.0, ORIG_SIZE, 0, label=" (views in 4 threads)")
+        if one and par:
+            rep.note(
+                f"{codec} views in 4 threads vs 1 (0 workers): {par['fps'] / one['fps']:.2f}x frames/s, "
+                f"{par['cpu_ms'] / one['cpu_ms']:.2f}x CPU per frame"
+            )
+        if codec == "h264":
+            d = loader(codec, few, 60.0, ORIG_SIZE, 0, backend="decord", label=" (decord)")
+            if d and par:
+                rep.note(f"decord vs PyAV (H.264, 0 workers, 960x540): {d['fps'] / par['fps']:.2f}x frames/s")
+    # 3. RSS over as many random clips as the budget leaves (<= 2,000), from the proxies
     codec = args.codecs[0]
-    root = roots[codec]
-    left = budget_end - time.perf_counter()
-    if left > 60:
-        clips = random_clips(root, 2000, args.seed + 1)
-        r = run_loader(root, clips, 60.0, PROXY_SIZE, 0, proxies=True, deadline=budget_end - 15.0)
+    if budget_end - time.perf_counter() > 60:
+        r = run_loader(
+            roots[codec],
+            random_clips(roots[codec], 2000, args.seed + 1),
+            60.0,
+            PROXY_SIZE,
+            0,
+            proxies=True,
+            deadline=budget_end - 10.0,
+        )
         rep.add(
             codec, "RSS run: loader 60 fps, proxies -> 512x288, 0 workers, until the budget ends (<= 2,000 clips)", r
         )
@@ -520,6 +568,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "loader_real.md")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    warnings.filterwarnings("ignore", message="This DataLoader will create")  # 4 workers on 2 cores: on purpose
     args.cache.mkdir(parents=True, exist_ok=True)
     if args.build_only:
         for codec in args.codecs:
@@ -545,8 +594,13 @@ def main() -> None:
         s = next(DatasetRoot(root).sessions())
         dur = len(s.pts_s(s.camera_ids[0])) / 60.0
         mb = np.mean([os.path.getsize(s.video_path(c)) * 8 / dur / 1e6 for c in s.camera_ids])
-        pmb = np.mean([os.path.getsize(s.proxy_path(c, PROXY_SIZE)) * 8 / dur / 1e6 for c in s.camera_ids])
-        files.append(f"{codec} {len(s.camera_ids)} x {dur:.0f} s, {mb:.1f} Mbit/s each (proxies {pmb:.2f} Mbit/s)")
+        pmb = [
+            os.path.getsize(s.proxy_path(c, PROXY_SIZE)) * 8 / dur / 1e6
+            for c in s.camera_ids
+            if s.proxy_path(c, PROXY_SIZE)
+        ]
+        prox = f" (proxies {np.mean(pmb):.2f} Mbit/s)" if pmb else ""
+        files.append(f"{codec} {len(s.camera_ids)} x {dur:.0f} s, {mb:.1f} Mbit/s each{prox}")
     head = [
         "# Loader on iPhone-like footage (`benchmarks/bench_loader_real.py`, issue 23)",
         "",

@@ -409,12 +409,15 @@ def proxies_step(run: DemoRun, st: DemoStep, size: tuple[int, int] = (480, 270))
     a, b = items
     same = bool((a["frame_indices"] == b["frame_indices"]).all() and (a["K"] == b["K"]).all())
     diff = float((a["frames"].float() - b["frames"].float()).abs().mean())
+    s = ds.root.session(a["session_id"])  # the loader's own rule: which views a proxy serves
+    served = sum(s.proxy_path(cam, size) is not None for cam in a["camera_ids"])
     st.outputs["proxies"] = str(dataset / "sessions")
     return (
         f"   caltennis proxies {dataset} --size {size[0]}x{size[1]}: {len(res.written)} written, "
         f"{len(res.kept)} already there, {len(res.skipped)} skipped\n"
-        f"   item 0 (readers open) from the proxies in {seconds[0]:.2f} s, from the originals in "
-        f"{seconds[1]:.2f} s; same frames and K: {same}; mean pixel difference {diff:.2f} of 255"
+        f"   item 0 (readers open) from the proxies ({served} of {len(a['camera_ids'])} views) in "
+        f"{seconds[0]:.2f} s, from the originals in {seconds[1]:.2f} s; same frames and K: {same}; "
+        f"mean pixel difference {diff:.2f} of 255"
     )
 
 

@@ -63,3 +63,24 @@ def test_probe_step_lists_every_camera_of_the_recording(tmp_path):
     rows = {line.split()[0]: line.split() for line in text.splitlines()[1:]}
     assert set(rows) == {"W_01", "E_01"}
     assert rows["W_01"][4] == "12" and rows["E_01"][4] == "20" and rows["W_01"][2] == "128x96"
+
+
+def test_proxies_step_builds_a_proxy_of_every_video_and_loads_from_it(tmp_path):
+    import warnings
+
+    from caltennis_data.dataset.pack import pack_recording
+    from caltennis_data.dataset.reader import DatasetRoot
+    from caltennis_data.demo import proxies_step
+    from caltennis_data.testing.dataset import make_recording
+
+    run = DemoRun(tmp_path)
+    truth = make_recording(tmp_path / "rec", cameras=("W_01", "W_02"), n_frames=32, anonymized=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pack_recording(truth.recording, run.dataset, allow_protocol_errors=True, allow_unverified_faces=True)
+    st = DemoStep("proxies")
+    text = proxies_step(run, st, size=(64, 48))
+    s = DatasetRoot(run.dataset).session(truth.session_id)
+    assert all(s.proxy_path(cam, (64, 48)).is_file() for cam in ("W_01", "W_02"))
+    assert "2 written" in text and "from the proxies (2 of 2 views)" in text and "same frames and K: True" in text
+    assert st.outputs["proxies"] == str(run.dataset / "sessions")
