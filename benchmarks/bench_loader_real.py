@@ -228,7 +228,7 @@ def run_loader(
         backend=backend,
         **length,
     )
-    frames, lat, rss = 0, [], []
+    frames, lat, rss, arrived, per_item = 0, [], [], [], []
     c0, f0 = cpu_s(), faults()
     t0 = time.perf_counter()
     if workers == 0:
@@ -236,7 +236,9 @@ def run_loader(
             t = time.perf_counter()
             item = ds[i]
             lat.append(time.perf_counter() - t)
-            frames += int(item["valid"].sum())
+            arrived.append(time.perf_counter())
+            per_item.append(int(item["valid"].sum()))
+            frames += per_item[-1]
             del item
             rss.append(rss_mb())
             if deadline is not None and time.perf_counter() > deadline:
@@ -257,7 +259,9 @@ def run_loader(
             now = time.perf_counter()
             lat.append(now - t)
             t = now
-            frames += int(batch["valid"].sum())
+            arrived.append(now)
+            per_item.append(int(batch["valid"].sum()))
+            frames += per_item[-1]
             del batch
             rss.append(sum(_rss_of(pid) for pid in pids))
             if deadline is not None and now > deadline:
@@ -275,6 +279,9 @@ def run_loader(
         "p95_ms": float(np.percentile(lat_ms, 95)),
         "wall_s": dt,
     }
+    w = max(workers, 1)  # steady state: the items after the first round, over the time after it
+    if len(arrived) > w + 1:
+        out["fps_steady"] = sum(per_item[w:]) / (arrived[-1] - arrived[w - 1])
     if len(rss) > 20:
         # from clip 10 on (the first clips open the readers and fill the allocator's pools)
         out["rss_growth_pct"] = 100.0 * (max(rss[10:]) - rss[10]) / rss[10]
@@ -454,9 +461,12 @@ def run_plan(args, roots: dict[str, Path], rep: Report) -> None:
             return None
         r = run_loader(roots[codec], clips, fps, size, workers, proxies=proxies, **kw)
         r["decoded_per_clip"] = per_clip
-        rep.add(
-            codec, what, r, f"{r['fps'] / lim['fps']:.2f}x the decode limit" if kw.get("num_frames") is None else ""
-        )
+        ratio = ""
+        if kw.get("num_frames") is None:
+            ratio = f"{r['fps'] / lim['fps']:.2f}x the decode limit"
+            if "fps_steady" in r:
+                ratio += f" ({r['fps_steady'] / lim['fps']:.2f}x after the first round of items)"
+        rep.add(codec, what, r, ratio)
         return r
 
     def versus(codec, fps, workers, clips):
