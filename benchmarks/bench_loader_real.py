@@ -40,6 +40,7 @@ import functools
 import os
 import platform
 import resource
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -423,7 +424,9 @@ def run_plan(args, roots: dict[str, Path], rep: Report) -> None:
     the RSS run in what is left of the budget."""
     from caltennis_data.dataset.reader import DatasetRoot
 
-    plan = PLANS[args.plan]
+    plan = dict(PLANS[args.plan])
+    if args.budget_min is not None:
+        plan["budget_min"] = args.budget_min
     budget_end = rep.t0 + plan["budget_min"] * 60.0
     L = plan["limit_seconds"]
     speed: dict[tuple, float] = {}  # (codec, source, size) -> decode-limit frames/s measured in this run
@@ -574,6 +577,7 @@ def main() -> None:
     ap.add_argument("--mbps", type=float, default=24.0, help="encoder bit rate, Mbit/s (iPhone: 20-50)")
     ap.add_argument("--codecs", nargs="+", default=["h264", "hevc"], choices=["h264", "hevc"])
     ap.add_argument("--plan", choices=sorted(PLANS), default="idle25", help="what to run and the time budget")
+    ap.add_argument("--budget-min", type=float, default=None, help="override the plan's time budget, minutes")
     ap.add_argument("--build-only", action="store_true", help="encode, pack and make proxies into --cache, then stop")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "loader_real.md")
     ap.add_argument("--seed", type=int, default=0)
@@ -614,8 +618,8 @@ def main() -> None:
     head = [
         "# Loader on iPhone-like footage (`benchmarks/bench_loader_real.py`, issue 23)",
         "",
-        f"Written by `python benchmarks/bench_loader_real.py --plan {args.plan} --cache {args.cache}` "
-        f"(budget {PLANS[args.plan]['budget_min']:g} min).",
+        f"Written by `python benchmarks/bench_loader_real.py {' '.join(sys.argv[1:])}` "
+        f"(plan {args.plan}, budget {args.budget_min or PLANS[args.plan]['budget_min']:g} min).",
         "",
         f"- machine: {platform.platform()}, {platform.processor() or platform.machine()}, os.cpu_count()={os.cpu_count()}",
         f"- load average at the start: {' '.join(f'{x:.1f}' for x in load0)}",
