@@ -588,12 +588,17 @@ def main() -> None:
         for codec in args.codecs:
             print(f"{codec}: {make_root(args.cache, codec, args.seconds, args.mbps)}")
         return
-    roots = {}
+    roots, missing = {}, []
     for codec in args.codecs:
         base = args.cache / f"{codec}_{args.seconds:g}s_{args.mbps:g}mbps_copies"
         if not (base / "root" / "meta" / "info.json").is_file():
-            raise SystemExit(f"no cached footage in {base}: run with --build-only first (it encodes for a long time)")
+            missing.append(f"{codec} NOT MEASURED: no cached footage in {base} (make it with --build-only)")
+            if codec == PROXY_CODECS[0]:
+                raise SystemExit(missing[-1])
+            print(missing[-1])
+            continue
         roots[codec] = make_root(args.cache, codec, args.seconds, args.mbps)  # (re)makes missing proxies only
+    args.codecs = list(roots)
     load0 = os.getloadavg()
     try:
         import torchcodec.decoders  # noqa: F401
@@ -630,6 +635,7 @@ def main() -> None:
         "(0 workers) or between items (workers); RSS growth from clip 10 on (0 workers: this process; "
         "workers: the workers, summed)",
         f"- torchcodec: {tc}",
+        *(f"- {m}" for m in missing),
     ]
     print("\n".join(head), flush=True)
     rep = Report(args.out, head)
