@@ -214,3 +214,12 @@ def test_generator_based_builder_has_the_proxies_config(proxied, tmp_path):
     s = DatasetRoot(root).session(SID)
     want = {(r["camera_id"], r["proxy_path"], r["bytes"]) for c in s.camera_ids for r in s.proxies[c]}
     assert {(r["camera_id"], r["proxy_path"], r["bytes"]) for r in got} == want and len(want) == 4
+
+
+def test_make_recording_same_video_copies_the_first_view(tmp_path):
+    truth = make_recording(tmp_path / "rec", cameras=("W_01", "W_02"), n_frames=6, anonymized=False, same_video=True)
+    a, b = truth.recording / "W_01.mov", truth.recording / "W_02.mov"
+    assert _sha(a) == _sha(b) and probe_video(b).frame_count == 6
+    np.testing.assert_array_equal(truth.pts_s["W_01"], truth.pts_s["W_02"])
+    with pytest.raises(ValueError, match="same_video"):
+        make_recording(tmp_path / "r2", cameras=("W_01", "W_02"), n_frames=[6, 7], anonymized=False, same_video=True)

@@ -144,9 +144,9 @@ def make_recording(
         footage: Picture content, ``"coded"`` or ``"natural"`` (:func:`make_test_video`).
         codec: ``"h264"`` or ``"hevc"``.
         bitrate: Target bit rate, bit/s, instead of ``crf``.
-        same_video: Encode the first camera's video once and copy it for the others (which
-            then need its frame count and ``vfr``): decode benchmarks get the same work per view
-            for 1/V of the encode time.
+        same_video: Encode the first camera's video once and copy it for the others (one
+            ``n_frames``, no ``vfr``): decode benchmarks get the same work per view for 1/V of
+            the encode time.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -154,16 +154,15 @@ def make_recording(
     counts = [n_frames] * len(cameras) if isinstance(n_frames, int) else list(n_frames)
     default_offsets = [0.0, 0.1, -0.05, 0.23, -0.17, 0.31]
     offs = {c: float(offsets_s[c]) if offsets_s else default_offsets[i % 6] for i, c in enumerate(cameras)}
+    if same_video and (len(set(counts)) > 1 or vfr):
+        raise ValueError("same_video needs one n_frames for every camera and no vfr")
     pts_all, cams = {}, {}
     (out / "calib").mkdir(exist_ok=True)
     for i, cam_id in enumerate(cameras):
         kw = dict((vfr or {}).get(cam_id, {}))
         pts, _ = vfr_pts(counts[i], fps, **kw)
-        if same_video and i > 0:
-            first = out / f"{cameras[0]}.mov"
-            if counts[i] != counts[0] or kw != dict((vfr or {}).get(cameras[0], {})):
-                raise ValueError("same_video needs the same n_frames and vfr for every camera")
-            shutil.copyfile(first, out / f"{cam_id}.mov")
+        if same_video and i > 0:  # a byte copy of the first camera's video
+            shutil.copyfile(out / f"{cameras[0]}.mov", out / f"{cam_id}.mov")
             video = SimpleNamespace(pts_s=pts_all[cameras[0]])
         else:
             video = make_test_video(
