@@ -9,9 +9,12 @@ less. CPU per 1080p frame, measured (2 cores, loaded): to 960x540 one swscale ca
 
 Frames that are not asked for are sent to the decoder with ``skip_frame = NONREF`` (decided per
 packet, by its PTS): a non-reference B-frame in a GOP's lead-in, or between the frames of a
-30-fps clip of 60-fps video, is never decoded. On 1080p60 camera-like H.264 (three B-frames per
-P-frame) that cut the CPU of 30-fps requests by 14 % and, on HEVC, of 60-fps ones by 10 %
-(``tests/test_media_decode.py`` proves that frames are skipped and every asked-for one exact).
+30-fps clip of 60-fps video, is never decoded. Measured on 60 s of camera-like 1080p60 H.264 at
+24 Mbit/s (three B-frames per P-frame, GOP 60), this against the base's skipping (only far before
+a target), interleaved, 6 random starts, single-threaded: CPU per delivered frame of a 30-fps
+request -8.5 % (per start -20 % to +5 %; the frames between the targets are non-reference ones
+for half the starts), of a 60-fps request unchanged (-0.1 %). ``tests/test_media_decode.py``
+proves that frames are skipped and every asked-for one exact.
 
 RGB conversion uses a :class:`av.video.reformatter.VideoReformatter` owned by this backend, i.e.
 by this process (swscale ``threads=1`` by default). PyAV's implicit ``frame.to_ndarray(
