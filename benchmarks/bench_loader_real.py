@@ -1,7 +1,7 @@
 """The clip loader on footage like an iPhone's, against the decode limit of the same files (issue 23).
 
     python benchmarks/bench_loader_real.py --cache DIR --build-only      # once: encode, pack, proxies
-    python benchmarks/bench_loader_real.py --cache DIR [--plan idle25]   # the measurement, <= 24 min
+    python benchmarks/bench_loader_real.py --cache DIR [--plan idle25]   # the measurement, <= 24 min wall
 
 Footage (``--build-only``, cached in ``--cache`` and reused): 4 views x ``--seconds`` (60) of
 1920x1080 at 60 fps, procedural with natural-image texture, moving players and temporal sensor
@@ -353,7 +353,7 @@ def fmt(r: dict) -> str:
 #: in the same run) would overrun the budget are skipped and listed as skipped.
 PLANS = {
     "idle25": {
-        "budget_min": 24.0,
+        "budget_min": 23.5,
         "limit_seconds": 10.0,
         "h264": dict(repeats=3, clips=16, clips_more=8, latency_clips=100, extras=True),
         "hevc": dict(repeats=3, clips=8, clips_more=4, latency_clips=0, extras=False),
