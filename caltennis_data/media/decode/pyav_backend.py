@@ -121,7 +121,7 @@ class PyAVBackend(FrameBackend):
         except av.error.FFmpegError as exc:
             raise DecodeError(f"{self.path}: seeking to frame {key_index} failed ({exc})") from exc
         self._frames = self._decoded_frames()
-        self._pos = key_index - 1  # (a seek may land earlier; that only delays frame skipping)
+        self._pos = key_index - 1  # (a seek may land earlier: frames are matched by PTS)
 
     def _decoded_frames(self):
         """Decoded frames from the current position. Packets are demuxed here, so that a packet
