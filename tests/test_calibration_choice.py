@@ -1,8 +1,11 @@
-"""The choice among refined candidates: a refuted quick winner gives way to the one labelling that survives.
+"""The choice among refined candidates: a refuted quick winner is a loud failure, whatever survives.
 
 A synthetic broadcast view with a known camera. The quick stage is made to rank a known wrong
 labelling first (the court moved by the service-line-to-baseline spacing, which the per-line
-check refutes); the final refinements and every gate are the real ones.
+check refutes); the final refinements and every gate are the real ones. The true labelling,
+refined, passes every gate, and still is not returned: a score that ranked a contradicted
+labelling first does not get to choose the next one (on real pictures with a focal prior 35 %
+off, taking the survivor returned wrong cameras).
 """
 
 from types import SimpleNamespace
@@ -80,16 +83,19 @@ def _run(monkeypatch, view, wrong_cams, with_true: bool):
     return cam, lambda: calibrate_image(img, camera_id="view", prior=intrinsics_prior(W, H, 40.0), settings=settings)
 
 
-def test_a_refuted_quick_winner_gives_way_to_the_surviving_labelling(monkeypatch, view):
+def test_a_refuted_quick_winner_is_a_loud_failure_naming_the_labelling_that_survives(monkeypatch, view):
     cam, _ = view
     wrong = _shifted(cam, 0.0, COURT.y_baseline - COURT.y_service)  # service lines on the baselines
     truth, run = _run(monkeypatch, view, [wrong], with_true=True)
-    with audit_candidates() as records:
-        res = run()
-    # The bounds of the same view calibrated without the decoy (tests/test_calibration_verify.py), 32 m away.
-    assert np.linalg.norm(res.camera.centre - truth.centre) < 0.3, res.camera.centre - truth.centre
-    assert abs(res.camera.focal_px / truth.focal_px - 1) < 0.02
-    # The audit saw both: the wrong one refuted by a line it predicts and the image lacks.
+    with audit_candidates() as records, pytest.raises(CalibrationError) as exc:
+        run()
+    msg = str(exc.value)
+    assert "refuted" in msg and "does not show" in msg, msg
+    assert "1 other labelling(s) pass the gates" in msg and "--manual" in msg, msg
+    # The survivor named is the true camera (position to 0.1 m as printed).
+    x, y, z = (float(v) for v in msg.split("pass the gates")[1].split("camera at (")[1].split(")")[0].split(", "))
+    assert np.linalg.norm(np.array([x, y, z]) - truth.centre) < 0.35, (x, y, z, truth.centre)
+    # The audit saw both: the wrong one refuted by a line it predicts and the image lacks, the true one passing.
     by_rank = {r.rank: r for r in records}
     assert by_rank[0].refusal is not None and "does not show" in by_rank[0].refusal, by_rank[0]
     assert by_rank[1].refusal is None and np.linalg.norm(by_rank[1].camera.centre - truth.centre) < 0.3
@@ -105,10 +111,10 @@ def test_every_candidate_refuted_is_a_loud_failure_naming_them(monkeypatch, view
     assert "does not show" in str(exc.value)
 
 
-def test_two_survivors_within_the_margin_are_a_loud_failure_naming_both(monkeypatch, view):
+def test_two_survivors_are_a_loud_failure_naming_both(monkeypatch, view):
     # After the refuted winner, two different cameras survive every gate with the same score: the
     # true one, and one 0.6 m further back along its axis (a different solution, with its lines
-    # still within reach at 32 m). Neither may be chosen.
+    # still within reach at 32 m). Neither may be chosen, and both are named.
     from dataclasses import replace as dc_replace
 
     cam, _ = view
@@ -135,7 +141,7 @@ def test_two_survivors_within_the_margin_are_a_loud_failure_naming_both(monkeypa
     monkeypatch.setattr(pipeline, "refine_camera", refine)
     hyps = pipeline.search_hypotheses()
     monkeypatch.setattr(pipeline, "search_hypotheses", lambda *a, **k: hyps + [Hypothesis(other_start, 1.0, (), ())])
-    with pytest.raises(CalibrationError, match="refuted.*equally well.*camera at.* vs camera at"):
+    with pytest.raises(CalibrationError, match="refuted.*2 other labelling.*pass the gates.*camera at.* vs camera at"):
         run()
 
 

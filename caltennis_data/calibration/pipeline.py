@@ -13,7 +13,7 @@ import logging
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, NoReturn
 
 import numpy as np
 
@@ -309,8 +309,7 @@ def calibrate_image(
     try:
         verdict = _gates(final, image, ev, setup, settings, ranking)
     except _Refuted as refused:
-        final, ranking = _next_labelling(refused, quick, best, final, image, ev, setup, settings, fine)
-        verdict = _gates(final, image, ev, setup, settings, ranking)
+        _refuse_refuted(refused, quick, best, final, image, ev, setup, settings, fine)
     if settings.edge_refinement:
         final = _refine_on_edges(image, ev, final, setup.K0, replace(fine, bands_px=setup.bands((3.0,))))
         verdict = _gates(final, image, ev, setup, settings, ranking)
@@ -809,7 +808,7 @@ def _where(r: SolveResult) -> str:
     return f"camera at ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) m, f {r.camera.focal_px:.0f} px"
 
 
-def _next_labelling(
+def _refuse_refuted(
     refused: _Refuted,
     quick: list[SolveResult],
     best: SolveResult,
@@ -819,17 +818,20 @@ def _next_labelling(
     setup: _Setup,
     settings: CalibrationSettings,
     fine: RefineSettings,
-) -> tuple[SolveResult, _Ranking]:
-    """After the quick winner is refuted: the one other candidate that survives the gates, with its margin.
+) -> NoReturn:
+    """After the quick winner is refuted: a loud failure that names the other candidate labellings.
 
-    The score ranked a labelling first that the image contradicts, so the score alone cannot
-    choose: every other distinct candidate is refined and gated the same way, and those the image
-    contradicts too drop out (one that converges onto the refuted winner is the winner). The best
-    survivor is returned when its refined score beats every other survivor's by AMBIGUITY_MARGIN;
-    no survivor, or two within the margin, is a loud failure naming the labellings.
+    The score ranked first a labelling that the image contradicts, so for this picture it cannot
+    be trusted to rank the others either: none is returned, even one that passes every gate.
+    Taking the best survivor instead was tried: it changed no verdict on the real sets with the
+    focal length unknown, and it returned wrong cameras for three real pictures when a focal
+    prior 35 % off was searched in its +-20 % window, where no right labelling is left to survive
+    (``benchmarks/RESULTS.md``, issue 16). Every other distinct candidate is refined and
+    gated like the winner only to say which labellings compete and what refuses each; one whose
+    refinement converges onto the refuted winner is that labelling again.
 
     Raises:
-        CalibrationError: No candidate survives, or two survivors tie.
+        CalibrationError: Always.
     """
     examined = _judged(quick, best, image, ev, setup, settings, fine)
     examined = [e for e in examined if not _same_solution(e.final.camera, first.camera)]
@@ -840,25 +842,13 @@ def _next_labelling(
             f"{refused}. The other {len(examined)} candidate labelling(s) are refused too"
             + (f": {refuted}" if refuted else "")
         ) from refused
-    winner = survivors[0]
-    margin = _margin(winner.final.score, [e.final.score for e in survivors[1:]])
-    if margin < AMBIGUITY_MARGIN:
-        raise CalibrationError(
-            f"{setup.who}: the best court fit is refuted ({_short(refused, setup)}), and the next labellings "
-            f"explain the lines equally well (score margin {100 * margin:.1f}%): "
-            + " vs ".join(_describe(e.final) for e in survivors[:3])
-            + "; more of the court must be in view, or calibrate manually with --manual"
-        ) from refused
-    runner = _describe(survivors[1].final) if len(survivors) > 1 else "none surviving the gates"
-    log.info(
-        "%s: the quick winner is refuted (%s); candidate %d of %d survives, margin %.3f",
-        setup.who,
-        _short(refused, setup),
-        winner.rank,
-        len(quick),
-        margin,
-    )
-    return winner.final, _Ranking(margin, runner, None)
+    log.info("%s: the quick winner is refuted; %d other candidate(s) pass the gates", setup.who, len(survivors))
+    raise CalibrationError(
+        f"{setup.who}: the best court fit is refuted ({_short(refused, setup)}); {len(survivors)} other "
+        "labelling(s) pass the gates, but a score that ranked a contradicted labelling first cannot choose "
+        "among them: " + " vs ".join(_describe(e.final) for e in survivors[:3]) + ". Give the focal length "
+        "(--f35), make more of the court visible, or calibrate manually with --manual"
+    ) from refused
 
 
 def _audit(
