@@ -846,8 +846,9 @@ def _refuse_refuted(
     raise CalibrationError(
         f"{setup.who}: the best court fit is refuted ({_short(refused, setup)}); {len(survivors)} other "
         "labelling(s) pass the gates, but a score that ranked a contradicted labelling first cannot choose "
-        "among them: " + " vs ".join(_describe(e.final) for e in survivors[:3]) + ". Give the focal length "
-        "(--f35), make more of the court visible, or calibrate manually with --manual"
+        "among them: " + " vs ".join(_describe(e.final) for e in survivors[:3]) + ". Check the focal "
+        "length (with a wrong one, only wrong labellings may be left), make more of the court visible, or calibrate "
+        "manually with --manual"
     ) from refused
 
 
