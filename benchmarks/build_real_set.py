@@ -237,7 +237,7 @@ def main(argv=None) -> int:
         manifest = build(args.recipe, args.mirror_root, args.out, set(args.only.split(",")) if args.only else None)
     except BuildError as exc:
         print(f"build_real_set: error: {exc}", file=sys.stderr)
-        return 1
+        return 2  # a missing mirror, commit or file, or a recipe that does not match them: missing input
     print(f"{len(manifest['items'])} pictures and manifest.json written to {args.out}")
     return 0
 

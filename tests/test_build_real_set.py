@@ -107,5 +107,5 @@ def test_clear_errors(tmp_path, mirror):
         brs.main(
             ["--recipe", str(_recipe(tmp_path, commit)), "--mirror-root", str(tmp_path), "--out", str(tmp_path / "o")]
         )
-        == 1
+        == 2
     )
