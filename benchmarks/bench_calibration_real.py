@@ -5,14 +5,15 @@ The set is a folder with ``manifest.json`` (one item per picture: ``image``, ``w
 a hand-fitted ``f35_mm``). The pictures are third-party: they are read from the folder given,
 never copied into the repository; the overlays go to ``--overlays`` (a folder outside it).
 
-Every item is calibrated twice:
+Every item is calibrated three times (``--conditions`` picks fewer):
 
 * **no prior**: the focal length unknown (``calibrate_view`` without ``f35_mm``);
 * **wrong prior**: a focal prior 35 % off the hand fit's (x 1.35 on even items, x 0.65 on odd
   ones, so both directions are covered);
-* optionally (``--conditions``) **wrong prior, window**: the same prior through the recording
-  path, ``calibrate_image`` with its +-20 % focal window (``caltennis calibrate`` with a wrong
-  focal-length tag).
+* **wrong prior, window**: the same prior through the recording path, ``calibrate_image`` with
+  its +-20 % focal window (``caltennis calibrate`` with a wrong focal-length tag). The true
+  focal length lies outside that window, so a success there is suspect; a change that returned
+  wrong cameras only on this path once went unseen while the condition was optional.
 
 Verdict (the set's README): project the hand keypoints that lie inside the image with the returned
 camera, under the identity and under the court's 180-degree turn (the hand marks do not settle
@@ -117,7 +118,7 @@ CONDITIONS = ("no_prior", "wrong_prior", "wrong_prior_window")
 
 
 def run(
-    set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=CONDITIONS[:2], audit: bool = False
+    set_dir: Path, overlays: Path | None, only: set[str] | None, conditions=CONDITIONS, audit: bool = False
 ) -> list[dict]:
     from contextlib import nullcontext
 
@@ -301,8 +302,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     ap.add_argument(
         "--conditions",
-        default=",".join(CONDITIONS[:2]),
-        help=f"comma-separated, of {', '.join(CONDITIONS)} (default: the first two)",
+        default=",".join(CONDITIONS),
+        help=f"comma-separated, of {', '.join(CONDITIONS)} (default: all)",
     )
     ap.add_argument(
         "--audit",

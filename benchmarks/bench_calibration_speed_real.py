@@ -52,6 +52,7 @@ def run_item(checkout: Path, set_dir: Path, item_id: str) -> list[dict]:
         env = dict(os.environ, PYTHONPATH=str(checkout))
         cmd = [sys.executable, str(checkout / "benchmarks" / "bench_calibration_real.py")]
         cmd += ["--set", str(set_dir), "--only", item_id, "--out", str(Path(tmp) / "r.md"), "--json", str(out)]
+        cmd += ["--conditions", "no_prior,wrong_prior"]  # the calibrate_view path, as in its results
         subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
         return json.loads(out.read_text())
 
