@@ -675,7 +675,7 @@ def _fit_gates(final: SolveResult, setup: _Setup, settings: CalibrationSettings)
     if final.coverage < MIN_COVERAGE:
         raise CalibrationError(
             f"{who}: the best court fit explains only {100 * final.coverage:.0f}% of the court lines it predicts "
-            "in view (need 50%); the lines may be mismatched"
+            f"in view (need {100 * MIN_COVERAGE:.0f}%); the lines may be mismatched"
         )
 
 
