@@ -31,6 +31,9 @@ items with workers), RSS growth from clip 10 on (this process with 0 workers, th
 with workers), wall time. Prints as it goes, and rewrites the markdown table (``--out``, default
 ``benchmarks/results/loader_real.md``) after every row, so an interrupted run keeps its figures.
 ``--plan smoke`` on a ``--seconds 4`` cache runs the same code in a few minutes.
+``--plan rss2000`` runs only the originals' RSS target: the decode limit, then the 2-worker loader
+(60 fps, 960x540) over 2,000 random clips, printing the workers' RSS every 100 clips; about 2 h
+on 2 cores (the budget, 170 min, stops it early and the row says how many clips it got).
 """
 
 from __future__ import annotations
@@ -209,10 +212,12 @@ def run_loader(
     backend: str | None = None,
     deadline: float | None = None,
     num_frames: int | None = None,
+    progress_every: int = 0,
 ) -> dict:
     """``MultiViewClipDataset`` over ``clips`` (2-s clips at ``fps``, or ``num_frames`` frames),
     stopping early at ``deadline`` (``time.perf_counter()``). RSS: of this process with 0 workers,
-    of the worker processes (summed) with workers, sampled after every item."""
+    of the worker processes (summed) with workers, sampled after every item. With
+    ``progress_every``, prints the clip count, time and RSS every that many items."""
     import torch
 
     from caltennis_data.dataset.torch_dataset import MultiViewClipDataset, collate_clips
@@ -265,6 +270,8 @@ def run_loader(
             frames += per_item[-1]
             del batch
             rss.append(sum(_rss_of(pid) for pid in pids))
+            if progress_every and len(rss) % progress_every == 0:
+                print(f"    {len(rss)} clips, {now - t0:.0f} s, workers' RSS {rss[-1]:.0f} MB", flush=True)
             if deadline is not None and now > deadline:
                 break
         del it, dl
@@ -358,6 +365,8 @@ PLANS = {
         "h264": dict(repeats=3, clips=16, clips_more=8, latency_clips=100, extras=True),
         "hevc": dict(repeats=3, clips=8, clips_more=4, latency_clips=0, extras=False),
     },
+    # The originals' RSS target alone: 2-worker loader, 60 fps, 960x540, 2,000 clips (~2 h here).
+    "rss2000": {"budget_min": 170.0, "limit_seconds": 10.0, "rss_only": True},
     "smoke": {  # the code path in a few minutes (a short cache: --seconds 4)
         "budget_min": 10.0,
         "limit_seconds": 1.0,
@@ -483,6 +492,27 @@ def run_plan(args, roots: dict[str, Path], rep: Report) -> None:
             )
 
     clips = {c: random_clips(roots[c], 2000, args.seed) for c in args.codecs}
+    if plan.get("rss_only"):
+        for codec in args.codecs:
+            if limit(codec, ORIG_SIZE) is None:
+                continue
+            r = run_loader(
+                roots[codec],
+                clips[codec],
+                60.0,
+                ORIG_SIZE,
+                2,
+                proxies=False,
+                deadline=budget_end - 10.0,
+                progress_every=100,
+            )
+            rep.add(
+                codec,
+                "RSS run: loader 60 fps, originals -> 960x540, 2 workers, 2,000 clips or until the budget ends",
+                r,
+                f"{r['fps'] / lims[codec, 'originals', ORIG_SIZE]['fps']:.2f}x the decode limit",
+            )
+        return
     rep.note(
         f"{args.codecs[0]} proxy quality (CRF 20, 512x288 vs the original frame resized, OpenCV area): "
         f"{proxy_quality(roots[args.codecs[0]])}"
