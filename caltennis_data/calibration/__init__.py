@@ -9,8 +9,8 @@ every predicted line has evidence, the lines inside the court are explained), :m
 (per camera and per recording, quality gates, outputs), :mod:`~.session_frame` (one court frame
 for all cameras of a session: the end-for-end choice settled jointly, with the players' feet of
 :mod:`~.feet` as evidence), :mod:`~.distortion` (radial distortion, kept when held-out lines
-say so), :mod:`~.view` (one still or clip, focal
-length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and court diagram
+say so), :mod:`~.wide_lens` (a failed picture straightened for a wide lens, kept when the
+original's lines confirm the lens), :mod:`~.view` (one still or clip, focal length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and court diagram
 PNGs). See docs/calibration.md.
 
 Records below them: :mod:`~.settings` (the tuning knobs, ``CalibrationSettings`` and
@@ -24,7 +24,7 @@ by tests/test_calibration_layers.py)::
     <- subpixel, match, verify, checkerboard
     <- solve
     <- manual, feet, distortion
-    <- session_frame
+    <- session_frame, wide_lens
     <- pipeline
     <- view
 

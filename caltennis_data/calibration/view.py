@@ -17,6 +17,7 @@ from caltennis_data.calibration.background import median_background, read_spread
 from caltennis_data.calibration.pipeline import calibrate_image
 from caltennis_data.calibration.result import CalibrationResult
 from caltennis_data.calibration.settings import CalibrationSettings
+from caltennis_data.calibration.wide_lens import calibrate_straightened
 from caltennis_data.errors import CalibrationError, UsageError
 from caltennis_data.geometry.intrinsics import FULL_FRAME_DIAGONAL_MM, intrinsics_prior
 from caltennis_data.units import Pathlike
@@ -81,6 +82,7 @@ def calibrate_view(
     frames: int = 9,
     frames_used: tuple[float, ...] = (),
     radial_distortion: bool = False,
+    wide_lens: bool = True,
 ) -> CalibrationResult:
     """Calibrate the camera of one still or video from the court lines.
 
@@ -92,6 +94,9 @@ def calibrate_view(
         frames_used: With an image: the PTS (seconds) of the frames it was made from (see :func:`read_view`).
         radial_distortion: Also fit radial distortion, kept when held-out court lines improve
             (``CalibrationSettings.radial_distortion``).
+        wide_lens: When the picture fails, try it straightened for a wide lens's barrel
+            distortion, kept only if the original's court lines confirm that lens
+            (:func:`~caltennis_data.calibration.wide_lens.calibrate_straightened`).
 
     Raises:
         CalibrationError: When the court cannot be calibrated reliably (the message says why).
@@ -128,8 +133,18 @@ def calibrate_view(
         principal_point="fixed",
         radial_distortion=radial_distortion,
     )
+    straight = replace(settings, radial_distortion=False)  # the confirmation fits the lens
+
+    def on(picture: np.ndarray, knobs: CalibrationSettings) -> CalibrationResult:
+        return calibrate_image(picture, camera_id=cid, prior=prior, frames_used=used, settings=knobs)
+
     with single_threaded_blas():  # small matrices: a second BLAS thread costs CPU, saves nothing
-        res = calibrate_image(img, camera_id=cid, prior=prior, frames_used=used, settings=settings)
+        try:
+            res = on(img, settings)
+        except CalibrationError as pinhole_error:
+            if not wide_lens:
+                raise
+            res = calibrate_straightened(img, lambda picture: on(picture, straight), pinhole_error, cid)
     warnings = list(res.warnings)
     f35_fit = res.camera.focal_px * FULL_FRAME_DIAGONAL_MM / float(np.hypot(W, H))
     if f35_mm is None:

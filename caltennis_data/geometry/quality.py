@@ -31,7 +31,7 @@ QUALITY_BOUNDS: dict[str, tuple[type, float, float]] = {
     "focal_prior_ratio": (float, 1e-3, 1e3),  # refined focal length / prior
     "confidence": (float, 0.0, 1.0),
     "principal_point_estimated": (bool, 0, 1),  # the calibration estimated the principal point
-    "distortion_model": (str, 1, 16),  # "none", "k1" or "k1k2": the radial distortion kept
+    "distortion_model": (str, 1, 16),  # "none", "k1", "k1k2" or "division -0.24": the radial distortion kept
 }
 
 #: The calibration JSON key of :class:`SessionFrameRecord` (``CalibrationQuality.session_frame``).
@@ -111,7 +111,9 @@ class CalibrationQuality:
         confidence: In [0, 1].
         principal_point_estimated: The calibration estimated the principal point.
         distortion_model: The radial distortion the calibration kept after its held-out test
-            (``"none"``, ``"k1"``, ``"k1k2"``), or None when it was not tried.
+            (``"none"``, ``"k1"``, ``"k1k2"``; ``"division -0.24"``, say, when the picture was
+            calibrated straightened for a wide lens, see :mod:`caltennis_data.calibration.wide_lens`),
+            or None when it was not tried.
         session_frame: How the camera was tied to its session's court frame (written by
             ``caltennis calibrate`` on a recording), or None.
 

@@ -1,0 +1,254 @@
+"""A wide lens: calibrate the picture straightened, and keep it only if the court lines confirm the lens.
+
+The court search and its gates assume straight lines: a hypothesis is scored on line pixels within
+about 2-3 px of the projected model lines, and a predicted line with no evidence refutes the
+labelling. The barrel distortion of a wide club or action camera bends a sideline by several
+pixels over its length. Then even the right camera misses the lines (a real 23 mm club camera of
+the dev set: its hand-keypoint pinhole camera scores below a wrong labelling), and the calibration
+fails loudly.
+
+So, after a pinhole failure only, :func:`calibrate_straightened` tries the picture undone from
+barrel distortions of increasing strength (:data:`STRAIGHTENING`, one-parameter division model
+``u = d / (1 + lam |d|^2)`` in units of the half-diagonal, centred on the image; Fitzgibbon,
+"Simultaneous linear estimation of multiple view geometry and lens distortion", CVPR 2001). Each
+straightened picture is calibrated by the unchanged pipeline, with all its gates. A camera found that
+way is mapped back to the original picture and must then be *confirmed*:
+:func:`~caltennis_data.calibration.distortion.fit_radial_distortion`, started from that camera
+without distortion on the **original** picture, must choose a radial model on its held-out court
+lines, and that model's ``k1``, as a division strength to first order (``k1 (s / f)^2``), must be
+within :data:`AGREEMENT_FRAC` of the tried one. When the lines show another lens, that lens is
+tried next. Trying several pictures is several chances for a wrong labelling to pass the gates
+(in a trial on the real dev set with a 35 %-off focal window, two wrong cameras did, at 1.4 % and
+21 % of the diagonal); the confirmation is what refused both: the lines showed no lens.
+
+The camera returned is the straightened picture's, mapped back exactly: its focal length over the
+straightening's scale, and the division model written as OpenCV's ``k1, k2, k3`` (a least-squares
+fit over the picture's radii, within about 1 px at the corners of a -0.24 lens). It is not the
+confirmation's camera: on the real 23 mm club camera that one (k1 alone, refitted to line centres)
+was 0.90 % of the diagonal from the hand keypoints, the mapped one 0.58 %. Its keypoints are those
+observed on the straightened picture, mapped back; ``rmse_px`` and ``line_rmse_px`` are those of
+the straightened picture. Its quality's ``distortion_model`` is ``"division -0.24"`` (for example).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import numpy as np
+
+from caltennis_data.calibration.distortion import DistortionFit, fit_radial_distortion
+from caltennis_data.calibration.result import CalibrationResult
+from caltennis_data.errors import CalibrationError
+from caltennis_data.geometry.camera import Camera
+
+__all__ = ["Straightened", "straighten", "calibrate_straightened", "STRAIGHTENING"]
+
+#: Division-model strengths tried, mildest first (units of the half-diagonal; a phone's main lens
+#: needs none, a wide action or club camera about -0.2 to -0.4). The pipeline tolerates about 0.05
+#: of error in it (a real 23 mm club camera calibrated at -0.24, not at -0.16 or -0.32).
+STRAIGHTENING = (-0.06, -0.12, -0.18, -0.24, -0.30, -0.36)
+#: The lines' own lens (``fit_radial_distortion``'s k1 on the original picture, as a division
+#: strength to first order) must be within this fraction of the tried strength ...
+AGREEMENT_FRAC = 0.35
+#: ... or within this much, whichever is larger.
+AGREEMENT_MIN = 0.02
+#: A try whose lines show another lens is followed by one try at the lines' strength, when that
+#: is this far from every strength tried and within :data:`STRENGTH_RANGE`.
+REFIT_STEP = 0.03
+STRENGTH_RANGE = (-0.6, -0.02)
+
+
+def _distorted_over_undistorted(lam: float, r_u: np.ndarray) -> np.ndarray:
+    """The division model's radial factor r_d / r_u at undistorted radius ``r_u`` (half-diagonal units)."""
+    r_u = np.asarray(r_u, float)
+    if lam == 0.0:
+        return np.ones_like(r_u)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = (1.0 - np.sqrt(1.0 - 4.0 * lam * r_u**2)) / (2.0 * lam * r_u**2)
+    return np.where(r_u < 1e-9, 1.0, g)
+
+
+@dataclass(frozen=True)
+class Straightened:
+    """A picture undone from a division-model distortion.
+
+    Attributes:
+        image: The straightened picture, the original's size (black where nothing maps).
+        lam: Division-model strength (half-diagonal units, negative: barrel).
+        half_diagonal: The unit of ``lam`` (pixels).
+        scale: Straightened pixels per undistorted half-diagonal unit, over ``half_diagonal``: the
+            picture is shrunk so that the original's left and right edge midpoints stay in it.
+    """
+
+    image: np.ndarray
+    lam: float
+    half_diagonal: float
+    scale: float
+
+    @property
+    def centre(self) -> np.ndarray:
+        H, W = self.image.shape[:2]
+        return np.array([(W - 1) / 2.0, (H - 1) / 2.0])
+
+    def to_original(self, xy: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) of the straightened picture -> where they are in the original."""
+        c, s = self.centre, self.half_diagonal
+        u = (np.asarray(xy, float).reshape(-1, 2) - c) / (s * self.scale)
+        g = _distorted_over_undistorted(self.lam, np.hypot(u[:, 0], u[:, 1]))
+        return c + s * u * g[:, None]
+
+    def camera_on_original(self, camera: Camera) -> Camera:
+        """The pinhole ``camera`` of the straightened picture as a camera of the original picture.
+
+        Pinhole ``p = c + f n`` on the straightened picture is ``u = n f / (s a)``, and the original
+        pixel is ``c + s u g(|u|)``: focal length ``f / a`` and the radial factor ``g`` of the
+        division model, written as OpenCV's ``k1, k2, k3`` (least squares over the picture's radii).
+        """
+        F = camera.focal_px / self.scale
+        K = camera.K.copy()
+        K[0, 0] = K[1, 1] = F
+        r_corner = 1.0 / (1.0 + self.lam)  # the original's corner, undistorted, half-diagonal units
+        rho = np.linspace(0.0, r_corner * self.half_diagonal / F, 200)
+        g = _distorted_over_undistorted(self.lam, rho * F / self.half_diagonal)
+        A = np.column_stack([rho**2, rho**4, rho**6])
+        k, *_ = np.linalg.lstsq(A, g - 1.0, rcond=None)
+        return camera.with_intrinsics(K, (float(k[0]), float(k[1]), 0.0, 0.0, float(k[2])))
+
+
+def straighten(image: np.ndarray, lam: float) -> Straightened:
+    """``image`` (H, W, 3) undone from the division-model distortion ``lam`` (bilinear)."""
+    import cv2
+
+    H, W = image.shape[:2]
+    s = float(np.hypot(W, H)) / 2.0
+    r_edge = (W / 2.0) / s
+    scale = r_edge / (r_edge / (1.0 + lam * r_edge**2))  # the edge midpoints, undistorted, fit the width
+    out = Straightened(np.empty(0), lam, s, scale)
+    c = np.array([(W - 1) / 2.0, (H - 1) / 2.0])
+    xs, ys = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    ux, uy = (xs - c[0]) / (s * scale), (ys - c[1]) / (s * scale)
+    g = _distorted_over_undistorted(lam, np.hypot(ux, uy))
+    mx = (c[0] + s * ux * g).astype(np.float32)
+    my = (c[1] + s * uy * g).astype(np.float32)
+    img = cv2.remap(np.ascontiguousarray(image), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    return replace(out, image=img)
+
+
+def _lines_strength(fit: DistortionFit, half_diagonal: float) -> float:
+    """The lens the held-out lines fitted, as a division strength (first order: ``k1 (s / f)^2``)."""
+    return fit.k1 * (half_diagonal / fit.camera.focal_px) ** 2
+
+
+def _confirmation(lam: float, fit: DistortionFit, half_diagonal: float) -> str | None:
+    """Why the held-out lines do not confirm the tried strength ``lam`` (None: they do)."""
+    if fit.model == "none":
+        return f"the court lines of the original picture do not show a distortion ({fit.reason})"
+    seen = _lines_strength(fit, half_diagonal)
+    tol = max(AGREEMENT_FRAC * abs(lam), AGREEMENT_MIN)
+    if abs(seen - lam) > tol:
+        return (
+            f"the lines show another lens ({fit.model}, strength {seen:+.2f}; {abs(seen - lam):.2f} apart > {tol:.2f})"
+        )
+    return None
+
+
+def _short(exc: CalibrationError, camera_id: str) -> str:
+    """The first clause of a pipeline error, without its ``camera ID:`` prefix."""
+    return str(exc).removeprefix(f"camera {camera_id}: ").split(";")[0][:120]
+
+
+@dataclass(frozen=True)
+class _Try:
+    """One straightened calibration: its camera on the original picture, the lines' fit, and the verdict."""
+
+    lam: float
+    straightened: Straightened
+    result: CalibrationResult | None = None
+    camera: Camera | None = None
+    fit: DistortionFit | None = None
+    refusal: str = ""
+
+    @property
+    def confirmed(self) -> bool:
+        return self.result is not None and not self.refusal
+
+    @property
+    def lines_strength(self) -> float | None:
+        """The strength the original's lines fitted, when they show a lens."""
+        if self.fit is None or self.fit.model == "none":
+            return None
+        return _lines_strength(self.fit, self.straightened.half_diagonal)
+
+
+def _try(image: np.ndarray, lam: float, calibrate, camera_id: str) -> _Try:
+    """Calibrate ``image`` straightened by ``lam`` and check it against the original's lines."""
+    st = straighten(image, lam)
+    try:
+        res = calibrate(st.image)
+    except CalibrationError as exc:
+        return _Try(lam, st, refusal=_short(exc, camera_id))
+    on_original = st.camera_on_original(res.camera)
+    fit = fit_radial_distortion(on_original, image)
+    why = _confirmation(lam, fit, st.half_diagonal)
+    return _Try(lam, st, res, on_original, fit, refusal=f"a camera, refused: {why}" if why else "")
+
+
+def calibrate_straightened(
+    image: np.ndarray,
+    calibrate: Callable[[np.ndarray], CalibrationResult],
+    pinhole_error: CalibrationError,
+    camera_id: str,
+    strengths: tuple[float, ...] = STRAIGHTENING,
+) -> CalibrationResult:
+    """The first straightened picture whose calibration the original's court lines confirm.
+
+    The strengths are tried in order. A try that gives a camera whose lines show another lens is
+    followed by a try at the lines' own strength (once per strength: more than :data:`REFIT_STEP`
+    from every one tried).
+
+    Args:
+        image: The original picture (H, W, 3) uint8.
+        calibrate: Calibrates a picture of this size (the pipeline, with its gates).
+        pinhole_error: Why the original picture failed; raised, with what each try gave, if none works.
+        camera_id: The camera's id (the pipeline's messages start with it).
+        strengths: Division-model strengths to try, in order.
+
+    Raises:
+        CalibrationError: ``pinhole_error``'s message, then the outcome of each straightening.
+    """
+    tried: list[_Try] = []
+    queue = list(strengths)
+    while queue:
+        t = _try(image, queue.pop(0), calibrate, camera_id)
+        tried.append(t)
+        if t.confirmed:
+            return _as_result(t)
+        seen = t.lines_strength
+        lo, hi = STRENGTH_RANGE
+        if seen is not None and lo <= seen <= hi and all(abs(seen - x.lam) > REFIT_STEP for x in tried):
+            queue.insert(0, round(seen, 3))  # the lens the lines show, next
+    raise CalibrationError(
+        f"{pinhole_error}; straightened for a wide lens (division model per half-diagonal) it failed too: "
+        + "; ".join(f"{t.lam:+.2f}: {t.refusal}" for t in tried)
+    ) from pinhole_error
+
+
+def _as_result(got: _Try) -> CalibrationResult:
+    """The confirmed calibration on the original picture: its camera, keypoints mapped back, a note."""
+    res, fit = got.result, got.fit
+    cam = got.camera.with_quality(distortion_model=f"division {got.lam:+.2f}")
+    names = list(res.keypoints)
+    mapped = got.straightened.to_original(np.array([res.keypoints[n] for n in names])) if names else np.zeros((0, 2))
+    held = ", ".join(f"{m} {v:.2f}" for m, v in fit.held_out_px.items())
+    note = (
+        f"camera {res.camera_id}: calibrated on the picture straightened for a wide lens (division model "
+        f"{got.lam:+.2f} per half-diagonal, OpenCV k1 {cam.dist[0]:+.3f}); the court lines of the original confirm "
+        f"the lens: {fit.model} k1 {fit.camera.dist[0]:+.3f}, held-out line RMS px {held}"
+    )
+    return replace(
+        res,
+        camera=cam,
+        keypoints={n: (float(x), float(y)) for n, (x, y) in zip(names, mapped)},
+        warnings=tuple(res.warnings) + (note,),
+    )
