@@ -37,6 +37,13 @@ def add_parser(subparsers) -> None:
         help="frames spread over a video for the median background (default 9)",
     )
     _args.add_radial_distortion(p)
+    p.add_argument(
+        "--no-wide-lens",
+        dest="wide_lens",
+        action="store_false",
+        help="when the picture fails, do not try it straightened for a wide lens's barrel distortion (by default "
+        "a straightened calibration is kept only if the original's court lines confirm that lens)",
+    )
     p.add_argument("--json", action="store_true", help="print the calibration JSON (keys of calib/<camera>.json)")
     p.add_argument(
         "--overlay", metavar="OUT.png", type=_args.output_file, help="write the court model drawn over the picture here"
@@ -72,6 +79,7 @@ def _run(args: argparse.Namespace) -> int:
         camera_id=args.id or src.stem,
         frames_used=frames_used,
         radial_distortion=args.radial_distortion,
+        wide_lens=args.wide_lens,
     )
     import sys
 
