@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import os
 import platform
 import resource
@@ -213,11 +214,18 @@ def run_loader(
     deadline: float | None = None,
     num_frames: int | None = None,
     progress_every: int = 0,
+    series_path: Path | None = None,
 ) -> dict:
     """``MultiViewClipDataset`` over ``clips`` (2-s clips at ``fps``, or ``num_frames`` frames),
     stopping early at ``deadline`` (``time.perf_counter()``). RSS: of this process with 0 workers,
     of the worker processes (summed) with workers, sampled after every item. With
-    ``progress_every``, prints the clip count, time and RSS every that many items."""
+    ``progress_every``, prints the clip count, time and RSS every that many items, and rewrites
+    ``series_path`` (JSON: the RSS after every item, MB) each time, so an interrupted run keeps it.
+
+    RSS growth (from clip 10 on): ``rss_growth_pct`` is the largest sample over the 10th; with
+    workers the samples swing by up to an item's decoded frames (which worker holds one when the
+    sample is taken), so ``rss_trend_pct`` compares medians instead: the last 100 samples against
+    clips 10-110."""
     import torch
 
     from caltennis_data.dataset.torch_dataset import MultiViewClipDataset, collate_clips
@@ -272,6 +280,10 @@ def run_loader(
             rss.append(sum(_rss_of(pid) for pid in pids))
             if progress_every and len(rss) % progress_every == 0:
                 print(f"    {len(rss)} clips, {now - t0:.0f} s, workers' RSS {rss[-1]:.0f} MB", flush=True)
+                if series_path is not None:
+                    tmp = series_path.with_suffix(".tmp")
+                    tmp.write_text(json.dumps({"rss_mb_after_each_item": rss, "seconds": now - t0}))
+                    os.replace(tmp, series_path)
             if deadline is not None and now > deadline:
                 break
         del it, dl
@@ -294,6 +306,9 @@ def run_loader(
         # from clip 10 on (the first clips open the readers and fill the allocator's pools)
         out["rss_growth_pct"] = 100.0 * (max(rss[10:]) - rss[10]) / rss[10]
         out["rss_mb"] = rss[-1]
+    if len(rss) >= 210:
+        first, last = float(np.median(rss[10:110])), float(np.median(rss[-100:]))
+        out["rss_trend_pct"] = 100.0 * (last - first) / first
     return out
 
 
@@ -347,6 +362,8 @@ def proxy_quality(root: Path, n: int = 12) -> str:
 
 def fmt(r: dict) -> str:
     extra = f", RSS +{r['rss_growth_pct']:.2f} % ({r['rss_mb']:.0f} MB)" if "rss_growth_pct" in r else ""
+    if "rss_trend_pct" in r:
+        extra += f", median of the last 100 vs clips 10-110 {r['rss_trend_pct']:+.2f} %"
     lat = f", p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms" if "p50_ms" in r else ""
     n = f"{r['clips']} clips, " if "clips" in r else f"{r['frames']} frames, "
     return f"{n}{r['fps']:7.1f} frames/s, {r['cpu_ms']:5.2f} CPU ms/frame, {r['faults']:4.0f} faults/frame{lat}{extra}"
@@ -417,6 +434,8 @@ class Report:
                 continue
             lat = f"{r['p50_ms']:.0f} / {r['p95_ms']:.0f}" if "p50_ms" in r else ""
             rss = f"{r['rss_growth_pct']:+.2f} % over {r['clips'] - 10} clips" if "rss_growth_pct" in r else ""
+            if "rss_trend_pct" in r:
+                rss += f" (medians, last 100 vs 10-110: {r['rss_trend_pct']:+.2f} %)"
             out.append(
                 f"| {codec} | {what} | {r.get('clips', '')} | {r['fps']:.1f} | {r['cpu_ms']:.2f} | "
                 f"{r['faults']:.0f} | {lat} | {rss} | {ratio} | {r['wall_s']:.0f} |"
@@ -505,6 +524,7 @@ def run_plan(args, roots: dict[str, Path], rep: Report) -> None:
                 proxies=False,
                 deadline=budget_end - 10.0,
                 progress_every=100,
+                series_path=args.out.with_suffix(".rss.json"),
             )
             rep.add(
                 codec,
