@@ -24,8 +24,9 @@ tried next. Trying several pictures is several chances for a wrong labelling to 
 The camera returned is the straightened picture's, mapped back exactly: its focal length over the
 straightening's scale, and the division model written as OpenCV's ``k1, k2, k3`` (a least-squares
 fit over the picture's radii, within about 1 px at the corners of a -0.24 lens). It is not the
-confirmation's camera: on the real 23 mm club camera that one (k1 alone, refitted to line centres)
-was 0.90 % of the diagonal from the hand keypoints, the mapped one 0.58 %. Its keypoints are those
+confirmation's camera: on the real 23 mm club camera, straightened at -0.24 in a trial, that one
+(k1 alone, refitted to line centres) was 0.90 % of the diagonal from the hand keypoints, the
+mapped one 0.58 %. Its keypoints are those
 observed on the straightened picture, mapped back; ``rmse_px`` and ``line_rmse_px`` are those of
 the straightened picture. Its quality's ``distortion_model`` is ``"division -0.24"`` (for example).
 """
@@ -123,8 +124,8 @@ def straighten(image: np.ndarray, lam: float) -> Straightened:
     H, W = image.shape[:2]
     s = float(np.hypot(W, H)) / 2.0
     r_edge = (W / 2.0) / s
-    scale = r_edge / (r_edge / (1.0 + lam * r_edge**2))  # the edge midpoints, undistorted, fit the width
-    out = Straightened(np.empty(0), lam, s, scale)
+    # The edge midpoint r_edge undistorts to r_edge / (1 + lam r_edge^2): shrink it back to the edge.
+    scale = 1.0 + lam * r_edge**2
     c = np.array([(W - 1) / 2.0, (H - 1) / 2.0])
     xs, ys = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
     ux, uy = (xs - c[0]) / (s * scale), (ys - c[1]) / (s * scale)
@@ -132,7 +133,7 @@ def straighten(image: np.ndarray, lam: float) -> Straightened:
     mx = (c[0] + s * ux * g).astype(np.float32)
     my = (c[1] + s * uy * g).astype(np.float32)
     img = cv2.remap(np.ascontiguousarray(image), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    return replace(out, image=img)
+    return Straightened(img, lam, s, scale)
 
 
 def _lines_strength(fit: DistortionFit, half_diagonal: float) -> float:
@@ -181,7 +182,7 @@ class _Try:
         return _lines_strength(self.fit, self.straightened.half_diagonal)
 
 
-def _try(image: np.ndarray, lam: float, calibrate, camera_id: str) -> _Try:
+def _try(image: np.ndarray, lam: float, calibrate: Callable[[np.ndarray], CalibrationResult], camera_id: str) -> _Try:
     """Calibrate ``image`` straightened by ``lam`` and check it against the original's lines."""
     st = straighten(image, lam)
     try:
