@@ -10,8 +10,9 @@ every predicted line has evidence, the lines inside the court are explained), :m
 for all cameras of a session: the end-for-end choice settled jointly, with the players' feet of
 :mod:`~.feet` as evidence), :mod:`~.distortion` (radial distortion, kept when held-out lines
 say so), :mod:`~.wide_lens` (a failed picture straightened for a wide lens, kept when the
-original's lines confirm the lens), :mod:`~.view` (one still or clip, focal length unknown), :mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and court diagram
-PNGs). See docs/calibration.md.
+original's lines confirm the lens), :mod:`~.view` (one still or clip, focal length unknown),
+:mod:`~.manual` (clicked keypoints), :mod:`~.report` (overlay and court diagram PNGs). See
+docs/calibration.md.
 
 Records below them: :mod:`~.settings` (the tuning knobs, ``CalibrationSettings`` and
 ``RefineSettings``), :mod:`~.result` (``CalibrationResult``, what every calibration returns) and
