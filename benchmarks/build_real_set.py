@@ -8,8 +8,8 @@ pictures are third-party and unlicensed, so the folder is built **outside** the 
 ``bench_calibration_real.py --set DIR`` then runs on it unchanged.
 
 Each source is read from a git mirror of its repository, ``MIRROR_ROOT/<owner>+<name>/repo``
-(the layout the ``fetch`` tool writes, ``fetch github:<owner>/<name>``) or
-``MIRROR_ROOT/<owner>+<name>``, with ``git --git-dir ... show``-style reads (``git cat-file``).
+(the layout the ``fetch`` tool writes, ``fetch github:<owner>/<name>``; for some repositories it
+writes a non-bare clone, whose git directory is ``repo/.git``) or ``MIRROR_ROOT/<owner>+<name>``, with ``git --git-dir ... show``-style reads (``git cat-file``).
 A picture without a crop or median step is written byte for byte; every file is written
 atomically. A missing mirror, commit or file stops the build with a message naming the
 repository, commit and path and the ``fetch`` call to make.
@@ -60,7 +60,7 @@ def fetch_hint(repo: str) -> str:
 def mirror_git_dir(mirror_root: Path, repo: str) -> Path:
     """The git directory of ``repo``'s mirror under ``mirror_root``."""
     base = Path(mirror_root) / repo.replace("/", "+")
-    for cand in (base / "repo", base):
+    for cand in (base / "repo", base / "repo" / ".git", base):
         if (cand / "objects").is_dir() and (cand / "HEAD").is_file():
             return cand
     raise BuildError(f"no git mirror of {repo} at {base}/repo (or {base}); {fetch_hint(repo)}")

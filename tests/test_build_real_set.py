@@ -109,3 +109,14 @@ def test_clear_errors(tmp_path, mirror):
         )
         == 2
     )
+
+
+def test_a_mirror_whose_git_directory_is_repo_dot_git(tmp_path, mirror):
+    """fetch writes some snapshots as a non-bare clone: ROOT/<owner>+<name>/repo/.git."""
+    _, commit, _, src = mirror
+    root = tmp_path / "mirrors2"
+    _git(tmp_path, "clone", "-q", str(src), str(root / "someone+courts" / "repo"))
+    assert brs.mirror_git_dir(root, REPO) == root / "someone+courts" / "repo" / ".git"
+    out = tmp_path / "set"
+    brs.build(_recipe(tmp_path, commit), root, out)
+    assert (out / "images" / "x_a.png").read_bytes() == (src / "img" / "a.png").read_bytes()
