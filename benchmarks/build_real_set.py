@@ -9,7 +9,8 @@ pictures are third-party and unlicensed, so the folder is built **outside** the 
 
 Each source is read from a git mirror of its repository, ``MIRROR_ROOT/<owner>+<name>/repo``
 (the layout the ``fetch`` tool writes, ``fetch github:<owner>/<name>``; for some repositories it
-writes a non-bare clone, whose git directory is ``repo/.git``) or ``MIRROR_ROOT/<owner>+<name>``, with ``git --git-dir ... show``-style reads (``git cat-file``).
+writes a non-bare clone, whose git directory is ``repo/.git``) or ``MIRROR_ROOT/<owner>+<name>``,
+with ``git --git-dir ... show``-style reads (``git cat-file``).
 A picture without a crop or median step is written byte for byte; every file is written
 atomically. A missing mirror, commit or file stops the build with a message naming the
 repository, commit and path and the ``fetch`` call to make.
