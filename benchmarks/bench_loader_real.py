@@ -369,6 +369,20 @@ def fmt(r: dict) -> str:
     return f"{n}{r['fps']:7.1f} frames/s, {r['cpu_ms']:5.2f} CPU ms/frame, {r['faults']:4.0f} faults/frame{lat}{extra}"
 
 
+def rss_blocks(rss: list[float], block: int = 200) -> str:
+    """Markdown table of an RSS series (MB after each item) per block of items: min, median, max.
+
+    With workers a sample holds 0 to 2 decoded items depending on timing, so the block minimum
+    (no item in flight) is the baseline a leak would raise, and the median the typical level.
+    """
+    r = np.asarray(rss, float)
+    rows = ["| clips | min MB | median MB | max MB |", "|---|---|---|---|"]
+    for a in range(10, len(r), block):
+        b = min(a + block, len(r))
+        rows.append(f"| {a + 1}-{b} | {r[a:b].min():.0f} | {np.median(r[a:b]):.0f} | {r[a:b].max():.0f} |")
+    return "\n".join(rows)
+
+
 #: What each plan runs, per codec: ``repeats`` of (decode limit + loader, 60 fps, 960x540, 2
 #: workers) on ``clips`` clips; the other loader configurations on ``clips_more``; proxy latency
 #: on ``latency_clips``. ``limit_seconds``: the decode limit reads the first that many seconds of
@@ -631,7 +645,16 @@ def main() -> None:
     ap.add_argument("--build-only", action="store_true", help="encode, pack and make proxies into --cache, then stop")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "loader_real.md")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--rss-blocks",
+        type=Path,
+        metavar="SERIES.json",
+        help="print the per-block RSS table of an RSS run's series (the .rss.json beside --out) and stop",
+    )
     args = ap.parse_args()
+    if args.rss_blocks is not None:
+        print(rss_blocks(json.loads(args.rss_blocks.read_text())["rss_mb_after_each_item"]))
+        return
     warnings.filterwarnings("ignore", message="This DataLoader will create")  # 4 workers on 2 cores: on purpose
     args.cache.mkdir(parents=True, exist_ok=True)
     if args.build_only:
