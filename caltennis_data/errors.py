@@ -92,6 +92,17 @@ class FrameTimestampError(DecodeError, IndexError):
 class CalibrationError(CaltennisError):
     """A camera could not be calibrated; the message says why and what would help."""
 
+    def reason(self, who: str) -> str:
+        """Why, in short: the message without its ``who: `` prefix and without the advice (what
+        follows its first "; " outside parentheses)."""
+        text = str(self).removeprefix(f"{who}: ")
+        depth = 0
+        for i, ch in enumerate(text):
+            depth += (ch == "(") - (ch == ")")
+            if depth == 0 and text.startswith("; ", i):
+                return text[:i]
+        return text
+
 
 class SyncError(CaltennisError):
     """Cameras could not be synchronized; the message says why."""

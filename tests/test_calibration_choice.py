@@ -8,8 +8,6 @@ labelling first does not get to choose the next one (on real pictures with a foc
 off, taking the survivor returned wrong cameras).
 """
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
@@ -146,9 +144,8 @@ def test_two_survivors_are_a_loud_failure_naming_both(monkeypatch, view):
 
 
 def test_a_refusal_is_shortened_at_its_advice_not_inside_a_parenthesis():
-    setup = SimpleNamespace(who="camera X1")
     exc = CalibrationError(
         "camera X1: 36% of long lines unexplained (2 lines; 1 inside the court); calibrate with --manual"
     )
-    assert pipeline._short(exc, setup) == "36% of long lines unexplained (2 lines; 1 inside the court)"
-    assert pipeline._short(CalibrationError("camera X1: no court lines"), setup) == "no court lines"
+    assert exc.reason("camera X1") == "36% of long lines unexplained (2 lines; 1 inside the court)"
+    assert CalibrationError("camera X1: no court lines").reason("camera X1") == "no court lines"

@@ -790,18 +790,6 @@ def _judged(
     return out
 
 
-def _short(exc: CalibrationError, setup: _Setup) -> str:
-    """A gate's refusal without the camera name and the advice (what follows its first "; "
-    outside parentheses)."""
-    text = str(exc).removeprefix(f"{setup.who}: ")
-    depth = 0
-    for i, ch in enumerate(text):
-        depth += (ch == "(") - (ch == ")")
-        if depth == 0 and text.startswith("; ", i):
-            return text[:i]
-    return text
-
-
 def _where(r: SolveResult) -> str:
     """Where a labelling puts the camera, and its focal length."""
     c = r.camera.centre
@@ -836,7 +824,7 @@ def _refuse_refuted(
     examined = _judged(quick, best, image, ev, setup, settings, fine)
     examined = [e for e in examined if not _same_solution(e.final.camera, first.camera)]
     survivors = sorted((e for e in examined if e.refusal is None), key=lambda e: -e.final.score)
-    refuted = "; ".join(f"{_where(e.final)}: {_short(e.refusal, setup)}" for e in examined if e.refusal)
+    refuted = "; ".join(f"{_where(e.final)}: {e.refusal.reason(setup.who)}" for e in examined if e.refusal)
     if not survivors:
         raise CalibrationError(
             f"{refused}. The other {len(examined)} candidate labelling(s) are refused too"
@@ -844,7 +832,7 @@ def _refuse_refuted(
         ) from refused
     log.info("%s: the quick winner is refuted; %d other candidate(s) pass the gates", setup.who, len(survivors))
     raise CalibrationError(
-        f"{setup.who}: the best court fit is refuted ({_short(refused, setup)}); {len(survivors)} other "
+        f"{setup.who}: the best court fit is refuted ({refused.reason(setup.who)}); {len(survivors)} other "
         "labelling(s) pass the gates, but a score that ranked a contradicted labelling first cannot choose "
         "among them: " + " vs ".join(_describe(e.final) for e in survivors[:3]) + ". Check the focal "
         "length (with a wrong one, only wrong labellings may be left), make more of the court visible, or calibrate "
@@ -881,7 +869,7 @@ def _audit(
                 margin=margin,
                 margin_surviving=_margin(e.final.score, living) if living else 1.0,
                 confidence=conf,
-                refusal=None if e.refusal is None else _short(e.refusal, setup),
+                refusal=None if e.refusal is None else e.refusal.reason(setup.who),
             )
         )
 

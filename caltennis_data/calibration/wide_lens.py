@@ -154,11 +154,6 @@ def _confirmation(lam: float, fit: DistortionFit, half_diagonal: float) -> str |
     return None
 
 
-def _short(exc: CalibrationError, camera_id: str) -> str:
-    """The first clause of a pipeline error, without its ``camera ID:`` prefix."""
-    return str(exc).removeprefix(f"camera {camera_id}: ").split(";")[0][:120]
-
-
 @dataclass(frozen=True)
 class _Try:
     """One straightened calibration: its camera on the original picture, the lines' fit, and the verdict."""
@@ -188,7 +183,7 @@ def _try(image: np.ndarray, lam: float, calibrate: Callable[[np.ndarray], Calibr
     try:
         res = calibrate(st.image)
     except CalibrationError as exc:
-        return _Try(lam, st, refusal=_short(exc, camera_id))
+        return _Try(lam, st, refusal=exc.reason(f"camera {camera_id}"))
     on_original = st.camera_on_original(res.camera)
     fit = fit_radial_distortion(on_original, image)
     why = _confirmation(lam, fit, st.half_diagonal)
