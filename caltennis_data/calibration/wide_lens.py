@@ -70,6 +70,12 @@ def _distorted_over_undistorted(lam: float, r_u: np.ndarray) -> np.ndarray:
     return np.where(r_u < 1e-9, 1.0, g)
 
 
+def _to_original(xy: np.ndarray, centre: np.ndarray, s: float, scale: float, lam: float) -> np.ndarray:
+    """Straightened pixels (N, 2) -> original pixels: ``u = (p - c) / (s scale)``, then ``c + s u g(|u|)``."""
+    u = (xy - centre) / (s * scale)
+    return centre + s * u * _distorted_over_undistorted(lam, np.hypot(u[:, 0], u[:, 1]))[:, None]
+
+
 @dataclass(frozen=True)
 class Straightened:
     """A picture undone from a division-model distortion.
@@ -94,10 +100,7 @@ class Straightened:
 
     def to_original(self, xy: np.ndarray) -> np.ndarray:
         """Pixels (N, 2) of the straightened picture -> where they are in the original."""
-        c, s = self.centre, self.half_diagonal
-        u = (np.asarray(xy, float).reshape(-1, 2) - c) / (s * self.scale)
-        g = _distorted_over_undistorted(self.lam, np.hypot(u[:, 0], u[:, 1]))
-        return c + s * u * g[:, None]
+        return _to_original(np.asarray(xy, float).reshape(-1, 2), self.centre, self.half_diagonal, self.scale, self.lam)
 
     def camera_on_original(self, camera: Camera) -> Camera:
         """The pinhole ``camera`` of the straightened picture as a camera of the original picture.
@@ -127,11 +130,9 @@ def straighten(image: np.ndarray, lam: float) -> Straightened:
     # The edge midpoint r_edge undistorts to r_edge / (1 + lam r_edge^2): shrink it back to the edge.
     scale = 1.0 + lam * r_edge**2
     c = np.array([(W - 1) / 2.0, (H - 1) / 2.0])
-    xs, ys = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-    ux, uy = (xs - c[0]) / (s * scale), (ys - c[1]) / (s * scale)
-    g = _distorted_over_undistorted(lam, np.hypot(ux, uy))
-    mx = (c[0] + s * ux * g).astype(np.float32)
-    my = (c[1] + s * uy * g).astype(np.float32)
+    ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)
+    src = _to_original(np.stack([xs.ravel(), ys.ravel()], 1), c, s, scale, lam).astype(np.float32)
+    mx, my = src[:, 0].reshape(H, W), src[:, 1].reshape(H, W)
     img = cv2.remap(np.ascontiguousarray(image), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     return Straightened(img, lam, s, scale)
 
